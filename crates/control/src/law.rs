@@ -1,0 +1,707 @@
+use fuzzyloop_fls::FuzzyBasis;
+use nalgebra::{SMatrix, SVector};
+
+/// Why a law could not be built.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ControlError {
+    /// A gain or estimator parameter that must be finite and > 0 was not.
+    NotPositive { name: &'static str, value: f64 },
+    /// A parameter that must be finite and ≥ 0 was not.
+    Negative { name: &'static str, value: f64 },
+}
+
+impl core::fmt::Display for ControlError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::NotPositive { name, value } => {
+                write!(f, "{name} = {value} must be finite and > 0")
+            }
+            Self::Negative { name, value } => write!(f, "{name} = {value} must be finite and >= 0"),
+        }
+    }
+}
+
+impl core::error::Error for ControlError {}
+
+fn positive(name: &'static str, value: f64) -> Result<(), ControlError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(ControlError::NotPositive { name, value })
+    }
+}
+
+fn non_negative(name: &'static str, value: f64) -> Result<(), ControlError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(ControlError::Negative { name, value })
+    }
+}
+
+/// Diagonal Λ and K of (4.1) and (4.8).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Gains<const N: usize> {
+    /// Λ: s = q̃̇ + Λ q̃ (4.1) [1/s].
+    pub lambda: SVector<f64, N>,
+    /// K: the −K s term of (4.8) [Nm·s/rad].
+    pub k: SVector<f64, N>,
+}
+
+impl<const N: usize> Gains<N> {
+    /// The same Λ and K on every joint.
+    pub fn uniform(lambda: f64, k: f64) -> Self {
+        Self {
+            lambda: SVector::repeat(lambda),
+            k: SVector::repeat(k),
+        }
+    }
+
+    fn validate(&self) -> Result<(), ControlError> {
+        for i in 0..N {
+            positive("lambda", self.lambda[i])?;
+            positive("k", self.k[i])?;
+        }
+        Ok(())
+    }
+}
+
+/// γ, σ, δ and initial values of the bound estimators (4.21)–(4.24).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EstimatorParams {
+    /// γ1, adaptation gain of ρ̂ (4.21).
+    pub gamma1: f64,
+    /// γ2, adaptation gain of ε̂ (4.22).
+    pub gamma2: f64,
+    /// σ1, leakage of ρ̂ (4.21).
+    pub sigma1: f64,
+    /// σ2, leakage of ε̂ (4.22).
+    pub sigma2: f64,
+    /// δ1 of u_W (4.23).
+    pub delta1: f64,
+    /// δ2 of u_ε (4.24).
+    pub delta2: f64,
+    /// ρ̂(0).
+    pub rho0: f64,
+    /// ε̂(0).
+    pub eps0: f64,
+}
+
+impl EstimatorParams {
+    /// paper.md §5 defaults: γ = 2, σ = 0.1, δ = 0.1, ρ̂(0) = ε̂(0) = 0.
+    pub const fn paper_defaults() -> Self {
+        Self {
+            gamma1: 2.0,
+            gamma2: 2.0,
+            sigma1: 0.1,
+            sigma2: 0.1,
+            delta1: 0.1,
+            delta2: 0.1,
+            rho0: 0.0,
+            eps0: 0.0,
+        }
+    }
+
+    fn validate(&self) -> Result<(), ControlError> {
+        positive("gamma1", self.gamma1)?;
+        positive("gamma2", self.gamma2)?;
+        positive("sigma1", self.sigma1)?;
+        positive("sigma2", self.sigma2)?;
+        positive("delta1", self.delta1)?;
+        positive("delta2", self.delta2)?;
+        non_negative("rho0", self.rho0)?;
+        non_negative("eps0", self.eps0)
+    }
+}
+
+/// How the bounds ρ_W (4.7) and ε_N (4.6) enter the law.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum BoundEstimation {
+    /// Unknown bounds, estimated on line: (4.21)–(4.24).
+    Adaptive(EstimatorParams),
+    /// Known bounds: (4.9)–(4.10) with fixed ρ_W, ε_N.
+    Known {
+        /// ρ_W ≥ ‖W* − W0‖.
+        rho_w: f64,
+        /// ε_N ≥ ‖ε(x)‖.
+        eps_n: f64,
+        /// δ1 of (4.9).
+        delta1: f64,
+        /// δ2 of (4.10).
+        delta2: f64,
+    },
+}
+
+impl BoundEstimation {
+    fn validate(&self) -> Result<(), ControlError> {
+        match self {
+            Self::Adaptive(p) => p.validate(),
+            Self::Known {
+                rho_w,
+                eps_n,
+                delta1,
+                delta2,
+            } => {
+                non_negative("rho_w", *rho_w)?;
+                non_negative("eps_n", *eps_n)?;
+                positive("delta1", *delta1)?;
+                positive("delta2", *delta2)
+            }
+        }
+    }
+
+    fn deltas(&self) -> (f64, f64) {
+        match self {
+            Self::Adaptive(p) => (p.delta1, p.delta2),
+            Self::Known { delta1, delta2, .. } => (*delta1, *delta2),
+        }
+    }
+
+    fn initial(&self) -> (f64, f64) {
+        match self {
+            Self::Adaptive(p) => (p.rho0, p.eps0),
+            Self::Known { rho_w, eps_n, .. } => (*rho_w, *eps_n),
+        }
+    }
+}
+
+/// The part of f(x) (4.4) the controller knows and adds explicitly (paper.md §3): the plant
+/// model side of the law. The FLS approximates only the rest.
+pub trait KnownModel<const N: usize> {
+    /// Known part of f = M q̈_r + C q̇_r + g + F, evaluated at the current state.
+    fn known_part(
+        &self,
+        position: &SVector<f64, N>,
+        velocity: &SVector<f64, N>,
+        reference_velocity: &SVector<f64, N>,
+        reference_acceleration: &SVector<f64, N>,
+    ) -> SVector<f64, N>;
+
+    /// m1 of m1·I ≤ M(q), for the discrete-time gain limit 2·m1/Ts (paper.md §4).
+    fn inertia_lower_bound(&self) -> f64;
+}
+
+/// A known constant diagonal inertia: known part = M q̈_r (the Sec. V example, M = J).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KnownInertia<const N: usize> {
+    /// diag(M) [kg·m²].
+    pub inertia: SVector<f64, N>,
+}
+
+impl<const N: usize> KnownInertia<N> {
+    /// M = diag(inertia).
+    pub fn new(inertia: SVector<f64, N>) -> Self {
+        Self { inertia }
+    }
+}
+
+impl<const N: usize> KnownModel<N> for KnownInertia<N> {
+    fn known_part(
+        &self,
+        _q: &SVector<f64, N>,
+        _qdot: &SVector<f64, N>,
+        _qdot_r: &SVector<f64, N>,
+        qddot_r: &SVector<f64, N>,
+    ) -> SVector<f64, N> {
+        self.inertia.component_mul(qddot_r)
+    }
+
+    fn inertia_lower_bound(&self) -> f64 {
+        self.inertia.min()
+    }
+}
+
+/// q_d, q̇_d, q̈_d of every joint at t_k.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DesiredJoints<const N: usize> {
+    /// q_d
+    pub position: SVector<f64, N>,
+    /// q̇_d
+    pub velocity: SVector<f64, N>,
+    /// q̈_d
+    pub acceleration: SVector<f64, N>,
+}
+
+impl<const N: usize> DesiredJoints<N> {
+    /// All zero (regulation to the origin).
+    pub fn zeros() -> Self {
+        Self {
+            position: SVector::zeros(),
+            velocity: SVector::zeros(),
+            acceleration: SVector::zeros(),
+        }
+    }
+}
+
+/// What a law reads each period.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControlInput<const N: usize> {
+    /// Measured q_k.
+    pub position: SVector<f64, N>,
+    /// Measured q̇_k.
+    pub velocity: SVector<f64, N>,
+    /// Desired trajectory at t_k.
+    pub desired: DesiredJoints<N>,
+}
+
+/// Tracking errors of (4.1).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackingError<const N: usize> {
+    /// q̃ = q − q_d
+    pub position_error: SVector<f64, N>,
+    /// q̃̇ = q̇ − q̇_d
+    pub velocity_error: SVector<f64, N>,
+    /// s = q̃̇ + Λ q̃ (the filtered error)
+    pub filtered_error: SVector<f64, N>,
+    /// q̇_r = q̇_d − Λ q̃
+    pub reference_velocity: SVector<f64, N>,
+    /// q̈_r = q̈_d − Λ q̃̇
+    pub reference_acceleration: SVector<f64, N>,
+}
+
+impl<const N: usize> TrackingError<N> {
+    /// Eq. (4.1), in the order of paper.md §5 step 2.
+    pub fn new(input: &ControlInput<N>, lambda: &SVector<f64, N>) -> Self {
+        let d = &input.desired;
+        let position_error = input.position - d.position;
+        let velocity_error = input.velocity - d.velocity;
+        Self {
+            position_error,
+            velocity_error,
+            filtered_error: velocity_error + lambda.component_mul(&position_error),
+            reference_velocity: d.velocity - lambda.component_mul(&position_error),
+            reference_acceleration: d.acceleration - lambda.component_mul(&velocity_error),
+        }
+    }
+}
+
+/// One step's inside view of the law, for logging and for the stability guard.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Diagnostics<const N: usize> {
+    /// s (4.1).
+    pub filtered_error: SVector<f64, N>,
+    /// q̃ (4.1).
+    pub position_error: SVector<f64, N>,
+    /// ρ̂_k used in this step (before the update of (4.21)).
+    pub weight_bound_estimate: f64,
+    /// ε̂_k used in this step (before the update of (4.22)).
+    pub approximation_bound_estimate: f64,
+    /// u_W (4.9/4.23).
+    pub robust_weight_term: SVector<f64, N>,
+    /// u_ε (4.10/4.24).
+    pub robust_approximation_term: SVector<f64, N>,
+    /// W0 ξ + u_W + u_ε, "the compensation signal" of Fig. 3.
+    pub compensation: SVector<f64, N>,
+    /// Command before the output limit.
+    pub unsaturated_command: SVector<f64, N>,
+    /// Linearised loop gain at s = 0: max_i K_i + ρ̂²‖ξ‖²/δ1 + ε̂²/δ2 (paper.md §4).
+    pub effective_gain: f64,
+    /// Its discrete-time stability limit 2·m1/Ts (paper.md §4).
+    pub gain_limit: f64,
+    /// True when some joint hit the output limit.
+    pub saturated: bool,
+}
+
+impl<const N: usize> Diagnostics<N> {
+    /// True when the loop gain near s = 0 is over the discrete-time limit: the loop chatters.
+    pub fn over_gain_limit(&self) -> bool {
+        self.effective_gain > self.gain_limit
+    }
+}
+
+/// A law's output for one period.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControlOutput<const N: usize> {
+    /// u_k after the output limit, held over the period (ZOH).
+    pub command: SVector<f64, N>,
+    /// Inside view of the step.
+    pub diagnostics: Diagnostics<N>,
+}
+
+fn clamp_command<const N: usize>(
+    u: &SVector<f64, N>,
+    limit: &SVector<f64, N>,
+) -> (SVector<f64, N>, bool) {
+    let mut out = *u;
+    let mut saturated = false;
+    for i in 0..N {
+        // A NaN command can only come from a NaN input; u = 0 is the safe value.
+        let v = if u[i].is_nan() { 0.0 } else { u[i] };
+        out[i] = v.clamp(-limit[i], limit[i]);
+        saturated |= out[i] != u[i];
+    }
+    (out, saturated)
+}
+
+fn validate_limit<const N: usize>(limit: &SVector<f64, N>) -> Result<(), ControlError> {
+    for i in 0..N {
+        positive("u_limit", limit[i])?;
+    }
+    Ok(())
+}
+
+/// The robust fuzzy law (4.8) with the fuzzy compensation W0 ξ(q̇), the robust terms u_W,
+/// u_ε and, for [`BoundEstimation::Adaptive`], the bound estimators (4.21)–(4.22).
+/// FLS input: the joint velocities q̇ (as in the Sec. V example).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobustFuzzyLaw<const N: usize, const CAP: usize, M: KnownModel<N>> {
+    gains: Gains<N>,
+    basis: FuzzyBasis<N, CAP>,
+    nominal_weights: SMatrix<f64, N, CAP>,
+    bounds: BoundEstimation,
+    model: M,
+    u_limit: SVector<f64, N>,
+    period: f64,
+    /// ρ̂, estimate of ρ_W ≥ ‖W* − W0‖ (4.7).
+    weight_bound_estimate: f64,
+    /// ε̂, estimate of ε_N ≥ ‖ε‖ (4.6).
+    approximation_bound_estimate: f64,
+}
+
+impl<const N: usize, const CAP: usize, M: KnownModel<N>> RobustFuzzyLaw<N, CAP, M> {
+    /// A law with nominal weights W0 (4.7), period Ts [s] and symmetric output limit.
+    pub fn new(
+        gains: Gains<N>,
+        basis: FuzzyBasis<N, CAP>,
+        nominal_weights: SMatrix<f64, N, CAP>,
+        bounds: BoundEstimation,
+        model: M,
+        u_limit: SVector<f64, N>,
+        period: f64,
+    ) -> Result<Self, ControlError> {
+        gains.validate()?;
+        bounds.validate()?;
+        validate_limit(&u_limit)?;
+        positive("period", period)?;
+        for v in nominal_weights.iter() {
+            if !v.is_finite() {
+                return Err(ControlError::NotPositive {
+                    name: "nominal_weights",
+                    value: *v,
+                });
+            }
+        }
+        let (rho, eps) = bounds.initial();
+        Ok(Self {
+            gains,
+            basis,
+            nominal_weights,
+            bounds,
+            model,
+            u_limit,
+            period,
+            weight_bound_estimate: rho,
+            approximation_bound_estimate: eps,
+        })
+    }
+
+    /// Current (ρ̂, ε̂).
+    pub fn bound_estimates(&self) -> (f64, f64) {
+        (
+            self.weight_bound_estimate,
+            self.approximation_bound_estimate,
+        )
+    }
+
+    /// Linearised gain at s = 0 for given ρ̂, ε̂ and ‖ξ‖ (paper.md §4).
+    pub fn effective_gain(&self, rho: f64, eps: f64, xi_norm: f64) -> f64 {
+        let (d1, d2) = self.bounds.deltas();
+        self.gains.k.max() + rho * rho * xi_norm * xi_norm / d1 + eps * eps / d2
+    }
+
+    /// The gain limit 2·m1/Ts.
+    pub fn gain_limit(&self) -> f64 {
+        2.0 * self.model.inertia_lower_bound() / self.period
+    }
+
+    /// One period: u_k from x_k and q_d(t_k) (paper.md §5 steps 2, 3 and 5).
+    pub fn update(&mut self, input: &ControlInput<N>) -> ControlOutput<N> {
+        let e = TrackingError::new(input, &self.gains.lambda);
+        let s = e.filtered_error;
+        let xi = self.basis.basis(&input.velocity); // (3.4)
+        let xi_norm = xi.norm();
+        let s_norm = s.norm();
+        let rho = self.weight_bound_estimate;
+        let eps = self.approximation_bound_estimate;
+        let (delta1, delta2) = self.bounds.deltas();
+
+        // (4.9)/(4.23): u_W = −ρ̂²‖ξ‖² s / (ρ̂‖ξ‖‖s‖ + δ1); δ1 > 0 makes it 0/0-safe.
+        let robust_weight_term =
+            s * (-(rho * rho * xi_norm * xi_norm) / (rho * xi_norm * s_norm + delta1));
+        // (4.10)/(4.24): u_ε = −ε̂² s / (ε̂‖s‖ + δ2).
+        let robust_approximation_term = s * (-(eps * eps) / (eps * s_norm + delta2));
+        let fuzzy = self.nominal_weights * xi; // W0 ξ (3.5)
+        let compensation = fuzzy + robust_weight_term + robust_approximation_term;
+        let known = self.model.known_part(
+            &input.position,
+            &input.velocity,
+            &e.reference_velocity,
+            &e.reference_acceleration,
+        );
+        // (4.8): u = [known part of f] + W0 ξ − K s + u_W + u_ε.
+        let unsaturated_command = known - self.gains.k.component_mul(&s) + compensation;
+        let (command, saturated) = clamp_command(&unsaturated_command, &self.u_limit);
+
+        // (4.21), (4.22), forward Euler over Ts, clamped at 0 (paper.md §5 step 5).
+        if let BoundEstimation::Adaptive(p) = &self.bounds {
+            let ts = self.period;
+            let next_rho = rho + ts * p.gamma1 * (xi_norm * s_norm - p.sigma1 * rho);
+            let next_eps = eps + ts * p.gamma2 * (s_norm - p.sigma2 * eps);
+            // NaN (from a NaN input) must not stick in the estimator state.
+            self.weight_bound_estimate = if next_rho.is_nan() {
+                rho
+            } else {
+                next_rho.max(0.0)
+            };
+            self.approximation_bound_estimate = if next_eps.is_nan() {
+                eps
+            } else {
+                next_eps.max(0.0)
+            };
+        }
+
+        ControlOutput {
+            command,
+            diagnostics: Diagnostics {
+                filtered_error: s,
+                position_error: e.position_error,
+                weight_bound_estimate: rho,
+                approximation_bound_estimate: eps,
+                robust_weight_term,
+                robust_approximation_term,
+                compensation,
+                unsaturated_command,
+                effective_gain: self.effective_gain(rho, eps, xi_norm),
+                gain_limit: self.gain_limit(),
+                saturated,
+            },
+        }
+    }
+}
+
+/// The baseline without friction compensation, eq. (5.5): u = [known part] − K s
+/// (u = J q̈_r − K s for the motor).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BaselineLaw<const N: usize, M: KnownModel<N>> {
+    gains: Gains<N>,
+    model: M,
+    u_limit: SVector<f64, N>,
+    period: f64,
+}
+
+impl<const N: usize, M: KnownModel<N>> BaselineLaw<N, M> {
+    /// A baseline law.
+    pub fn new(
+        gains: Gains<N>,
+        model: M,
+        u_limit: SVector<f64, N>,
+        period: f64,
+    ) -> Result<Self, ControlError> {
+        gains.validate()?;
+        validate_limit(&u_limit)?;
+        positive("period", period)?;
+        Ok(Self {
+            gains,
+            model,
+            u_limit,
+            period,
+        })
+    }
+
+    /// One period (5.5).
+    pub fn update(&mut self, input: &ControlInput<N>) -> ControlOutput<N> {
+        let e = TrackingError::new(input, &self.gains.lambda);
+        let s = e.filtered_error;
+        let known = self.model.known_part(
+            &input.position,
+            &input.velocity,
+            &e.reference_velocity,
+            &e.reference_acceleration,
+        );
+        let unsaturated_command = known - self.gains.k.component_mul(&s);
+        let (command, saturated) = clamp_command(&unsaturated_command, &self.u_limit);
+        ControlOutput {
+            command,
+            diagnostics: Diagnostics {
+                filtered_error: s,
+                position_error: e.position_error,
+                weight_bound_estimate: 0.0,
+                approximation_bound_estimate: 0.0,
+                robust_weight_term: SVector::zeros(),
+                robust_approximation_term: SVector::zeros(),
+                compensation: SVector::zeros(),
+                unsaturated_command,
+                effective_gain: self.gains.k.max(),
+                gain_limit: 2.0 * self.model.inertia_lower_bound() / self.period,
+                saturated,
+            },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use fuzzyloop_fls::Rule;
+    use proptest::prelude::*;
+
+    fn law(bounds: BoundEstimation) -> RobustFuzzyLaw<1, 2, KnownInertia<1>> {
+        let basis = FuzzyBasis::new(&[
+            Rule::new([0.05], [0.05]).unwrap(),
+            Rule::new([-0.05], [0.05]).unwrap(),
+        ])
+        .unwrap();
+        RobustFuzzyLaw::new(
+            Gains::uniform(20.0, 0.1),
+            basis,
+            SMatrix::from_row_slice(&[0.1, -0.1]),
+            bounds,
+            KnownInertia::new(SVector::from([0.0023])),
+            SVector::from([5.0]),
+            1e-3,
+        )
+        .unwrap()
+    }
+
+    fn input(q: f64, v: f64, qd: f64, vd: f64, ad: f64) -> ControlInput<1> {
+        ControlInput {
+            position: SVector::from([q]),
+            velocity: SVector::from([v]),
+            desired: DesiredJoints {
+                position: SVector::from([qd]),
+                velocity: SVector::from([vd]),
+                acceleration: SVector::from([ad]),
+            },
+        }
+    }
+
+    #[test]
+    fn hand_computed_step() {
+        // Known bounds ρ = 0.5, ε = 0.4, δ = 0.1; q̃ = 0.01, q̃̇ = 0.1 − 0 with q̇ = 0.1.
+        let mut l = law(BoundEstimation::Known {
+            rho_w: 0.5,
+            eps_n: 0.4,
+            delta1: 0.1,
+            delta2: 0.1,
+        });
+        let out = l.update(&input(0.01, 0.1, 0.0, 0.0, 1.0));
+        let s = 0.1 + 20.0 * 0.01;
+        let mp = libm::exp(-((0.1f64 - 0.05) / 0.05).powi(2));
+        let mn = libm::exp(-((0.1f64 + 0.05) / 0.05).powi(2));
+        let (x1, x2) = (mp / (mp + mn), mn / (mp + mn));
+        let xn = libm::sqrt(x1 * x1 + x2 * x2);
+        let uw = -0.25 * xn * xn * s / (0.5 * xn * s + 0.1);
+        let ue = -0.16 * s / (0.4 * s + 0.1);
+        let qddr = 1.0 - 20.0 * 0.1;
+        let u = 0.0023 * qddr + 0.1 * x1 - 0.1 * x2 - 0.1 * s + uw + ue;
+        assert!(
+            (out.command[0] - u).abs() < 1e-14,
+            "{} vs {u}",
+            out.command[0]
+        );
+        assert!((out.diagnostics.robust_weight_term[0] - uw).abs() < 1e-15);
+        assert!((out.diagnostics.robust_approximation_term[0] - ue).abs() < 1e-15);
+        let gain = 0.1 + 0.25 * xn * xn / 0.1 + 0.16 / 0.1;
+        assert!((out.diagnostics.effective_gain - gain).abs() < 1e-12);
+        assert!((out.diagnostics.gain_limit - 4.6).abs() < 1e-12);
+        // Known bounds do not adapt.
+        assert_eq!(l.bound_estimates(), (0.5, 0.4));
+    }
+
+    #[test]
+    fn estimators_follow_forward_euler_and_never_go_negative() {
+        let mut l = law(BoundEstimation::Adaptive(EstimatorParams::paper_defaults()));
+        let out = l.update(&input(0.01, 0.0, 0.0, 0.0, 0.0));
+        assert_eq!(out.diagnostics.weight_bound_estimate, 0.0);
+        let s = 0.2;
+        let xn = core::f64::consts::FRAC_1_SQRT_2; // ξ = (½, ½) at q̇ = 0
+        let (rho, eps) = l.bound_estimates();
+        assert!((rho - 1e-3 * 2.0 * xn * s).abs() < 1e-15);
+        assert!((eps - 1e-3 * 2.0 * s).abs() < 1e-15);
+        // At s = 0 only the leakage acts; it shrinks towards 0 and is clamped there.
+        for _ in 0..100_000 {
+            l.update(&input(0.0, 0.0, 0.0, 0.0, 0.0));
+        }
+        let (rho, eps) = l.bound_estimates();
+        assert!((0.0..1e-5).contains(&rho) && (0.0..1e-5).contains(&eps));
+    }
+
+    #[test]
+    fn output_limit_is_applied_and_flagged() {
+        let mut l = law(BoundEstimation::Adaptive(EstimatorParams::paper_defaults()));
+        let out = l.update(&input(100.0, 0.0, 0.0, 0.0, 0.0));
+        assert_eq!(out.command[0], -5.0);
+        assert!(out.diagnostics.saturated);
+    }
+
+    #[test]
+    fn baseline_is_eq_5_5() {
+        let mut b = BaselineLaw::new(
+            Gains::uniform(20.0, 0.1),
+            KnownInertia::new(SVector::from([0.0023])),
+            SVector::from([5.0]),
+            1e-3,
+        )
+        .unwrap();
+        let out = b.update(&input(0.01, 0.1, 0.0, 0.0, 1.0));
+        let u = 0.0023 * (1.0 - 2.0) - 0.1 * 0.3;
+        assert!((out.command[0] - u).abs() < 1e-15);
+    }
+
+    #[test]
+    fn rejects_non_positive_parameters() {
+        let mut p = EstimatorParams::paper_defaults();
+        p.delta1 = 0.0;
+        let basis = FuzzyBasis::<1, 2>::new(&[Rule::new([0.0], [1.0]).unwrap()]).unwrap();
+        let r = RobustFuzzyLaw::new(
+            Gains::uniform(20.0, 0.1),
+            basis,
+            SMatrix::zeros(),
+            BoundEstimation::Adaptive(p),
+            KnownInertia::new(SVector::from([1.0])),
+            SVector::from([1.0]),
+            1e-3,
+        );
+        assert_eq!(
+            r.err(),
+            Some(ControlError::NotPositive {
+                name: "delta1",
+                value: 0.0
+            })
+        );
+        let r = BaselineLaw::new(
+            Gains::uniform(-1.0, 0.1),
+            KnownInertia::new(SVector::from([1.0])),
+            SVector::from([1.0]),
+            1e-3,
+        );
+        assert_eq!(
+            r.err(),
+            Some(ControlError::NotPositive {
+                name: "lambda",
+                value: -1.0
+            })
+        );
+    }
+
+    proptest! {
+        /// For any finite input the law returns a finite command inside the limit and finite
+        /// diagnostics, and the estimates stay finite and ≥ 0.
+        #[test]
+        fn never_nan_for_finite_input(q in -1e6f64..1e6, v in -1e6f64..1e6, qd in -1e3f64..1e3,
+                                      vd in -1e3f64..1e3, ad in -1e5f64..1e5, rho0 in 0.0f64..1e3, eps0 in 0.0f64..1e3) {
+            let mut p = EstimatorParams::paper_defaults();
+            p.rho0 = rho0;
+            p.eps0 = eps0;
+            let mut l = law(BoundEstimation::Adaptive(p));
+            for _ in 0..3 {
+                let out = l.update(&input(q, v, qd, vd, ad));
+                prop_assert!(out.command[0].is_finite() && out.command[0].abs() <= 5.0);
+                prop_assert!(out.diagnostics.compensation[0].is_finite());
+                prop_assert!(out.diagnostics.effective_gain.is_finite());
+                let (r, e) = l.bound_estimates();
+                prop_assert!(r.is_finite() && r >= 0.0 && e.is_finite() && e >= 0.0);
+            }
+        }
+    }
+}

@@ -1,0 +1,340 @@
+//! Fuzzy logic system (FLS) of Tang & Vélez-Díaz (2003), Sec. III, eqs. (3.1)–(3.5).
+//!
+//! Singleton fuzzifier, Gaussian membership functions (3.2), product inference and the
+//! centre-average defuzzifier give the normalised fuzzy basis functions ξ(x) (3.4) and the
+//! output y = W ξ(x) (3.5).
+//!
+//! The basis is computed from the exponents with the largest one subtracted first
+//! (log-sum-exp), so it never underflows to 0/0 even when x is many σ away from every centre.
+//!
+//! Sizes are compile-time: `I` inputs, `O` outputs and a rule *capacity* `CAP`; the number of
+//! rules actually used is chosen at run time (≤ `CAP`), unused slots of ξ are exactly 0.
+//! Nothing here allocates.
+//!
+//! ```
+//! use fuzzyloop_fls::{FuzzyBasis, FuzzySystem, Rule};
+//! use nalgebra::{SMatrix, SVector};
+//! // The paper's Sec. V example: input q̇, rules "q̇ is P" and "q̇ is N".
+//! let basis = FuzzyBasis::<1, 2>::new(&[
+//!     Rule::new([0.05], [0.05]).unwrap(),
+//!     Rule::new([-0.05], [0.05]).unwrap(),
+//! ]).unwrap();
+//! let fls = FuzzySystem::<1, 1, 2>::new(basis, SMatrix::from_row_slice(&[0.34, -0.34]));
+//! let xi = fls.basis().basis(&SVector::from([3.0]));
+//! assert!((xi.sum() - 1.0).abs() < 1e-12);
+//! let y = fls.output(&SVector::from([3.0]));
+//! assert!((y[0] - 0.34).abs() < 1e-9); // far on the positive side: y = W1
+//! ```
+#![no_std]
+
+use nalgebra::{SMatrix, SVector};
+
+/// Why a rule or rule base was rejected.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FlsError {
+    /// A Gaussian width σ was not finite and strictly positive (eq. 3.2 divides by σ).
+    NonPositiveWidth { input: usize, value: f64 },
+    /// A centre x̄ was NaN or infinite.
+    NonFiniteCentre { input: usize, value: f64 },
+    /// No rule at all: ξ (3.4) would be 0/0.
+    NoRules,
+    /// More rules than the compile-time capacity.
+    TooManyRules { given: usize, capacity: usize },
+}
+
+impl core::fmt::Display for FlsError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::NonPositiveWidth { input, value } => {
+                write!(
+                    f,
+                    "Gaussian width sigma of input {input} is {value}; it must be finite and > 0"
+                )
+            }
+            Self::NonFiniteCentre { input, value } => {
+                write!(
+                    f,
+                    "Gaussian centre of input {input} is {value}; it must be finite"
+                )
+            }
+            Self::NoRules => write!(f, "a fuzzy system needs at least one rule"),
+            Self::TooManyRules { given, capacity } => {
+                write!(
+                    f,
+                    "{given} rules given but at most {capacity} are supported"
+                )
+            }
+        }
+    }
+}
+
+impl core::error::Error for FlsError {}
+
+/// One rule's antecedent: a Gaussian set per input, μ(xᵢ) = exp(−((xᵢ − x̄ᵢ)/σᵢ)²) (3.2).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rule<const I: usize> {
+    /// Centres x̄ᵢˡ.
+    pub centre: [f64; I],
+    /// Widths σᵢˡ (> 0).
+    pub width: [f64; I],
+}
+
+impl<const I: usize> Rule<I> {
+    /// A rule with the given centres and widths, checked.
+    pub fn new(centre: [f64; I], width: [f64; I]) -> Result<Self, FlsError> {
+        for i in 0..I {
+            if !centre[i].is_finite() {
+                return Err(FlsError::NonFiniteCentre {
+                    input: i,
+                    value: centre[i],
+                });
+            }
+            if !(width[i].is_finite() && width[i] > 0.0) {
+                return Err(FlsError::NonPositiveWidth {
+                    input: i,
+                    value: width[i],
+                });
+            }
+        }
+        Ok(Self { centre, width })
+    }
+
+    /// ln Πᵢ μ_Aᵢˡ(xᵢ) = −Σᵢ ((xᵢ − x̄ᵢ)/σᵢ)²: the log of the product inference of (3.2)–(3.3).
+    #[inline]
+    pub fn log_firing_strength(&self, x: &SVector<f64, I>) -> f64 {
+        let mut e = 0.0;
+        for i in 0..I {
+            let d = (x[i] - self.centre[i]) / self.width[i];
+            e -= d * d;
+        }
+        e
+    }
+}
+
+/// The normalised fuzzy basis functions ξ(x) of eq. (3.4), for up to `CAP` rules.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FuzzyBasis<const I: usize, const CAP: usize> {
+    rules: [Rule<I>; CAP],
+    len: usize,
+}
+
+impl<const I: usize, const CAP: usize> FuzzyBasis<I, CAP> {
+    /// A rule base from 1..=CAP rules.
+    pub fn new(rules: &[Rule<I>]) -> Result<Self, FlsError> {
+        if rules.is_empty() {
+            return Err(FlsError::NoRules);
+        }
+        if rules.len() > CAP {
+            return Err(FlsError::TooManyRules {
+                given: rules.len(),
+                capacity: CAP,
+            });
+        }
+        let filler = rules[0];
+        let mut all = [filler; CAP];
+        all[..rules.len()].copy_from_slice(rules);
+        Ok(Self {
+            rules: all,
+            len: rules.len(),
+        })
+    }
+
+    /// Number of rules in use (N in the paper).
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Never true: a basis has at least one rule.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// The rules in use.
+    pub fn rules(&self) -> &[Rule<I>] {
+        &self.rules[..self.len]
+    }
+
+    /// ξ(x), eq. (3.4), computed as softmax of the log firing strengths (log-sum-exp): the
+    /// largest exponent is subtracted first, so the largest term is exactly 1 and the
+    /// denominator is in [1, N]: no underflow to 0/0, no NaN for any finite x.
+    /// Slots beyond [`len`](Self::len) are 0. A NaN input gives NaN (garbage in is not hidden).
+    pub fn basis(&self, x: &SVector<f64, I>) -> SVector<f64, CAP> {
+        let mut xi = SVector::<f64, CAP>::zeros();
+        let mut max = f64::NEG_INFINITY;
+        for l in 0..self.len {
+            let e = self.rules[l].log_firing_strength(x);
+            xi[l] = e;
+            if e > max {
+                max = e;
+            }
+        }
+        // Only when every exponent is −∞ (|x| beyond ~1e154·σ); fall back to the nearest rule.
+        if max == f64::NEG_INFINITY {
+            return self.nearest_rule_indicator(x);
+        }
+        let mut sum = 0.0;
+        for l in 0..self.len {
+            let w = libm::exp(xi[l] - max);
+            xi[l] = w;
+            sum += w;
+        }
+        for l in 0..self.len {
+            xi[l] /= sum;
+        }
+        xi
+    }
+
+    fn nearest_rule_indicator(&self, x: &SVector<f64, I>) -> SVector<f64, CAP> {
+        let mut xi = SVector::<f64, CAP>::zeros();
+        let mut best = 0;
+        let mut best_d = f64::INFINITY;
+        for l in 0..self.len {
+            let mut d = 0.0;
+            for i in 0..I {
+                // Scaled first so that the comparison itself does not overflow.
+                let t = libm::fabs((x[i] - self.rules[l].centre[i]) / self.rules[l].width[i]);
+                if t > d {
+                    d = t;
+                }
+            }
+            if d < best_d {
+                best_d = d;
+                best = l;
+            }
+        }
+        if best_d.is_nan() {
+            return xi.map(|_| f64::NAN);
+        }
+        xi[best] = 1.0;
+        xi
+    }
+}
+
+/// A fuzzy logic system y = W ξ(x) (3.5) with `O` outputs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FuzzySystem<const I: usize, const O: usize, const CAP: usize> {
+    basis: FuzzyBasis<I, CAP>,
+    /// Consequent (weight) matrix W ∈ R^{O×CAP}; columns beyond the rule count are unused.
+    pub weights: SMatrix<f64, O, CAP>,
+}
+
+impl<const I: usize, const O: usize, const CAP: usize> FuzzySystem<I, O, CAP> {
+    /// An FLS from a basis and a weight matrix.
+    pub fn new(basis: FuzzyBasis<I, CAP>, weights: SMatrix<f64, O, CAP>) -> Self {
+        Self { basis, weights }
+    }
+
+    /// The rule base.
+    pub fn basis(&self) -> &FuzzyBasis<I, CAP> {
+        &self.basis
+    }
+
+    /// y = W ξ(x), eq. (3.5).
+    pub fn output(&self, x: &SVector<f64, I>) -> SVector<f64, O> {
+        self.weights * self.basis.basis(x)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn paper_basis() -> FuzzyBasis<1, 2> {
+        FuzzyBasis::new(&[
+            Rule::new([0.05], [0.05]).unwrap(),
+            Rule::new([-0.05], [0.05]).unwrap(),
+        ])
+        .unwrap()
+    }
+
+    #[test]
+    fn matches_naive_formula_where_naive_is_safe() {
+        let b = paper_basis();
+        for &v in &[-0.2, -0.05, 0.0, 0.01, 0.07, 0.15] {
+            let mp = libm::exp(-((v - 0.05f64) / 0.05).powi(2));
+            let mn = libm::exp(-((v + 0.05f64) / 0.05).powi(2));
+            let xi = b.basis(&SVector::from([v]));
+            assert!((xi[0] - mp / (mp + mn)).abs() < 1e-14, "v={v}");
+            assert!((xi[1] - mn / (mp + mn)).abs() < 1e-14, "v={v}");
+        }
+    }
+
+    #[test]
+    fn naive_product_would_be_nan_where_ours_is_not() {
+        // q̇ = 3 rad/s, σ = 0.05: exp(−3600) underflows, 0/0 = NaN in the naive form.
+        let mp = libm::exp(-((3.0f64 - 0.05) / 0.05).powi(2));
+        let mn = libm::exp(-((3.0f64 + 0.05) / 0.05).powi(2));
+        assert!((mp / (mp + mn)).is_nan());
+        let xi = paper_basis().basis(&SVector::from([3.0]));
+        assert!(xi[0] == 1.0 && xi[1] < 1e-100, "{xi:?}");
+    }
+
+    #[test]
+    fn extreme_inputs_fall_back_to_nearest_rule() {
+        // Both exponents overflow to −∞: one rule gets weight 1, no NaN.
+        let xi = paper_basis().basis(&SVector::from([-1e300]));
+        assert_eq!(xi.sum(), 1.0);
+        assert!(xi.iter().all(|v| *v == 0.0 || *v == 1.0));
+        let wide = FuzzyBasis::<1, 2>::new(&[
+            Rule::new([1e299], [1.0]).unwrap(),
+            Rule::new([-1e299], [1.0]).unwrap(),
+        ])
+        .unwrap();
+        let xi = wide.basis(&SVector::from([-1e300]));
+        assert_eq!((xi[0], xi[1]), (0.0, 1.0));
+    }
+
+    #[test]
+    fn unused_capacity_is_zero() {
+        let b = FuzzyBasis::<1, 8>::new(&[
+            Rule::new([1.0], [1.0]).unwrap(),
+            Rule::new([-1.0], [1.0]).unwrap(),
+            Rule::new([0.0], [1.0]).unwrap(),
+        ])
+        .unwrap();
+        let xi = b.basis(&SVector::from([0.3]));
+        assert!((xi.sum() - 1.0).abs() < 1e-12);
+        assert!(xi.iter().skip(3).all(|&v| v == 0.0));
+    }
+
+    #[test]
+    fn bad_rules_are_rejected() {
+        assert_eq!(
+            Rule::new([0.0], [0.0]),
+            Err(FlsError::NonPositiveWidth {
+                input: 0,
+                value: 0.0
+            })
+        );
+        assert!(matches!(
+            Rule::new([f64::NAN], [1.0]),
+            Err(FlsError::NonFiniteCentre { .. })
+        ));
+        assert_eq!(FuzzyBasis::<1, 2>::new(&[]), Err(FlsError::NoRules));
+        let r = Rule::new([0.0], [1.0]).unwrap();
+        assert_eq!(
+            FuzzyBasis::<1, 2>::new(&[r, r, r]),
+            Err(FlsError::TooManyRules {
+                given: 3,
+                capacity: 2
+            })
+        );
+    }
+
+    proptest! {
+        /// ξ sums to 1, lies in [0, 1] and has no NaN for |x| up to 1e6 (tolerance 1e-12).
+        #[test]
+        fn basis_is_a_partition_of_unity(x0 in -1e6f64..1e6, x1 in -1e6f64..1e6,
+                                         c in proptest::collection::vec((-10.0f64..10.0, 1e-3f64..10.0), 1..16)) {
+            let rules: [Rule<2>; 16] = core::array::from_fn(|l| {
+                let (cc, w) = c[l % c.len()];
+                Rule::new([cc, -cc], [w, 2.0 * w]).unwrap()
+            });
+            let b = FuzzyBasis::<2, 16>::new(&rules[..c.len()]).unwrap();
+            let xi = b.basis(&SVector::from([x0, x1]));
+            prop_assert!(xi.iter().all(|v| v.is_finite() && *v >= 0.0 && *v <= 1.0));
+            prop_assert!((xi.sum() - 1.0).abs() < 1e-12);
+        }
+    }
+}

@@ -1,0 +1,293 @@
+//! Desired trajectory q_d, q̇_d, q̈_d (paper.md §5): a reference r(t) through the overdamped
+//! filter q_d = a·b/((s+a)(s+b)) r, discretised *exactly* with a zero-order hold on r.
+//!
+//! ```
+//! use fuzzyloop_trajectory::{Reference, TrajectoryFilter};
+//! let mut f = TrajectoryFilter::new(5.0, 20.0, 1e-3).unwrap();
+//! let r = Reference::Constant { value: 1.0 };
+//! for k in 0..5000 {
+//!     let _sample = f.sample(r.at(k as f64 * 1e-3));
+//!     f.advance();
+//! }
+//! assert!((f.position() - 1.0).abs() < 1e-6); // unit DC gain
+//! ```
+#![no_std]
+
+/// Why a filter could not be built.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TrajectoryError {
+    /// A pole a or b was not finite and > 0 (the filter must be stable and overdamped).
+    NonPositivePole { value: f64 },
+    /// The sampling period was not finite and > 0.
+    NonPositivePeriod { value: f64 },
+}
+
+impl core::fmt::Display for TrajectoryError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::NonPositivePole { value } => {
+                write!(f, "filter pole {value} must be finite and > 0")
+            }
+            Self::NonPositivePeriod { value } => {
+                write!(f, "sampling period {value} must be finite and > 0")
+            }
+        }
+    }
+}
+
+impl core::error::Error for TrajectoryError {}
+
+/// The reference signal r(t) fed to the filter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Reference {
+    /// r = amplitude·sin(2π·frequency·t) + offset (the paper's default: 1.0 rad, 0.2 Hz).
+    Sine {
+        amplitude: f64,
+        frequency: f64,
+        offset: f64,
+    },
+    /// r = ±amplitude + offset, positive in the first half of each period.
+    Square {
+        amplitude: f64,
+        frequency: f64,
+        offset: f64,
+    },
+    /// r = 0 before `time`, `amplitude` from then on.
+    Step { amplitude: f64, time: f64 },
+    /// r = value.
+    Constant { value: f64 },
+}
+
+impl Reference {
+    /// r(t).
+    pub fn at(&self, t: f64) -> f64 {
+        match *self {
+            Self::Sine {
+                amplitude,
+                frequency,
+                offset,
+            } => amplitude * libm::sin(2.0 * core::f64::consts::PI * frequency * t) + offset,
+            Self::Square {
+                amplitude,
+                frequency,
+                offset,
+            } => {
+                let phase = t * frequency - libm::floor(t * frequency);
+                if phase < 0.5 {
+                    offset + amplitude
+                } else {
+                    offset - amplitude
+                }
+            }
+            Self::Step { amplitude, time } => {
+                if t >= time {
+                    amplitude
+                } else {
+                    0.0
+                }
+            }
+            Self::Constant { value } => value,
+        }
+    }
+}
+
+/// q_d, q̇_d, q̈_d at one sampling instant.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct DesiredState {
+    /// q_d
+    pub position: f64,
+    /// q̇_d
+    pub velocity: f64,
+    /// q̈_d = a·b·(r − q_d) − (a + b)·q̇_d
+    pub acceleration: f64,
+}
+
+/// The filter ẍ = a·b·(r − x) − (a+b)·ẋ with state (q_d, q̇_d), advanced by the exact ZOH map
+/// x_{k+1} = A_d x_k + B_d r_k with A_d = exp(A·Ts), B_d = (I − A_d)·(1, 0)ᵀ (unit DC gain).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrajectoryFilter {
+    a: f64,
+    b: f64,
+    ad: [[f64; 2]; 2],
+    bd: [f64; 2],
+    state: [f64; 2],
+    held_reference: f64,
+}
+
+impl TrajectoryFilter {
+    /// Filter with poles −a, −b, sampled at `period` seconds, starting at rest at 0.
+    pub fn new(a: f64, b: f64, period: f64) -> Result<Self, TrajectoryError> {
+        for p in [a, b] {
+            if !(p.is_finite() && p > 0.0) {
+                return Err(TrajectoryError::NonPositivePole { value: p });
+            }
+        }
+        if !(period.is_finite() && period > 0.0) {
+            return Err(TrajectoryError::NonPositivePeriod { value: period });
+        }
+        let ad = transition_matrix(a, b, period);
+        let bd = [1.0 - ad[0][0], -ad[1][0]];
+        Ok(Self {
+            a,
+            b,
+            ad,
+            bd,
+            state: [0.0, 0.0],
+            held_reference: 0.0,
+        })
+    }
+
+    /// Start from (q_d, q̇_d).
+    pub fn with_initial_state(mut self, position: f64, velocity: f64) -> Self {
+        self.state = [position, velocity];
+        self
+    }
+
+    /// Step 1 of a period (paper.md §5): q_d, q̇_d at t_k and q̈_d from r_k; holds r_k for
+    /// [`advance`](Self::advance).
+    pub fn sample(&mut self, r: f64) -> DesiredState {
+        self.held_reference = r;
+        let [position, velocity] = self.state;
+        DesiredState {
+            position,
+            velocity,
+            acceleration: self.a * self.b * (r - position) - (self.a + self.b) * velocity,
+        }
+    }
+
+    /// Step 6 of a period: (q_d, q̇_d) to t_{k+1} with r held at r_k.
+    pub fn advance(&mut self) {
+        let [x, v] = self.state;
+        let r = self.held_reference;
+        self.state = [
+            self.ad[0][0] * x + self.ad[0][1] * v + self.bd[0] * r,
+            self.ad[1][0] * x + self.ad[1][1] * v + self.bd[1] * r,
+        ];
+    }
+
+    /// Current q_d.
+    pub fn position(&self) -> f64 {
+        self.state[0]
+    }
+
+    /// Current q̇_d.
+    pub fn velocity(&self) -> f64 {
+        self.state[1]
+    }
+}
+
+/// exp(A·t) for A = [[0, 1], [−ab, −(a+b)]], eigenvalues −a, −b (Sylvester's formula;
+/// the confluent form when a = b).
+fn transition_matrix(a: f64, b: f64, t: f64) -> [[f64; 2]; 2] {
+    let ab = a * b;
+    let apb = a + b;
+    if (a - b).abs() <= 1e-9 * a.max(b) {
+        // exp(At) = e^{λt} (I + (A − λI) t), λ = −a.
+        let l = -a;
+        let e = libm::exp(l * t);
+        return [
+            [e * (1.0 - l * t), e * t],
+            [e * (-ab * t), e * (1.0 + (-apb - l) * t)],
+        ];
+    }
+    let (l1, l2) = (-a, -b);
+    let (e1, e2) = (libm::exp(l1 * t), libm::exp(l2 * t));
+    // (A − λ2 I)/(λ1 − λ2) e1 + (A − λ1 I)/(λ2 − λ1) e2
+    let d = l1 - l2;
+    let m = |l_other: f64, i: usize, j: usize| -> f64 {
+        let aij = [[0.0, 1.0], [-ab, -apb]][i][j];
+        aij - if i == j { l_other } else { 0.0 }
+    };
+    let mut out = [[0.0; 2]; 2];
+    for (i, row) in out.iter_mut().enumerate() {
+        for (j, v) in row.iter_mut().enumerate() {
+            *v = m(l2, i, j) / d * e1 - m(l1, i, j) / d * e2;
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Analytic unit-step response of ab/((s+a)(s+b)): 1 − (b e^{−at} − a e^{−bt})/(b − a).
+    fn step_response(a: f64, b: f64, t: f64) -> (f64, f64) {
+        let y = 1.0 - (b * libm::exp(-a * t) - a * libm::exp(-b * t)) / (b - a);
+        let v = a * b * (libm::exp(-a * t) - libm::exp(-b * t)) / (b - a);
+        (y, v)
+    }
+
+    #[test]
+    fn matches_analytic_step_response_to_1e12() {
+        let ts = 1e-3;
+        let mut f = TrajectoryFilter::new(5.0, 20.0, ts).unwrap();
+        for k in 0..3000 {
+            let t = k as f64 * ts;
+            let s = f.sample(1.0);
+            let (y, v) = step_response(5.0, 20.0, t);
+            assert!(
+                (s.position - y).abs() < 1e-12,
+                "k={k}: {} vs {y}",
+                s.position
+            );
+            assert!(
+                (s.velocity - v).abs() < 1e-10,
+                "k={k}: {} vs {v}",
+                s.velocity
+            );
+            f.advance();
+        }
+    }
+
+    #[test]
+    fn unit_dc_gain() {
+        let mut f = TrajectoryFilter::new(5.0, 20.0, 1e-3).unwrap();
+        for _ in 0..20_000 {
+            f.sample(2.5);
+            f.advance();
+        }
+        assert!((f.position() - 2.5).abs() < 1e-12);
+        assert!(f.velocity().abs() < 1e-12);
+    }
+
+    #[test]
+    fn repeated_pole_is_exact_too() {
+        let mut f = TrajectoryFilter::new(10.0, 10.0, 1e-3).unwrap();
+        for k in 0..2000 {
+            let t = k as f64 * 1e-3;
+            let s = f.sample(1.0);
+            let y = 1.0 - libm::exp(-10.0 * t) * (1.0 + 10.0 * t);
+            assert!((s.position - y).abs() < 1e-9, "k={k}");
+            f.advance();
+        }
+    }
+
+    #[test]
+    fn references() {
+        let sine = Reference::Sine {
+            amplitude: 1.0,
+            frequency: 0.2,
+            offset: 0.0,
+        };
+        assert!((sine.at(1.25) - 1.0).abs() < 1e-12);
+        let sq = Reference::Square {
+            amplitude: 1.0,
+            frequency: 1.0,
+            offset: 0.5,
+        };
+        assert_eq!((sq.at(0.25), sq.at(0.75)), (1.5, -0.5));
+        let st = Reference::Step {
+            amplitude: 2.0,
+            time: 1.0,
+        };
+        assert_eq!((st.at(0.5), st.at(1.0)), (0.0, 2.0));
+    }
+
+    #[test]
+    fn rejects_bad_parameters() {
+        assert!(TrajectoryFilter::new(-1.0, 2.0, 1e-3).is_err());
+        assert!(TrajectoryFilter::new(1.0, f64::NAN, 1e-3).is_err());
+        assert!(TrajectoryFilter::new(1.0, 2.0, 0.0).is_err());
+    }
+}
