@@ -2,6 +2,7 @@
 //! `config print` shows the effective configuration.
 
 mod plot;
+mod run;
 mod sim;
 
 use anyhow::{Context, Result};
@@ -43,6 +44,33 @@ enum Command {
         /// Skip the PNG plots.
         #[arg(long)]
         no_plots: bool,
+    },
+    /// Start plant, controller and logger as three processes over iceoryx2, supervise, report.
+    Run {
+        /// Run configuration (TOML); built-in paper defaults when absent.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Run length (overrides timing.duration), e.g. 10s.
+        #[arg(long, value_parser = fuzzyloop::service::parse_duration)]
+        duration: Option<f64>,
+        /// Parent directory of run directories.
+        #[arg(long, default_value = "runs")]
+        out: PathBuf,
+        /// Instance name (overrides ipc.instance).
+        #[arg(long)]
+        instance: Option<String>,
+        /// Law (overrides controller.law).
+        #[arg(long, value_enum)]
+        controller: Option<ControllerChoice>,
+        /// Fail instead of running best effort when RT settings are refused.
+        #[arg(long)]
+        require_rt: bool,
+        /// Skip the PNG plots.
+        #[arg(long)]
+        no_plots: bool,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
     },
     /// Configuration tools.
     Config {
@@ -104,6 +132,41 @@ fn real_main() -> Result<()> {
                 ControllerChoice::Both => &[LawKind::Baseline, LawKind::Robust],
             };
             sim::run(&cfg, laws, &out, !no_plots).context("sim failed")
+        }
+        Command::Run {
+            config,
+            duration,
+            out,
+            instance,
+            controller,
+            require_rt,
+            no_plots,
+            quiet,
+        } => {
+            let mut cfg = load_config(config.as_deref())?;
+            if let Some(d) = duration {
+                cfg.timing.duration = d;
+            }
+            if let Some(i) = instance {
+                cfg.ipc.instance = i;
+            }
+            match controller {
+                Some(ControllerChoice::Robust) => cfg.controller.law = LawKind::Robust,
+                Some(ControllerChoice::Baseline) => cfg.controller.law = LawKind::Baseline,
+                Some(ControllerChoice::Both) => {
+                    anyhow::bail!("run takes one law: --controller robust or baseline")
+                }
+                None => {}
+            }
+            cfg.validate()?;
+            run::run(run::RunOptions {
+                config: cfg,
+                out,
+                require_rt,
+                plots: !no_plots,
+                quiet,
+            })
+            .map(|_| ())
         }
         Command::Config {
             action: ConfigAction::Print { config },

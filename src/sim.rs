@@ -226,3 +226,58 @@ pub fn run(cfg: &Config, laws: &[LawKind], out: &Path, plots: bool) -> Result<()
     println!("  summary: {}", summary.display());
     Ok(())
 }
+
+/// Read a run's log.csv (rows with a command) back into rows.
+pub fn read_log_rows(path: &Path) -> Result<Vec<LogRow>> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut rows = Vec::new();
+    for line in text.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let g = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok());
+        let (
+            Some(k),
+            Some(t),
+            Some(q_d),
+            Some(qdot_d),
+            Some(q),
+            Some(qdot),
+            Some(u),
+            Some(friction),
+        ) = (
+            f.first().and_then(|v| v.parse::<u64>().ok()),
+            g(1),
+            g(2),
+            g(3),
+            g(4),
+            g(5),
+            g(6),
+            g(7),
+        )
+        else {
+            continue;
+        };
+        rows.push(LogRow {
+            k,
+            t,
+            q_d,
+            qdot_d,
+            q,
+            qdot,
+            u,
+            friction,
+            compensation: g(8).unwrap_or(f64::NAN),
+            s: g(9).unwrap_or(f64::NAN),
+            rho_hat: g(10).unwrap_or(f64::NAN),
+            eps_hat: g(11).unwrap_or(f64::NAN),
+            effective_gain: g(12).unwrap_or(f64::NAN),
+        });
+    }
+    Ok(rows)
+}
+
+/// Plots of a HIL run in the sim layout.
+pub fn plot_run_log(log: &Path, dir: &Path) -> Result<Vec<std::path::PathBuf>> {
+    let rows = read_log_rows(log)?;
+    write_plots(dir, "run", &rows, LawKind::Robust)
+}

@@ -15,9 +15,17 @@ fn at(rows: &[LogRow], t: f64) -> &LogRow {
 #[test]
 fn baseline_rms_error_is_0_134_within_10_percent() {
     let s = run(LawKind::Baseline).summary;
-    assert!((s.rms_error_after_2s - 0.134).abs() <= 0.1 * 0.134, "baseline RMS {}", s.rms_error_after_2s);
+    assert!(
+        (s.rms_error_after_2s - 0.134).abs() <= 0.1 * 0.134,
+        "baseline RMS {}",
+        s.rms_error_after_2s
+    );
     // Fig. 1: |u| ≤ ≈ 0.3 Nm (tolerance 0.05 Nm).
-    assert!(s.max_abs_command_after_1s <= 0.35, "baseline max |u| {}", s.max_abs_command_after_1s);
+    assert!(
+        s.max_abs_command_after_1s <= 0.35,
+        "baseline max |u| {}",
+        s.max_abs_command_after_1s
+    );
 }
 
 #[test]
@@ -25,28 +33,49 @@ fn robust_rms_error_is_small_and_30x_below_baseline() {
     let b = run(LawKind::Baseline).summary;
     let r = run(LawKind::Robust).summary;
     // paper.md §6: 2–3e-3 rad; accepted ≤ 3.5e-3 rad and ≥ 30× better than baseline.
-    assert!(r.rms_error_after_2s <= 3.5e-3, "robust RMS {}", r.rms_error_after_2s);
-    assert!(b.rms_error_after_2s / r.rms_error_after_2s >= 30.0, "ratio {}", b.rms_error_after_2s / r.rms_error_after_2s);
+    assert!(
+        r.rms_error_after_2s <= 3.5e-3,
+        "robust RMS {}",
+        r.rms_error_after_2s
+    );
+    assert!(
+        b.rms_error_after_2s / r.rms_error_after_2s >= 30.0,
+        "ratio {}",
+        b.rms_error_after_2s / r.rms_error_after_2s
+    );
 }
 
 #[test]
 fn robust_command_stays_within_1_nm_after_first_second() {
     let s = run(LawKind::Robust).summary;
-    assert!(s.max_abs_command_after_1s <= 1.0, "max |u| after 1 s {}", s.max_abs_command_after_1s);
+    assert!(
+        s.max_abs_command_after_1s <= 1.0,
+        "max |u| after 1 s {}",
+        s.max_abs_command_after_1s
+    );
 }
 
 #[test]
 fn bound_estimates_rise_settle_near_one_half_and_stay_bounded() {
     let r = run(LawKind::Robust);
     let (a, b) = (at(&r.rows, 8.0), r.rows.last().unwrap());
-    for (name, early, late) in [("rho_hat", a.rho_hat, b.rho_hat), ("eps_hat", a.eps_hat, b.eps_hat)] {
+    for (name, early, late) in [
+        ("rho_hat", a.rho_hat, b.rho_hat),
+        ("eps_hat", a.eps_hat, b.eps_hat),
+    ] {
         // Settled: change over the last 2 s below 5 %.
-        assert!((late - early).abs() <= 0.05 * late, "{name} moved {early} -> {late}");
+        assert!(
+            (late - early).abs() <= 0.05 * late,
+            "{name} moved {early} -> {late}"
+        );
         // ≈ 0.5 (tolerance ±30 %).
         assert!((0.35..=0.65).contains(&late), "{name} = {late}");
     }
     // Bounded over the whole run and never negative.
-    assert!(r.rows.iter().all(|x| (0.0..1.0).contains(&x.rho_hat) && (0.0..1.0).contains(&x.eps_hat)));
+    assert!(r
+        .rows
+        .iter()
+        .all(|x| (0.0..1.0).contains(&x.rho_hat) && (0.0..1.0).contains(&x.eps_hat)));
     // "rise fast": above half their final value within 1 s.
     assert!(at(&r.rows, 1.0).rho_hat > 0.5 * b.rho_hat);
 }
@@ -56,7 +85,9 @@ fn compensation_tracks_lugre_friction() {
     // Fig. 3: after 2 s the compensation follows F; RMS gap below 15 % of RMS F.
     let r = run(LawKind::Robust);
     let late: Vec<_> = r.rows.iter().filter(|x| x.t >= 2.0).collect();
-    let rms = |f: &dyn Fn(&LogRow) -> f64| (late.iter().map(|x| f(x).powi(2)).sum::<f64>() / late.len() as f64).sqrt();
+    let rms = |f: &dyn Fn(&LogRow) -> f64| {
+        (late.iter().map(|x| f(x).powi(2)).sum::<f64>() / late.len() as f64).sqrt()
+    };
     let gap = rms(&|x| x.compensation - x.friction);
     let level = rms(&|x| x.friction);
     assert!(gap <= 0.15 * level, "gap {gap} vs friction level {level}");
@@ -72,7 +103,12 @@ fn ten_substeps_match_one_hundred_to_1e_5_rad() {
     for law in [LawKind::Baseline, LawKind::Robust] {
         let a = simulate(&cfg, law).unwrap();
         let b = simulate(&fine, law).unwrap();
-        let d = a.rows.iter().zip(&b.rows).map(|(x, y)| (x.q - y.q).abs()).fold(0.0, f64::max);
+        let d = a
+            .rows
+            .iter()
+            .zip(&b.rows)
+            .map(|(x, y)| (x.q - y.q).abs())
+            .fold(0.0, f64::max);
         assert!(d < 1e-5, "{law:?}: max |q10 - q100| = {d}");
     }
 }
@@ -86,14 +122,29 @@ fn small_delta_crosses_the_gain_limit_and_diverges() {
     cfg.controller.delta2 = 0.01;
     let r = simulate(&cfg, LawKind::Robust).unwrap();
     let limit = 2.0 * 0.0023 / 1e-3;
-    let first = r.rows.iter().find(|x| x.effective_gain > limit).expect("gain never crossed the limit");
+    let first = r
+        .rows
+        .iter()
+        .find(|x| x.effective_gain > limit)
+        .expect("gain never crossed the limit");
     assert!(first.t < 2.0, "crossed at {}", first.t);
     // ρ̂ keeps growing: more than doubles between 5 s and 10 s (vs < 5 % for δ = 0.1).
     let (mid, end) = (at(&r.rows, 5.0).rho_hat, r.rows.last().unwrap().rho_hat);
     assert!(end > 2.0 * mid, "rho_hat {mid} -> {end}");
     // The error grows: worst error in the last second > 3× the worst between 2 and 5 s.
-    let worst = |t0: f64, t1: f64| r.rows.iter().filter(|x| x.t >= t0 && x.t < t1).map(|x| (x.q - x.q_d).abs()).fold(0.0, f64::max);
-    assert!(worst(9.0, 10.0) > 3.0 * worst(2.0, 5.0), "{} vs {}", worst(9.0, 10.0), worst(2.0, 5.0));
+    let worst = |t0: f64, t1: f64| {
+        r.rows
+            .iter()
+            .filter(|x| x.t >= t0 && x.t < t1)
+            .map(|x| (x.q - x.q_d).abs())
+            .fold(0.0, f64::max)
+    };
+    assert!(
+        worst(9.0, 10.0) > 3.0 * worst(2.0, 5.0),
+        "{} vs {}",
+        worst(9.0, 10.0),
+        worst(2.0, 5.0)
+    );
     // The default δ = 0.1 does not diverge.
     let ok = run(LawKind::Robust);
     assert!(ok.summary.final_rho_hat < 1.0);

@@ -1,0 +1,612 @@
+//! The iceoryx2 side of a fuzzyloop instance. Services are named under the instance name
+//! (`fuzzyloop/<instance>/state`, `…/command`, `…/status` plus the wake-up events), so two
+//! loops can run side by side. Publishers never block: a slow subscriber loses its oldest
+//! samples (safe overflow), and the logger counts them by sequence gaps.
+//!
+//! ```no_run
+//! use fuzzyloop_ipc::{Instance, Role};
+//! let inst = Instance::new("demo").unwrap();
+//! let node = inst.node(Role::Controller).unwrap();
+//! let ports = inst.controller_ports::<1>(&node).unwrap();
+//! ```
+
+use fuzzyloop_samples::{CommandSample, SampleHeader, StateSample, SAMPLE_VERSION};
+use iceoryx2::node::NodeView;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::attribute::{AttributeSpecifier, AttributeVerifier};
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+use iceoryx2::service::static_config::StaticConfig;
+use std::fmt::Debug;
+
+/// The iceoryx2 service flavour: inter-process, shared memory in /dev/shm.
+pub type Svc = ipc::Service;
+
+/// Which process a node belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    /// The plant emulator (clock master).
+    Plant,
+    /// The controller.
+    Controller,
+    /// The logger.
+    Logger,
+    /// A read-only observer (`fuzzyloop run`'s progress, `fuzzyloop status`).
+    Monitor,
+}
+
+impl Role {
+    fn as_str(self) -> &'static str {
+        match self {
+            Self::Plant => "plant",
+            Self::Controller => "controller",
+            Self::Logger => "logger",
+            Self::Monitor => "monitor",
+        }
+    }
+}
+
+/// What went wrong on the IPC side; each variant says what to do.
+#[derive(Debug, thiserror::Error)]
+pub enum IpcError {
+    /// The instance name is not usable as part of a service name.
+    #[error("invalid instance name {0:?}: use 1 to 64 characters of [A-Za-z0-9_-]")]
+    InvalidInstance(String),
+    /// Another live process already has this role in this instance.
+    #[error("instance {instance:?} already has a running {role} (pid {pid}); stop it first or pick another --instance")]
+    AlreadyRunning {
+        /// Instance.
+        instance: String,
+        /// Role.
+        role: &'static str,
+        /// Its PID.
+        pid: i32,
+    },
+    /// iceoryx2 could not create the node (permissions of /dev/shm, …).
+    #[error("cannot create iceoryx2 node {name}: {reason}; check that /dev/shm exists and is writable by this user")]
+    Node {
+        /// Node name.
+        name: String,
+        /// iceoryx2's reason.
+        reason: String,
+    },
+    /// The peer was built for another n or sample version.
+    #[error("service {service} belongs to a loop built for {theirs}, this process is built for n = {ours_dof}, sample version {SAMPLE_VERSION}: plant and controller must be built for the same number of degrees of freedom")]
+    DimensionMismatch {
+        /// Service name.
+        service: String,
+        /// What the other side declares.
+        theirs: String,
+        /// Our N.
+        ours_dof: usize,
+    },
+    /// Opening or creating a service or port failed otherwise.
+    #[error("cannot set up {what} {service}: {reason}; if a previous run crashed, its leftovers are removed at start, otherwise check /dev/shm permissions and free space")]
+    Service {
+        /// What was being set up.
+        what: &'static str,
+        /// Service name.
+        service: String,
+        /// iceoryx2's reason.
+        reason: String,
+    },
+    /// Sending failed.
+    #[error("cannot send on {service}: {reason}")]
+    Send {
+        /// Service name.
+        service: &'static str,
+        /// iceoryx2's reason.
+        reason: String,
+    },
+    /// Receiving failed.
+    #[error("cannot receive on {service}: {reason}")]
+    Receive {
+        /// Service name.
+        service: &'static str,
+        /// iceoryx2's reason.
+        reason: String,
+    },
+}
+
+/// Live counters of a running loop, published by the plant a few times a second.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+pub struct LoopStatus {
+    /// Header (seq = status counter).
+    pub header: SampleHeader,
+    /// Ticks so far.
+    pub ticks: u64,
+    /// Deadline misses so far.
+    pub misses: u64,
+    /// 1 while in the safe state.
+    pub safe_state: u64,
+    /// Times the safe state was entered.
+    pub safe_state_entries: u64,
+    /// Controller response latency (ns): p50, p99, p99.9, max.
+    pub response_ns: [u64; 4],
+    /// Tick wake-up latency (ns): p50, p99, p99.9, max.
+    pub wakeup_ns: [u64; 4],
+    /// Periods of the run (0 = until stopped).
+    pub planned_ticks: u64,
+}
+
+/// Services and nodes of one named loop instance.
+#[derive(Debug, Clone)]
+pub struct Instance {
+    name: String,
+}
+
+fn service_err(what: &'static str, service: &str, e: impl Debug) -> IpcError {
+    IpcError::Service {
+        what,
+        service: service.to_string(),
+        reason: format!("{e:?}"),
+    }
+}
+
+impl Instance {
+    /// An instance name (checked).
+    pub fn new(name: &str) -> Result<Self, IpcError> {
+        if name.is_empty()
+            || name.len() > 64
+            || !name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+        {
+            return Err(IpcError::InvalidInstance(name.to_string()));
+        }
+        // iceoryx2's own notices (e.g. "no config file, defaults used") are not for our users.
+        set_log_level(LogLevel::Error);
+        Ok(Self {
+            name: name.to_string(),
+        })
+    }
+
+    /// The instance name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn service(&self, what: &str) -> String {
+        format!("fuzzyloop/{}/{what}", self.name)
+    }
+
+    fn node_name(&self, role: Role) -> String {
+        format!("fuzzyloop.{}.{}", self.name, role.as_str())
+    }
+
+    /// PID of a live process holding `role` in this instance, if any.
+    pub fn running(&self, role: Role) -> Option<i32> {
+        let want = self.node_name(role);
+        let mut found = None;
+        let _ = Node::<Svc>::list(Config::global_config(), |state| {
+            if let NodeState::Alive(view) = &state {
+                if let Some(d) = view.details() {
+                    if d.name().as_str() == want {
+                        found = Some(view.id().pid::<Svc>().map(|p| p.value()).unwrap_or(-1));
+                        return CallbackProgression::Stop;
+                    }
+                }
+            }
+            CallbackProgression::Continue
+        });
+        found
+    }
+
+    /// Create this process's node: refuses if the role is taken by a live process, and removes
+    /// what dead nodes (crashed runs) left in /dev/shm. Signals are left to the caller.
+    pub fn node(&self, role: Role) -> Result<Node<Svc>, IpcError> {
+        if role != Role::Monitor {
+            if let Some(pid) = self.running(role) {
+                return Err(IpcError::AlreadyRunning {
+                    instance: self.name.clone(),
+                    role: role.as_str(),
+                    pid,
+                });
+            }
+        }
+        let name = self.node_name(role);
+        let node_name: NodeName = name.as_str().try_into().map_err(|e| IpcError::Node {
+            name: name.clone(),
+            reason: format!("{e:?}"),
+        })?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Svc>()
+            .map_err(|e| IpcError::Node {
+                name: name.clone(),
+                reason: format!("{e:?}"),
+            })?;
+        node.try_cleanup_dead_nodes();
+        Ok(node)
+    }
+
+    fn attributes<const N: usize>() -> (AttributeSpecifier, AttributeVerifier) {
+        let dof = N.to_string();
+        let ver = SAMPLE_VERSION.to_string();
+        let kv = |k: &str, v: &str| -> Result<_, ()> {
+            Ok((k.try_into().map_err(|_| ())?, v.try_into().map_err(|_| ())?))
+        };
+        let (Ok((dk, dv)), Ok((vk, vv))) =
+            (kv("fuzzyloop.dof", &dof), kv("fuzzyloop.version", &ver))
+        else {
+            return (AttributeSpecifier::new(), AttributeVerifier::new());
+        };
+        let spec = AttributeSpecifier::new()
+            .define(&dk, &dv)
+            .and_then(|s| s.define(&vk, &vv))
+            .unwrap_or_default();
+        let ver = AttributeVerifier::new()
+            .require(&dk, &dv)
+            .and_then(|v| v.require(&vk, &vv))
+            .unwrap_or_default();
+        (spec, ver)
+    }
+
+    /// What the existing service `name` declares about itself ("n = 2, sample version 1").
+    fn declared(&self, name: &str) -> String {
+        let mut out = String::from("another n or sample version");
+        let _ = Svc::list(Config::global_config(), |details| {
+            let sc: &StaticConfig = &details.static_details;
+            if sc.name().as_str() == name {
+                let get = |k: &str| -> String {
+                    let Ok(key) = k.try_into() else {
+                        return "?".into();
+                    };
+                    sc.attributes()
+                        .key_value(&key, 0)
+                        .map(|v| v.to_string())
+                        .unwrap_or_else(|| "?".into())
+                };
+                out = format!(
+                    "n = {}, sample version {}",
+                    get("fuzzyloop.dof"),
+                    get("fuzzyloop.version")
+                );
+                return CallbackProgression::Stop;
+            }
+            CallbackProgression::Continue
+        });
+        out
+    }
+
+    fn pubsub<T: Debug + ZeroCopySend + Copy, const N: usize>(
+        &self,
+        node: &Node<Svc>,
+        what: &'static str,
+        max_buffer: usize,
+    ) -> Result<PubSubFactory<Svc, T, ()>, IpcError> {
+        let name = self.service(what);
+        let sname: ServiceName = name
+            .as_str()
+            .try_into()
+            .map_err(|e| service_err("service name", &name, e))?;
+        let (spec, verifier) = Self::attributes::<N>();
+        let open = node
+            .service_builder(&sname)
+            .publish_subscribe::<T>()
+            .enable_safe_overflow(true)
+            .subscriber_max_buffer_size(max_buffer)
+            .subscriber_max_borrowed_samples(2)
+            .history_size(0)
+            .max_publishers(2)
+            .max_subscribers(8)
+            .max_nodes(16)
+            .open_with_attributes(&verifier);
+        use iceoryx2::service::builder::publish_subscribe::{
+            PublishSubscribeCreateError, PublishSubscribeOpenError,
+        };
+        match open {
+            Ok(f) => Ok(f),
+            Err(PublishSubscribeOpenError::DoesNotExist) => {
+                let created = node
+                    .service_builder(&sname)
+                    .publish_subscribe::<T>()
+                    .enable_safe_overflow(true)
+                    .subscriber_max_buffer_size(max_buffer)
+                    .subscriber_max_borrowed_samples(2)
+                    .history_size(0)
+                    .max_publishers(2)
+                    .max_subscribers(8)
+                    .max_nodes(16)
+                    .create_with_attributes(&spec);
+                match created {
+                    Ok(f) => Ok(f),
+                    // Lost a race with a peer starting at the same moment: open what it made.
+                    Err(PublishSubscribeCreateError::AlreadyExists) => {
+                        self.pubsub::<T, N>(node, what, max_buffer)
+                    }
+                    Err(e) => Err(service_err("service", &name, e)),
+                }
+            }
+            Err(
+                PublishSubscribeOpenError::IncompatibleTypes
+                | PublishSubscribeOpenError::IncompatibleAttributes,
+            ) => Err(IpcError::DimensionMismatch {
+                theirs: self.declared(&name),
+                service: name,
+                ours_dof: N,
+            }),
+            Err(e) => Err(service_err("service", &name, e)),
+        }
+    }
+
+    fn event(
+        &self,
+        node: &Node<Svc>,
+        what: &'static str,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, IpcError> {
+        let name = self.service(what);
+        let sname: ServiceName = name
+            .as_str()
+            .try_into()
+            .map_err(|e| service_err("event name", &name, e))?;
+        node.service_builder(&sname)
+            .event()
+            .max_listeners(8)
+            .max_notifiers(4)
+            .max_nodes(16)
+            .open_or_create()
+            .map_err(|e| service_err("event", &name, e))
+    }
+
+    /// The plant's ports.
+    pub fn plant_ports<const N: usize>(
+        &self,
+        node: &Node<Svc>,
+        logger_buffer: usize,
+    ) -> Result<PlantPorts<N>, IpcError> {
+        let buf = logger_buffer.max(16);
+        let state = self.pubsub::<StateSample<N>, N>(node, "state", buf)?;
+        let command = self.pubsub::<CommandSample<N>, N>(node, "command", buf)?;
+        let status = self.pubsub::<LoopStatus, N>(node, "status", 4)?;
+        Ok(PlantPorts {
+            state_publisher: state
+                .publisher_builder()
+                .create()
+                .map_err(|e| service_err("publisher", "state", e))?,
+            state_notifier: self
+                .event(node, "state-event")?
+                .notifier_builder()
+                .create()
+                .map_err(|e| service_err("notifier", "state-event", e))?,
+            command_subscriber: command
+                .subscriber_builder()
+                .buffer_size(8)
+                .create()
+                .map_err(|e| service_err("subscriber", "command", e))?,
+            command_listener: self
+                .event(node, "command-event")?
+                .listener_builder()
+                .create()
+                .map_err(|e| service_err("listener", "command-event", e))?,
+            status_publisher: status
+                .publisher_builder()
+                .create()
+                .map_err(|e| service_err("publisher", "status", e))?,
+            command_service: command,
+        })
+    }
+
+    /// The controller's ports.
+    pub fn controller_ports<const N: usize>(
+        &self,
+        node: &Node<Svc>,
+        logger_buffer: usize,
+    ) -> Result<ControllerPorts<N>, IpcError> {
+        let buf = logger_buffer.max(16);
+        let state = self.pubsub::<StateSample<N>, N>(node, "state", buf)?;
+        let command = self.pubsub::<CommandSample<N>, N>(node, "command", buf)?;
+        Ok(ControllerPorts {
+            state_subscriber: state
+                .subscriber_builder()
+                .buffer_size(8)
+                .create()
+                .map_err(|e| service_err("subscriber", "state", e))?,
+            state_listener: self
+                .event(node, "state-event")?
+                .listener_builder()
+                .create()
+                .map_err(|e| service_err("listener", "state-event", e))?,
+            command_publisher: command
+                .publisher_builder()
+                .create()
+                .map_err(|e| service_err("publisher", "command", e))?,
+            command_notifier: self
+                .event(node, "command-event")?
+                .notifier_builder()
+                .create()
+                .map_err(|e| service_err("notifier", "command-event", e))?,
+            state_service: state,
+        })
+    }
+
+    /// The logger's ports: both streams with a large buffer.
+    pub fn logger_ports<const N: usize>(
+        &self,
+        node: &Node<Svc>,
+        logger_buffer: usize,
+    ) -> Result<LoggerPorts<N>, IpcError> {
+        let buf = logger_buffer.max(16);
+        let state = self.pubsub::<StateSample<N>, N>(node, "state", buf)?;
+        let command = self.pubsub::<CommandSample<N>, N>(node, "command", buf)?;
+        Ok(LoggerPorts {
+            state_subscriber: state
+                .subscriber_builder()
+                .buffer_size(buf)
+                .create()
+                .map_err(|e| service_err("subscriber", "state", e))?,
+            command_subscriber: command
+                .subscriber_builder()
+                .buffer_size(buf)
+                .create()
+                .map_err(|e| service_err("subscriber", "command", e))?,
+            state_service: state,
+        })
+    }
+
+    /// A monitor's subscriber to the plant's live status.
+    pub fn status_subscriber<const N: usize>(
+        &self,
+        node: &Node<Svc>,
+    ) -> Result<Subscriber<Svc, LoopStatus, ()>, IpcError> {
+        let status = self.pubsub::<LoopStatus, N>(node, "status", 4)?;
+        status
+            .subscriber_builder()
+            .buffer_size(4)
+            .create()
+            .map_err(|e| service_err("subscriber", "status", e))
+    }
+}
+
+fn publish<T: Debug + ZeroCopySend + Copy>(
+    p: &Publisher<Svc, T, ()>,
+    value: T,
+    service: &'static str,
+) -> Result<usize, IpcError> {
+    let sample = p.loan_uninit().map_err(|e| IpcError::Send {
+        service,
+        reason: format!("{e:?}"),
+    })?;
+    sample
+        .write_payload(value)
+        .send()
+        .map_err(|e| IpcError::Send {
+            service,
+            reason: format!("{e:?}"),
+        })
+}
+
+fn receive<T: Debug + ZeroCopySend + Copy>(
+    s: &Subscriber<Svc, T, ()>,
+    service: &'static str,
+) -> Result<Option<T>, IpcError> {
+    match s.receive() {
+        Ok(Some(sample)) => Ok(Some(*sample)),
+        Ok(None) => Ok(None),
+        Err(e) => Err(IpcError::Receive {
+            service,
+            reason: format!("{e:?}"),
+        }),
+    }
+}
+
+/// Ports of the plant emulator.
+pub struct PlantPorts<const N: usize> {
+    state_publisher: Publisher<Svc, StateSample<N>, ()>,
+    state_notifier: Notifier<Svc>,
+    command_subscriber: Subscriber<Svc, CommandSample<N>, ()>,
+    command_listener: Listener<Svc>,
+    status_publisher: Publisher<Svc, LoopStatus, ()>,
+    command_service: PubSubFactory<Svc, CommandSample<N>, ()>,
+}
+
+impl<const N: usize> PlantPorts<N> {
+    /// Publish x_k and wake the controller.
+    #[inline]
+    pub fn publish_state(&self, s: StateSample<N>) -> Result<(), IpcError> {
+        publish(&self.state_publisher, s, "state")?;
+        self.state_notifier
+            .notify()
+            .map(|_| ())
+            .map_err(|e| IpcError::Send {
+                service: "state-event",
+                reason: format!("{e:?}"),
+            })
+    }
+
+    /// Next queued command, if any.
+    #[inline]
+    pub fn try_receive_command(&self) -> Result<Option<CommandSample<N>>, IpcError> {
+        receive(&self.command_subscriber, "command")
+    }
+
+    /// Block until a command event or `timeout`; true if woken by an event.
+    #[inline]
+    pub fn wait_command_event(&self, timeout: core::time::Duration) -> bool {
+        let mut woke = false;
+        let _ = self.command_listener.timed_wait(|_| woke = true, timeout);
+        woke
+    }
+
+    /// Number of command publishers (a controller is connected when ≥ 1).
+    pub fn command_publishers(&self) -> usize {
+        self.command_service.dynamic_config().number_of_publishers()
+    }
+
+    /// Publish live counters.
+    pub fn publish_status(&self, s: LoopStatus) -> Result<(), IpcError> {
+        publish(&self.status_publisher, s, "status").map(|_| ())
+    }
+}
+
+/// Ports of the controller.
+pub struct ControllerPorts<const N: usize> {
+    state_subscriber: Subscriber<Svc, StateSample<N>, ()>,
+    state_listener: Listener<Svc>,
+    command_publisher: Publisher<Svc, CommandSample<N>, ()>,
+    command_notifier: Notifier<Svc>,
+    state_service: PubSubFactory<Svc, StateSample<N>, ()>,
+}
+
+impl<const N: usize> ControllerPorts<N> {
+    /// Block until a state event or `timeout`; true if woken by an event.
+    #[inline]
+    pub fn wait_state_event(&self, timeout: core::time::Duration) -> bool {
+        let mut woke = false;
+        let _ = self.state_listener.timed_wait(|_| woke = true, timeout);
+        woke
+    }
+
+    /// Next queued state, if any.
+    #[inline]
+    pub fn try_receive_state(&self) -> Result<Option<StateSample<N>>, IpcError> {
+        receive(&self.state_subscriber, "state")
+    }
+
+    /// Publish u_k and wake the plant.
+    #[inline]
+    pub fn publish_command(&self, c: CommandSample<N>) -> Result<(), IpcError> {
+        publish(&self.command_publisher, c, "command")?;
+        self.command_notifier
+            .notify()
+            .map(|_| ())
+            .map_err(|e| IpcError::Send {
+                service: "command-event",
+                reason: format!("{e:?}"),
+            })
+    }
+
+    /// Number of state publishers (the plant is there when ≥ 1).
+    pub fn state_publishers(&self) -> usize {
+        self.state_service.dynamic_config().number_of_publishers()
+    }
+}
+
+/// Ports of the logger.
+pub struct LoggerPorts<const N: usize> {
+    state_subscriber: Subscriber<Svc, StateSample<N>, ()>,
+    command_subscriber: Subscriber<Svc, CommandSample<N>, ()>,
+    state_service: PubSubFactory<Svc, StateSample<N>, ()>,
+}
+
+impl<const N: usize> LoggerPorts<N> {
+    /// Next queued state, if any.
+    pub fn try_receive_state(&self) -> Result<Option<StateSample<N>>, IpcError> {
+        receive(&self.state_subscriber, "state")
+    }
+
+    /// Next queued command, if any.
+    pub fn try_receive_command(&self) -> Result<Option<CommandSample<N>>, IpcError> {
+        receive(&self.command_subscriber, "command")
+    }
+
+    /// Number of state publishers (the plant is there when ≥ 1).
+    pub fn state_publishers(&self) -> usize {
+        self.state_service.dynamic_config().number_of_publishers()
+    }
+}

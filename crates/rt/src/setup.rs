@@ -1,0 +1,168 @@
+use thread_priority::{
+    set_thread_priority_and_policy, thread_native_id, RealtimeThreadSchedulePolicy, ThreadPriority,
+    ThreadPriorityValue, ThreadSchedulePolicy,
+};
+
+/// What a process asks for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RtRequest {
+    /// SCHED_FIFO priority 1..=99; 0 = leave the scheduling policy alone.
+    pub priority: u8,
+    /// CPU to pin the calling thread to; None = not pinned.
+    pub cpu: Option<usize>,
+    /// mlockall(MCL_CURRENT | MCL_FUTURE) and pre-fault the stack.
+    pub lock_memory: bool,
+    /// Fail instead of degrading to best effort.
+    pub require: bool,
+}
+
+/// An RT setting that could not be applied.
+#[derive(Debug, thiserror::Error)]
+pub enum RtError {
+    /// mlockall failed.
+    #[error("mlockall failed: {0} (needs CAP_IPC_LOCK or a large enough RLIMIT_MEMLOCK; systemd: LimitMEMLOCK=infinity)")]
+    LockMemory(std::io::Error),
+    /// sched_setscheduler failed.
+    #[error("cannot set SCHED_FIFO priority {priority}: {reason} (needs root, CAP_SYS_NICE or RLIMIT_RTPRIO >= {priority}; systemd: LimitRTPRIO= or CPUSchedulingPolicy=fifo)")]
+    Priority {
+        /// Requested priority.
+        priority: u8,
+        /// What the OS said.
+        reason: String,
+    },
+    /// The CPU does not exist or may not be used.
+    #[error("cannot pin to CPU {cpu}: {reason}")]
+    Affinity {
+        /// Requested CPU.
+        cpu: usize,
+        /// Why.
+        reason: String,
+    },
+}
+
+/// What was actually applied (and what was not, as warnings).
+#[derive(Debug, Clone, Default)]
+pub struct RtReport {
+    /// Memory is locked.
+    pub memory_locked: bool,
+    /// SCHED_FIFO priority in force (0 = normal scheduling).
+    pub fifo_priority: i32,
+    /// The policy was already real-time when we started (e.g. set by a systemd unit) and was kept.
+    pub policy_inherited: bool,
+    /// CPU pinned to.
+    pub cpu: Option<usize>,
+    /// Things requested but not applied (best-effort mode).
+    pub warnings: Vec<String>,
+}
+
+impl RtReport {
+    /// One line for logs.
+    pub fn describe(&self) -> String {
+        format!(
+            "memory locked: {}, SCHED_FIFO priority: {}{}, cpu: {}",
+            self.memory_locked,
+            self.fifo_priority,
+            if self.policy_inherited {
+                " (inherited)"
+            } else {
+                ""
+            },
+            self.cpu
+                .map(|c| c.to_string())
+                .unwrap_or_else(|| "any".into())
+        )
+    }
+}
+
+fn current_fifo_priority() -> i32 {
+    // SAFETY: plain queries of the calling thread (pid 0).
+    unsafe {
+        if libc::sched_getscheduler(0) != libc::SCHED_FIFO {
+            return 0;
+        }
+        let mut p = libc::sched_param { sched_priority: 0 };
+        libc::sched_getparam(0, &mut p);
+        p.sched_priority
+    }
+}
+
+/// Apply a request to the calling thread. With `require = false` every failure becomes a
+/// warning in the report and the process runs best effort.
+pub fn apply_rt(req: &RtRequest) -> Result<RtReport, RtError> {
+    let mut report = RtReport::default();
+    let fail = |e: RtError, report: &mut RtReport| -> Result<(), RtError> {
+        if req.require {
+            Err(e)
+        } else {
+            report.warnings.push(e.to_string());
+            Ok(())
+        }
+    };
+
+    if req.lock_memory {
+        // SAFETY: mlockall has no memory-safety preconditions.
+        let rc = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
+        if rc == 0 {
+            report.memory_locked = true;
+            crate::prefault_stack(512 * 1024);
+        } else {
+            fail(
+                RtError::LockMemory(std::io::Error::last_os_error()),
+                &mut report,
+            )?;
+        }
+    }
+
+    if let Some(cpu) = req.cpu {
+        let ids = core_affinity::get_core_ids().unwrap_or_default();
+        match ids.into_iter().find(|c| c.id == cpu) {
+            Some(id) if core_affinity::set_for_current(id) => report.cpu = Some(cpu),
+            Some(_) => fail(
+                RtError::Affinity {
+                    cpu,
+                    reason: "sched_setaffinity refused".into(),
+                },
+                &mut report,
+            )?,
+            None => fail(
+                RtError::Affinity {
+                    cpu,
+                    reason: "no such CPU in this process's affinity mask".into(),
+                },
+                &mut report,
+            )?,
+        }
+    }
+
+    if req.priority > 0 {
+        let inherited = current_fifo_priority();
+        if inherited > 0 {
+            // The unit (CPUSchedulingPolicy=fifo) or the parent already made us RT: keep it, so
+            // unit and code never fight over the policy.
+            report.fifo_priority = inherited;
+            report.policy_inherited = true;
+        } else {
+            let result = ThreadPriorityValue::try_from(req.priority)
+                .map_err(|e| e.to_string())
+                .and_then(|v| {
+                    set_thread_priority_and_policy(
+                        thread_native_id(),
+                        ThreadPriority::Crossplatform(v),
+                        ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
+                    )
+                    .map_err(|e| format!("{e:?}"))
+                });
+            match result {
+                Ok(()) => report.fifo_priority = current_fifo_priority(),
+                Err(reason) => fail(
+                    RtError::Priority {
+                        priority: req.priority,
+                        reason,
+                    },
+                    &mut report,
+                )?,
+            }
+        }
+    }
+    Ok(report)
+}

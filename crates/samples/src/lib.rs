@@ -1,0 +1,207 @@
+//! The samples that cross process boundaries: `#[repr(C)]`, `Copy`, fixed size, no pointers,
+//! [`ZeroCopySend`] so iceoryx2 can place them in shared memory, const-generic in the number
+//! of degrees of freedom `N`. Every sample carries a sequence number and CLOCK_MONOTONIC
+//! timestamps (ns), so latencies and losses are computed from the data.
+//!
+//! ```
+//! use fuzzyloop_samples::{StateSample, SampleHeader, SAMPLE_VERSION};
+//! let s = StateSample::<1>::zeroed(7);
+//! assert_eq!(s.header.seq, 7);
+//! assert!(s.header.check::<1>().is_ok());
+//! assert!(s.header.check::<2>().is_err());
+//! ```
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Bumped whenever a sample's layout or meaning changes; checked on connect.
+pub const SAMPLE_VERSION: u32 = 1;
+
+/// Flag in [`StateSample::flags`]: the command for the previous period did not arrive in
+/// time and the last valid command was held (a deadline miss).
+pub const STATE_FLAG_COMMAND_MISSED: u32 = 1;
+/// Flag in [`StateSample::flags`]: the watchdog tripped, u = 0 was applied (safe state).
+pub const STATE_FLAG_SAFE_STATE: u32 = 2;
+/// Flag in [`CommandSample::flags`]: the output limit was hit.
+pub const COMMAND_FLAG_SATURATED: u32 = 1;
+/// Flag in [`CommandSample::flags`]: loop gain near s = 0 above 2·m1/Ts (paper.md §4).
+pub const COMMAND_FLAG_OVER_GAIN_LIMIT: u32 = 2;
+
+/// Common head of every sample.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+pub struct SampleHeader {
+    /// [`SAMPLE_VERSION`] of the sender.
+    pub version: u32,
+    /// N of the sender.
+    pub dof: u32,
+    /// Period index k.
+    pub seq: u64,
+    /// When the sender published it (CLOCK_MONOTONIC, ns).
+    pub t_publish_ns: u64,
+}
+
+/// A sample whose header does not match this build.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct HeaderMismatch {
+    /// Sender's version.
+    pub version: u32,
+    /// Sender's N.
+    pub dof: u32,
+}
+
+impl core::fmt::Display for HeaderMismatch {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(
+            f,
+            "peer sends samples of version {} for n = {} degrees of freedom; this build expects version {SAMPLE_VERSION}",
+            self.version, self.dof
+        )
+    }
+}
+
+impl SampleHeader {
+    /// A header for period `seq` from this build.
+    pub const fn new<const N: usize>(seq: u64) -> Self {
+        Self {
+            version: SAMPLE_VERSION,
+            dof: N as u32,
+            seq,
+            t_publish_ns: 0,
+        }
+    }
+
+    /// Ok when the sender was built with the same version and N.
+    pub fn check<const N: usize>(&self) -> Result<(), HeaderMismatch> {
+        if self.version == SAMPLE_VERSION && self.dof == N as u32 {
+            Ok(())
+        } else {
+            Err(HeaderMismatch {
+                version: self.version,
+                dof: self.dof,
+            })
+        }
+    }
+}
+
+/// Plant → controller (and logger): the measured state x_k at tick t_k.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+pub struct StateSample<const N: usize> {
+    /// seq = k, t_publish_ns = when the plant published it.
+    pub header: SampleHeader,
+    /// Scheduled tick t_k (ns).
+    pub t_tick_ns: u64,
+    /// When the plant actually woke for t_k (ns).
+    pub t_wake_ns: u64,
+    /// q_k [rad].
+    pub position: [f64; N],
+    /// q̇_k [rad/s].
+    pub velocity: [f64; N],
+    /// F(x_k), eq. (5.4) [Nm] — for the log; the controller does not use it.
+    pub friction: [f64; N],
+    /// The u that was applied over [t_{k−1}, t_k) [Nm].
+    pub applied_command: [f64; N],
+    /// STATE_FLAG_* bits for the period that ended at t_k.
+    pub flags: u32,
+    /// Padding, always 0.
+    pub reserved: u32,
+    /// Deadline misses so far.
+    pub misses_total: u64,
+    /// Plant compute time for this period (integration + publish prep) (ns).
+    pub compute_ns: u64,
+}
+
+impl<const N: usize> StateSample<N> {
+    /// All-zero sample of period `seq`.
+    pub const fn zeroed(seq: u64) -> Self {
+        Self {
+            header: SampleHeader::new::<N>(seq),
+            t_tick_ns: 0,
+            t_wake_ns: 0,
+            position: [0.0; N],
+            velocity: [0.0; N],
+            friction: [0.0; N],
+            applied_command: [0.0; N],
+            flags: 0,
+            reserved: 0,
+            misses_total: 0,
+            compute_ns: 0,
+        }
+    }
+}
+
+/// Controller → plant (and logger): u_k for state k, with the law's diagnostics.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+pub struct CommandSample<const N: usize> {
+    /// seq = k of the state it answers, t_publish_ns = when the controller published it.
+    pub header: SampleHeader,
+    /// t_publish_ns of the state it answers (ns).
+    pub t_state_publish_ns: u64,
+    /// When the controller had the state in hand (ns).
+    pub t_receive_ns: u64,
+    /// Law compute time (ns).
+    pub compute_ns: u64,
+    /// u_k after the output limit [Nm].
+    pub command: [f64; N],
+    /// q_d(t_k).
+    pub desired_position: [f64; N],
+    /// q̇_d(t_k).
+    pub desired_velocity: [f64; N],
+    /// s (4.1).
+    pub filtered_error: [f64; N],
+    /// W0 ξ + u_W + u_ε.
+    pub compensation: [f64; N],
+    /// u_W (4.23).
+    pub robust_weight_term: [f64; N],
+    /// u_ε (4.24).
+    pub robust_approximation_term: [f64; N],
+    /// ρ̂_k.
+    pub weight_bound_estimate: f64,
+    /// ε̂_k.
+    pub approximation_bound_estimate: f64,
+    /// Loop gain near s = 0.
+    pub effective_gain: f64,
+    /// 2·m1/Ts.
+    pub gain_limit: f64,
+    /// COMMAND_FLAG_* bits.
+    pub flags: u32,
+    /// States the controller skipped before this one (it was behind).
+    pub skipped_states: u32,
+}
+
+impl<const N: usize> CommandSample<N> {
+    /// All-zero command for period `seq`.
+    pub const fn zeroed(seq: u64) -> Self {
+        Self {
+            header: SampleHeader::new::<N>(seq),
+            t_state_publish_ns: 0,
+            t_receive_ns: 0,
+            compute_ns: 0,
+            command: [0.0; N],
+            desired_position: [0.0; N],
+            desired_velocity: [0.0; N],
+            filtered_error: [0.0; N],
+            compensation: [0.0; N],
+            robust_weight_term: [0.0; N],
+            robust_approximation_term: [0.0; N],
+            weight_bound_estimate: 0.0,
+            approximation_bound_estimate: 0.0,
+            effective_gain: 0.0,
+            gain_limit: 0.0,
+            flags: 0,
+            skipped_states: 0,
+        }
+    }
+}
+
+// Layout is part of the protocol: pin it at compile time (N = 1, the motor; N = 2, the arm).
+const _: () = {
+    assert!(core::mem::size_of::<SampleHeader>() == 24);
+    assert!(core::mem::size_of::<StateSample<1>>() == 24 + 16 + 32 + 8 + 16);
+    assert!(core::mem::size_of::<StateSample<2>>() == 24 + 16 + 64 + 8 + 16);
+    assert!(core::mem::size_of::<CommandSample<1>>() == 24 + 24 + 56 + 32 + 8);
+    assert!(core::mem::size_of::<CommandSample<2>>() == 24 + 24 + 112 + 32 + 8);
+    assert!(core::mem::align_of::<StateSample<1>>() == 8);
+    assert!(core::mem::align_of::<CommandSample<1>>() == 8);
+};

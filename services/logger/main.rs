@@ -1,0 +1,267 @@
+//! fuzzyloop-logger: records every state and command sample of an instance to
+//! `<run-dir>/log.csv` (header + one row per period, joined by sequence number) and counts
+//! what it lost by sequence gaps. Normal priority, never in the loop's way: the publishers
+//! overwrite its oldest samples rather than wait for it. Flushes, fsyncs and exits cleanly on
+//! SIGTERM/SIGINT or when the plant is gone.
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use fuzzyloop::service::{self, ServiceArgs};
+use fuzzyloop_engine::{csv_header, write_csv_row, LogRow, MOTOR_DOF};
+use fuzzyloop_ipc::{Instance, Role};
+use fuzzyloop_samples::{CommandSample, StateSample};
+use std::collections::BTreeMap;
+use std::io::{BufWriter, Write};
+use std::time::Duration;
+
+const N: usize = MOTOR_DOF;
+
+/// Extra columns of a HIL log beyond the simulator's.
+pub const TIMING_HEADER: &str = "t_tick_ns,t_wake_ns,t_state_pub_ns,t_ctrl_recv_ns,t_cmd_pub_ns,ctrl_compute_ns,plant_flags,applied_u";
+
+#[derive(Parser)]
+#[command(
+    name = "fuzzyloop-logger",
+    version,
+    about = "Records every state and command sample of a fuzzyloop instance"
+)]
+struct Cli {
+    #[command(flatten)]
+    common: ServiceArgs,
+    /// Exit this long after the plant is gone and everything was drained (s).
+    #[arg(long, default_value_t = 0.5)]
+    peer_grace: f64,
+}
+
+fn main() -> std::process::ExitCode {
+    service::init_tracing();
+    service::exit_with(run(Cli::parse()))
+}
+
+/// Loss accounting of one stream by sequence numbers.
+#[derive(Default, Debug)]
+struct Stream {
+    received: u64,
+    lost: u64,
+    next: u64,
+    out_of_order: u64,
+}
+
+impl Stream {
+    /// Account sample `seq`; `excused` are gaps the sender declared (controller skipped states).
+    fn see(&mut self, seq: u64, excused: u64) {
+        self.received += 1;
+        if seq >= self.next {
+            self.lost += (seq - self.next).saturating_sub(excused);
+            self.next = seq + 1;
+        } else {
+            self.out_of_order += 1;
+        }
+    }
+}
+
+fn write_row(
+    w: &mut impl Write,
+    period: f64,
+    s: &StateSample<N>,
+    c: Option<&CommandSample<N>>,
+) -> std::io::Result<()> {
+    match c {
+        Some(c) => {
+            let row = LogRow {
+                k: s.header.seq,
+                t: s.header.seq as f64 * period,
+                q_d: c.desired_position[0],
+                qdot_d: c.desired_velocity[0],
+                q: s.position[0],
+                qdot: s.velocity[0],
+                u: c.command[0],
+                friction: s.friction[0],
+                compensation: c.compensation[0],
+                s: c.filtered_error[0],
+                rho_hat: c.weight_bound_estimate,
+                eps_hat: c.approximation_bound_estimate,
+                effective_gain: c.effective_gain,
+            };
+            write_csv_row(w, &row)?;
+            writeln!(
+                w,
+                ",{},{},{},{},{},{},{},{}",
+                s.t_tick_ns,
+                s.t_wake_ns,
+                s.header.t_publish_ns,
+                c.t_receive_ns,
+                c.header.t_publish_ns,
+                c.compute_ns,
+                s.flags,
+                s.applied_command[0]
+            )
+        }
+        // No command for this state (missed or lost): the controller columns stay empty.
+        None => writeln!(
+            w,
+            "{},{},,,{},{},,{},,,,,,{},{},{},,,,{},{}",
+            s.header.seq,
+            s.header.seq as f64 * period,
+            s.position[0],
+            s.velocity[0],
+            s.friction[0],
+            s.t_tick_ns,
+            s.t_wake_ns,
+            s.header.t_publish_ns,
+            s.flags,
+            s.applied_command[0]
+        ),
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    let cfg = cli.common.load()?;
+    let run_dir = cli.common.run_dir();
+    std::fs::create_dir_all(&run_dir)
+        .with_context(|| format!("cannot create run directory {}", run_dir.display()))?;
+    let term = service::termination_flag()?;
+    let instance = Instance::new(&cfg.ipc.instance)?;
+    let node = instance.node(Role::Logger)?;
+    let ports = instance.logger_ports::<N>(&node, cfg.ipc.logger_buffer)?;
+
+    let log_path = run_dir.join("log.csv");
+    // create_new: never overwrite an earlier run's log.
+    let file = std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&log_path)
+        .with_context(|| {
+            format!(
+                "cannot create {} (it must not exist yet)",
+                log_path.display()
+            )
+        })?;
+    let mut w = BufWriter::with_capacity(1 << 16, file);
+    writeln!(w, "{},{}", csv_header(), TIMING_HEADER).context("writing log header")?;
+    service::mark_ready(&run_dir, "logger")?;
+    tracing::info!(
+        "logger of instance {:?} writing {}",
+        instance.name(),
+        log_path.display()
+    );
+
+    let period = cfg.timing.period;
+    let mut states = Stream::default();
+    let mut commands = Stream::default();
+    let mut pending_states: BTreeMap<u64, StateSample<N>> = BTreeMap::new();
+    let mut pending_cmds: BTreeMap<u64, CommandSample<N>> = BTreeMap::new();
+    let mut rows = 0u64;
+    let mut rows_without_command = 0u64;
+    let mut seen_plant = false;
+    let mut idle_since = std::time::Instant::now();
+    let mut write_error: Option<String> = None;
+
+    'main: loop {
+        let mut got = false;
+        while let Some(s) = ports.try_receive_state()? {
+            states.see(s.header.seq, 0);
+            pending_states.insert(s.header.seq, s);
+            got = true;
+        }
+        while let Some(c) = ports.try_receive_command()? {
+            commands.see(c.header.seq, c.skipped_states as u64);
+            pending_cmds.insert(c.header.seq, c);
+            got = true;
+        }
+        // Rows are complete when their command is in, or when the state is old enough that
+        // its command can no longer come (the loop is 1 period deep; 100 periods of slack).
+        let newest = pending_states.keys().next_back().copied().unwrap_or(0);
+        let done = service::terminated(&term);
+        while let Some((&k, _)) = pending_states.iter().next() {
+            let cmd = pending_cmds.remove(&k);
+            if cmd.is_none() && !done && k + 100 > newest {
+                break;
+            }
+            let s = pending_states
+                .remove(&k)
+                .unwrap_or_else(|| unreachable!("key just seen"));
+            if cmd.is_none() {
+                rows_without_command += 1;
+            }
+            if let Err(e) = write_row(&mut w, period, &s, cmd.as_ref()) {
+                write_error = Some(format!(
+                    "writing {} failed at period {k}: {e}",
+                    log_path.display()
+                ));
+                break 'main;
+            }
+            rows += 1;
+        }
+        // Commands whose state was lost can never be joined.
+        if let Some(&oldest) = pending_states.keys().next() {
+            pending_cmds.retain(|&k, _| k >= oldest);
+        }
+        if got {
+            seen_plant = true;
+            idle_since = std::time::Instant::now();
+        }
+        if done {
+            break;
+        }
+        if seen_plant
+            && !got
+            && ports.state_publishers() == 0
+            && idle_since.elapsed().as_secs_f64() > cli.peer_grace
+        {
+            // Plant gone and everything drained: write what is left and stop.
+            while let Some((k, s)) = pending_states.pop_first() {
+                let cmd = pending_cmds.remove(&k);
+                if cmd.is_none() {
+                    rows_without_command += 1;
+                }
+                if let Err(e) = write_row(&mut w, period, &s, cmd.as_ref()) {
+                    write_error = Some(format!(
+                        "writing {} failed at period {k}: {e}",
+                        log_path.display()
+                    ));
+                    break;
+                }
+                rows += 1;
+            }
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    // Flush and fsync: the file is complete up to the last full row even on errors.
+    let flushed = w.flush().and_then(|_| w.get_ref().sync_all());
+    if let (Err(e), None) = (flushed, &write_error) {
+        write_error = Some(format!("flushing {} failed: {e}", log_path.display()));
+    }
+    let summary = serde_json::json!({
+        "role": "logger",
+        "instance": instance.name(),
+        "log": log_path.display().to_string(),
+        "rows": rows,
+        "rows_without_command": rows_without_command,
+        "states_received": states.received,
+        "states_lost": states.lost,
+        "states_out_of_order": states.out_of_order,
+        "commands_received": commands.received,
+        "commands_lost": commands.lost,
+        "commands_unjoined": pending_cmds.len(),
+        "error": write_error,
+    });
+    let path =
+        service::write_summary(&run_dir, "logger", &summary).context("writing logger summary")?;
+    eprintln!(
+        "logger: {rows} rows to {}; states received {} lost {}, commands received {} lost {} ({})",
+        log_path.display(),
+        states.received,
+        states.lost,
+        commands.received,
+        commands.lost,
+        path.display()
+    );
+    if let Some(e) = write_error {
+        anyhow::bail!(
+            "{e}; the log is complete up to the last full row; free disk space and rerun"
+        );
+    }
+    Ok(())
+}

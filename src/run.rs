@@ -1,0 +1,362 @@
+//! `fuzzyloop run`: start logger, controller and plant as three processes on one instance,
+//! supervise them, stop them, and print one report.
+
+use anyhow::{anyhow, bail, Context, Result};
+use fuzzyloop_config::Config;
+use fuzzyloop_ipc::{Instance, Role};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+/// Options of one supervised run.
+pub struct RunOptions {
+    pub config: Config,
+    pub out: PathBuf,
+    pub require_rt: bool,
+    pub plots: bool,
+    pub quiet: bool,
+}
+
+struct Proc {
+    role: &'static str,
+    child: Child,
+}
+
+/// Where the service binaries are: next to this executable.
+pub fn service_binary(name: &str) -> Result<PathBuf> {
+    let exe = std::env::current_exe().context("cannot find the fuzzyloop executable's own path")?;
+    let dir = exe
+        .parent()
+        .ok_or_else(|| anyhow!("executable {} has no directory", exe.display()))?;
+    let p = dir.join(name);
+    if !p.is_file() {
+        bail!(
+            "{} not found next to {}: build all binaries with `cargo build --release` (or install all four into the same directory)",
+            p.display(),
+            exe.display()
+        );
+    }
+    Ok(p)
+}
+
+fn tail(path: &Path, lines: usize) -> String {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let v: Vec<&str> = text.lines().collect();
+    v[v.len().saturating_sub(lines)..].join("\n")
+}
+
+fn signal(child: &Child, sig: i32) {
+    // SAFETY: kill(2) on a PID we spawned and have not reaped yet.
+    unsafe { libc::kill(child.id() as i32, sig) };
+}
+
+fn stop_all(procs: &mut [Proc]) {
+    for p in procs.iter() {
+        if matches!(p.child.try_wait_ref(), Ok(None)) {
+            signal(&p.child, libc::SIGTERM);
+        }
+    }
+    let deadline = Instant::now() + Duration::from_secs(5);
+    for p in procs.iter_mut() {
+        while matches!(p.child.try_wait(), Ok(None)) {
+            if Instant::now() > deadline {
+                let _ = p.child.kill();
+                let _ = p.child.wait();
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+}
+
+trait TryWaitRef {
+    fn try_wait_ref(&self) -> std::io::Result<Option<()>>;
+}
+
+impl TryWaitRef for Child {
+    fn try_wait_ref(&self) -> std::io::Result<Option<()>> {
+        // A child is alive while /proc/<pid> exists and is not a zombie we already reaped.
+        let stat = std::fs::read_to_string(format!("/proc/{}/stat", self.id()));
+        Ok(match stat {
+            Ok(s) if !s.contains(") Z ") => None,
+            _ => Some(()),
+        })
+    }
+}
+
+fn spawn(role: &'static str, bin: &Path, args: &[String], run_dir: &Path) -> Result<Proc> {
+    let log = run_dir.join(format!("{role}.log"));
+    let f =
+        std::fs::File::create(&log).with_context(|| format!("cannot create {}", log.display()))?;
+    let child = Command::new(bin)
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(f.try_clone()?)
+        .stderr(f)
+        .spawn()
+        .with_context(|| format!("cannot start {}", bin.display()))?;
+    Ok(Proc { role, child })
+}
+
+fn wait_ready(
+    p: &mut Proc,
+    run_dir: &Path,
+    timeout: Duration,
+    term: &std::sync::atomic::AtomicBool,
+) -> Result<()> {
+    let marker = run_dir.join(format!("{}.ready", p.role));
+    let start = Instant::now();
+    while !marker.exists() {
+        if let Some(status) = p.child.try_wait()? {
+            bail!(
+                "{} exited during start-up ({status}):\n{}",
+                p.role,
+                tail(&run_dir.join(format!("{}.log", p.role)), 10)
+            );
+        }
+        if term.load(Ordering::Relaxed) {
+            bail!("interrupted");
+        }
+        if start.elapsed() > timeout {
+            bail!(
+                "{} did not become ready within {:?}:\n{}",
+                p.role,
+                timeout,
+                tail(&run_dir.join(format!("{}.log", p.role)), 10)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    Ok(())
+}
+
+fn read_json(path: &Path) -> Result<serde_json::Value> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("{} is not valid JSON", path.display()))
+}
+
+/// Tracking RMS error after 2 s from the run's log (rows with a command).
+fn rms_from_log(log: &Path) -> Result<(f64, usize)> {
+    let text =
+        std::fs::read_to_string(log).with_context(|| format!("cannot read {}", log.display()))?;
+    let (mut sq, mut n) = (0.0, 0usize);
+    for line in text.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let (Some(t), Some(qd), Some(q)) = (f.get(1), f.get(2), f.get(4)) else {
+            continue;
+        };
+        let (Ok(t), Ok(qd), Ok(q)) = (t.parse::<f64>(), qd.parse::<f64>(), q.parse::<f64>()) else {
+            continue;
+        };
+        if t >= 2.0 - 1e-9 {
+            sq += (q - qd) * (q - qd);
+            n += 1;
+        }
+    }
+    Ok((
+        if n > 0 {
+            (sq / n as f64).sqrt()
+        } else {
+            f64::NAN
+        },
+        n,
+    ))
+}
+
+fn us(v: &serde_json::Value) -> String {
+    v.as_f64()
+        .map(|x| format!("{:.1}", x / 1000.0))
+        .unwrap_or_else(|| "-".into())
+}
+
+/// Run the three processes and report. Returns the run directory.
+pub fn run(opts: RunOptions) -> Result<PathBuf> {
+    let cfg = &opts.config;
+    let instance = Instance::new(&cfg.ipc.instance)?;
+    for role in [Role::Plant, Role::Controller, Role::Logger] {
+        if let Some(pid) = instance.running(role) {
+            bail!(
+                "instance {:?} is already running (pid {pid}); stop it or use --instance NAME",
+                instance.name()
+            );
+        }
+    }
+    let bins = [
+        ("logger", service_binary("fuzzyloop-logger")?),
+        ("controller", service_binary("fuzzyloop-controller")?),
+        ("plant", service_binary("fuzzyloop-plant")?),
+    ];
+    let stamp = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_millis())
+        .unwrap_or(0);
+    let run_dir = opts.out.join(format!("{}-{stamp}", instance.name()));
+    std::fs::create_dir_all(&run_dir)
+        .with_context(|| format!("cannot create run directory {}", run_dir.display()))?;
+    let cfg_path = run_dir.join("config.toml");
+    std::fs::write(&cfg_path, cfg.to_toml_string())
+        .with_context(|| format!("cannot write {}", cfg_path.display()))?;
+
+    let term = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, std::sync::Arc::clone(&term))?;
+    }
+    let mut args = vec![
+        "--config".to_string(),
+        cfg_path.display().to_string(),
+        "--run-dir".into(),
+        run_dir.display().to_string(),
+    ];
+    if opts.require_rt {
+        args.push("--require-rt".into());
+    }
+    let mut procs: Vec<Proc> = Vec::new();
+    let started = Instant::now();
+    let result = (|| -> Result<()> {
+        for (role, bin) in &bins {
+            let p = spawn(role, bin, &args, &run_dir)?;
+            procs.push(p);
+            let last = procs.len() - 1;
+            if *role != "plant" {
+                wait_ready(&mut procs[last], &run_dir, Duration::from_secs(10), &term)?;
+            }
+        }
+        let planned = cfg.timing.duration;
+        let bar = if opts.quiet {
+            indicatif::ProgressBar::hidden()
+        } else {
+            indicatif::ProgressBar::new(cfg.periods())
+        };
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} ticks  {msg}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        let monitor_node = instance.node(Role::Monitor).ok();
+        let status = monitor_node
+            .as_ref()
+            .and_then(|n| instance.status_subscriber::<1>(n).ok());
+        loop {
+            if term.load(Ordering::Relaxed) {
+                bail!("interrupted: stopping all processes");
+            }
+            for p in procs.iter_mut() {
+                if let Some(st) = p.child.try_wait()? {
+                    if p.role == "plant" && st.success() {
+                        bar.finish_and_clear();
+                        return Ok(());
+                    }
+                    bail!(
+                        "{} exited unexpectedly ({st}):\n{}",
+                        p.role,
+                        tail(&run_dir.join(format!("{}.log", p.role)), 10)
+                    );
+                }
+            }
+            if let Some(sub) = &status {
+                let mut latest = None;
+                while let Ok(Some(s)) = sub.receive() {
+                    latest = Some(*s);
+                }
+                if let Some(s) = latest {
+                    bar.set_position(s.ticks);
+                    bar.set_message(format!(
+                        "misses {}{}  response p99 {:.0} us  wake-up p99 {:.0} us",
+                        s.misses,
+                        if s.safe_state != 0 { " SAFE STATE" } else { "" },
+                        s.response_ns[1] as f64 / 1e3,
+                        s.wakeup_ns[1] as f64 / 1e3
+                    ));
+                }
+            }
+            if started.elapsed().as_secs_f64() > planned + cfg.rt.connect_timeout + 30.0 {
+                bail!(
+                    "plant did not finish within {:.0} s of its planned {planned} s",
+                    started.elapsed().as_secs_f64()
+                );
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    })();
+    stop_all(&mut procs);
+    result?;
+    report(&run_dir, opts.plots)?;
+    Ok(run_dir)
+}
+
+fn report(run_dir: &Path, plots: bool) -> Result<()> {
+    let plant = read_json(&run_dir.join("plant.json"))?;
+    let ctrl = read_json(&run_dir.join("controller.json"))?;
+    let logger = read_json(&run_dir.join("logger.json"))?;
+    let log = run_dir.join("log.csv");
+    let (rms, n) = rms_from_log(&log)?;
+    let r = &plant["latency_ns"]["response"];
+    let w = &plant["latency_ns"]["wakeup"];
+    println!("fuzzyloop run: {}", run_dir.display());
+    println!(
+        "  ticks                 {} of {} planned",
+        plant["ticks"], plant["planned_ticks"]
+    );
+    println!("  tracking RMS error    {rms:.4e} rad after 2 s ({n} periods)");
+    println!(
+        "  deadline misses       {} (max consecutive {}, safe-state entries {})",
+        plant["deadline_misses"], plant["max_consecutive_misses"], plant["safe_state_entries"]
+    );
+    println!(
+        "  controller response   p50 {} us  p99 {} us  p99.9 {} us  max {} us  (state published -> command at plant)",
+        us(&r["p50"]),
+        us(&r["p99"]),
+        us(&r["p99_9"]),
+        us(&r["max"])
+    );
+    println!(
+        "  tick wake-up          p50 {} us  p99 {} us  max {} us",
+        us(&w["p50"]),
+        us(&w["p99"]),
+        us(&w["max"])
+    );
+    println!(
+        "  controller compute    p50 {} us  p99 {} us",
+        us(&ctrl["latency_ns"]["compute"]["p50"]),
+        us(&ctrl["latency_ns"]["compute"]["p99"])
+    );
+    println!(
+        "  samples logged        states {} (lost {}), commands {} (lost {}), rows {}",
+        logger["states_received"],
+        logger["states_lost"],
+        logger["commands_received"],
+        logger["commands_lost"],
+        logger["rows"]
+    );
+    println!(
+        "  loop allocations      plant {}, controller {} (system allocator calls in the loop body)",
+        plant["loop_allocations"], ctrl["loop_allocations"]
+    );
+    println!(
+        "  real-time             plant FIFO {} cpu {}, controller FIFO {} cpu {}",
+        plant["rt"]["fifo_priority"],
+        plant["rt"]["cpu"],
+        ctrl["rt"]["fifo_priority"],
+        ctrl["rt"]["cpu"]
+    );
+    for warnings in [&plant["rt"]["warnings"], &ctrl["rt"]["warnings"]] {
+        if let Some(ws) = warnings.as_array() {
+            for w in ws {
+                println!("  warning: {}", w.as_str().unwrap_or_default());
+            }
+        }
+    }
+    println!("  log                   {}", log.display());
+    if plots {
+        match crate::sim::plot_run_log(&log, run_dir) {
+            Ok(paths) => paths
+                .iter()
+                .for_each(|p| println!("  plot                  {}", p.display())),
+            Err(e) => println!("  (no plots: {e:#})"),
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,153 @@
+//! What the three service processes share: command line, config loading, termination flag,
+//! readiness and summary files.
+
+use anyhow::{Context, Result};
+use clap::Args;
+use fuzzyloop_config::Config;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+/// Command line common to fuzzyloop-plant, -controller and -logger.
+#[derive(Args, Debug, Clone)]
+pub struct ServiceArgs {
+    /// Run configuration (TOML); built-in paper defaults when absent.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Instance name (overrides ipc.instance); services are namespaced by it.
+    #[arg(long)]
+    pub instance: Option<String>,
+    /// Run length, e.g. 10s, 500ms (overrides timing.duration; plant only decides it).
+    #[arg(long, value_parser = parse_duration)]
+    pub duration: Option<f64>,
+    /// Directory for the summary (<role>.json), readiness marker and, for the logger, the log.
+    #[arg(long)]
+    pub run_dir: Option<PathBuf>,
+    /// Fail instead of running best-effort when SCHED_FIFO, pinning or mlockall are refused.
+    #[arg(long)]
+    pub require_rt: bool,
+}
+
+/// "10s", "500ms", "2m", "100us" or plain seconds → seconds.
+pub fn parse_duration(s: &str) -> Result<f64, String> {
+    let s = s.trim();
+    let (num, scale) = if let Some(v) = s.strip_suffix("ms") {
+        (v, 1e-3)
+    } else if let Some(v) = s.strip_suffix("us") {
+        (v, 1e-6)
+    } else if let Some(v) = s.strip_suffix('s') {
+        (v, 1.0)
+    } else if let Some(v) = s.strip_suffix('m') {
+        (v, 60.0)
+    } else {
+        (s, 1.0)
+    };
+    let v: f64 = num
+        .trim()
+        .parse()
+        .map_err(|_| format!("invalid duration {s:?}: use e.g. 10s, 500ms, 2m"))?;
+    if !(v.is_finite() && v > 0.0) {
+        return Err(format!("invalid duration {s:?}: must be > 0"));
+    }
+    Ok(v * scale)
+}
+
+impl ServiceArgs {
+    /// Load the config with the command-line overrides applied, validated.
+    pub fn load(&self) -> Result<Config> {
+        let mut cfg = match &self.config {
+            Some(p) => {
+                let (cfg, warnings) = Config::load(p)?;
+                for w in warnings {
+                    tracing::warn!("{w}");
+                }
+                cfg
+            }
+            None => Config::default(),
+        };
+        if let Some(i) = &self.instance {
+            cfg.ipc.instance = i.clone();
+        }
+        if let Some(d) = self.duration {
+            cfg.timing.duration = d;
+        }
+        if self.require_rt {
+            cfg.rt.require = true;
+        }
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Where summaries go: --run-dir, or the current directory.
+    pub fn run_dir(&self) -> PathBuf {
+        self.run_dir.clone().unwrap_or_else(|| PathBuf::from("."))
+    }
+}
+
+/// Set by SIGTERM / SIGINT; the loops poll it (an atomic load: no system call).
+pub fn termination_flag() -> Result<Arc<AtomicBool>> {
+    let flag = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
+        signal_hook::flag::register(sig, Arc::clone(&flag))
+            .context("cannot install signal handler")?;
+    }
+    Ok(flag)
+}
+
+/// True once termination was requested.
+#[inline]
+pub fn terminated(flag: &AtomicBool) -> bool {
+    flag.load(Ordering::Relaxed)
+}
+
+/// Mark this role as ready (ports set up) for a supervisor: `<run_dir>/<role>.ready`.
+pub fn mark_ready(run_dir: &Path, role: &str) -> Result<()> {
+    let p = run_dir.join(format!("{role}.ready"));
+    std::fs::write(&p, std::process::id().to_string())
+        .with_context(|| format!("cannot write {}", p.display()))
+}
+
+/// Write `<run_dir>/<role>.json` atomically (temp file + rename).
+pub fn write_summary(run_dir: &Path, role: &str, value: &serde_json::Value) -> Result<PathBuf> {
+    let p = run_dir.join(format!("{role}.json"));
+    let tmp = run_dir.join(format!(".{role}.json.partial"));
+    std::fs::write(&tmp, serde_json::to_string_pretty(value)?)
+        .with_context(|| format!("cannot write {}", tmp.display()))?;
+    std::fs::rename(&tmp, &p).with_context(|| format!("cannot write {}", p.display()))?;
+    Ok(p)
+}
+
+/// tracing to stderr, level from RUST_LOG (default info).
+pub fn init_tracing() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .try_init();
+}
+
+/// CPU time (user + system) of this process so far, in seconds.
+pub fn process_cpu_seconds() -> f64 {
+    // SAFETY: getrusage with a valid out-pointer.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) };
+    let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    tv(ru.ru_utime) + tv(ru.ru_stime)
+}
+
+/// Run a service main and turn an error into a message and exit code 1 (2 for bad config).
+pub fn exit_with(result: Result<()>) -> std::process::ExitCode {
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            if e.downcast_ref::<fuzzyloop_config::ConfigError>().is_some() {
+                std::process::ExitCode::from(2)
+            } else {
+                std::process::ExitCode::FAILURE
+            }
+        }
+    }
+}
