@@ -164,6 +164,7 @@ fn run(cli: Cli) -> Result<()> {
             c.t_state_publish_ns = state.header.t_publish_ns;
             c.t_receive_ns = t_recv;
             c.header.t_publish_ns = now_ns();
+            c.publish_index = published;
             ports.publish_command(c)?;
             published += 1;
             continue;
@@ -186,6 +187,7 @@ fn run(cli: Cli) -> Result<()> {
         let t_pub = now_ns();
         c.compute_ns = t_pub - t_recv;
         c.header.t_publish_ns = t_pub;
+        c.publish_index = published;
         ports.publish_command(c)?;
         compute.record((t_pub - t_recv) as i64);
         published += 1;

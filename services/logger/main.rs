@@ -48,11 +48,11 @@ struct Stream {
 }
 
 impl Stream {
-    /// Account sample `seq`; `excused` are gaps the sender declared (controller skipped states).
-    fn see(&mut self, seq: u64, excused: u64) {
+    /// Account sample number `seq` of the sender's own count.
+    fn see(&mut self, seq: u64) {
         self.received += 1;
         if seq >= self.next {
-            self.lost += (seq - self.next).saturating_sub(excused);
+            self.lost += seq - self.next;
             self.next = seq + 1;
         } else {
             self.out_of_order += 1;
@@ -160,12 +160,12 @@ fn run(cli: Cli) -> Result<()> {
     'main: loop {
         let mut got = false;
         while let Some(s) = ports.try_receive_state()? {
-            states.see(s.header.seq, 0);
+            states.see(s.header.seq);
             pending_states.insert(s.header.seq, s);
             got = true;
         }
         while let Some(c) = ports.try_receive_command()? {
-            commands.see(c.header.seq, c.skipped_states as u64);
+            commands.see(c.publish_index);
             pending_cmds.insert(c.header.seq, c);
             got = true;
         }

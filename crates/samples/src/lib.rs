@@ -142,6 +142,8 @@ pub struct CommandSample<const N: usize> {
     pub t_receive_ns: u64,
     /// Law compute time (ns).
     pub compute_ns: u64,
+    /// 0, 1, 2, … per command this controller published: gaps are losses on the way.
+    pub publish_index: u64,
     /// u_k after the output limit [Nm].
     pub command: [f64; N],
     /// q_d(t_k).
@@ -178,6 +180,7 @@ impl<const N: usize> CommandSample<N> {
             t_state_publish_ns: 0,
             t_receive_ns: 0,
             compute_ns: 0,
+            publish_index: 0,
             command: [0.0; N],
             desired_position: [0.0; N],
             desired_velocity: [0.0; N],
@@ -200,8 +203,8 @@ const _: () = {
     assert!(core::mem::size_of::<SampleHeader>() == 24);
     assert!(core::mem::size_of::<StateSample<1>>() == 24 + 16 + 32 + 8 + 16);
     assert!(core::mem::size_of::<StateSample<2>>() == 24 + 16 + 64 + 8 + 16);
-    assert!(core::mem::size_of::<CommandSample<1>>() == 24 + 24 + 56 + 32 + 8);
-    assert!(core::mem::size_of::<CommandSample<2>>() == 24 + 24 + 112 + 32 + 8);
+    assert!(core::mem::size_of::<CommandSample<1>>() == 24 + 32 + 56 + 32 + 8);
+    assert!(core::mem::size_of::<CommandSample<2>>() == 24 + 32 + 112 + 32 + 8);
     assert!(core::mem::align_of::<StateSample<1>>() == 8);
     assert!(core::mem::align_of::<CommandSample<1>>() == 8);
 };
