@@ -207,7 +207,7 @@ fn run(cli: Cli) -> Result<()> {
             ports.wait_command_event(Duration::from_nanos(deadline - now));
         }
 
-        if k % status_every == 0 {
+        if k.is_multiple_of(status_every) {
             status_seq += 1;
             let mut st = LoopStatus {
                 header: SampleHeader::new::<N>(status_seq),

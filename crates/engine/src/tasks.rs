@@ -19,6 +19,8 @@ const N: usize = MOTOR_DOF;
 /// The configured law, as an enum so that the task holds it by value (no allocation, no
 /// dynamic dispatch in the loop).
 #[derive(Debug, Clone, Copy)]
+// Held by value on purpose: boxing the large variant would put a heap pointer in the loop.
+#[allow(clippy::large_enum_variant)]
 pub enum Law {
     /// (4.8) with (4.21)–(4.24) or known bounds.
     Robust(RobustFuzzyLaw<N, RULE_CAPACITY, KnownInertia<N>>),

@@ -242,8 +242,7 @@ mod tests {
 
     #[test]
     fn rejects_bad_parameters() {
-        let mut p = MotorParams::default();
-        p.inertia = 0.0;
+        let p = MotorParams { inertia: 0.0, ..Default::default() };
         assert_eq!(
             p.validate(),
             Err(PlantError::NotPositive {
