@@ -3,10 +3,10 @@
 //! `cargo bench --bench step`; figures go to target/criterion and docs/results/.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use std::hint::black_box;
 use fuzzyloop_config::{Config, LawKind};
 use fuzzyloop_engine::{simulate, ControllerTask, PlantTask};
 use nalgebra::SVector;
+use std::hint::black_box;
 
 fn benches(c: &mut Criterion) {
     let cfg = Config::default();
@@ -27,16 +27,22 @@ fn benches(c: &mut Criterion) {
         })
     });
     let u = SVector::from([0.3]);
-    c.bench_function("plant_period_10_substeps", |b| b.iter(|| plant.advance(black_box(&u))));
+    c.bench_function("plant_period_10_substeps", |b| {
+        b.iter(|| plant.advance(black_box(&u)))
+    });
     let basis = fuzzyloop_fls::FuzzyBasis::<1, 2>::new(&[
         fuzzyloop_fls::Rule::new([0.05], [0.05]).unwrap(),
         fuzzyloop_fls::Rule::new([-0.05], [0.05]).unwrap(),
     ])
     .unwrap();
-    c.bench_function("fls_basis_2rules", |b| b.iter(|| black_box(basis.basis(black_box(&SVector::from([0.3]))))));
+    c.bench_function("fls_basis_2rules", |b| {
+        b.iter(|| black_box(basis.basis(black_box(&SVector::from([0.3])))))
+    });
     let mut g = c.benchmark_group("sim");
     g.sample_size(20);
-    g.bench_function("sim_10s_robust", |b| b.iter(|| black_box(simulate(&cfg, LawKind::Robust).unwrap().summary)));
+    g.bench_function("sim_10s_robust", |b| {
+        b.iter(|| black_box(simulate(&cfg, LawKind::Robust).unwrap().summary))
+    });
     g.finish();
 }
 

@@ -21,37 +21,104 @@ fn invalid_config_is_rejected_naming_the_key() {
     for (i, (text, key)) in cases.iter().enumerate() {
         let path = dir.path().join(format!("c{i}.toml"));
         std::fs::write(&path, text).unwrap();
-        for args in [vec!["run", "--quiet", "--config"], vec!["sim", "--no-plots", "--config"], vec!["config", "check"]] {
-            let out = run(Command::new(bin("fuzzyloop")).args(&args).arg(&path).current_dir(dir.path()), T);
+        for args in [
+            vec!["run", "--quiet", "--config"],
+            vec!["sim", "--no-plots", "--config"],
+            vec!["config", "check"],
+        ] {
+            let out = run(
+                Command::new(bin("fuzzyloop"))
+                    .args(&args)
+                    .arg(&path)
+                    .current_dir(dir.path()),
+                T,
+            );
             assert!(!out.status.success(), "{args:?} accepted {text:?}");
-            assert!(stderr(&out).contains(key), "{args:?} {text:?}: {}", stderr(&out));
+            assert!(
+                stderr(&out).contains(key),
+                "{args:?} {text:?}: {}",
+                stderr(&out)
+            );
         }
-        for svc in ["fuzzyloop-plant", "fuzzyloop-controller", "fuzzyloop-logger"] {
-            let out = run(Command::new(bin(svc)).arg("--config").arg(&path).arg("--run-dir").arg(dir.path()), T);
-            assert_eq!(out.status.code(), Some(2), "{svc} {text:?}: {}", stderr(&out));
+        for svc in [
+            "fuzzyloop-plant",
+            "fuzzyloop-controller",
+            "fuzzyloop-logger",
+        ] {
+            let out = run(
+                Command::new(bin(svc))
+                    .arg("--config")
+                    .arg(&path)
+                    .arg("--run-dir")
+                    .arg(dir.path()),
+                T,
+            );
+            assert_eq!(
+                out.status.code(),
+                Some(2),
+                "{svc} {text:?}: {}",
+                stderr(&out)
+            );
             assert!(stderr(&out).contains(key), "{svc}: {}", stderr(&out));
         }
     }
-    let missing = run(Command::new(bin("fuzzyloop")).args(["sim", "--config", "/nonexistent/fuzzyloop.toml"]), T);
+    let missing = run(
+        Command::new(bin("fuzzyloop")).args(["sim", "--config", "/nonexistent/fuzzyloop.toml"]),
+        T,
+    );
     assert!(!missing.status.success());
-    assert!(stderr(&missing).contains("/nonexistent/fuzzyloop.toml"), "{}", stderr(&missing));
+    assert!(
+        stderr(&missing).contains("/nonexistent/fuzzyloop.toml"),
+        "{}",
+        stderr(&missing)
+    );
 }
 
 #[test]
 fn a_second_instance_with_the_same_name_is_refused() {
     let dir = Scratch::new("dup");
     let inst = instance("dup");
-    let first = Guarded::spawn(Command::new(bin("fuzzyloop-controller")).args(["--instance", &inst, "--run-dir"]).arg(dir.path()));
+    let first = Guarded::spawn(
+        Command::new(bin("fuzzyloop-controller"))
+            .args(["--instance", &inst, "--run-dir"])
+            .arg(dir.path()),
+    );
     wait_for_file(&dir.path().join("controller.ready"), T);
 
-    let second = run(Command::new(bin("fuzzyloop-controller")).args(["--instance", &inst, "--run-dir"]).arg(dir.path().join("x")), T);
+    let second = run(
+        Command::new(bin("fuzzyloop-controller"))
+            .args(["--instance", &inst, "--run-dir"])
+            .arg(dir.path().join("x")),
+        T,
+    );
     assert!(!second.status.success());
-    assert!(stderr(&second).contains("already has a running controller"), "{}", stderr(&second));
+    assert!(
+        stderr(&second).contains("already has a running controller"),
+        "{}",
+        stderr(&second)
+    );
 
     let out = dir.path().join("runs");
-    let run_cmd = run(Command::new(bin("fuzzyloop")).args(["run", "--quiet", "--duration", "1s", "--instance", &inst, "--out"]).arg(&out), T);
+    let run_cmd = run(
+        Command::new(bin("fuzzyloop"))
+            .args([
+                "run",
+                "--quiet",
+                "--duration",
+                "1s",
+                "--instance",
+                &inst,
+                "--out",
+            ])
+            .arg(&out),
+        T,
+    );
     assert!(!run_cmd.status.success());
-    assert!(stderr(&run_cmd).contains("already running"), "{}", stderr(&run_cmd));
+    assert!(
+        stderr(&run_cmd).contains("already running"),
+        "{}",
+        stderr(&run_cmd)
+    );
 
     // SIGTERM: clean exit with a summary, and nothing left in shared memory.
     first.signal(libc::SIGTERM);
@@ -66,10 +133,20 @@ fn missing_service_binaries_are_named() {
     let dir = Scratch::new("nobin");
     let lonely = dir.path().join("fuzzyloop");
     std::fs::copy(bin("fuzzyloop"), &lonely).unwrap();
-    let out = run(Command::new(&lonely).args(["run", "--quiet", "--duration", "1s", "--out"]).arg(dir.path()), T);
+    let out = run(
+        Command::new(&lonely)
+            .args(["run", "--quiet", "--duration", "1s", "--out"])
+            .arg(dir.path()),
+        T,
+    );
     assert!(!out.status.success());
     let e = stderr(&out);
-    assert!(e.contains("fuzzyloop-logger") && e.contains("not found") && e.contains("cargo build --release"), "{e}");
+    assert!(
+        e.contains("fuzzyloop-logger")
+            && e.contains("not found")
+            && e.contains("cargo build --release"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -81,7 +158,12 @@ fn dimension_mismatch_is_refused_with_both_sizes() {
     let i = fuzzyloop_ipc::Instance::new(&inst).unwrap();
     let node = i.node(fuzzyloop_ipc::Role::Plant).unwrap();
     let ports = i.plant_ports::<2>(&node, 64).unwrap();
-    let out = run(Command::new(bin("fuzzyloop-controller")).args(["--instance", &inst, "--run-dir"]).arg(dir.path()), T);
+    let out = run(
+        Command::new(bin("fuzzyloop-controller"))
+            .args(["--instance", &inst, "--run-dir"])
+            .arg(dir.path()),
+        T,
+    );
     assert!(!out.status.success());
     let e = stderr(&out);
     assert!(e.contains("n = 2") && e.contains("n = 1"), "{e}");
@@ -94,7 +176,11 @@ fn dimension_mismatch_is_refused_with_both_sizes() {
 fn unwritable_dev_shm_is_a_clear_error() {
     // A private mount namespace with a read-only /dev/shm (needs root and unshare).
     let root = unsafe { libc::geteuid() } == 0;
-    let have_unshare = Command::new("unshare").arg("--version").output().map(|o| o.status.success()).unwrap_or(false);
+    let have_unshare = Command::new("unshare")
+        .arg("--version")
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
     if !root || !have_unshare {
         eprintln!("skipped: needs root and util-linux unshare to mount a read-only /dev/shm in a private namespace");
         return;
@@ -106,7 +192,10 @@ fn unwritable_dev_shm_is_a_clear_error() {
         instance("shm"),
         dir.path().display()
     );
-    let out = run(Command::new("unshare").args(["--mount", "--propagation", "private", "sh", "-c", &script]), T);
+    let out = run(
+        Command::new("unshare").args(["--mount", "--propagation", "private", "sh", "-c", &script]),
+        T,
+    );
     assert!(!out.status.success());
     assert!(stderr(&out).contains("/dev/shm"), "{}", stderr(&out));
 }
@@ -115,16 +204,39 @@ fn unwritable_dev_shm_is_a_clear_error() {
 fn leftovers_of_a_killed_process_are_cleaned_at_start() {
     let dir = Scratch::new("stale");
     let inst = instance("stale");
-    let victim = Guarded::spawn(Command::new(bin("fuzzyloop-controller")).args(["--instance", &inst, "--run-dir"]).arg(dir.path()));
+    let victim = Guarded::spawn(
+        Command::new(bin("fuzzyloop-controller"))
+            .args(["--instance", &inst, "--run-dir"])
+            .arg(dir.path()),
+    );
     wait_for_file(&dir.path().join("controller.ready"), T);
     victim.signal(libc::SIGKILL);
     let _ = victim.wait(T);
-    assert!(!services_of(&inst).is_empty(), "SIGKILL should leave the services registered");
+    assert!(
+        !services_of(&inst).is_empty(),
+        "SIGKILL should leave the services registered"
+    );
     // A new run on the same instance cleans the dead node up and works.
     let out = run(
-        Command::new(bin("fuzzyloop")).args(["run", "--quiet", "--no-plots", "--duration", "1s", "--instance", &inst, "--out"]).arg(dir.path()),
+        Command::new(bin("fuzzyloop"))
+            .args([
+                "run",
+                "--quiet",
+                "--no-plots",
+                "--duration",
+                "1s",
+                "--instance",
+                &inst,
+                "--out",
+            ])
+            .arg(dir.path()),
         T,
     );
-    assert!(out.status.success(), "{}\n{}", String::from_utf8_lossy(&out.stdout), stderr(&out));
+    assert!(
+        out.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        stderr(&out)
+    );
     assert_eq!(services_of(&inst), Vec::<String>::new());
 }

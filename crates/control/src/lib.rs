@@ -27,7 +27,8 @@
 //!     desired: DesiredJoints::zeros(),
 //! });
 //! assert!(out.command[0] < 0.0); // ahead of the target: push back
-//! assert!(out.diagnostics.weight_bound_estimate > 0.0); // ρ̂ grew (4.21)
+//! assert_eq!(out.diagnostics.weight_bound_estimate, 0.0); // ρ̂_k used in this step
+//! assert!(law.bound_estimates().0 > 0.0); // ρ̂_{k+1} grew (4.21)
 //! ```
 #![no_std]
 

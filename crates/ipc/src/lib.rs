@@ -7,7 +7,7 @@
 //! use fuzzyloop_ipc::{Instance, Role};
 //! let inst = Instance::new("demo").unwrap();
 //! let node = inst.node(Role::Controller).unwrap();
-//! let ports = inst.controller_ports::<1>(&node).unwrap();
+//! let ports = inst.controller_ports::<1>(&node, 1024).unwrap();
 //! ```
 
 use fuzzyloop_samples::{CommandSample, SampleHeader, StateSample, SAMPLE_VERSION};

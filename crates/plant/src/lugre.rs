@@ -242,7 +242,10 @@ mod tests {
 
     #[test]
     fn rejects_bad_parameters() {
-        let p = MotorParams { inertia: 0.0, ..Default::default() };
+        let p = MotorParams {
+            inertia: 0.0,
+            ..Default::default()
+        };
         assert_eq!(
             p.validate(),
             Err(PlantError::NotPositive {
