@@ -172,10 +172,20 @@ fn run(cli: Cli) -> Result<()> {
         // Rows are complete when their command is in, or when the state is old enough that
         // its command can no longer come (the loop is 1 period deep; 100 periods of slack).
         let newest = pending_states.keys().next_back().copied().unwrap_or(0);
-        let done = service::terminated(&term);
+        if got {
+            seen_plant = true;
+            idle_since = std::time::Instant::now();
+        }
+        // Stop on SIGTERM/SIGINT, or once the plant is gone and everything was drained;
+        // either way every pending state is written first.
+        let finish = service::terminated(&term)
+            || (seen_plant
+                && !got
+                && ports.state_publishers() == 0
+                && idle_since.elapsed().as_secs_f64() > cli.peer_grace);
         while let Some((&k, _)) = pending_states.iter().next() {
             let cmd = pending_cmds.remove(&k);
-            if cmd.is_none() && !done && k + 100 > newest {
+            if cmd.is_none() && !finish && k + 100 > newest {
                 break;
             }
             let s = pending_states
@@ -197,33 +207,7 @@ fn run(cli: Cli) -> Result<()> {
         if let Some(&oldest) = pending_states.keys().next() {
             pending_cmds.retain(|&k, _| k >= oldest);
         }
-        if got {
-            seen_plant = true;
-            idle_since = std::time::Instant::now();
-        }
-        if done {
-            break;
-        }
-        if seen_plant
-            && !got
-            && ports.state_publishers() == 0
-            && idle_since.elapsed().as_secs_f64() > cli.peer_grace
-        {
-            // Plant gone and everything drained: write what is left and stop.
-            while let Some((k, s)) = pending_states.pop_first() {
-                let cmd = pending_cmds.remove(&k);
-                if cmd.is_none() {
-                    rows_without_command += 1;
-                }
-                if let Err(e) = write_row(&mut w, period, &s, cmd.as_ref()) {
-                    write_error = Some(format!(
-                        "writing {} failed at period {k}: {e}",
-                        log_path.display()
-                    ));
-                    break;
-                }
-                rows += 1;
-            }
+        if finish {
             break;
         }
         std::thread::sleep(Duration::from_millis(2));
