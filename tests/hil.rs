@@ -189,12 +189,15 @@ fn every_logged_period_is_explained_by_the_same_code() {
             r.k
         );
         if r.has_command {
-            let step = ctrl.update(
+            // The controller froze adaptation on states flagged as missed / safe state.
+            let adapt = !(cfg.controller.freeze_adaptation_on_miss && r.flags & 3 != 0);
+            let step = ctrl.update_with(
                 r.k,
                 &Measurement {
                     position: SVector::from([num(&r.text[4])]),
                     ..m
                 },
+                adapt,
             );
             let mut buf = Vec::new();
             fuzzyloop_engine::write_csv_row(

@@ -13,6 +13,7 @@ use fuzzyloop_rt::{
 };
 use fuzzyloop_samples::{
     CommandSample, StateSample, COMMAND_FLAG_OVER_GAIN_LIMIT, COMMAND_FLAG_SATURATED,
+    STATE_FLAG_COMMAND_MISSED, STATE_FLAG_SAFE_STATE,
 };
 use nalgebra::SVector;
 use std::time::Duration;
@@ -107,6 +108,7 @@ fn run(cli: Cli) -> Result<()> {
     let mut published = 0u64;
     let mut over_gain_periods = 0u64;
     let mut rejected = 0u64;
+    let mut frozen_periods = 0u64;
     let mut seen_plant = false;
     let mut last_state_at = std::time::Instant::now();
     let busy = cfg.rt.busy_wait;
@@ -177,7 +179,13 @@ fn run(cli: Cli) -> Result<()> {
             velocity: SVector::from(state.velocity),
             friction: SVector::from(state.friction),
         };
-        let step = task.update(state.header.seq, &m);
+        // Anti-windup: no adaptation on a state produced without our previous command.
+        let missed = state.flags & (STATE_FLAG_COMMAND_MISSED | STATE_FLAG_SAFE_STATE) != 0;
+        let adapt = !(missed && cfg.controller.freeze_adaptation_on_miss);
+        if !adapt {
+            frozen_periods += 1;
+        }
+        let step = task.update_with(state.header.seq, &m, adapt);
         if step.output.diagnostics.over_gain_limit() {
             over_gain_periods += 1;
         }
@@ -210,6 +218,7 @@ fn run(cli: Cli) -> Result<()> {
         "commands_published": published,
         "rejected_states": rejected,
         "over_gain_limit_periods": over_gain_periods,
+        "adaptation_frozen_periods": frozen_periods,
         "loop_allocations": loop_allocations,
         "loop_pool_allocations": loop_pool_allocations,
         "busy_wait": busy,

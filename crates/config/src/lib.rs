@@ -234,6 +234,10 @@ pub struct ControllerConfig {
     pub rho_w: f64,
     /// ε_N for `bounds = "known"`.
     pub eps_n: f64,
+    /// Freeze the bound estimators (4.21)–(4.22) while the plant reports that it did not apply
+    /// the previous command (deadline miss, safe state): anti-windup for HIL use. No effect
+    /// on a run without misses (and so none on `fuzzyloop sim`).
+    pub freeze_adaptation_on_miss: bool,
     /// The FLS.
     pub fls: FlsConfig,
 }
@@ -257,6 +261,7 @@ impl Default for ControllerConfig {
             eps0: 0.0,
             rho_w: 0.5,
             eps_n: 0.5,
+            freeze_adaptation_on_miss: true,
             fls: FlsConfig::default(),
         }
     }

@@ -416,6 +416,14 @@ impl<const N: usize, const CAP: usize, M: KnownModel<N>> RobustFuzzyLaw<N, CAP, 
 
     /// One period: u_k from x_k and q_d(t_k) (paper.md §5 steps 2, 3 and 5).
     pub fn update(&mut self, input: &ControlInput<N>) -> ControlOutput<N> {
+        self.update_with(input, true)
+    }
+
+    /// [`update`](Self::update), with the bound estimators (4.21)–(4.22) frozen when `adapt`
+    /// is false. Anti-windup for a hardware-in-the-loop setting: while the plant did not
+    /// apply our commands (deadline misses, safe state), the error it shows says nothing
+    /// about ρ_W or ε_N, and adapting on it drives the loop gain over 2·m1/Ts.
+    pub fn update_with(&mut self, input: &ControlInput<N>, adapt: bool) -> ControlOutput<N> {
         let e = TrackingError::new(input, &self.gains.lambda);
         let s = e.filtered_error;
         let xi = self.basis.basis(&input.velocity); // (3.4)
@@ -443,7 +451,7 @@ impl<const N: usize, const CAP: usize, M: KnownModel<N>> RobustFuzzyLaw<N, CAP, 
         let (command, saturated) = clamp_command(&unsaturated_command, &self.u_limit);
 
         // (4.21), (4.22), forward Euler over Ts, clamped at 0 (paper.md §5 step 5).
-        if let BoundEstimation::Adaptive(p) = &self.bounds {
+        if let (true, BoundEstimation::Adaptive(p)) = (adapt, &self.bounds) {
             let ts = self.period;
             let next_rho = rho + ts * p.gamma1 * (xi_norm * s_norm - p.sigma1 * rho);
             let next_eps = eps + ts * p.gamma2 * (s_norm - p.sigma2 * eps);

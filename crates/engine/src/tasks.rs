@@ -29,9 +29,9 @@ pub enum Law {
 }
 
 impl Law {
-    fn update(&mut self, input: &ControlInput<N>) -> ControlOutput<N> {
+    fn update(&mut self, input: &ControlInput<N>, adapt: bool) -> ControlOutput<N> {
         match self {
-            Self::Robust(l) => l.update(input),
+            Self::Robust(l) => l.update_with(input, adapt),
             Self::Baseline(l) => l.update(input),
         }
     }
@@ -177,6 +177,13 @@ impl ControllerTask {
     /// Period k: u_k from the measurement x_k (paper.md §5 steps 1–3, 5, and the filter half
     /// of 6). If k skips ahead (states were lost), the trajectory is first advanced to t_k.
     pub fn update(&mut self, k: u64, m: &Measurement) -> ControllerStep {
+        self.update_with(k, m, true)
+    }
+
+    /// [`update`](Self::update) with adaptation frozen when `adapt` is false (the plant
+    /// reported that it did not apply the previous command; see
+    /// `RobustFuzzyLaw::update_with`).
+    pub fn update_with(&mut self, k: u64, m: &Measurement, adapt: bool) -> ControllerStep {
         while self.next_k < k {
             let j = self.next_k;
             self.sample_desired(j);
@@ -184,11 +191,14 @@ impl ControllerTask {
             self.next_k += 1;
         }
         let desired = self.sample_desired(k);
-        let output = self.law.update(&ControlInput {
-            position: m.position,
-            velocity: m.velocity,
-            desired,
-        });
+        let output = self.law.update(
+            &ControlInput {
+                position: m.position,
+                velocity: m.velocity,
+                desired,
+            },
+            adapt,
+        );
         self.filters.iter_mut().for_each(TrajectoryFilter::advance);
         self.next_k = k + 1;
         ControllerStep { desired, output }
