@@ -1,6 +1,8 @@
 //! `fuzzyloop`: the command-line front end. `sim` runs the paper's simulation offline;
 //! `config print` shows the effective configuration.
 
+mod bench;
+mod bench_ipc;
 mod plot;
 mod run;
 mod sim;
@@ -72,10 +74,60 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Benchmarks: loop jitter vs cyclictest, IPC latency.
+    Bench {
+        #[command(subcommand)]
+        which: BenchKind,
+    },
     /// Configuration tools.
     Config {
         #[command(subcommand)]
         action: ConfigAction,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchKind {
+    /// The three-process loop and cyclictest, interleaved, same period/priority/CPU.
+    Jitter {
+        /// Run configuration (TOML); built-in paper defaults when absent.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Length of each half of a round.
+        #[arg(long, default_value = "60s", value_parser = fuzzyloop::service::parse_duration)]
+        duration: f64,
+        /// Loop period (1ms, 100us, ...).
+        #[arg(long, default_value = "1ms", value_parser = fuzzyloop::service::parse_duration)]
+        period: f64,
+        /// Rounds of (loop, cyclictest).
+        #[arg(long, default_value_t = 3)]
+        rounds: u32,
+        /// Background load on both cores during both halves (stress-ng).
+        #[arg(long, value_enum, default_value = "none")]
+        load: bench::Load,
+        /// Where the JSON, Markdown and PNG go.
+        #[arg(long, default_value = "docs/results")]
+        out: PathBuf,
+    },
+    /// One-way and round-trip latency over iceoryx2 between two processes (busy-wait, event)
+    /// and between two threads (floor).
+    Ipc {
+        /// Round trips per case.
+        #[arg(long, default_value_t = 20000)]
+        iterations: u64,
+        /// Where the JSON and Markdown go.
+        #[arg(long, default_value = "docs/results")]
+        out: PathBuf,
+    },
+    /// The echo side of `bench ipc` (started by it).
+    #[command(hide = true)]
+    IpcPeer {
+        #[arg(long)]
+        instance: String,
+        #[arg(long, value_enum)]
+        mode: bench_ipc::Mode,
+        #[arg(long)]
+        iterations: u64,
     },
 }
 
@@ -165,9 +217,51 @@ fn real_main() -> Result<()> {
                 require_rt,
                 plots: !no_plots,
                 quiet,
+                report: true,
             })
             .map(|_| ())
         }
+        Command::Bench {
+            which:
+                BenchKind::Jitter {
+                    config,
+                    duration,
+                    period,
+                    rounds,
+                    load,
+                    out,
+                },
+        } => {
+            let cfg = load_config(config.as_deref())?;
+            if rounds == 0 {
+                anyhow::bail!("--rounds must be >= 1");
+            }
+            bench::jitter(bench::JitterOptions {
+                config: cfg,
+                duration,
+                period,
+                rounds,
+                load,
+                out,
+            })
+            .map(|_| ())
+        }
+        Command::Bench {
+            which: BenchKind::Ipc { iterations, out },
+        } => {
+            if iterations == 0 {
+                anyhow::bail!("--iterations must be >= 1");
+            }
+            bench_ipc::run(iterations, out).map(|_| ())
+        }
+        Command::Bench {
+            which:
+                BenchKind::IpcPeer {
+                    instance,
+                    mode,
+                    iterations,
+                },
+        } => bench_ipc::peer(&instance, mode, iterations),
         Command::Config {
             action: ConfigAction::Print { config },
         } => {

@@ -149,3 +149,68 @@ pub fn write_png(path: &Path, panels: &[Panel], width: u32) -> Result<()> {
 pub fn decimate(points: impl Iterator<Item = (f64, f64)>, every: usize) -> Vec<(f64, f64)> {
     points.step_by(every.max(1)).collect()
 }
+
+/// Latency distributions as survival curves P(latency > x) on log-log axes: the tail, which is
+/// what a deadline cares about, is visible down to 1 sample in a million.
+pub fn write_ccdf_png(path: &Path, title: &str, series: &[Series]) -> Result<()> {
+    ensure_font()?;
+    let root = BitMapBackend::new(path, (1000, 600)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+    let (mut x0, mut x1, mut y0) = (f64::INFINITY, 0.0f64, 1.0f64);
+    for s in series {
+        for &(x, y) in &s.points {
+            if x > 0.0 && y > 0.0 {
+                x0 = x0.min(x);
+                x1 = x1.max(x);
+                y0 = y0.min(y);
+            }
+        }
+    }
+    if !x0.is_finite() {
+        (x0, x1) = (1.0, 10.0);
+    }
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(10)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(
+            (x0 / 1.2..x1 * 1.2).log_scale(),
+            (y0 / 2.0..1.5).log_scale(),
+        )
+        .map_err(|e| anyhow!("{e}"))?;
+    chart
+        .configure_mesh()
+        .x_desc("latency [us]")
+        .y_desc("P(latency > x)")
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(|e| anyhow!("{e}"))?;
+    for s in series {
+        let color = s.color;
+        chart
+            .draw_series(LineSeries::new(
+                s.points
+                    .iter()
+                    .copied()
+                    .filter(|(x, y)| *x > 0.0 && *y > 0.0),
+                color.stroke_width(2),
+            ))
+            .map_err(|e| anyhow!("{e}"))?
+            .label(s.label)
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+            });
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()
+        .map_err(|e| anyhow!("{e}"))?;
+    root.present()
+        .map_err(|e| anyhow!("{e}"))
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}

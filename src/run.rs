@@ -16,6 +16,8 @@ pub struct RunOptions {
     pub require_rt: bool,
     pub plots: bool,
     pub quiet: bool,
+    /// Print the report (the benchmark reads the summaries itself).
+    pub report: bool,
 }
 
 struct Proc {
@@ -283,7 +285,9 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
     })();
     stop_all(&mut procs);
     result?;
-    report(&run_dir, opts.plots)?;
+    if opts.report {
+        report(&run_dir, opts.plots)?;
+    }
     Ok(run_dir)
 }
 

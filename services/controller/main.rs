@@ -230,6 +230,9 @@ fn run(cli: Cli) -> Result<()> {
     });
     let path = service::write_summary(&run_dir, "controller", &summary)
         .context("writing controller summary")?;
+    let histograms = serde_json::json!({ "unit": "ns", "compute": compute.buckets() });
+    service::write_summary(&run_dir, "controller-histograms", &histograms)
+        .context("writing controller histograms")?;
     eprintln!(
         "controller: {received} states, {published} commands, {skipped_total} skipped, compute p50/p99/max {}/{}/{} ns, CPU {:.1} % of wall, loop allocations {loop_allocations} ({})",
         compute.quantile(0.5),

@@ -259,6 +259,15 @@ fn run(cli: Cli) -> Result<()> {
     });
     let path =
         service::write_summary(&run_dir, "plant", &summary).context("writing plant summary")?;
+    let histograms = serde_json::json!({
+        "unit": "ns",
+        "wakeup": wakeup.buckets(),
+        "response": response.buckets(),
+        "plant_compute": compute.buckets(),
+        "period_interval": interval.buckets(),
+    });
+    service::write_summary(&run_dir, "plant-histograms", &histograms)
+        .context("writing plant histograms")?;
     eprintln!(
         "plant: {} ticks, {} deadline misses, {} safe-state entries, response p50/p99/max {}/{}/{} us, wake-up p99 {} us, loop allocations {} ({})",
         c.ticks,

@@ -59,6 +59,15 @@ impl LatencyHistogram {
         &self.hist
     }
 
+    /// Recorded values as (value ns, count) pairs, for merging and plotting (allocates: call
+    /// after the loop).
+    pub fn buckets(&self) -> Vec<(u64, u64)> {
+        self.hist
+            .iter_recorded()
+            .map(|v| (v.value_iterated_to(), v.count_at_value()))
+            .collect()
+    }
+
     /// Summary with every percentile the reports use (ns).
     pub fn to_json(&self) -> serde_json::Value {
         if self.is_empty() {

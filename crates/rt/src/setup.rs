@@ -114,23 +114,28 @@ pub fn apply_rt(req: &RtRequest) -> Result<RtReport, RtError> {
     }
 
     if let Some(cpu) = req.cpu {
-        let ids = core_affinity::get_core_ids().unwrap_or_default();
-        match ids.into_iter().find(|c| c.id == cpu) {
-            Some(id) if core_affinity::set_for_current(id) => report.cpu = Some(cpu),
-            Some(_) => fail(
+        // Not core_affinity::get_core_ids(): it lists only the CPUs of the *current* mask, so a
+        // thread or child born pinned elsewhere could never move.
+        // SAFETY: sysconf has no preconditions.
+        let online = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }.max(1) as usize;
+        if cpu >= online {
+            fail(
                 RtError::Affinity {
                     cpu,
-                    reason: "sched_setaffinity refused".into(),
+                    reason: format!("this machine has CPUs 0..{}", online - 1),
                 },
                 &mut report,
-            )?,
-            None => fail(
+            )?;
+        } else if core_affinity::set_for_current(core_affinity::CoreId { id: cpu }) {
+            report.cpu = Some(cpu);
+        } else {
+            fail(
                 RtError::Affinity {
                     cpu,
-                    reason: "no such CPU in this process's affinity mask".into(),
+                    reason: "sched_setaffinity refused (cpuset or container limits?)".into(),
                 },
                 &mut report,
-            )?,
+            )?;
         }
     }
 

@@ -1,0 +1,315 @@
+//! `fuzzyloop bench ipc`: latency of a fixed-size sample between two processes over iceoryx2,
+//! busy-wait and event (sleeping) modes, against a same-process two-thread busy-wait floor.
+//! The echo peer is this executable again (`bench ipc-peer`).
+
+use anyhow::{bail, Context, Result};
+use fuzzyloop_ipc::Svc;
+use fuzzyloop_rt::{apply_rt, now_ns, LatencyHistogram, RtRequest};
+use iceoryx2::prelude::*;
+use serde_json::json;
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// The benchmark's sample: as large as a `StateSample<1>` (96 bytes).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+pub struct Ping {
+    seq: u64,
+    t_send_ns: u64,
+    t_peer_receive_ns: u64,
+    payload: [f64; 9],
+}
+
+/// Wait mode of the receiving side.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Mode {
+    /// Spin on the subscriber.
+    Busy,
+    /// Sleep on an iceoryx2 event listener.
+    Event,
+}
+
+struct Ports {
+    publisher: iceoryx2::port::publisher::Publisher<Svc, Ping, ()>,
+    subscriber: iceoryx2::port::subscriber::Subscriber<Svc, Ping, ()>,
+    notifier: iceoryx2::port::notifier::Notifier<Svc>,
+    listener: iceoryx2::port::listener::Listener<Svc>,
+    out_service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, Ping, ()>,
+}
+
+fn ports(node: &Node<Svc>, instance: &str, outbound: &str, inbound: &str) -> Result<Ports> {
+    set_log_level(LogLevel::Error);
+    let pubsub = |name: &str| -> Result<_> {
+        let n: ServiceName = format!("fuzzyloop-bench/{instance}/{name}")
+            .as_str()
+            .try_into()
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        node.service_builder(&n)
+            .publish_subscribe::<Ping>()
+            .subscriber_max_buffer_size(4)
+            .open_or_create()
+            .map_err(|e| anyhow::anyhow!("service {name}: {e:?}"))
+    };
+    let event = |name: &str| -> Result<_> {
+        let n: ServiceName = format!("fuzzyloop-bench/{instance}/{name}-event")
+            .as_str()
+            .try_into()
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        node.service_builder(&n)
+            .event()
+            .open_or_create()
+            .map_err(|e| anyhow::anyhow!("event {name}: {e:?}"))
+    };
+    let out_service = pubsub(outbound)?;
+    let in_service = pubsub(inbound)?;
+    Ok(Ports {
+        publisher: out_service
+            .publisher_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?,
+        subscriber: in_service
+            .subscriber_builder()
+            .buffer_size(4)
+            .create()
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?,
+        notifier: event(outbound)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?,
+        listener: event(inbound)?
+            .listener_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?,
+        out_service,
+    })
+}
+
+impl Ports {
+    fn send(&self, p: Ping, mode: Mode) -> Result<()> {
+        self.publisher
+            .loan_uninit()
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?
+            .write_payload(p)
+            .send()
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        if mode == Mode::Event {
+            self.notifier
+                .notify()
+                .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        }
+        Ok(())
+    }
+
+    /// Next sample, waiting per `mode`, up to `timeout`.
+    fn receive(&self, mode: Mode, timeout: Duration) -> Result<Option<Ping>> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(s) = self
+                .subscriber
+                .receive()
+                .map_err(|e| anyhow::anyhow!("{e:?}"))?
+            {
+                return Ok(Some(*s));
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Ok(None);
+            }
+            match mode {
+                Mode::Busy => std::hint::spin_loop(),
+                Mode::Event => {
+                    let _ = self
+                        .listener
+                        .timed_wait(|_| {}, (deadline - now).min(Duration::from_millis(100)));
+                }
+            }
+        }
+    }
+}
+
+fn rt(cpu: usize) -> Vec<String> {
+    apply_rt(&RtRequest {
+        priority: 80,
+        cpu: Some(cpu),
+        lock_memory: true,
+        require: false,
+    })
+    .map(|r| r.warnings)
+    .unwrap_or_default()
+}
+
+/// The echo peer: receive, stamp, send back, `iterations` times (hidden subcommand).
+pub fn peer(instance: &str, mode: Mode, iterations: u64) -> Result<()> {
+    let _ = rt(1);
+    set_log_level(LogLevel::Error);
+    let node = NodeBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Svc>()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let p = ports(&node, instance, "pong", "ping")?;
+    for _ in 0..iterations {
+        let Some(mut s) = p.receive(mode, Duration::from_secs(10))? else {
+            bail!("peer: no ping within 10 s")
+        };
+        s.t_peer_receive_ns = now_ns();
+        p.send(s, mode)?;
+    }
+    Ok(())
+}
+
+fn two_process(mode: Mode, iterations: u64) -> Result<(LatencyHistogram, LatencyHistogram)> {
+    let instance = format!("ipc{}-{:?}", std::process::id(), mode).to_lowercase();
+    set_log_level(LogLevel::Error);
+    let node = NodeBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Svc>()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let p = ports(&node, &instance, "ping", "pong")?;
+    let exe = std::env::current_exe()?;
+    let mut child = Command::new(exe)
+        .args([
+            "bench",
+            "ipc-peer",
+            "--instance",
+            &instance,
+            "--mode",
+            &format!("{mode:?}").to_lowercase(),
+            "--iterations",
+            &iterations.to_string(),
+        ])
+        .stdin(Stdio::null())
+        .spawn()
+        .context("cannot start the echo peer")?;
+    let start = Instant::now();
+    while p.out_service.dynamic_config().number_of_subscribers() == 0 {
+        if start.elapsed() > Duration::from_secs(10) {
+            let _ = child.kill();
+            bail!("echo peer did not connect within 10 s");
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    std::thread::sleep(Duration::from_millis(20));
+    let (mut one_way, mut rtt) = (LatencyHistogram::new(), LatencyHistogram::new());
+    for seq in 0..iterations {
+        let t0 = now_ns();
+        p.send(
+            Ping {
+                seq,
+                t_send_ns: t0,
+                t_peer_receive_ns: 0,
+                payload: [0.0; 9],
+            },
+            mode,
+        )?;
+        let Some(back) = p.receive(mode, Duration::from_secs(10))? else {
+            let _ = child.kill();
+            bail!("no pong for ping {seq} within 10 s");
+        };
+        let t3 = now_ns();
+        one_way.record(back.t_peer_receive_ns as i64 - t0 as i64);
+        rtt.record(t3 as i64 - t0 as i64);
+        if mode == Mode::Event {
+            // Let both sides go to sleep, so every wake-up is a real one.
+            std::thread::sleep(Duration::from_micros(200));
+        }
+    }
+    let status = child.wait()?;
+    if !status.success() {
+        bail!("echo peer failed: {status}");
+    }
+    Ok((one_way, rtt))
+}
+
+fn threads_floor(iterations: u64) -> (LatencyHistogram, LatencyHistogram) {
+    let ping = Arc::new(AtomicU64::new(0));
+    let pong = Arc::new(AtomicU64::new(0));
+    let stamp = Arc::new(AtomicU64::new(0));
+    let ready = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let (pi, po, st, rd) = (ping.clone(), pong.clone(), stamp.clone(), ready.clone());
+    let echo = std::thread::spawn(move || {
+        // Born with the caller's CPU and FIFO priority: move to CPU 1 first.
+        let _ = rt(1);
+        rd.store(true, Ordering::Release);
+        for seq in 1..=iterations {
+            while pi.load(Ordering::Acquire) != seq {
+                std::hint::spin_loop();
+            }
+            st.store(now_ns(), Ordering::Relaxed);
+            po.store(seq, Ordering::Release);
+        }
+    });
+    // Sleep (not spin) until it has moved: spinning at equal FIFO priority on CPU 0 would
+    // never let it run.
+    while !ready.load(Ordering::Acquire) {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let (mut one_way, mut rtt) = (LatencyHistogram::new(), LatencyHistogram::new());
+    for seq in 1..=iterations {
+        let t0 = now_ns();
+        ping.store(seq, Ordering::Release);
+        while pong.load(Ordering::Acquire) != seq {
+            std::hint::spin_loop();
+        }
+        let t3 = now_ns();
+        one_way.record(stamp.load(Ordering::Relaxed) as i64 - t0 as i64);
+        rtt.record(t3 as i64 - t0 as i64);
+    }
+    let _ = echo.join();
+    (one_way, rtt)
+}
+
+/// Run all three cases and write JSON + Markdown to `out`.
+pub fn run(iterations: u64, out: PathBuf) -> Result<PathBuf> {
+    let warnings = rt(0);
+    for w in &warnings {
+        eprintln!("warning: {w}");
+    }
+    let mut results = serde_json::Map::new();
+    let mut md = format!(
+        "# IPC latency: {iterations} round trips of a {}-byte sample\n\n| case | one-way p50 | p99 | p99.9 | max | round-trip p50 | p99 | max |\n|---|---|---|---|---|---|---|---|\n",
+        std::mem::size_of::<Ping>()
+    );
+    let names = [
+        "threads_busy_wait_floor",
+        "iceoryx2_two_process_busy_wait",
+        "iceoryx2_two_process_event",
+    ];
+    for name in names {
+        let (ow, rt) = match name {
+            "threads_busy_wait_floor" => threads_floor(iterations),
+            "iceoryx2_two_process_busy_wait" => two_process(Mode::Busy, iterations)?,
+            _ => two_process(Mode::Event, iterations)?,
+        };
+        let us = |v: u64| format!("{:.2}", v as f64 / 1000.0);
+        md += &format!(
+            "| {name} | {} | {} | {} | {} | {} | {} | {} |\n",
+            us(ow.quantile(0.5)),
+            us(ow.quantile(0.99)),
+            us(ow.quantile(0.999)),
+            us(ow.max()),
+            us(rt.quantile(0.5)),
+            us(rt.quantile(0.99)),
+            us(rt.max())
+        );
+        results.insert(
+            name.into(),
+            json!({ "one_way_ns": ow.to_json(), "round_trip_ns": rt.to_json() }),
+        );
+    }
+    md += "\nAll figures in µs. One-way: receive stamp of the peer − send stamp (same CLOCK_MONOTONIC). Main side pinned to CPU 0, peer to CPU 1, SCHED_FIFO 80 where permitted.\n";
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    let stamp = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let path = out.join(format!("ipc-{stamp}.json"));
+    let report = json!({ "benchmark": "ipc", "iterations": iterations, "sample_bytes": std::mem::size_of::<Ping>(), "rt_warnings": warnings, "cases": results });
+    std::fs::write(&path, serde_json::to_string_pretty(&report)?)?;
+    std::fs::write(out.join(format!("ipc-{stamp}.md")), &md)?;
+    print!("{md}");
+    println!("\nreport: {}", path.display());
+    Ok(path)
+}
