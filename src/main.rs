@@ -3,6 +3,7 @@
 
 mod bench;
 mod bench_ipc;
+mod deploy;
 mod plot;
 mod run;
 mod sim;
@@ -78,6 +79,36 @@ enum Command {
     Bench {
         #[command(subcommand)]
         which: BenchKind,
+    },
+    /// Install the binaries, the systemd units and a default config.
+    InstallUnits {
+        /// Binaries go to PREFIX/bin.
+        #[arg(long, default_value = "/usr/local")]
+        prefix: PathBuf,
+        /// Unit directory.
+        #[arg(long, default_value = "/etc/systemd/system")]
+        unit_dir: PathBuf,
+        /// Config directory.
+        #[arg(long, default_value = "/etc/fuzzyloop")]
+        config_dir: PathBuf,
+        /// Instance whose default config is written.
+        #[arg(long, default_value = "fuzzyloop")]
+        instance: String,
+        /// Do not create the `fuzzyloop` system user.
+        #[arg(long)]
+        no_user: bool,
+    },
+    /// Live counters of a running loop (ticks, misses, latency), whoever started it.
+    Status {
+        /// Instance name.
+        #[arg(long, default_value = "fuzzyloop")]
+        instance: String,
+        /// JSON output.
+        #[arg(long)]
+        json: bool,
+        /// How long to wait for a status sample.
+        #[arg(long, default_value = "2s", value_parser = fuzzyloop::service::parse_duration)]
+        timeout: f64,
     },
     /// Configuration tools.
     Config {
@@ -262,6 +293,24 @@ fn real_main() -> Result<()> {
                     iterations,
                 },
         } => bench_ipc::peer(&instance, mode, iterations),
+        Command::InstallUnits {
+            prefix,
+            unit_dir,
+            config_dir,
+            instance,
+            no_user,
+        } => deploy::install(&deploy::InstallOptions {
+            prefix,
+            unit_dir,
+            config_dir,
+            instance,
+            create_user: !no_user,
+        }),
+        Command::Status {
+            instance,
+            json,
+            timeout,
+        } => deploy::status(&instance, json, std::time::Duration::from_secs_f64(timeout)),
         Command::Config {
             action: ConfigAction::Print { config },
         } => {

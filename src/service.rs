@@ -26,6 +26,9 @@ pub struct ServiceArgs {
     /// Fail instead of running best-effort when SCHED_FIFO, pinning or mlockall are refused.
     #[arg(long)]
     pub require_rt: bool,
+    /// Run until stopped (SIGTERM), ignoring timing.duration (plant; for systemd units).
+    #[arg(long, conflicts_with = "duration")]
+    pub forever: bool,
 }
 
 /// "10s", "500ms", "2m", "100us" or plain seconds → seconds.
@@ -78,6 +81,15 @@ impl ServiceArgs {
         Ok(cfg)
     }
 
+    /// Periods to run: `timing.duration / timing.period`, or unbounded with `--forever`.
+    pub fn periods(&self, cfg: &Config) -> u64 {
+        if self.forever {
+            u64::MAX
+        } else {
+            cfg.periods()
+        }
+    }
+
     /// Where summaries go: --run-dir, or the current directory.
     pub fn run_dir(&self) -> PathBuf {
         self.run_dir.clone().unwrap_or_else(|| PathBuf::from("."))
@@ -100,11 +112,95 @@ pub fn terminated(flag: &AtomicBool) -> bool {
     flag.load(Ordering::Relaxed)
 }
 
-/// Mark this role as ready (ports set up) for a supervisor: `<run_dir>/<role>.ready`.
-pub fn mark_ready(run_dir: &Path, role: &str) -> Result<()> {
+/// Mark this role as ready (ports set up) for a supervisor: `<run_dir>/<role>.ready` for
+/// `fuzzyloop run`, and READY=1 to systemd when started by a `Type=notify` unit.
+pub fn mark_ready(run_dir: &Path, role: &str, notify: &SdNotify) -> Result<()> {
     let p = run_dir.join(format!("{role}.ready"));
     std::fs::write(&p, std::process::id().to_string())
-        .with_context(|| format!("cannot write {}", p.display()))
+        .with_context(|| format!("cannot write {}", p.display()))?;
+    notify.send("READY=1");
+    Ok(())
+}
+
+/// systemd's notification socket ($NOTIFY_SOCKET), if the process was started by a unit.
+/// Sending is a non-blocking datagram: it never stalls a loop, and errors are ignored
+/// (systemd not listening must not stop the loop).
+pub struct SdNotify {
+    socket: Option<std::os::unix::net::UnixDatagram>,
+    watchdog_ns: Option<u64>,
+}
+
+impl SdNotify {
+    /// Connect to $NOTIFY_SOCKET (a path, or `@name` for the abstract namespace).
+    pub fn from_env() -> Self {
+        use std::os::linux::net::SocketAddrExt;
+        let socket = std::env::var_os("NOTIFY_SOCKET").and_then(|addr| {
+            let sock = std::os::unix::net::UnixDatagram::unbound().ok()?;
+            let bytes = addr.as_encoded_bytes();
+            let connected = if let Some(name) = bytes.strip_prefix(b"@") {
+                std::os::unix::net::SocketAddr::from_abstract_name(name)
+                    .and_then(|a| sock.connect_addr(&a))
+            } else {
+                sock.connect(Path::new(&addr))
+            };
+            connected.ok()?;
+            sock.set_nonblocking(true).ok()?;
+            Some(sock)
+        });
+        // WATCHDOG_USEC applies to us only if WATCHDOG_PID is unset or ours.
+        let for_us = std::env::var("WATCHDOG_PID")
+            .map(|p| p == std::process::id().to_string())
+            .unwrap_or(true);
+        let watchdog_ns = std::env::var("WATCHDOG_USEC")
+            .ok()
+            .and_then(|v| v.parse::<u64>().ok())
+            .filter(|_| for_us)
+            .map(|us| us * 1000);
+        Self {
+            socket,
+            watchdog_ns,
+        }
+    }
+
+    /// Send one notification (READY=1, WATCHDOG=1, STOPPING=1, STATUS=…).
+    #[inline]
+    pub fn send(&self, msg: &str) {
+        if let Some(s) = &self.socket {
+            let _ = s.send(msg.as_bytes());
+        }
+    }
+
+    /// How often to send WATCHDOG=1 (a quarter of WatchdogSec=), if a watchdog is set.
+    pub fn watchdog_ping_every_ns(&self) -> Option<u64> {
+        self.watchdog_ns.map(|w| (w / 4).max(1))
+    }
+}
+
+/// Sends WATCHDOG=1 at most every quarter of WatchdogSec=, called from a loop that is alive.
+pub struct WatchdogFeeder<'a> {
+    notify: &'a SdNotify,
+    every_ns: u64,
+    next_ns: u64,
+}
+
+impl<'a> WatchdogFeeder<'a> {
+    /// A feeder; does nothing when no watchdog is configured.
+    pub fn new(notify: &'a SdNotify) -> Self {
+        Self {
+            notify,
+            every_ns: notify.watchdog_ping_every_ns().unwrap_or(u64::MAX),
+            next_ns: 0,
+        }
+    }
+
+    /// Call once per healthy loop iteration with the current time.
+    #[inline]
+    pub fn feed(&mut self, now_ns: u64) {
+        if self.every_ns != u64::MAX && now_ns >= self.next_ns {
+            self.notify.send("WATCHDOG=1");
+            self.next_ns = now_ns.saturating_add(self.every_ns);
+        }
+    }
 }
 
 /// Write `<run_dir>/<role>.json` atomically (temp file + rename).

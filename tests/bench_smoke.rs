@@ -14,31 +14,74 @@ fn assert_ordered(name: &str, p: &Value) {
     let keys = ["min", "p50", "p90", "p99", "p99_9", "p99_99", "max"];
     let vals: Vec<f64> = keys.iter().filter_map(|k| p[*k].as_f64()).collect();
     assert!(vals.len() >= 5, "{name}: missing percentiles {p}");
-    assert!(vals.windows(2).all(|w| w[0] <= w[1]), "{name}: percentiles out of order {p}");
+    assert!(
+        vals.windows(2).all(|w| w[0] <= w[1]),
+        "{name}: percentiles out of order {p}"
+    );
 }
 
 #[test]
 fn jitter_benchmark_report_is_complete_and_consistent() {
     let dir = Scratch::new("jitter");
     let out = run(
-        Command::new(bin("fuzzyloop")).args(["bench", "jitter", "--duration", "2s", "--rounds", "1", "--out"]).arg(dir.path()),
+        Command::new(bin("fuzzyloop"))
+            .args([
+                "bench",
+                "jitter",
+                "--duration",
+                "2s",
+                "--rounds",
+                "1",
+                "--out",
+            ])
+            .arg(dir.path()),
         Duration::from_secs(120),
     );
-    assert!(out.status.success(), "{}\n{}", String::from_utf8_lossy(&out.stdout), stderr(&out));
-    let files: Vec<_> = std::fs::read_dir(dir.path()).unwrap().flatten().map(|e| e.path()).collect();
-    let json = files.iter().find(|p| p.extension().is_some_and(|e| e == "json")).expect("json report");
+    assert!(
+        out.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        stderr(&out)
+    );
+    let files: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .collect();
+    let json = files
+        .iter()
+        .find(|p| p.extension().is_some_and(|e| e == "json"))
+        .expect("json report");
     for ext in ["md", "png"] {
-        assert!(files.iter().any(|p| p.extension().is_some_and(|e| e == ext)), "no .{ext} written");
+        assert!(
+            files
+                .iter()
+                .any(|p| p.extension().is_some_and(|e| e == ext)),
+            "no .{ext} written"
+        );
     }
     let r = read_json(json);
     for k in ["kernel", "cpu", "preemption"] {
-        assert!(r["machine"][k].as_str().is_some_and(|s| !s.is_empty()), "machine.{k}: {}", r["machine"]);
+        assert!(
+            r["machine"][k].as_str().is_some_and(|s| !s.is_empty()),
+            "machine.{k}: {}",
+            r["machine"]
+        );
     }
     let l = &r["loop"];
     assert_eq!(l["ticks"].as_u64(), Some(2000));
     assert!(l["deadline_misses"].as_u64().unwrap() <= 2000);
-    assert_eq!(l["states_logged"].as_u64().unwrap() + l["states_lost"].as_u64().unwrap(), l["states_published"].as_u64().unwrap());
-    for h in ["wakeup", "response", "plant_compute", "period_interval", "controller_compute"] {
+    assert_eq!(
+        l["states_logged"].as_u64().unwrap() + l["states_lost"].as_u64().unwrap(),
+        l["states_published"].as_u64().unwrap()
+    );
+    for h in [
+        "wakeup",
+        "response",
+        "plant_compute",
+        "period_interval",
+        "controller_compute",
+    ] {
         assert_ordered(h, &l["latency_ns"][h]);
     }
     // Every tick recorded one wake-up latency.
@@ -48,7 +91,9 @@ fn jitter_benchmark_report_is_complete_and_consistent() {
         assert!(c["cycles"].as_u64().unwrap() > 1000, "{c}");
         assert!(c["over_period_wakeups"].as_u64().unwrap() <= c["cycles"].as_u64().unwrap());
         assert_ordered("cyclictest", &c["wakeup_ns"]);
-        assert!(r["ratios_loop_over_cyclictest"]["wakeup_p99"].as_f64().is_some());
+        assert!(r["ratios_loop_over_cyclictest"]["wakeup_p99"]
+            .as_f64()
+            .is_some());
     } else {
         eprintln!("cyclictest not installed: loop-only report checked");
     }
@@ -58,20 +103,45 @@ fn jitter_benchmark_report_is_complete_and_consistent() {
 fn ipc_benchmark_report_is_complete_and_consistent() {
     let dir = Scratch::new("ipc");
     let out = run(
-        Command::new(bin("fuzzyloop")).args(["bench", "ipc", "--iterations", "300", "--out"]).arg(dir.path()),
+        Command::new(bin("fuzzyloop"))
+            .args(["bench", "ipc", "--iterations", "300", "--out"])
+            .arg(dir.path()),
         Duration::from_secs(120),
     );
-    assert!(out.status.success(), "{}\n{}", String::from_utf8_lossy(&out.stdout), stderr(&out));
-    let json = std::fs::read_dir(dir.path()).unwrap().flatten().map(|e| e.path()).find(|p| p.extension().is_some_and(|e| e == "json")).expect("json");
+    assert!(
+        out.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        stderr(&out)
+    );
+    let json = std::fs::read_dir(dir.path())
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| p.extension().is_some_and(|e| e == "json"))
+        .expect("json");
     let r = read_json(&json);
-    for case in ["threads_busy_wait_floor", "iceoryx2_two_process_busy_wait", "iceoryx2_two_process_event"] {
+    for case in [
+        "threads_busy_wait_floor",
+        "iceoryx2_two_process_busy_wait",
+        "iceoryx2_two_process_event",
+    ] {
         for k in ["one_way_ns", "round_trip_ns"] {
             let p = &r["cases"][case][k];
             assert_eq!(p["count"].as_u64(), Some(300), "{case}.{k}");
-            let v: Vec<u64> = ["p50", "p90", "p99", "p99_9", "max"].iter().map(|q| p[*q].as_u64().unwrap()).collect();
-            assert!(v.windows(2).all(|w| w[0] <= w[1]), "{case}.{k} out of order: {p}");
+            let v: Vec<u64> = ["p50", "p90", "p99", "p99_9", "max"]
+                .iter()
+                .map(|q| p[*q].as_u64().unwrap())
+                .collect();
+            assert!(
+                v.windows(2).all(|w| w[0] <= w[1]),
+                "{case}.{k} out of order: {p}"
+            );
         }
         // A round trip contains a one-way trip.
-        assert!(r["cases"][case]["round_trip_ns"]["p50"].as_u64() >= r["cases"][case]["one_way_ns"]["p50"].as_u64());
+        assert!(
+            r["cases"][case]["round_trip_ns"]["p50"].as_u64()
+                >= r["cases"][case]["one_way_ns"]["p50"].as_u64()
+        );
     }
 }

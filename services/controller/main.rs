@@ -99,7 +99,11 @@ fn run(cli: Cli) -> Result<()> {
         cfg.controller.law,
         rt.describe()
     );
-    service::mark_ready(&run_dir, "controller")?;
+    let notify = service::SdNotify::from_env();
+    service::mark_ready(&run_dir, "controller", &notify)?;
+    // Fed once per loop iteration (≥ 20 Hz, states or not): a hung controller stops feeding it
+    // and systemd restarts it while the plant holds its safe state.
+    let mut watchdog = service::WatchdogFeeder::new(&notify);
 
     let mut compute = LatencyHistogram::new();
     let mut wake = LatencyHistogram::new();
@@ -122,6 +126,7 @@ fn run(cli: Cli) -> Result<()> {
     let mut last_error: Option<String> = None;
 
     while !service::terminated(&term) {
+        watchdog.feed(now_ns());
         // read: newest state (older ones are stale: their deadline has passed).
         if !busy {
             ports.wait_state_event(Duration::from_millis(50));

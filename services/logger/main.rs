@@ -45,13 +45,18 @@ struct Stream {
     lost: u64,
     next: u64,
     out_of_order: u64,
+    restarts: u64,
 }
 
 impl Stream {
     /// Account sample number `seq` of the sender's own count.
     fn see(&mut self, seq: u64) {
         self.received += 1;
-        if seq >= self.next {
+        if seq == 0 && self.next > 0 {
+            // The sender restarted (e.g. systemd restarted the controller): a new count.
+            self.restarts += 1;
+            self.next = 1;
+        } else if seq >= self.next {
             self.lost += seq - self.next;
             self.next = seq + 1;
         } else {
@@ -115,6 +120,27 @@ fn write_row(
     }
 }
 
+fn open_new_log(dir: &std::path::Path) -> Result<(std::path::PathBuf, std::fs::File)> {
+    for i in 1..10_000 {
+        let name = if i == 1 {
+            "log.csv".to_string()
+        } else {
+            format!("log-{i}.csv")
+        };
+        let path = dir.join(name);
+        match std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&path)
+        {
+            Ok(f) => return Ok((path, f)),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(e).with_context(|| format!("cannot create {}", path.display())),
+        }
+    }
+    anyhow::bail!("{} already holds 9999 logs; move them away", dir.display())
+}
+
 fn run(cli: Cli) -> Result<()> {
     let cfg = cli.common.load()?;
     let run_dir = cli.common.run_dir();
@@ -125,21 +151,14 @@ fn run(cli: Cli) -> Result<()> {
     let node = instance.node(Role::Logger)?;
     let ports = instance.logger_ports::<N>(&node, cfg.ipc.logger_buffer)?;
 
-    let log_path = run_dir.join("log.csv");
-    // create_new: never overwrite an earlier run's log.
-    let file = std::fs::OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .open(&log_path)
-        .with_context(|| {
-            format!(
-                "cannot create {} (it must not exist yet)",
-                log_path.display()
-            )
-        })?;
+    // Never overwrite an earlier log: log.csv, else log-2.csv, log-3.csv, … (a restarted logger
+    // under systemd starts a new file next to the old one).
+    let (log_path, file) = open_new_log(&run_dir)?;
     let mut w = BufWriter::with_capacity(1 << 16, file);
     writeln!(w, "{},{}", csv_header(), TIMING_HEADER).context("writing log header")?;
-    service::mark_ready(&run_dir, "logger")?;
+    let notify = service::SdNotify::from_env();
+    service::mark_ready(&run_dir, "logger", &notify)?;
+    let mut watchdog = service::WatchdogFeeder::new(&notify);
     tracing::info!(
         "logger of instance {:?} writing {}",
         instance.name(),
@@ -210,6 +229,7 @@ fn run(cli: Cli) -> Result<()> {
         if finish {
             break;
         }
+        watchdog.feed(fuzzyloop_rt::now_ns());
         std::thread::sleep(Duration::from_millis(2));
     }
     // Flush and fsync: the file is complete up to the last full row even on errors.
@@ -228,6 +248,7 @@ fn run(cli: Cli) -> Result<()> {
         "states_out_of_order": states.out_of_order,
         "commands_received": commands.received,
         "commands_lost": commands.lost,
+        "controller_restarts": commands.restarts,
         "commands_unjoined": pending_cmds.len(),
         "error": write_error,
     });

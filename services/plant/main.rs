@@ -96,9 +96,11 @@ fn run(cli: Cli) -> Result<()> {
         }
         std::thread::sleep(Duration::from_millis(5));
     }
-    service::mark_ready(&run_dir, "plant")?;
+    let notify = service::SdNotify::from_env();
+    service::mark_ready(&run_dir, "plant", &notify)?;
+    let mut sd_watchdog = service::WatchdogFeeder::new(&notify);
 
-    let periods = cfg.periods();
+    let periods = cli.common.periods(&cfg);
     let period_ns = (cfg.timing.period * 1e9).round() as u64;
     let watchdog = cfg.rt.watchdog_periods as u64;
     let status_every = (0.25 / cfg.timing.period).max(1.0) as u64;
@@ -127,6 +129,7 @@ fn run(cli: Cli) -> Result<()> {
         sleep_until_ns(t_tick);
         let t_wake = now_ns();
         wakeup.record(t_wake as i64 - t_tick as i64);
+        sd_watchdog.feed(t_wake);
         if k > 0 {
             interval.record(t_wake as i64 - last_wake as i64);
         }

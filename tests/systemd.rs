@@ -1,0 +1,309 @@
+//! The systemd units: verified by systemd-analyze, and run under a real systemd booted as
+//! PID 1 of private namespaces (tests/systemd/harness.sh, after shared/spec/systemd-testing.md).
+
+mod common;
+
+use common::*;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+fn have(cmd: &str) -> bool {
+    Command::new("sh")
+        .args(["-c", &format!("command -v {cmd} >/dev/null 2>&1")])
+        .status()
+        .map(|s| s.success())
+        .unwrap_or(false)
+}
+
+fn install_to(dir: &Path) -> PathBuf {
+    let units = dir.join("units");
+    let out = run(
+        Command::new(bin("fuzzyloop"))
+            .args(["install-units", "--no-user", "--prefix"])
+            .arg(dir.join("prefix"))
+            .arg("--unit-dir")
+            .arg(&units)
+            .arg("--config-dir")
+            .arg(dir.join("etc")),
+        Duration::from_secs(30),
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    units
+}
+
+#[test]
+fn units_pass_systemd_analyze_verify() {
+    if !have("systemd-analyze") {
+        eprintln!("skipped: systemd-analyze not installed (apt-get install systemd)");
+        return;
+    }
+    let dir = Scratch::new("verify");
+    let units = install_to(dir.path());
+    // Templates are verified through an instance name next to them.
+    let mut args: Vec<PathBuf> = Vec::new();
+    for t in [
+        "fuzzyloop-plant@",
+        "fuzzyloop-controller@",
+        "fuzzyloop-logger@",
+    ] {
+        args.push(units.join(format!("{t}fuzzyloop.service")));
+    }
+    args.push(units.join("fuzzyloop-prepare.service"));
+    args.push(units.join("fuzzyloop@fuzzyloop.target"));
+    args.push(units.join("fuzzyloop.target"));
+    let out = run(
+        Command::new("systemd-analyze")
+            .arg("verify")
+            .args(&args)
+            .env("SYSTEMD_UNIT_PATH", format!("{}:", units.display())),
+        Duration::from_secs(30),
+    );
+    let e = stderr(&out);
+    // The fuzzyloop user exists only after install-units on the target machine.
+    let real: Vec<&str> = e
+        .lines()
+        .filter(|l| {
+            !l.trim().is_empty()
+                && !l.contains("User=")
+                && !l.contains("Group=")
+                && !l.contains("fuzzyloop: ")
+        })
+        .collect();
+    assert!(
+        out.status.success() || real.is_empty(),
+        "systemd-analyze verify:\n{e}"
+    );
+    assert!(real.is_empty(), "systemd-analyze verify complained:\n{e}");
+}
+
+struct Guest {
+    name: String,
+    harness: PathBuf,
+}
+
+impl Guest {
+    fn exec(&self, args: &[&str]) -> std::process::Output {
+        run(
+            Command::new(&self.harness)
+                .args(["exec", &self.name])
+                .args(args),
+            Duration::from_secs(90),
+        )
+    }
+    fn sh(&self, script: &str) -> String {
+        let o = self.exec(&["sh", "-c", script]);
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    }
+}
+
+impl Drop for Guest {
+    fn drop(&mut self) {
+        let _ = run(
+            Command::new(&self.harness).args(["stop", &self.name]),
+            Duration::from_secs(60),
+        );
+    }
+}
+
+fn wait_until(what: &str, timeout: Duration, mut f: impl FnMut() -> bool) -> Duration {
+    let start = Instant::now();
+    while !f() {
+        assert!(
+            start.elapsed() < timeout,
+            "timed out after {timeout:?} waiting for {what}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    start.elapsed()
+}
+
+fn status(g: &Guest) -> Option<serde_json::Value> {
+    let o = g.exec(&["/usr/local/bin/fuzzyloop", "status", "--json"]);
+    serde_json::from_slice(&o.stdout).ok()
+}
+
+fn log_rows(g: &Guest) -> Vec<u64> {
+    g.sh("cat /var/lib/fuzzyloop/fuzzyloop/log.csv 2>/dev/null | tail -n +2 | cut -d, -f1")
+        .lines()
+        .filter_map(|l| l.trim().parse().ok())
+        .collect()
+}
+
+#[test]
+fn target_runs_supervises_and_stops_under_real_systemd() {
+    let root = unsafe { libc::geteuid() } == 0;
+    if !root || !Path::new("/lib/systemd/systemd").exists() || !have("unshare") || !have("nsenter")
+    {
+        eprintln!("skipped: needs root, /lib/systemd/systemd, unshare and nsenter to boot a systemd in namespaces");
+        return;
+    }
+    if !Path::new("/sys/fs/cgroup/unified").is_dir()
+        && !Path::new("/sys/fs/cgroup/cgroup.controllers").exists()
+    {
+        eprintln!("skipped: no cgroup v2 hierarchy to give the guest systemd");
+        return;
+    }
+    let x = Scratch::new("systemd");
+    std::fs::create_dir_all(x.path().join("bin")).unwrap();
+    for b in [
+        "fuzzyloop",
+        "fuzzyloop-plant",
+        "fuzzyloop-controller",
+        "fuzzyloop-logger",
+    ] {
+        std::fs::copy(bin(b), x.path().join("bin").join(b)).unwrap();
+    }
+    let harness = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/systemd/harness.sh");
+    let name = instance("sd");
+    let t0 = Instant::now();
+    let boot = run(
+        Command::new(&harness).args(["start", &name]).arg(x.path()),
+        Duration::from_secs(60),
+    );
+    let g = Guest {
+        name: name.clone(),
+        harness: harness.clone(),
+    };
+    assert!(
+        boot.status.success(),
+        "guest did not boot: {}\n{}",
+        stderr(&boot),
+        std::fs::read_to_string(x.path().join("boot.log")).unwrap_or_default()
+    );
+    let boot_time = t0.elapsed();
+
+    let inst = g.exec(&["/srv/fuzzyloop-test/bin/fuzzyloop", "install-units"]);
+    assert!(inst.status.success(), "install-units: {}", stderr(&inst));
+    assert!(g.exec(&["systemctl", "daemon-reload"]).status.success());
+    let t1 = Instant::now();
+    let start = g.exec(&["timeout", "40", "systemctl", "start", "fuzzyloop.target"]);
+    let start_time = t1.elapsed();
+    let units = [
+        "fuzzyloop-logger@fuzzyloop.service",
+        "fuzzyloop-controller@fuzzyloop.service",
+        "fuzzyloop-plant@fuzzyloop.service",
+    ];
+    let journal = |g: &Guest| g.sh("journalctl --no-pager -n 80 -u 'fuzzyloop-*' 2>&1");
+    assert!(
+        start.status.success(),
+        "start failed: {}\n{}",
+        stderr(&start),
+        journal(&g)
+    );
+    for u in units {
+        let st = g.sh(&format!("systemctl is-active {u}"));
+        assert_eq!(st.trim(), "active", "{u}: {st}\n{}", journal(&g));
+    }
+    // Real time came from the units (the process reports inherited FIFO).
+    let sched =
+        g.sh("chrt -p $(systemctl show -p MainPID --value fuzzyloop-plant@fuzzyloop.service)");
+    assert!(
+        sched.contains("SCHED_FIFO") && sched.contains("80"),
+        "plant scheduling: {sched}"
+    );
+
+    // The log grows, with consecutive sequence numbers.
+    wait_until("log rows", Duration::from_secs(10), || {
+        log_rows(&g).len() > 500
+    });
+    let a = log_rows(&g);
+    std::thread::sleep(Duration::from_millis(500));
+    let b = log_rows(&g);
+    assert!(
+        b.len() > a.len(),
+        "log did not grow: {} -> {}",
+        a.len(),
+        b.len()
+    );
+    assert!(
+        b.windows(2).all(|w| w[1] == w[0] + 1),
+        "log sequence numbers not consecutive"
+    );
+    let before = status(&g).expect("fuzzyloop status --json");
+    assert!(before["ticks"].as_u64().unwrap() > 500, "{before}");
+
+    // SIGKILL the controller: systemd restarts it, the plant covers the gap with its safe state.
+    let pid_before =
+        g.sh("systemctl show -p MainPID --value fuzzyloop-controller@fuzzyloop.service");
+    let t2 = Instant::now();
+    assert!(g
+        .exec(&[
+            "systemctl",
+            "kill",
+            "-s",
+            "SIGKILL",
+            "fuzzyloop-controller@fuzzyloop.service"
+        ])
+        .status
+        .success());
+    let restart_time = wait_until("controller restart", Duration::from_secs(20), || {
+        let pid = g.sh("systemctl show -p MainPID --value fuzzyloop-controller@fuzzyloop.service");
+        let active = g.sh("systemctl is-active fuzzyloop-controller@fuzzyloop.service");
+        pid.trim() != pid_before.trim() && pid.trim() != "0" && active.trim() == "active"
+    });
+    let _ = t2;
+    let n_restarts =
+        g.sh("systemctl show -p NRestarts --value fuzzyloop-controller@fuzzyloop.service");
+    assert!(
+        n_restarts.trim().parse::<u64>().unwrap_or(0) >= 1,
+        "NRestarts = {n_restarts}"
+    );
+    // Misses were counted, the safe state was reached, and it is left again.
+    wait_until("loop to resume", Duration::from_secs(20), || {
+        status(&g).is_some_and(|s| {
+            s["safe_state"] == false && s["safe_state_entries"].as_u64().unwrap_or(0) >= 1
+        })
+    });
+    let after = status(&g).expect("status after restart");
+    assert!(
+        after["deadline_misses"].as_u64() > before["deadline_misses"].as_u64(),
+        "{before} -> {after}"
+    );
+    let m1 = after["deadline_misses"].as_u64().unwrap();
+    std::thread::sleep(Duration::from_secs(1));
+    let later = status(&g).expect("status later");
+    assert!(
+        later["ticks"].as_u64() > after["ticks"].as_u64(),
+        "loop stalled"
+    );
+    assert!(
+        later["deadline_misses"].as_u64().unwrap() < m1 + 100,
+        "still missing: {after} -> {later}"
+    );
+
+    // Stop: clean shutdown with summaries in the journal and no shared memory left.
+    let stop = g.exec(&["timeout", "40", "systemctl", "stop", "fuzzyloop.target"]);
+    assert!(stop.status.success(), "{}", stderr(&stop));
+    for u in units {
+        let st = g.sh(&format!("systemctl is-active {u}"));
+        assert_ne!(st.trim(), "active", "{u} still active");
+        let failed = g.sh(&format!("systemctl is-failed {u}"));
+        assert_ne!(
+            failed.trim(),
+            "failed",
+            "{u} failed on stop:\n{}",
+            journal(&g)
+        );
+    }
+    let j = journal(&g);
+    for needle in ["plant: ", "controller: ", "logger: "] {
+        assert!(
+            j.contains(needle),
+            "no {needle:?} summary in the journal:\n{j}"
+        );
+    }
+    // iceoryx2's one global id counter (…global_mgmt) stays by design; nothing of a service may.
+    let shm = g.sh("ls /dev/shm; ls /tmp/iceoryx2/services 2>/dev/null");
+    let left: Vec<&str> = shm
+        .lines()
+        .filter(|l| l.contains("iox2") && !l.ends_with(".global_mgmt"))
+        .collect();
+    assert!(left.is_empty(), "shared memory left behind:\n{shm}");
+    println!(
+        "systemd: boot {:.2} s, start target {:.2} s, controller restart after SIGKILL {:.2} s (RestartSec=200ms)",
+        boot_time.as_secs_f64(),
+        start_time.as_secs_f64(),
+        restart_time.as_secs_f64()
+    );
+}
