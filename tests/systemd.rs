@@ -272,6 +272,49 @@ fn target_runs_supervises_and_stops_under_real_systemd() {
         "still missing: {after} -> {later}"
     );
 
+    // A hung controller (SIGSTOP: alive, not feeding WatchdogSec=1s) is killed and restarted.
+    let restarts = |g: &Guest| {
+        g.sh("systemctl show -p NRestarts --value fuzzyloop-controller@fuzzyloop.service")
+            .trim()
+            .parse::<u64>()
+            .unwrap_or(0)
+    };
+    let r0 = restarts(&g);
+    assert!(g
+        .exec(&[
+            "systemctl",
+            "kill",
+            "-s",
+            "SIGSTOP",
+            "fuzzyloop-controller@fuzzyloop.service"
+        ])
+        .status
+        .success());
+    let hung_restart = wait_until(
+        "watchdog restart of a hung controller",
+        Duration::from_secs(20),
+        || {
+            restarts(&g) > r0
+                && g.sh("systemctl is-active fuzzyloop-controller@fuzzyloop.service")
+                    .trim()
+                    == "active"
+        },
+    );
+    assert!(
+        g.sh("journalctl --no-pager -u fuzzyloop-controller@fuzzyloop.service")
+            .contains("Watchdog timeout"),
+        "not restarted by the watchdog"
+    );
+    wait_until(
+        "loop to resume after the hang",
+        Duration::from_secs(20),
+        || status(&g).is_some_and(|s| s["safe_state"] == false),
+    );
+    println!(
+        "systemd: hung controller restarted by the watchdog after {:.2} s",
+        hung_restart.as_secs_f64()
+    );
+
     // Stop: clean shutdown with summaries in the journal and no shared memory left.
     let stop = g.exec(&["timeout", "40", "systemctl", "stop", "fuzzyloop.target"]);
     assert!(stop.status.success(), "{}", stderr(&stop));
