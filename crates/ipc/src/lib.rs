@@ -286,34 +286,26 @@ impl Instance {
             .try_into()
             .map_err(|e| service_err("service name", &name, e))?;
         let (spec, verifier) = Self::attributes::<N>();
-        let open = node
-            .service_builder(&sname)
-            .publish_subscribe::<T>()
-            .enable_safe_overflow(true)
-            .subscriber_max_buffer_size(max_buffer)
-            .subscriber_max_borrowed_samples(2)
-            .history_size(0)
-            .max_publishers(2)
-            .max_subscribers(8)
-            .max_nodes(16)
-            .open_with_attributes(&verifier);
+        // One QoS for every opener and creator, so any process may be first.
+        let builder = || {
+            node.service_builder(&sname)
+                .publish_subscribe::<T>()
+                .enable_safe_overflow(true)
+                .subscriber_max_buffer_size(max_buffer)
+                .subscriber_max_borrowed_samples(2)
+                .history_size(0)
+                .max_publishers(2)
+                .max_subscribers(8)
+                .max_nodes(16)
+        };
+        let open = builder().open_with_attributes(&verifier);
         use iceoryx2::service::builder::publish_subscribe::{
             PublishSubscribeCreateError, PublishSubscribeOpenError,
         };
         match open {
             Ok(f) => Ok(f),
             Err(PublishSubscribeOpenError::DoesNotExist) => {
-                let created = node
-                    .service_builder(&sname)
-                    .publish_subscribe::<T>()
-                    .enable_safe_overflow(true)
-                    .subscriber_max_buffer_size(max_buffer)
-                    .subscriber_max_borrowed_samples(2)
-                    .history_size(0)
-                    .max_publishers(2)
-                    .max_subscribers(8)
-                    .max_nodes(16)
-                    .create_with_attributes(&spec);
+                let created = builder().create_with_attributes(&spec);
                 match created {
                     Ok(f) => Ok(f),
                     // Lost a race with a peer starting at the same moment: open what it made.
@@ -354,6 +346,20 @@ impl Instance {
             .map_err(|e| service_err("event", &name, e))
     }
 
+    fn listener(&self, node: &Node<Svc>, what: &'static str) -> Result<Listener<Svc>, IpcError> {
+        self.event(node, what)?
+            .listener_builder()
+            .create()
+            .map_err(|e| service_err("listener", what, e))
+    }
+
+    fn notifier(&self, node: &Node<Svc>, what: &'static str) -> Result<Notifier<Svc>, IpcError> {
+        self.event(node, what)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| service_err("notifier", what, e))
+    }
+
     /// The plant's ports.
     pub fn plant_ports<const N: usize>(
         &self,
@@ -365,29 +371,11 @@ impl Instance {
         let command = self.pubsub::<CommandSample<N>, N>(node, "command", buf)?;
         let status = self.pubsub::<LoopStatus, N>(node, "status", 4)?;
         Ok(PlantPorts {
-            state_publisher: state
-                .publisher_builder()
-                .create()
-                .map_err(|e| service_err("publisher", "state", e))?,
-            state_notifier: self
-                .event(node, "state-event")?
-                .notifier_builder()
-                .create()
-                .map_err(|e| service_err("notifier", "state-event", e))?,
-            command_subscriber: command
-                .subscriber_builder()
-                .buffer_size(8)
-                .create()
-                .map_err(|e| service_err("subscriber", "command", e))?,
-            command_listener: self
-                .event(node, "command-event")?
-                .listener_builder()
-                .create()
-                .map_err(|e| service_err("listener", "command-event", e))?,
-            status_publisher: status
-                .publisher_builder()
-                .create()
-                .map_err(|e| service_err("publisher", "status", e))?,
+            state_publisher: publisher(&state, "state")?,
+            state_notifier: self.notifier(node, "state-event")?,
+            command_subscriber: subscriber(&command, 8, "command")?,
+            command_listener: self.listener(node, "command-event")?,
+            status_publisher: publisher(&status, "status")?,
             command_service: command,
         })
     }
@@ -402,25 +390,10 @@ impl Instance {
         let state = self.pubsub::<StateSample<N>, N>(node, "state", buf)?;
         let command = self.pubsub::<CommandSample<N>, N>(node, "command", buf)?;
         Ok(ControllerPorts {
-            state_subscriber: state
-                .subscriber_builder()
-                .buffer_size(8)
-                .create()
-                .map_err(|e| service_err("subscriber", "state", e))?,
-            state_listener: self
-                .event(node, "state-event")?
-                .listener_builder()
-                .create()
-                .map_err(|e| service_err("listener", "state-event", e))?,
-            command_publisher: command
-                .publisher_builder()
-                .create()
-                .map_err(|e| service_err("publisher", "command", e))?,
-            command_notifier: self
-                .event(node, "command-event")?
-                .notifier_builder()
-                .create()
-                .map_err(|e| service_err("notifier", "command-event", e))?,
+            state_subscriber: subscriber(&state, 8, "state")?,
+            state_listener: self.listener(node, "state-event")?,
+            command_publisher: publisher(&command, "command")?,
+            command_notifier: self.notifier(node, "command-event")?,
             state_service: state,
         })
     }
@@ -435,16 +408,8 @@ impl Instance {
         let state = self.pubsub::<StateSample<N>, N>(node, "state", buf)?;
         let command = self.pubsub::<CommandSample<N>, N>(node, "command", buf)?;
         Ok(LoggerPorts {
-            state_subscriber: state
-                .subscriber_builder()
-                .buffer_size(buf)
-                .create()
-                .map_err(|e| service_err("subscriber", "state", e))?,
-            command_subscriber: command
-                .subscriber_builder()
-                .buffer_size(buf)
-                .create()
-                .map_err(|e| service_err("subscriber", "command", e))?,
+            state_subscriber: subscriber(&state, buf, "state")?,
+            command_subscriber: subscriber(&command, buf, "command")?,
             state_service: state,
         })
     }
@@ -454,13 +419,32 @@ impl Instance {
         &self,
         node: &Node<Svc>,
     ) -> Result<Subscriber<Svc, LoopStatus, ()>, IpcError> {
-        let status = self.pubsub::<LoopStatus, N>(node, "status", 4)?;
-        status
-            .subscriber_builder()
-            .buffer_size(4)
-            .create()
-            .map_err(|e| service_err("subscriber", "status", e))
+        subscriber(
+            &self.pubsub::<LoopStatus, N>(node, "status", 4)?,
+            4,
+            "status",
+        )
     }
+}
+
+fn publisher<T: Debug + ZeroCopySend + Copy>(
+    f: &PubSubFactory<Svc, T, ()>,
+    what: &'static str,
+) -> Result<Publisher<Svc, T, ()>, IpcError> {
+    f.publisher_builder()
+        .create()
+        .map_err(|e| service_err("publisher", what, e))
+}
+
+fn subscriber<T: Debug + ZeroCopySend + Copy>(
+    f: &PubSubFactory<Svc, T, ()>,
+    buffer: usize,
+    what: &'static str,
+) -> Result<Subscriber<Svc, T, ()>, IpcError> {
+    f.subscriber_builder()
+        .buffer_size(buffer)
+        .create()
+        .map_err(|e| service_err("subscriber", what, e))
 }
 
 fn publish<T: Debug + ZeroCopySend + Copy>(
