@@ -240,3 +240,69 @@ fn leftovers_of_a_killed_process_are_cleaned_at_start() {
     );
     assert_eq!(services_of(&inst), Vec::<String>::new());
 }
+
+#[test]
+fn a_full_disk_stops_the_logger_cleanly_and_leaves_whole_rows() {
+    // A 200 KiB tmpfs as the logger's run directory, in a private mount namespace.
+    let root = unsafe { libc::geteuid() } == 0;
+    let have_unshare = Command::new("unshare")
+        .arg("--version")
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    if !root || !have_unshare {
+        eprintln!("skipped: needs root and util-linux unshare to mount a small tmpfs in a private namespace");
+        return;
+    }
+    let dir = Scratch::new("full");
+    let small = dir.path().join("small");
+    let out = dir.path().join("out");
+    std::fs::create_dir_all(&small).unwrap();
+    std::fs::create_dir_all(&out).unwrap();
+    let inst = instance("full");
+    let script = format!(
+        "mount -t tmpfs -o size=200k tmpfs {small}
+         {logger} --instance {inst} --run-dir {small} 2> {out}/logger.err & L=$!
+         sleep 0.3
+         {ctrl} --instance {inst} --run-dir {out} 2> {out}/ctrl.err &
+         sleep 0.3
+         {plant} --instance {inst} --run-dir {out} --duration 3s 2> {out}/plant.err; echo $? > {out}/plant.rc
+         wait $L; echo $? > {out}/logger.rc
+         wait
+         cp {small}/log.csv {out}/log.csv",
+        small = small.display(),
+        out = out.display(),
+        logger = bin("fuzzyloop-logger").display(),
+        ctrl = bin("fuzzyloop-controller").display(),
+        plant = bin("fuzzyloop-plant").display(),
+    );
+    let o = run(
+        Command::new("unshare").args(["--mount", "--propagation", "private", "sh", "-c", &script]),
+        T,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let read = |f: &str| std::fs::read_to_string(out.join(f)).unwrap_or_default();
+    // The loop itself never noticed: the plant ran its 3 s and exited 0.
+    assert_eq!(read("plant.rc").trim(), "0", "plant: {}", read("plant.err"));
+    // The logger says what happened and what to do, and exits non-zero.
+    assert_ne!(read("logger.rc").trim(), "0");
+    let e = read("logger.err");
+    assert!(
+        e.contains("No space left") && e.contains("free disk space"),
+        "{e}"
+    );
+    // The log holds only whole rows: header + rows, every line with all fields, seq 0, 1, 2, ...
+    let log = read("log.csv");
+    assert!(log.ends_with('\n'));
+    let lines: Vec<&str> = log.lines().collect();
+    assert!(lines.len() > 100, "only {} lines", lines.len());
+    let width = lines[0].split(',').count();
+    for (i, l) in lines.iter().enumerate().skip(1) {
+        assert_eq!(l.split(',').count(), width, "line {i} is cut: {l:?}");
+        assert_eq!(
+            l.split(',').next().unwrap().parse::<usize>().unwrap(),
+            i - 1
+        );
+    }
+    assert_eq!(services_of(&inst), Vec::<String>::new());
+}

@@ -120,6 +120,39 @@ fn write_row(
     }
 }
 
+/// Cut `file` back to just after its last newline; returns the number of complete data rows
+/// (lines after the header). Reads backwards in 64 KiB steps, so a large log costs little.
+fn truncate_to_last_row(file: &std::fs::File) -> std::io::Result<u64> {
+    use std::io::{Read, Seek, SeekFrom};
+    let mut f = file;
+    let len = f.metadata()?.len();
+    let mut end = len;
+    let mut keep = 0u64;
+    let mut buf = vec![0u8; 1 << 16];
+    while end > 0 {
+        let start = end.saturating_sub(buf.len() as u64);
+        let n = (end - start) as usize;
+        f.seek(SeekFrom::Start(start))?;
+        f.read_exact(&mut buf[..n])?;
+        if let Some(i) = buf[..n].iter().rposition(|&b| b == b'\n') {
+            keep = start + i as u64 + 1;
+            break;
+        }
+        end = start;
+    }
+    file.set_len(keep)?;
+    f.seek(SeekFrom::Start(0))?;
+    let mut lines = 0u64;
+    loop {
+        let n = f.read(&mut buf)?;
+        if n == 0 {
+            break;
+        }
+        lines += buf[..n].iter().filter(|&&b| b == b'\n').count() as u64;
+    }
+    Ok(lines.saturating_sub(1))
+}
+
 fn open_new_log(dir: &std::path::Path) -> Result<(std::path::PathBuf, std::fs::File)> {
     for i in 1..10_000 {
         let name = if i == 1 {
@@ -129,6 +162,7 @@ fn open_new_log(dir: &std::path::Path) -> Result<(std::path::PathBuf, std::fs::F
         };
         let path = dir.join(name);
         match std::fs::OpenOptions::new()
+            .read(true)
             .write(true)
             .create_new(true)
             .open(&path)
@@ -232,10 +266,30 @@ fn run(cli: Cli) -> Result<()> {
         watchdog.feed(fuzzyloop_rt::now_ns());
         std::thread::sleep(Duration::from_millis(2));
     }
-    // Flush and fsync: the file is complete up to the last full row even on errors.
-    let flushed = w.flush().and_then(|_| w.get_ref().sync_all());
-    if let (Err(e), None) = (flushed, &write_error) {
+    // Flush and fsync. On any write error (a full disk, say) drop what is still buffered and
+    // cut the file back to its last complete row, so the log never ends in half a line.
+    let flushed = if write_error.is_none() {
+        w.flush()
+    } else {
+        Ok(())
+    };
+    let (file, _unwritten) = w.into_parts();
+    if let Err(e) = flushed {
         write_error = Some(format!("flushing {} failed: {e}", log_path.display()));
+    }
+    if write_error.is_some() {
+        match truncate_to_last_row(&file) {
+            Ok(complete) => rows = complete,
+            Err(e) => {
+                write_error = Some(format!(
+                    "{}; and cutting it back to whole rows failed: {e}",
+                    write_error.unwrap_or_default()
+                ))
+            }
+        }
+    }
+    if let Err(e) = file.sync_all() {
+        write_error.get_or_insert(format!("fsync of {} failed: {e}", log_path.display()));
     }
     let summary = serde_json::json!({
         "role": "logger",
@@ -252,16 +306,19 @@ fn run(cli: Cli) -> Result<()> {
         "commands_unjoined": pending_cmds.len(),
         "error": write_error,
     });
-    let path =
-        service::write_summary(&run_dir, "logger", &summary).context("writing logger summary")?;
+    // On a full disk the summary may not fit either: say so, but report the log error first.
+    let path = match service::write_summary(&run_dir, "logger", &summary) {
+        Ok(p) => p.display().to_string(),
+        Err(e) if write_error.is_some() => format!("summary not written: {e:#}"),
+        Err(e) => return Err(e.context("writing logger summary")),
+    };
     eprintln!(
-        "logger: {rows} rows to {}; states received {} lost {}, commands received {} lost {} ({})",
+        "logger: {rows} rows to {}; states received {} lost {}, commands received {} lost {} ({path})",
         log_path.display(),
         states.received,
         states.lost,
         commands.received,
         commands.lost,
-        path.display()
     );
     if let Some(e) = write_error {
         anyhow::bail!(
