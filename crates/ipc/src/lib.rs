@@ -323,6 +323,18 @@ impl Instance {
                 service: name,
                 ours_dof: N,
             }),
+            Err(PublishSubscribeOpenError::DoesNotSupportRequestedMinBufferSize) => Err(IpcError::Service {
+                what: "service",
+                service: name,
+                reason: format!(
+                    "the running instance was set up with a smaller buffer than ipc.logger_buffer = {max_buffer}; give all three processes the same config"
+                ),
+            }),
+            Err(PublishSubscribeOpenError::InsufficientPermissions) => Err(IpcError::Service {
+                what: "service",
+                service: name,
+                reason: "it belongs to another user (iceoryx2 files are owner-only); run as the loop's user".into(),
+            }),
             Err(e) => Err(service_err("service", &name, e)),
         }
     }
