@@ -175,13 +175,7 @@ fn dimension_mismatch_is_refused_with_both_sizes() {
 #[test]
 fn unwritable_dev_shm_is_a_clear_error() {
     // A private mount namespace with a read-only /dev/shm (needs root and unshare).
-    let root = unsafe { libc::geteuid() } == 0;
-    let have_unshare = Command::new("unshare")
-        .arg("--version")
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    if !root || !have_unshare {
+    if !(is_root() && have("unshare")) {
         eprintln!("skipped: needs root and util-linux unshare to mount a read-only /dev/shm in a private namespace");
         return;
     }
@@ -244,13 +238,7 @@ fn leftovers_of_a_killed_process_are_cleaned_at_start() {
 #[test]
 fn a_full_disk_stops_the_logger_cleanly_and_leaves_whole_rows() {
     // A 200 KiB tmpfs as the logger's run directory, in a private mount namespace.
-    let root = unsafe { libc::geteuid() } == 0;
-    let have_unshare = Command::new("unshare")
-        .arg("--version")
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    if !root || !have_unshare {
+    if !(is_root() && have("unshare")) {
         eprintln!("skipped: needs root and util-linux unshare to mount a small tmpfs in a private namespace");
         return;
     }

@@ -8,14 +8,6 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-fn have(cmd: &str) -> bool {
-    Command::new("sh")
-        .args(["-c", &format!("command -v {cmd} >/dev/null 2>&1")])
-        .status()
-        .map(|s| s.success())
-        .unwrap_or(false)
-}
-
 fn install_to(dir: &Path) -> PathBuf {
     let units = dir.join("units");
     let out = run(
@@ -132,8 +124,10 @@ fn log_rows(g: &Guest) -> Vec<u64> {
 
 #[test]
 fn target_runs_supervises_and_stops_under_real_systemd() {
-    let root = unsafe { libc::geteuid() } == 0;
-    if !root || !Path::new("/lib/systemd/systemd").exists() || !have("unshare") || !have("nsenter")
+    if !is_root()
+        || !Path::new("/lib/systemd/systemd").exists()
+        || !have("unshare")
+        || !have("nsenter")
     {
         eprintln!("skipped: needs root, /lib/systemd/systemd, unshare and nsenter to boot a systemd in namespaces");
         return;

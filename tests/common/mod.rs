@@ -141,3 +141,18 @@ pub fn read_json(path: &Path) -> serde_json::Value {
     )
     .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
+
+/// True when running as root (tests that mount or boot namespaces need it).
+pub fn is_root() -> bool {
+    // SAFETY: geteuid has no preconditions.
+    unsafe { libc::geteuid() == 0 }
+}
+
+/// True when `cmd` is on PATH.
+pub fn have(cmd: &str) -> bool {
+    Command::new("sh")
+        .args(["-c", &format!("command -v {cmd} >/dev/null 2>&1")])
+        .status()
+        .map(|s| s.success())
+        .unwrap_or(false)
+}
