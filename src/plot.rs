@@ -33,6 +33,41 @@ fn ensure_font() -> Result<()> {
     .map_err(|e| anyhow!(e))
 }
 
+/// Mesh, one line per series (points passing `$keep`), legend: shared by every chart kind,
+/// whatever its coordinate types (linear or log axes).
+macro_rules! draw_chart {
+    ($chart:expr, $x_label:expr, $y_label:expr, $series:expr, $keep:expr) => {{
+        let mut chart = $chart.map_err(|e| anyhow!("{e}"))?;
+        chart
+            .configure_mesh()
+            .x_desc($x_label)
+            .y_desc($y_label)
+            .label_style(("sans-serif", 14))
+            .draw()
+            .map_err(|e| anyhow!("{e}"))?;
+        for s in $series {
+            let color = s.color;
+            chart
+                .draw_series(LineSeries::new(
+                    s.points.iter().copied().filter($keep),
+                    color.stroke_width(2),
+                ))
+                .map_err(|e| anyhow!("{e}"))?
+                .label(s.label)
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                });
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 14))
+            .draw()
+            .map_err(|e| anyhow!("{e}"))?;
+    }};
+}
+
 /// One curve of a panel.
 pub struct Series<'a> {
     pub label: &'a str,
@@ -101,42 +136,24 @@ pub fn write_png(path: &Path, panels: &[Panel], width: u32) -> Result<()> {
             .margin(10)
             .x_label_area_size(40)
             .y_label_area_size(70);
-        macro_rules! draw {
-            ($chart:expr) => {{
-                let mut chart = $chart.map_err(|e| anyhow!("{e}"))?;
-                chart
-                    .configure_mesh()
-                    .x_desc(panel.x_label)
-                    .y_desc(panel.y_label)
-                    .label_style(("sans-serif", 14))
-                    .draw()
-                    .map_err(|e| anyhow!("{e}"))?;
-                for s in &panel.series {
-                    let color = s.color;
-                    let pts = s.points.iter().copied().filter(|(x, y)| {
-                        x.is_finite() && y.is_finite() && (!panel.log_y || *y > 0.0)
-                    });
-                    chart
-                        .draw_series(LineSeries::new(pts, color.stroke_width(2)))
-                        .map_err(|e| anyhow!("{e}"))?
-                        .label(s.label)
-                        .legend(move |(x, y)| {
-                            PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-                        });
-                }
-                chart
-                    .configure_series_labels()
-                    .background_style(WHITE.mix(0.8))
-                    .border_style(BLACK)
-                    .label_font(("sans-serif", 14))
-                    .draw()
-                    .map_err(|e| anyhow!("{e}"))?;
-            }};
-        }
+        let keep =
+            |&(x, y): &(f64, f64)| x.is_finite() && y.is_finite() && (!panel.log_y || y > 0.0);
         if panel.log_y {
-            draw!(builder.build_cartesian_2d(x0..x1, (y0..y1).log_scale()));
+            draw_chart!(
+                builder.build_cartesian_2d(x0..x1, (y0..y1).log_scale()),
+                panel.x_label,
+                panel.y_label,
+                &panel.series,
+                keep
+            );
         } else {
-            draw!(builder.build_cartesian_2d(x0..x1, y0..y1));
+            draw_chart!(
+                builder.build_cartesian_2d(x0..x1, y0..y1),
+                panel.x_label,
+                panel.y_label,
+                &panel.series,
+                keep
+            );
         }
     }
     root.present()
@@ -169,46 +186,22 @@ pub fn write_ccdf_png(path: &Path, title: &str, series: &[Series]) -> Result<()>
     if !x0.is_finite() {
         (x0, x1) = (1.0, 10.0);
     }
-    let mut chart = ChartBuilder::on(&root)
+    let mut builder = ChartBuilder::on(&root);
+    builder
         .caption(title, ("sans-serif", 20))
         .margin(10)
         .x_label_area_size(40)
-        .y_label_area_size(70)
-        .build_cartesian_2d(
+        .y_label_area_size(70);
+    draw_chart!(
+        builder.build_cartesian_2d(
             (x0 / 1.2..x1 * 1.2).log_scale(),
-            (y0 / 2.0..1.5).log_scale(),
-        )
-        .map_err(|e| anyhow!("{e}"))?;
-    chart
-        .configure_mesh()
-        .x_desc("latency [us]")
-        .y_desc("P(latency > x)")
-        .label_style(("sans-serif", 14))
-        .draw()
-        .map_err(|e| anyhow!("{e}"))?;
-    for s in series {
-        let color = s.color;
-        chart
-            .draw_series(LineSeries::new(
-                s.points
-                    .iter()
-                    .copied()
-                    .filter(|(x, y)| *x > 0.0 && *y > 0.0),
-                color.stroke_width(2),
-            ))
-            .map_err(|e| anyhow!("{e}"))?
-            .label(s.label)
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-            });
-    }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 14))
-        .draw()
-        .map_err(|e| anyhow!("{e}"))?;
+            (y0 / 2.0..1.5).log_scale()
+        ),
+        "latency [us]",
+        "P(latency > x)",
+        series,
+        |&(x, y): &(f64, f64)| x > 0.0 && y > 0.0
+    );
     root.present()
         .map_err(|e| anyhow!("{e}"))
         .with_context(|| format!("writing {}", path.display()))?;
