@@ -296,14 +296,7 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
         })?;
         drop(_load);
         bar.inc(1);
-        let read = |name: &str| -> Result<Value> {
-            let p = run_dir.join(name);
-            serde_json::from_str(
-                &std::fs::read_to_string(&p)
-                    .with_context(|| format!("cannot read {}", p.display()))?,
-            )
-            .with_context(|| p.display().to_string())
-        };
+        let read = |name: &str| run::read_json(&run_dir.join(name));
         let plant = read("plant.json")?;
         let ph = read("plant-histograms.json")?;
         let ch = read("controller-histograms.json")?;

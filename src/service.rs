@@ -247,3 +247,22 @@ pub fn exit_with(result: Result<()>) -> std::process::ExitCode {
         }
     }
 }
+
+/// Apply a process's real-time request (mlockall, SCHED_FIFO `priority`, pin to `cpu`; -1 =
+/// not pinned) from `rt`, logging each setting that could not be applied (best effort) once.
+pub fn apply_rt_logged(
+    priority: u8,
+    cpu: i32,
+    rt: &fuzzyloop_config::RtConfig,
+) -> Result<fuzzyloop_rt::RtReport> {
+    let report = fuzzyloop_rt::apply_rt(&fuzzyloop_rt::RtRequest {
+        priority,
+        cpu: usize::try_from(cpu).ok(),
+        lock_memory: rt.lock_memory,
+        require: rt.require,
+    })?;
+    for w in &report.warnings {
+        tracing::warn!("real-time setting not applied, running best effort: {w}");
+    }
+    Ok(report)
+}

@@ -8,8 +8,8 @@ use fuzzyloop::service::{self, ServiceArgs};
 use fuzzyloop_engine::{ControllerTask, Measurement, MOTOR_DOF};
 use fuzzyloop_ipc::{Instance, Role};
 use fuzzyloop_rt::{
-    allocation_count, apply_rt, arm_pool, disarm_pool, now_ns, pool_allocation_count,
-    CountingAllocator, LatencyHistogram, RtRequest,
+    allocation_count, arm_pool, disarm_pool, now_ns, pool_allocation_count, CountingAllocator,
+    LatencyHistogram,
 };
 use fuzzyloop_samples::{
     CommandSample, StateSample, COMMAND_FLAG_OVER_GAIN_LIMIT, COMMAND_FLAG_SATURATED,
@@ -84,15 +84,7 @@ fn run(cli: Cli) -> Result<()> {
     let node = instance.node(Role::Controller)?;
     let ports = instance.controller_ports::<N>(&node, cfg.ipc.logger_buffer)?;
     let mut task = ControllerTask::from_config(&cfg)?;
-    let rt = apply_rt(&RtRequest {
-        priority: cfg.rt.controller_priority,
-        cpu: usize::try_from(cfg.rt.controller_cpu).ok(),
-        lock_memory: cfg.rt.lock_memory,
-        require: cfg.rt.require,
-    })?;
-    for w in &rt.warnings {
-        tracing::warn!("real-time setting not applied, running best effort: {w}");
-    }
+    let rt = service::apply_rt_logged(cfg.rt.controller_priority, cfg.rt.controller_cpu, &cfg.rt)?;
     tracing::info!(
         "controller of instance {:?} ({:?} law): {}",
         instance.name(),

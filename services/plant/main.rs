@@ -9,8 +9,8 @@ use fuzzyloop::service::{self, ServiceArgs};
 use fuzzyloop_engine::{PlantTask, MOTOR_DOF};
 use fuzzyloop_ipc::{Instance, LoopStatus, Role};
 use fuzzyloop_rt::{
-    allocation_count, apply_rt, arm_pool, disarm_pool, now_ns, pool_allocation_count,
-    sleep_until_ns, CountingAllocator, LatencyHistogram, RtRequest,
+    allocation_count, arm_pool, disarm_pool, now_ns, pool_allocation_count, sleep_until_ns,
+    CountingAllocator, LatencyHistogram,
 };
 use fuzzyloop_samples::{
     SampleHeader, StateSample, STATE_FLAG_COMMAND_MISSED, STATE_FLAG_SAFE_STATE,
@@ -70,15 +70,7 @@ fn run(cli: Cli) -> Result<()> {
     let ports = instance.plant_ports::<N>(&node, cfg.ipc.logger_buffer)?;
     let mut plant = PlantTask::from_config(&cfg)?;
 
-    let rt = apply_rt(&RtRequest {
-        priority: cfg.rt.plant_priority,
-        cpu: usize::try_from(cfg.rt.plant_cpu).ok(),
-        lock_memory: cfg.rt.lock_memory,
-        require: cfg.rt.require,
-    })?;
-    for w in &rt.warnings {
-        tracing::warn!("real-time setting not applied, running best effort: {w}");
-    }
+    let rt = service::apply_rt_logged(cfg.rt.plant_priority, cfg.rt.plant_cpu, &cfg.rt)?;
     tracing::info!("plant of instance {:?}: {}", instance.name(), rt.describe());
 
     // Wait for the controller before ticking.
