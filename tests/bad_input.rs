@@ -211,7 +211,7 @@ fn leftovers_of_a_killed_process_are_cleaned_at_start() {
         "SIGKILL should leave the services registered"
     );
     // A new run on the same instance cleans the dead node up and works.
-    let out = run(
+    run_ok(
         Command::new(bin("fuzzyloop"))
             .args([
                 "run",
@@ -225,12 +225,6 @@ fn leftovers_of_a_killed_process_are_cleaned_at_start() {
             ])
             .arg(dir.path()),
         T,
-    );
-    assert!(
-        out.status.success(),
-        "{}\n{}",
-        String::from_utf8_lossy(&out.stdout),
-        stderr(&out)
     );
     assert_eq!(services_of(&inst), Vec::<String>::new());
 }

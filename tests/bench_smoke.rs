@@ -23,7 +23,7 @@ fn assert_ordered(name: &str, p: &Value) {
 #[test]
 fn jitter_benchmark_report_is_complete_and_consistent() {
     let dir = Scratch::new("jitter");
-    let out = run(
+    run_ok(
         Command::new(bin("fuzzyloop"))
             .args([
                 "bench",
@@ -36,12 +36,6 @@ fn jitter_benchmark_report_is_complete_and_consistent() {
             ])
             .arg(dir.path()),
         Duration::from_secs(120),
-    );
-    assert!(
-        out.status.success(),
-        "{}\n{}",
-        String::from_utf8_lossy(&out.stdout),
-        stderr(&out)
     );
     let files: Vec<_> = std::fs::read_dir(dir.path())
         .unwrap()
@@ -102,17 +96,11 @@ fn jitter_benchmark_report_is_complete_and_consistent() {
 #[test]
 fn ipc_benchmark_report_is_complete_and_consistent() {
     let dir = Scratch::new("ipc");
-    let out = run(
+    run_ok(
         Command::new(bin("fuzzyloop"))
             .args(["bench", "ipc", "--iterations", "300", "--out"])
             .arg(dir.path()),
         Duration::from_secs(120),
-    );
-    assert!(
-        out.status.success(),
-        "{}\n{}",
-        String::from_utf8_lossy(&out.stdout),
-        stderr(&out)
     );
     let json = std::fs::read_dir(dir.path())
         .unwrap()

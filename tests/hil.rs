@@ -32,7 +32,7 @@ fn shared_run() -> &'static Run {
     RUN.get_or_init(|| {
         let scratch = Scratch::new("hil");
         let inst = instance("hil");
-        let out = run(
+        run_ok(
             Command::new(bin("fuzzyloop"))
                 .args([
                     "run",
@@ -46,12 +46,6 @@ fn shared_run() -> &'static Run {
                 ])
                 .arg(scratch.path()),
             Duration::from_secs(60),
-        );
-        assert!(
-            out.status.success(),
-            "fuzzyloop run failed:\n{}\n{}",
-            String::from_utf8_lossy(&out.stdout),
-            stderr(&out)
         );
         let dir = std::fs::read_dir(scratch.path())
             .unwrap()

@@ -104,6 +104,19 @@ pub fn run(cmd: &mut Command, timeout: Duration) -> Output {
     Guarded::spawn(cmd).wait(timeout)
 }
 
+/// [`run`], asserting a zero exit; a failure shows both output streams.
+pub fn run_ok(cmd: &mut Command, timeout: Duration) -> Output {
+    let out = run(cmd, timeout);
+    assert!(
+        out.status.success(),
+        "{cmd:?} failed ({}):\n{}\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        stderr(&out)
+    );
+    out
+}
+
 pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
