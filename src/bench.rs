@@ -430,7 +430,7 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
         rcfg.ipc.instance = format!("bench{}-{round}", std::process::id());
         let run_dir = run::run(RunOptions {
             config: rcfg,
-            out: work.clone(),
+            out: Some(work.clone()),
             require_rt: false,
             plots: false,
             quiet: true,
@@ -450,7 +450,7 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
         misses += plant.deadline_misses;
         safe_entries += plant.safe_state_entries;
         states_pub += plant.states_published;
-        states_recv += logger.states_received;
+        states_recv += logger.rows;
         states_lost += logger.states_lost;
         if round == 1 {
             // Time series of the response (command published − state published) from the log.

@@ -73,9 +73,9 @@ enum Command {
         /// --config, --instance, --duration (the processes' own loading and overrides).
         #[command(flatten)]
         config: ConfigArgs,
-        /// Parent directory of run directories.
-        #[arg(long, default_value = "runs")]
-        out: PathBuf,
+        /// Parent directory of run directories [default: logging.dir of the config, "runs"].
+        #[arg(long)]
+        out: Option<PathBuf>,
         /// Law (overrides controller.law).
         #[arg(long, value_enum)]
         controller: Option<ControllerChoice>,

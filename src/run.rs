@@ -12,10 +12,27 @@ use std::process::{Child, Command, Stdio};
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
+/// How often `run` restarts a logger that died while the loop ran.
+const MAX_LOGGER_RESTARTS: usize = 3;
+
+/// The newest log file of a run directory (log.csv, log-2.csv, …: the one a logger wrote last).
+fn newest_log(run_dir: &Path) -> Option<PathBuf> {
+    (1..10_000)
+        .map(|i| {
+            run_dir.join(if i == 1 {
+                "log.csv".to_string()
+            } else {
+                format!("log-{i}.csv")
+            })
+        })
+        .take_while(|p| p.exists())
+        .last()
+}
+
 /// Options of one supervised run.
 pub struct RunOptions {
     pub config: Config,
-    pub out: PathBuf,
+    pub out: Option<PathBuf>,
     pub require_rt: bool,
     pub plots: bool,
     pub quiet: bool,
@@ -88,8 +105,18 @@ impl TryWaitRef for Child {
 /// Start `role` from this executable under the name `fuzzyloop-<role>` (argv[0]), which is
 /// what selects the role and what `ps -f` shows.
 fn spawn(role: &'static str, exe: &Path, args: &[String], run_dir: &Path) -> Result<Proc> {
+    spawn_as(role, &format!("{role}.log"), exe, args, run_dir)
+}
+
+fn spawn_as(
+    role: &'static str,
+    log_name: &str,
+    exe: &Path,
+    args: &[String],
+    run_dir: &Path,
+) -> Result<Proc> {
     use std::os::unix::process::CommandExt;
-    let log = run_dir.join(format!("{role}.log"));
+    let log = run_dir.join(log_name);
     let f =
         std::fs::File::create(&log).with_context(|| format!("cannot create {}", log.display()))?;
     let name = format!("fuzzyloop-{role}");
@@ -110,6 +137,16 @@ fn wait_ready(
     timeout: Duration,
     term: &std::sync::atomic::AtomicBool,
 ) -> Result<()> {
+    wait_marker(p, &format!("{}.log", p.role), run_dir, timeout, term)
+}
+
+fn wait_marker(
+    p: &mut Proc,
+    log_name: &str,
+    run_dir: &Path,
+    timeout: Duration,
+    term: &std::sync::atomic::AtomicBool,
+) -> Result<()> {
     let marker = run_dir.join(format!("{}.ready", p.role));
     let start = Instant::now();
     while !marker.exists() {
@@ -117,7 +154,7 @@ fn wait_ready(
             bail!(
                 "{} exited during start-up ({status}):\n{}",
                 p.role,
-                tail(&run_dir.join(format!("{}.log", p.role)), 10)
+                tail(&run_dir.join(log_name), 10)
             );
         }
         if term.load(Ordering::Relaxed) {
@@ -128,7 +165,7 @@ fn wait_ready(
                 "{} did not become ready within {:?}:\n{}",
                 p.role,
                 timeout,
-                tail(&run_dir.join(format!("{}.log", p.role)), 10)
+                tail(&run_dir.join(log_name), 10)
             );
         }
         std::thread::sleep(Duration::from_millis(5));
@@ -136,19 +173,81 @@ fn wait_ready(
     Ok(())
 }
 
-/// The three summaries of a finished run (`<run_dir>/<role>.json`).
+/// The summaries of a finished run (`<run_dir>/<role>.json`; one per logger that ran).
 pub struct Summaries {
     pub plant: PlantSummary,
     pub controller: ControllerSummary,
-    pub logger: LoggerSummary,
+    /// What the loggers logged, together (a logger restarted by the supervisor writes its own
+    /// file and summary).
+    pub logger: LogAccount,
+}
+
+/// The logging of a run across all its loggers, counted from the files themselves: a logger
+/// killed before its summary still left its rows.
+#[derive(Debug, Default)]
+pub struct LogAccount {
+    /// The log files in order, with their complete data rows.
+    pub files: Vec<(PathBuf, u64)>,
+    /// Rows in all files.
+    pub rows: u64,
+    /// States received by the loggers that wrote a summary.
+    pub states_received: u64,
+    /// States lost: published by the plant and in no log file (exact, across restarts).
+    pub states_lost: u64,
+    /// Commands received / lost (gaps) by the loggers that wrote a summary.
+    pub commands_received: u64,
+    pub commands_lost: u64,
+    /// Loggers that left no summary (killed).
+    pub without_summary: usize,
+    /// Summaries of the loggers, in file order.
+    pub summaries: Vec<LoggerSummary>,
+}
+
+impl LogAccount {
+    fn read(run_dir: &Path, states_published: u64) -> Result<Self> {
+        let mut a = Self::default();
+        for i in 1..10_000 {
+            let (log, name) = if i == 1 {
+                ("log.csv".to_string(), "logger".to_string())
+            } else {
+                (format!("log-{i}.csv"), format!("logger-{i}"))
+            };
+            let log = run_dir.join(log);
+            if !log.exists() {
+                break;
+            }
+            let text = std::fs::read(&log).with_context(|| format!("cannot read {}", log.display()))?;
+            // Complete rows only: lines ended by a newline, after the header.
+            let rows = (text.iter().filter(|&&b| b == b'\n').count() as u64).saturating_sub(1);
+            a.rows += rows;
+            a.files.push((log, rows));
+            let sp = run_dir.join(format!("{name}.json"));
+            if sp.exists() {
+                let s: LoggerSummary = summary::read(&sp)?;
+                a.states_received += s.states_received;
+                a.commands_received += s.commands_received;
+                a.commands_lost += s.commands_lost;
+                a.summaries.push(s);
+            } else {
+                a.without_summary += 1;
+            }
+        }
+        if a.files.is_empty() {
+            bail!("{} has no log (log.csv)", run_dir.display());
+        }
+        a.states_lost = states_published.saturating_sub(a.rows);
+        Ok(a)
+    }
 }
 
 impl Summaries {
     pub fn read(run_dir: &Path) -> Result<Self> {
+        let plant: PlantSummary = summary::read(&run_dir.join("plant.json"))?;
+        let logger = LogAccount::read(run_dir, plant.states_published)?;
         Ok(Self {
-            plant: summary::read(&run_dir.join("plant.json"))?,
             controller: summary::read(&run_dir.join("controller.json"))?,
-            logger: summary::read(&run_dir.join("logger.json"))?,
+            plant,
+            logger,
         })
     }
 }
@@ -196,6 +295,11 @@ impl DofVisitor for LogReport<'_> {
 pub fn run(opts: RunOptions) -> Result<PathBuf> {
     let cfg = &opts.config;
     let instance = Instance::new(&cfg.ipc.instance)?;
+    // One supervisor per instance, atomically (two runs started at the same instant both
+    // passed the registry check below and talked to each other's processes).
+    let _run_lock = instance
+        .lock("run", "fuzzyloop run")
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
     for role in [Role::Plant, Role::Controller, Role::Logger] {
         if let Some(pid) = instance.running(role) {
             bail!(
@@ -209,7 +313,11 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_millis())
         .unwrap_or(0);
-    let run_dir = opts.out.join(format!("{}-{stamp}", instance.name()));
+    let out = opts
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(&cfg.logging.dir));
+    let run_dir = out.join(format!("{}-{stamp}", instance.name()));
     std::fs::create_dir_all(&run_dir)
         .with_context(|| format!("cannot create run directory {}", run_dir.display()))?;
     let cfg_path = run_dir.join("config.toml");
@@ -230,6 +338,8 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
         args.push("--require-rt".into());
     }
     let mut procs: Vec<Proc> = Vec::new();
+    let mut logger_events: Vec<String> = Vec::new();
+    let mut logger_given_up = false;
     let started = Instant::now();
     let result = (|| -> Result<()> {
         for role in ["logger", "controller", "plant"] {
@@ -260,11 +370,16 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
             if term.load(Ordering::Relaxed) {
                 bail!("interrupted: stopping all processes");
             }
-            for p in procs.iter_mut() {
+            let mut logger_died = None;
+            for (i, p) in procs.iter_mut().enumerate() {
                 if let Some(st) = p.child.try_wait()? {
                     if p.role == "plant" && st.success() {
                         bar.finish_and_clear();
                         return Ok(());
+                    }
+                    if p.role == "logger" {
+                        logger_died = Some((i, st));
+                        break;
                     }
                     bail!(
                         "{} exited unexpectedly ({st}):\n{}",
@@ -272,6 +387,49 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
                         tail(&run_dir.join(format!("{}.log", p.role)), 10)
                     );
                 }
+            }
+            if let Some((i, st)) = logger_died {
+                // The loop is healthy: keep it running. Repair the dead logger's file (whole
+                // rows only) and start a new logger, which writes a new file (nothing is
+                // overwritten); after MAX_LOGGER_RESTARTS, go on without one.
+                procs.remove(i);
+                let repaired = newest_log(&run_dir).map(|p| {
+                    let rows = fuzzyloop_services::logger::repair_log(&p);
+                    (p, rows)
+                });
+                let what = format!(
+                    "logger exited ({st}){}",
+                    match &repaired {
+                        Some((p, Ok(rows))) => format!("; {} kept with {rows} whole rows", p.display()),
+                        Some((p, Err(e))) => format!("; {} could not be repaired: {e}", p.display()),
+                        None => String::new(),
+                    }
+                );
+                if !logger_given_up && logger_events.len() < MAX_LOGGER_RESTARTS {
+                    let n = logger_events.len() + 2;
+                    let _ = std::fs::remove_file(run_dir.join("logger.ready"));
+                    let mut p = spawn_as("logger", &format!("logger-{n}.log"), &exe, &args, &run_dir)?;
+                    let started = wait_marker(
+                        &mut p,
+                        &format!("logger-{n}.log"),
+                        &run_dir,
+                        Duration::from_secs(10),
+                        &term,
+                    );
+                    match started {
+                        Ok(()) => {
+                            logger_events.push(format!("{what}; restarted (logger-{n}.log)"));
+                            procs.push(p);
+                        }
+                        Err(e) => {
+                            logger_events.push(format!("{what}; restart failed ({e:#}); the loop ran on without a logger"));
+                            logger_given_up = true;
+                        }
+                    }
+                } else {
+                    logger_events.push(format!("{what}; not restarted again (at most {MAX_LOGGER_RESTARTS} restarts); the loop ran on without a logger"));
+                }
+                bar.println(format!("warning: {}", logger_events.last().map(String::as_str).unwrap_or("")));
             }
             if let Some(sub) = &status {
                 let mut latest = None;
@@ -308,12 +466,12 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
     stop_all(&mut procs);
     result?;
     if opts.report {
-        report(&run_dir, cfg, opts.plots)?;
+        report(&run_dir, cfg, opts.plots, &logger_events)?;
     }
     Ok(run_dir)
 }
 
-fn report(run_dir: &Path, cfg: &Config, plots: bool) -> Result<()> {
+fn report(run_dir: &Path, cfg: &Config, plots: bool, logger_events: &[String]) -> Result<()> {
     let Summaries {
         plant,
         controller: ctrl,
@@ -393,13 +551,22 @@ fn report(run_dir: &Path, cfg: &Config, plots: bool) -> Result<()> {
         us(c, |p| p.p99)
     );
     println!(
-        "  samples logged        states {} (lost {}), commands {} (lost {}), rows {}",
-        logger.states_received,
+        "  samples logged        states {} of {} published (lost {}), commands {} (lost {}), rows {}{}",
+        logger.rows,
+        plant.states_published,
         logger.states_lost,
         logger.commands_received,
         logger.commands_lost,
-        logger.rows
+        logger.rows,
+        if logger.files.len() > 1 {
+            format!(" in {} files", logger.files.len())
+        } else {
+            String::new()
+        }
     );
+    for e in logger_events {
+        println!("  warning (logger): {e}");
+    }
     println!(
         "  loop allocations      plant {}, controller {} (system allocator calls in the loop body)",
         plant.loop_allocations, ctrl.loop_allocations

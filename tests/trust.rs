@@ -61,7 +61,7 @@ fn the_controller_refuses_seq_u64_max_and_answers_nan_states_with_zero() {
         };
         let t = Instant::now();
         loop {
-            if let Some(c) = ports.try_receive_command().unwrap() {
+            if let Some((c, _)) = ports.try_receive_command().unwrap() {
                 return Some(c);
             }
             if t.elapsed() > limit {
@@ -158,7 +158,7 @@ fn the_plant_clamps_1e9_nm_commands_and_refuses_nan_ones() {
         assert!(start.elapsed() < T, "plant did not finish");
         ports.wait_state_event(Duration::from_millis(50));
         let mut got = false;
-        while let Some(s) = ports.try_receive_state().unwrap() {
+        while let Some((s, _)) = ports.try_receive_state().unwrap() {
             got = true;
             let k = s.header.seq;
             let mut c = CommandSample::<1>::zeroed(k);

@@ -7,9 +7,9 @@ use crate::common::{self as service, ServiceArgs};
 use crate::summary::{self, ControllerLatency, ControllerSummary};
 use anyhow::{Context, Result};
 use clap::Parser;
-use fuzzyloop_config::Config;
+use fuzzyloop_config::{Config, PlantLoss};
 use fuzzyloop_engine::{Answer, ControllerNode};
-use fuzzyloop_ipc::{Instance, Role};
+use fuzzyloop_ipc::{Instance, Peer, Role};
 use fuzzyloop_rt::{
     allocation_count, arm_pool, disarm_pool, now_ns, pool_allocation_count, LatencyHistogram,
 };
@@ -71,6 +71,9 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
     let mut skipped_total = 0u64;
     let mut seen_plant = false;
     let mut last_state_at = std::time::Instant::now();
+    let mut last_liveness_check = std::time::Instant::now();
+    let mut plants_lost = 0u64;
+    let mut stop_error: Option<String> = None;
     let busy = cfg.rt.busy_wait;
     let cpu_start = service::process_cpu_seconds();
     let started = std::time::Instant::now();
@@ -87,7 +90,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
         if !busy {
             ports.wait_state_event(Duration::from_millis(50));
         }
-        let mut newest: Option<StateSample<N>> = None;
+        let mut newest: Option<(StateSample<N>, fuzzyloop_ipc::SenderId)> = None;
         let mut skipped = 0u32;
         while let Some(s) = ports.try_receive_state()? {
             if newest.is_some() {
@@ -95,12 +98,42 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
             }
             newest = Some(s);
         }
-        let Some(state) = newest else {
+        let Some((state, from)) = newest else {
+            let silent = last_state_at.elapsed().as_secs_f64();
+            if seen_plant && ports.state_publishers() == 0 && silent > cli.peer_grace {
+                // The plant finished (its ports are gone).
+                match cfg.ipc.on_plant_loss {
+                    PlantLoss::Exit => break,
+                    PlantLoss::Wait => {
+                        seen_plant = false;
+                        plants_lost += 1;
+                        tracing::info!("the plant finished; waiting for a new one (ipc.on_plant_loss = \"wait\")");
+                    }
+                }
+            }
+            // Silence: ask iceoryx2 whether the plant died (a SIGKILL leaves its ports
+            // registered). Off the loop's path: no state is due while the plant is silent.
             if seen_plant
-                && ports.state_publishers() == 0
-                && last_state_at.elapsed().as_secs_f64() > cli.peer_grace
+                && silent > cfg.ipc.peer_timeout
+                && last_liveness_check.elapsed().as_secs_f64() > cfg.ipc.peer_timeout
             {
-                break; // the plant finished or died: nothing left to control
+                last_liveness_check = std::time::Instant::now();
+                if instance.peer(&node, Role::Plant) == Peer::Dead {
+                    plants_lost += 1;
+                    match cfg.ipc.on_plant_loss {
+                        PlantLoss::Exit => {
+                            stop_error = Some(format!(
+                                "the plant of instance {:?} died (no state for {silent:.1} s, iceoryx2 reports its process dead); exiting (ipc.on_plant_loss = \"exit\"): restart the whole instance",
+                                instance.name()
+                            ));
+                            break;
+                        }
+                        PlantLoss::Wait => {
+                            seen_plant = false;
+                            tracing::warn!("the plant died (no state for {silent:.1} s); waiting for a new one, which gets a fresh controller (ipc.on_plant_loss = \"wait\")");
+                        }
+                    }
+                }
             }
             continue;
         };
@@ -111,7 +144,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
         skipped_total += skipped as u64;
 
         // update: checks, trajectory, law (bounded work whatever the sample holds).
-        let mut c = match ctrl.on_state(&state, t_recv, skipped) {
+        let mut c = match ctrl.on_state_from(&state, from, t_recv, skipped) {
             Answer::Command(c, _) => {
                 wake.record(t_recv as i64 - state.header.t_publish_ns as i64);
                 c
@@ -156,6 +189,9 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
         catching_up: k.catching_up,
         caught_up_periods: k.caught_up_periods,
         plant_restarts: k.plant_restarts,
+        refused_foreign: k.foreign_refused,
+        joins: k.joins,
+        plants_lost,
         over_gain_limit_periods: k.over_gain_limit,
         adaptation_frozen_periods: k.adaptation_frozen,
         loop_allocations,
@@ -169,13 +205,13 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
             state_to_wake: wake.percentiles(),
         },
         final_bounds: ctrl.core().law().bound_estimates(),
-        error: None,
+        error: stop_error.clone(),
     };
     let path = summary::write(&run_dir, "controller", &s).context("writing controller summary")?;
     let histograms = serde_json::json!({ "unit": "ns", "compute": compute.buckets() });
     summary::write(&run_dir, "controller-histograms", &histograms)
         .context("writing controller histograms")?;
-    let refused = k.header_refused + k.stale_refused + k.off_clock_refused;
+    let refused = k.header_refused + k.stale_refused + k.off_clock_refused + k.foreign_refused;
     eprintln!(
         "controller: {received} states, {} commands, {skipped_total} skipped, {refused} refused, compute p50/p99/max {}/{}/{} ns, CPU {:.1} % of wall, loop allocations {loop_allocations} ({})",
         ctrl.published(),
@@ -185,5 +221,8 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
         100.0 * cpu / wall.max(1e-9),
         path.display()
     );
+    if let Some(e) = stop_error {
+        anyhow::bail!(e);
+    }
     Ok(())
 }

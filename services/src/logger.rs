@@ -45,41 +45,82 @@ impl service::RoleMain for Cli {
     }
 }
 
-/// Loss accounting of one stream by sequence numbers.
+/// Loss accounting of one stream by sequence numbers, bound to one sender.
 #[derive(Default, Debug)]
 struct Stream {
     received: u64,
     lost: u64,
-    next: u64,
+    /// The next seq expected; None before the first sample (a logger that starts late has not
+    /// lost what was published before it: `first` says where it began).
+    next: Option<u64>,
+    first: Option<u64>,
     out_of_order: u64,
     restarts: u64,
+    sender: Option<fuzzyloop_ipc::SenderId>,
 }
 
 impl Stream {
-    /// Account sample number `seq` of the sender's own count.
-    fn see(&mut self, seq: u64) {
+    /// Account sample number `seq` of `sender`'s own count; false if it is at or before one
+    /// already seen (a replay or a duplicate: not to be logged). A new sender (the stream
+    /// admits one publisher at a time, so the old one is gone: a restarted peer) starts a new
+    /// count.
+    fn see(&mut self, seq: u64, sender: fuzzyloop_ipc::SenderId) -> bool {
         self.received += 1;
-        if seq == 0 && self.next > 0 {
-            // The sender restarted (e.g. systemd restarted the controller): a new count.
+        if self.sender.is_some_and(|s| s != sender) {
             self.restarts += 1;
-            self.next = 1;
-        } else if seq >= self.next {
-            self.lost += seq - self.next;
-            self.next = seq + 1;
-        } else {
-            self.out_of_order += 1;
+            self.next = None;
+        }
+        self.sender = Some(sender);
+        match self.next {
+            None => {
+                self.first.get_or_insert(seq);
+                self.next = Some(seq.saturating_add(1));
+                true
+            }
+            Some(next) if seq >= next => {
+                self.lost += seq - next;
+                self.next = Some(seq.saturating_add(1));
+                true
+            }
+            Some(_) => {
+                self.out_of_order += 1;
+                false
+            }
         }
     }
 }
 
 fn write_row<const N: usize>(
     w: &mut impl Write,
+    row: &mut Vec<u8>,
     period: f64,
     s: &StateSample<N>,
     c: Option<&CommandSample<N>>,
 ) -> std::io::Result<()> {
     // No command for this state (missed or lost): the controller columns stay empty.
-    write_log_row(w, &LogRow::from_samples(period, s, c).with_timing(s, c))
+    // The row is formatted whole and handed over in one write_all, so the BufWriter's flushes
+    // fall on row boundaries: a logger killed at any instant leaves whole rows on disk (up to
+    // a write(2) cut by the kill itself, which the supervisor repairs: `repair_log`).
+    row.clear();
+    write_log_row(row, &LogRow::from_samples(period, s, c).with_timing(s, c))?;
+    w.write_all(row)
+}
+
+/// Cut a log left by a logger that died back to its last complete row; returns the number
+/// of complete data rows. For the supervisor, after the logger's death.
+pub fn repair_log(path: &std::path::Path) -> std::io::Result<u64> {
+    let f = std::fs::OpenOptions::new().read(true).write(true).open(path)?;
+    truncate_to_last_row(&f)
+}
+
+/// The summary name of the logger writing `log`: `logger` for log.csv, `logger-<i>` for
+/// log-<i>.csv (each logger of a run, first or restarted, keeps its own).
+pub fn summary_name(log: &std::path::Path) -> String {
+    log.file_stem()
+        .and_then(|s| s.to_str())
+        .and_then(|s| s.strip_prefix("log"))
+        .map(|rest| format!("logger{rest}"))
+        .unwrap_or_else(|| "logger".into())
 }
 
 /// Cut `file` back to just after its last newline; returns the number of complete data rows
@@ -171,25 +212,50 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
     let mut idle_since = std::time::Instant::now();
     let mut write_error: Option<String> = None;
     let mut refused_header = 0u64;
+    let mut refused_commands = 0u64;
+    let mut row_buf: Vec<u8> = Vec::with_capacity(1024);
+    let mut last_state_seq: Option<u64> = None;
+    let mut plant_lost: Option<String> = None;
+    let mut last_liveness_check = std::time::Instant::now();
 
     'main: loop {
         let mut got = false;
-        while let Some(s) = ports.try_receive_state()? {
+        while let Some((s, from)) = ports.try_receive_state()? {
             // Another layout's sample is never logged as ours (counted).
             if s.header.check::<N>().is_err() {
                 refused_header += 1;
                 continue;
             }
-            states.see(s.header.seq);
+            if states.sender.is_some_and(|b| b != from) {
+                // A new plant (the stream's one publisher changed): this log is of the old
+                // run. Its states never join the old run's rows.
+                plant_lost = Some(format!(
+                    "a new plant started on instance {:?} while this logger recorded the previous one; exiting so that a fresh logger records the new run in its own file",
+                    instance.name()
+                ));
+                break;
+            }
+            // Only the next periods are logged: a replayed or duplicated seq is refused.
+            if !states.see(s.header.seq, from) {
+                continue;
+            }
+            last_state_seq = Some(s.header.seq);
             pending_states.insert(s.header.seq, s);
             got = true;
         }
-        while let Some(c) = ports.try_receive_command()? {
+        while let Some((c, from)) = ports.try_receive_command()? {
             if c.header.check::<N>().is_err() {
                 refused_header += 1;
                 continue;
             }
-            commands.see(c.publish_index);
+            // A command answers a state: none for a period no state has reached, and one per
+            // period (the first).
+            let future = last_state_seq.is_none_or(|k| c.header.seq > k);
+            if future || pending_cmds.contains_key(&c.header.seq) {
+                refused_commands += 1;
+                continue;
+            }
+            commands.see(c.publish_index, from);
             pending_cmds.insert(c.header.seq, c);
             got = true;
         }
@@ -202,11 +268,28 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
         }
         // Stop on SIGTERM/SIGINT, or once the plant is gone and everything was drained;
         // either way every pending state is written first.
+        let silent = idle_since.elapsed().as_secs_f64();
+        if seen_plant
+            && !got
+            && silent > cfg.ipc.peer_timeout
+            && last_liveness_check.elapsed().as_secs_f64() > cfg.ipc.peer_timeout
+        {
+            // Silence: did the plant die? (A SIGKILL leaves its ports registered, so the
+            // publisher count alone never drops.)
+            last_liveness_check = std::time::Instant::now();
+            if instance.peer(&node, Role::Plant) == fuzzyloop_ipc::Peer::Dead {
+                plant_lost = Some(format!(
+                    "the plant of instance {:?} died (no state for {silent:.1} s, iceoryx2 reports its process dead)",
+                    instance.name()
+                ));
+            }
+        }
         let finish = service::terminated(&term)
+            || plant_lost.is_some()
             || (seen_plant
                 && !got
                 && ports.state_publishers() == 0
-                && idle_since.elapsed().as_secs_f64() > cli.peer_grace);
+                && silent > cli.peer_grace);
         while let Some((&k, _)) = pending_states.iter().next() {
             let cmd = pending_cmds.remove(&k);
             if cmd.is_none() && !finish && k.saturating_add(100) > newest {
@@ -218,7 +301,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
             if cmd.is_none() {
                 rows_without_command += 1;
             }
-            if let Err(e) = write_row(&mut w, period, &s, cmd.as_ref()) {
+            if let Err(e) = write_row(&mut w, &mut row_buf, period, &s, cmd.as_ref()) {
                 write_error = Some(format!(
                     "writing {} failed at period {k}: {e}",
                     log_path.display()
@@ -278,10 +361,14 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
         controller_restarts: commands.restarts,
         commands_unjoined: pending_cmds.len() as u64,
         refused_header,
+        refused_stale_states: states.out_of_order,
+        refused_commands,
+        first_state_seq: states.first,
+        last_state_seq,
         error: write_error.clone(),
     };
     // On a full disk the summary may not fit either: say so, but report the log error first.
-    let path = match summary::write(&run_dir, "logger", &summary) {
+    let path = match summary::write(&run_dir, &summary_name(&log_path), &summary) {
         Ok(p) => p.display().to_string(),
         Err(e) if write_error.is_some() => format!("summary not written: {e:#}"),
         Err(e) => return Err(e.context("writing logger summary")),
@@ -298,6 +385,9 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
         anyhow::bail!(
             "{e}; the log is complete up to the last full row; free disk space and rerun"
         );
+    }
+    if let Some(e) = plant_lost {
+        anyhow::bail!("{e}; the log is complete up to the plant's last state");
     }
     Ok(())
 }

@@ -14,7 +14,7 @@ use fuzzyloop_rt::{
     allocation_count, arm_pool, disarm_pool, now_ns, pool_allocation_count, sleep_until_ns,
     LatencyHistogram,
 };
-use fuzzyloop_samples::{CommandSample, LoopStatus, SampleHeader, StateSample};
+use fuzzyloop_samples::{CommandSample, LoopStatus, SampleHeader, SenderId, StateSample};
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
@@ -64,7 +64,7 @@ impl<const N: usize> PlantLink<N> for IpcLink<'_, N> {
         self.ports.publish_state(*s)
     }
     #[inline]
-    fn try_receive_command(&mut self) -> Result<Option<CommandSample<N>>, IpcError> {
+    fn try_receive_command(&mut self) -> Result<Option<(CommandSample<N>, SenderId)>, IpcError> {
         self.ports.try_receive_command()
     }
     #[inline]
@@ -198,6 +198,8 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
         other_period_commands: a.other_period,
         refused_header_commands: a.refused_header,
         refused_non_finite_commands: a.refused_non_finite,
+        refused_sender_commands: a.refused_sender,
+        controller_binds: a.controller_binds,
         drive_limited_periods: a.drive_limited,
         substep_budget_periods: m.budget_hit,
         plant_faults: m.faults,

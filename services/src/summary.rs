@@ -55,6 +55,11 @@ pub struct PlantSummary {
     pub refused_header_commands: u64,
     /// Command samples refused for a NaN or infinite value.
     pub refused_non_finite_commands: u64,
+    /// Command samples refused for their publisher (not the controller the plant is bound to).
+    pub refused_sender_commands: u64,
+    /// Controllers the plant bound itself to (1 = the first one only; each further one is a
+    /// controller that took over after the safe state, e.g. a restarted one).
+    pub controller_binds: u64,
     /// Periods the drive clamped u at plant.drive_limit.
     pub drive_limited_periods: u64,
     /// Periods whose integration hit timing.max_substeps.
@@ -125,6 +130,12 @@ pub struct ControllerSummary {
     pub caught_up_periods: u64,
     /// Restarts of the plant seen (the controller restarted with them).
     pub plant_restarts: u64,
+    /// States refused for their publisher (not the bound plant, while it was alive).
+    pub refused_foreign: u64,
+    /// Times this controller joined a plant already running (bumpless start).
+    pub joins: u64,
+    /// Plants that finished or died while this controller waited on (ipc.on_plant_loss).
+    pub plants_lost: u64,
     /// Periods over the discrete-time gain limit.
     pub over_gain_limit_periods: u64,
     /// Periods with adaptation frozen (anti-windup).
@@ -182,6 +193,15 @@ pub struct LoggerSummary {
     pub commands_unjoined: u64,
     /// Samples refused for their header (another layout, version or n): never logged.
     pub refused_header: u64,
+    /// States refused for a seq at or before one already logged (a replay, a duplicate).
+    pub refused_stale_states: u64,
+    /// Commands refused for a seq no state has reached yet, or a second command for a seq.
+    pub refused_commands: u64,
+    /// The first state seq this logger saw: states before it were published before it
+    /// started (not counted as lost by it; `fuzzyloop run` accounts for them across loggers).
+    pub first_state_seq: Option<u64>,
+    /// The last state seq it logged.
+    pub last_state_seq: Option<u64>,
     /// Why the logger stopped, if not cleanly.
     pub error: Option<String>,
 }

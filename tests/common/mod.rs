@@ -3,7 +3,6 @@
 //! checks.
 #![allow(dead_code)]
 
-use iceoryx2::prelude::*;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -135,16 +134,9 @@ pub fn stderr(o: &Output) -> String {
 
 /// iceoryx2 services of an instance still registered (must be none after a clean exit).
 pub fn services_of(instance: &str) -> Vec<String> {
-    let prefix = format!("fuzzyloop/{instance}/");
-    let mut found = Vec::new();
-    let _ = ipc::Service::list(Config::global_config(), |s| {
-        let name = s.static_details.name().as_str().to_string();
-        if name.starts_with(&prefix) {
-            found.push(name);
-        }
-        CallbackProgression::Continue
-    });
-    found
+    fuzzyloop_ipc::Instance::new(instance)
+        .expect("instance name")
+        .services()
 }
 
 /// Wait until `path` exists (a readiness marker), with a hard timeout.

@@ -846,6 +846,25 @@ pub struct IpcConfig {
     pub instance: String,
     /// Subscriber buffer of the logger, in samples.
     pub logger_buffer: usize,
+    /// Silence on the state stream after which the controller and the logger ask iceoryx2
+    /// whether the plant is still alive (dead-node detection, which also sees a SIGKILL) [s].
+    pub peer_timeout: f64,
+    /// What the controller does when its plant is gone (finished or dead).
+    pub on_plant_loss: PlantLoss,
+}
+
+/// What the controller does once its plant is gone. (The logger always finishes its file and
+/// exits — 1 if the plant died or another plant took over —, so that each plant run has its own
+/// log; under systemd it is restarted into a new file.)
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PlantLoss {
+    /// Finish cleanly (summary, flushed log) and exit: 0 when the plant finished its run,
+    /// 1 when it died (so that systemd's `Restart=on-failure` restarts the unit).
+    Exit,
+    /// Stay, and start afresh (new estimates, a bumpless join) when a new plant appears. Never
+    /// attaches the old run's state to the new plant.
+    Wait,
 }
 
 impl Default for IpcConfig {
@@ -853,6 +872,8 @@ impl Default for IpcConfig {
         Self {
             instance: "fuzzyloop".into(),
             logger_buffer: 1024,
+            peer_timeout: 0.5,
+            on_plant_loss: PlantLoss::Exit,
         }
     }
 }
@@ -883,6 +904,36 @@ pub struct ConfigWarning {
 impl std::fmt::Display for ConfigWarning {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "`{}`: {}", self.key, self.message)
+    }
+}
+
+/// The bounds of the keys that set time or work in the real-time path (one home; the values
+/// are generous for any real use and small enough that nothing can hang or overflow).
+pub mod bounds {
+    /// timing.period [s]: 10 µs (below, no OS tick of this class is kept) … 1 s.
+    pub const PERIOD_S: (f64, f64) = (10e-6, 1.0);
+    /// timing.duration [s]: up to a year (`--forever` for unbounded runs).
+    pub const DURATION_S: (f64, f64) = (0.0, 366.0 * 86_400.0);
+    /// timing.substeps per period.
+    pub const MAX_SUBSTEPS: u32 = 10_000;
+    /// timing.max_substeps per second of period: 10⁷/s (10 000 at 1 ms). An RK4 substep of the
+    /// motor costs ~70 ns here, so the cap is ~0.7 of the period.
+    pub const SUBSTEP_RATE: f64 = 1e7;
+    /// rt.watchdog_periods · timing.period [s].
+    pub const WATCHDOG_S: f64 = 10.0;
+    /// rt.connect_timeout, ipc.peer_timeout [s].
+    pub const TIMEOUT_S: (f64, f64) = (0.0, 3600.0);
+    /// ipc.logger_buffer [samples].
+    pub const LOGGER_BUFFER: usize = 1 << 20;
+    /// controller.max_catch_up [periods per state].
+    pub const MAX_CATCH_UP: u32 = 1_000_000;
+}
+
+fn within(key: &str, v: f64, (lo, hi): (f64, f64)) -> Result<(), ConfigError> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(invalid(key, v, format!("must be within [{lo}, {hi}]")))
     }
 }
 
@@ -1164,8 +1215,32 @@ impl Config {
         let t = &self.timing;
         positive("timing.period", t.period)?;
         positive("timing.duration", t.duration)?;
+        // Every key that sets time or work in the real-time path is bounded, so that no value
+        // can hang a SCHED_FIFO process or overflow a count (bounds module).
+        within("timing.period", t.period, bounds::PERIOD_S)?;
+        within("timing.duration", t.duration, bounds::DURATION_S)?;
         if t.substeps == 0 {
             return Err(invalid("timing.substeps", t.substeps, "must be >= 1"));
+        }
+        if t.substeps > bounds::MAX_SUBSTEPS {
+            return Err(invalid(
+                "timing.substeps",
+                t.substeps,
+                format!("must be <= {}", bounds::MAX_SUBSTEPS),
+            ));
+        }
+        if t.max_substeps as f64 > bounds::SUBSTEP_RATE * t.period {
+            return Err(invalid(
+                "timing.max_substeps",
+                t.max_substeps,
+                format!(
+                    "at most {:.0} substeps per second of period ({:.0} at timing.period = {} s): \
+                     more could not finish within the period on any machine",
+                    bounds::SUBSTEP_RATE,
+                    (bounds::SUBSTEP_RATE * t.period).floor(),
+                    t.period
+                ),
+            ));
         }
         if t.max_substeps < t.substeps {
             return Err(invalid(
@@ -1235,7 +1310,20 @@ impl Config {
                 "must be >= 1",
             ));
         }
+        if rt.watchdog_periods as f64 * t.period > bounds::WATCHDOG_S {
+            return Err(invalid(
+                "rt.watchdog_periods",
+                rt.watchdog_periods,
+                format!(
+                    "the safe state must come within {} s of the last command ({} periods of {} s is more)",
+                    bounds::WATCHDOG_S,
+                    rt.watchdog_periods,
+                    t.period
+                ),
+            ));
+        }
         positive("rt.connect_timeout", rt.connect_timeout)?;
+        within("rt.connect_timeout", rt.connect_timeout, bounds::TIMEOUT_S)?;
 
         let inst = &self.ipc.instance;
         if inst.is_empty()
@@ -1250,13 +1338,15 @@ impl Config {
                 "1 to 64 characters of [A-Za-z0-9_-]",
             ));
         }
-        if self.ipc.logger_buffer == 0 {
+        if self.ipc.logger_buffer == 0 || self.ipc.logger_buffer > bounds::LOGGER_BUFFER {
             return Err(invalid(
                 "ipc.logger_buffer",
                 self.ipc.logger_buffer,
-                "must be >= 1",
+                format!("must be 1..={}", bounds::LOGGER_BUFFER),
             ));
         }
+        positive("ipc.peer_timeout", self.ipc.peer_timeout)?;
+        within("ipc.peer_timeout", self.ipc.peer_timeout, bounds::TIMEOUT_S)?;
         if self.logging.dir.is_empty() {
             return Err(invalid(
                 "logging.dir",
@@ -1283,11 +1373,11 @@ impl Config {
             }
         }
         c.bound_estimation()?;
-        if c.max_catch_up == 0 {
+        if c.max_catch_up == 0 || c.max_catch_up > bounds::MAX_CATCH_UP {
             return Err(invalid(
                 "controller.max_catch_up",
                 c.max_catch_up,
-                "must be >= 1",
+                format!("must be 1..={}", bounds::MAX_CATCH_UP),
             ));
         }
         c.fls.rules::<N>()?;

@@ -10,7 +10,7 @@ use fuzzyloop_config::{Config, LawKind};
 use fuzzyloop_control::{BaselineLaw, ControlInput, ControlOutput, DesiredJoints, RobustFuzzyLaw};
 use fuzzyloop_fls::FuzzyBasis;
 use fuzzyloop_samples::{
-    CommandSample, HeaderMismatch, StateSample, COMMAND_FLAG_ADAPTATION_FROZEN,
+    CommandSample, HeaderMismatch, SenderId, StateSample, COMMAND_FLAG_ADAPTATION_FROZEN,
     COMMAND_FLAG_OVER_GAIN_LIMIT, COMMAND_FLAG_SAFE_ANSWER, COMMAND_FLAG_SATURATED,
     STATE_FLAG_COMMAND_MISSED, STATE_FLAG_SAFE_STATE,
 };
@@ -143,6 +143,18 @@ impl<const N: usize> ControllerCore<N> {
         d
     }
 
+    /// Join a plant that is already at period k (this controller started, or restarted, while
+    /// the plant ran): the trajectory filters start from the measured state, q_d = q and
+    /// q̇_d = q̇ at k, and converge to the reference from there at the filter's own pace —
+    /// a bumpless start instead of a step of the whole tracking error into the law (which,
+    /// after the plant's safe state, drove q̇ to 10 rad/s).
+    pub fn join(&mut self, k: u64, m: &Measurement<N>) {
+        for (j, f) in self.filters.iter_mut().enumerate() {
+            *f = f.with_initial_state(m.position[j], m.velocity[j]);
+        }
+        self.next_k = k;
+    }
+
     /// Advance the trajectory by at most `budget` periods towards k (states were lost);
     /// returns true when it is at k.
     pub fn catch_up(&mut self, k: u64, budget: u64) -> bool {
@@ -194,6 +206,12 @@ pub enum StateRefusal {
         /// The sample's seq.
         seq: u64,
     },
+    /// From another publisher than the plant the controller is bound to, while that plant is
+    /// alive.
+    Foreign {
+        /// The sample's publisher.
+        sender: SenderId,
+    },
     /// The state is this many periods ahead; the trajectory is advanced by at most
     /// `controller.max_catch_up` periods per sample, and this one is still behind it.
     CatchingUp {
@@ -234,8 +252,14 @@ pub struct ControllerCounters {
     pub adaptation_frozen: u64,
     /// Periods over the discrete-time gain limit.
     pub over_gain_limit: u64,
-    /// New plant runs seen (seq 0 on a new clock): the controller restarted with them.
+    /// New plant runs seen (seq 0 on a new clock, or a new state publisher after the bound
+    /// one fell silent): the controller restarted with them.
     pub plant_restarts: u64,
+    /// Refused: from another publisher than the bound plant while it is alive.
+    pub foreign_refused: u64,
+    /// Times the controller joined a plant already running (bumpless start, see
+    /// [`ControllerCore::join`]).
+    pub joins: u64,
 }
 
 /// The controller as a node of the loop: trust boundary + [`ControllerCore`].
@@ -248,6 +272,10 @@ pub struct ControllerNode<const N: usize> {
     freeze_on_miss: bool,
     /// t0 of the plant's clock (t_tick of seq 0), once seen.
     clock_origin: Option<u64>,
+    /// The plant's state publisher, once seen, and when its last sample was taken [ns].
+    bound: Option<(SenderId, u64)>,
+    /// Silence after which another state publisher is taken for a restarted plant [ns].
+    silence_ns: u64,
     published: u64,
     counters: ControllerCounters,
 }
@@ -263,6 +291,8 @@ impl<const N: usize> ControllerNode<N> {
             max_catch_up: cfg.controller.max_catch_up.max(1) as u64,
             freeze_on_miss: cfg.controller.freeze_adaptation_on_miss,
             clock_origin: None,
+            bound: None,
+            silence_ns: crate::period_ns(cfg).saturating_mul(cfg.rt.watchdog_periods.max(1) as u64),
             published: 0,
             counters: ControllerCounters::default(),
         })
@@ -281,6 +311,37 @@ impl<const N: usize> ControllerNode<N> {
     /// Commands handed out so far (each carries its own `publish_index`).
     pub fn published(&self) -> u64 {
         self.published
+    }
+
+    /// [`on_state`](Self::on_state) for a sample from publisher `sender`. The controller binds
+    /// to the first plant; another publisher is refused (counted) while the bound one is
+    /// alive, and taken for a restarted plant (a fresh controller run) once the bound one has
+    /// been silent for `rt.watchdog_periods` periods.
+    pub fn on_state_from(
+        &mut self,
+        s: &StateSample<N>,
+        sender: SenderId,
+        t_recv: u64,
+        skipped: u32,
+    ) -> Answer<N> {
+        match self.bound {
+            Some((b, _)) if b == sender => {}
+            Some((_, last)) if t_recv.saturating_sub(last) < self.silence_ns => {
+                self.counters.foreign_refused += 1;
+                return Answer::Refused(StateRefusal::Foreign { sender });
+            }
+            Some(_) => {
+                self.counters.plant_restarts += 1;
+                self.core = self.fresh.clone();
+                self.clock_origin = None;
+            }
+            None => {}
+        }
+        let answer = self.on_state(s, t_recv, skipped);
+        if !matches!(answer, Answer::Refused(StateRefusal::Header(_) | StateRefusal::OffClock { .. })) {
+            self.bound = Some((sender, t_recv));
+        }
+        answer
     }
 
     /// Check `s` and answer it. `t_recv` is when the sample was in hand [ns]; `skipped` how
@@ -302,8 +363,26 @@ impl<const N: usize> ControllerNode<N> {
             self.counters.off_clock_refused += 1;
             return Answer::Refused(StateRefusal::OffClock { seq });
         };
+        let finite = s
+            .position
+            .iter()
+            .chain(s.velocity.iter())
+            .all(|v| v.is_finite());
         match self.clock_origin {
-            None => self.clock_origin = Some(o),
+            None => {
+                self.clock_origin = Some(o);
+                if seq > 0 && finite {
+                    // Joining a running plant: start the trajectory where the plant is.
+                    self.counters.joins += 1;
+                    self.core.join(
+                        seq,
+                        &Measurement {
+                            position: SVector::from(s.position),
+                            velocity: SVector::from(s.velocity),
+                        },
+                    );
+                }
+            }
             Some(known) if known == o => {}
             Some(_) if seq == 0 => {
                 // A restarted plant: its run starts from scratch, so does ours.
@@ -336,11 +415,6 @@ impl<const N: usize> ControllerNode<N> {
         c.skipped_states = skipped;
         c.publish_index = self.published;
         self.published += 1;
-        let finite = s
-            .position
-            .iter()
-            .chain(s.velocity.iter())
-            .all(|v| v.is_finite());
         if !finite {
             // u = 0 is the safe answer; the period is consumed so the trajectory stays on the
             // plant's clock.

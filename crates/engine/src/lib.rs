@@ -42,7 +42,7 @@ pub use controller::{
 };
 pub use known::{KnownPart, NominalArm};
 pub use log::{log_header, read_log, write_log_row, LogReadError, LogRow, RunSummary};
-pub use loopback::{Loopback, MissSchedule, VIRTUAL_T0_NS};
+pub use loopback::{Loopback, MissSchedule, LOOPBACK_SENDER, VIRTUAL_T0_NS};
 pub(crate) use model::check_dof;
 pub use model::{build_plant, with_dof, DofVisitor, DynPlant, SUPPORTED_DOF};
 pub use period::{PeriodReport, PlantLink};

@@ -6,7 +6,7 @@
 use crate::controller::{Answer, ControllerNode};
 use crate::log::LogRow;
 use crate::period::PlantLink;
-use fuzzyloop_samples::{CommandSample, StateSample};
+use fuzzyloop_samples::{CommandSample, SenderId, StateSample};
 
 /// Which periods' commands never reach the plant.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
@@ -36,6 +36,10 @@ impl MissSchedule {
 
 /// Virtual time of the first tick [ns] (any positive value: the plant's clock is relative).
 pub const VIRTUAL_T0_NS: u64 = 1_000_000_000;
+
+/// The publisher id of the loopback's controller (and plant): one sender per stream, as over
+/// iceoryx2.
+pub const LOOPBACK_SENDER: SenderId = SenderId(1);
 
 /// The direct hand-over: publishing a state runs the controller node on it at once.
 pub struct Loopback<'a, const N: usize> {
@@ -84,7 +88,7 @@ impl<const N: usize> PlantLink<N> for Loopback<'_, N> {
     }
 
     fn publish_state(&mut self, s: &StateSample<N>) -> Result<(), Self::Error> {
-        let command = match self.controller.on_state(s, self.now, 0) {
+        let command = match self.controller.on_state_from(s, LOOPBACK_SENDER, self.now, 0) {
             Answer::Command(c, _) | Answer::Safe(c) => Some(c),
             Answer::Refused(_) => None,
         }
@@ -99,8 +103,10 @@ impl<const N: usize> PlantLink<N> for Loopback<'_, N> {
         Ok(())
     }
 
-    fn try_receive_command(&mut self) -> Result<Option<CommandSample<N>>, Self::Error> {
-        Ok(self.inbox.take())
+    fn try_receive_command(
+        &mut self,
+    ) -> Result<Option<(CommandSample<N>, SenderId)>, Self::Error> {
+        Ok(self.inbox.take().map(|c| (c, LOOPBACK_SENDER)))
     }
 
     fn wait_command(&mut self, timeout_ns: u64) {

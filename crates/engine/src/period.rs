@@ -9,7 +9,7 @@
 //! The plant process runs it over iceoryx2, the offline simulator over [`crate::Loopback`].
 
 use crate::plant::{Applied, Offer, PlantNode};
-use fuzzyloop_samples::{CommandSample, StateSample};
+use fuzzyloop_samples::{CommandSample, SenderId, StateSample};
 
 /// What the plant period needs from its transport and clock (iceoryx2 ports and
 /// CLOCK_MONOTONIC in the process; a direct hand-over and a virtual clock in sim). Every
@@ -24,9 +24,10 @@ pub trait PlantLink<const N: usize> {
     fn sleep_until_ns(&mut self, t_ns: u64);
     /// Publish x_k and wake the controller.
     fn publish_state(&mut self, s: &StateSample<N>) -> Result<(), Self::Error>;
-    /// The next received command sample, if any (any sender, any content: the arbiter
-    /// checks it).
-    fn try_receive_command(&mut self) -> Result<Option<CommandSample<N>>, Self::Error>;
+    /// The next received command sample and its publisher, if any (any sender, any content:
+    /// the arbiter checks both).
+    fn try_receive_command(&mut self)
+        -> Result<Option<(CommandSample<N>, SenderId)>, Self::Error>;
     /// Block until a command may have arrived or `timeout_ns` passed.
     fn wait_command(&mut self, timeout_ns: u64);
 }
@@ -66,8 +67,8 @@ impl<const N: usize> PlantNode<N> {
         let t_wake = link.now_ns();
         let mut late_response_ns = None;
         let applied = if k > 0 {
-            while let Some(c) = link.try_receive_command()? {
-                if self.arbiter().offer(&c, k - 1, t_tick) == Offer::Accepted {
+            while let Some((c, from)) = link.try_receive_command()? {
+                if self.arbiter().offer_from(&c, from, k - 1, t_tick) == Offer::Accepted {
                     late_response_ns = Some(t_wake.saturating_sub(c.t_state_publish_ns));
                 }
             }
@@ -89,8 +90,8 @@ impl<const N: usize> PlantNode<N> {
         let deadline = t_tick + period_ns;
         let mut response_ns = None;
         'wait: loop {
-            while let Some(c) = link.try_receive_command()? {
-                if self.arbiter().offer(&c, k, deadline) == Offer::Accepted {
+            while let Some((c, from)) = link.try_receive_command()? {
+                if self.arbiter().offer_from(&c, from, k, deadline) == Offer::Accepted {
                     response_ns = Some(link.now_ns().saturating_sub(t_publish));
                     break 'wait;
                 }

@@ -12,9 +12,9 @@ use crate::BuildError;
 use fuzzyloop_config::Config;
 use fuzzyloop_plant::StepReport;
 use fuzzyloop_samples::{
-    CommandSample, HeaderMismatch, StateSample, STATE_FLAG_COMMAND_MISSED,
-    STATE_FLAG_COMMAND_REFUSED, STATE_FLAG_DRIVE_LIMITED, STATE_FLAG_PLANT_FAULT,
-    STATE_FLAG_SAFE_STATE, STATE_FLAG_SUBSTEP_BUDGET,
+    CommandSample, HeaderMismatch, SenderId, StateSample, STATE_FLAG_COMMAND_MISSED,
+    STATE_FLAG_COMMAND_REFUSED, STATE_FLAG_DRIVE_LIMITED, STATE_FLAG_FOREIGN_COMMAND,
+    STATE_FLAG_PLANT_FAULT, STATE_FLAG_SAFE_STATE, STATE_FLAG_SUBSTEP_BUDGET,
 };
 use nalgebra::SVector;
 
@@ -42,6 +42,8 @@ pub enum CommandRefusal {
     Header(HeaderMismatch),
     /// A command value is NaN or infinite.
     NonFinite,
+    /// From another publisher than the controller the plant is bound to.
+    ForeignSender(SenderId),
 }
 
 /// The arbiter's decision for one period.
@@ -74,12 +76,17 @@ pub struct ArbiterCounters {
     pub late: u64,
     /// Periods the drive clamped u at `plant.drive_limit`.
     pub drive_limited: u64,
+    /// Samples refused for their sender (not the bound controller).
+    pub refused_sender: u64,
+    /// Times the plant bound itself to a new controller (the first one, and each one that
+    /// took over while the plant was in the safe state: a restarted controller).
+    pub controller_binds: u64,
 }
 
 impl ArbiterCounters {
     /// All refused command samples.
     pub fn refused(&self) -> u64 {
-        self.refused_header + self.refused_non_finite
+        self.refused_header + self.refused_non_finite + self.refused_sender
     }
 }
 
@@ -91,6 +98,8 @@ pub struct Arbiter<const N: usize> {
     held: [f64; N],
     pending: Option<[f64; N]>,
     refused_since_decision: bool,
+    foreign_since_decision: bool,
+    bound: Option<SenderId>,
     consecutive: u64,
     in_safe_state: bool,
     counters: ArbiterCounters,
@@ -106,6 +115,8 @@ impl<const N: usize> Arbiter<N> {
             held: [0.0; N],
             pending: None,
             refused_since_decision: false,
+            foreign_since_decision: false,
+            bound: None,
             consecutive: 0,
             in_safe_state: false,
             counters: ArbiterCounters::default(),
@@ -125,6 +136,39 @@ impl<const N: usize> Arbiter<N> {
     /// True once the command for the awaited period is in.
     pub fn has_pending(&self) -> bool {
         self.pending.is_some()
+    }
+
+    /// The controller the plant takes commands from, once bound.
+    pub fn bound_sender(&self) -> Option<SenderId> {
+        self.bound
+    }
+
+    /// [`offer`](Self::offer) a sample from publisher `sender`. The plant binds to the first
+    /// sender and refuses every other one (counted, flagged `FOREIGN_COMMAND`) — unless it is
+    /// in the safe state, i.e. the bound controller has been silent for `rt.watchdog_periods`:
+    /// then the new sender is a restarted controller and the plant binds to it. (iceoryx2
+    /// admits one command publisher at a time, so two live senders mean a foreign program.)
+    pub fn offer_from(
+        &mut self,
+        c: &CommandSample<N>,
+        sender: SenderId,
+        awaited: u64,
+        deadline_ns: u64,
+    ) -> Offer {
+        match self.bound {
+            Some(b) if b == sender => {}
+            Some(_) if !self.in_safe_state => {
+                self.counters.refused_sender += 1;
+                self.refused_since_decision = true;
+                self.foreign_since_decision = true;
+                return Offer::Refused(CommandRefusal::ForeignSender(sender));
+            }
+            _ => {
+                self.bound = Some(sender);
+                self.counters.controller_binds += 1;
+            }
+        }
+        self.offer(c, awaited, deadline_ns)
     }
 
     /// Offer a received sample while waiting for the command of period `awaited`, whose
@@ -159,6 +203,9 @@ impl<const N: usize> Arbiter<N> {
         let mut flags = 0;
         if core::mem::take(&mut self.refused_since_decision) {
             flags |= STATE_FLAG_COMMAND_REFUSED;
+        }
+        if core::mem::take(&mut self.foreign_since_decision) {
+            flags |= STATE_FLAG_FOREIGN_COMMAND;
         }
         match self.pending.take() {
             Some(u) => {

@@ -11,6 +11,8 @@
 //! ```
 
 pub use fuzzyloop_samples::{CoarseHistogram, LoopStatus};
+pub use fuzzyloop_samples::SenderId;
+pub use iceoryx2::node::Node as Iox2Node;
 use fuzzyloop_samples::{CommandSample, StateSample, SAMPLE_VERSION};
 use iceoryx2::node::NodeView;
 use iceoryx2::port::listener::Listener;
@@ -97,11 +99,21 @@ pub enum IpcError {
         pid: i32,
     },
     /// iceoryx2 could not create the node (permissions of /dev/shm, …).
-    #[error("cannot create iceoryx2 node {name}: {reason}; check that /dev/shm and iceoryx2's directory /tmp/iceoryx2 exist and are writable by this user (after a root run /tmp/iceoryx2 belongs to root: remove it or run as the same user)")]
+    #[error("cannot create iceoryx2 node {name}: {reason}; check that /dev/shm and the instance's iceoryx2 root {root} are writable by this user")]
     Node {
         /// Node name.
         name: String,
+        /// The domain's root directory.
+        root: String,
         /// iceoryx2's reason.
+        reason: String,
+    },
+    /// The domain's root directory is unusable.
+    #[error("iceoryx2 root directory {path}: {reason}")]
+    Domain {
+        /// The directory (or lock file).
+        path: String,
+        /// What is wrong and what to do.
         reason: String,
     },
     /// The peer was built for another n or sample version.
@@ -136,6 +148,13 @@ pub enum IpcError {
         /// iceoryx2's reason.
         reason: String,
     },
+    /// The stream already has its one publisher (another process of this role, or a foreign
+    /// program).
+    #[error("{service} already has its publisher (a fuzzyloop stream has exactly one): another process publishes on it; stop it or pick another --instance")]
+    StreamTaken {
+        /// Service name.
+        service: String,
+    },
     /// Sending failed.
     #[error("cannot send on {service}: {reason}")]
     Send {
@@ -154,10 +173,192 @@ pub enum IpcError {
     },
 }
 
+/// Where an instance's iceoryx2 files live: a root directory (iceoryx2's registry of nodes
+/// and services) and a file-name prefix for its shared memory in /dev/shm. Private to one user
+/// by default, so that one user's loops can neither block nor be blocked by another's (a root
+/// run used to leave iceoryx2's shared `/tmp/iceoryx2` readable by root only):
+///
+/// - `$FUZZYLOOP_IPC_ROOT` if set (the systemd units set `/run/fuzzyloop/ipc`, created by
+///   systemd for the service user), else `/tmp/fuzzyloop-<uid>`, created mode 0700;
+/// - prefix `fl<uid>_` of the root directory's owner.
+///
+/// Who may read and write: the owner of the root directory (iceoryx2 creates its service files
+/// owner-only) and root. What remains shared: iceoryx2's node counter segment
+/// `/dev/shm/fl<uid>_…global_mgmt` is created world-writable by iceoryx2 itself; the units
+/// give the services a private /dev/shm (docs/deploy.md) so that no other user can reach it.
+#[derive(Debug, Clone)]
+pub struct Domain {
+    root: std::path::PathBuf,
+    config: iceoryx2::config::Config,
+}
+
+/// Environment variable naming the iceoryx2 root directory of the instances ([`Domain`]).
+pub const IPC_ROOT_ENV: &str = "FUZZYLOOP_IPC_ROOT";
+
+fn euid() -> u32 {
+    // SAFETY: geteuid has no preconditions and cannot fail.
+    unsafe { libc::geteuid() }
+}
+
+impl Domain {
+    /// This process's domain: `$FUZZYLOOP_IPC_ROOT`, else `/tmp/fuzzyloop-<uid>`; the directory
+    /// is created (0700) when missing and must belong to this user (or this user be root).
+    pub fn from_env() -> Result<Self, IpcError> {
+        let root = match std::env::var_os(IPC_ROOT_ENV).filter(|v| !v.is_empty()) {
+            Some(r) => std::path::PathBuf::from(r),
+            None => std::path::PathBuf::from(format!("/tmp/fuzzyloop-{}", euid())),
+        };
+        Self::prepare(&root)?;
+        Self::at(&root)
+    }
+
+    fn prepare(root: &std::path::Path) -> Result<(), IpcError> {
+        use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
+        let perm = |reason: String| IpcError::Domain {
+            path: root.display().to_string(),
+            reason,
+        };
+        match std::fs::DirBuilder::new()
+            .recursive(true)
+            .mode(0o700)
+            .create(root)
+        {
+            Ok(()) => {}
+            Err(e) => return Err(perm(format!("cannot create it: {e}"))),
+        }
+        let meta = std::fs::metadata(root).map_err(|e| perm(format!("cannot read it: {e}")))?;
+        let me = euid();
+        if meta.uid() != me && me != 0 {
+            return Err(perm(format!(
+                "it belongs to uid {}, this process runs as uid {me}; remove it, run as its owner, or set {IPC_ROOT_ENV} to a directory of your own",
+                meta.uid()
+            )));
+        }
+        if meta.permissions().mode() & 0o002 != 0 {
+            return Err(perm(
+                "it is writable by every user, so anyone could replace the loop's registry; chmod o-w it"
+                    .into(),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The domain rooted at the existing directory `root` (prefix from its owner).
+    pub fn at(root: &std::path::Path) -> Result<Self, IpcError> {
+        use std::os::unix::fs::MetadataExt;
+        let err = |reason: String| IpcError::Domain {
+            path: root.display().to_string(),
+            reason,
+        };
+        let meta = std::fs::metadata(root).map_err(|e| err(format!("cannot read it: {e}")))?;
+        let mut config = iceoryx2::config::Config::default();
+        let mut dir = root.display().to_string();
+        if !dir.ends_with('/') {
+            dir.push('/');
+        }
+        let path = iceoryx2::prelude::Path::new(dir.as_bytes())
+            .map_err(|e| err(format!("not usable as iceoryx2's root path: {e:?}")))?;
+        config.global.set_root_path(&path);
+        let prefix = format!("fl{}_", meta.uid());
+        config.global.prefix = FileName::new(prefix.as_bytes())
+            .map_err(|e| err(format!("prefix {prefix:?}: {e:?}")))?;
+        Ok(Self {
+            root: root.to_path_buf(),
+            config,
+        })
+    }
+
+    /// Domains a monitor may look into for an instance: `$FUZZYLOOP_IPC_ROOT`, the units'
+    /// `/run/fuzzyloop/ipc`, every `/tmp/fuzzyloop-<uid>` (only root can read the others').
+    pub fn candidates() -> Vec<Self> {
+        let mut roots: Vec<std::path::PathBuf> = Vec::new();
+        if let Some(r) = std::env::var_os(IPC_ROOT_ENV).filter(|v| !v.is_empty()) {
+            roots.push(r.into());
+        }
+        roots.push(format!("/tmp/fuzzyloop-{}", euid()).into());
+        roots.push("/run/fuzzyloop/ipc".into());
+        if let Ok(rd) = std::fs::read_dir("/tmp") {
+            let mut more: Vec<_> = rd
+                .flatten()
+                .map(|e| e.path())
+                .filter(|p| {
+                    p.file_name()
+                        .and_then(|n| n.to_str())
+                        .and_then(|n| n.strip_prefix("fuzzyloop-"))
+                        .is_some_and(|u| !u.is_empty() && u.bytes().all(|b| b.is_ascii_digit()))
+                })
+                .collect();
+            more.sort();
+            roots.extend(more);
+        }
+        let mut out: Vec<Self> = Vec::new();
+        for r in roots {
+            if r.is_dir() && !out.iter().any(|d| d.root == r) {
+                if let Ok(d) = Self::at(&r) {
+                    out.push(d);
+                }
+            }
+        }
+        out
+    }
+
+    /// The root directory.
+    pub fn root(&self) -> &std::path::Path {
+        &self.root
+    }
+
+    /// The iceoryx2 configuration of this domain (root path and prefix set).
+    pub fn iceoryx2_config(&self) -> &iceoryx2::config::Config {
+        &self.config
+    }
+}
+
+/// A node of one role, with the role's lock: the lock (an `flock` on
+/// `<domain root>/<instance>.<role>.lock`, released by the kernel when the process dies, even
+/// by SIGKILL) makes "one process per role and instance" atomic; the node registry alone is
+/// only checked, and two processes starting at the same instant both passed the check.
+pub struct RoleNode {
+    node: Node<Svc>,
+    _lock: Option<InstanceLock>,
+}
+
+impl core::ops::Deref for RoleNode {
+    type Target = Node<Svc>;
+    fn deref(&self) -> &Node<Svc> {
+        &self.node
+    }
+}
+
+/// An exclusive lock held for the life of this value (see [`RoleNode`]).
+#[derive(Debug)]
+pub struct InstanceLock {
+    _file: std::fs::File,
+    path: std::path::PathBuf,
+}
+
+impl InstanceLock {
+    /// The lock file.
+    pub fn path(&self) -> &std::path::Path {
+        &self.path
+    }
+}
+
+/// What [`Instance::peer`] found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Peer {
+    /// A live process holds the role.
+    Alive,
+    /// Its process died without cleaning up (its leftovers were just removed).
+    Dead,
+    /// No such process (it exited cleanly, or never started).
+    Absent,
+}
+
 /// Services and nodes of one named loop instance.
 #[derive(Debug, Clone)]
 pub struct Instance {
     name: String,
+    domain: Domain,
 }
 
 fn service_err(what: &'static str, service: &str, e: impl Debug) -> IpcError {
@@ -168,27 +369,44 @@ fn service_err(what: &'static str, service: &str, e: impl Debug) -> IpcError {
     }
 }
 
+fn check_instance_name(name: &str) -> Result<(), IpcError> {
+    if name.is_empty()
+        || name.len() > 64
+        || !name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+    {
+        return Err(IpcError::InvalidInstance(name.to_string()));
+    }
+    Ok(())
+}
+
 impl Instance {
-    /// An instance name (checked).
+    /// An instance name (checked) in this process's [`Domain`].
     pub fn new(name: &str) -> Result<Self, IpcError> {
-        if name.is_empty()
-            || name.len() > 64
-            || !name
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
-        {
-            return Err(IpcError::InvalidInstance(name.to_string()));
-        }
+        check_instance_name(name)?;
+        Self::in_domain(name, Domain::from_env()?)
+    }
+
+    /// An instance name (checked) in the given domain.
+    pub fn in_domain(name: &str, domain: Domain) -> Result<Self, IpcError> {
+        check_instance_name(name)?;
         // iceoryx2's own notices (e.g. "no config file, defaults used") are not for our users.
         set_log_level(LogLevel::Error);
         Ok(Self {
             name: name.to_string(),
+            domain,
         })
     }
 
     /// The instance name.
     pub fn name(&self) -> &str {
         &self.name
+    }
+
+    /// Its domain.
+    pub fn domain(&self) -> &Domain {
+        &self.domain
     }
 
     fn service(&self, what: &str) -> String {
@@ -203,7 +421,7 @@ impl Instance {
     pub fn running(&self, role: Role) -> Option<i32> {
         let want = self.node_name(role);
         let mut found = None;
-        let _ = Node::<Svc>::list(Config::global_config(), |state| {
+        let _ = Node::<Svc>::list(&self.domain.config, |state| {
             if let NodeState::Alive(view) = &state {
                 if let Some(d) = view.details() {
                     if d.name().as_str() == want {
@@ -217,33 +435,116 @@ impl Instance {
         found
     }
 
-    /// Create this process's node: refuses if the role is taken by a live process, and removes
-    /// what dead nodes (crashed runs) left in /dev/shm. Signals are left to the caller.
-    pub fn node(&self, role: Role) -> Result<Node<Svc>, IpcError> {
-        if role != Role::Monitor {
+    /// Names of this instance's services still registered (none after a clean exit).
+    pub fn services(&self) -> Vec<String> {
+        let prefix = format!("fuzzyloop/{}/", self.name);
+        let mut found = Vec::new();
+        let _ = Svc::list(&self.domain.config, |s| {
+            let name = s.static_details.name().as_str().to_string();
+            if name.starts_with(&prefix) {
+                found.push(name);
+            }
+            CallbackProgression::Continue
+        });
+        found
+    }
+
+    /// Take the exclusive lock `<root>/<instance>.<what>.lock` without waiting; `role` names
+    /// the holder in the error.
+    pub fn lock(&self, what: &str, role: &'static str) -> Result<InstanceLock, IpcError> {
+        use std::os::fd::AsRawFd;
+        use std::os::unix::fs::OpenOptionsExt;
+        let path = self.domain.root.join(format!("{}.{what}.lock", self.name));
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .mode(0o600)
+            .open(&path)
+            .map_err(|e| IpcError::Domain {
+                path: path.display().to_string(),
+                reason: format!("cannot open the instance lock: {e}"),
+            })?;
+        // SAFETY: flock on a file descriptor we own; no memory is passed.
+        if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+            let role_pid = match what {
+                "plant" => self.running(Role::Plant),
+                "controller" => self.running(Role::Controller),
+                "logger" => self.running(Role::Logger),
+                _ => None,
+            };
+            return Err(IpcError::AlreadyRunning {
+                instance: self.name.clone(),
+                role,
+                pid: role_pid.unwrap_or(-1),
+            });
+        }
+        Ok(InstanceLock { _file: file, path })
+    }
+
+    /// Create this process's node: refuses if the role is taken by a live process (atomically,
+    /// by the role's lock), and removes what dead nodes (crashed runs) left. Signals are left
+    /// to the caller.
+    pub fn node(&self, role: Role) -> Result<RoleNode, IpcError> {
+        let lock = if role != Role::Monitor {
+            let lock = self.lock(role.as_str(), role.as_str())?;
             if let Some(pid) = self.running(role) {
+                // The lock is free but a live node holds the role: a process of a build from
+                // before the locks.
                 return Err(IpcError::AlreadyRunning {
                     instance: self.name.clone(),
                     role: role.as_str(),
                     pid,
                 });
             }
-        }
+            Some(lock)
+        } else {
+            None
+        };
         let name = self.node_name(role);
         let node_name: NodeName = name.as_str().try_into().map_err(|e| IpcError::Node {
             name: name.clone(),
+            root: self.domain.root.display().to_string(),
             reason: format!("{e:?}"),
         })?;
         let node = NodeBuilder::new()
             .name(&node_name)
+            .config(&self.domain.config)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Svc>()
             .map_err(|e| IpcError::Node {
                 name: name.clone(),
+                root: self.domain.root.display().to_string(),
                 reason: format!("{e:?}"),
             })?;
         node.try_cleanup_dead_nodes();
-        Ok(node)
+        Ok(RoleNode { node, _lock: lock })
+    }
+
+    /// Whether the process of `role` is alive, dead (crashed: its node is still registered but
+    /// its monitoring token is gone, which the kernel guarantees even after SIGKILL) or absent
+    /// (exited cleanly, or never started); what dead processes left is removed, so that their
+    /// ports stop counting as peers. Not for the real-time path: it reads the registry (the
+    /// controller and the logger call it only after `ipc.peer_timeout` without states).
+    pub fn peer(&self, node: &Node<Svc>, role: Role) -> Peer {
+        let want = self.node_name(role);
+        let mut found = Peer::Absent;
+        let _ = Node::<Svc>::list(&self.domain.config, |state| {
+            let (view_name, alive) = match &state {
+                NodeState::Alive(v) => (v.details().as_ref().map(|d| d.name().as_str().to_string()), true),
+                NodeState::Dead(v) => (v.details().as_ref().map(|d| d.name().as_str().to_string()), false),
+                _ => (None, false),
+            };
+            if view_name.as_deref() == Some(want.as_str()) {
+                found = if alive { Peer::Alive } else { Peer::Dead };
+                if alive {
+                    return CallbackProgression::Stop;
+                }
+            }
+            CallbackProgression::Continue
+        });
+        node.try_cleanup_dead_nodes();
+        found
     }
 
     fn attributes<const N: usize>() -> (AttributeSpecifier, AttributeVerifier) {
@@ -276,7 +577,7 @@ impl Instance {
     /// "?" for what it does not declare.
     fn declared(&self, name: &str) -> Option<[String; 3]> {
         let mut out = None;
-        let _ = Svc::list(Config::global_config(), |details| {
+        let _ = Svc::list(&self.domain.config, |details| {
             let sc: &StaticConfig = &details.static_details;
             if sc.name().as_str() == name {
                 let get = |k: &str| -> String {
@@ -351,7 +652,11 @@ impl Instance {
                 .subscriber_max_buffer_size(max_buffer)
                 .subscriber_max_borrowed_samples(2)
                 .history_size(0)
-                .max_publishers(2)
+                // One publisher per stream (the plant's states and status, the controller's
+                // commands): a second local process cannot join the loop's streams while their
+                // owner is connected (the trust boundary's first line; the engine also binds
+                // each stream to its sender).
+                .max_publishers(1)
                 .max_subscribers(8)
                 .max_nodes(16)
         };
@@ -360,6 +665,16 @@ impl Instance {
             PublishSubscribeCreateError, PublishSubscribeOpenError,
         };
         match open {
+            // Opening only requires "at least" our QoS: a service someone else created with room
+            // for more publishers is not ours.
+            Ok(f) if f.static_config().max_publishers() != 1 => Err(IpcError::Service {
+                what: "service",
+                service: name,
+                reason: format!(
+                    "it allows {} publishers, a fuzzyloop stream allows exactly one: it was created by another program; stop that program (or pick another --instance) and start again",
+                    f.static_config().max_publishers()
+                ),
+            }),
             Ok(f) => Ok(f),
             Err(PublishSubscribeOpenError::DoesNotExist) => {
                 let created = builder().create_with_attributes(&spec);
@@ -497,9 +812,13 @@ fn publisher<T: Debug + ZeroCopySend + Copy>(
     f: &PubSubFactory<Svc, T, ()>,
     what: &'static str,
 ) -> Result<Publisher<Svc, T, ()>, IpcError> {
-    f.publisher_builder()
-        .create()
-        .map_err(|e| service_err("publisher", what, e))
+    use iceoryx2::port::publisher::PublisherCreateError;
+    f.publisher_builder().create().map_err(|e| match e {
+        PublisherCreateError::ExceedsMaxSupportedPublishers => IpcError::StreamTaken {
+            service: f.name().to_string(),
+        },
+        e => service_err("publisher", what, e),
+    })
 }
 
 fn subscriber<T: Debug + ZeroCopySend + Copy>(
@@ -534,9 +853,9 @@ fn publish<T: Debug + ZeroCopySend + Copy>(
 fn receive<T: Debug + ZeroCopySend + Copy>(
     s: &Subscriber<Svc, T, ()>,
     service: &'static str,
-) -> Result<Option<T>, IpcError> {
+) -> Result<Option<(T, SenderId)>, IpcError> {
     match s.receive() {
-        Ok(Some(sample)) => Ok(Some(*sample)),
+        Ok(Some(sample)) => Ok(Some((*sample, SenderId(sample.origin().value())))),
         Ok(None) => Ok(None),
         Err(e) => Err(IpcError::Receive {
             service,
@@ -571,7 +890,9 @@ impl<const N: usize> PlantPorts<N> {
 
     /// Next queued command, if any.
     #[inline]
-    pub fn try_receive_command(&self) -> Result<Option<CommandSample<N>>, IpcError> {
+    pub fn try_receive_command(
+        &self,
+    ) -> Result<Option<(CommandSample<N>, SenderId)>, IpcError> {
         receive(&self.command_subscriber, "command")
     }
 
@@ -612,9 +933,9 @@ impl<const N: usize> ControllerPorts<N> {
         woke
     }
 
-    /// Next queued state, if any.
+    /// Next queued state and its sender, if any.
     #[inline]
-    pub fn try_receive_state(&self) -> Result<Option<StateSample<N>>, IpcError> {
+    pub fn try_receive_state(&self) -> Result<Option<(StateSample<N>, SenderId)>, IpcError> {
         receive(&self.state_subscriber, "state")
     }
 
@@ -645,13 +966,15 @@ pub struct LoggerPorts<const N: usize> {
 }
 
 impl<const N: usize> LoggerPorts<N> {
-    /// Next queued state, if any.
-    pub fn try_receive_state(&self) -> Result<Option<StateSample<N>>, IpcError> {
+    /// Next queued state and its sender, if any.
+    pub fn try_receive_state(&self) -> Result<Option<(StateSample<N>, SenderId)>, IpcError> {
         receive(&self.state_subscriber, "state")
     }
 
-    /// Next queued command, if any.
-    pub fn try_receive_command(&self) -> Result<Option<CommandSample<N>>, IpcError> {
+    /// Next queued command and its sender, if any.
+    pub fn try_receive_command(
+        &self,
+    ) -> Result<Option<(CommandSample<N>, SenderId)>, IpcError> {
         receive(&self.command_subscriber, "command")
     }
 

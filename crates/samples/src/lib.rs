@@ -33,6 +33,10 @@ pub const STATE_FLAG_SUBSTEP_BUDGET: u32 = 16;
 /// Flag in [`StateSample::flags`]: the plant model could not advance (a non-finite result was
 /// refused; the state was kept). The emulator never publishes a non-finite state.
 pub const STATE_FLAG_PLANT_FAULT: u32 = 32;
+/// Flag in [`StateSample::flags`]: at least one command sample offered for the previous period
+/// came from another publisher than the controller the plant is bound to; refused (also
+/// counted as refused, [`STATE_FLAG_COMMAND_REFUSED`]).
+pub const STATE_FLAG_FOREIGN_COMMAND: u32 = 64;
 /// Flag in [`CommandSample::flags`]: the output limit was hit.
 pub const COMMAND_FLAG_SATURATED: u32 = 1;
 /// Flag in [`CommandSample::flags`]: loop gain near s = 0 above 2·m1/Ts (paper.md §4).
@@ -43,6 +47,12 @@ pub const COMMAND_FLAG_SAFE_ANSWER: u32 = 4;
 /// Flag in [`CommandSample::flags`]: adaptation (4.21)–(4.22) was frozen for this state (it
 /// was produced without the previous command: anti-windup).
 pub const COMMAND_FLAG_ADAPTATION_FROZEN: u32 = 8;
+
+/// Who published a sample: iceoryx2's unique publisher id (`Sample::origin()`), carried beside
+/// the payload, never in it, so a peer cannot forge it. The engine binds each stream to one
+/// sender and refuses the others (the trust boundary, docs/architecture.md).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct SenderId(pub u128);
 
 /// Common head of every sample.
 #[repr(C)]

@@ -21,7 +21,8 @@ pub enum TrajectoryError {
     NonPositivePole { name: &'static str, value: f64 },
     /// The sampling period was not finite and > 0.
     NonPositivePeriod { value: f64 },
-    /// A reference parameter that must be finite was not.
+    /// A reference parameter that must be finite (and within ±[`MAX_REFERENCE_MAGNITUDE`])
+    /// was not.
     NotFinite { name: &'static str, value: f64 },
     /// A reference frequency was not finite and ≥ 0.
     NegativeFrequency { value: f64 },
@@ -58,7 +59,10 @@ impl core::fmt::Display for TrajectoryError {
                 write!(f, "sampling period {value} must be finite and > 0")
             }
             Self::NotFinite { name, value } => {
-                write!(f, "reference {name} = {value} must be finite")
+                write!(
+                    f,
+                    "reference {name} = {value} must be finite and within ±{MAX_REFERENCE_MAGNITUDE}"
+                )
             }
             Self::NegativeFrequency { value } => {
                 write!(f, "reference frequency {value} must be finite and >= 0")
@@ -132,8 +136,13 @@ impl Default for Reference {
     }
 }
 
+/// Largest magnitude of a reference parameter (amplitude, offset, constant [rad]; step time
+/// [s]): 10⁴, some 1600 turns. Beyond it the reference is a typo, and q_d − q could drive the
+/// law's terms out of any meaningful range.
+pub const MAX_REFERENCE_MAGNITUDE: f64 = 1e4;
+
 fn finite(name: &'static str, value: f64) -> Result<(), TrajectoryError> {
-    if value.is_finite() {
+    if value.is_finite() && value.abs() <= MAX_REFERENCE_MAGNITUDE {
         Ok(())
     } else {
         Err(TrajectoryError::NotFinite { name, value })
