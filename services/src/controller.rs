@@ -73,6 +73,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
     let mut last_state_at = std::time::Instant::now();
     let mut last_liveness_check = std::time::Instant::now();
     let mut plants_lost = 0u64;
+    let mut plant_ended = false;
     let mut stop_error: Option<String> = None;
     let busy = cfg.rt.busy_wait;
     let cpu_start = service::process_cpu_seconds();
@@ -100,8 +101,8 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
         }
         let Some((state, from)) = newest else {
             let silent = last_state_at.elapsed().as_secs_f64();
-            if seen_plant && ports.state_publishers() == 0 && silent > cli.peer_grace {
-                // The plant finished (its ports are gone).
+            if seen_plant && plant_ended && silent > cli.peer_grace {
+                // The plant finished: its last state said so.
                 match cfg.ipc.on_plant_loss {
                     PlantLoss::Exit => break,
                     PlantLoss::Wait => {
@@ -114,11 +115,13 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
             // Silence: ask iceoryx2 whether the plant died (a SIGKILL leaves its ports
             // registered). Off the loop's path: no state is due while the plant is silent.
             if seen_plant
+                && !plant_ended
                 && silent > cfg.ipc.peer_timeout
                 && last_liveness_check.elapsed().as_secs_f64() > cfg.ipc.peer_timeout
             {
                 last_liveness_check = std::time::Instant::now();
-                if instance.peer(&node, Role::Plant) == Peer::Dead {
+                // Dead, or already cleaned up by a peer (gone without its END_OF_RUN state).
+                if instance.peer(&node, Role::Plant) != Peer::Alive {
                     plants_lost += 1;
                     match cfg.ipc.on_plant_loss {
                         PlantLoss::Exit => {
@@ -139,6 +142,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
         };
         let t_recv = now_ns();
         seen_plant = true;
+        plant_ended = state.flags & fuzzyloop_samples::STATE_FLAG_END_OF_RUN != 0;
         last_state_at = std::time::Instant::now();
         received += 1 + skipped as u64;
         skipped_total += skipped as u64;

@@ -216,6 +216,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
     let mut row_buf: Vec<u8> = Vec::with_capacity(1024);
     let mut last_state_seq: Option<u64> = None;
     let mut plant_lost: Option<String> = None;
+    let mut plant_ended = false;
     let mut last_liveness_check = std::time::Instant::now();
 
     'main: loop {
@@ -240,6 +241,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
                 continue;
             }
             last_state_seq = Some(s.header.seq);
+            plant_ended = s.flags & fuzzyloop_samples::STATE_FLAG_END_OF_RUN != 0;
             pending_states.insert(s.header.seq, s);
             got = true;
         }
@@ -271,13 +273,15 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
         let silent = idle_since.elapsed().as_secs_f64();
         if seen_plant
             && !got
+            && !plant_ended
             && silent > cfg.ipc.peer_timeout
             && last_liveness_check.elapsed().as_secs_f64() > cfg.ipc.peer_timeout
         {
             // Silence: did the plant die? (A SIGKILL leaves its ports registered, so the
             // publisher count alone never drops.)
             last_liveness_check = std::time::Instant::now();
-            if instance.peer(&node, Role::Plant) == fuzzyloop_ipc::Peer::Dead {
+            // Dead, or already cleaned up by a peer (gone without its END_OF_RUN state).
+            if instance.peer(&node, Role::Plant) != fuzzyloop_ipc::Peer::Alive {
                 plant_lost = Some(format!(
                     "the plant of instance {:?} died (no state for {silent:.1} s, iceoryx2 reports its process dead)",
                     instance.name()
@@ -286,10 +290,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
         }
         let finish = service::terminated(&term)
             || plant_lost.is_some()
-            || (seen_plant
-                && !got
-                && ports.state_publishers() == 0
-                && silent > cli.peer_grace);
+            || (seen_plant && !got && plant_ended && silent > cli.peer_grace);
         while let Some((&k, _)) = pending_states.iter().next() {
             let cmd = pending_cmds.remove(&k);
             if cmd.is_none() && !finish && k.saturating_add(100) > newest {

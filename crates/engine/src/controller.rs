@@ -76,7 +76,14 @@ pub struct ControllerCore<const N: usize> {
     references: [Reference; N],
     period: f64,
     next_k: u64,
+    /// After a [`join`](Self::join): (t_join, q − r at t_join per joint), blended out.
+    join: Option<(f64, [f64; N])>,
 }
+
+/// Time constant with which a joining controller's reference offset q − r decays [s]: the
+/// reference then moves at most |Δ|/τ faster than its own speed (a 1 s blend for an offset of
+/// a fraction of a radian, against the paper reference's own 1.26 rad/s).
+pub const JOIN_BLEND_S: f64 = 1.0;
 
 impl<const N: usize> ControllerCore<N> {
     /// Build from a validated config whose plant has n = N (the config's builders check
@@ -118,6 +125,7 @@ impl<const N: usize> ControllerCore<N> {
             references,
             period: ts,
             next_k: 0,
+            join: None,
         })
     }
 
@@ -135,7 +143,11 @@ impl<const N: usize> ControllerCore<N> {
         let t = k as f64 * self.period;
         let mut d = DesiredJoints::zeros();
         for j in 0..N {
-            let s = self.filters[j].sample(self.references[j].at(t));
+            let mut r = self.references[j].at(t);
+            if let Some((t_join, offset)) = &self.join {
+                r += offset[j] * (-(t - t_join).max(0.0) / JOIN_BLEND_S).exp();
+            }
+            let s = self.filters[j].sample(r);
             d.position[j] = s.position;
             d.velocity[j] = s.velocity;
             d.acceleration[j] = s.acceleration;
@@ -145,13 +157,17 @@ impl<const N: usize> ControllerCore<N> {
 
     /// Join a plant that is already at period k (this controller started, or restarted, while
     /// the plant ran): the trajectory filters start from the measured state, q_d = q and
-    /// q̇_d = q̇ at k, and converge to the reference from there at the filter's own pace —
-    /// a bumpless start instead of a step of the whole tracking error into the law (which,
-    /// after the plant's safe state, drove q̇ to 10 rad/s).
+    /// q̇_d = q̇ at k, and the reference they filter starts at q too, its offset q − r
+    /// decaying with [`JOIN_BLEND_S`] — a bumpless start instead of a step of the whole
+    /// tracking error into the law (which, after the plant's safe state, drove q̇ to 10 rad/s).
     pub fn join(&mut self, k: u64, m: &Measurement<N>) {
+        let t = k as f64 * self.period;
+        let mut offset = [0.0; N];
         for (j, f) in self.filters.iter_mut().enumerate() {
             *f = f.with_initial_state(m.position[j], m.velocity[j]);
+            offset[j] = m.position[j] - self.references[j].at(t);
         }
+        self.join = Some((t, offset));
         self.next_k = k;
     }
 

@@ -9,7 +9,7 @@
 //! The plant process runs it over iceoryx2, the offline simulator over [`crate::Loopback`].
 
 use crate::plant::{Applied, Offer, PlantNode};
-use fuzzyloop_samples::{CommandSample, SenderId, StateSample};
+use fuzzyloop_samples::{CommandSample, SenderId, StateSample, STATE_FLAG_END_OF_RUN};
 
 /// What the plant period needs from its transport and clock (iceoryx2 ports and
 /// CLOCK_MONOTONIC in the process; a direct hand-over and a virtual clock in sim). Every
@@ -80,6 +80,9 @@ impl<const N: usize> PlantNode<N> {
             }
         };
         let mut s = self.measure(k, &applied);
+        if k + 1 >= self.planned_periods || stop() {
+            s.flags |= STATE_FLAG_END_OF_RUN;
+        }
         s.t_tick_ns = t_tick;
         s.t_wake_ns = t_wake;
         let t_publish = link.now_ns();
@@ -125,6 +128,7 @@ impl<const N: usize> PlantNode<N> {
         stop: &impl Fn() -> bool,
         mut on_period: impl FnMut(&PeriodReport, &PlantNode<N>) -> Result<(), L::Error>,
     ) -> Result<u64, L::Error> {
+        self.planned_periods = periods;
         let mut k = 0;
         while k < periods && !stop() {
             let r = self.period(k, t0 + k * period_ns, period_ns, link, stop)?;

@@ -268,6 +268,8 @@ pub struct PlantNode<const N: usize> {
     substeps: u32,
     max_substeps: u32,
     counters: ModelCounters,
+    /// Periods of the current [`run`](Self::run) (its last state carries END_OF_RUN).
+    pub(crate) planned_periods: u64,
 }
 
 impl<const N: usize> PlantNode<N> {
@@ -282,6 +284,7 @@ impl<const N: usize> PlantNode<N> {
             substeps: cfg.timing.substeps,
             max_substeps: cfg.timing.max_substeps,
             counters: ModelCounters::default(),
+            planned_periods: u64::MAX,
         })
     }
 

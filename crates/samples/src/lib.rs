@@ -37,6 +37,9 @@ pub const STATE_FLAG_PLANT_FAULT: u32 = 32;
 /// came from another publisher than the controller the plant is bound to; refused (also
 /// counted as refused, [`STATE_FLAG_COMMAND_REFUSED`]).
 pub const STATE_FLAG_FOREIGN_COMMAND: u32 = 64;
+/// Flag in [`StateSample::flags`]: the plant's last period — it stops after this state
+/// (its planned end, or a SIGTERM/SIGINT). A plant whose stream ends without it died.
+pub const STATE_FLAG_END_OF_RUN: u32 = 128;
 /// Flag in [`CommandSample::flags`]: the output limit was hit.
 pub const COMMAND_FLAG_SATURATED: u32 = 1;
 /// Flag in [`CommandSample::flags`]: loop gain near s = 0 above 2·m1/Ts (paper.md §4).

@@ -1,0 +1,336 @@
+//! Faults a skeptical user provokes, each against the real executable over real iceoryx2:
+//! foreign publishers, a second controller, crashed peers (SIGKILL), restarts, races of two
+//! supervisors, and what the log and the summaries say afterwards. Every test asserts counts,
+//! exit codes and log contents, not timings.
+
+mod common;
+
+use common::*;
+use fuzzyloop_config::Config;
+use fuzzyloop_engine::{read_log, LogRow};
+use fuzzyloop_ipc::{Instance, IpcError, Role};
+use fuzzyloop_samples::CommandSample;
+use fuzzyloop_services::summary::{self, ControllerSummary, LoggerSummary, PlantSummary};
+use std::path::Path;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+const T: Duration = Duration::from_secs(60);
+
+fn exe() -> std::path::PathBuf {
+    bin("fuzzyloop")
+}
+
+fn write_config(dir: &Path, text: &str) -> std::path::PathBuf {
+    let p = dir.join("cfg.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// Start a supervised run in the background and wait until its plant ticks.
+fn background_run(inst: &str, duration: &str, out: &Path, extra: &[&str]) -> Guarded {
+    let g = Guarded::spawn(loop_run(&exe(), inst, duration, out).args(extra));
+    let i = Instance::new(inst).unwrap();
+    let start = Instant::now();
+    while i.running(Role::Plant).is_none() {
+        assert!(start.elapsed() < T, "the run's plant never started");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    // The plant ticks once its controller is connected; give it a few periods.
+    std::thread::sleep(Duration::from_millis(300));
+    g
+}
+
+#[test]
+fn a_foreign_process_cannot_publish_on_a_running_loops_streams() {
+    let dir = Scratch::new("foreign");
+    let inst = instance("foreign");
+    let out = dir.path().join("runs");
+    let run = background_run(&inst, "2s", &out, &[]);
+
+    // The probe of the issue: a second publisher on the command service (u = 1e9, NaN, seq
+    // k+1…k+1000, header 99) and a second publisher on the state service (fake x_{k+1}). Each
+    // stream admits exactly one publisher, held by its owner: the ports cannot be created.
+    let i = Instance::new(&inst).unwrap();
+    let node = i.node(Role::Monitor).unwrap();
+    match i.controller_ports::<1>(&node, Config::default().ipc.logger_buffer) {
+        Err(IpcError::StreamTaken { service }) => assert!(service.ends_with("/command"), "{service}"),
+        Err(e) => panic!("expected StreamTaken for the command stream, got {e}"),
+        Ok(_) => panic!("a second command publisher was admitted"),
+    }
+    match i.plant_ports::<1>(&node, Config::default().ipc.logger_buffer) {
+        Err(IpcError::StreamTaken { service }) => assert!(service.ends_with("/state"), "{service}"),
+        Err(e) => panic!("expected StreamTaken for the state stream, got {e}"),
+        Ok(_) => panic!("a second state publisher was admitted"),
+    }
+    let message = IpcError::StreamTaken {
+        service: "x/command".into(),
+    }
+    .to_string();
+    assert!(message.contains("exactly one"), "{message}");
+    drop(node);
+
+    let o = run.wait(T);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rd = run_dir_in(&out);
+    let p: PlantSummary = summary::read(&rd.join("plant.json")).unwrap();
+    let c: ControllerSummary = summary::read(&rd.join("controller.json")).unwrap();
+    assert_eq!(p.refused_sender_commands, 0);
+    assert_eq!(p.controller_binds, 1, "one controller, bound once");
+    assert_eq!(c.refused_foreign, 0);
+    assert_eq!(c.plant_restarts, 0);
+    let rows: Vec<LogRow<1>> = read_log(&rd.join("log.csv")).unwrap();
+    assert_eq!(rows.len() as u64, p.ticks, "one row per tick, no foreign row");
+}
+
+/// The test process is the controller, twice over: controller A answers, then its port is
+/// dropped and controller B takes the command stream while the plant still holds A's last
+/// command. The plant refuses B (counted, flagged) until its watchdog puts it in the safe
+/// state, then binds to B (a restarted controller) — and the logger joins no foreign row.
+#[test]
+fn the_plant_takes_commands_only_from_its_bound_controller() {
+    let dir = Scratch::new("bind");
+    let inst = instance("bind");
+    // A long watchdog (1 s) so that B surely arrives before the safe state.
+    let cfg = write_config(
+        dir.path(),
+        "[timing]\nduration = 3.0\n[rt]\nwatchdog_periods = 1000\n",
+    );
+    let plant = Guarded::spawn(
+        role_cmd("plant")
+            .args(["--instance", &inst, "--config"])
+            .arg(&cfg)
+            .arg("--run-dir")
+            .arg(dir.path()),
+    );
+    let i = Instance::new(&inst).unwrap();
+    let node = i.node(Role::Monitor).unwrap();
+    let buf = Config::default().ipc.logger_buffer;
+    let answer_until = |ports: &fuzzyloop_ipc::ControllerPorts<1>, until: u64| -> u64 {
+        let start = Instant::now();
+        let mut last = 0;
+        loop {
+            assert!(start.elapsed() < T, "no states");
+            ports.wait_state_event(Duration::from_millis(20));
+            while let Some((s, _)) = ports.try_receive_state().unwrap() {
+                let mut c = CommandSample::<1>::zeroed(s.header.seq);
+                c.command = [0.01];
+                c.header.t_publish_ns = fuzzyloop_rt::now_ns();
+                ports.publish_command(c).unwrap();
+                last = s.header.seq;
+            }
+            if last >= until {
+                return last;
+            }
+        }
+    };
+    let a = i.controller_ports::<1>(&node, buf).unwrap();
+    let k_a = answer_until(&a, 200);
+    drop(a);
+    let b = i.controller_ports::<1>(&node, buf).unwrap();
+    let k_b = answer_until(&b, 2900);
+    assert!(k_b > k_a);
+    // Keep answering until the plant finishes.
+    let o = plant.wait(T);
+    assert!(o.status.success(), "{}", stderr(&o));
+    drop(b);
+    let p: PlantSummary = summary::read(&dir.path().join("plant.json")).unwrap();
+    assert!(
+        p.refused_sender_commands > 0,
+        "B's commands before the safe state must be refused: {p:?}"
+    );
+    assert_eq!(p.controller_binds, 2, "bound to A, then to B after the safe state");
+    assert_eq!(p.safe_state_entries, 1);
+    assert!(
+        p.refused_sender_commands <= 1000,
+        "refused only until the safe state (watchdog 1000 periods): {}",
+        p.refused_sender_commands
+    );
+}
+
+#[test]
+fn controller_and_logger_notice_a_killed_plant_and_exit() {
+    let dir = Scratch::new("deadplant");
+    let inst = instance("deadplant");
+    let start_role = |role: &str| {
+        Guarded::spawn(
+            role_cmd(role)
+                .args(["--instance", &inst, "--run-dir"])
+                .arg(dir.path()),
+        )
+    };
+    let logger = start_role("logger");
+    wait_for_file(&dir.path().join("logger.ready"), T);
+    let ctrl = start_role("controller");
+    wait_for_file(&dir.path().join("controller.ready"), T);
+    let plant = Guarded::spawn(
+        role_cmd("plant")
+            .args(["--instance", &inst, "--forever", "--run-dir"])
+            .arg(dir.path()),
+    );
+    wait_for_file(&dir.path().join("plant.ready"), T);
+    std::thread::sleep(Duration::from_millis(500));
+    plant.signal(libc::SIGKILL);
+    let killed = Instant::now();
+    let c = ctrl.wait(Duration::from_secs(20));
+    let l = logger.wait(Duration::from_secs(20));
+    let bounded = killed.elapsed();
+    // ipc.peer_timeout = 0.5 s: both notice within a few timeouts (the bound of the issue's
+    // "> 60 s" probe; a hard limit, not a latency figure).
+    assert!(bounded < Duration::from_secs(10), "took {bounded:?}");
+    for (role, o) in [("controller", &c), ("logger", &l)] {
+        assert_eq!(o.status.code(), Some(1), "{role}: {}", stderr(o));
+        assert!(stderr(o).contains("died"), "{role}: {}", stderr(o));
+    }
+    let cs: ControllerSummary = summary::read(&dir.path().join("controller.json")).unwrap();
+    assert!(cs.error.as_deref().unwrap_or("").contains("died"));
+    let ls: LoggerSummary = summary::read(&dir.path().join("logger.json")).unwrap();
+    let rows: Vec<LogRow<1>> = read_log(&dir.path().join("log.csv")).unwrap();
+    assert_eq!(rows.len() as u64, ls.rows, "whole rows, as the summary says");
+    assert!(ls.rows > 100);
+    // Nothing is left that blocks the instance: a new run starts and finishes.
+    let out = dir.path().join("runs");
+    let o = run(&mut loop_run(&exe(), &inst, "1s", &out), T);
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+#[test]
+fn a_restarted_controller_joins_the_running_plant_without_a_transient() {
+    let dir = Scratch::new("ctrlrestart");
+    let inst = instance("ctrlrestart");
+    let args = |role: &str, sub: &str| {
+        let d = dir.path().join(sub);
+        std::fs::create_dir_all(&d).unwrap();
+        let mut c = role_cmd(role);
+        c.args(["--instance", &inst, "--run-dir"]).arg(d);
+        c
+    };
+    let logger = Guarded::spawn(&mut args("logger", "l"));
+    wait_for_file(&dir.path().join("l/logger.ready"), T);
+    let ctrl = Guarded::spawn(&mut args("controller", "c1"));
+    wait_for_file(&dir.path().join("c1/controller.ready"), T);
+    let plant = Guarded::spawn(args("plant", "p").args(["--duration", "5s"]));
+    wait_for_file(&dir.path().join("p/plant.ready"), T);
+    std::thread::sleep(Duration::from_millis(1500));
+    ctrl.signal(libc::SIGKILL);
+    drop(ctrl);
+    // Restart it (as systemd would, after RestartSec): the plant is in its safe state by now.
+    std::thread::sleep(Duration::from_millis(300));
+    let ctrl2 = Guarded::spawn(&mut args("controller", "c2"));
+    let p = plant.wait(T);
+    assert!(p.status.success(), "{}", stderr(&p));
+    let c2 = ctrl2.wait(T);
+    assert!(c2.status.success(), "{}", stderr(&c2));
+    let l = logger.wait(T);
+    assert!(l.status.success(), "{}", stderr(&l));
+
+    let cs: ControllerSummary = summary::read(&dir.path().join("c2/controller.json")).unwrap();
+    assert_eq!(cs.joins, 1, "the second controller joined a running plant");
+    let ps: PlantSummary = summary::read(&dir.path().join("p/plant.json")).unwrap();
+    assert_eq!(ps.controller_binds, 2);
+    assert!(ps.safe_state_entries >= 1);
+    let rows: Vec<LogRow<1>> = read_log(&dir.path().join("l/log.csv")).unwrap();
+    // After the second controller's first command: no transient. In normal tracking |q̇|
+    // stays below 1.3 rad/s; the old controller's restart drove it to 10.5 rad/s.
+    let first_new = rows
+        .iter()
+        .skip(1600)
+        .position(|r| r.command.is_some())
+        .map(|i| i + 1600)
+        .expect("the restarted controller answered");
+    let peak = rows[first_new..]
+        .iter()
+        .map(|r| r.state.qdot[0].abs())
+        .fold(0.0, f64::max);
+    println!("restart at period {first_new}: peak |qdot| after it {peak:.3} rad/s");
+    assert!(peak < 2.0, "transient after the restart: |qdot| peaked at {peak} rad/s");
+}
+
+#[test]
+fn two_runs_of_one_instance_never_both_run() {
+    let dir = Scratch::new("race");
+    for trial in 0..3 {
+        let inst = instance("race");
+        let outs = [
+            dir.path().join(format!("a{trial}")),
+            dir.path().join(format!("b{trial}")),
+        ];
+        let a = Guarded::spawn(&mut loop_run(&exe(), &inst, "1s", &outs[0]));
+        let b = Guarded::spawn(&mut loop_run(&exe(), &inst, "1s", &outs[1]));
+        let (oa, ob) = (a.wait(T), b.wait(T));
+        let ok = [oa.status.success(), ob.status.success()];
+        assert_eq!(
+            ok.iter().filter(|&&s| s).count(),
+            1,
+            "trial {trial}: exactly one run may run:\n--- a:\n{}\n--- b:\n{}",
+            stderr(&oa),
+            stderr(&ob)
+        );
+        let loser = if ok[0] { &ob } else { &oa };
+        assert!(
+            stderr(loser).contains("already"),
+            "the refused run says why: {}",
+            stderr(loser)
+        );
+        let winner = if ok[0] { &outs[0] } else { &outs[1] };
+        let rd = run_dir_in(winner);
+        let c: ControllerSummary = summary::read(&rd.join("controller.json")).unwrap();
+        let p: PlantSummary = summary::read(&rd.join("plant.json")).unwrap();
+        assert!(c.states_received <= p.states_published, "one plant per controller");
+    }
+}
+
+#[test]
+fn a_killed_logger_is_restarted_and_every_state_is_accounted_for() {
+    let dir = Scratch::new("loggerkill");
+    let inst = instance("loggerkill");
+    let out = dir.path().join("runs");
+    let run = Guarded::spawn(&mut Command::new(exe()).args([
+        "run",
+        "--no-plots",
+        "--duration",
+        "3s",
+        "--instance",
+        &inst,
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    let i = Instance::new(&inst).unwrap();
+    let start = Instant::now();
+    let pid = loop {
+        if let (Some(p), Some(_)) = (i.running(Role::Logger), i.running(Role::Plant)) {
+            break p;
+        }
+        assert!(start.elapsed() < T, "no logger");
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    std::thread::sleep(Duration::from_millis(1000));
+    unsafe { libc::kill(pid, libc::SIGKILL) };
+    let o = run.wait(T);
+    let text = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(o.status.success(), "the healthy loop runs on: {}\n{text}", stderr(&o));
+    assert!(text.contains("restarted"), "the report says so:\n{text}");
+    let rd = run_dir_in(&out);
+    let p: PlantSummary = summary::read(&rd.join("plant.json")).unwrap();
+    assert_eq!(p.ticks, 3000, "the loop was not stopped");
+    let first: Vec<LogRow<1>> = read_log(&rd.join("log.csv")).unwrap();
+    let second: Vec<LogRow<1>> = read_log(&rd.join("log-2.csv")).unwrap();
+    assert!(!first.is_empty() && !second.is_empty());
+    // Every state is in a file or counted lost, exactly: the files hold consecutive seqs,
+    // the gap between them is what nobody logged.
+    for rows in [&first, &second] {
+        for w in rows.windows(2) {
+            assert_eq!(w[1].k, w[0].k + 1, "no gap inside a file");
+        }
+    }
+    let gap = second[0].k - first.last().unwrap().k - 1;
+    let logged = (first.len() + second.len()) as u64;
+    assert_eq!(logged + gap, p.states_published, "logged + lost = published");
+    let l2: LoggerSummary = summary::read(&rd.join("logger-2.json")).unwrap();
+    assert_eq!(l2.first_state_seq, Some(second[0].k));
+    assert_eq!(l2.states_lost, 0, "the new logger lost nothing after it began");
+    assert!(
+        text.contains(&format!("lost {gap})")),
+        "the report's loss is the real gap {gap}:\n{text}"
+    );
+}
