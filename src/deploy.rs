@@ -170,7 +170,18 @@ pub fn install(o: &InstallOptions) -> Result<()> {
 
 /// Print the live counters of a running instance, read over iceoryx2.
 pub fn status(instance: &str, json: bool, timeout: Duration) -> Result<()> {
-    let inst = Instance::new(instance)?;
+    // The instance may live in another user's domain (the units' /run/fuzzyloop/ipc, another
+    // user's /tmp/fuzzyloop-<uid> for root): the first domain with its plant running.
+    let own = Instance::new(instance)?;
+    let inst = if own.running(Role::Plant).is_some() {
+        own
+    } else {
+        fuzzyloop_ipc::Domain::candidates()
+            .into_iter()
+            .filter_map(|d| Instance::in_domain(instance, d).ok())
+            .find(|i| i.running(Role::Plant).is_some())
+            .unwrap_or(own)
+    };
     let roles = [
         ("plant", Role::Plant),
         ("controller", Role::Controller),

@@ -377,11 +377,19 @@ fn target_runs_supervises_and_stops_under_real_systemd() {
             "no {needle:?} summary in the journal:\n{j}"
         );
     }
+    // The services' iceoryx2 registry is theirs alone: owner fuzzyloop, no access for others.
+    let reg = g.sh("stat -c '%a %U %G' /run/fuzzyloop/ipc");
+    assert_eq!(reg.trim(), "750 fuzzyloop fuzzyloop", "registry permissions");
     // iceoryx2's one global id counter (…global_mgmt) stays by design; nothing of a service may.
-    let shm = g.sh("ls /dev/shm; ls /tmp/iceoryx2/services 2>/dev/null");
-    let left: Vec<&str> = shm
-        .lines()
-        .filter(|l| l.contains("iox2") && !l.ends_with(".global_mgmt"))
+    let shm = g.sh("ls /dev/shm; ls /run/fuzzyloop/ipc/services 2>/dev/null");
+    let ours: Vec<&str> = shm.lines().filter(|l| l.starts_with("fl")).collect();
+    assert!(
+        ours.iter().any(|l| l.ends_with(".global_mgmt")),
+        "the services' shared memory uses the domain prefix fl<uid>_:\n{shm}"
+    );
+    let left: Vec<&str> = ours
+        .into_iter()
+        .filter(|l| !l.ends_with(".global_mgmt"))
         .collect();
     assert!(left.is_empty(), "shared memory left behind:\n{shm}");
     println!(
