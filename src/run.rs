@@ -216,7 +216,8 @@ impl LogAccount {
             if !log.exists() {
                 break;
             }
-            let text = std::fs::read(&log).with_context(|| format!("cannot read {}", log.display()))?;
+            let text =
+                std::fs::read(&log).with_context(|| format!("cannot read {}", log.display()))?;
             // Complete rows only: lines ended by a newline, after the header.
             let rows = (text.iter().filter(|&&b| b == b'\n').count() as u64).saturating_sub(1);
             a.rows += rows;
@@ -400,15 +401,18 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
                 let what = format!(
                     "logger exited ({st}){}",
                     match &repaired {
-                        Some((p, Ok(rows))) => format!("; {} kept with {rows} whole rows", p.display()),
-                        Some((p, Err(e))) => format!("; {} could not be repaired: {e}", p.display()),
+                        Some((p, Ok(rows))) =>
+                            format!("; {} kept with {rows} whole rows", p.display()),
+                        Some((p, Err(e))) =>
+                            format!("; {} could not be repaired: {e}", p.display()),
                         None => String::new(),
                     }
                 );
                 if !logger_given_up && logger_events.len() < MAX_LOGGER_RESTARTS {
                     let n = logger_events.len() + 2;
                     let _ = std::fs::remove_file(run_dir.join("logger.ready"));
-                    let mut p = spawn_as("logger", &format!("logger-{n}.log"), &exe, &args, &run_dir)?;
+                    let mut p =
+                        spawn_as("logger", &format!("logger-{n}.log"), &exe, &args, &run_dir)?;
                     let started = wait_marker(
                         &mut p,
                         &format!("logger-{n}.log"),
@@ -422,14 +426,19 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
                             procs.push(p);
                         }
                         Err(e) => {
-                            logger_events.push(format!("{what}; restart failed ({e:#}); the loop ran on without a logger"));
+                            logger_events.push(format!(
+                                "{what}; restart failed ({e:#}); the loop ran on without a logger"
+                            ));
                             logger_given_up = true;
                         }
                     }
                 } else {
                     logger_events.push(format!("{what}; not restarted again (at most {MAX_LOGGER_RESTARTS} restarts); the loop ran on without a logger"));
                 }
-                bar.println(format!("warning: {}", logger_events.last().map(String::as_str).unwrap_or("")));
+                bar.println(format!(
+                    "warning: {}",
+                    logger_events.last().map(String::as_str).unwrap_or("")
+                ));
             }
             if let Some(sub) = &status {
                 let mut latest = None;
@@ -516,15 +525,17 @@ fn report(run_dir: &Path, cfg: &Config, plots: bool, logger_events: &[String]) -
         plant.deadline_misses, plant.max_consecutive_misses, plant.safe_state_entries
     );
     println!(
-        "  refused samples       plant: {} commands (header {}, non-finite {}), controller: {} states (header {}, stale {}, off-clock {}, catching up {}); non-finite states answered with u = 0: {}",
-        plant.refused_header_commands + plant.refused_non_finite_commands,
+        "  refused samples       plant: {} commands (header {}, non-finite {}, not its controller {}), controller: {} states (header {}, stale {}, off-clock {}, catching up {}, not its plant {}); non-finite states answered with u = 0: {}",
+        plant.refused_header_commands + plant.refused_non_finite_commands + plant.refused_sender_commands,
         plant.refused_header_commands,
         plant.refused_non_finite_commands,
-        ctrl.refused_header + ctrl.refused_stale + ctrl.refused_off_clock + ctrl.catching_up,
+        plant.refused_sender_commands,
+        ctrl.refused_header + ctrl.refused_stale + ctrl.refused_off_clock + ctrl.catching_up + ctrl.refused_foreign,
         ctrl.refused_header,
         ctrl.refused_stale,
         ctrl.refused_off_clock,
         ctrl.catching_up,
+        ctrl.refused_foreign,
         ctrl.non_finite_states
     );
     println!(

@@ -400,7 +400,7 @@ fn the_run_report_is_the_typed_summaries_and_the_log_and_status_reads_the_live_l
     assert_eq!(
         report_line(&report, "refused samples"),
         format!(
-            "  refused samples       plant: 0 commands (header 0, non-finite 0), controller: {} states (header {}, stale {}, off-clock {}, catching up {}); non-finite states answered with u = 0: 0",
+            "  refused samples       plant: 0 commands (header 0, non-finite 0, not its controller 0), controller: {} states (header {}, stale {}, off-clock {}, catching up {}, not its plant 0); non-finite states answered with u = 0: 0",
             ctrl.refused_header + ctrl.refused_stale + ctrl.refused_off_clock + ctrl.catching_up,
             ctrl.refused_header,
             ctrl.refused_stale,
@@ -418,9 +418,10 @@ fn the_run_report_is_the_typed_summaries_and_the_log_and_status_reads_the_live_l
     assert_eq!(
         report_line(&report, "samples logged"),
         format!(
-            "  samples logged        states {} (lost {}), commands {} (lost {}), rows {}",
-            logger.states_received,
-            logger.states_lost,
+            "  samples logged        states {} of {} published (lost {}), commands {} (lost {}), rows {}",
+            logger.rows,
+            plant.states_published,
+            plant.states_published - logger.rows,
             logger.commands_received,
             logger.commands_lost,
             logger.rows

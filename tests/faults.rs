@@ -54,7 +54,9 @@ fn a_foreign_process_cannot_publish_on_a_running_loops_streams() {
     let i = Instance::new(&inst).unwrap();
     let node = i.node(Role::Monitor).unwrap();
     match i.controller_ports::<1>(&node, Config::default().ipc.logger_buffer) {
-        Err(IpcError::StreamTaken { service }) => assert!(service.ends_with("/command"), "{service}"),
+        Err(IpcError::StreamTaken { service }) => {
+            assert!(service.ends_with("/command"), "{service}")
+        }
         Err(e) => panic!("expected StreamTaken for the command stream, got {e}"),
         Ok(_) => panic!("a second command publisher was admitted"),
     }
@@ -80,7 +82,11 @@ fn a_foreign_process_cannot_publish_on_a_running_loops_streams() {
     assert_eq!(c.refused_foreign, 0);
     assert_eq!(c.plant_restarts, 0);
     let rows: Vec<LogRow<1>> = read_log(&rd.join("log.csv")).unwrap();
-    assert_eq!(rows.len() as u64, p.ticks, "one row per tick, no foreign row");
+    assert_eq!(
+        rows.len() as u64,
+        p.ticks,
+        "one row per tick, no foreign row"
+    );
 }
 
 /// The test process is the controller, twice over: controller A answers, then its port is
@@ -139,7 +145,10 @@ fn the_plant_takes_commands_only_from_its_bound_controller() {
         p.refused_sender_commands > 0,
         "B's commands before the safe state must be refused: {p:?}"
     );
-    assert_eq!(p.controller_binds, 2, "bound to A, then to B after the safe state");
+    assert_eq!(
+        p.controller_binds, 2,
+        "bound to A, then to B after the safe state"
+    );
     assert_eq!(p.safe_state_entries, 1);
     assert!(
         p.refused_sender_commands <= 1000,
@@ -186,7 +195,11 @@ fn controller_and_logger_notice_a_killed_plant_and_exit() {
     assert!(cs.error.as_deref().unwrap_or("").contains("died"));
     let ls: LoggerSummary = summary::read(&dir.path().join("logger.json")).unwrap();
     let rows: Vec<LogRow<1>> = read_log(&dir.path().join("log.csv")).unwrap();
-    assert_eq!(rows.len() as u64, ls.rows, "whole rows, as the summary says");
+    assert_eq!(
+        rows.len() as u64,
+        ls.rows,
+        "whole rows, as the summary says"
+    );
     assert!(ls.rows > 100);
     // Nothing is left that blocks the instance: a new run starts and finishes.
     let out = dir.path().join("runs");
@@ -243,7 +256,10 @@ fn a_restarted_controller_joins_the_running_plant_without_a_transient() {
         .map(|r| r.state.qdot[0].abs())
         .fold(0.0, f64::max);
     println!("restart at period {first_new}: peak |qdot| after it {peak:.3} rad/s");
-    assert!(peak < 2.0, "transient after the restart: |qdot| peaked at {peak} rad/s");
+    assert!(
+        peak < 2.0,
+        "transient after the restart: |qdot| peaked at {peak} rad/s"
+    );
 }
 
 #[test]
@@ -276,7 +292,10 @@ fn two_runs_of_one_instance_never_both_run() {
         let rd = run_dir_in(winner);
         let c: ControllerSummary = summary::read(&rd.join("controller.json")).unwrap();
         let p: PlantSummary = summary::read(&rd.join("plant.json")).unwrap();
-        assert!(c.states_received <= p.states_published, "one plant per controller");
+        assert!(
+            c.states_received <= p.states_published,
+            "one plant per controller"
+        );
     }
 }
 
@@ -308,7 +327,11 @@ fn a_killed_logger_is_restarted_and_every_state_is_accounted_for() {
     unsafe { libc::kill(pid, libc::SIGKILL) };
     let o = run.wait(T);
     let text = String::from_utf8_lossy(&o.stdout).into_owned();
-    assert!(o.status.success(), "the healthy loop runs on: {}\n{text}", stderr(&o));
+    assert!(
+        o.status.success(),
+        "the healthy loop runs on: {}\n{text}",
+        stderr(&o)
+    );
     assert!(text.contains("restarted"), "the report says so:\n{text}");
     let rd = run_dir_in(&out);
     let p: PlantSummary = summary::read(&rd.join("plant.json")).unwrap();
@@ -325,12 +348,192 @@ fn a_killed_logger_is_restarted_and_every_state_is_accounted_for() {
     }
     let gap = second[0].k - first.last().unwrap().k - 1;
     let logged = (first.len() + second.len()) as u64;
-    assert_eq!(logged + gap, p.states_published, "logged + lost = published");
+    assert_eq!(
+        logged + gap,
+        p.states_published,
+        "logged + lost = published"
+    );
     let l2: LoggerSummary = summary::read(&rd.join("logger-2.json")).unwrap();
     assert_eq!(l2.first_state_seq, Some(second[0].k));
-    assert_eq!(l2.states_lost, 0, "the new logger lost nothing after it began");
+    assert_eq!(
+        l2.states_lost, 0,
+        "the new logger lost nothing after it began"
+    );
     assert!(
         text.contains(&format!("lost {gap})")),
         "the report's loss is the real gap {gap}:\n{text}"
     );
+}
+
+/// The probe "…sends seq k+1 … k+1000": the test is the controller and sends, with each
+/// answer, commands for periods no state has reached. The plant never applies them; the logger
+/// joins none of them into the log (each row's u is the answer to its own state).
+#[test]
+fn commands_for_future_periods_are_never_logged() {
+    let dir = Scratch::new("future");
+    let inst = instance("future");
+    let cfg = write_config(dir.path(), "[timing]\nduration = 1.0\n");
+    let start_role = |role: &str| {
+        Guarded::spawn(
+            role_cmd(role)
+                .args(["--instance", &inst, "--config"])
+                .arg(&cfg)
+                .arg("--run-dir")
+                .arg(dir.path()),
+        )
+    };
+    let logger = start_role("logger");
+    wait_for_file(&dir.path().join("logger.ready"), T);
+    let plant = start_role("plant");
+    let i = Instance::new(&inst).unwrap();
+    let node = i.node(Role::Monitor).unwrap();
+    let ports = i
+        .controller_ports::<1>(&node, Config::default().ipc.logger_buffer)
+        .unwrap();
+    let mut future_sent = 0u64;
+    let mut last = 0u64;
+    let start = Instant::now();
+    while last + 1 < 1000 {
+        assert!(start.elapsed() < T, "the plant did not finish");
+        ports.wait_state_event(Duration::from_millis(20));
+        while let Some((s, _)) = ports.try_receive_state().unwrap() {
+            let k = s.header.seq;
+            last = k;
+            let mut c = CommandSample::<1>::zeroed(k);
+            c.command = [1e-3 * (k % 7) as f64];
+            c.t_state_publish_ns = s.header.t_publish_ns;
+            c.publish_index = k;
+            c.header.t_publish_ns = fuzzyloop_rt::now_ns();
+            ports.publish_command(c).unwrap();
+            let mut f = CommandSample::<1>::zeroed(k + 1 + k % 1000);
+            f.command = [4.0];
+            // Its state is not out yet: whatever it quotes cannot be that state's time.
+            f.t_state_publish_ns = s.header.t_publish_ns;
+            f.publish_index = k;
+            f.header.t_publish_ns = fuzzyloop_rt::now_ns();
+            ports.publish_command(f).unwrap();
+            future_sent += 1;
+        }
+    }
+    let p = plant.wait(T);
+    assert!(p.status.success(), "{}", stderr(&p));
+    let l = logger.wait(T);
+    assert!(l.status.success(), "{}", stderr(&l));
+    drop(ports);
+    let ls: LoggerSummary = summary::read(&dir.path().join("logger.json")).unwrap();
+    assert_eq!(
+        ls.refused_commands, future_sent,
+        "every future command refused"
+    );
+    let rows: Vec<LogRow<1>> = read_log(&dir.path().join("log.csv")).unwrap();
+    assert_eq!(rows.len(), 1000);
+    for r in &rows {
+        if let Some(c) = &r.command {
+            assert_eq!(
+                c.u[0],
+                1e-3 * (r.k % 7) as f64,
+                "row {} joined a foreign command",
+                r.k
+            );
+        }
+    }
+}
+
+#[test]
+fn logging_dir_is_where_run_writes_and_an_unusable_one_is_a_clear_error() {
+    let dir = Scratch::new("logdir");
+    let inst = instance("logdir");
+    let target = dir.path().join("custom-runs");
+    let cfg = write_config(
+        dir.path(),
+        &format!("[logging]\ndir = {:?}\n", target.display().to_string()),
+    );
+    let o = run(
+        Command::new(exe())
+            .args([
+                "run",
+                "--quiet",
+                "--no-plots",
+                "--duration",
+                "1s",
+                "--instance",
+                &inst,
+            ])
+            .arg("--config")
+            .arg(&cfg),
+        T,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(run_dir_in(&target).join("log.csv").exists());
+    // A file where the directory should be: refused, naming the path.
+    let blocker = dir.path().join("not-a-dir");
+    std::fs::write(&blocker, "x").unwrap();
+    let cfg = write_config(
+        dir.path(),
+        &format!("[logging]\ndir = {:?}\n", blocker.display().to_string()),
+    );
+    let o = run(
+        Command::new(exe())
+            .args(["run", "--quiet", "--duration", "1s", "--instance", &inst])
+            .arg("--config")
+            .arg(&cfg),
+        T,
+    );
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("not-a-dir"), "{}", stderr(&o));
+}
+
+/// After a root run, an unprivileged user's run works: each user has its own iceoryx2 domain
+/// (/tmp/fuzzyloop-<uid>, prefix fl<uid>_), so root's files neither block nor expose it.
+#[test]
+fn an_unprivileged_run_after_a_root_run_works() {
+    if !is_root() || !have("setpriv") {
+        eprintln!("skipped: needs root and setpriv to act as another user");
+        return;
+    }
+    let dir = Scratch::new("multiuser");
+    let inst = instance("multiuser");
+    let o = run(
+        &mut loop_run(&exe(), &inst, "1s", &dir.path().join("root")),
+        T,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    // The executable and a writable output directory for uid 65534 (nobody).
+    let out = dir.path().join("nobody");
+    std::fs::create_dir_all(&out).unwrap();
+    let bin_copy = dir.path().join("fuzzyloop");
+    std::fs::copy(exe(), &bin_copy).unwrap();
+    Command::new("chmod")
+        .args(["-R", "a+rwX"])
+        .arg(dir.path())
+        .status()
+        .unwrap();
+    let mut c = Command::new("setpriv");
+    c.args(["--reuid=65534", "--regid=65534", "--clear-groups", "--"])
+        .arg(&bin_copy)
+        .args(["run", "--quiet", "--no-plots", "--duration", "1s"])
+        .args(["--instance", &inst, "--out"])
+        .arg(&out)
+        .env("HOME", dir.path());
+    let o = run(&mut c, T);
+    assert!(o.status.success(), "as nobody: {}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("SCHED_OTHER (best effort)"), "{text}");
+    let meta = std::fs::metadata("/tmp/fuzzyloop-65534").unwrap();
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    assert_eq!(meta.uid(), 65534);
+    assert_eq!(
+        meta.permissions().mode() & 0o777,
+        0o700,
+        "private to its user"
+    );
+    // A directory of another user as the root is refused, naming it.
+    let mut c = Command::new("setpriv");
+    c.args(["--reuid=65534", "--regid=65534", "--clear-groups", "--"])
+        .arg(&bin_copy)
+        .args(["run", "--quiet", "--duration", "1s", "--instance", &inst])
+        .env("FUZZYLOOP_IPC_ROOT", "/tmp/fuzzyloop-0");
+    let o = run(&mut c, T);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("/tmp/fuzzyloop-0"), "{}", stderr(&o));
 }

@@ -379,7 +379,11 @@ fn target_runs_supervises_and_stops_under_real_systemd() {
     }
     // The services' iceoryx2 registry is theirs alone: owner fuzzyloop, no access for others.
     let reg = g.sh("stat -c '%a %U %G' /run/fuzzyloop/ipc");
-    assert_eq!(reg.trim(), "750 fuzzyloop fuzzyloop", "registry permissions");
+    assert_eq!(
+        reg.trim(),
+        "750 fuzzyloop fuzzyloop",
+        "registry permissions"
+    );
     // iceoryx2's one global id counter (…global_mgmt) stays by design; nothing of a service may.
     let shm = g.sh("ls /dev/shm; ls /run/fuzzyloop/ipc/services 2>/dev/null");
     let ours: Vec<&str> = shm.lines().filter(|l| l.starts_with("fl")).collect();

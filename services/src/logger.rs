@@ -109,7 +109,10 @@ fn write_row<const N: usize>(
 /// Cut a log left by a logger that died back to its last complete row; returns the number
 /// of complete data rows. For the supervisor, after the logger's death.
 pub fn repair_log(path: &std::path::Path) -> std::io::Result<u64> {
-    let f = std::fs::OpenOptions::new().read(true).write(true).open(path)?;
+    let f = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .open(path)?;
     truncate_to_last_row(&f)
 }
 
@@ -219,8 +222,16 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
     let mut plant_ended = false;
     let mut last_liveness_check = std::time::Instant::now();
 
+    let mut fresh_cmds: Vec<(CommandSample<N>, fuzzyloop_ipc::SenderId)> =
+        Vec::with_capacity(cfg.ipc.logger_buffer.max(16));
     'main: loop {
         let mut got = false;
+        // Commands first, then states: a command's state was published before the command, so
+        // every command read here finds its state in the drain below.
+        fresh_cmds.clear();
+        while let Some(c) = ports.try_receive_command()? {
+            fresh_cmds.push(c);
+        }
         while let Some((s, from)) = ports.try_receive_state()? {
             // Another layout's sample is never logged as ours (counted).
             if s.header.check::<N>().is_err() {
@@ -245,15 +256,18 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
             pending_states.insert(s.header.seq, s);
             got = true;
         }
-        while let Some((c, from)) = ports.try_receive_command()? {
+        for &(c, from) in &fresh_cmds {
             if c.header.check::<N>().is_err() {
                 refused_header += 1;
                 continue;
             }
-            // A command answers a state: none for a period no state has reached, and one per
-            // period (the first).
-            let future = last_state_seq.is_none_or(|k| c.header.seq > k);
-            if future || pending_cmds.contains_key(&c.header.seq) {
+            // A command answers a state it has seen: it quotes that state's publication time,
+            // which no one can know before the state is out. So none for a period no state has
+            // reached, none that quotes another state, and one per period.
+            let answers = pending_states
+                .get(&c.header.seq)
+                .is_some_and(|s| s.header.t_publish_ns == c.t_state_publish_ns);
+            if !answers || pending_cmds.contains_key(&c.header.seq) {
                 refused_commands += 1;
                 continue;
             }

@@ -195,7 +195,8 @@ pub struct LoggerSummary {
     pub refused_header: u64,
     /// States refused for a seq at or before one already logged (a replay, a duplicate).
     pub refused_stale_states: u64,
-    /// Commands refused for a seq no state has reached yet, or a second command for a seq.
+    /// Commands refused: for a period whose state it has not (or no longer) pending, quoting
+    /// another state's publication time, or a second command for a period.
     pub refused_commands: u64,
     /// The first state seq this logger saw: states before it were published before it
     /// started (not counted as lost by it; `fuzzyloop run` accounts for them across loggers).

@@ -1512,6 +1512,25 @@ mod tests {
             ("[controller]\ndelta2 = -1.0", "controller.delta2"),
             ("[timing]\nperiod = 0.0", "timing.period"),
             ("[timing]\nsubsteps = 0", "timing.substeps"),
+            // The issue 14 probes: keys that set time or work in the real-time path.
+            ("[timing]\nsubsteps = 20000", "timing.substeps"),
+            ("[timing]\nperiod = 1e-9", "timing.period"),
+            ("[timing]\nperiod = 5.0", "timing.period"),
+            ("[timing]\nduration = 1e300", "timing.duration"),
+            ("[timing]\nmax_substeps = 100000", "timing.max_substeps"),
+            ("[rt]\nwatchdog_periods = 100000000", "rt.watchdog_periods"),
+            ("[rt]\nconnect_timeout = 1e9", "rt.connect_timeout"),
+            ("[ipc]\npeer_timeout = 0.0", "ipc.peer_timeout"),
+            ("[ipc]\nlogger_buffer = 100000000", "ipc.logger_buffer"),
+            (
+                "[controller]\nmax_catch_up = 100000000",
+                "controller.max_catch_up",
+            ),
+            (
+                "[trajectory]\namplitude = [1e12]",
+                "trajectory.amplitude[0]",
+            ),
+            ("[trajectory]\noffset = [-1e5]", "trajectory.offset[0]"),
             ("[plant]\ninertia = nan", "plant.inertia"),
             ("[plant]\nsigma0 = inf", "plant.sigma0"),
             ("[controller]\nrho0 = nan", "controller.rho0"),
@@ -1723,6 +1742,8 @@ busy_wait = false
 [ipc]
 instance = "fuzzyloop"
 logger_buffer = 1024
+peer_timeout = 0.5
+on_plant_loss = "exit"
 
 [logging]
 dir = "runs"

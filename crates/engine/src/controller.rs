@@ -354,7 +354,10 @@ impl<const N: usize> ControllerNode<N> {
             None => {}
         }
         let answer = self.on_state(s, t_recv, skipped);
-        if !matches!(answer, Answer::Refused(StateRefusal::Header(_) | StateRefusal::OffClock { .. })) {
+        if !matches!(
+            answer,
+            Answer::Refused(StateRefusal::Header(_) | StateRefusal::OffClock { .. })
+        ) {
             self.bound = Some((sender, t_recv));
         }
         answer

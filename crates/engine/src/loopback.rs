@@ -88,7 +88,10 @@ impl<const N: usize> PlantLink<N> for Loopback<'_, N> {
     }
 
     fn publish_state(&mut self, s: &StateSample<N>) -> Result<(), Self::Error> {
-        let command = match self.controller.on_state_from(s, LOOPBACK_SENDER, self.now, 0) {
+        let command = match self
+            .controller
+            .on_state_from(s, LOOPBACK_SENDER, self.now, 0)
+        {
             Answer::Command(c, _) | Answer::Safe(c) => Some(c),
             Answer::Refused(_) => None,
         }
@@ -103,9 +106,7 @@ impl<const N: usize> PlantLink<N> for Loopback<'_, N> {
         Ok(())
     }
 
-    fn try_receive_command(
-        &mut self,
-    ) -> Result<Option<(CommandSample<N>, SenderId)>, Self::Error> {
+    fn try_receive_command(&mut self) -> Result<Option<(CommandSample<N>, SenderId)>, Self::Error> {
         Ok(self.inbox.take().map(|c| (c, LOOPBACK_SENDER)))
     }
 

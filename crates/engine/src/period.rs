@@ -26,8 +26,7 @@ pub trait PlantLink<const N: usize> {
     fn publish_state(&mut self, s: &StateSample<N>) -> Result<(), Self::Error>;
     /// The next received command sample and its publisher, if any (any sender, any content:
     /// the arbiter checks both).
-    fn try_receive_command(&mut self)
-        -> Result<Option<(CommandSample<N>, SenderId)>, Self::Error>;
+    fn try_receive_command(&mut self) -> Result<Option<(CommandSample<N>, SenderId)>, Self::Error>;
     /// Block until a command may have arrived or `timeout_ns` passed.
     fn wait_command(&mut self, timeout_ns: u64);
 }

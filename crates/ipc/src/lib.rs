@@ -10,10 +10,10 @@
 //! let ports = inst.controller_ports::<1>(&node, 1024).unwrap();
 //! ```
 
-pub use fuzzyloop_samples::{CoarseHistogram, LoopStatus};
 pub use fuzzyloop_samples::SenderId;
-pub use iceoryx2::node::Node as Iox2Node;
+pub use fuzzyloop_samples::{CoarseHistogram, LoopStatus};
 use fuzzyloop_samples::{CommandSample, StateSample, SAMPLE_VERSION};
+pub use iceoryx2::node::Node as Iox2Node;
 use iceoryx2::node::NodeView;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -89,14 +89,14 @@ pub enum IpcError {
     #[error("invalid instance name {0:?}: use 1 to 64 characters of [A-Za-z0-9_-]")]
     InvalidInstance(String),
     /// Another live process already has this role in this instance.
-    #[error("instance {instance:?} already has a running {role} (pid {pid}); stop it first or pick another --instance")]
+    #[error("instance {instance:?} already has a running {role}{}; stop it first or pick another --instance", pid.map(|p| format!(" (pid {p})")).unwrap_or_default())]
     AlreadyRunning {
         /// Instance.
         instance: String,
         /// Role.
         role: &'static str,
-        /// Its PID.
-        pid: i32,
+        /// Its PID, when its node is registered.
+        pid: Option<i32>,
     },
     /// iceoryx2 could not create the node (permissions of /dev/shm, …).
     #[error("cannot create iceoryx2 node {name}: {reason}; check that /dev/shm and the instance's iceoryx2 root {root} are writable by this user")]
@@ -476,7 +476,7 @@ impl Instance {
             return Err(IpcError::AlreadyRunning {
                 instance: self.name.clone(),
                 role,
-                pid: role_pid.unwrap_or(-1),
+                pid: role_pid,
             });
         }
         Ok(InstanceLock { _file: file, path })
@@ -494,7 +494,7 @@ impl Instance {
                 return Err(IpcError::AlreadyRunning {
                     instance: self.name.clone(),
                     role: role.as_str(),
-                    pid,
+                    pid: Some(pid),
                 });
             }
             Some(lock)
@@ -531,8 +531,14 @@ impl Instance {
         let mut found = Peer::Absent;
         let _ = Node::<Svc>::list(&self.domain.config, |state| {
             let (view_name, alive) = match &state {
-                NodeState::Alive(v) => (v.details().as_ref().map(|d| d.name().as_str().to_string()), true),
-                NodeState::Dead(v) => (v.details().as_ref().map(|d| d.name().as_str().to_string()), false),
+                NodeState::Alive(v) => (
+                    v.details().as_ref().map(|d| d.name().as_str().to_string()),
+                    true,
+                ),
+                NodeState::Dead(v) => (
+                    v.details().as_ref().map(|d| d.name().as_str().to_string()),
+                    false,
+                ),
                 _ => (None, false),
             };
             if view_name.as_deref() == Some(want.as_str()) {
@@ -890,9 +896,7 @@ impl<const N: usize> PlantPorts<N> {
 
     /// Next queued command, if any.
     #[inline]
-    pub fn try_receive_command(
-        &self,
-    ) -> Result<Option<(CommandSample<N>, SenderId)>, IpcError> {
+    pub fn try_receive_command(&self) -> Result<Option<(CommandSample<N>, SenderId)>, IpcError> {
         receive(&self.command_subscriber, "command")
     }
 
@@ -972,9 +976,7 @@ impl<const N: usize> LoggerPorts<N> {
     }
 
     /// Next queued command and its sender, if any.
-    pub fn try_receive_command(
-        &self,
-    ) -> Result<Option<(CommandSample<N>, SenderId)>, IpcError> {
+    pub fn try_receive_command(&self) -> Result<Option<(CommandSample<N>, SenderId)>, IpcError> {
         receive(&self.command_subscriber, "command")
     }
 
