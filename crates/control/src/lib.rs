@@ -33,6 +33,7 @@
 #![no_std]
 
 mod law;
+pub mod velocity;
 
 pub use law::*;
 

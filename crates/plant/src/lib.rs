@@ -17,6 +17,7 @@
 #![no_std]
 
 mod arm;
+pub mod hil;
 mod lugre;
 mod rk4;
 
