@@ -13,7 +13,9 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-/// The benchmark's sample: as large as a `StateSample<1>` (96 bytes).
+/// The benchmark's sample: 96 bytes, the size of a `StateSample<1>` when the published IPC
+/// figures were taken (112 since the sensor model's truth fields; the difference is within one
+/// cache line pair and left alone so that the figures stay comparable).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
 pub struct Ping {

@@ -17,11 +17,13 @@
 //! assert!(err.to_string().contains("controller.delta1"));
 //! ```
 
+use fuzzyloop_control::velocity::{VelocityEstimation, DEFAULT_ALPHA, DEFAULT_BETA};
 use fuzzyloop_control::{
     defaults as law_defaults, validate_nominal_weights, validate_output_limit, BoundEstimation,
     ControlError, EstimatorParams, Gains, KnownInertia, KnownModel,
 };
 use fuzzyloop_fls::{FlsError, FuzzyBasis, Rule};
+use fuzzyloop_plant::hil::{DriveParams, HilError, SensorParams, VelocitySensor};
 use fuzzyloop_plant::{
     validate_drive_limit, ArmDynamics, ArmParams, JointFriction, LuGre, MotorParams, PlantError,
     DEFAULT_DRIVE_LIMIT,
@@ -263,6 +265,92 @@ impl Default for ArmConfig {
     }
 }
 
+/// What the sensor sends as q̇ (`plant.sensor.velocity`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum VelocitySensorKind {
+    /// A tachometer: q̇ with noise of σ = `velocity_noise` (0: exact).
+    Tachometer,
+    /// No velocity sensor: the controller must estimate q̇ (`controller.velocity.estimator`).
+    None,
+}
+
+/// The plant emulator's sensor model (`[plant.sensor]`, docs/architecture.md "HIL realism";
+/// `fuzzyloop_plant::hil::SensorParams`). Everything off by default: the exact q and q̇.
+/// One setting for every joint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorConfig {
+    /// Encoder counts per revolution [1/rev]; 0 = no quantisation. q is measured in steps of
+    /// 2π/counts rad.
+    pub counts_per_rev: u32,
+    /// σ of additive Gaussian noise on q, before quantisation [rad] (≥ 0; 0 = none).
+    pub position_noise: f64,
+    /// "tachometer" (q̇ sent, with `velocity_noise`) or "none" (q̇ not sent).
+    pub velocity: VelocitySensorKind,
+    /// σ of the tachometer's additive Gaussian noise [rad/s] (≥ 0; 0 = none).
+    pub velocity_noise: f64,
+    /// Seed of the noise generator (0 ..= 2^63 − 1): the same seed gives the same run.
+    pub seed: u64,
+}
+
+impl Default for SensorConfig {
+    fn default() -> Self {
+        let p = SensorParams::default();
+        Self {
+            counts_per_rev: p.counts_per_rev,
+            position_noise: p.position_noise,
+            velocity: match p.velocity {
+                VelocitySensor::Tachometer => VelocitySensorKind::Tachometer,
+                VelocitySensor::None => VelocitySensorKind::None,
+            },
+            velocity_noise: p.velocity_noise,
+            seed: p.seed,
+        }
+    }
+}
+
+/// The drive's dynamics beyond `plant.drive_limit` (`[plant.drive]`,
+/// `fuzzyloop_plant::hil::DriveParams`). Everything off by default. One setting for every joint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DriveConfig {
+    /// Slew-rate limit of the torque [Nm/s] (≥ 0; 0 = none).
+    pub slew_rate: f64,
+    /// Time constant of the first-order current (torque) loop [s] (≥ 0; 0 = none).
+    pub current_lag: f64,
+    /// Transport delay of the command [periods of timing.period] (0 ..= 64; 0 = none).
+    pub delay_periods: u32,
+}
+
+impl Default for DriveConfig {
+    fn default() -> Self {
+        let p = DriveParams::default();
+        Self {
+            slew_rate: p.slew_rate,
+            current_lag: p.current_lag,
+            delay_periods: p.delay_periods,
+        }
+    }
+}
+
+/// A rejected sensor or drive parameter under `prefix` (`plant.sensor`, `plant.drive`).
+fn hil_error(e: HilError, prefix: &str) -> ConfigError {
+    let key = format!("{prefix}.{}", e.parameter());
+    match e {
+        HilError::Negative { value, .. } => invalid(&key, value, RULE_NON_NEGATIVE),
+        HilError::DelayTooLong { periods } => invalid(
+            &key,
+            periods,
+            format!(
+                "must be at most {} periods (the drive's delay line)",
+                fuzzyloop_plant::hil::MAX_DELAY_PERIODS
+            ),
+        ),
+        HilError::Period { value } => invalid("timing.period", value, RULE_POSITIVE),
+    }
+}
+
 /// The plant (paper.md §5 table).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -292,6 +380,10 @@ pub struct PlantConfig {
     /// The drive's own symmetric torque limit per joint [Nm] (finite, > 0; default [5.0]): the
     /// plant applies at most ±drive_limit whatever the controller sends.
     pub drive_limit: Vec<f64>,
+    /// The sensor model (encoder, noise, tachometer); off by default.
+    pub sensor: SensorConfig,
+    /// The drive's delay, slew-rate limit and current lag; off by default.
+    pub drive: DriveConfig,
     /// The arm's parameters (`model = "two_link_arm"`); absent = [`ArmConfig::default`].
     /// Not printed when absent, so the motor's file is unchanged.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -315,6 +407,8 @@ impl Default for PlantConfig {
             initial_velocity: vec![m.initial[1]],
             initial_bristle: vec![m.initial[2]],
             drive_limit: vec![DEFAULT_DRIVE_LIMIT],
+            sensor: SensorConfig::default(),
+            drive: DriveConfig::default(),
             arm: None,
         }
     }
@@ -401,6 +495,44 @@ impl PlantConfig {
         joints("plant.drive_limit", &self.drive_limit, N)?;
         validate_drive_limit(&self.drive_limit).map_err(plant_error)?;
         Ok(core::array::from_fn(|j| self.drive_limit[j]))
+    }
+
+    /// The sensor model, checked by `SensorParams::validate`; an error names the
+    /// `plant.sensor.` key.
+    pub fn sensor_params(&self) -> Result<SensorParams, ConfigError> {
+        let c = &self.sensor;
+        if c.seed > i64::MAX as u64 {
+            return Err(invalid(
+                "plant.sensor.seed",
+                c.seed,
+                "must be at most 2^63 - 1 (a TOML integer)",
+            ));
+        }
+        let p = SensorParams {
+            counts_per_rev: c.counts_per_rev,
+            position_noise: c.position_noise,
+            velocity: match c.velocity {
+                VelocitySensorKind::Tachometer => VelocitySensor::Tachometer,
+                VelocitySensorKind::None => VelocitySensor::None,
+            },
+            velocity_noise: c.velocity_noise,
+            seed: c.seed,
+        };
+        p.validate().map_err(|e| hil_error(e, "plant.sensor"))?;
+        Ok(p)
+    }
+
+    /// The drive's dynamics, checked by `DriveParams::validate`; an error names the
+    /// `plant.drive.` key.
+    pub fn drive_params(&self) -> Result<DriveParams, ConfigError> {
+        let c = &self.drive;
+        let p = DriveParams {
+            slew_rate: c.slew_rate,
+            current_lag: c.current_lag,
+            delay_periods: c.delay_periods,
+        };
+        p.validate().map_err(|e| hil_error(e, "plant.drive"))?;
+        Ok(p)
     }
 }
 
@@ -565,6 +697,42 @@ pub struct ControllerConfig {
     pub max_catch_up: u32,
     /// The FLS.
     pub fls: FlsConfig,
+    /// Where the law's q̇ comes from (`[controller.velocity]`).
+    pub velocity: VelocityConfig,
+}
+
+/// Which q̇ the controller uses (`controller.velocity.estimator`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum VelocityEstimatorKind {
+    /// The q̇ the plant sends (its tachometer, or the exact q̇ without a sensor model).
+    Measured,
+    /// (q_k − q_{k−1})/Ts from the measured positions.
+    FiniteDifference,
+    /// The alpha-beta filter on the measured positions (`alpha`, `beta`).
+    AlphaBeta,
+}
+
+/// The controller's velocity source (`fuzzyloop_control::velocity`; default: measured).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VelocityConfig {
+    /// measured | finite_difference | alpha_beta.
+    pub estimator: VelocityEstimatorKind,
+    /// α of the alpha-beta filter [1] (0 < α < 2).
+    pub alpha: f64,
+    /// β of the alpha-beta filter [1] (0 < β < 4 − 2α).
+    pub beta: f64,
+}
+
+impl Default for VelocityConfig {
+    fn default() -> Self {
+        Self {
+            estimator: VelocityEstimatorKind::Measured,
+            alpha: DEFAULT_ALPHA,
+            beta: DEFAULT_BETA,
+        }
+    }
 }
 
 impl Default for ControllerConfig {
@@ -599,6 +767,7 @@ impl Default for ControllerConfig {
             freeze_adaptation_on_miss: true,
             max_catch_up: 1000,
             fls: FlsConfig::default(),
+            velocity: VelocityConfig::default(),
         }
     }
 }
@@ -638,6 +807,24 @@ impl ControllerConfig {
         };
         p.validate().map_err(control_error)?;
         Ok(p)
+    }
+
+    /// The configured velocity estimator (None: the measured q̇), checked by its `validate`
+    /// (the alpha-beta gains are checked whichever estimator is selected); an error names the
+    /// `controller.velocity.` key.
+    pub fn velocity_estimation(&self) -> Result<Option<VelocityEstimation>, ConfigError> {
+        let v = &self.velocity;
+        let ab = VelocityEstimation::AlphaBeta {
+            alpha: v.alpha,
+            beta: v.beta,
+        };
+        ab.validate()
+            .map_err(|e| invalid(&format!("controller.velocity.{}", e.name), e.value, e.rule))?;
+        Ok(match v.estimator {
+            VelocityEstimatorKind::Measured => None,
+            VelocityEstimatorKind::FiniteDifference => Some(VelocityEstimation::FiniteDifference),
+            VelocityEstimatorKind::AlphaBeta => Some(ab),
+        })
     }
 
     /// The configured [`BoundEstimation`] (`bounds`), checked by its `validate`. Both the
@@ -1207,6 +1394,17 @@ impl Config {
             }
         }
 
+        let sensor = self.plant.sensor_params()?;
+        self.plant.drive_params()?;
+        let estimator = self.controller.velocity_estimation()?;
+        if sensor.velocity == VelocitySensor::None && estimator.is_none() {
+            return Err(invalid(
+                "controller.velocity.estimator",
+                self.controller.velocity.estimator,
+                "the plant sends no velocity (plant.sensor.velocity = \"none\"): choose \"finite_difference\" or \"alpha_beta\"",
+            ));
+        }
+
         let rt = &self.rt;
         for (key, prio) in [
             ("rt.plant_priority", rt.plant_priority),
@@ -1585,6 +1783,18 @@ initial_velocity = [0.0]
 initial_bristle = [0.0]
 drive_limit = [5.0]
 
+[plant.sensor]
+counts_per_rev = 0
+position_noise = 0.0
+velocity = "tachometer"
+velocity_noise = 0.0
+seed = 1
+
+[plant.drive]
+slew_rate = 0.0
+current_lag = 0.0
+delay_periods = 0
+
 [controller]
 law = "robust"
 lambda = [20.0]
@@ -1609,6 +1819,11 @@ max_catch_up = 1000
 centres = [[0.05], [-0.05]]
 widths = [[0.05], [0.05]]
 nominal_weights = [[0.1, -0.1]]
+
+[controller.velocity]
+estimator = "measured"
+alpha = 0.36
+beta = 0.04
 
 [trajectory]
 a = 5.0
@@ -1638,6 +1853,83 @@ logger_buffer = 1024
 dir = "runs"
 "#;
         assert_eq!(Config::default().to_toml_string(), expected);
+    }
+
+    #[test]
+    fn hil_keys_are_validated_with_key_value_and_rule() {
+        for (toml, key, rule) in [
+            (
+                "[plant.sensor]\nposition_noise = -1e-3",
+                "plant.sensor.position_noise",
+                ">= 0",
+            ),
+            (
+                "[plant.sensor]\nvelocity_noise = nan",
+                "plant.sensor.velocity_noise",
+                ">= 0",
+            ),
+            (
+                "[plant.drive]\nslew_rate = -1.0",
+                "plant.drive.slew_rate",
+                ">= 0",
+            ),
+            (
+                "[plant.drive]\ncurrent_lag = inf",
+                "plant.drive.current_lag",
+                ">= 0",
+            ),
+            (
+                "[plant.drive]\ndelay_periods = 65",
+                "plant.drive.delay_periods",
+                "at most 64",
+            ),
+            (
+                "[controller.velocity]\nalpha = 2.5",
+                "controller.velocity.alpha",
+                "(0, 2)",
+            ),
+            (
+                "[controller.velocity]\nalpha = 0.5\nbeta = 3.5",
+                "controller.velocity.beta",
+                "4 - 2*alpha",
+            ),
+            (
+                "[plant.sensor]\nvelocity = \"none\"",
+                "controller.velocity.estimator",
+                "sends no velocity",
+            ),
+        ] {
+            let e = Config::from_toml_str(toml).unwrap_err().to_string();
+            assert!(
+                e.contains(&format!("`{key}`")) && e.contains(rule),
+                "{toml}: {e}"
+            );
+        }
+        let mut c = Config::default();
+        c.plant.sensor.seed = u64::MAX;
+        let e = c.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("plant.sensor.seed") && e.contains("18446744073709551615"),
+            "{e}"
+        );
+        // A valid HIL config round-trips through `config print`.
+        let text = "[plant.sensor]\ncounts_per_rev = 4096\nposition_noise = 1e-4\nvelocity = \"none\"\nseed = 7\n[plant.drive]\nslew_rate = 500.0\ncurrent_lag = 5e-4\ndelay_periods = 2\n[controller.velocity]\nestimator = \"alpha_beta\"\n";
+        let c = Config::from_toml_str(text).unwrap();
+        assert_eq!(
+            c.plant.sensor_params().unwrap().step(),
+            Some(core::f64::consts::TAU / 4096.0)
+        );
+        assert_eq!(c.plant.drive_params().unwrap().delay_periods, 2);
+        assert!(matches!(
+            c.controller.velocity_estimation().unwrap(),
+            Some(VelocityEstimation::AlphaBeta { alpha, beta }) if alpha == DEFAULT_ALPHA && beta == DEFAULT_BETA
+        ));
+        assert_eq!(Config::from_toml_str(&c.to_toml_string()).unwrap(), c);
+        // Off by default: the paper run.
+        let d = Config::default();
+        assert!(!d.plant.sensor_params().unwrap().is_active());
+        assert_eq!(d.plant.drive_params().unwrap(), DriveParams::default());
+        assert_eq!(d.controller.velocity_estimation().unwrap(), None);
     }
 
     #[test]

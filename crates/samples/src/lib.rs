@@ -14,7 +14,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Bumped whenever a sample's layout or meaning changes; checked on connect.
-pub const SAMPLE_VERSION: u32 = 1;
+pub const SAMPLE_VERSION: u32 = 2;
 
 /// Flag in [`StateSample::flags`]: the command for the previous period did not arrive in
 /// time and the last valid command was held (a deadline miss).
@@ -33,6 +33,12 @@ pub const STATE_FLAG_SUBSTEP_BUDGET: u32 = 16;
 /// Flag in [`StateSample::flags`]: the plant model could not advance (a non-finite result was
 /// refused; the state was kept). The emulator never publishes a non-finite state.
 pub const STATE_FLAG_PLANT_FAULT: u32 = 32;
+/// Flag in [`StateSample::flags`]: the plant has no velocity sensor (`plant.sensor.velocity =
+/// "none"`): [`StateSample::velocity`] is 0 and means nothing; the controller estimates q̇.
+pub const STATE_FLAG_VELOCITY_NOT_SENT: u32 = 64;
+/// Flag in [`StateSample::flags`]: the sensor model is on (`[plant.sensor]`): position and
+/// velocity are measurements (quantised, noisy) that may differ from the emulator's truth.
+pub const STATE_FLAG_SENSOR_MODEL: u32 = 128;
 /// Flag in [`CommandSample::flags`]: the output limit was hit.
 pub const COMMAND_FLAG_SATURATED: u32 = 1;
 /// Flag in [`CommandSample::flags`]: loop gain near s = 0 above 2·m1/Ts (paper.md §4).
@@ -111,14 +117,20 @@ pub struct StateSample<const N: usize> {
     pub t_tick_ns: u64,
     /// When the plant actually woke for t_k (ns).
     pub t_wake_ns: u64,
-    /// q_k [rad].
+    /// q_k as the sensor measured it [rad] (the exact q_k with the sensor model off).
     pub position: [f64; N],
-    /// q̇_k [rad/s].
+    /// q̇_k as the sensor measured it [rad/s]; 0 with [`STATE_FLAG_VELOCITY_NOT_SENT`].
     pub velocity: [f64; N],
     /// F(x_k), eq. (5.4) [Nm] — for the log; the controller does not use it.
     pub friction: [f64; N],
-    /// The u that was applied over [t_{k−1}, t_k) [Nm].
+    /// The u the drive applied over [t_{k−1}, t_k) [Nm] (its mean over the period with a
+    /// current lag).
     pub applied_command: [f64; N],
+    /// Emulator only, for the log and the RMS error: the true q_k of the model [rad]. A real
+    /// drive does not report it and the controller never reads it.
+    pub true_position: [f64; N],
+    /// Emulator only: the true q̇_k [rad/s] (see [`true_position`](Self::true_position)).
+    pub true_velocity: [f64; N],
     /// STATE_FLAG_* bits for the period that ended at t_k.
     pub flags: u32,
     /// Padding, always 0.
@@ -140,6 +152,8 @@ impl<const N: usize> StateSample<N> {
             velocity: [0.0; N],
             friction: [0.0; N],
             applied_command: [0.0; N],
+            true_position: [0.0; N],
+            true_velocity: [0.0; N],
             flags: 0,
             reserved: 0,
             misses_total: 0,
@@ -219,8 +233,8 @@ impl<const N: usize> CommandSample<N> {
 // Layout is part of the protocol: pin it at compile time (N = 1, the motor; N = 2, the arm).
 const _: () = {
     assert!(core::mem::size_of::<SampleHeader>() == 24);
-    assert!(core::mem::size_of::<StateSample<1>>() == 24 + 16 + 32 + 8 + 16);
-    assert!(core::mem::size_of::<StateSample<2>>() == 24 + 16 + 64 + 8 + 16);
+    assert!(core::mem::size_of::<StateSample<1>>() == 24 + 16 + 48 + 8 + 16);
+    assert!(core::mem::size_of::<StateSample<2>>() == 24 + 16 + 96 + 8 + 16);
     assert!(core::mem::size_of::<CommandSample<1>>() == 24 + 32 + 56 + 32 + 8);
     assert!(core::mem::size_of::<CommandSample<2>>() == 24 + 32 + 112 + 32 + 8);
     assert!(core::mem::align_of::<StateSample<1>>() == 8);
