@@ -16,7 +16,7 @@ fn benches(c: &mut Criterion) {
     let mut plant = PlantNode::<1>::from_config(&cfg).unwrap();
     let mut ctrl = ControllerNode::<1>::from_config(&cfg).unwrap();
     let t0 = 1_000_000_000u64;
-    let state_at = |plant: &PlantNode<1>, k: u64| -> StateSample<1> {
+    let state_at = |plant: &mut PlantNode<1>, k: u64| -> StateSample<1> {
         let applied = fuzzyloop_engine::Applied { u: [0.0], flags: 0 };
         let mut s = plant.measure(k, &applied);
         s.t_tick_ns = t0 + k * period_ns;
@@ -25,14 +25,14 @@ fn benches(c: &mut Criterion) {
     // Warm up into the sliding regime of the paper run.
     let mut k = 0u64;
     while k < 1500 {
-        let s = state_at(&plant, k);
+        let s = state_at(&mut plant, k);
         if let Answer::Command(cmd, _) = ctrl.on_state(&s, s.t_tick_ns, 0) {
             plant.arbiter().offer(&cmd, k, u64::MAX);
         }
         plant.advance();
         k += 1;
     }
-    let s = state_at(&plant, k);
+    let s = state_at(&mut plant, k);
     c.bench_function("controller_period_1dof_2rules", |b| {
         b.iter(|| {
             let mut s = s;

@@ -416,6 +416,7 @@ mod tests {
                         qdot: per_joint(2.0),
                         friction: per_joint(0.3),
                     },
+                    measured: None,
                     // A run's log: some periods without a command.
                     command: (k % 500 != 7).then(|| CommandColumns {
                         q_d: per_joint(1.1),

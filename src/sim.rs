@@ -4,7 +4,7 @@ use crate::plot::write_log_plots;
 use anyhow::{Context, Result};
 use fuzzyloop_config::{Config, LawKind};
 use fuzzyloop_engine::{
-    log_header, simulate_loop, with_dof, write_log_row, DofVisitor, LogRow, MissSchedule,
+    log_header_with, simulate_loop, with_dof, write_log_row, DofVisitor, LogRow, MissSchedule,
     RunSummary,
 };
 use std::io::{BufWriter, Write};
@@ -17,7 +17,9 @@ pub fn write_csv<const N: usize>(path: &Path, rows: &[LogRow<N>]) -> Result<()> 
     let f =
         std::fs::File::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
     let mut w = BufWriter::new(f);
-    writeln!(w, "{}", log_header::<N>(false))?;
+    // Measured columns only with the sensor model on: the paper run's CSV stays as it was.
+    let measured = rows.first().is_some_and(|r| r.measured.is_some());
+    writeln!(w, "{}", log_header_with::<N>(false, measured))?;
     for r in rows {
         write_log_row(&mut w, r)?;
     }

@@ -150,6 +150,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
         commands_published: ctrl.published(),
         answered: k.answered,
         non_finite_states: k.non_finite_states,
+        no_velocity_states: k.no_velocity_states,
         refused_header: k.header_refused,
         refused_stale: k.stale_refused,
         refused_off_clock: k.off_clock_refused,

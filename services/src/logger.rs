@@ -9,7 +9,7 @@ use crate::summary::{self, LoggerSummary};
 use anyhow::{Context, Result};
 use clap::Parser;
 use fuzzyloop_config::Config;
-use fuzzyloop_engine::{log_header, write_log_row, LogRow};
+use fuzzyloop_engine::{log_header_with, write_log_row, LogRow};
 use fuzzyloop_ipc::{Instance, Role};
 use fuzzyloop_samples::{CommandSample, StateSample};
 use std::collections::BTreeMap;
@@ -150,7 +150,9 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
     // under systemd starts a new file next to the old one).
     let (log_path, file) = open_new_log(&run_dir)?;
     let mut w = BufWriter::with_capacity(1 << 16, file);
-    writeln!(w, "{}", log_header::<N>(true)).context("writing log header")?;
+    // The measured columns exist when the plant's sensor model is on (the same config).
+    let measured = cfg.plant.sensor_params()?.is_active();
+    writeln!(w, "{}", log_header_with::<N>(true, measured)).context("writing log header")?;
     let notify = service::SdNotify::from_env();
     service::mark_ready(&run_dir, "logger", &notify)?;
     let mut watchdog = service::WatchdogFeeder::new(&notify);

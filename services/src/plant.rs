@@ -213,8 +213,8 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
             plant_compute: compute.percentiles(),
             period_interval: interval.percentiles(),
         },
-        final_position: last.position.to_vec(),
-        final_velocity: last.velocity.to_vec(),
+        final_position: last.true_position.to_vec(),
+        final_velocity: last.true_velocity.to_vec(),
     };
     let path = summary::write(&run_dir, "plant", &s).context("writing plant summary")?;
     let histograms = serde_json::json!({

@@ -113,6 +113,10 @@ pub struct ControllerSummary {
     pub answered: u64,
     /// Non-finite states answered with u = 0.
     pub non_finite_states: u64,
+    /// States without a velocity while configured to use the measured one, answered with
+    /// u = 0.
+    #[serde(default)]
+    pub no_velocity_states: u64,
     /// States refused for their header.
     pub refused_header: u64,
     /// States refused as stale (period already answered).

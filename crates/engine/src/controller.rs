@@ -7,12 +7,13 @@
 use crate::known::KnownPart;
 use crate::BuildError;
 use fuzzyloop_config::{Config, LawKind};
+use fuzzyloop_control::velocity::VelocityEstimator;
 use fuzzyloop_control::{BaselineLaw, ControlInput, ControlOutput, DesiredJoints, RobustFuzzyLaw};
 use fuzzyloop_fls::FuzzyBasis;
 use fuzzyloop_samples::{
     CommandSample, HeaderMismatch, StateSample, COMMAND_FLAG_ADAPTATION_FROZEN,
     COMMAND_FLAG_OVER_GAIN_LIMIT, COMMAND_FLAG_SAFE_ANSWER, COMMAND_FLAG_SATURATED,
-    STATE_FLAG_COMMAND_MISSED, STATE_FLAG_SAFE_STATE,
+    STATE_FLAG_COMMAND_MISSED, STATE_FLAG_SAFE_STATE, STATE_FLAG_VELOCITY_NOT_SENT,
 };
 use fuzzyloop_trajectory::{Reference, TrajectoryFilter};
 use nalgebra::SVector;
@@ -49,7 +50,8 @@ impl<const N: usize> Law<N> {
     }
 }
 
-/// What the controller is given of x_k: the content of a state sample it trusts.
+/// What the controller is given of x_k: the content of a state sample it trusts (measured
+/// q_k; q̇_k measured or estimated from the measured positions).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Measurement<const N: usize> {
     /// q_k
@@ -74,6 +76,8 @@ pub struct ControllerCore<const N: usize> {
     law: Law<N>,
     filters: [TrajectoryFilter; N],
     references: [Reference; N],
+    /// `controller.velocity`: None = use the q̇ the plant sends.
+    velocity: Option<VelocityEstimator<N>>,
     period: f64,
     next_k: u64,
 }
@@ -112,13 +116,25 @@ impl<const N: usize> ControllerCore<N> {
         for (j, f) in filters.iter_mut().enumerate() {
             *f = f.with_initial_state(cfg.plant.initial_position[j], 0.0);
         }
+        let velocity = c
+            .velocity_estimation()?
+            .map(|e| VelocityEstimator::new(e, ts))
+            .transpose()
+            .map_err(BuildError::Velocity)?;
         Ok(Self {
             law,
             filters,
             references,
+            velocity,
             period: ts,
             next_k: 0,
         })
+    }
+
+    /// q̇_k for the measured q_k of period k: the configured estimator's, or None when the
+    /// controller uses the plant's measured q̇. Call once per answered state, in order.
+    pub fn estimate_velocity(&mut self, k: u64, q: &[f64; N]) -> Option<[f64; N]> {
+        self.velocity.as_mut().map(|e| e.update(k, q))
     }
 
     /// The law (for inspection).
@@ -236,6 +252,9 @@ pub struct ControllerCounters {
     pub over_gain_limit: u64,
     /// New plant runs seen (seq 0 on a new clock): the controller restarted with them.
     pub plant_restarts: u64,
+    /// States without a velocity (`STATE_FLAG_VELOCITY_NOT_SENT`) while configured to use the
+    /// measured one: answered with u = 0 (flagged SAFE_ANSWER).
+    pub no_velocity_states: u64,
 }
 
 /// The controller as a node of the loop: trust boundary + [`ControllerCore`].
@@ -349,9 +368,22 @@ impl<const N: usize> ControllerNode<N> {
             c.flags = COMMAND_FLAG_SAFE_ANSWER;
             return Answer::Safe(c);
         }
+        // Only the measurement: never the sample's emulator-only truth fields.
+        let velocity = match self.core.estimate_velocity(seq, &s.position) {
+            Some(v) => v,
+            None if s.flags & STATE_FLAG_VELOCITY_NOT_SENT == 0 => s.velocity,
+            None => {
+                // No q̇ and no estimator (a config check prevents this for one config; a
+                // plant of another config can still send it): the safe answer.
+                self.core.catch_up(seq + 1, 1);
+                self.counters.no_velocity_states += 1;
+                c.flags = COMMAND_FLAG_SAFE_ANSWER;
+                return Answer::Safe(c);
+            }
+        };
         let m = Measurement {
             position: SVector::from(s.position),
-            velocity: SVector::from(s.velocity),
+            velocity: SVector::from(velocity),
         };
         // Anti-windup: no adaptation on a state produced without our previous command.
         let missed = s.flags & (STATE_FLAG_COMMAND_MISSED | STATE_FLAG_SAFE_STATE) != 0;

@@ -41,7 +41,10 @@ pub use controller::{
     StateRefusal, RULE_CAPACITY,
 };
 pub use known::{KnownPart, NominalArm};
-pub use log::{log_header, read_log, write_log_row, LogReadError, LogRow, RunSummary};
+pub use log::{
+    log_header, log_header_with, read_log, write_log_row, LogReadError, LogRow, MeasuredColumns,
+    RunSummary,
+};
 pub use loopback::{Loopback, MissSchedule, VIRTUAL_T0_NS};
 pub(crate) use model::check_dof;
 pub use model::{build_plant, with_dof, DofVisitor, DynPlant, SUPPORTED_DOF};
@@ -64,6 +67,12 @@ pub enum BuildError {
     /// The law rejected its parameters.
     #[error("controller: {0}")]
     Control(fuzzyloop_control::ControlError),
+    /// The sensor or drive model rejected its parameters.
+    #[error("plant sensor/drive: {0}")]
+    Hil(fuzzyloop_plant::hil::HilError),
+    /// The velocity estimator rejected its parameters.
+    #[error("controller.velocity: {0}")]
+    Velocity(fuzzyloop_control::velocity::EstimatorError),
     /// The FLS rejected its rules.
     #[error("controller.fls: {0}")]
     Fls(fuzzyloop_fls::FlsError),

@@ -3,7 +3,9 @@
 //! report, plots, tests). Floats are written in Rust's shortest round-trip form, so reading
 //! back is exact and a HIL log can be compared with the simulator's as text.
 
-use fuzzyloop_samples::{CommandSample, StateSample};
+use fuzzyloop_samples::{
+    CommandSample, StateSample, STATE_FLAG_SENSOR_MODEL, STATE_FLAG_VELOCITY_NOT_SENT,
+};
 use std::io::Write;
 
 /// The state half of a row (from the plant's sample).
@@ -15,6 +17,16 @@ pub struct StateColumns<const N: usize> {
     pub qdot: [f64; N],
     /// F(x_k), eq. (5.4) [Nm]
     pub friction: [f64; N],
+}
+
+/// What the sensor sent (only with the sensor model on, `STATE_FLAG_SENSOR_MODEL`): the
+/// controller saw these, the state columns are the emulator's truth.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MeasuredColumns<const N: usize> {
+    /// Measured q_k [rad] (`q_meas`).
+    pub q: [f64; N],
+    /// Measured q̇_k [rad/s] (`qdot_meas`); None (empty) when the plant sends no velocity.
+    pub qdot: Option<[f64; N]>,
 }
 
 /// The controller half of a row (from the command sample answering x_k).
@@ -66,8 +78,10 @@ pub struct LogRow<const N: usize> {
     pub k: u64,
     /// t_k = k·Ts [s]
     pub t: f64,
-    /// x_k.
+    /// x_k (the emulator's truth: the tracking error is of the true q).
     pub state: StateColumns<N>,
+    /// The measurement, when the sensor model is on.
+    pub measured: Option<MeasuredColumns<N>>,
     /// Command k, if it was logged.
     pub command: Option<CommandColumns<N>>,
     /// Timing (HIL logs only).
@@ -83,10 +97,14 @@ impl<const N: usize> LogRow<N> {
             k,
             t: k as f64 * period,
             state: StateColumns {
-                q: s.position,
-                qdot: s.velocity,
+                q: s.true_position,
+                qdot: s.true_velocity,
                 friction: s.friction,
             },
+            measured: (s.flags & STATE_FLAG_SENSOR_MODEL != 0).then_some(MeasuredColumns {
+                q: s.position,
+                qdot: (s.flags & STATE_FLAG_VELOCITY_NOT_SENT == 0).then_some(s.velocity),
+            }),
             command: c.map(|c| CommandColumns {
                 q_d: c.desired_position,
                 qdot_d: c.desired_velocity,
@@ -134,6 +152,13 @@ fn joint_names<const N: usize>(base: &str) -> Vec<String> {
 
 /// The CSV header: the simulator's columns, then the timing columns when `timing`.
 pub fn log_header<const N: usize>(timing: bool) -> String {
+    log_header_with::<N>(timing, false)
+}
+
+/// The CSV header: the simulator's columns, the measured columns (`q_meas`, `qdot_meas`)
+/// when `measured` (the sensor model is on), then the timing columns when `timing`. Without
+/// a sensor model the columns are those of [`log_header`], so the paper run's CSV is unchanged.
+pub fn log_header_with<const N: usize>(timing: bool, measured: bool) -> String {
     let mut cols = vec!["k".to_string(), "t".to_string()];
     for base in [
         "q_d",
@@ -148,6 +173,10 @@ pub fn log_header<const N: usize>(timing: bool) -> String {
         cols.extend(joint_names::<N>(base));
     }
     cols.extend(["rho_hat", "eps_hat", "effective_gain"].map(String::from));
+    if measured {
+        cols.extend(joint_names::<N>("q_meas"));
+        cols.extend(joint_names::<N>("qdot_meas"));
+    }
     if timing {
         cols.extend(
             [
@@ -183,7 +212,8 @@ fn opt(w: &mut impl Write, v: Option<impl std::fmt::Display>) -> std::io::Result
     }
 }
 
-/// Write one row and its newline (the columns of [`log_header`] with `row.timing.is_some()`).
+/// Write one row and its newline (the columns of [`log_header_with`] with
+/// `row.timing.is_some()`, `row.measured.is_some()`).
 pub fn write_log_row<const N: usize>(w: &mut impl Write, row: &LogRow<N>) -> std::io::Result<()> {
     write!(w, "{},{}", row.k, row.t)?;
     let c = row.command.as_ref();
@@ -199,6 +229,10 @@ pub fn write_log_row<const N: usize>(w: &mut impl Write, row: &LogRow<N>) -> std
     opt(w, c.map(|c| c.rho_hat))?;
     opt(w, c.map(|c| c.eps_hat))?;
     opt(w, c.map(|c| c.effective_gain))?;
+    if let Some(m) = &row.measured {
+        joints(w, Some(&m.q))?;
+        joints(w, m.qdot.as_ref())?;
+    }
     if let Some(t) = &row.timing {
         write!(w, ",{},{},{}", t.t_tick_ns, t.t_wake_ns, t.t_state_pub_ns)?;
         opt(w, t.t_ctrl_recv_ns)?;
@@ -262,18 +296,17 @@ pub fn read_log<const N: usize>(path: &std::path::Path) -> Result<Vec<LogRow<N>>
         .iter()
         .collect::<Vec<_>>()
         .join(",");
-    let timing = if header == log_header::<N>(true) {
-        true
-    } else if header == log_header::<N>(false) {
-        false
-    } else {
+    let Some((timing, measured)) = [(true, false), (false, false), (true, true), (false, true)]
+        .into_iter()
+        .find(|&(t, m)| header == log_header_with::<N>(t, m))
+    else {
         return Err(LogReadError::Header {
             path: p.clone(),
             dof: N,
             expected: log_header::<N>(true),
         });
     };
-    let names: Vec<String> = log_header::<N>(timing)
+    let names: Vec<String> = log_header_with::<N>(timing, measured)
         .split(',')
         .map(String::from)
         .collect();
@@ -334,6 +367,16 @@ pub fn read_log<const N: usize>(path: &std::path::Path) -> Result<Vec<LogRow<N>>
         let rho_hat = opt_num!(f64);
         let eps_hat = opt_num!(f64);
         let effective_gain = opt_num!(f64);
+        let measured = if measured {
+            let q = opt_joints!();
+            let qdot = opt_joints!();
+            Some(MeasuredColumns {
+                q: q.ok_or_else(|| field_err(0, "row without q_meas"))?,
+                qdot,
+            })
+        } else {
+            None
+        };
         let missing = |what: &str| field_err(0, &format!("row without {what}"));
         let state = StateColumns {
             q: q.ok_or_else(|| missing("q"))?,
@@ -389,6 +432,7 @@ pub fn read_log<const N: usize>(path: &std::path::Path) -> Result<Vec<LogRow<N>>
             k,
             t,
             state,
+            measured,
             command,
             timing,
         });

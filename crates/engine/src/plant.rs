@@ -1,8 +1,10 @@
 //! The plant side of one period (paper.md §5 step 6, plant half, and the loop's safety
-//! policy): the [`Arbiter`] decides which u is applied over [t_{k−1}, t_k) — the command the
+//! policy): the [`Arbiter`] decides which u is commanded over [t_{k−1}, t_k) — the command the
 //! controller sent for period k−1 if it passed every check, else the last valid one held, else
-//! u = 0 after `rt.watchdog_periods` misses — clamps it at the drive's own limit, and
-//! [`PlantNode`] advances the model under it within a substep budget and measures x_k.
+//! u = 0 after `rt.watchdog_periods` misses — and hands it to the drive
+//! (`fuzzyloop_plant::hil::Drive`: transport delay, the drive's own torque limit, slew rate,
+//! current lag), whose torque [`PlantNode`] applies to the model within a substep budget; the
+//! sensor (`fuzzyloop_plant::hil::Sensor`: encoder, noise, tachometer) then measures x_k.
 //!
 //! This is the one place the period's order and its miss policy are written; the offline
 //! simulator, the plant process, the stall test and the benches all run it.
@@ -10,11 +12,13 @@
 use crate::model::{build_plant, DynPlant};
 use crate::BuildError;
 use fuzzyloop_config::Config;
+use fuzzyloop_plant::hil::{Drive, Sensor};
 use fuzzyloop_plant::StepReport;
 use fuzzyloop_samples::{
     CommandSample, HeaderMismatch, StateSample, STATE_FLAG_COMMAND_MISSED,
     STATE_FLAG_COMMAND_REFUSED, STATE_FLAG_DRIVE_LIMITED, STATE_FLAG_PLANT_FAULT,
-    STATE_FLAG_SAFE_STATE, STATE_FLAG_SUBSTEP_BUDGET,
+    STATE_FLAG_SAFE_STATE, STATE_FLAG_SENSOR_MODEL, STATE_FLAG_SUBSTEP_BUDGET,
+    STATE_FLAG_VELOCITY_NOT_SENT,
 };
 use nalgebra::SVector;
 
@@ -47,7 +51,9 @@ pub enum CommandRefusal {
 /// The arbiter's decision for one period.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Applied<const N: usize> {
-    /// u applied over the period, after the drive limit [Nm].
+    /// u the drive applied over the period [Nm]: the decided command after the drive's delay,
+    /// limit, slew rate and current lag (with all of these off but the limit: the command
+    /// clamped at `plant.drive_limit`).
     pub u: [f64; N],
     /// STATE_FLAG_* bits of the decision.
     pub flags: u32,
@@ -83,11 +89,12 @@ impl ArbiterCounters {
     }
 }
 
-/// Hold-last, watchdog, safe state, drive limit and every check on a command sample.
+/// Hold-last, watchdog, safe state, every check on a command sample, and the drive that
+/// turns the decision into torque (delay, limit, slew, lag).
 #[derive(Debug, Clone)]
 pub struct Arbiter<const N: usize> {
     watchdog: u64,
-    drive_limit: [f64; N],
+    drive: Drive<N>,
     held: [f64; N],
     pending: Option<[f64; N]>,
     refused_since_decision: bool,
@@ -98,11 +105,16 @@ pub struct Arbiter<const N: usize> {
 
 impl<const N: usize> Arbiter<N> {
     /// An arbiter that applies u = 0 after `watchdog_periods` consecutive misses and clamps
-    /// at `drive_limit` [Nm].
+    /// at `drive_limit` [Nm], with an otherwise ideal drive.
     pub fn new(watchdog_periods: u32, drive_limit: [f64; N]) -> Self {
+        Self::with_drive(watchdog_periods, Drive::limit_only(drive_limit))
+    }
+
+    /// The same with the drive model `drive`.
+    pub fn with_drive(watchdog_periods: u32, drive: Drive<N>) -> Self {
         Self {
             watchdog: watchdog_periods.max(1) as u64,
-            drive_limit,
+            drive,
             held: [0.0; N],
             pending: None,
             refused_since_decision: false,
@@ -154,7 +166,8 @@ impl<const N: usize> Arbiter<N> {
     }
 
     /// Decide u for the period that just ended: the accepted command, else hold the last
-    /// one (a miss), else u = 0 once `watchdog_periods` misses are consecutive.
+    /// one (a miss), else u = 0 once `watchdog_periods` misses are consecutive; then the
+    /// drive turns it into the torque applied (delayed, clamped and flagged, slewed, lagged).
     pub fn decide(&mut self) -> Applied<N> {
         let mut flags = 0;
         if core::mem::take(&mut self.refused_since_decision) {
@@ -185,18 +198,12 @@ impl<const N: usize> Arbiter<N> {
             flags |= STATE_FLAG_SAFE_STATE;
             self.counters.safe_state_periods += 1;
         }
-        let mut u = self.held;
-        let mut limited = false;
-        for (v, lim) in u.iter_mut().zip(&self.drive_limit) {
-            let clamped = v.clamp(-lim, *lim);
-            limited |= clamped != *v;
-            *v = clamped;
-        }
-        if limited {
+        let out = self.drive.step(self.held);
+        if out.limited {
             flags |= STATE_FLAG_DRIVE_LIMITED;
             self.counters.drive_limited += 1;
         }
-        Applied { u, flags }
+        Applied { u: out.u, flags }
     }
 }
 
@@ -213,10 +220,11 @@ pub struct ModelCounters {
     pub max_substeps: u32,
 }
 
-/// The plant as a node of the loop: arbiter + model.
+/// The plant as a node of the loop: arbiter (with the drive) + model + sensor.
 pub struct PlantNode<const N: usize> {
     model: DynPlant<N>,
     arbiter: Arbiter<N>,
+    sensor: Sensor,
     period: f64,
     substeps: u32,
     max_substeps: u32,
@@ -228,9 +236,12 @@ impl<const N: usize> PlantNode<N> {
     pub fn from_config(cfg: &Config) -> Result<Self, BuildError> {
         crate::check_dof::<N>(cfg)?;
         let drive_limit = cfg.plant.drive_limit::<N>()?;
+        let drive = Drive::new(cfg.plant.drive_params()?, drive_limit, cfg.timing.period)
+            .map_err(BuildError::Hil)?;
         Ok(Self {
             model: build_plant::<N>(cfg)?,
-            arbiter: Arbiter::new(cfg.rt.watchdog_periods, drive_limit),
+            arbiter: Arbiter::with_drive(cfg.rt.watchdog_periods, drive),
+            sensor: Sensor::new(cfg.plant.sensor_params()?).map_err(BuildError::Hil)?,
             period: cfg.timing.period,
             substeps: cfg.timing.substeps,
             max_substeps: cfg.timing.max_substeps,
@@ -282,14 +293,25 @@ impl<const N: usize> PlantNode<N> {
         applied
     }
 
-    /// x_k as a state sample of period `k` (timestamps and header time left to the caller).
-    pub fn measure(&self, k: u64, applied: &Applied<N>) -> StateSample<N> {
+    /// x_k as a state sample of period `k` (timestamps and header time left to the caller):
+    /// the sensor's measurement for the controller, the model's truth for the log. Call once
+    /// per period: each call draws the sensor's noise.
+    pub fn measure(&mut self, k: u64, applied: &Applied<N>) -> StateSample<N> {
         let mut s = StateSample::<N>::zeroed(k);
-        s.position = self.model.position().into();
-        s.velocity = self.model.velocity().into();
+        s.true_position = self.model.position().into();
+        s.true_velocity = self.model.velocity().into();
+        let m = self.sensor.measure(&s.true_position, &s.true_velocity);
+        s.position = m.position;
+        s.flags = applied.flags;
+        match m.velocity {
+            Some(v) => s.velocity = v,
+            None => s.flags |= STATE_FLAG_VELOCITY_NOT_SENT,
+        }
+        if self.sensor.params().is_active() {
+            s.flags |= STATE_FLAG_SENSOR_MODEL;
+        }
         s.friction = self.model.friction().into();
         s.applied_command = applied.u;
-        s.flags = applied.flags;
         s.misses_total = self.arbiter.counters().misses;
         s
     }

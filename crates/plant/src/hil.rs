@@ -339,6 +339,20 @@ impl<const N: usize> Drive<N> {
         })
     }
 
+    /// The drive with only its torque limit (every other effect off); cannot fail.
+    pub const fn limit_only(limit: [f64; N]) -> Self {
+        Self {
+            limit,
+            delay: 0,
+            line: [[0.0; N]; MAX_DELAY_PERIODS],
+            head: 0,
+            max_change: None,
+            setpoint: [0.0; N],
+            lag: None,
+            current: [0.0; N],
+        }
+    }
+
     /// One period: `command` (the arbiter's decision for it) goes in, the torque applied over
     /// the period comes out. Bounded work, no allocation; a finite command gives a finite
     /// torque (the arbiter refuses non-finite commands before they get here).
