@@ -137,3 +137,69 @@ fn clean_exit_leaves_no_shared_memory() {
     let run = shared_run();
     assert_eq!(services_of(&run.instance), Vec::<String>::new());
 }
+
+/// The loop with the sensor and drive models on (docs/results/hil-realism.md, "all"): an
+/// encoder, position noise, no velocity sensor (alpha-beta estimate), a 2-period delay, a
+/// 0.5 ms current lag and a slew-rate limit, seeded. A separate 3 s run of the three real
+/// processes.
+const HIL_EFFECTS: &str = r#"
+[plant.sensor]
+counts_per_rev = 4096
+position_noise = 2e-4
+velocity = "none"
+seed = 2026
+
+[plant.drive]
+slew_rate = 100.0
+current_lag = 5e-4
+delay_periods = 2
+
+[controller.velocity]
+estimator = "alpha_beta"
+"#;
+
+#[test]
+fn seeded_sensor_and_drive_effects_run_bit_identical_to_sim_until_a_miss() {
+    let scratch = Scratch::new("hil-fx");
+    let cfg_path = scratch.path().join("effects.toml");
+    std::fs::write(&cfg_path, HIL_EFFECTS).unwrap();
+    let out = scratch.path().join("out");
+    run_ok(
+        loop_run(&bin("fuzzyloop"), &instance("hil-fx"), "3s", &out)
+            .arg("--config")
+            .arg(&cfg_path),
+        Duration::from_secs(60),
+    );
+    let dir = run_dir_in(&out);
+    let run = Run {
+        dir,
+        _scratch: scratch,
+        instance: String::new(),
+    };
+    let cfg = config(&run);
+    assert_eq!(cfg.plant.drive.delay_periods, 2, "the run used the effects config");
+    let log = rows(&run);
+    let p = plant(&run);
+    assert_eq!(p.loop_allocations, 0, "no allocation with the effects on");
+    // What the controller saw is in the log next to the truth: the encoder's steps, no q̇.
+    let step = std::f64::consts::TAU / 4096.0;
+    for r in &log {
+        let m = r.measured.expect("sensor model on: q_meas column");
+        assert!(((m.q[0] / step) - (m.q[0] / step).round()).abs() < 1e-9);
+        assert_eq!(m.qdot, None);
+        let f = flags(r);
+        assert_ne!(f & fuzzyloop_samples::STATE_FLAG_SENSOR_MODEL, 0);
+        assert_ne!(f & fuzzyloop_samples::STATE_FLAG_VELOCITY_NOT_SENT, 0);
+    }
+    assert_identical_until_first_miss::<1>(&cfg, &log, p.rt.fifo_priority > 0);
+    // The drive's torque is the command of two periods earlier, slewed and lagged: the
+    // logged applied torque is not the command of the same period.
+    let differs = log
+        .windows(2)
+        .filter(|w| match (w[0].command, w[1].timing) {
+            (Some(c), Some(t)) => c.u != t.applied_u,
+            _ => false,
+        })
+        .count();
+    assert!(differs > log.len() / 2, "{differs} of {} periods", log.len());
+}

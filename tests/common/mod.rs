@@ -236,13 +236,21 @@ pub fn assert_identical_until_first_miss<const N: usize>(
 /// Replay a whole HIL log, misses included, through the engine's own nodes: the plant node
 /// fed the commands the plant applied must reproduce every logged state, and the controller
 /// node fed the states it answered (same ticks, same flags) every logged command, bit for
-/// bit. Returns the number of answered states replayed.
+/// bit. Returns the number of answered states replayed. The plant is fed the logged
+/// `applied_u`, i.e. the torque after the drive, so the drive's dynamics
+/// (`[plant.drive]`) must be off; the sensor model may be on (its noise is drawn once per
+/// period, as in the run).
 pub fn replay_hil_log<const N: usize>(
     cfg: &fuzzyloop_config::Config,
     log: &[fuzzyloop_engine::LogRow<N>],
 ) -> usize {
     use fuzzyloop_engine::{Answer, Applied, ControllerNode, LogRow, Offer, PlantNode};
     use fuzzyloop_samples::{CommandSample, StateSample};
+    assert_eq!(
+        cfg.plant.drive,
+        fuzzyloop_config::DriveConfig::default(),
+        "replay feeds the applied torque back: only without [plant.drive] dynamics"
+    );
     let mut plant = PlantNode::<N>::from_config(cfg).unwrap();
     let mut ctrl = ControllerNode::<N>::from_config(cfg).unwrap();
     let mut answered = 0;
@@ -263,8 +271,11 @@ pub fn replay_hil_log<const N: usize>(
             }
         };
         let mut s: StateSample<N> = plant.measure(r.k, &applied);
-        assert_eq!(s.position, r.state.q, "state q at period {}", r.k);
-        assert_eq!(s.velocity, r.state.qdot, "state qdot at period {}", r.k);
+        assert_eq!(s.true_position, r.state.q, "state q at period {}", r.k);
+        assert_eq!(s.true_velocity, r.state.qdot, "state qdot at period {}", r.k);
+        if let Some(m) = r.measured {
+            assert_eq!(s.position, m.q, "measured q at period {}", r.k);
+        }
         let Some(logged) = r.command else { continue };
         s.t_tick_ns = t.t_tick_ns;
         s.flags = t.plant_flags;
