@@ -177,7 +177,10 @@ fn seeded_sensor_and_drive_effects_run_bit_identical_to_sim_until_a_miss() {
         instance: String::new(),
     };
     let cfg = config(&run);
-    assert_eq!(cfg.plant.drive.delay_periods, 2, "the run used the effects config");
+    assert_eq!(
+        cfg.plant.drive.delay_periods, 2,
+        "the run used the effects config"
+    );
     let log = rows(&run);
     let p = plant(&run);
     assert_eq!(p.loop_allocations, 0, "no allocation with the effects on");
@@ -201,5 +204,9 @@ fn seeded_sensor_and_drive_effects_run_bit_identical_to_sim_until_a_miss() {
             _ => false,
         })
         .count();
-    assert!(differs > log.len() / 2, "{differs} of {} periods", log.len());
+    assert!(
+        differs > log.len() / 2,
+        "{differs} of {} periods",
+        log.len()
+    );
 }

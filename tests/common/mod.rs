@@ -272,7 +272,11 @@ pub fn replay_hil_log<const N: usize>(
         };
         let mut s: StateSample<N> = plant.measure(r.k, &applied);
         assert_eq!(s.true_position, r.state.q, "state q at period {}", r.k);
-        assert_eq!(s.true_velocity, r.state.qdot, "state qdot at period {}", r.k);
+        assert_eq!(
+            s.true_velocity, r.state.qdot,
+            "state qdot at period {}",
+            r.k
+        );
         if let Some(m) = r.measured {
             assert_eq!(s.position, m.q, "measured q at period {}", r.k);
         }

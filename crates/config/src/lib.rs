@@ -1822,8 +1822,8 @@ nominal_weights = [[0.1, -0.1]]
 
 [controller.velocity]
 estimator = "measured"
-alpha = 0.36
-beta = 0.04
+alpha = 0.84
+beta = 0.36
 
 [trajectory]
 a = 5.0

@@ -6,17 +6,20 @@
 //!   1/Ts (one 4096-count step at 1 ms is 1.5 rad/s);
 //! - **alpha-beta** (a steady-state Kalman filter of a constant-velocity model): predict
 //!   x⁻ = x + m·Ts·v, correct with the residual r = q − x⁻: x = x⁻ + α r, v = v + β r/(m·Ts).
-//!   Stable for 0 < α < 2, 0 < β < 4 − 2α (Kalata 1984). The defaults α = 0.36, β = 0.04 are
-//!   the critically damped pair of discount factor θ = 0.8 (α = 1 − θ², β = (1 − θ)²): about
-//!   a 5 ms time constant at Ts = 1 ms, and a velocity noise ~0.05·σ_q/Ts instead of
-//!   √2·σ_q/Ts.
+//!   Stable for 0 < α < 2, 0 < β < 4 − 2α (Kalata 1984). The defaults α = 0.84, β = 0.36 are
+//!   the critically damped pair of discount factor θ = 0.4 (α = 1 − θ², β = (1 − θ)²): a
+//!   double pole at 0.4, about a 1.1 ms time constant at Ts = 1 ms, and a velocity noise of
+//!   ~0.4·σ_q/Ts instead of the difference's √2·σ_q/Ts. Slower filters (θ = 0.8: 0.05·σ_q/Ts)
+//!   smooth more but their lag acts like a transport delay on s, which the robust law
+//!   tolerates badly (docs/results/hil-realism.md, "Alpha-beta gains").
 //!
 //! Both start at rest at the first measurement (v = 0), as the loop does.
 
-/// α of the alpha-beta estimator by default (θ = 0.8, critically damped; *chosen*).
-pub const DEFAULT_ALPHA: f64 = 0.36;
-/// β of the alpha-beta estimator by default (θ = 0.8, critically damped; *chosen*).
-pub const DEFAULT_BETA: f64 = 0.04;
+/// α of the alpha-beta estimator by default (θ = 0.4, critically damped; *chosen* by the
+/// sweep of docs/results/hil-realism.md).
+pub const DEFAULT_ALPHA: f64 = 0.84;
+/// β of the alpha-beta estimator by default (θ = 0.4, critically damped; *chosen*).
+pub const DEFAULT_BETA: f64 = 0.36;
 
 /// A rejected estimator parameter: the field, its value, the rule.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -163,21 +166,28 @@ mod tests {
         let mut e = VelocityEstimator::<1>::new(ab, TS).unwrap();
         let mut fd = VelocityEstimator::<1>::new(VelocityEstimation::FiniteDifference, TS).unwrap();
         let step = core::f64::consts::TAU / 4096.0;
-        let (mut worst_ab, mut worst_fd) = (0.0f64, 0.0f64);
-        for k in 0..2000u64 {
+        let (mut sq_ab, mut sq_fd, mut mean_ab) = (0.0f64, 0.0f64, 0.0f64);
+        for k in 0..2200u64 {
             let q = 0.5 * k as f64 * TS;
             let quantised = libm::round(q / step) * step;
             let v_ab = e.update(k, &[quantised])[0];
             let v_fd = fd.update(k, &[quantised])[0];
-            if k > 200 {
-                worst_ab = worst_ab.max((v_ab - 0.5).abs());
-                worst_fd = worst_fd.max((v_fd - 0.5).abs());
+            if k >= 200 {
+                sq_ab += (v_ab - 0.5) * (v_ab - 0.5);
+                sq_fd += (v_fd - 0.5) * (v_fd - 0.5);
+                mean_ab += v_ab;
             }
         }
-        // On 4096-count steps the difference jumps by a whole step per period (1.5 rad/s);
-        // the filter stays within a few percent of 0.5 rad/s.
-        assert!(worst_fd > 1.0, "finite difference {worst_fd}");
-        assert!(worst_ab < 0.1, "alpha-beta {worst_ab}");
+        let (rms_ab, rms_fd) = (libm::sqrt(sq_ab / 2000.0), libm::sqrt(sq_fd / 2000.0));
+        // On 4096-count steps the difference jumps between 0 and one step per period
+        // (1.5 rad/s); the filter's error is several times smaller and it is unbiased.
+        assert!(rms_fd > 0.5, "finite difference {rms_fd}");
+        assert!(rms_ab < rms_fd / 2.5, "alpha-beta {rms_ab} vs {rms_fd}");
+        assert!(
+            (mean_ab / 2000.0 - 0.5).abs() < 0.01,
+            "{}",
+            mean_ab / 2000.0
+        );
         // Without quantisation the filter has no steady-state error on a ramp.
         let mut e = VelocityEstimator::<1>::new(ab, TS).unwrap();
         let mut v = 0.0;
