@@ -120,17 +120,17 @@ impl<const N: usize> VelocityEstimator<N> {
         let dt = k.saturating_sub(last).max(1) as f64 * self.period;
         match self.kind {
             VelocityEstimation::FiniteDifference => {
-                for j in 0..N {
-                    self.v[j] = (q[j] - self.x[j]) / dt;
+                for ((v, x), q) in self.v.iter_mut().zip(&mut self.x).zip(q) {
+                    *v = (q - *x) / dt;
+                    *x = *q;
                 }
-                self.x = *q;
             }
             VelocityEstimation::AlphaBeta { alpha, beta } => {
-                for j in 0..N {
-                    let predicted = self.x[j] + dt * self.v[j];
-                    let r = q[j] - predicted;
-                    self.x[j] = predicted + alpha * r;
-                    self.v[j] += beta * r / dt;
+                for ((v, x), q) in self.v.iter_mut().zip(&mut self.x).zip(q) {
+                    let predicted = *x + dt * *v;
+                    let r = q - predicted;
+                    *x = predicted + alpha * r;
+                    *v += beta * r / dt;
                 }
             }
         }

@@ -130,7 +130,7 @@ impl Gaussian {
     }
 
     /// The next N(0, 1) variate.
-    pub fn next(&mut self) -> f64 {
+    pub fn sample(&mut self) -> f64 {
         if let Some(z) = self.spare.take() {
             return z;
         }
@@ -246,13 +246,13 @@ impl Sensor {
         let mut velocity = *qdot;
         for j in 0..N {
             if p.position_noise > 0.0 {
-                position[j] += p.position_noise * self.noise.next();
+                position[j] += p.position_noise * self.noise.sample();
             }
             if let Some(step) = self.step {
                 position[j] = quantise(position[j], step);
             }
             if p.velocity == VelocitySensor::Tachometer && p.velocity_noise > 0.0 {
-                velocity[j] += p.velocity_noise * self.noise.next();
+                velocity[j] += p.velocity_noise * self.noise.sample();
             }
         }
         Measured {
@@ -494,7 +494,7 @@ mod tests {
         assert_eq!(r.next_u64(), 0xE220_A839_7B1D_CDAF);
         assert_eq!(r.next_u64(), 0x6E78_9E6A_A1B9_65F4);
         let mut g = Gaussian::new(7);
-        assert!((0..100_000).all(|_| g.next().is_finite()));
+        assert!((0..100_000).all(|_| g.sample().is_finite()));
     }
 
     #[test]
