@@ -9,9 +9,9 @@ use crate::summary::{self, LoggerSummary};
 use anyhow::{Context, Result};
 use clap::Parser;
 use fuzzyloop_config::Config;
-use fuzzyloop_engine::{log_header_with, write_log_row, LogRow};
+use fuzzyloop_engine::{log_header_with, write_log_row, LogRow, MeasuredColumns};
 use fuzzyloop_ipc::{Instance, Role};
-use fuzzyloop_samples::{CommandSample, StateSample};
+use fuzzyloop_samples::{CommandSample, StateSample, STATE_FLAG_VELOCITY_NOT_SENT};
 use std::collections::BTreeMap;
 use std::io::{BufWriter, Write};
 use std::time::Duration;
@@ -75,11 +75,18 @@ impl Stream {
 fn write_row<const N: usize>(
     w: &mut impl Write,
     period: f64,
+    measured: bool,
     s: &StateSample<N>,
     c: Option<&CommandSample<N>>,
 ) -> std::io::Result<()> {
     // No command for this state (missed or lost): the controller columns stay empty.
-    write_log_row(w, &LogRow::from_samples(period, s, c).with_timing(s, c))
+    let mut row = LogRow::from_samples(period, s, c).with_timing(s, c);
+    // The columns follow the header written at the start, whatever a sample claims.
+    row.measured = measured.then(|| MeasuredColumns {
+        q: s.position,
+        qdot: (s.flags & STATE_FLAG_VELOCITY_NOT_SENT == 0).then_some(s.velocity),
+    });
+    write_log_row(w, &row)
 }
 
 /// Cut `file` back to just after its last newline; returns the number of complete data rows
@@ -220,7 +227,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
             if cmd.is_none() {
                 rows_without_command += 1;
             }
-            if let Err(e) = write_row(&mut w, period, &s, cmd.as_ref()) {
+            if let Err(e) = write_row(&mut w, period, measured, &s, cmd.as_ref()) {
                 write_error = Some(format!(
                     "writing {} failed at period {k}: {e}",
                     log_path.display()
