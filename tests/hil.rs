@@ -160,6 +160,9 @@ estimator = "alpha_beta"
 
 #[test]
 fn seeded_sensor_and_drive_effects_run_bit_identical_to_sim_until_a_miss() {
+    // Two real-time loops on the same two CPUs would make each other miss: run after the
+    // shared run (the OnceLock blocks until it is done).
+    shared_run();
     let scratch = Scratch::new("hil-fx");
     let cfg_path = scratch.path().join("effects.toml");
     std::fs::write(&cfg_path, HIL_EFFECTS).unwrap();

@@ -211,6 +211,11 @@ pub fn assert_identical_until_first_miss<const N: usize>(
         assert_eq!((h.k, h.t), (s.k, s.t));
         // Shortest round-trip floats in the log: equal values are equal text.
         assert_eq!(h.state, s.state, "state at period {} differs from sim", h.k);
+        assert_eq!(
+            h.measured, s.measured,
+            "measurement at period {} differs",
+            h.k
+        );
         if h.command.is_some() {
             assert_eq!(h.command, s.command, "command at period {} differs", h.k);
         }

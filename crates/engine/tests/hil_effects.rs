@@ -277,3 +277,41 @@ fn a_log_with_measured_columns_reads_back_exactly() {
     assert_eq!(read_log::<1>(&path).unwrap(), run.rows);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn the_arm_runs_with_per_joint_sensor_and_drive_effects() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/arm.toml");
+    let (mut cfg, _) = Config::load(std::path::Path::new(path)).unwrap();
+    cfg.timing.duration = 3.0;
+    cfg.plant.sensor.counts_per_rev = 4096;
+    cfg.plant.sensor.position_noise = 1e-4;
+    cfg.plant.sensor.velocity = VelocitySensorKind::None;
+    cfg.controller.velocity.estimator = VelocityEstimatorKind::AlphaBeta;
+    cfg.plant.drive.delay_periods = 1;
+    cfg.plant.drive.current_lag = 5e-4;
+    cfg.validate().unwrap();
+    let run = simulate_loop::<2>(&cfg, LawKind::Robust, &MissSchedule::none()).unwrap();
+    assert_eq!(run.controller.answered, 3000);
+    let step = std::f64::consts::TAU / 4096.0;
+    for r in &run.rows {
+        let m = r.measured.unwrap();
+        assert_eq!(m.qdot, None);
+        for j in 0..2 {
+            let counts = m.q[j] / step;
+            assert!((counts - counts.round()).abs() < 1e-9);
+            assert!(r.state.q[j].is_finite() && r.command.unwrap().u[j].is_finite());
+        }
+    }
+    // Each joint draws its own noise: the two joints' measurement errors are not the same.
+    let same = run
+        .rows
+        .iter()
+        .filter(|r| {
+            let m = r.measured.unwrap();
+            m.q[0] - r.state.q[0] == m.q[1] - r.state.q[1]
+        })
+        .count();
+    assert!(same < 300, "{same}");
+    let rms = run.summary.rms_error_after_2s.unwrap();
+    assert!(rms < 0.05, "RMS {rms}");
+}
