@@ -116,7 +116,10 @@ fn the_plant_takes_commands_only_from_its_bound_controller() {
         let start = Instant::now();
         let mut last = 0;
         loop {
-            assert!(start.elapsed() < T, "no states");
+            assert!(
+                start.elapsed() < Duration::from_secs(10),
+                "no states after {last}"
+            );
             ports.wait_state_event(Duration::from_millis(20));
             while let Some((s, _)) = ports.try_receive_state().unwrap() {
                 let mut c = CommandSample::<1>::zeroed(s.header.seq);

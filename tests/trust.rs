@@ -89,6 +89,10 @@ fn the_controller_refuses_seq_u64_max_and_answers_nan_states_with_zero() {
             );
         }
         let mut s = state(k);
+        if k == 39 {
+            // The plant's last period: the controller then exits cleanly.
+            s.flags |= fuzzyloop_samples::STATE_FLAG_END_OF_RUN;
+        }
         if k >= 20 && k % 2 == 1 {
             s.velocity = [bad[(k % 3) as usize]];
             non_finite += 1;

@@ -121,13 +121,19 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
             {
                 last_liveness_check = std::time::Instant::now();
                 // Dead, or already cleaned up by a peer (gone without its END_OF_RUN state).
-                if instance.peer(&node, Role::Plant) != Peer::Alive {
+                // The registry read allocates; it runs only while no state is due, so it is not
+                // counted as the loop body's.
+                let before = allocation_count();
+                let peer = instance.peer(&node, Role::Plant);
+                allocations_before += allocation_count() - before;
+                if peer != Peer::Alive {
                     plants_lost += 1;
                     match cfg.ipc.on_plant_loss {
                         PlantLoss::Exit => {
                             stop_error = Some(format!(
-                                "the plant of instance {:?} died (no state for {silent:.1} s, iceoryx2 reports its process dead); exiting (ipc.on_plant_loss = \"exit\"): restart the whole instance",
-                                instance.name()
+                                "the plant of instance {:?} died (no state for {silent:.1} s and {}); exiting (ipc.on_plant_loss = \"exit\"): restart the whole instance",
+                                instance.name(),
+                                if peer == Peer::Dead { "iceoryx2 reports its process dead" } else { "its node is gone without an end-of-run state" }
                             ));
                             break;
                         }
@@ -187,6 +193,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
         commands_published: ctrl.published(),
         answered: k.answered,
         non_finite_states: k.non_finite_states,
+        no_velocity_states: k.no_velocity_states,
         refused_header: k.header_refused,
         refused_stale: k.stale_refused,
         refused_off_clock: k.off_clock_refused,

@@ -9,9 +9,9 @@ use crate::summary::{self, LoggerSummary};
 use anyhow::{Context, Result};
 use clap::Parser;
 use fuzzyloop_config::Config;
-use fuzzyloop_engine::{log_header, write_log_row, LogRow};
+use fuzzyloop_engine::{log_header_with, write_log_row, LogRow, MeasuredColumns};
 use fuzzyloop_ipc::{Instance, Role};
-use fuzzyloop_samples::{CommandSample, StateSample};
+use fuzzyloop_samples::{CommandSample, StateSample, STATE_FLAG_VELOCITY_NOT_SENT};
 use std::collections::BTreeMap;
 use std::io::{BufWriter, Write};
 use std::time::Duration;
@@ -94,15 +94,22 @@ fn write_row<const N: usize>(
     w: &mut impl Write,
     row: &mut Vec<u8>,
     period: f64,
+    measured: bool,
     s: &StateSample<N>,
     c: Option<&CommandSample<N>>,
 ) -> std::io::Result<()> {
     // No command for this state (missed or lost): the controller columns stay empty.
+    let mut r = LogRow::from_samples(period, s, c).with_timing(s, c);
+    // The columns follow the header written at the start, whatever a sample claims.
+    r.measured = measured.then(|| MeasuredColumns {
+        q: s.position,
+        qdot: (s.flags & STATE_FLAG_VELOCITY_NOT_SENT == 0).then_some(s.velocity),
+    });
     // The row is formatted whole and handed over in one write_all, so the BufWriter's flushes
     // fall on row boundaries: a logger killed at any instant leaves whole rows on disk (up to
     // a write(2) cut by the kill itself, which the supervisor repairs: `repair_log`).
     row.clear();
-    write_log_row(row, &LogRow::from_samples(period, s, c).with_timing(s, c))?;
+    write_log_row(row, &r)?;
     w.write_all(row)
 }
 
@@ -194,7 +201,9 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
     // under systemd starts a new file next to the old one).
     let (log_path, file) = open_new_log(&run_dir)?;
     let mut w = BufWriter::with_capacity(1 << 16, file);
-    writeln!(w, "{}", log_header::<N>(true)).context("writing log header")?;
+    // The measured columns exist when the plant's sensor model is on (the same config).
+    let measured = cfg.plant.sensor_params()?.is_active();
+    writeln!(w, "{}", log_header_with::<N>(true, measured)).context("writing log header")?;
     let notify = service::SdNotify::from_env();
     service::mark_ready(&run_dir, "logger", &notify)?;
     let mut watchdog = service::WatchdogFeeder::new(&notify);
@@ -295,10 +304,16 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
             // publisher count alone never drops.)
             last_liveness_check = std::time::Instant::now();
             // Dead, or already cleaned up by a peer (gone without its END_OF_RUN state).
-            if instance.peer(&node, Role::Plant) != fuzzyloop_ipc::Peer::Alive {
+            let peer = instance.peer(&node, Role::Plant);
+            if peer != fuzzyloop_ipc::Peer::Alive {
                 plant_lost = Some(format!(
-                    "the plant of instance {:?} died (no state for {silent:.1} s, iceoryx2 reports its process dead)",
-                    instance.name()
+                    "the plant of instance {:?} died (no state for {silent:.1} s and {})",
+                    instance.name(),
+                    if peer == fuzzyloop_ipc::Peer::Dead {
+                        "iceoryx2 reports its process dead"
+                    } else {
+                        "its node is gone without an end-of-run state"
+                    }
                 ));
             }
         }
@@ -316,7 +331,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
             if cmd.is_none() {
                 rows_without_command += 1;
             }
-            if let Err(e) = write_row(&mut w, &mut row_buf, period, &s, cmd.as_ref()) {
+            if let Err(e) = write_row(&mut w, &mut row_buf, period, measured, &s, cmd.as_ref()) {
                 write_error = Some(format!(
                     "writing {} failed at period {k}: {e}",
                     log_path.display()
