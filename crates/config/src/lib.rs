@@ -21,12 +21,14 @@ use fuzzyloop_control::{
     defaults as law_defaults, validate_nominal_weights, validate_output_limit, BoundEstimation,
     ControlError, EstimatorParams, Gains, KnownInertia, KnownModel,
 };
-use fuzzyloop_fls::{FlsError, FuzzyBasis, Rule};
+use fuzzyloop_fls::{FlsError, FuzzyBasis, PerJointBasis, Rule};
 use fuzzyloop_plant::{
     validate_drive_limit, ArmDynamics, ArmParams, JointFriction, LuGre, MotorParams, PlantError,
     DEFAULT_DRIVE_LIMIT,
 };
-use fuzzyloop_trajectory::{FilterPoles, Reference, TrajectoryError, DEFAULT_STEP_TIME};
+use fuzzyloop_trajectory::{
+    FilterPoles, Reference, TrajectoryError, DEFAULT_PHASE, DEFAULT_STEP_TIME,
+};
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
@@ -414,6 +416,19 @@ pub enum LawKind {
     Baseline,
 }
 
+/// The controller's known part of f(x) (4.4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum KnownModelKind {
+    /// The plant model's structure with the controller's parameters (motor:
+    /// `controller.known_inertia`; arm and chain: the plant's scaled by 1 +
+    /// `controller.model_error`).
+    #[default]
+    Nominal,
+    /// No known part (0): m1 for the gain limit from `controller.inertia_lower_bound`.
+    None,
+}
+
 /// How ρ_W and ε_N are obtained.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -424,10 +439,42 @@ pub enum BoundsKind {
     Known,
 }
 
+/// How the FLS's rules cover the joints (docs/arm.md, "FLS structure").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum FlsStructure {
+    /// Every rule is over the whole input vector (3.1–3.5 as written): rule l has one centre
+    /// and width per input, W0 one column per rule. For n = 1 the same as `per_joint`.
+    #[default]
+    Grid,
+    /// One rule base per joint on that joint's own input(s): rule l of joint j has centre
+    /// `centres[l][j]` (input `velocity`) or (`centres[l][j]`, `centres[l][n + j]`) on
+    /// (qⱼ, q̇ⱼ) (input `position_velocity`); W0 row j weighs joint j's rules only (a
+    /// block-diagonal W over the concatenated per-joint bases).
+    PerJoint,
+}
+
+/// What the FLS reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum FlsInput {
+    /// x = q̇ (n inputs; the Sec. V example).
+    #[default]
+    Velocity,
+    /// x = (q, q̇): each rule's centre and width lists are [q1 … qn, q̇1 … q̇n] (2n inputs).
+    /// Only with `structure = "per_joint"` (a grid over (qⱼ, q̇ⱼ) per joint); a whole-vector
+    /// grid over 2n inputs is not offered (2 sets per input would be 4ⁿ rules).
+    PositionVelocity,
+}
+
 /// The fuzzy logic system (5.6)–(5.8): input q̇, one Gaussian set per rule and input.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FlsConfig {
+    /// grid | per_joint.
+    pub structure: FlsStructure,
+    /// velocity | position_velocity.
+    pub input: FlsInput,
     /// Centres x̄ˡ, one list (per input) per rule [rad/s].
     pub centres: Vec<Vec<f64>>,
     /// Widths σˡ, same shape as `centres` [rad/s].
@@ -441,6 +488,8 @@ impl Default for FlsConfig {
     fn default() -> Self {
         let rules = law_defaults::FLS_RULES;
         Self {
+            structure: FlsStructure::Grid,
+            input: FlsInput::Velocity,
             centres: rules.iter().map(|r| r.centre.to_vec()).collect(),
             widths: rules.iter().map(|r| r.width.to_vec()).collect(),
             nominal_weights: vec![law_defaults::NOMINAL_WEIGHTS.to_vec()],
@@ -449,7 +498,118 @@ impl Default for FlsConfig {
 }
 
 impl FlsConfig {
-    /// The rules, each checked by [`Rule::new`], their number by
+    /// Inputs per rule of a plant with n joints: n (q̇) or 2n (q, q̇).
+    pub fn inputs(&self, n: usize) -> usize {
+        match self.input {
+            FlsInput::Velocity => n,
+            FlsInput::PositionVelocity => 2 * n,
+        }
+    }
+
+    /// Check the whole FLS for n = N, whichever structure it has.
+    pub fn check<const N: usize>(&self) -> Result<(), ConfigError> {
+        match (self.structure, self.input) {
+            (FlsStructure::Grid, FlsInput::Velocity) => {
+                self.rules::<N>()?;
+            }
+            (FlsStructure::Grid, FlsInput::PositionVelocity) => {
+                return Err(invalid(
+                    "controller.fls.input",
+                    self.input,
+                    "position_velocity needs controller.fls.structure = \"per_joint\" (a grid over (q_j, q̇_j) per joint); a whole-vector grid over 2n inputs is not offered",
+                ))
+            }
+            (FlsStructure::PerJoint, FlsInput::Velocity) => {
+                self.per_joint_basis::<N, 1>()?;
+            }
+            (FlsStructure::PerJoint, FlsInput::PositionVelocity) => {
+                self.per_joint_basis::<N, 2>()?;
+            }
+        }
+        self.nominal_weights::<N>()?;
+        Ok(())
+    }
+
+    /// The per-joint rule bases (`structure = "per_joint"`) with `I` inputs per joint (1 for
+    /// `input = "velocity"`, 2 for `"position_velocity"`): rule l of joint j from
+    /// `centres[l]`, `widths[l]` at index j (and n + j), each checked by [`Rule::new`]; an
+    /// error names the key.
+    pub fn per_joint_basis<const N: usize, const I: usize>(
+        &self,
+    ) -> Result<PerJointBasis<N, I, MAX_RULES>, ConfigError> {
+        let rules = self.centres.len();
+        FuzzyBasis::<I, MAX_RULES>::check_rule_count(rules).map_err(|e| fls_error(e, self, 0))?;
+        if I != self.inputs(N) / N {
+            return Err(invalid(
+                "controller.fls.input",
+                self.input,
+                format!("this code reads {I} input(s) per joint"),
+            ));
+        }
+        self.check_shape(N * I)?;
+        // Placeholders, each replaced below (a basis is never empty).
+        let filler = Rule {
+            centre: [0.0; I],
+            width: [1.0; I],
+        };
+        let mut joints =
+            [FuzzyBasis::<I, MAX_RULES>::new(&[filler]).map_err(|e| fls_error(e, self, 0))?; N];
+        for (j, basis) in joints.iter_mut().enumerate() {
+            // Input i of joint j is column j (q̇ⱼ, or qⱼ) or n + j (q̇ⱼ) of the rule's lists.
+            let col = |i: usize| if I == 1 { j } else { i * N + j };
+            let mut rs = [filler; MAX_RULES];
+            for (l, r) in rs.iter_mut().take(rules).enumerate() {
+                let centre: [f64; I] = core::array::from_fn(|i| self.centres[l][col(i)]);
+                let width: [f64; I] = core::array::from_fn(|i| self.widths[l][col(i)]);
+                *r = Rule::new(centre, width).map_err(|e| {
+                    let e = match e {
+                        FlsError::NonPositiveWidth { input, value } => FlsError::NonPositiveWidth {
+                            input: col(input),
+                            value,
+                        },
+                        FlsError::NonFiniteCentre { input, value } => FlsError::NonFiniteCentre {
+                            input: col(input),
+                            value,
+                        },
+                        e => e,
+                    };
+                    fls_error(e, self, l)
+                })?;
+            }
+            *basis = FuzzyBasis::new(&rs[..rules]).map_err(|e| fls_error(e, self, 0))?;
+        }
+        Ok(PerJointBasis::new(joints))
+    }
+
+    /// One width list per centre list, each `inputs` long.
+    fn check_shape(&self, inputs: usize) -> Result<(), ConfigError> {
+        let rules = self.centres.len();
+        if self.widths.len() != rules {
+            return Err(invalid(
+                "controller.fls.widths",
+                &self.widths,
+                format!(
+                    "needs one entry per rule: {rules} rules, {} given",
+                    self.widths.len()
+                ),
+            ));
+        }
+        for l in 0..rules {
+            inputs_per_rule(
+                &format!("controller.fls.centres[{l}]"),
+                &self.centres[l],
+                inputs,
+            )?;
+            inputs_per_rule(
+                &format!("controller.fls.widths[{l}]"),
+                &self.widths[l],
+                inputs,
+            )?;
+        }
+        Ok(())
+    }
+
+    /// The rules of `structure = "grid"`, each checked by [`Rule::new`], their number by
     /// [`FuzzyBasis::check_rule_count`] (capacity [`MAX_RULES`]); an error names the key.
     pub fn rules<const N: usize>(&self) -> Result<Vec<Rule<N>>, ConfigError> {
         let rules = self.centres.len();
@@ -466,8 +626,8 @@ impl FlsConfig {
         }
         let mut out = Vec::with_capacity(rules);
         for l in 0..rules {
-            joints(&format!("controller.fls.centres[{l}]"), &self.centres[l], N)?;
-            joints(&format!("controller.fls.widths[{l}]"), &self.widths[l], N)?;
+            inputs_per_rule(&format!("controller.fls.centres[{l}]"), &self.centres[l], N)?;
+            inputs_per_rule(&format!("controller.fls.widths[{l}]"), &self.widths[l], N)?;
             let centre: [f64; N] = core::array::from_fn(|i| self.centres[l][i]);
             let width: [f64; N] = core::array::from_fn(|i| self.widths[l][i]);
             out.push(Rule::new(centre, width).map_err(|e| fls_error(e, self, l))?);
@@ -528,6 +688,16 @@ pub struct ControllerConfig {
     /// The inertia the controller believes (known part J q̈_r); empty = the plant's. Motor
     /// only.
     pub known_inertia: Vec<f64>,
+    /// nominal | none: whether the law adds a known part of f(x) (4.4) — the motor's
+    /// M q̈_r, the arm's M̂ q̈_r + Ĉ q̇_r + ĝ — or none at all (0; the FLS and the robust terms
+    /// carry everything).
+    pub known_model: KnownModelKind,
+    /// `known_model = "none"` only: m1 of m1·I ≤ M(q) [kg·m²] for the discrete-time gain
+    /// limit 2·m1/Ts (paper.md §4), finite and > 0; absent = the configured plant model's own
+    /// m1 (motor: plant.inertia; arm and chain: their closed-form bound). Not printed when
+    /// absent.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub inertia_lower_bound: Option<f64>,
     /// Arm only: the fraction e by which the controller's nominal arm model is off — its
     /// known part M̂ q̈_r + Ĉ q̇_r + ĝ is the plant's arm with every mass and inertia times
     /// (1 + e) (`ArmDynamics::scaled`); absent = 0 (exact model). Finite and > −1.
@@ -584,6 +754,8 @@ impl Default for ControllerConfig {
             k: g.k.iter().copied().collect(),
             u_limit: vec![law_defaults::U_LIMIT],
             known_inertia: vec![],
+            known_model: KnownModelKind::Nominal,
+            inertia_lower_bound: None,
             model_error: None,
             bounds: BoundsKind::Adaptive,
             gamma1: e.gamma1,
@@ -684,10 +856,13 @@ pub struct TrajectoryConfig {
     pub reference: ReferenceKind,
     /// Amplitude per joint [rad].
     pub amplitude: Vec<f64>,
-    /// Frequency [Hz].
-    pub frequency: f64,
+    /// Frequency [Hz] (≥ 0): one number for every joint, or one per joint.
+    pub frequency: JointValues,
     /// Offset per joint [rad].
     pub offset: Vec<f64>,
+    /// Phase of the sine / square [rad]: one number for every joint, or one per joint
+    /// (default 0, the paper's sine).
+    pub phase: JointValues,
     /// Step time [s].
     pub step_time: f64,
 }
@@ -697,41 +872,59 @@ impl Default for TrajectoryConfig {
     fn default() -> Self {
         let poles = FilterPoles::default();
         // Parameters the default reference does not use keep the neutral value 0.
-        let (reference, amplitude, frequency, offset, step_time) = match Reference::default() {
+        let (reference, amplitude, frequency, offset, phase, step_time) = match Reference::default()
+        {
             Reference::Sine {
                 amplitude,
                 frequency,
                 offset,
+                phase,
             } => (
                 ReferenceKind::Sine,
                 amplitude,
                 frequency,
                 offset,
+                phase,
                 DEFAULT_STEP_TIME,
             ),
             Reference::Square {
                 amplitude,
                 frequency,
                 offset,
+                phase,
             } => (
                 ReferenceKind::Square,
                 amplitude,
                 frequency,
                 offset,
+                phase,
                 DEFAULT_STEP_TIME,
             ),
-            Reference::Step { amplitude, time } => (ReferenceKind::Step, amplitude, 0.0, 0.0, time),
-            Reference::Constant { value } => {
-                (ReferenceKind::Constant, 0.0, 0.0, value, DEFAULT_STEP_TIME)
-            }
+            Reference::Step { amplitude, time } => (
+                ReferenceKind::Step,
+                amplitude,
+                0.0,
+                0.0,
+                DEFAULT_PHASE,
+                time,
+            ),
+            Reference::Constant { value } => (
+                ReferenceKind::Constant,
+                0.0,
+                0.0,
+                value,
+                DEFAULT_PHASE,
+                DEFAULT_STEP_TIME,
+            ),
         };
         Self {
             a: poles.a,
             b: poles.b,
             reference,
             amplitude: vec![amplitude],
-            frequency,
+            frequency: JointValues::All(frequency),
             offset: vec![offset],
+            phase: JointValues::All(phase),
             step_time,
         }
     }
@@ -755,18 +948,29 @@ impl TrajectoryConfig {
     pub fn references<const N: usize>(&self) -> Result<[Reference; N], ConfigError> {
         joints("trajectory.amplitude", &self.amplitude, N)?;
         joints("trajectory.offset", &self.offset, N)?;
+        let frequency = self.frequency.per_joint::<N>("trajectory.frequency")?;
+        let phase = self.phase.per_joint::<N>("trajectory.phase")?;
         for j in 0..N {
             let key = |e: TrajectoryError| match e.parameter() {
                 "amplitude" => format!("trajectory.amplitude[{j}]"),
                 "offset" | "value" => format!("trajectory.offset[{j}]"),
                 "time" => "trajectory.step_time".to_string(),
+                name @ ("frequency" | "phase") => {
+                    let v = if name == "frequency" {
+                        &self.frequency
+                    } else {
+                        &self.phase
+                    };
+                    v.key(&format!("trajectory.{name}"), j)
+                }
                 other => format!("trajectory.{other}"),
             };
             for probe in [
                 Reference::Sine {
                     amplitude: self.amplitude[j],
-                    frequency: self.frequency,
+                    frequency: frequency[j],
                     offset: self.offset[j],
+                    phase: phase[j],
                 },
                 Reference::Step {
                     amplitude: self.amplitude[j],
@@ -779,13 +983,15 @@ impl TrajectoryConfig {
         Ok(core::array::from_fn(|j| match self.reference {
             ReferenceKind::Sine => Reference::Sine {
                 amplitude: self.amplitude[j],
-                frequency: self.frequency,
+                frequency: frequency[j],
                 offset: self.offset[j],
+                phase: phase[j],
             },
             ReferenceKind::Square => Reference::Square {
                 amplitude: self.amplitude[j],
-                frequency: self.frequency,
+                frequency: frequency[j],
                 offset: self.offset[j],
+                phase: phase[j],
             },
             ReferenceKind::Step => Reference::Step {
                 amplitude: self.amplitude[j],
@@ -795,6 +1001,38 @@ impl TrajectoryConfig {
                 value: self.offset[j],
             },
         }))
+    }
+}
+
+/// A per-joint setting written as one number for every joint (`frequency = 0.2`, so files
+/// written before it was per joint stay valid) or one per joint (`frequency = [0.2, 0.3]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum JointValues {
+    /// The same value on every joint.
+    All(f64),
+    /// One value per joint.
+    Each(Vec<f64>),
+}
+
+impl JointValues {
+    /// The value of each of N joints; a list must have exactly N entries.
+    pub fn per_joint<const N: usize>(&self, key: &str) -> Result<[f64; N], ConfigError> {
+        match self {
+            Self::All(v) => Ok([*v; N]),
+            Self::Each(v) => {
+                joints(key, v, N)?;
+                Ok(core::array::from_fn(|j| v[j]))
+            }
+        }
+    }
+
+    /// The key naming joint j's value: `key` for a scalar, `key[j]` for a list.
+    fn key(&self, key: &str, j: usize) -> String {
+        match self {
+            Self::All(_) => key.to_string(),
+            Self::Each(_) => format!("{key}[{j}]"),
+        }
     }
 }
 
@@ -894,6 +1132,22 @@ fn positive(key: &str, v: f64) -> Result<(), ConfigError> {
     }
 }
 
+/// The shape rule of an FLS rule's centre or width list: one value per input.
+fn inputs_per_rule(key: &str, v: &[f64], inputs: usize) -> Result<(), ConfigError> {
+    if v.len() == inputs {
+        Ok(())
+    } else {
+        Err(invalid(
+            key,
+            v,
+            format!(
+                "needs one value per FLS input: {inputs} inputs (controller.fls.input and the plant's n), {} given",
+                v.len()
+            ),
+        ))
+    }
+}
+
 /// The shape rule of per-joint keys: exactly one value per joint.
 fn joints(key: &str, v: &[f64], n: usize) -> Result<(), ConfigError> {
     if v.len() == n {
@@ -978,6 +1232,11 @@ fn control_error(e: ControlError) -> ConfigError {
         ControlError::JointNotPositive { name, joint, value } => {
             invalid(&format!("controller.{name}[{joint}]"), value, RULE_POSITIVE)
         }
+        ControlError::FlsInputs { inputs } => invalid(
+            "controller.fls.input",
+            inputs,
+            "a per-joint FLS reads 1 (velocity) or 2 (position_velocity) inputs per joint",
+        ),
         ControlError::NonFiniteWeight { joint, rule, value } => invalid(
             &format!("controller.fls.nominal_weights[{joint}][{rule}]"),
             value,
@@ -1142,8 +1401,64 @@ impl Config {
         Ok(d)
     }
 
+    /// m1 of the law when `controller.known_model = "none"`: `controller.inertia_lower_bound`
+    /// (checked: finite, > 0), or absent, the configured plant model's own m1 (motor:
+    /// `plant.inertia`; arm: `ArmDynamics::inertia_lower_bound` of `[plant.arm]`).
+    pub fn unmodelled_inertia_lower_bound(&self) -> Result<f64, ConfigError> {
+        let m1 = match self.controller.inertia_lower_bound {
+            Some(v) => v,
+            None => match self.plant.model {
+                PlantModel::DcMotorLugre => self.plant.motor_params()?.inertia,
+                PlantModel::TwoLinkArm => self.plant.arm_params()?.dynamics.inertia_lower_bound(),
+            },
+        };
+        if !(m1.is_finite() && m1 > 0.0) {
+            return Err(invalid("controller.inertia_lower_bound", m1, RULE_POSITIVE));
+        }
+        Ok(m1)
+    }
+
+    /// The known-model keys fit `controller.known_model`: with "none", neither
+    /// `known_inertia` nor `model_error` (they describe a model the law does not use); with
+    /// "nominal", no `inertia_lower_bound` (m1 is the model's).
+    fn check_known_model_keys(&self) -> Result<(), ConfigError> {
+        let c = &self.controller;
+        match c.known_model {
+            KnownModelKind::None => {
+                if !c.known_inertia.is_empty() {
+                    return Err(invalid(
+                        "controller.known_inertia",
+                        &c.known_inertia,
+                        "only with controller.known_model = \"nominal\"",
+                    ));
+                }
+                if let Some(e) = c.model_error {
+                    return Err(invalid(
+                        "controller.model_error",
+                        e,
+                        "only with controller.known_model = \"nominal\"",
+                    ));
+                }
+                self.unmodelled_inertia_lower_bound()?;
+            }
+            KnownModelKind::Nominal => {
+                if let Some(m1) = c.inertia_lower_bound {
+                    return Err(invalid(
+                        "controller.inertia_lower_bound",
+                        m1,
+                        "only with controller.known_model = \"none\" (a nominal model has its own m1)",
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// m1 of the controller's known model (the gain limit 2·m1/Ts), for the warnings.
     fn known_inertia_lower_bound(&self) -> f64 {
+        if self.controller.known_model == KnownModelKind::None {
+            return self.unmodelled_inertia_lower_bound().unwrap_or(f64::NAN);
+        }
         match self.plant.model {
             PlantModel::DcMotorLugre => self
                 .known_inertia()
@@ -1274,11 +1589,13 @@ impl Config {
         let c = &self.controller;
         c.gains::<N>()?;
         c.output_limit::<N>()?;
-        match self.plant.model {
-            PlantModel::DcMotorLugre => {
+        self.check_known_model_keys()?;
+        match (c.known_model, self.plant.model) {
+            (KnownModelKind::None, _) => {}
+            (KnownModelKind::Nominal, PlantModel::DcMotorLugre) => {
                 self.known_model::<N>()?;
             }
-            PlantModel::TwoLinkArm => {
+            (KnownModelKind::Nominal, PlantModel::TwoLinkArm) => {
                 self.arm_known_dynamics()?;
             }
         }
@@ -1290,8 +1607,7 @@ impl Config {
                 "must be >= 1",
             ));
         }
-        c.fls.rules::<N>()?;
-        c.fls.nominal_weights::<N>()?;
+        c.fls.check::<N>()?;
         self.trajectory.poles()?;
         self.trajectory.references::<N>()?;
         Ok(())

@@ -1,4 +1,4 @@
-use fuzzyloop_fls::FuzzyBasis;
+use fuzzyloop_fls::{FuzzyBasis, PerJointBasis, PerJointSystem};
 use nalgebra::{SMatrix, SVector};
 
 /// Why a law or one of its parameter sets was rejected. Each variant names the parameter
@@ -22,6 +22,9 @@ pub enum ControlError {
         rule: usize,
         value: f64,
     },
+    /// A per-joint FLS was built with `inputs` inputs per joint; only 1 (q̇ⱼ) and 2
+    /// (qⱼ, q̇ⱼ) are defined ([`PerJointFls`]).
+    FlsInputs { inputs: usize },
 }
 
 impl ControlError {
@@ -33,6 +36,7 @@ impl ControlError {
             | Self::Negative { name, .. }
             | Self::JointNotPositive { name, .. } => name,
             Self::NonFiniteWeight { .. } => "nominal_weights",
+            Self::FlsInputs { .. } => "fls_inputs",
         }
     }
 
@@ -43,6 +47,7 @@ impl ControlError {
             | Self::Negative { value, .. }
             | Self::JointNotPositive { value, .. }
             | Self::NonFiniteWeight { value, .. } => value,
+            Self::FlsInputs { inputs } => inputs as f64,
         }
     }
 }
@@ -63,6 +68,10 @@ impl core::fmt::Display for ControlError {
                     "nominal_weights[{joint}][{rule}] = {value} must be finite"
                 )
             }
+            Self::FlsInputs { inputs } => write!(
+                f,
+                "a per-joint FLS reads 1 input (q̇ⱼ) or 2 inputs (qⱼ, q̇ⱼ) per joint, not {inputs}"
+            ),
         }
     }
 }
@@ -338,6 +347,140 @@ impl<const N: usize> KnownModel<N> for KnownInertia<N> {
     }
 }
 
+/// No known model (`controller.known_model = "none"`): known part 0, so W0 ξ, −K s and the
+/// robust terms carry all of f(x) (4.4). The law still needs m1 of m1·I ≤ M(q) for its
+/// gain limit 2·m1/Ts (paper.md §4); with no model it is a number the designer supplies.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NoKnownModel {
+    /// m1 [kg·m²] (finite, > 0).
+    pub inertia_lower_bound: f64,
+}
+
+impl<const N: usize> KnownModel<N> for NoKnownModel {
+    #[inline]
+    fn known_part(
+        &self,
+        _q: &SVector<f64, N>,
+        _qdot: &SVector<f64, N>,
+        _qdot_r: &SVector<f64, N>,
+        _qddot_r: &SVector<f64, N>,
+    ) -> SVector<f64, N> {
+        SVector::zeros()
+    }
+
+    fn inertia_lower_bound(&self) -> f64 {
+        self.inertia_lower_bound
+    }
+
+    /// m1 finite and > 0 ([`ControlError::NotPositive`] `inertia_lower_bound`).
+    fn validate(&self) -> Result<(), ControlError> {
+        positive("inertia_lower_bound", self.inertia_lower_bound)
+    }
+}
+
+/// The fuzzy part of the law: W0 ξ(x) (3.5) and ‖ξ(x)‖ for the robust term (4.9) and the
+/// estimator (4.21), at the measured state. One trait, so that the same law code runs the
+/// whole-vector rule grid ([`GridFls`], the Sec. V form) and one rule base per joint
+/// ([`PerJointFls`]); both are `Copy` and allocation-free.
+pub trait FuzzyApproximator<const N: usize> {
+    /// (W0 ξ(x), ‖ξ(x)‖) at (q, q̇).
+    fn evaluate(
+        &self,
+        position: &SVector<f64, N>,
+        velocity: &SVector<f64, N>,
+    ) -> (SVector<f64, N>, f64);
+
+    /// Check the weights (called by the law's constructor).
+    fn validate(&self) -> Result<(), ControlError>;
+}
+
+/// Rules over the whole velocity vector, x = q̇ ∈ Rⁿ (3.1–3.5 as written; the Sec. V motor's
+/// form, n = 1): ξ ∈ R^CAP, W0 ∈ R^{n×CAP}.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GridFls<const N: usize, const CAP: usize> {
+    /// The rules on q̇.
+    pub basis: FuzzyBasis<N, CAP>,
+    /// W0 (4.7): one row per joint, one column per rule.
+    pub nominal_weights: SMatrix<f64, N, CAP>,
+}
+
+impl<const N: usize, const CAP: usize> GridFls<N, CAP> {
+    /// Rules on q̇ with nominal weights W0.
+    pub fn new(basis: FuzzyBasis<N, CAP>, nominal_weights: SMatrix<f64, N, CAP>) -> Self {
+        Self {
+            basis,
+            nominal_weights,
+        }
+    }
+}
+
+impl<const N: usize, const CAP: usize> FuzzyApproximator<N> for GridFls<N, CAP> {
+    #[inline]
+    fn evaluate(
+        &self,
+        _position: &SVector<f64, N>,
+        velocity: &SVector<f64, N>,
+    ) -> (SVector<f64, N>, f64) {
+        let xi = self.basis.basis(velocity); // (3.4)
+        (self.nominal_weights * xi, xi.norm()) // W0 ξ (3.5)
+    }
+
+    fn validate(&self) -> Result<(), ControlError> {
+        validate_nominal_weights(&self.nominal_weights)
+    }
+}
+
+/// One rule base per joint on that joint's own input: xⱼ = q̇ⱼ (`I = 1`, the paper's "P/N per
+/// joint") or xⱼ = (qⱼ, q̇ⱼ) (`I = 2`, e.g. a grid over (qⱼ, q̇ⱼ)). The paper's ξ is the
+/// concatenation (ξ¹; …; ξⁿ) with a block-diagonal W ([`PerJointBasis`]): joint j's fuzzy term
+/// is w0ⱼᵀ ξʲ(xⱼ), and ‖ξ‖² = Σⱼ ‖ξʲ‖².
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PerJointFls<const N: usize, const I: usize, const R: usize> {
+    /// The bases and W0 rows (row j = w0ⱼᵀ).
+    pub system: PerJointSystem<N, I, R>,
+}
+
+impl<const N: usize, const I: usize, const R: usize> PerJointFls<N, I, R> {
+    /// Per-joint rule bases with W0 rows; `I` must be 1 or 2 ([`ControlError::FlsInputs`]).
+    pub fn new(
+        basis: PerJointBasis<N, I, R>,
+        nominal_weights: SMatrix<f64, N, R>,
+    ) -> Result<Self, ControlError> {
+        if !(I == 1 || I == 2) {
+            return Err(ControlError::FlsInputs { inputs: I });
+        }
+        Ok(Self {
+            system: PerJointSystem::new(basis, nominal_weights),
+        })
+    }
+}
+
+impl<const N: usize, const I: usize, const R: usize> FuzzyApproximator<N> for PerJointFls<N, I, R> {
+    #[inline]
+    fn evaluate(
+        &self,
+        position: &SVector<f64, N>,
+        velocity: &SVector<f64, N>,
+    ) -> (SVector<f64, N>, f64) {
+        // Column j = xⱼ: (q̇ⱼ) for I = 1, (qⱼ, q̇ⱼ) for I = 2 (checked in `new`).
+        let inputs = SMatrix::<f64, I, N>::from_fn(|i, j| {
+            if I == 1 || i == 1 {
+                velocity[j]
+            } else {
+                position[j]
+            }
+        });
+        self.system.output_and_norm(&inputs)
+    }
+
+    fn validate(&self) -> Result<(), ControlError> {
+        if !(I == 1 || I == 2) {
+            return Err(ControlError::FlsInputs { inputs: I });
+        }
+        validate_nominal_weights(&self.system.weights)
+    }
+}
+
 /// q_d, q̇_d, q̈_d of every joint at t_k.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DesiredJoints<const N: usize> {
@@ -460,14 +603,13 @@ fn clamp_command<const N: usize>(
     (out, saturated)
 }
 
-/// The robust fuzzy law (4.8) with the fuzzy compensation W0 ξ(q̇), the robust terms u_W,
-/// u_ε and, for [`BoundEstimation::Adaptive`], the bound estimators (4.21)–(4.22).
-/// FLS input: the joint velocities q̇ (as in the Sec. V example).
+/// The robust fuzzy law (4.8) with the fuzzy compensation W0 ξ(x) of `F` ([`GridFls`] on q̇
+/// as in the Sec. V example, or [`PerJointFls`]), the robust terms u_W, u_ε and, for
+/// [`BoundEstimation::Adaptive`], the bound estimators (4.21)–(4.22).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RobustFuzzyLaw<const N: usize, const CAP: usize, M: KnownModel<N>> {
+pub struct RobustFuzzyLaw<const N: usize, F: FuzzyApproximator<N>, M: KnownModel<N>> {
     gains: Gains<N>,
-    basis: FuzzyBasis<N, CAP>,
-    nominal_weights: SMatrix<f64, N, CAP>,
+    fls: F,
     bounds: BoundEstimation,
     model: M,
     u_limit: SVector<f64, N>,
@@ -478,12 +620,12 @@ pub struct RobustFuzzyLaw<const N: usize, const CAP: usize, M: KnownModel<N>> {
     approximation_bound_estimate: f64,
 }
 
-impl<const N: usize, const CAP: usize, M: KnownModel<N>> RobustFuzzyLaw<N, CAP, M> {
-    /// A law with nominal weights W0 (4.7), period Ts [s] and symmetric output limit.
+impl<const N: usize, F: FuzzyApproximator<N>, M: KnownModel<N>> RobustFuzzyLaw<N, F, M> {
+    /// A law with the FLS `fls` (its nominal weights W0, 4.7), period Ts [s] and symmetric
+    /// output limit.
     pub fn new(
         gains: Gains<N>,
-        basis: FuzzyBasis<N, CAP>,
-        nominal_weights: SMatrix<f64, N, CAP>,
+        fls: F,
         bounds: BoundEstimation,
         model: M,
         u_limit: SVector<f64, N>,
@@ -494,12 +636,11 @@ impl<const N: usize, const CAP: usize, M: KnownModel<N>> RobustFuzzyLaw<N, CAP, 
         model.validate()?;
         validate_output_limit(&u_limit)?;
         positive("period", period)?;
-        validate_nominal_weights(&nominal_weights)?;
+        fls.validate()?;
         let (rho, eps) = bounds.initial();
         Ok(Self {
             gains,
-            basis,
-            nominal_weights,
+            fls,
             bounds,
             model,
             u_limit,
@@ -540,8 +681,8 @@ impl<const N: usize, const CAP: usize, M: KnownModel<N>> RobustFuzzyLaw<N, CAP, 
     pub fn update_with(&mut self, input: &ControlInput<N>, adapt: bool) -> ControlOutput<N> {
         let e = TrackingError::new(input, &self.gains.lambda);
         let s = e.filtered_error;
-        let xi = self.basis.basis(&input.velocity); // (3.4)
-        let xi_norm = xi.norm();
+        // W0 ξ (3.5) and ‖ξ‖ (3.4).
+        let (fuzzy, xi_norm) = self.fls.evaluate(&input.position, &input.velocity);
         let s_norm = s.norm();
         let rho = self.weight_bound_estimate;
         let eps = self.approximation_bound_estimate;
@@ -552,7 +693,6 @@ impl<const N: usize, const CAP: usize, M: KnownModel<N>> RobustFuzzyLaw<N, CAP, 
             s * (-(rho * rho * xi_norm * xi_norm) / (rho * xi_norm * s_norm + delta1));
         // (4.10)/(4.24): u_ε = −ε̂² s / (ε̂‖s‖ + δ2).
         let robust_approximation_term = s * (-(eps * eps) / (eps * s_norm + delta2));
-        let fuzzy = self.nominal_weights * xi; // W0 ξ (3.5)
         let compensation = fuzzy + robust_weight_term + robust_approximation_term;
         let known = self.model.known_part(
             &input.position,
@@ -668,7 +808,7 @@ mod tests {
     use fuzzyloop_fls::Rule;
     use proptest::prelude::*;
 
-    fn law(bounds: BoundEstimation) -> RobustFuzzyLaw<1, 2, KnownInertia<1>> {
+    fn law(bounds: BoundEstimation) -> RobustFuzzyLaw<1, GridFls<1, 2>, KnownInertia<1>> {
         let basis = FuzzyBasis::new(&[
             Rule::new([0.05], [0.05]).unwrap(),
             Rule::new([-0.05], [0.05]).unwrap(),
@@ -676,8 +816,7 @@ mod tests {
         .unwrap();
         RobustFuzzyLaw::new(
             Gains::uniform(20.0, 0.1),
-            basis,
-            SMatrix::from_row_slice(&[0.1, -0.1]),
+            GridFls::new(basis, SMatrix::from_row_slice(&[0.1, -0.1])),
             bounds,
             KnownInertia::new(SVector::from([0.0023])),
             SVector::from([5.0]),
@@ -778,8 +917,7 @@ mod tests {
         let basis = FuzzyBasis::<1, 2>::new(&[Rule::new([0.0], [1.0]).unwrap()]).unwrap();
         let r = RobustFuzzyLaw::new(
             Gains::uniform(20.0, 0.1),
-            basis,
-            SMatrix::zeros(),
+            GridFls::new(basis, SMatrix::zeros()),
             BoundEstimation::Adaptive(p),
             KnownInertia::new(SVector::from([1.0])),
             SVector::from([1.0]),
@@ -888,8 +1026,7 @@ mod tests {
         let w0 = SMatrix::<f64, 1, 2>::from_row_slice(&crate::defaults::NOMINAL_WEIGHTS);
         let l = RobustFuzzyLaw::new(
             Gains::default(),
-            basis,
-            w0,
+            GridFls::new(basis, w0),
             BoundEstimation::Adaptive(EstimatorParams::default()),
             KnownInertia::new(SVector::from([0.0023])),
             SVector::from([crate::defaults::U_LIMIT]),
@@ -900,6 +1037,78 @@ mod tests {
         assert_eq!(
             l,
             law(BoundEstimation::Adaptive(EstimatorParams::paper_defaults()))
+        );
+    }
+
+    #[test]
+    fn per_joint_fls_for_one_joint_is_the_grid_bit_for_bit() {
+        // n = 1: the per-joint structure and the grid are the same FLS; the law's outputs
+        // must be identical to the last bit (the motor's default path).
+        let basis = FuzzyBasis::<1, 2>::new(&crate::defaults::FLS_RULES).unwrap();
+        let w0 = SMatrix::<f64, 1, 2>::from_row_slice(&crate::defaults::NOMINAL_WEIGHTS);
+        let mut per_joint = RobustFuzzyLaw::new(
+            Gains::uniform(20.0, 0.1),
+            PerJointFls::new(PerJointBasis::new([basis]), w0).unwrap(),
+            BoundEstimation::Adaptive(EstimatorParams::paper_defaults()),
+            KnownInertia::new(SVector::from([0.0023])),
+            SVector::from([5.0]),
+            1e-3,
+        )
+        .unwrap();
+        let mut grid = law(BoundEstimation::Adaptive(EstimatorParams::paper_defaults()));
+        for k in 0..200 {
+            let t = k as f64 * 1e-3;
+            let i = input(0.01 * t, 0.3 * (7.0 * t).sin(), 0.0, 0.1, 1.0);
+            assert_eq!(per_joint.update(&i), grid.update(&i), "k = {k}");
+        }
+    }
+
+    #[test]
+    fn per_joint_fls_uses_each_joints_inputs() {
+        // I = 2: rule P/N on q̇ⱼ crossed with one set on qⱼ centred at 1: far from q = 1 the
+        // output still follows q̇ (a single position set normalises away).
+        let r = |c: f64| Rule::new([1.0, c], [0.5, 0.05]).unwrap();
+        let b = FuzzyBasis::<2, 2>::new(&[r(0.05), r(-0.05)]).unwrap();
+        let f = PerJointFls::<2, 2, 2>::new(
+            PerJointBasis::new([b, b]),
+            SMatrix::from_row_slice(&[0.1, -0.1, 0.2, -0.2]),
+        )
+        .unwrap();
+        let (y, norm) = f.evaluate(&SVector::from([3.0, -2.0]), &SVector::from([1.0, -1.0]));
+        assert!(
+            (y[0] - 0.1).abs() < 1e-12 && (y[1] + 0.2).abs() < 1e-12,
+            "{y}"
+        );
+        assert!((norm - core::f64::consts::SQRT_2).abs() < 1e-12);
+        assert_eq!(
+            PerJointFls::<1, 3, 2>::new(
+                PerJointBasis::new([
+                    FuzzyBasis::new(&[Rule::new([0.0; 3], [1.0; 3]).unwrap()]).unwrap()
+                ]),
+                SMatrix::zeros()
+            )
+            .err(),
+            Some(ControlError::FlsInputs { inputs: 3 })
+        );
+    }
+
+    #[test]
+    fn no_known_model_is_zero_with_the_given_m1() {
+        let m = NoKnownModel {
+            inertia_lower_bound: 0.01,
+        };
+        let v = SVector::from([1.0, -2.0]);
+        assert_eq!(
+            KnownModel::<2>::known_part(&m, &v, &v, &v, &v),
+            SVector::<f64, 2>::zeros()
+        );
+        assert_eq!(KnownModel::<2>::inertia_lower_bound(&m), 0.01);
+        let bad = NoKnownModel {
+            inertia_lower_bound: 0.0,
+        };
+        assert_eq!(
+            KnownModel::<2>::validate(&bad).unwrap_err().parameter(),
+            "inertia_lower_bound"
         );
     }
 

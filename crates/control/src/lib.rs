@@ -14,8 +14,7 @@
 //! ]).unwrap();
 //! let mut law = RobustFuzzyLaw::new(
 //!     Gains::uniform(20.0, 0.1),
-//!     basis,
-//!     SMatrix::<f64, 1, 2>::from_row_slice(&[0.1, -0.1]),
+//!     GridFls::new(basis, SMatrix::<f64, 1, 2>::from_row_slice(&[0.1, -0.1])),
 //!     BoundEstimation::Adaptive(EstimatorParams::paper_defaults()),
 //!     KnownInertia::new(SVector::from([0.0023])),
 //!     SVector::from([5.0]),

@@ -6,8 +6,11 @@
 
 use crate::known::KnownPart;
 use crate::BuildError;
-use fuzzyloop_config::{Config, LawKind};
-use fuzzyloop_control::{BaselineLaw, ControlInput, ControlOutput, DesiredJoints, RobustFuzzyLaw};
+use fuzzyloop_config::{Config, FlsInput, FlsStructure, LawKind};
+use fuzzyloop_control::{
+    BaselineLaw, ControlError, ControlInput, ControlOutput, DesiredJoints, FuzzyApproximator,
+    GridFls, PerJointFls, RobustFuzzyLaw,
+};
 use fuzzyloop_fls::FuzzyBasis;
 use fuzzyloop_samples::{
     CommandSample, HeaderMismatch, StateSample, COMMAND_FLAG_ADAPTATION_FROZEN,
@@ -20,6 +23,64 @@ use nalgebra::SVector;
 /// Compile-time rule capacity of the controller's FLS (= `fuzzyloop_config::MAX_RULES`).
 pub const RULE_CAPACITY: usize = fuzzyloop_config::MAX_RULES;
 
+/// The configured FLS structure (`controller.fls.structure`, `.input`), as an enum for the
+/// same reason as [`Law`]; the motor's grid path is the Sec. V arithmetic unchanged.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[allow(clippy::large_enum_variant)]
+pub enum Fls<const N: usize> {
+    /// Rules over the whole q̇ vector.
+    Grid(GridFls<N, RULE_CAPACITY>),
+    /// One rule base per joint on q̇ⱼ.
+    PerJoint(PerJointFls<N, 1, RULE_CAPACITY>),
+    /// One rule base per joint on (qⱼ, q̇ⱼ).
+    PerJointPositionVelocity(PerJointFls<N, 2, RULE_CAPACITY>),
+}
+
+impl<const N: usize> Fls<N> {
+    /// The FLS a validated config asks for, for n = N.
+    pub fn from_config(cfg: &Config) -> Result<Self, BuildError> {
+        let f = &cfg.controller.fls;
+        let w0 = f.nominal_weights::<N>()?;
+        Ok(match (f.structure, f.input) {
+            (FlsStructure::Grid, _) => {
+                // check() refuses a grid over (q, q̇) with its key.
+                f.check::<N>()?;
+                let basis = FuzzyBasis::new(&f.rules::<N>()?).map_err(BuildError::Fls)?;
+                Self::Grid(GridFls::new(basis, w0))
+            }
+            (FlsStructure::PerJoint, FlsInput::Velocity) => Self::PerJoint(
+                PerJointFls::new(f.per_joint_basis::<N, 1>()?, w0).map_err(BuildError::Control)?,
+            ),
+            (FlsStructure::PerJoint, FlsInput::PositionVelocity) => Self::PerJointPositionVelocity(
+                PerJointFls::new(f.per_joint_basis::<N, 2>()?, w0).map_err(BuildError::Control)?,
+            ),
+        })
+    }
+}
+
+impl<const N: usize> FuzzyApproximator<N> for Fls<N> {
+    #[inline]
+    fn evaluate(
+        &self,
+        position: &SVector<f64, N>,
+        velocity: &SVector<f64, N>,
+    ) -> (SVector<f64, N>, f64) {
+        match self {
+            Self::Grid(f) => f.evaluate(position, velocity),
+            Self::PerJoint(f) => f.evaluate(position, velocity),
+            Self::PerJointPositionVelocity(f) => f.evaluate(position, velocity),
+        }
+    }
+
+    fn validate(&self) -> Result<(), ControlError> {
+        match self {
+            Self::Grid(f) => f.validate(),
+            Self::PerJoint(f) => f.validate(),
+            Self::PerJointPositionVelocity(f) => f.validate(),
+        }
+    }
+}
+
 /// The configured law, as an enum so that the task holds it by value (no allocation, no
 /// dynamic dispatch in the loop).
 #[derive(Debug, Clone, Copy)]
@@ -27,7 +88,7 @@ pub const RULE_CAPACITY: usize = fuzzyloop_config::MAX_RULES;
 #[allow(clippy::large_enum_variant)]
 pub enum Law<const N: usize> {
     /// (4.8) with (4.21)–(4.24) or known bounds.
-    Robust(RobustFuzzyLaw<N, RULE_CAPACITY, KnownPart<N>>),
+    Robust(RobustFuzzyLaw<N, Fls<N>, KnownPart<N>>),
     /// (5.5), with the same known model.
     Baseline(BaselineLaw<N, KnownPart<N>>),
 }
@@ -93,12 +154,10 @@ impl<const N: usize> ControllerCore<N> {
                 BaselineLaw::new(gains, model, u_limit, ts).map_err(BuildError::Control)?,
             ),
             LawKind::Robust => {
-                let rules = c.fls.rules::<N>()?;
-                let basis = FuzzyBasis::new(&rules).map_err(BuildError::Fls)?;
-                let w0 = c.fls.nominal_weights::<N>()?;
+                let fls = Fls::<N>::from_config(cfg)?;
                 let bounds = c.bound_estimation()?;
                 Law::Robust(
-                    RobustFuzzyLaw::new(gains, basis, w0, bounds, model, u_limit, ts)
+                    RobustFuzzyLaw::new(gains, fls, bounds, model, u_limit, ts)
                         .map_err(BuildError::Control)?,
                 )
             }

@@ -6,8 +6,8 @@
 //! period, and need a clone-through-vtable for the controller's restart copy.)
 
 use crate::BuildError;
-use fuzzyloop_config::{Config, PlantModel};
-use fuzzyloop_control::{ControlError, KnownInertia, KnownModel};
+use fuzzyloop_config::{Config, KnownModelKind, PlantModel};
+use fuzzyloop_control::{ControlError, KnownInertia, KnownModel, NoKnownModel};
 use fuzzyloop_plant::ArmDynamics;
 use nalgebra::SVector;
 
@@ -66,6 +66,9 @@ pub enum KnownPart<const N: usize> {
     Inertia(KnownInertia<N>),
     /// The 2-link arm (only ever built with N = 2, see [`KnownPart::from_config`]).
     Arm(NominalArm),
+    /// `controller.known_model = "none"`: 0, with m1 from
+    /// `Config::unmodelled_inertia_lower_bound`.
+    None(NoKnownModel),
 }
 
 #[inline]
@@ -77,6 +80,11 @@ impl<const N: usize> KnownPart<N> {
     /// The known model the config asks for, for a plant of n = N (checked).
     pub fn from_config(cfg: &Config) -> Result<Self, BuildError> {
         crate::check_dof::<N>(cfg)?;
+        if cfg.controller.known_model == KnownModelKind::None {
+            return Ok(Self::None(NoKnownModel {
+                inertia_lower_bound: cfg.unmodelled_inertia_lower_bound()?,
+            }));
+        }
         Ok(match cfg.plant.model {
             PlantModel::DcMotorLugre => Self::Inertia(cfg.known_model::<N>()?),
             // check_dof made N = 2 here.
@@ -101,6 +109,7 @@ impl<const N: usize> KnownModel<N> for KnownPart<N> {
                 let t = a.known_part(&to2(q), &to2(qdot), &to2(qdot_r), &to2(qddot_r));
                 SVector::from_fn(|i, _| t[i])
             }
+            Self::None(m) => m.known_part(q, qdot, qdot_r, qddot_r),
         }
     }
 
@@ -108,6 +117,7 @@ impl<const N: usize> KnownModel<N> for KnownPart<N> {
         match self {
             Self::Inertia(m) => m.inertia_lower_bound(),
             Self::Arm(a) => a.inertia_lower_bound(),
+            Self::None(m) => KnownModel::<N>::inertia_lower_bound(m),
         }
     }
 
@@ -123,6 +133,7 @@ impl<const N: usize> KnownModel<N> for KnownPart<N> {
                 }
                 a.validate()
             }
+            Self::None(m) => KnownModel::<N>::validate(m),
         }
     }
 }

@@ -37,8 +37,8 @@ mod period;
 mod plant;
 
 pub use controller::{
-    Answer, ControllerCore, ControllerCounters, ControllerNode, ControllerStep, Law, Measurement,
-    StateRefusal, RULE_CAPACITY,
+    Answer, ControllerCore, ControllerCounters, ControllerNode, ControllerStep, Fls, Law,
+    Measurement, StateRefusal, RULE_CAPACITY,
 };
 pub use known::{KnownPart, NominalArm};
 pub use log::{log_header, read_log, write_log_row, LogReadError, LogRow, RunSummary};

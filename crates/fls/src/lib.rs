@@ -242,6 +242,80 @@ impl<const I: usize, const O: usize, const CAP: usize> FuzzySystem<I, O, CAP> {
     }
 }
 
+/// One rule base per joint (the paper's (3.1)–(3.5) applied to each joint on its own inputs):
+/// joint j's normalised basis ξʲ(xⱼ) ∈ R^R (3.4) from its own inputs xⱼ ∈ R^I only (for the
+/// Sec. V rules, xⱼ = q̇ⱼ). In the paper's notation the fuzzy basis vector is the
+/// concatenation ξ = (ξ¹; …; ξⁿ) ∈ R^{nR} and W is block diagonal, W = diag(w₁, …, wₙ) with
+/// wⱼ ∈ R^R, so (Wᵀξ)ⱼ = wⱼᵀ ξʲ: joint j's fuzzy term sees only joint j's rules, and
+/// ‖ξ‖² = Σⱼ ‖ξʲ‖² (docs/arm.md, "FLS structure").
+///
+/// Stored as an R × N matrix: column j is ξʲ (no `N·R` const expression is needed).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PerJointBasis<const N: usize, const I: usize, const R: usize> {
+    joints: [FuzzyBasis<I, R>; N],
+}
+
+impl<const N: usize, const I: usize, const R: usize> PerJointBasis<N, I, R> {
+    /// One rule base per joint.
+    pub fn new(joints: [FuzzyBasis<I, R>; N]) -> Self {
+        Self { joints }
+    }
+
+    /// Joint j's rule base.
+    pub fn joint(&self, j: usize) -> &FuzzyBasis<I, R> {
+        &self.joints[j]
+    }
+
+    /// ξ as an R × N matrix: column j is ξʲ(xⱼ) of (3.4), xⱼ column j of `inputs`. Each
+    /// column sums to 1 (log-sum-exp, as [`FuzzyBasis::basis`]); its Frobenius norm is ‖ξ‖ of
+    /// the concatenated basis vector.
+    pub fn basis(&self, inputs: &SMatrix<f64, I, N>) -> SMatrix<f64, R, N> {
+        let mut xi = SMatrix::<f64, R, N>::zeros();
+        for j in 0..N {
+            let x: SVector<f64, I> = inputs.column(j).into_owned();
+            xi.set_column(j, &self.joints[j].basis(&x));
+        }
+        xi
+    }
+}
+
+/// Per-joint FLS outputs yⱼ = wⱼᵀ ξʲ(xⱼ): (3.5) with the block-diagonal W of
+/// [`PerJointBasis`]; `weights` row j is wⱼᵀ (columns beyond joint j's rule count unused).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PerJointSystem<const N: usize, const I: usize, const R: usize> {
+    basis: PerJointBasis<N, I, R>,
+    /// Row j: joint j's consequents wⱼᵀ ∈ R^R.
+    pub weights: SMatrix<f64, N, R>,
+}
+
+impl<const N: usize, const I: usize, const R: usize> PerJointSystem<N, I, R> {
+    /// A per-joint FLS from its bases and weight rows.
+    pub fn new(basis: PerJointBasis<N, I, R>, weights: SMatrix<f64, N, R>) -> Self {
+        Self { basis, weights }
+    }
+
+    /// The rule bases.
+    pub fn basis(&self) -> &PerJointBasis<N, I, R> {
+        &self.basis
+    }
+
+    /// (y, ‖ξ‖): yⱼ = wⱼᵀ ξʲ(xⱼ) (3.5, block-diagonal W) and the norm of the concatenated
+    /// basis vector, ‖ξ‖ = (Σⱼ ‖ξʲ‖²)^½, the ‖ξ‖ of the robust term (4.9).
+    pub fn output_and_norm(&self, inputs: &SMatrix<f64, I, N>) -> (SVector<f64, N>, f64) {
+        let xi = self.basis.basis(inputs);
+        let mut y = SVector::<f64, N>::zeros();
+        for j in 0..N {
+            y[j] = self.weights.row(j).transpose().dot(&xi.column(j));
+        }
+        (y, xi.norm())
+    }
+
+    /// y of [`output_and_norm`](Self::output_and_norm).
+    pub fn output(&self, inputs: &SMatrix<f64, I, N>) -> SVector<f64, N> {
+        self.output_and_norm(inputs).0
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -332,6 +406,57 @@ mod tests {
                 capacity: 2
             })
         );
+    }
+
+    #[test]
+    fn per_joint_basis_is_the_product_grid_factorised() {
+        // Two joints with P/N each: the 4-rule product grid on (x1, x2) factorises,
+        // ξ_(a,b) = ξ¹_a ξ²_b, so the grid with W0 rows [w, w, −w, −w] / [w, −w, w, −w] gives
+        // the per-joint outputs w(ξʲ_P − ξʲ_N), and ‖ξ_grid‖ = ‖ξ¹‖‖ξ²‖.
+        let pn = paper_basis();
+        let pj = PerJointSystem::<2, 1, 2>::new(
+            PerJointBasis::new([pn, pn]),
+            SMatrix::from_row_slice(&[0.1, -0.1, 0.1, -0.1]),
+        );
+        let grid = FuzzyBasis::<2, 4>::new(&[
+            Rule::new([0.05, 0.05], [0.05, 0.05]).unwrap(),
+            Rule::new([0.05, -0.05], [0.05, 0.05]).unwrap(),
+            Rule::new([-0.05, 0.05], [0.05, 0.05]).unwrap(),
+            Rule::new([-0.05, -0.05], [0.05, 0.05]).unwrap(),
+        ])
+        .unwrap();
+        let wg =
+            SMatrix::<f64, 2, 4>::from_row_slice(&[0.1, 0.1, -0.1, -0.1, 0.1, -0.1, 0.1, -0.1]);
+        for &(a, b) in &[(0.0, 0.0), (0.03, -0.2), (-0.07, 0.01), (1.0, -1.0)] {
+            let x = SMatrix::<f64, 1, 2>::from_row_slice(&[a, b]);
+            let (y, norm) = pj.output_and_norm(&x);
+            let xg = grid.basis(&SVector::from([a, b]));
+            let yg = wg * xg;
+            assert!((y - yg).norm() < 1e-15, "{y} vs {yg}");
+            let b1 = pn.basis(&SVector::from([a]));
+            let b2 = pn.basis(&SVector::from([b]));
+            assert!((xg.norm() - b1.norm() * b2.norm()).abs() < 1e-15);
+            // The per-joint ‖ξ‖ is that of the concatenation (ξ¹; ξ²).
+            let concat = libm::sqrt(b1.norm_squared() + b2.norm_squared());
+            assert!((norm - concat).abs() < 1e-15);
+            let cols = pj.basis().basis(&x);
+            assert!((cols.column(0).sum() - 1.0).abs() < 1e-15);
+            assert!((cols.column(1).sum() - 1.0).abs() < 1e-15);
+        }
+    }
+
+    #[test]
+    fn per_joint_rules_see_only_their_joint() {
+        // Joint 1's output does not move when joint 0's input does.
+        let pn = paper_basis();
+        let pj = PerJointSystem::<2, 1, 2>::new(
+            PerJointBasis::new([pn, pn]),
+            SMatrix::from_row_slice(&[0.1, -0.1, 0.3, -0.3]),
+        );
+        let y0 = pj.output(&SMatrix::from_row_slice(&[-1.0, 0.02]));
+        let y1 = pj.output(&SMatrix::from_row_slice(&[1.0, 0.02]));
+        assert_eq!(y0[1], y1[1]);
+        assert!((y0[0] + 0.1).abs() < 1e-9 && (y1[0] - 0.1).abs() < 1e-9);
     }
 
     proptest! {

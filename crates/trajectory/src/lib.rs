@@ -14,7 +14,7 @@
 #![no_std]
 
 /// Why trajectory parameters were rejected; each variant names the parameter (`a`, `b`,
-/// `period`, or a field of [`Reference`]: `amplitude`, `frequency`, `offset`, `time`, `value`).
+/// `period`, or a field of [`Reference`]: `amplitude`, `frequency`, `offset`, `phase`, `time`, `value`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum TrajectoryError {
     /// A pole a or b was not finite and > 0 (the filter must be stable and overdamped).
@@ -97,23 +97,31 @@ impl FilterPoles {
     }
 }
 
+/// Default phase of [`Reference::Sine`] and [`Reference::Square`] [rad]: 0, the paper's sine
+/// (adding +0.0 to 2π·f·t leaves every sample bit-identical).
+pub const DEFAULT_PHASE: f64 = 0.0;
+
 /// Default switching time of [`Reference::Step`] [s]: from the start of the run.
 pub const DEFAULT_STEP_TIME: f64 = 0.0;
 
 /// The reference signal r(t) fed to the filter.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Reference {
-    /// r = amplitude·sin(2π·frequency·t) + offset (the paper's default: 1.0 rad, 0.2 Hz).
+    /// r = amplitude·sin(2π·frequency·t + phase) + offset (the paper's default: 1.0 rad,
+    /// 0.2 Hz, phase 0). `phase` in rad.
     Sine {
         amplitude: f64,
         frequency: f64,
         offset: f64,
+        phase: f64,
     },
-    /// r = ±amplitude + offset, positive in the first half of each period.
+    /// r = ±amplitude + offset, positive in the first half of each period; `phase` [rad]
+    /// shifts it as it shifts the sine (a phase of π starts on the negative half).
     Square {
         amplitude: f64,
         frequency: f64,
         offset: f64,
+        phase: f64,
     },
     /// r = 0 before `time`, `amplitude` from then on.
     Step { amplitude: f64, time: f64 },
@@ -128,6 +136,7 @@ impl Default for Reference {
             amplitude: 1.0,
             frequency: 0.2,
             offset: 0.0,
+            phase: DEFAULT_PHASE,
         }
     }
 }
@@ -141,25 +150,28 @@ fn finite(name: &'static str, value: f64) -> Result<(), TrajectoryError> {
 }
 
 impl Reference {
-    /// Check the parameters: amplitudes, offsets, the step time and the constant finite; a
-    /// frequency finite and ≥ 0.
+    /// Check the parameters: amplitudes, offsets, phases, the step time and the constant
+    /// finite; a frequency finite and ≥ 0.
     pub fn validate(&self) -> Result<(), TrajectoryError> {
         match *self {
             Self::Sine {
                 amplitude,
                 frequency,
                 offset,
+                phase,
             }
             | Self::Square {
                 amplitude,
                 frequency,
                 offset,
+                phase,
             } => {
                 finite("amplitude", amplitude)?;
                 if !(frequency.is_finite() && frequency >= 0.0) {
                     return Err(TrajectoryError::NegativeFrequency { value: frequency });
                 }
-                finite("offset", offset)
+                finite("offset", offset)?;
+                finite("phase", phase)
             }
             Self::Step { amplitude, time } => {
                 finite("amplitude", amplitude)?;
@@ -176,13 +188,18 @@ impl Reference {
                 amplitude,
                 frequency,
                 offset,
-            } => amplitude * libm::sin(2.0 * core::f64::consts::PI * frequency * t) + offset,
+                phase,
+            } => {
+                amplitude * libm::sin(2.0 * core::f64::consts::PI * frequency * t + phase) + offset
+            }
             Self::Square {
                 amplitude,
                 frequency,
                 offset,
+                phase,
             } => {
-                let phase = t * frequency - libm::floor(t * frequency);
+                let cycles = t * frequency + phase / (2.0 * core::f64::consts::PI);
+                let phase = cycles - libm::floor(cycles);
                 if phase < 0.5 {
                     offset + amplitude
                 } else {
@@ -375,14 +392,41 @@ mod tests {
             amplitude: 1.0,
             frequency: 0.2,
             offset: 0.0,
+            phase: 0.0,
         };
         assert!((sine.at(1.25) - 1.0).abs() < 1e-12);
         let sq = Reference::Square {
             amplitude: 1.0,
             frequency: 1.0,
             offset: 0.5,
+            phase: 0.0,
         };
         assert_eq!((sq.at(0.25), sq.at(0.75)), (1.5, -0.5));
+        // A phase shifts the signal: sin(2π·0.2·t + π/2) = cos(2π·0.2·t), and a square with
+        // phase π starts on its negative half.
+        let cosine = Reference::Sine {
+            amplitude: 1.0,
+            frequency: 0.2,
+            offset: 0.0,
+            phase: core::f64::consts::FRAC_PI_2,
+        };
+        assert!((cosine.at(0.0) - 1.0).abs() < 1e-15 && cosine.at(1.25).abs() < 1e-12);
+        let late = Reference::Square {
+            amplitude: 1.0,
+            frequency: 1.0,
+            offset: 0.5,
+            phase: core::f64::consts::PI,
+        };
+        assert_eq!((late.at(0.25), late.at(0.75)), (-0.5, 1.5));
+        // Phase 0 is bit-identical to the sine without one.
+        let plain = Reference::default();
+        for k in 0..1000 {
+            let t = k as f64 * 1e-3;
+            assert_eq!(
+                plain.at(t).to_bits(),
+                (libm::sin(2.0 * core::f64::consts::PI * 0.2 * t)).to_bits()
+            );
+        }
         let st = Reference::Step {
             amplitude: 2.0,
             time: 1.0,
@@ -411,6 +455,7 @@ mod tests {
                     amplitude: f64::INFINITY,
                     frequency: 0.2,
                     offset: 0.0,
+                    phase: 0.0,
                 },
                 "amplitude",
             ),
@@ -419,6 +464,7 @@ mod tests {
                     amplitude: 1.0,
                     frequency: -0.2,
                     offset: 0.0,
+                    phase: 0.0,
                 },
                 "frequency",
             ),
@@ -427,6 +473,7 @@ mod tests {
                     amplitude: 1.0,
                     frequency: 0.2,
                     offset: f64::NAN,
+                    phase: 0.0,
                 },
                 "offset",
             ),
@@ -458,7 +505,8 @@ mod tests {
             Reference::Sine {
                 amplitude: 1.0,
                 frequency: 0.2,
-                offset: 0.0
+                offset: 0.0,
+                phase: 0.0,
             }
         );
         assert_eq!(Reference::default().validate(), Ok(()));
