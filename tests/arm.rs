@@ -65,8 +65,8 @@ fn robust_law_is_ten_times_better_than_baseline_on_each_joint_with_20_percent_mo
     let b = rms_per_joint(&baseline.rows);
     let r = rms_per_joint(&robust.rows);
     println!("RMS after 2 s per joint: baseline {b:?} rad, robust {r:?} rad");
-    // Measured (x86-64, release): baseline [5.37e-2, 1.297e-1], robust [2.97e-3, 6.95e-4]
-    // rad, i.e. 18× and 187×. Asserted: 10× on each joint (the figure), and the
+    // Measured (x86-64, release; per-joint FLS, δ1 = 0.2): baseline [5.37e-2, 1.297e-1],
+    // robust [2.82e-3, 6.59e-4] rad, i.e. 19× and 197×. Asserted: 10× on each joint (the figure), and the
     // robust RMS below 5e-3 rad on each joint.
     for j in 0..2 {
         assert!(
