@@ -1,7 +1,8 @@
 //! Plant models M(q) q̈ + C(q, q̇) q̇ + g(q) + F(q, q̇) = u (paper eq. 2.2), integrated with fixed
 //! RK4 substeps under a zero-order-hold input: the Sec. V DC motor with LuGre friction
 //! ([`DcMotorLuGre`], n = 1) and a 2-link planar arm ([`TwoLinkArm`], n = 2, docs/arm.md) whose
-//! closed-form M, C, g live in [`ArmDynamics`].
+//! closed-form M, C, g live in [`ArmDynamics`], and a synthetic 6-joint chain ([`SerialChain`],
+//! n = 6, constant coupled M) for running and measuring the loop at larger n.
 //!
 //! ```
 //! use fuzzyloop_plant::{DcMotorLuGre, MotorParams, Plant, StepReport};
@@ -17,10 +18,12 @@
 #![no_std]
 
 mod arm;
+mod chain;
 mod lugre;
 mod rk4;
 
 pub use arm::{ArmDynamics, ArmParams, JointFriction, TwoLinkArm};
+pub use chain::{ChainDynamics, ChainParams, SerialChain, CHAIN_DOF};
 pub use lugre::{
     validate_drive_limit, DcMotorLuGre, LuGre, MotorParams, PlantError, DEFAULT_DRIVE_LIMIT,
 };
