@@ -23,8 +23,8 @@ use fuzzyloop_control::{
 };
 use fuzzyloop_fls::{FlsError, FuzzyBasis, PerJointBasis, Rule};
 use fuzzyloop_plant::{
-    validate_drive_limit, ArmDynamics, ArmParams, JointFriction, LuGre, MotorParams, PlantError,
-    DEFAULT_DRIVE_LIMIT,
+    validate_drive_limit, ArmDynamics, ArmParams, ChainDynamics, ChainParams, JointFriction, LuGre,
+    MotorParams, PlantError, CHAIN_DOF, DEFAULT_DRIVE_LIMIT,
 };
 use fuzzyloop_trajectory::{
     FilterPoles, Reference, TrajectoryError, DEFAULT_PHASE, DEFAULT_STEP_TIME,
@@ -128,6 +128,9 @@ pub enum PlantModel {
     /// 2-link planar arm (docs/arm.md), n = 2: parameters under `[plant.arm]`, initial state
     /// and drive limit in the per-joint `plant.initial_*` / `plant.drive_limit` keys.
     TwoLinkArm,
+    /// The synthetic 6-joint chain (docs/arm.md, "The 6-joint chain"), n = 6: parameters under
+    /// `[plant.chain]`, initial state and drive limit in the per-joint keys.
+    SerialChain,
 }
 
 impl PlantModel {
@@ -136,6 +139,7 @@ impl PlantModel {
         match self {
             Self::DcMotorLugre => 1,
             Self::TwoLinkArm => 2,
+            Self::SerialChain => CHAIN_DOF,
         }
     }
 }
@@ -265,6 +269,38 @@ impl Default for ArmConfig {
     }
 }
 
+/// The 6-joint chain's parameters (`[plant.chain]`, used when `plant.model =
+/// "serial_chain"`). Defaults: `fuzzyloop_plant::ChainParams::default()`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ChainConfig {
+    /// Diagonal inertias Dᵢ [kg·m²], one per joint.
+    pub inertia: Vec<f64>,
+    /// ρ of the coupling K_ij = ρ^|i−j| (0 ≤ ρ < 1).
+    pub coupling: f64,
+    /// Gravity torque amplitudes Gᵢ [Nm], one per joint.
+    pub gravity_torque: Vec<f64>,
+    /// One friction table per joint.
+    pub friction: Vec<JointFrictionConfig>,
+}
+
+impl Default for ChainConfig {
+    fn default() -> Self {
+        let p = ChainParams::default();
+        let d = p.dynamics;
+        Self {
+            inertia: d.inertia.to_vec(),
+            coupling: d.coupling,
+            gravity_torque: d.gravity_torque.to_vec(),
+            friction: p
+                .friction
+                .iter()
+                .map(JointFrictionConfig::from_friction)
+                .collect(),
+        }
+    }
+}
+
 /// The plant (paper.md §5 table).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -298,6 +334,10 @@ pub struct PlantConfig {
     /// Not printed when absent, so the motor's file is unchanged.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub arm: Option<ArmConfig>,
+    /// The chain's parameters (`model = "serial_chain"`); absent = [`ChainConfig::default`].
+    /// Not printed when absent.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub chain: Option<ChainConfig>,
 }
 
 impl Default for PlantConfig {
@@ -318,6 +358,7 @@ impl Default for PlantConfig {
             initial_bristle: vec![m.initial[2]],
             drive_limit: vec![DEFAULT_DRIVE_LIMIT],
             arm: None,
+            chain: None,
         }
     }
 }
@@ -394,6 +435,47 @@ impl PlantConfig {
             ],
         };
         p.validate().map_err(arm_error)?;
+        Ok(p)
+    }
+
+    /// The chain's parameters (`model = "serial_chain"`, n = 6) from `[plant.chain]` (or its
+    /// defaults) and the per-joint initial state, checked by [`ChainParams::validate`]; an
+    /// error names the key (`plant.chain.inertia[4]`, `plant.chain.friction[2].stiction`, ...).
+    pub fn chain_params(&self) -> Result<ChainParams, ConfigError> {
+        const N: usize = CHAIN_DOF;
+        joints("plant.initial_position", &self.initial_position, N)?;
+        joints("plant.initial_velocity", &self.initial_velocity, N)?;
+        joints("plant.initial_bristle", &self.initial_bristle, N)?;
+        let default = ChainConfig::default();
+        let c = self.chain.as_ref().unwrap_or(&default);
+        joints("plant.chain.inertia", &c.inertia, N)?;
+        joints("plant.chain.gravity_torque", &c.gravity_torque, N)?;
+        if c.friction.len() != N {
+            return Err(invalid(
+                "plant.chain.friction",
+                &c.friction,
+                format!(
+                    "needs one table per joint: the plant has n = {N}, {} given",
+                    c.friction.len()
+                ),
+            ));
+        }
+        let mut initial = [0.0; 3 * N];
+        for j in 0..N {
+            initial[j] = self.initial_position[j];
+            initial[N + j] = self.initial_velocity[j];
+            initial[2 * N + j] = self.initial_bristle[j];
+        }
+        let p = ChainParams {
+            dynamics: ChainDynamics {
+                inertia: core::array::from_fn(|j| c.inertia[j]),
+                coupling: c.coupling,
+                gravity_torque: core::array::from_fn(|j| c.gravity_torque[j]),
+            },
+            friction: core::array::from_fn(|j| c.friction[j].friction()),
+            initial,
+        };
+        p.validate().map_err(chain_error)?;
         Ok(p)
     }
 
@@ -1216,6 +1298,34 @@ fn arm_error(e: PlantError) -> ConfigError {
     invalid(&key, e.value(), rule)
 }
 
+/// A rejected chain parameter, under its key (`plant.chain.…`, `plant.initial_*[j]`).
+fn chain_error(e: PlantError) -> ConfigError {
+    let j = e.joint().unwrap_or(0);
+    let key = match e.parameter() {
+        "q0" => format!("plant.initial_position[{j}]"),
+        "qdot0" => format!("plant.initial_velocity[{j}]"),
+        "z0" => format!("plant.initial_bristle[{j}]"),
+        "coupling" => "plant.chain.coupling".to_string(),
+        "inertia_lower_bound" => "plant.chain.inertia".to_string(),
+        name @ ("inertia" | "gravity_torque") => format!("plant.chain.{name}[{j}]"),
+        name => format!("plant.chain.friction[{j}].{name}"),
+    };
+    let rule = match e {
+        PlantError::Negative {
+            name: "coupling", ..
+        } => "must be finite, >= 0 and < 1 (M positive definite)".to_string(),
+        PlantError::NotPositive { .. } | PlantError::JointNotPositive { .. } => {
+            RULE_POSITIVE.to_string()
+        }
+        PlantError::Negative { .. } => RULE_NON_NEGATIVE.to_string(),
+        PlantError::NotFinite { .. } => RULE_FINITE.to_string(),
+        PlantError::StictionBelowCoulomb { fc, .. } => {
+            format!("must be >= plant.chain.friction[{j}].coulomb ({fc})")
+        }
+    };
+    invalid(&key, e.value(), rule)
+}
+
 /// A rejected law parameter, under its `controller.` key.
 fn control_error(e: ControlError) -> ConfigError {
     match e {
@@ -1321,6 +1431,9 @@ impl Config {
         if self.plant.model == PlantModel::TwoLinkArm && self.plant.arm.is_none() {
             self.plant.arm = Some(ArmConfig::default());
         }
+        if self.plant.model == PlantModel::SerialChain && self.plant.chain.is_none() {
+            self.plant.chain = Some(ChainConfig::default());
+        }
     }
 
     /// The config as TOML; parsing it back gives an equal config.
@@ -1382,6 +1495,20 @@ impl Config {
                 "the nominal arm model needs plant.model = \"two_link_arm\"",
             ));
         }
+        let e = self.model_error()?;
+        let d = self.plant.arm_params()?.dynamics.scaled(1.0 + e);
+        d.validate().map_err(|err| {
+            invalid(
+                "controller.model_error",
+                e,
+                format!("the scaled nominal arm model is invalid: {err}"),
+            )
+        })?;
+        Ok(d)
+    }
+
+    /// `controller.model_error` (absent = 0), checked: finite and > −1.
+    fn model_error(&self) -> Result<f64, ConfigError> {
         let e = self.controller.model_error.unwrap_or(0.0);
         if !(e.is_finite() && e > -1.0) {
             return Err(invalid(
@@ -1390,12 +1517,26 @@ impl Config {
                 "must be finite and > -1 (masses and inertias times 1 + model_error)",
             ));
         }
-        let d = self.plant.arm_params()?.dynamics.scaled(1.0 + e);
+        Ok(e)
+    }
+
+    /// The controller's nominal chain model (`plant.model = "serial_chain"`): the plant's
+    /// [`ChainDynamics`] scaled by 1 + `controller.model_error`, checked by its `validate`.
+    pub fn chain_known_dynamics(&self) -> Result<ChainDynamics, ConfigError> {
+        if self.plant.model != PlantModel::SerialChain {
+            return Err(invalid(
+                "plant.model",
+                self.plant.model,
+                "the nominal chain model needs plant.model = \"serial_chain\"",
+            ));
+        }
+        let e = self.model_error()?;
+        let d = self.plant.chain_params()?.dynamics.scaled(1.0 + e);
         d.validate().map_err(|err| {
             invalid(
                 "controller.model_error",
                 e,
-                format!("the scaled nominal arm model is invalid: {err}"),
+                format!("the scaled nominal chain model is invalid: {err}"),
             )
         })?;
         Ok(d)
@@ -1410,6 +1551,9 @@ impl Config {
             None => match self.plant.model {
                 PlantModel::DcMotorLugre => self.plant.motor_params()?.inertia,
                 PlantModel::TwoLinkArm => self.plant.arm_params()?.dynamics.inertia_lower_bound(),
+                PlantModel::SerialChain => {
+                    self.plant.chain_params()?.dynamics.inertia_lower_bound()
+                }
             },
         };
         if !(m1.is_finite() && m1 > 0.0) {
@@ -1469,6 +1613,10 @@ impl Config {
                 .arm_known_dynamics()
                 .map(|d| d.inertia_lower_bound())
                 .unwrap_or(f64::NAN),
+            PlantModel::SerialChain => self
+                .chain_known_dynamics()
+                .map(|d| d.inertia_lower_bound())
+                .unwrap_or(f64::NAN),
         }
     }
 
@@ -1504,21 +1652,29 @@ impl Config {
                     return Err(invalid(
                         "controller.model_error",
                         e,
-                        "only for plant.model = \"two_link_arm\"; the motor's known model is controller.known_inertia",
+                        "only for plant.model = \"two_link_arm\" or \"serial_chain\"; the motor's known model is controller.known_inertia",
                     ));
                 }
                 self.validate_joints::<1>()?;
             }
-            PlantModel::TwoLinkArm => {
-                self.plant.arm_params()?;
+            PlantModel::TwoLinkArm | PlantModel::SerialChain => {
+                if self.plant.model == PlantModel::TwoLinkArm {
+                    self.plant.arm_params()?;
+                } else {
+                    self.plant.chain_params()?;
+                }
                 if !self.controller.known_inertia.is_empty() {
                     return Err(invalid(
                         "controller.known_inertia",
                         &self.controller.known_inertia,
-                        "only for the motor; the arm's known model is set by controller.model_error",
+                        "only for the motor; the arm's and the chain's known model is set by controller.model_error",
                     ));
                 }
-                self.validate_joints::<2>()?;
+                if self.plant.model == PlantModel::TwoLinkArm {
+                    self.validate_joints::<2>()?;
+                } else {
+                    self.validate_joints::<CHAIN_DOF>()?;
+                }
             }
         }
 
@@ -1597,6 +1753,9 @@ impl Config {
             }
             (KnownModelKind::Nominal, PlantModel::TwoLinkArm) => {
                 self.arm_known_dynamics()?;
+            }
+            (KnownModelKind::Nominal, PlantModel::SerialChain) => {
+                self.chain_known_dynamics()?;
             }
         }
         c.bound_estimation()?;

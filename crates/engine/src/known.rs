@@ -8,8 +8,8 @@
 use crate::BuildError;
 use fuzzyloop_config::{Config, KnownModelKind, PlantModel};
 use fuzzyloop_control::{ControlError, KnownInertia, KnownModel, NoKnownModel};
-use fuzzyloop_plant::ArmDynamics;
-use nalgebra::SVector;
+use fuzzyloop_plant::{ArmDynamics, ChainDynamics, CHAIN_DOF};
+use nalgebra::{SMatrix, SVector};
 
 /// The nominal arm model as the controller's known part, n = 2:
 /// M̂(q) q̈_r + Ĉ(q, q̇) q̇_r + ĝ(q) = `ArmDynamics::model_torque` of the nominal parameters
@@ -59,6 +59,38 @@ impl KnownModel<2> for NominalArm {
     }
 }
 
+/// The nominal chain model as the controller's known part, n = 6: M̂ q̈_r + ĝ(q)
+/// (`ChainDynamics::model_torque`; C = 0), m1 = its `inertia_lower_bound`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NominalChain {
+    /// The nominal parameters (the plant's, scaled by 1 + `controller.model_error`).
+    pub dynamics: ChainDynamics,
+    /// M̂, computed once (constant).
+    mass: SMatrix<f64, CHAIN_DOF, CHAIN_DOF>,
+    inertia_lower_bound: f64,
+}
+
+impl NominalChain {
+    /// The known part of the chain with nominal parameters `dynamics`.
+    pub fn new(dynamics: ChainDynamics) -> Self {
+        Self {
+            dynamics,
+            mass: dynamics.mass_matrix(),
+            inertia_lower_bound: dynamics.inertia_lower_bound(),
+        }
+    }
+
+    /// M̂ q̈_r + ĝ(q): `ChainDynamics::model_torque` with M̂ precomputed (same arithmetic).
+    #[inline]
+    fn torque(
+        &self,
+        q: &SVector<f64, CHAIN_DOF>,
+        qddot_r: &SVector<f64, CHAIN_DOF>,
+    ) -> SVector<f64, CHAIN_DOF> {
+        self.mass * qddot_r + self.dynamics.gravity(q)
+    }
+}
+
 /// The known model of the configured plant, for n = N.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum KnownPart<const N: usize> {
@@ -66,6 +98,8 @@ pub enum KnownPart<const N: usize> {
     Inertia(KnownInertia<N>),
     /// The 2-link arm (only ever built with N = 2, see [`KnownPart::from_config`]).
     Arm(NominalArm),
+    /// The 6-joint chain (only ever built with N = 6).
+    Chain(NominalChain),
     /// `controller.known_model = "none"`: 0, with m1 from
     /// `Config::unmodelled_inertia_lower_bound`.
     None(NoKnownModel),
@@ -89,6 +123,8 @@ impl<const N: usize> KnownPart<N> {
             PlantModel::DcMotorLugre => Self::Inertia(cfg.known_model::<N>()?),
             // check_dof made N = 2 here.
             PlantModel::TwoLinkArm => Self::Arm(NominalArm::new(cfg.arm_known_dynamics()?)),
+            // check_dof made N = 6 here.
+            PlantModel::SerialChain => Self::Chain(NominalChain::new(cfg.chain_known_dynamics()?)),
         })
     }
 }
@@ -109,6 +145,13 @@ impl<const N: usize> KnownModel<N> for KnownPart<N> {
                 let t = a.known_part(&to2(q), &to2(qdot), &to2(qdot_r), &to2(qddot_r));
                 SVector::from_fn(|i, _| t[i])
             }
+            Self::Chain(c) => {
+                // Constructed only for N = 6: the copies are exact.
+                let q6 = SVector::<f64, CHAIN_DOF>::from_fn(|i, _| q[i]);
+                let a6 = SVector::<f64, CHAIN_DOF>::from_fn(|i, _| qddot_r[i]);
+                let t = c.torque(&q6, &a6);
+                SVector::from_fn(|i, _| t[i])
+            }
             Self::None(m) => m.known_part(q, qdot, qdot_r, qddot_r),
         }
     }
@@ -117,6 +160,7 @@ impl<const N: usize> KnownModel<N> for KnownPart<N> {
         match self {
             Self::Inertia(m) => m.inertia_lower_bound(),
             Self::Arm(a) => a.inertia_lower_bound(),
+            Self::Chain(c) => c.inertia_lower_bound,
             Self::None(m) => KnownModel::<N>::inertia_lower_bound(m),
         }
     }
@@ -132,6 +176,20 @@ impl<const N: usize> KnownModel<N> for KnownPart<N> {
                     });
                 }
                 a.validate()
+            }
+            Self::Chain(c) => {
+                if N != CHAIN_DOF {
+                    return Err(ControlError::NotPositive {
+                        name: "known_model_dof",
+                        value: N as f64,
+                    });
+                }
+                c.dynamics
+                    .validate()
+                    .map_err(|e| ControlError::NotPositive {
+                        name: "model_error",
+                        value: e.value(),
+                    })
             }
             Self::None(m) => KnownModel::<N>::validate(m),
         }

@@ -40,7 +40,7 @@ pub use controller::{
     Answer, ControllerCore, ControllerCounters, ControllerNode, ControllerStep, Fls, Law,
     Measurement, StateRefusal, RULE_CAPACITY,
 };
-pub use known::{KnownPart, NominalArm};
+pub use known::{KnownPart, NominalArm, NominalChain};
 pub use log::{log_header, read_log, write_log_row, LogReadError, LogRow, RunSummary};
 pub use loopback::{Loopback, MissSchedule, VIRTUAL_T0_NS};
 pub(crate) use model::check_dof;

@@ -4,14 +4,14 @@
 
 use crate::BuildError;
 use fuzzyloop_config::{Config, PlantModel};
-use fuzzyloop_plant::{DcMotorLuGre, Plant, TwoLinkArm};
+use fuzzyloop_plant::{DcMotorLuGre, Plant, SerialChain, TwoLinkArm, CHAIN_DOF};
 
 /// The configured plant model behind one pointer (built once, before the loop; the loop
 /// calls it through a vtable and never allocates).
 pub type DynPlant<const N: usize> = Box<dyn Plant<N> + Send>;
 
 /// The numbers of degrees of freedom the engine, the samples and the services are built for.
-pub const SUPPORTED_DOF: &[usize] = &[1, 2];
+pub const SUPPORTED_DOF: &[usize] = &[1, 2, CHAIN_DOF];
 
 /// Code generic in n, run for the n a config asks for: `visit::<N>()` is called with N equal
 /// to the runtime n (see [`with_dof`]).
@@ -28,6 +28,7 @@ pub fn with_dof<V: DofVisitor>(n: usize, v: V) -> Result<V::Output, BuildError> 
     match n {
         1 => Ok(v.visit::<1>()),
         2 => Ok(v.visit::<2>()),
+        CHAIN_DOF => Ok(v.visit::<CHAIN_DOF>()),
         _ => Err(BuildError::UnsupportedDof { dof: n }),
     }
 }
@@ -69,6 +70,10 @@ pub fn build_plant<const N: usize>(cfg: &Config) -> Result<DynPlant<N>, BuildErr
         PlantModel::TwoLinkArm => {
             let arm = TwoLinkArm::new(cfg.plant.arm_params()?).map_err(BuildError::Plant)?;
             as_dof::<2, N>(Box::new(arm))
+        }
+        PlantModel::SerialChain => {
+            let chain = SerialChain::new(cfg.plant.chain_params()?).map_err(BuildError::Plant)?;
+            as_dof::<CHAIN_DOF, N>(Box::new(chain))
         }
     }
 }

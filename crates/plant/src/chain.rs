@@ -389,10 +389,7 @@ mod tests {
             assert!(e >= m1 * n2 * (1.0 - 1e-12) && e <= m2 * n2 * (1.0 + 1e-12));
         }
         // ρ → 1 would be singular; refused.
-        let bad = ChainDynamics {
-            coupling: 1.0,
-            ..d
-        };
+        let bad = ChainDynamics { coupling: 1.0, ..d };
         assert_eq!(bad.validate().unwrap_err().parameter(), "coupling");
     }
 
