@@ -1868,7 +1868,11 @@ mod tests {
         );
         assert_eq!(c.controller.fls.nominal_weights, vec![vec![0.1, -0.1]]);
         assert_eq!(
-            (c.trajectory.a, c.trajectory.b, c.trajectory.frequency.clone()),
+            (
+                c.trajectory.a,
+                c.trajectory.b,
+                c.trajectory.frequency.clone()
+            ),
             (5.0, 20.0, JointValues::All(0.2))
         );
         assert_eq!(c.validate().unwrap(), vec![]);
@@ -2261,21 +2265,36 @@ dir = "runs"
                 }
             );
         }
-        let c =
-            Config::from_toml_str(&format!("{base}frequency = [0.2, 0.4]\nphase = [0.0, 2.5]\n"))
-                .unwrap();
+        let c = Config::from_toml_str(&format!(
+            "{base}frequency = [0.2, 0.4]\nphase = [0.0, 2.5]\n"
+        ))
+        .unwrap();
         let r = c.trajectory.references::<2>().unwrap();
-        assert!(matches!(r[1], Reference::Sine { frequency, phase, .. } if frequency == 0.4 && phase == 2.5));
+        assert!(
+            matches!(r[1], Reference::Sine { frequency, phase, .. } if frequency == 0.4 && phase == 2.5)
+        );
         let printed = c.to_toml_string();
-        assert!(printed.contains("frequency = [0.2, 0.4]") && printed.contains("phase = [0.0, 2.5]"), "{printed}");
+        assert!(
+            printed.contains("frequency = [0.2, 0.4]") && printed.contains("phase = [0.0, 2.5]"),
+            "{printed}"
+        );
         assert_eq!(Config::from_toml_str(&printed).unwrap(), c);
         // Errors name the key (and the joint for a list), the value and the rule.
         let e = err_of(&format!("{base}frequency = [0.2, -0.4]\n"));
-        assert!(e.contains("`trajectory.frequency[1]` = -0.4") && e.contains(">= 0"), "{e}");
+        assert!(
+            e.contains("`trajectory.frequency[1]` = -0.4") && e.contains(">= 0"),
+            "{e}"
+        );
         let e = err_of(&format!("{base}frequency = [0.2]\n"));
-        assert!(e.contains("`trajectory.frequency`") && e.contains("one value per joint"), "{e}");
+        assert!(
+            e.contains("`trajectory.frequency`") && e.contains("one value per joint"),
+            "{e}"
+        );
         let e = err_of(&format!("{base}phase = nan\n"));
-        assert!(e.contains("`trajectory.phase` = NaN") && e.contains("finite"), "{e}");
+        assert!(
+            e.contains("`trajectory.phase` = NaN") && e.contains("finite"),
+            "{e}"
+        );
         let e = err_of(&format!("{base}phase = [0.0, inf]\n"));
         assert!(e.contains("`trajectory.phase[1]`"), "{e}");
     }
@@ -2286,19 +2305,34 @@ dir = "runs"
         // per_joint on q̇: rule l of joint j is centres[l][j].
         let c = Config::from_toml_str(&format!("{base}structure = \"per_joint\"\ncentres = [[0.05, 0.07], [-0.05, -0.07]]\nwidths = [[0.05, 0.06], [0.05, 0.06]]\n")).unwrap();
         let b = c.controller.fls.per_joint_basis::<2, 1>().unwrap();
-        assert_eq!(b.joint(1).rules(), &[Rule::new([0.07], [0.06]).unwrap(), Rule::new([-0.07], [0.06]).unwrap()]);
+        assert_eq!(
+            b.joint(1).rules(),
+            &[
+                Rule::new([0.07], [0.06]).unwrap(),
+                Rule::new([-0.07], [0.06]).unwrap()
+            ]
+        );
         // per_joint on (q, q̇): lists are [q1, q2, q̇1, q̇2]; joint 1 reads entries 1 and 3.
         let c = Config::from_toml_str(&format!("{base}structure = \"per_joint\"\ninput = \"position_velocity\"\ncentres = [[0.0, 0.1, 0.05, 0.07], [0.0, -0.1, -0.05, -0.07]]\nwidths = [[1.0, 2.0, 0.05, 0.06], [1.0, 2.0, 0.05, 0.06]]\n")).unwrap();
         let b = c.controller.fls.per_joint_basis::<2, 2>().unwrap();
-        assert_eq!(b.joint(1).rules()[1], Rule::new([-0.1, -0.07], [2.0, 0.06]).unwrap());
+        assert_eq!(
+            b.joint(1).rules()[1],
+            Rule::new([-0.1, -0.07], [2.0, 0.06]).unwrap()
+        );
         // A bad width is named at its place in the file.
         let e = err_of(&format!("{base}structure = \"per_joint\"\ninput = \"position_velocity\"\ncentres = [[0.0, 0.1, 0.05, 0.07], [0.0, -0.1, -0.05, -0.07]]\nwidths = [[1.0, 2.0, 0.05, 0.06], [1.0, 2.0, 0.05, 0.0]]\n"));
         assert!(e.contains("`controller.fls.widths[1][3]` = 0.0"), "{e}");
         let e = err_of(&format!("{base}structure = \"per_joint\"\ninput = \"position_velocity\"\ncentres = [[0.05, 0.07], [-0.05, -0.07]]\nwidths = [[0.05, 0.06], [0.05, 0.06]]\n"));
-        assert!(e.contains("`controller.fls.centres[0]`") && e.contains("4 inputs"), "{e}");
+        assert!(
+            e.contains("`controller.fls.centres[0]`") && e.contains("4 inputs"),
+            "{e}"
+        );
         // No whole-vector grid over (q, q̇).
         let e = err_of(&format!("{base}input = \"position_velocity\"\ncentres = [[0.0, 0.1, 0.05, 0.07], [0.0, 0.1, -0.05, -0.07]]\nwidths = [[1.0, 2.0, 0.05, 0.06], [1.0, 2.0, 0.05, 0.06]]\n"));
-        assert!(e.contains("`controller.fls.input`") && e.contains("per_joint"), "{e}");
+        assert!(
+            e.contains("`controller.fls.input`") && e.contains("per_joint"),
+            "{e}"
+        );
         let e = err_of(&format!("{base}structure = \"rows\"\n"));
         assert!(e.contains("structure"), "{e}");
     }
@@ -2308,15 +2342,27 @@ dir = "runs"
         // Absent: the plant's own m1 (the motor: plant.inertia).
         let c = Config::from_toml_str("[controller]\nknown_model = \"none\"\n").unwrap();
         assert_eq!(c.unmodelled_inertia_lower_bound().unwrap(), 0.0023);
-        let c = Config::from_toml_str("[controller]\nknown_model = \"none\"\ninertia_lower_bound = 0.002\n").unwrap();
+        let c = Config::from_toml_str(
+            "[controller]\nknown_model = \"none\"\ninertia_lower_bound = 0.002\n",
+        )
+        .unwrap();
         assert_eq!(c.unmodelled_inertia_lower_bound().unwrap(), 0.002);
         assert!(c.to_toml_string().contains("inertia_lower_bound = 0.002"));
         let e = err_of("[controller]\nknown_model = \"none\"\ninertia_lower_bound = -1.0\n");
-        assert!(e.contains("`controller.inertia_lower_bound` = -1.0") && e.contains("> 0"), "{e}");
+        assert!(
+            e.contains("`controller.inertia_lower_bound` = -1.0") && e.contains("> 0"),
+            "{e}"
+        );
         let e = err_of("[controller]\ninertia_lower_bound = 0.002\n");
-        assert!(e.contains("`controller.inertia_lower_bound`") && e.contains("none"), "{e}");
+        assert!(
+            e.contains("`controller.inertia_lower_bound`") && e.contains("none"),
+            "{e}"
+        );
         let e = err_of("[controller]\nknown_model = \"none\"\nknown_inertia = [0.003]\n");
-        assert!(e.contains("`controller.known_inertia`") && e.contains("nominal"), "{e}");
+        assert!(
+            e.contains("`controller.known_inertia`") && e.contains("nominal"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -2331,20 +2377,41 @@ dir = "runs"
         let mut filled: Config = toml::from_str(&base).unwrap();
         filled.fill_model_defaults();
         assert_eq!(filled.plant.chain, Some(ChainConfig::default()));
-        assert_eq!(Config::from_toml_str(&filled.to_toml_string()).unwrap(), filled);
+        assert_eq!(
+            Config::from_toml_str(&filled.to_toml_string()).unwrap(),
+            filled
+        );
         for (extra, key) in [
             ("[plant.chain]\ncoupling = 1.0\n", "plant.chain.coupling"),
-            ("[plant.chain]\ninertia = [0.1, 0.1, 0.1, 0.1, 0.0, 0.1]\n", "plant.chain.inertia[4]"),
-            ("[plant.chain]\ngravity_torque = [1.0]\n", "plant.chain.gravity_torque"),
+            (
+                "[plant.chain]\ninertia = [0.1, 0.1, 0.1, 0.1, 0.0, 0.1]\n",
+                "plant.chain.inertia[4]",
+            ),
+            (
+                "[plant.chain]\ngravity_torque = [1.0]\n",
+                "plant.chain.gravity_torque",
+            ),
         ] {
             let e = err_of(&format!("{base}{extra}"));
             assert!(e.contains(&format!("`{key}`")), "{extra}: {e}");
         }
-        let e = err_of(&base.replace("initial_velocity = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]", "initial_velocity = [0.0]"));
-        assert!(e.contains("`plant.initial_velocity`") && e.contains("n = 6"), "{e}");
+        let e = err_of(&base.replace(
+            "initial_velocity = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]",
+            "initial_velocity = [0.0]",
+        ));
+        assert!(
+            e.contains("`plant.initial_velocity`") && e.contains("n = 6"),
+            "{e}"
+        );
         // The nominal model is the plant's scaled by 1 + model_error.
-        let c = Config::from_toml_str(&base.replace("[controller]\n", "[controller]\nmodel_error = 0.2\n")).unwrap();
-        assert_eq!(c.chain_known_dynamics().unwrap(), ChainDynamics::default().scaled(1.2));
+        let c = Config::from_toml_str(
+            &base.replace("[controller]\n", "[controller]\nmodel_error = 0.2\n"),
+        )
+        .unwrap();
+        assert_eq!(
+            c.chain_known_dynamics().unwrap(),
+            ChainDynamics::default().scaled(1.2)
+        );
     }
 
     #[test]

@@ -1,0 +1,119 @@
+//! The synthetic 6-joint chain (docs/arm.md, "The 6-joint chain") end to end, n = 6, with the
+//! same law code as the motor and the arm: one 2-rule FLS per joint, a per-joint reference
+//! (frequencies and phases), robust against baseline with a 20 %-off known model, and the
+//! three-process loop against the offline run.
+
+mod common;
+
+use common::*;
+use fuzzyloop_config::{Config, FlsStructure, JointValues, LawKind};
+use fuzzyloop_engine::{read_log, simulate_loop, LogRow, MissSchedule, SUPPORTED_DOF};
+use fuzzyloop_services::summary::{self, PlantSummary};
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+const T: Duration = Duration::from_secs(60);
+const N: usize = 6;
+
+fn chain_toml() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/chain.toml")
+}
+
+fn chain_config() -> Config {
+    let (cfg, warnings) = Config::load(&chain_toml()).expect("configs/chain.toml");
+    assert!(warnings.is_empty(), "{warnings:?}");
+    cfg
+}
+
+/// RMS of q_j − q_d,j over the rows with t ≥ 2 s and a command, per joint.
+fn rms_per_joint(rows: &[LogRow<N>]) -> [f64; N] {
+    let mut sq = [0.0; N];
+    let mut n = 0usize;
+    for r in rows.iter().filter(|r| r.t >= 2.0) {
+        let Some(c) = &r.command else { continue };
+        for (j, acc) in sq.iter_mut().enumerate() {
+            let e = r.state.q[j] - c.q_d[j];
+            *acc += e * e;
+        }
+        n += 1;
+    }
+    assert!(n > 0, "no period after 2 s");
+    sq.map(|s| (s / n as f64).sqrt())
+}
+
+#[test]
+fn the_shipped_chain_config_has_six_joints_per_joint_rules_and_references() {
+    let cfg = chain_config();
+    assert_eq!(cfg.dof(), N);
+    assert!(SUPPORTED_DOF.contains(&N));
+    assert_eq!(cfg.controller.fls.structure, FlsStructure::PerJoint);
+    assert!(matches!(cfg.trajectory.frequency, JointValues::Each(ref f) if f.len() == N));
+    assert!(matches!(cfg.trajectory.phase, JointValues::Each(ref p) if p.len() == N));
+    let g = cfg
+        .plant
+        .chain_params()
+        .unwrap()
+        .dynamics
+        .gravity_torque_bound();
+    for j in 0..N {
+        assert!(cfg.plant.drive_limit[j] > g[j], "joint {j}: {g:?}");
+    }
+    assert_eq!(Config::from_toml_str(&cfg.to_toml_string()).unwrap(), cfg);
+}
+
+#[test]
+fn robust_law_is_ten_times_better_than_baseline_on_each_of_six_joints() {
+    let cfg = chain_config();
+    let baseline = simulate_loop::<N>(&cfg, LawKind::Baseline, &MissSchedule::none()).unwrap();
+    let robust = simulate_loop::<N>(&cfg, LawKind::Robust, &MissSchedule::none()).unwrap();
+    let b = rms_per_joint(&baseline.rows);
+    let r = rms_per_joint(&robust.rows);
+    println!("RMS after 2 s per joint: baseline {b:?} rad, robust {r:?} rad");
+    // Measured (x86-64, release): baseline [4.96e-2, 6.36e-2, 4.49e-2, 6.72e-2, 7.49e-2,
+    // 9.78e-2], robust [1.33e-3, 1.42e-3, 6.83e-4, 7.47e-4, 5.93e-4, 6.01e-4] rad (37× to
+    // 163×). Asserted: 10× and robust < 3e-3 rad on each joint.
+    for j in 0..N {
+        assert!(
+            b[j] >= 10.0 * r[j],
+            "joint {j}: baseline {} rad, robust {} rad",
+            b[j],
+            r[j]
+        );
+        assert!(r[j] < 3e-3, "joint {j}: robust RMS {} rad", r[j]);
+    }
+    // The per-joint references differ: joints 0 and 1 share a frequency but not a phase.
+    let row = &robust.rows[1000];
+    let c = row.command.as_ref().unwrap();
+    assert!((c.q_d[0] - c.q_d[1]).abs() > 1e-3, "{:?}", c.q_d);
+    // Under the true chain's gain limit 2·m1/Ts (m1 = 0.01787 kg·m², 35.7 at 1 ms).
+    let m1 = cfg
+        .plant
+        .chain_params()
+        .unwrap()
+        .dynamics
+        .inertia_lower_bound();
+    assert!(robust.summary.max_effective_gain < 2.0 * m1 / cfg.timing.period);
+    assert_eq!(robust.arbiter.misses, 0);
+}
+
+#[test]
+fn three_process_chain_run_is_bit_identical_to_sim_until_a_counted_miss_and_replays_exactly() {
+    let scratch = Scratch::new("chain");
+    let inst = instance("chain");
+    run_ok(
+        loop_run(&bin("fuzzyloop"), &inst, "2s", scratch.path())
+            .arg("--config")
+            .arg(chain_toml()),
+        T,
+    );
+    let dir = run_dir_in(scratch.path());
+    let cfg = Config::load(&dir.join("config.toml"))
+        .expect("run config")
+        .0;
+    assert_eq!(cfg.dof(), N);
+    let log = read_log::<N>(&dir.join("log.csv")).expect("log.csv of a 6-DOF run");
+    let plant: PlantSummary = summary::read(&dir.join("plant.json")).expect("plant.json");
+    assert_identical_until_first_miss::<N>(&cfg, &log, plant.rt.fifo_priority > 0);
+    assert_eq!(services_of(&inst), Vec::<String>::new());
+    replay_hil_log::<N>(&cfg, &log);
+}
