@@ -254,4 +254,54 @@ mod tests {
             }
         ));
     }
+
+    #[test]
+    fn chain_and_no_model_known_parts() {
+        let text = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../configs/chain.toml"
+        ))
+        .unwrap();
+        let mut cfg = Config::from_toml_str(&text).unwrap();
+        let k = KnownPart::<6>::from_config(&cfg).unwrap();
+        let nominal = cfg.plant.chain_params().unwrap().dynamics.scaled(1.2);
+        let q = SVector::<f64, 6>::from_fn(|i, _| 0.2 * i as f64 - 0.5);
+        let a = SVector::<f64, 6>::from_fn(|i, _| 1.0 + i as f64);
+        // The precomputed M̂ gives exactly ChainDynamics::model_torque.
+        assert_eq!(
+            k.known_part(&q, &q, &q, &a),
+            nominal.model_torque(&q, &q, &q, &a)
+        );
+        assert_eq!(k.inertia_lower_bound(), nominal.inertia_lower_bound());
+        // The chain's config is refused for n = 2, naming both sizes.
+        assert!(matches!(
+            KnownPart::<2>::from_config(&cfg),
+            Err(BuildError::DofMismatch {
+                configured: 6,
+                built: 2
+            })
+        ));
+        assert!(matches!(
+            crate::build_plant::<2>(&cfg),
+            Err(BuildError::DofMismatch {
+                configured: 6,
+                built: 2
+            })
+        ));
+        // "none": 0, with the plant's own m1 unless configured.
+        cfg.controller.known_model = KnownModelKind::None;
+        cfg.controller.model_error = None;
+        let k = KnownPart::<6>::from_config(&cfg).unwrap();
+        assert_eq!(k.known_part(&q, &q, &q, &a), SVector::<f64, 6>::zeros());
+        let own = cfg
+            .plant
+            .chain_params()
+            .unwrap()
+            .dynamics
+            .inertia_lower_bound();
+        assert_eq!(k.inertia_lower_bound(), own);
+        cfg.controller.inertia_lower_bound = Some(0.01);
+        let k = KnownPart::<6>::from_config(&cfg).unwrap();
+        assert_eq!(k.inertia_lower_bound(), 0.01);
+    }
 }
