@@ -66,8 +66,8 @@ fn arm_without_known_model_still_tracks_but_over_the_gain_limit() {
         let mut n = 0;
         for r in rows.iter().filter(|r| r.t >= 2.0) {
             let c = r.command.as_ref().unwrap();
-            for j in 0..2 {
-                sq[j] += (r.state.q[j] - c.q_d[j]).powi(2);
+            for (j, acc) in sq.iter_mut().enumerate() {
+                *acc += (r.state.q[j] - c.q_d[j]).powi(2);
             }
             n += 1;
         }

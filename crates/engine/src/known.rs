@@ -93,6 +93,9 @@ impl NominalChain {
 
 /// The known model of the configured plant, for n = N.
 #[derive(Debug, Clone, Copy, PartialEq)]
+// By value on purpose (see the module doc): boxing the chain's M̂ would put a heap pointer in
+// the loop.
+#[allow(clippy::large_enum_variant)]
 pub enum KnownPart<const N: usize> {
     /// The motor: M = diag(known inertia), known part M q̈_r (Sec. V).
     Inertia(KnownInertia<N>),
