@@ -8,7 +8,7 @@ mod common;
 use common::*;
 use fuzzyloop_config::{Config, FlsStructure, JointValues, LawKind};
 use fuzzyloop_engine::{read_log, simulate_loop, LogRow, MissSchedule, SUPPORTED_DOF};
-use fuzzyloop_services::summary::{self, PlantSummary};
+use fuzzyloop_services::summary::{self, ControllerSummary, PlantSummary};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -114,6 +114,11 @@ fn three_process_chain_run_is_bit_identical_to_sim_until_a_counted_miss_and_repl
     let log = read_log::<N>(&dir.join("log.csv")).expect("log.csv of a 6-DOF run");
     let plant: PlantSummary = summary::read(&dir.join("plant.json")).expect("plant.json");
     assert_identical_until_first_miss::<N>(&cfg, &log, plant.rt.fifo_priority > 0);
+    // n = 6 samples and the per-joint FLS keep the loop bodies allocation-free.
+    let ctrl: ControllerSummary =
+        summary::read(&dir.join("controller.json")).expect("controller.json");
+    assert_eq!(plant.loop_allocations, 0, "plant: {plant:?}");
+    assert_eq!(ctrl.loop_allocations, 0, "controller: {ctrl:?}");
     assert_eq!(services_of(&inst), Vec::<String>::new());
     replay_hil_log::<N>(&cfg, &log);
 }
