@@ -1131,5 +1131,42 @@ mod tests {
                 prop_assert!(r.is_finite() && r >= 0.0 && e.is_finite() && e >= 0.0);
             }
         }
+
+        /// The same for a per-joint FLS on (qⱼ, q̇ⱼ), n = 2, with no known model.
+        #[test]
+        fn per_joint_law_never_nan_for_finite_input(q in -1e6f64..1e6, v in -1e6f64..1e6,
+                                                    qd in -1e3f64..1e3, ad in -1e5f64..1e5) {
+            let r = |c: f64| Rule::new([0.0, c], [1.0, 0.05]).unwrap();
+            let b = FuzzyBasis::<2, 2>::new(&[r(0.05), r(-0.05)]).unwrap();
+            let fls = PerJointFls::<2, 2, 2>::new(
+                PerJointBasis::new([b, b]),
+                SMatrix::from_row_slice(&[0.1, -0.1, 0.1, -0.1]),
+            )
+            .unwrap();
+            let mut l = RobustFuzzyLaw::new(
+                Gains::uniform(20.0, 0.1),
+                fls,
+                BoundEstimation::Adaptive(EstimatorParams::paper_defaults()),
+                NoKnownModel { inertia_lower_bound: 0.01 },
+                SVector::from([5.0, 5.0]),
+                1e-3,
+            )
+            .unwrap();
+            let input = ControlInput {
+                position: SVector::from([q, -q]),
+                velocity: SVector::from([v, 0.5 * v]),
+                desired: DesiredJoints {
+                    position: SVector::from([qd, 0.0]),
+                    velocity: SVector::zeros(),
+                    acceleration: SVector::from([ad, -ad]),
+                },
+            };
+            for _ in 0..3 {
+                let out = l.update(&input);
+                prop_assert!(out.command.iter().all(|u| u.is_finite() && u.abs() <= 5.0));
+                prop_assert!(out.diagnostics.effective_gain.is_finite());
+                prop_assert_eq!(out.diagnostics.gain_limit, 20.0);
+            }
+        }
     }
 }

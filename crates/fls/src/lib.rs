@@ -7,6 +7,10 @@
 //! The basis is computed from the exponents with the largest one subtracted first
 //! (log-sum-exp), so it never underflows to 0/0 even when x is many σ away from every centre.
 //!
+//! [`PerJointBasis`] / [`PerJointSystem`] are the same FLS with one rule base per joint on
+//! that joint's own inputs: the paper's ξ is then the concatenation of the per-joint bases and
+//! W is block diagonal (docs/arm.md, "FLS structure").
+//!
 //! Sizes are compile-time: `I` inputs, `O` outputs and a rule *capacity* `CAP`; the number of
 //! rules actually used is chosen at run time (≤ `CAP`), unused slots of ξ are exactly 0.
 //! Nothing here allocates.
@@ -472,6 +476,29 @@ mod tests {
             let xi = b.basis(&SVector::from([x0, x1]));
             prop_assert!(xi.iter().all(|v| v.is_finite() && *v >= 0.0 && *v <= 1.0));
             prop_assert!((xi.sum() - 1.0).abs() < 1e-12);
+        }
+
+        /// Per joint: every column of ξ is a partition of unity, the outputs and ‖ξ‖ are
+        /// finite, and ‖ξ‖² ∈ [n/R, n] (each column's squared norm is in [1/R, 1]).
+        #[test]
+        fn per_joint_columns_are_partitions_of_unity(q in proptest::collection::vec(-1e6f64..1e6, 6),
+                                                     v in proptest::collection::vec(-1e6f64..1e6, 6),
+                                                     w in proptest::collection::vec(-10.0f64..10.0, 18)) {
+            let r = |c: f64, s: f64| Rule::new([c, -c], [s, 0.05]).unwrap();
+            let b = FuzzyBasis::<2, 3>::new(&[r(0.0, 1.0), r(0.05, 0.5), r(-0.05, 2.0)]).unwrap();
+            let sys = PerJointSystem::<6, 2, 3>::new(
+                PerJointBasis::new([b; 6]),
+                SMatrix::from_row_slice(&w),
+            );
+            let x = SMatrix::<f64, 2, 6>::from_fn(|i, j| if i == 0 { q[j] } else { v[j] });
+            let xi = sys.basis().basis(&x);
+            for j in 0..6 {
+                prop_assert!((xi.column(j).sum() - 1.0).abs() < 1e-12);
+                prop_assert!(xi.column(j).iter().all(|e| e.is_finite() && *e >= 0.0));
+            }
+            let (y, norm) = sys.output_and_norm(&x);
+            prop_assert!(y.iter().all(|e| e.is_finite()));
+            prop_assert!(norm * norm >= 2.0 - 1e-12 && norm * norm <= 6.0 + 1e-12, "{}", norm);
         }
     }
 }
