@@ -1776,20 +1776,25 @@ impl Config {
         let mut w = Vec::new();
         let c = &self.controller;
         if c.law == LawKind::Robust {
-            // Initial loop gain near s = 0 with the largest possible ‖ξ‖ = 1 (paper.md §4).
+            // Initial loop gain near s = 0 with the largest possible ‖ξ‖² (paper.md §4): 1 for
+            // rules over the whole input, n for one basis per joint (each ‖ξʲ‖² ≤ 1).
             let (rho, eps) = match c.bounds {
                 BoundsKind::Adaptive => (c.rho0, c.eps0),
                 BoundsKind::Known => (c.rho_w, c.eps_n),
             };
+            let xi_sq_max = match c.fls.structure {
+                FlsStructure::Grid => 1.0,
+                FlsStructure::PerJoint => self.dof() as f64,
+            };
             let kmax = c.k.iter().cloned().fold(0.0, f64::max);
-            let gain = kmax + rho * rho / c.delta1 + eps * eps / c.delta2;
+            let gain = kmax + rho * rho * xi_sq_max / c.delta1 + eps * eps / c.delta2;
             let m1 = self.known_inertia_lower_bound();
             let limit = fuzzyloop_control::discrete_gain_limit(m1, self.timing.period);
             if gain > limit {
                 w.push(ConfigWarning {
                     key: "controller.delta1".into(),
                     message: format!(
-                        "initial loop gain near s = 0, K + rho^2/delta1 + eps^2/delta2 = {gain:.3}, exceeds the discrete-time limit 2*J/Ts = {limit:.3}: \
+                        "initial loop gain near s = 0, K + rho^2*max|xi|^2/delta1 + eps^2/delta2 = {gain:.3}, exceeds the discrete-time limit 2*m1/Ts = {limit:.3}: \
                          the loop will chatter and the bound estimates grow; raise delta1/delta2, lower rho0/eps0 (or rho_w/eps_n) or shorten timing.period"
                     ),
                 });
@@ -2429,5 +2434,29 @@ dir = "runs"
             w[0]
         );
         assert_eq!(Config::default().validate().unwrap(), vec![]);
+    }
+
+    #[test]
+    fn per_joint_warning_counts_every_joints_basis() {
+        // ‖ξ‖² reaches n = 2 with one basis per joint, 1 with a grid. The arm with its exact
+        // model (limit 2·m1/Ts = 21.8), K = 0.5, ρ0 = 0.5, δ1 = 0.1, ε0 = 3, δ2 = 0.5: per joint
+        // 0.5 + 0.25·2/0.1 + 9/0.5 = 23.5 (over), grid 0.5 + 2.5 + 18 = 21.0 (under).
+        let text = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../configs/arm.toml"
+        ))
+        .unwrap();
+        let mut c = Config::from_toml_str(&text).unwrap();
+        c.controller.model_error = None;
+        c.controller.rho0 = 0.5;
+        c.controller.delta1 = 0.1;
+        c.controller.eps0 = 3.0;
+        c.controller.delta2 = 0.5;
+        let w = c.validate().unwrap();
+        assert_eq!(w.len(), 1, "{w:?}");
+        assert!(w[0].message.contains("23.500"), "{}", w[0]);
+        c.controller.fls.structure = FlsStructure::Grid;
+        c.controller.fls.centres = vec![vec![0.05, 0.05], vec![-0.05, -0.05]];
+        assert_eq!(c.validate().unwrap(), vec![]);
     }
 }
