@@ -122,3 +122,44 @@ fn three_process_chain_run_is_bit_identical_to_sim_until_a_counted_miss_and_repl
     assert_eq!(services_of(&inst), Vec::<String>::new());
     replay_hil_log::<N>(&cfg, &log);
 }
+
+#[test]
+fn sim_and_config_print_of_the_chain_from_the_cli() {
+    let dir = Scratch::new("chainsim");
+    let out = run(
+        std::process::Command::new(bin("fuzzyloop"))
+            .args(["sim", "--controller", "robust", "--config"])
+            .arg(chain_toml())
+            .arg("--out")
+            .arg(dir.path()),
+        T,
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    // One column per joint: the CSV is the n = 6 log, read back by the one reader.
+    let csv = std::fs::read_to_string(dir.path().join("robust.csv")).unwrap();
+    assert!(csv.starts_with(&format!("{}\n", fuzzyloop_engine::log_header::<N>(false))));
+    assert!(csv.lines().next().unwrap().contains("q_6"));
+    let rows = read_log::<N>(&dir.path().join("robust.csv")).unwrap();
+    assert_eq!(rows.len(), 10_000);
+    let png = std::fs::read(dir.path().join("robust_states.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    // config print shows the filled-in [plant.chain] and the per-joint lists, and feeds back.
+    let out = run(
+        std::process::Command::new(bin("fuzzyloop"))
+            .args(["config", "print", "--config"])
+            .arg(chain_toml()),
+        T,
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    for needle in [
+        "[plant.chain]",
+        "coupling = 0.2",
+        "phase = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]",
+        "frequency = [0.2, 0.2, 0.3, 0.3, 0.4, 0.4]",
+        "structure = \"per_joint\"",
+    ] {
+        assert!(text.contains(needle), "{needle} not in\n{text}");
+    }
+    assert_eq!(Config::from_toml_str(&text).unwrap(), chain_config());
+}
