@@ -549,7 +549,8 @@ pub enum FlsInput {
     PositionVelocity,
 }
 
-/// The fuzzy logic system (5.6)–(5.8): input q̇, one Gaussian set per rule and input.
+/// The fuzzy logic system (5.6)–(5.8): one Gaussian set per rule and input, the rules over
+/// the whole input vector (`structure = "grid"`) or one rule base per joint (`"per_joint"`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FlsConfig {
@@ -557,9 +558,9 @@ pub struct FlsConfig {
     pub structure: FlsStructure,
     /// velocity | position_velocity.
     pub input: FlsInput,
-    /// Centres x̄ˡ, one list (per input) per rule [rad/s].
+    /// Centres x̄ˡ, one list (per input) per rule [rad/s; rad for the q inputs].
     pub centres: Vec<Vec<f64>>,
-    /// Widths σˡ, same shape as `centres` [rad/s].
+    /// Widths σˡ, same shape as `centres` [rad/s; rad for the q inputs].
     pub widths: Vec<Vec<f64>>,
     /// W0, one row per joint, one column per rule [Nm].
     pub nominal_weights: Vec<Vec<f64>>,
