@@ -5,7 +5,7 @@
 mod common;
 
 use common::*;
-use fuzzyloop_config::{Config, LawKind};
+use fuzzyloop_config::{Config, FlsInput, LawKind};
 use fuzzyloop_engine::{read_log, simulate_loop, LogRow, MissSchedule};
 use fuzzyloop_services::summary::{self, PlantSummary};
 use std::path::{Path, PathBuf};
@@ -93,6 +93,39 @@ fn robust_law_is_ten_times_better_than_baseline_on_each_joint_with_20_percent_mo
         robust.summary.max_effective_gain
     );
     assert_eq!(robust.arbiter.misses, 0);
+}
+
+#[test]
+fn a_per_joint_grid_over_position_and_velocity_also_beats_the_baseline_tenfold() {
+    // controller.fls.input = "position_velocity": per joint a 2 × 2 grid over (q_j, q̇_j),
+    // position sets at ±0.5 rad (width 0.5 rad) crossed with P/N on q̇_j, W0 by the velocity
+    // set only. Measured (x86-64, release): robust [2.86e-3, 6.84e-4] rad (19× / 190× below
+    // the baseline), max loop gain 18.9 (‖ξʲ‖² ∈ [1/4, 1] with 4 rules per joint).
+    let mut cfg = arm_config();
+    let f = &mut cfg.controller.fls;
+    f.input = FlsInput::PositionVelocity;
+    f.centres = vec![
+        vec![0.5, 0.5, 0.05, 0.05],
+        vec![0.5, 0.5, -0.05, -0.05],
+        vec![-0.5, -0.5, 0.05, 0.05],
+        vec![-0.5, -0.5, -0.05, -0.05],
+    ];
+    f.widths = vec![vec![0.5, 0.5, 0.05, 0.05]; 4];
+    f.nominal_weights = vec![vec![0.1, -0.1, 0.1, -0.1]; 2];
+    cfg.validate().expect("valid per-joint (q, q̇) grid");
+    let baseline = simulate_loop::<2>(&cfg, LawKind::Baseline, &MissSchedule::none()).unwrap();
+    let robust = simulate_loop::<2>(&cfg, LawKind::Robust, &MissSchedule::none()).unwrap();
+    let b = rms_per_joint(&baseline.rows);
+    let r = rms_per_joint(&robust.rows);
+    println!("(q, q̇) grid per joint: baseline {b:?} rad, robust {r:?} rad");
+    for j in 0..2 {
+        assert!(b[j] >= 10.0 * r[j], "joint {j}: {b:?} vs {r:?}");
+    }
+    // Not the velocity-only FLS: the position sets change the run.
+    let velocity_only =
+        simulate_loop::<2>(&arm_config(), LawKind::Robust, &MissSchedule::none()).unwrap();
+    assert_ne!(rms_per_joint(&velocity_only.rows), r);
+    assert!(robust.summary.max_effective_gain < 21.8);
 }
 
 #[test]
