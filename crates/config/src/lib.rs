@@ -22,13 +22,15 @@ use fuzzyloop_control::{
     defaults as law_defaults, validate_nominal_weights, validate_output_limit, BoundEstimation,
     ControlError, EstimatorParams, Gains, KnownInertia, KnownModel,
 };
-use fuzzyloop_fls::{FlsError, FuzzyBasis, Rule};
+use fuzzyloop_fls::{FlsError, FuzzyBasis, PerJointBasis, Rule};
 use fuzzyloop_plant::hil::{DriveParams, HilError, SensorParams, VelocitySensor};
 use fuzzyloop_plant::{
-    validate_drive_limit, ArmDynamics, ArmParams, JointFriction, LuGre, MotorParams, PlantError,
-    DEFAULT_DRIVE_LIMIT,
+    validate_drive_limit, ArmDynamics, ArmParams, ChainDynamics, ChainParams, JointFriction, LuGre,
+    MotorParams, PlantError, CHAIN_DOF, DEFAULT_DRIVE_LIMIT,
 };
-use fuzzyloop_trajectory::{FilterPoles, Reference, TrajectoryError, DEFAULT_STEP_TIME};
+use fuzzyloop_trajectory::{
+    FilterPoles, Reference, TrajectoryError, DEFAULT_PHASE, DEFAULT_STEP_TIME,
+};
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
@@ -128,6 +130,9 @@ pub enum PlantModel {
     /// 2-link planar arm (docs/arm.md), n = 2: parameters under `[plant.arm]`, initial state
     /// and drive limit in the per-joint `plant.initial_*` / `plant.drive_limit` keys.
     TwoLinkArm,
+    /// The synthetic 6-joint chain (docs/arm.md, "The 6-joint chain"), n = 6: parameters under
+    /// `[plant.chain]`, initial state and drive limit in the per-joint keys.
+    SerialChain,
 }
 
 impl PlantModel {
@@ -136,6 +141,7 @@ impl PlantModel {
         match self {
             Self::DcMotorLugre => 1,
             Self::TwoLinkArm => 2,
+            Self::SerialChain => CHAIN_DOF,
         }
     }
 }
@@ -310,6 +316,38 @@ impl Default for SensorConfig {
     }
 }
 
+/// The 6-joint chain's parameters (`[plant.chain]`, used when `plant.model =
+/// "serial_chain"`). Defaults: `fuzzyloop_plant::ChainParams::default()`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ChainConfig {
+    /// Diagonal inertias Dᵢ [kg·m²], one per joint.
+    pub inertia: Vec<f64>,
+    /// ρ of the coupling K_ij = ρ^|i−j| (0 ≤ ρ < 1).
+    pub coupling: f64,
+    /// Gravity torque amplitudes Gᵢ [Nm], one per joint.
+    pub gravity_torque: Vec<f64>,
+    /// One friction table per joint.
+    pub friction: Vec<JointFrictionConfig>,
+}
+
+impl Default for ChainConfig {
+    fn default() -> Self {
+        let p = ChainParams::default();
+        let d = p.dynamics;
+        Self {
+            inertia: d.inertia.to_vec(),
+            coupling: d.coupling,
+            gravity_torque: d.gravity_torque.to_vec(),
+            friction: p
+                .friction
+                .iter()
+                .map(JointFrictionConfig::from_friction)
+                .collect(),
+        }
+    }
+}
+
 /// The drive's dynamics beyond `plant.drive_limit` (`[plant.drive]`,
 /// `fuzzyloop_plant::hil::DriveParams`). Everything off by default. One setting for every joint.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -388,6 +426,10 @@ pub struct PlantConfig {
     /// Not printed when absent, so the motor's file is unchanged.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub arm: Option<ArmConfig>,
+    /// The chain's parameters (`model = "serial_chain"`); absent = [`ChainConfig::default`].
+    /// Not printed when absent.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub chain: Option<ChainConfig>,
 }
 
 impl Default for PlantConfig {
@@ -410,6 +452,7 @@ impl Default for PlantConfig {
             sensor: SensorConfig::default(),
             drive: DriveConfig::default(),
             arm: None,
+            chain: None,
         }
     }
 }
@@ -489,6 +532,47 @@ impl PlantConfig {
         Ok(p)
     }
 
+    /// The chain's parameters (`model = "serial_chain"`, n = 6) from `[plant.chain]` (or its
+    /// defaults) and the per-joint initial state, checked by [`ChainParams::validate`]; an
+    /// error names the key (`plant.chain.inertia[4]`, `plant.chain.friction[2].stiction`, ...).
+    pub fn chain_params(&self) -> Result<ChainParams, ConfigError> {
+        const N: usize = CHAIN_DOF;
+        joints("plant.initial_position", &self.initial_position, N)?;
+        joints("plant.initial_velocity", &self.initial_velocity, N)?;
+        joints("plant.initial_bristle", &self.initial_bristle, N)?;
+        let default = ChainConfig::default();
+        let c = self.chain.as_ref().unwrap_or(&default);
+        joints("plant.chain.inertia", &c.inertia, N)?;
+        joints("plant.chain.gravity_torque", &c.gravity_torque, N)?;
+        if c.friction.len() != N {
+            return Err(invalid(
+                "plant.chain.friction",
+                &c.friction,
+                format!(
+                    "needs one table per joint: the plant has n = {N}, {} given",
+                    c.friction.len()
+                ),
+            ));
+        }
+        let mut initial = [0.0; 3 * N];
+        for j in 0..N {
+            initial[j] = self.initial_position[j];
+            initial[N + j] = self.initial_velocity[j];
+            initial[2 * N + j] = self.initial_bristle[j];
+        }
+        let p = ChainParams {
+            dynamics: ChainDynamics {
+                inertia: core::array::from_fn(|j| c.inertia[j]),
+                coupling: c.coupling,
+                gravity_torque: core::array::from_fn(|j| c.gravity_torque[j]),
+            },
+            friction: core::array::from_fn(|j| c.friction[j].friction()),
+            initial,
+        };
+        p.validate().map_err(chain_error)?;
+        Ok(p)
+    }
+
     /// The drive limit of a plant with n joints, checked by
     /// `fuzzyloop_plant::validate_drive_limit`; an error names the key.
     pub fn drive_limit<const N: usize>(&self) -> Result<[f64; N], ConfigError> {
@@ -546,6 +630,19 @@ pub enum LawKind {
     Baseline,
 }
 
+/// The controller's known part of f(x) (4.4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum KnownModelKind {
+    /// The plant model's structure with the controller's parameters (motor:
+    /// `controller.known_inertia`; arm and chain: the plant's scaled by 1 +
+    /// `controller.model_error`).
+    #[default]
+    Nominal,
+    /// No known part (0): m1 for the gain limit from `controller.inertia_lower_bound`.
+    None,
+}
+
 /// How ρ_W and ε_N are obtained.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -556,13 +653,46 @@ pub enum BoundsKind {
     Known,
 }
 
-/// The fuzzy logic system (5.6)–(5.8): input q̇, one Gaussian set per rule and input.
+/// How the FLS's rules cover the joints (docs/arm.md, "FLS structure").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum FlsStructure {
+    /// Every rule is over the whole input vector (3.1–3.5 as written): rule l has one centre
+    /// and width per input, W0 one column per rule. For n = 1 the same as `per_joint`.
+    #[default]
+    Grid,
+    /// One rule base per joint on that joint's own input(s): rule l of joint j has centre
+    /// `centres[l][j]` (input `velocity`) or (`centres[l][j]`, `centres[l][n + j]`) on
+    /// (qⱼ, q̇ⱼ) (input `position_velocity`); W0 row j weighs joint j's rules only (a
+    /// block-diagonal W over the concatenated per-joint bases).
+    PerJoint,
+}
+
+/// What the FLS reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum FlsInput {
+    /// x = q̇ (n inputs; the Sec. V example).
+    #[default]
+    Velocity,
+    /// x = (q, q̇): each rule's centre and width lists are [q1 … qn, q̇1 … q̇n] (2n inputs).
+    /// Only with `structure = "per_joint"` (a grid over (qⱼ, q̇ⱼ) per joint); a whole-vector
+    /// grid over 2n inputs is not offered (2 sets per input would be 4ⁿ rules).
+    PositionVelocity,
+}
+
+/// The fuzzy logic system (5.6)–(5.8): one Gaussian set per rule and input, the rules over
+/// the whole input vector (`structure = "grid"`) or one rule base per joint (`"per_joint"`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FlsConfig {
-    /// Centres x̄ˡ, one list (per input) per rule [rad/s].
+    /// grid | per_joint.
+    pub structure: FlsStructure,
+    /// velocity | position_velocity.
+    pub input: FlsInput,
+    /// Centres x̄ˡ, one list (per input) per rule [rad/s; rad for the q inputs].
     pub centres: Vec<Vec<f64>>,
-    /// Widths σˡ, same shape as `centres` [rad/s].
+    /// Widths σˡ, same shape as `centres` [rad/s; rad for the q inputs].
     pub widths: Vec<Vec<f64>>,
     /// W0, one row per joint, one column per rule [Nm].
     pub nominal_weights: Vec<Vec<f64>>,
@@ -573,6 +703,8 @@ impl Default for FlsConfig {
     fn default() -> Self {
         let rules = law_defaults::FLS_RULES;
         Self {
+            structure: FlsStructure::Grid,
+            input: FlsInput::Velocity,
             centres: rules.iter().map(|r| r.centre.to_vec()).collect(),
             widths: rules.iter().map(|r| r.width.to_vec()).collect(),
             nominal_weights: vec![law_defaults::NOMINAL_WEIGHTS.to_vec()],
@@ -581,7 +713,118 @@ impl Default for FlsConfig {
 }
 
 impl FlsConfig {
-    /// The rules, each checked by [`Rule::new`], their number by
+    /// Inputs per rule of a plant with n joints: n (q̇) or 2n (q, q̇).
+    pub fn inputs(&self, n: usize) -> usize {
+        match self.input {
+            FlsInput::Velocity => n,
+            FlsInput::PositionVelocity => 2 * n,
+        }
+    }
+
+    /// Check the whole FLS for n = N, whichever structure it has.
+    pub fn check<const N: usize>(&self) -> Result<(), ConfigError> {
+        match (self.structure, self.input) {
+            (FlsStructure::Grid, FlsInput::Velocity) => {
+                self.rules::<N>()?;
+            }
+            (FlsStructure::Grid, FlsInput::PositionVelocity) => {
+                return Err(invalid(
+                    "controller.fls.input",
+                    self.input,
+                    "position_velocity needs controller.fls.structure = \"per_joint\" (a grid over (q_j, q̇_j) per joint); a whole-vector grid over 2n inputs is not offered",
+                ))
+            }
+            (FlsStructure::PerJoint, FlsInput::Velocity) => {
+                self.per_joint_basis::<N, 1>()?;
+            }
+            (FlsStructure::PerJoint, FlsInput::PositionVelocity) => {
+                self.per_joint_basis::<N, 2>()?;
+            }
+        }
+        self.nominal_weights::<N>()?;
+        Ok(())
+    }
+
+    /// The per-joint rule bases (`structure = "per_joint"`) with `I` inputs per joint (1 for
+    /// `input = "velocity"`, 2 for `"position_velocity"`): rule l of joint j from
+    /// `centres[l]`, `widths[l]` at index j (and n + j), each checked by [`Rule::new`]; an
+    /// error names the key.
+    pub fn per_joint_basis<const N: usize, const I: usize>(
+        &self,
+    ) -> Result<PerJointBasis<N, I, MAX_RULES>, ConfigError> {
+        let rules = self.centres.len();
+        FuzzyBasis::<I, MAX_RULES>::check_rule_count(rules).map_err(|e| fls_error(e, self, 0))?;
+        if I != self.inputs(N) / N {
+            return Err(invalid(
+                "controller.fls.input",
+                self.input,
+                format!("this code reads {I} input(s) per joint"),
+            ));
+        }
+        self.check_shape(N * I)?;
+        // Placeholders, each replaced below (a basis is never empty).
+        let filler = Rule {
+            centre: [0.0; I],
+            width: [1.0; I],
+        };
+        let mut joints =
+            [FuzzyBasis::<I, MAX_RULES>::new(&[filler]).map_err(|e| fls_error(e, self, 0))?; N];
+        for (j, basis) in joints.iter_mut().enumerate() {
+            // Input i of joint j is column j (q̇ⱼ, or qⱼ) or n + j (q̇ⱼ) of the rule's lists.
+            let col = |i: usize| if I == 1 { j } else { i * N + j };
+            let mut rs = [filler; MAX_RULES];
+            for (l, r) in rs.iter_mut().take(rules).enumerate() {
+                let centre: [f64; I] = core::array::from_fn(|i| self.centres[l][col(i)]);
+                let width: [f64; I] = core::array::from_fn(|i| self.widths[l][col(i)]);
+                *r = Rule::new(centre, width).map_err(|e| {
+                    let e = match e {
+                        FlsError::NonPositiveWidth { input, value } => FlsError::NonPositiveWidth {
+                            input: col(input),
+                            value,
+                        },
+                        FlsError::NonFiniteCentre { input, value } => FlsError::NonFiniteCentre {
+                            input: col(input),
+                            value,
+                        },
+                        e => e,
+                    };
+                    fls_error(e, self, l)
+                })?;
+            }
+            *basis = FuzzyBasis::new(&rs[..rules]).map_err(|e| fls_error(e, self, 0))?;
+        }
+        Ok(PerJointBasis::new(joints))
+    }
+
+    /// One width list per centre list, each `inputs` long.
+    fn check_shape(&self, inputs: usize) -> Result<(), ConfigError> {
+        let rules = self.centres.len();
+        if self.widths.len() != rules {
+            return Err(invalid(
+                "controller.fls.widths",
+                &self.widths,
+                format!(
+                    "needs one entry per rule: {rules} rules, {} given",
+                    self.widths.len()
+                ),
+            ));
+        }
+        for l in 0..rules {
+            inputs_per_rule(
+                &format!("controller.fls.centres[{l}]"),
+                &self.centres[l],
+                inputs,
+            )?;
+            inputs_per_rule(
+                &format!("controller.fls.widths[{l}]"),
+                &self.widths[l],
+                inputs,
+            )?;
+        }
+        Ok(())
+    }
+
+    /// The rules of `structure = "grid"`, each checked by [`Rule::new`], their number by
     /// [`FuzzyBasis::check_rule_count`] (capacity [`MAX_RULES`]); an error names the key.
     pub fn rules<const N: usize>(&self) -> Result<Vec<Rule<N>>, ConfigError> {
         let rules = self.centres.len();
@@ -598,8 +841,8 @@ impl FlsConfig {
         }
         let mut out = Vec::with_capacity(rules);
         for l in 0..rules {
-            joints(&format!("controller.fls.centres[{l}]"), &self.centres[l], N)?;
-            joints(&format!("controller.fls.widths[{l}]"), &self.widths[l], N)?;
+            inputs_per_rule(&format!("controller.fls.centres[{l}]"), &self.centres[l], N)?;
+            inputs_per_rule(&format!("controller.fls.widths[{l}]"), &self.widths[l], N)?;
             let centre: [f64; N] = core::array::from_fn(|i| self.centres[l][i]);
             let width: [f64; N] = core::array::from_fn(|i| self.widths[l][i]);
             out.push(Rule::new(centre, width).map_err(|e| fls_error(e, self, l))?);
@@ -660,6 +903,16 @@ pub struct ControllerConfig {
     /// The inertia the controller believes (known part J q̈_r); empty = the plant's. Motor
     /// only.
     pub known_inertia: Vec<f64>,
+    /// nominal | none: whether the law adds a known part of f(x) (4.4) — the motor's
+    /// M q̈_r, the arm's M̂ q̈_r + Ĉ q̇_r + ĝ — or none at all (0; the FLS and the robust terms
+    /// carry everything).
+    pub known_model: KnownModelKind,
+    /// `known_model = "none"` only: m1 of m1·I ≤ M(q) [kg·m²] for the discrete-time gain
+    /// limit 2·m1/Ts (paper.md §4), finite and > 0; absent = the configured plant model's own
+    /// m1 (motor: plant.inertia; arm and chain: their closed-form bound). Not printed when
+    /// absent.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub inertia_lower_bound: Option<f64>,
     /// Arm only: the fraction e by which the controller's nominal arm model is off — its
     /// known part M̂ q̈_r + Ĉ q̇_r + ĝ is the plant's arm with every mass and inertia times
     /// (1 + e) (`ArmDynamics::scaled`); absent = 0 (exact model). Finite and > −1.
@@ -752,6 +1005,8 @@ impl Default for ControllerConfig {
             k: g.k.iter().copied().collect(),
             u_limit: vec![law_defaults::U_LIMIT],
             known_inertia: vec![],
+            known_model: KnownModelKind::Nominal,
+            inertia_lower_bound: None,
             model_error: None,
             bounds: BoundsKind::Adaptive,
             gamma1: e.gamma1,
@@ -871,10 +1126,13 @@ pub struct TrajectoryConfig {
     pub reference: ReferenceKind,
     /// Amplitude per joint [rad].
     pub amplitude: Vec<f64>,
-    /// Frequency [Hz].
-    pub frequency: f64,
+    /// Frequency [Hz] (≥ 0): one number for every joint, or one per joint.
+    pub frequency: JointValues,
     /// Offset per joint [rad].
     pub offset: Vec<f64>,
+    /// Phase of the sine / square [rad]: one number for every joint, or one per joint
+    /// (default 0, the paper's sine).
+    pub phase: JointValues,
     /// Step time [s].
     pub step_time: f64,
 }
@@ -884,41 +1142,59 @@ impl Default for TrajectoryConfig {
     fn default() -> Self {
         let poles = FilterPoles::default();
         // Parameters the default reference does not use keep the neutral value 0.
-        let (reference, amplitude, frequency, offset, step_time) = match Reference::default() {
+        let (reference, amplitude, frequency, offset, phase, step_time) = match Reference::default()
+        {
             Reference::Sine {
                 amplitude,
                 frequency,
                 offset,
+                phase,
             } => (
                 ReferenceKind::Sine,
                 amplitude,
                 frequency,
                 offset,
+                phase,
                 DEFAULT_STEP_TIME,
             ),
             Reference::Square {
                 amplitude,
                 frequency,
                 offset,
+                phase,
             } => (
                 ReferenceKind::Square,
                 amplitude,
                 frequency,
                 offset,
+                phase,
                 DEFAULT_STEP_TIME,
             ),
-            Reference::Step { amplitude, time } => (ReferenceKind::Step, amplitude, 0.0, 0.0, time),
-            Reference::Constant { value } => {
-                (ReferenceKind::Constant, 0.0, 0.0, value, DEFAULT_STEP_TIME)
-            }
+            Reference::Step { amplitude, time } => (
+                ReferenceKind::Step,
+                amplitude,
+                0.0,
+                0.0,
+                DEFAULT_PHASE,
+                time,
+            ),
+            Reference::Constant { value } => (
+                ReferenceKind::Constant,
+                0.0,
+                0.0,
+                value,
+                DEFAULT_PHASE,
+                DEFAULT_STEP_TIME,
+            ),
         };
         Self {
             a: poles.a,
             b: poles.b,
             reference,
             amplitude: vec![amplitude],
-            frequency,
+            frequency: JointValues::All(frequency),
             offset: vec![offset],
+            phase: JointValues::All(phase),
             step_time,
         }
     }
@@ -942,18 +1218,29 @@ impl TrajectoryConfig {
     pub fn references<const N: usize>(&self) -> Result<[Reference; N], ConfigError> {
         joints("trajectory.amplitude", &self.amplitude, N)?;
         joints("trajectory.offset", &self.offset, N)?;
+        let frequency = self.frequency.per_joint::<N>("trajectory.frequency")?;
+        let phase = self.phase.per_joint::<N>("trajectory.phase")?;
         for j in 0..N {
             let key = |e: TrajectoryError| match e.parameter() {
                 "amplitude" => format!("trajectory.amplitude[{j}]"),
                 "offset" | "value" => format!("trajectory.offset[{j}]"),
                 "time" => "trajectory.step_time".to_string(),
+                name @ ("frequency" | "phase") => {
+                    let v = if name == "frequency" {
+                        &self.frequency
+                    } else {
+                        &self.phase
+                    };
+                    v.key(&format!("trajectory.{name}"), j)
+                }
                 other => format!("trajectory.{other}"),
             };
             for probe in [
                 Reference::Sine {
                     amplitude: self.amplitude[j],
-                    frequency: self.frequency,
+                    frequency: frequency[j],
                     offset: self.offset[j],
+                    phase: phase[j],
                 },
                 Reference::Step {
                     amplitude: self.amplitude[j],
@@ -966,13 +1253,15 @@ impl TrajectoryConfig {
         Ok(core::array::from_fn(|j| match self.reference {
             ReferenceKind::Sine => Reference::Sine {
                 amplitude: self.amplitude[j],
-                frequency: self.frequency,
+                frequency: frequency[j],
                 offset: self.offset[j],
+                phase: phase[j],
             },
             ReferenceKind::Square => Reference::Square {
                 amplitude: self.amplitude[j],
-                frequency: self.frequency,
+                frequency: frequency[j],
                 offset: self.offset[j],
+                phase: phase[j],
             },
             ReferenceKind::Step => Reference::Step {
                 amplitude: self.amplitude[j],
@@ -982,6 +1271,38 @@ impl TrajectoryConfig {
                 value: self.offset[j],
             },
         }))
+    }
+}
+
+/// A per-joint setting written as one number for every joint (`frequency = 0.2`, so files
+/// written before it was per joint stay valid) or one per joint (`frequency = [0.2, 0.3]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum JointValues {
+    /// The same value on every joint.
+    All(f64),
+    /// One value per joint.
+    Each(Vec<f64>),
+}
+
+impl JointValues {
+    /// The value of each of N joints; a list must have exactly N entries.
+    pub fn per_joint<const N: usize>(&self, key: &str) -> Result<[f64; N], ConfigError> {
+        match self {
+            Self::All(v) => Ok([*v; N]),
+            Self::Each(v) => {
+                joints(key, v, N)?;
+                Ok(core::array::from_fn(|j| v[j]))
+            }
+        }
+    }
+
+    /// The key naming joint j's value: `key` for a scalar, `key[j]` for a list.
+    fn key(&self, key: &str, j: usize) -> String {
+        match self {
+            Self::All(_) => key.to_string(),
+            Self::Each(_) => format!("{key}[{j}]"),
+        }
     }
 }
 
@@ -1132,6 +1453,22 @@ fn positive(key: &str, v: f64) -> Result<(), ConfigError> {
     }
 }
 
+/// The shape rule of an FLS rule's centre or width list: one value per input.
+fn inputs_per_rule(key: &str, v: &[f64], inputs: usize) -> Result<(), ConfigError> {
+    if v.len() == inputs {
+        Ok(())
+    } else {
+        Err(invalid(
+            key,
+            v,
+            format!(
+                "needs one value per FLS input: {inputs} inputs (controller.fls.input and the plant's n), {} given",
+                v.len()
+            ),
+        ))
+    }
+}
+
 /// The shape rule of per-joint keys: exactly one value per joint.
 fn joints(key: &str, v: &[f64], n: usize) -> Result<(), ConfigError> {
     if v.len() == n {
@@ -1200,6 +1537,34 @@ fn arm_error(e: PlantError) -> ConfigError {
     invalid(&key, e.value(), rule)
 }
 
+/// A rejected chain parameter, under its key (`plant.chain.…`, `plant.initial_*[j]`).
+fn chain_error(e: PlantError) -> ConfigError {
+    let j = e.joint().unwrap_or(0);
+    let key = match e.parameter() {
+        "q0" => format!("plant.initial_position[{j}]"),
+        "qdot0" => format!("plant.initial_velocity[{j}]"),
+        "z0" => format!("plant.initial_bristle[{j}]"),
+        "coupling" => "plant.chain.coupling".to_string(),
+        "inertia_lower_bound" => "plant.chain.inertia".to_string(),
+        name @ ("inertia" | "gravity_torque") => format!("plant.chain.{name}[{j}]"),
+        name => format!("plant.chain.friction[{j}].{name}"),
+    };
+    let rule = match e {
+        PlantError::Negative {
+            name: "coupling", ..
+        } => "must be finite, >= 0 and < 1 (M positive definite)".to_string(),
+        PlantError::NotPositive { .. } | PlantError::JointNotPositive { .. } => {
+            RULE_POSITIVE.to_string()
+        }
+        PlantError::Negative { .. } => RULE_NON_NEGATIVE.to_string(),
+        PlantError::NotFinite { .. } => RULE_FINITE.to_string(),
+        PlantError::StictionBelowCoulomb { fc, .. } => {
+            format!("must be >= plant.chain.friction[{j}].coulomb ({fc})")
+        }
+    };
+    invalid(&key, e.value(), rule)
+}
+
 /// A rejected law parameter, under its `controller.` key.
 fn control_error(e: ControlError) -> ConfigError {
     match e {
@@ -1216,6 +1581,11 @@ fn control_error(e: ControlError) -> ConfigError {
         ControlError::JointNotPositive { name, joint, value } => {
             invalid(&format!("controller.{name}[{joint}]"), value, RULE_POSITIVE)
         }
+        ControlError::FlsInputs { inputs } => invalid(
+            "controller.fls.input",
+            inputs,
+            "a per-joint FLS reads 1 (velocity) or 2 (position_velocity) inputs per joint",
+        ),
         ControlError::NonFiniteWeight { joint, rule, value } => invalid(
             &format!("controller.fls.nominal_weights[{joint}][{rule}]"),
             value,
@@ -1300,6 +1670,9 @@ impl Config {
         if self.plant.model == PlantModel::TwoLinkArm && self.plant.arm.is_none() {
             self.plant.arm = Some(ArmConfig::default());
         }
+        if self.plant.model == PlantModel::SerialChain && self.plant.chain.is_none() {
+            self.plant.chain = Some(ChainConfig::default());
+        }
     }
 
     /// The config as TOML; parsing it back gives an equal config.
@@ -1361,14 +1734,7 @@ impl Config {
                 "the nominal arm model needs plant.model = \"two_link_arm\"",
             ));
         }
-        let e = self.controller.model_error.unwrap_or(0.0);
-        if !(e.is_finite() && e > -1.0) {
-            return Err(invalid(
-                "controller.model_error",
-                e,
-                "must be finite and > -1 (masses and inertias times 1 + model_error)",
-            ));
-        }
+        let e = self.model_error()?;
         let d = self.plant.arm_params()?.dynamics.scaled(1.0 + e);
         d.validate().map_err(|err| {
             invalid(
@@ -1380,8 +1746,102 @@ impl Config {
         Ok(d)
     }
 
+    /// `controller.model_error` (absent = 0), checked: finite and > −1.
+    fn model_error(&self) -> Result<f64, ConfigError> {
+        let e = self.controller.model_error.unwrap_or(0.0);
+        if !(e.is_finite() && e > -1.0) {
+            return Err(invalid(
+                "controller.model_error",
+                e,
+                "must be finite and > -1 (masses and inertias times 1 + model_error)",
+            ));
+        }
+        Ok(e)
+    }
+
+    /// The controller's nominal chain model (`plant.model = "serial_chain"`): the plant's
+    /// [`ChainDynamics`] scaled by 1 + `controller.model_error`, checked by its `validate`.
+    pub fn chain_known_dynamics(&self) -> Result<ChainDynamics, ConfigError> {
+        if self.plant.model != PlantModel::SerialChain {
+            return Err(invalid(
+                "plant.model",
+                self.plant.model,
+                "the nominal chain model needs plant.model = \"serial_chain\"",
+            ));
+        }
+        let e = self.model_error()?;
+        let d = self.plant.chain_params()?.dynamics.scaled(1.0 + e);
+        d.validate().map_err(|err| {
+            invalid(
+                "controller.model_error",
+                e,
+                format!("the scaled nominal chain model is invalid: {err}"),
+            )
+        })?;
+        Ok(d)
+    }
+
+    /// m1 of the law when `controller.known_model = "none"`: `controller.inertia_lower_bound`
+    /// (checked: finite, > 0), or absent, the configured plant model's own m1 (motor:
+    /// `plant.inertia`; arm: `ArmDynamics::inertia_lower_bound` of `[plant.arm]`).
+    pub fn unmodelled_inertia_lower_bound(&self) -> Result<f64, ConfigError> {
+        let m1 = match self.controller.inertia_lower_bound {
+            Some(v) => v,
+            None => match self.plant.model {
+                PlantModel::DcMotorLugre => self.plant.motor_params()?.inertia,
+                PlantModel::TwoLinkArm => self.plant.arm_params()?.dynamics.inertia_lower_bound(),
+                PlantModel::SerialChain => {
+                    self.plant.chain_params()?.dynamics.inertia_lower_bound()
+                }
+            },
+        };
+        if !(m1.is_finite() && m1 > 0.0) {
+            return Err(invalid("controller.inertia_lower_bound", m1, RULE_POSITIVE));
+        }
+        Ok(m1)
+    }
+
+    /// The known-model keys fit `controller.known_model`: with "none", neither
+    /// `known_inertia` nor `model_error` (they describe a model the law does not use); with
+    /// "nominal", no `inertia_lower_bound` (m1 is the model's).
+    fn check_known_model_keys(&self) -> Result<(), ConfigError> {
+        let c = &self.controller;
+        match c.known_model {
+            KnownModelKind::None => {
+                if !c.known_inertia.is_empty() {
+                    return Err(invalid(
+                        "controller.known_inertia",
+                        &c.known_inertia,
+                        "only with controller.known_model = \"nominal\"",
+                    ));
+                }
+                if let Some(e) = c.model_error {
+                    return Err(invalid(
+                        "controller.model_error",
+                        e,
+                        "only with controller.known_model = \"nominal\"",
+                    ));
+                }
+                self.unmodelled_inertia_lower_bound()?;
+            }
+            KnownModelKind::Nominal => {
+                if let Some(m1) = c.inertia_lower_bound {
+                    return Err(invalid(
+                        "controller.inertia_lower_bound",
+                        m1,
+                        "only with controller.known_model = \"none\" (a nominal model has its own m1)",
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// m1 of the controller's known model (the gain limit 2·m1/Ts), for the warnings.
     fn known_inertia_lower_bound(&self) -> f64 {
+        if self.controller.known_model == KnownModelKind::None {
+            return self.unmodelled_inertia_lower_bound().unwrap_or(f64::NAN);
+        }
         match self.plant.model {
             PlantModel::DcMotorLugre => self
                 .known_inertia()
@@ -1390,6 +1850,10 @@ impl Config {
                 .fold(f64::INFINITY, f64::min),
             PlantModel::TwoLinkArm => self
                 .arm_known_dynamics()
+                .map(|d| d.inertia_lower_bound())
+                .unwrap_or(f64::NAN),
+            PlantModel::SerialChain => self
+                .chain_known_dynamics()
                 .map(|d| d.inertia_lower_bound())
                 .unwrap_or(f64::NAN),
         }
@@ -1451,21 +1915,29 @@ impl Config {
                     return Err(invalid(
                         "controller.model_error",
                         e,
-                        "only for plant.model = \"two_link_arm\"; the motor's known model is controller.known_inertia",
+                        "only for plant.model = \"two_link_arm\" or \"serial_chain\"; the motor's known model is controller.known_inertia",
                     ));
                 }
                 self.validate_joints::<1>()?;
             }
-            PlantModel::TwoLinkArm => {
-                self.plant.arm_params()?;
+            PlantModel::TwoLinkArm | PlantModel::SerialChain => {
+                if self.plant.model == PlantModel::TwoLinkArm {
+                    self.plant.arm_params()?;
+                } else {
+                    self.plant.chain_params()?;
+                }
                 if !self.controller.known_inertia.is_empty() {
                     return Err(invalid(
                         "controller.known_inertia",
                         &self.controller.known_inertia,
-                        "only for the motor; the arm's known model is set by controller.model_error",
+                        "only for the motor; the arm's and the chain's known model is set by controller.model_error",
                     ));
                 }
-                self.validate_joints::<2>()?;
+                if self.plant.model == PlantModel::TwoLinkArm {
+                    self.validate_joints::<2>()?;
+                } else {
+                    self.validate_joints::<CHAIN_DOF>()?;
+                }
             }
         }
 
@@ -1562,12 +2034,17 @@ impl Config {
         let c = &self.controller;
         c.gains::<N>()?;
         c.output_limit::<N>()?;
-        match self.plant.model {
-            PlantModel::DcMotorLugre => {
+        self.check_known_model_keys()?;
+        match (c.known_model, self.plant.model) {
+            (KnownModelKind::None, _) => {}
+            (KnownModelKind::Nominal, PlantModel::DcMotorLugre) => {
                 self.known_model::<N>()?;
             }
-            PlantModel::TwoLinkArm => {
+            (KnownModelKind::Nominal, PlantModel::TwoLinkArm) => {
                 self.arm_known_dynamics()?;
+            }
+            (KnownModelKind::Nominal, PlantModel::SerialChain) => {
+                self.chain_known_dynamics()?;
             }
         }
         c.bound_estimation()?;
@@ -1578,8 +2055,7 @@ impl Config {
                 format!("must be 1..={}", bounds::MAX_CATCH_UP),
             ));
         }
-        c.fls.rules::<N>()?;
-        c.fls.nominal_weights::<N>()?;
+        c.fls.check::<N>()?;
         self.trajectory.poles()?;
         self.trajectory.references::<N>()?;
         Ok(())
@@ -1589,20 +2065,25 @@ impl Config {
         let mut w = Vec::new();
         let c = &self.controller;
         if c.law == LawKind::Robust {
-            // Initial loop gain near s = 0 with the largest possible ‖ξ‖ = 1 (paper.md §4).
+            // Initial loop gain near s = 0 with the largest possible ‖ξ‖² (paper.md §4): 1 for
+            // rules over the whole input, n for one basis per joint (each ‖ξʲ‖² ≤ 1).
             let (rho, eps) = match c.bounds {
                 BoundsKind::Adaptive => (c.rho0, c.eps0),
                 BoundsKind::Known => (c.rho_w, c.eps_n),
             };
+            let xi_sq_max = match c.fls.structure {
+                FlsStructure::Grid => 1.0,
+                FlsStructure::PerJoint => self.dof() as f64,
+            };
             let kmax = c.k.iter().cloned().fold(0.0, f64::max);
-            let gain = kmax + rho * rho / c.delta1 + eps * eps / c.delta2;
+            let gain = kmax + rho * rho * xi_sq_max / c.delta1 + eps * eps / c.delta2;
             let m1 = self.known_inertia_lower_bound();
             let limit = fuzzyloop_control::discrete_gain_limit(m1, self.timing.period);
             if gain > limit {
                 w.push(ConfigWarning {
                     key: "controller.delta1".into(),
                     message: format!(
-                        "initial loop gain near s = 0, K + rho^2/delta1 + eps^2/delta2 = {gain:.3}, exceeds the discrete-time limit 2*J/Ts = {limit:.3}: \
+                        "initial loop gain near s = 0, K + rho^2*max|xi|^2/delta1 + eps^2/delta2 = {gain:.3}, exceeds the discrete-time limit 2*m1/Ts = {limit:.3}: \
                          the loop will chatter and the bound estimates grow; raise delta1/delta2, lower rho0/eps0 (or rho_w/eps_n) or shorten timing.period"
                     ),
                 });
@@ -1681,8 +2162,12 @@ mod tests {
         );
         assert_eq!(c.controller.fls.nominal_weights, vec![vec![0.1, -0.1]]);
         assert_eq!(
-            (c.trajectory.a, c.trajectory.b, c.trajectory.frequency),
-            (5.0, 20.0, 0.2)
+            (
+                c.trajectory.a,
+                c.trajectory.b,
+                c.trajectory.frequency.clone()
+            ),
+            (5.0, 20.0, JointValues::All(0.2))
         );
         assert_eq!(c.validate().unwrap(), vec![]);
         assert_eq!(c.periods(), 10_000);
@@ -1910,6 +2395,7 @@ lambda = [20.0]
 k = [0.1]
 u_limit = [5.0]
 known_inertia = []
+known_model = "nominal"
 bounds = "adaptive"
 gamma1 = 2.0
 gamma2 = 2.0
@@ -1925,6 +2411,8 @@ freeze_adaptation_on_miss = true
 max_catch_up = 1000
 
 [controller.fls]
+structure = "grid"
+input = "velocity"
 centres = [[0.05], [-0.05]]
 widths = [[0.05], [0.05]]
 nominal_weights = [[0.1, -0.1]]
@@ -1941,6 +2429,7 @@ reference = "sine"
 amplitude = [1.0]
 frequency = 0.2
 offset = [0.0]
+phase = 0.0
 step_time = 0.0
 
 [rt]
@@ -2169,6 +2658,172 @@ dir = "runs"
     }
 
     #[test]
+    fn per_joint_frequency_and_phase_scalar_or_list_are_validated_and_printed() {
+        // A scalar applies to every joint (old files stay valid); a list has one per joint.
+        let base = "[plant]\nmodel = \"two_link_arm\"\ninitial_position = [0.0, 0.0]\ninitial_velocity = [0.0, 0.0]\ninitial_bristle = [0.0, 0.0]\ndrive_limit = [20.0, 5.0]\n[controller]\nlambda = [20.0, 20.0]\nk = [0.5, 0.1]\nu_limit = [20.0, 5.0]\n[controller.fls]\ncentres = [[0.05, 0.05], [-0.05, -0.05]]\nwidths = [[0.05, 0.05], [0.05, 0.05]]\nnominal_weights = [[0.1, -0.1], [0.1, -0.1]]\n[trajectory]\namplitude = [0.5, 0.5]\noffset = [0.0, 0.0]\n";
+        let c = Config::from_toml_str(&format!("{base}frequency = 0.3\nphase = 1.0\n")).unwrap();
+        let r = c.trajectory.references::<2>().unwrap();
+        for rj in r {
+            assert_eq!(
+                rj,
+                Reference::Sine {
+                    amplitude: 0.5,
+                    frequency: 0.3,
+                    offset: 0.0,
+                    phase: 1.0
+                }
+            );
+        }
+        let c = Config::from_toml_str(&format!(
+            "{base}frequency = [0.2, 0.4]\nphase = [0.0, 2.5]\n"
+        ))
+        .unwrap();
+        let r = c.trajectory.references::<2>().unwrap();
+        assert!(
+            matches!(r[1], Reference::Sine { frequency, phase, .. } if frequency == 0.4 && phase == 2.5)
+        );
+        let printed = c.to_toml_string();
+        assert!(
+            printed.contains("frequency = [0.2, 0.4]") && printed.contains("phase = [0.0, 2.5]"),
+            "{printed}"
+        );
+        assert_eq!(Config::from_toml_str(&printed).unwrap(), c);
+        // Errors name the key (and the joint for a list), the value and the rule.
+        let e = err_of(&format!("{base}frequency = [0.2, -0.4]\n"));
+        assert!(
+            e.contains("`trajectory.frequency[1]` = -0.4") && e.contains(">= 0"),
+            "{e}"
+        );
+        let e = err_of(&format!("{base}frequency = [0.2]\n"));
+        assert!(
+            e.contains("`trajectory.frequency`") && e.contains("one value per joint"),
+            "{e}"
+        );
+        let e = err_of(&format!("{base}phase = nan\n"));
+        assert!(
+            e.contains("`trajectory.phase` = NaN") && e.contains("finite"),
+            "{e}"
+        );
+        let e = err_of(&format!("{base}phase = [0.0, inf]\n"));
+        assert!(e.contains("`trajectory.phase[1]`"), "{e}");
+    }
+
+    #[test]
+    fn fls_structure_and_input_keys() {
+        let base = "[plant]\nmodel = \"two_link_arm\"\ninitial_position = [0.0, 0.0]\ninitial_velocity = [0.0, 0.0]\ninitial_bristle = [0.0, 0.0]\ndrive_limit = [20.0, 5.0]\n[controller]\nlambda = [20.0, 20.0]\nk = [0.5, 0.1]\nu_limit = [20.0, 5.0]\n[trajectory]\namplitude = [0.5, 0.5]\noffset = [0.0, 0.0]\n[controller.fls]\nnominal_weights = [[0.1, -0.1], [0.1, -0.1]]\n";
+        // per_joint on q̇: rule l of joint j is centres[l][j].
+        let c = Config::from_toml_str(&format!("{base}structure = \"per_joint\"\ncentres = [[0.05, 0.07], [-0.05, -0.07]]\nwidths = [[0.05, 0.06], [0.05, 0.06]]\n")).unwrap();
+        let b = c.controller.fls.per_joint_basis::<2, 1>().unwrap();
+        assert_eq!(
+            b.joint(1).rules(),
+            &[
+                Rule::new([0.07], [0.06]).unwrap(),
+                Rule::new([-0.07], [0.06]).unwrap()
+            ]
+        );
+        // per_joint on (q, q̇): lists are [q1, q2, q̇1, q̇2]; joint 1 reads entries 1 and 3.
+        let c = Config::from_toml_str(&format!("{base}structure = \"per_joint\"\ninput = \"position_velocity\"\ncentres = [[0.0, 0.1, 0.05, 0.07], [0.0, -0.1, -0.05, -0.07]]\nwidths = [[1.0, 2.0, 0.05, 0.06], [1.0, 2.0, 0.05, 0.06]]\n")).unwrap();
+        let b = c.controller.fls.per_joint_basis::<2, 2>().unwrap();
+        assert_eq!(
+            b.joint(1).rules()[1],
+            Rule::new([-0.1, -0.07], [2.0, 0.06]).unwrap()
+        );
+        // A bad width is named at its place in the file.
+        let e = err_of(&format!("{base}structure = \"per_joint\"\ninput = \"position_velocity\"\ncentres = [[0.0, 0.1, 0.05, 0.07], [0.0, -0.1, -0.05, -0.07]]\nwidths = [[1.0, 2.0, 0.05, 0.06], [1.0, 2.0, 0.05, 0.0]]\n"));
+        assert!(e.contains("`controller.fls.widths[1][3]` = 0.0"), "{e}");
+        let e = err_of(&format!("{base}structure = \"per_joint\"\ninput = \"position_velocity\"\ncentres = [[0.05, 0.07], [-0.05, -0.07]]\nwidths = [[0.05, 0.06], [0.05, 0.06]]\n"));
+        assert!(
+            e.contains("`controller.fls.centres[0]`") && e.contains("4 inputs"),
+            "{e}"
+        );
+        // No whole-vector grid over (q, q̇).
+        let e = err_of(&format!("{base}input = \"position_velocity\"\ncentres = [[0.0, 0.1, 0.05, 0.07], [0.0, 0.1, -0.05, -0.07]]\nwidths = [[1.0, 2.0, 0.05, 0.06], [1.0, 2.0, 0.05, 0.06]]\n"));
+        assert!(
+            e.contains("`controller.fls.input`") && e.contains("per_joint"),
+            "{e}"
+        );
+        let e = err_of(&format!("{base}structure = \"rows\"\n"));
+        assert!(e.contains("structure"), "{e}");
+    }
+
+    #[test]
+    fn known_model_none_and_its_inertia_lower_bound() {
+        // Absent: the plant's own m1 (the motor: plant.inertia).
+        let c = Config::from_toml_str("[controller]\nknown_model = \"none\"\n").unwrap();
+        assert_eq!(c.unmodelled_inertia_lower_bound().unwrap(), 0.0023);
+        let c = Config::from_toml_str(
+            "[controller]\nknown_model = \"none\"\ninertia_lower_bound = 0.002\n",
+        )
+        .unwrap();
+        assert_eq!(c.unmodelled_inertia_lower_bound().unwrap(), 0.002);
+        assert!(c.to_toml_string().contains("inertia_lower_bound = 0.002"));
+        let e = err_of("[controller]\nknown_model = \"none\"\ninertia_lower_bound = -1.0\n");
+        assert!(
+            e.contains("`controller.inertia_lower_bound` = -1.0") && e.contains("> 0"),
+            "{e}"
+        );
+        let e = err_of("[controller]\ninertia_lower_bound = 0.002\n");
+        assert!(
+            e.contains("`controller.inertia_lower_bound`") && e.contains("none"),
+            "{e}"
+        );
+        let e = err_of("[controller]\nknown_model = \"none\"\nknown_inertia = [0.003]\n");
+        assert!(
+            e.contains("`controller.known_inertia`") && e.contains("nominal"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn chain_defaults_and_errors_name_their_keys() {
+        let six = |v: &str| format!("[{v}, {v}, {v}, {v}, {v}, {v}]");
+        let base = format!("[plant]\nmodel = \"serial_chain\"\ninitial_position = {z}\ninitial_velocity = {z}\ninitial_bristle = {z}\ndrive_limit = {d}\n[controller]\nlambda = {l}\nk = {k}\nu_limit = {d}\n[controller.fls]\nstructure = \"per_joint\"\ncentres = [{p}, {n}]\nwidths = [{w}, {w}]\nnominal_weights = [[0.1, -0.1], [0.1, -0.1], [0.1, -0.1], [0.1, -0.1], [0.1, -0.1], [0.1, -0.1]]\n[trajectory]\namplitude = {a}\noffset = {z}\n",
+            z = six("0.0"), d = six("10.0"), l = six("20.0"), k = six("0.1"), p = six("0.05"), n = six("-0.05"), w = six("0.05"), a = six("0.3"));
+        let c = Config::from_toml_str(&base).unwrap();
+        assert_eq!(c.dof(), 6);
+        assert_eq!(c.plant.chain_params().unwrap(), ChainParams::default());
+        // Filled in, so config print shows it and round-trips.
+        let mut filled: Config = toml::from_str(&base).unwrap();
+        filled.fill_model_defaults();
+        assert_eq!(filled.plant.chain, Some(ChainConfig::default()));
+        assert_eq!(
+            Config::from_toml_str(&filled.to_toml_string()).unwrap(),
+            filled
+        );
+        for (extra, key) in [
+            ("[plant.chain]\ncoupling = 1.0\n", "plant.chain.coupling"),
+            (
+                "[plant.chain]\ninertia = [0.1, 0.1, 0.1, 0.1, 0.0, 0.1]\n",
+                "plant.chain.inertia[4]",
+            ),
+            (
+                "[plant.chain]\ngravity_torque = [1.0]\n",
+                "plant.chain.gravity_torque",
+            ),
+        ] {
+            let e = err_of(&format!("{base}{extra}"));
+            assert!(e.contains(&format!("`{key}`")), "{extra}: {e}");
+        }
+        let e = err_of(&base.replace(
+            "initial_velocity = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]",
+            "initial_velocity = [0.0]",
+        ));
+        assert!(
+            e.contains("`plant.initial_velocity`") && e.contains("n = 6"),
+            "{e}"
+        );
+        // The nominal model is the plant's scaled by 1 + model_error.
+        let c = Config::from_toml_str(
+            &base.replace("[controller]\n", "[controller]\nmodel_error = 0.2\n"),
+        )
+        .unwrap();
+        assert_eq!(
+            c.chain_known_dynamics().unwrap(),
+            ChainDynamics::default().scaled(1.2)
+        );
+    }
+
+    #[test]
     fn warns_when_initial_gain_is_over_the_limit() {
         let mut c = Config::default();
         c.controller.rho0 = 0.5;
@@ -2183,5 +2838,29 @@ dir = "runs"
             w[0]
         );
         assert_eq!(Config::default().validate().unwrap(), vec![]);
+    }
+
+    #[test]
+    fn per_joint_warning_counts_every_joints_basis() {
+        // ‖ξ‖² reaches n = 2 with one basis per joint, 1 with a grid. The arm with its exact
+        // model (limit 2·m1/Ts = 21.8), K = 0.5, ρ0 = 0.5, δ1 = 0.1, ε0 = 3, δ2 = 0.5: per joint
+        // 0.5 + 0.25·2/0.1 + 9/0.5 = 23.5 (over), grid 0.5 + 2.5 + 18 = 21.0 (under).
+        let text = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../configs/arm.toml"
+        ))
+        .unwrap();
+        let mut c = Config::from_toml_str(&text).unwrap();
+        c.controller.model_error = None;
+        c.controller.rho0 = 0.5;
+        c.controller.delta1 = 0.1;
+        c.controller.eps0 = 3.0;
+        c.controller.delta2 = 0.5;
+        let w = c.validate().unwrap();
+        assert_eq!(w.len(), 1, "{w:?}");
+        assert!(w[0].message.contains("23.500"), "{}", w[0]);
+        c.controller.fls.structure = FlsStructure::Grid;
+        c.controller.fls.centres = vec![vec![0.05, 0.05], vec![-0.05, -0.05]];
+        assert_eq!(c.validate().unwrap(), vec![]);
     }
 }

@@ -6,10 +6,10 @@
 //! period, and need a clone-through-vtable for the controller's restart copy.)
 
 use crate::BuildError;
-use fuzzyloop_config::{Config, PlantModel};
-use fuzzyloop_control::{ControlError, KnownInertia, KnownModel};
-use fuzzyloop_plant::ArmDynamics;
-use nalgebra::SVector;
+use fuzzyloop_config::{Config, KnownModelKind, PlantModel};
+use fuzzyloop_control::{ControlError, KnownInertia, KnownModel, NoKnownModel};
+use fuzzyloop_plant::{ArmDynamics, ChainDynamics, CHAIN_DOF};
+use nalgebra::{SMatrix, SVector};
 
 /// The nominal arm model as the controller's known part, n = 2:
 /// M̂(q) q̈_r + Ĉ(q, q̇) q̇_r + ĝ(q) = `ArmDynamics::model_torque` of the nominal parameters
@@ -59,13 +59,53 @@ impl KnownModel<2> for NominalArm {
     }
 }
 
+/// The nominal chain model as the controller's known part, n = 6: M̂ q̈_r + ĝ(q)
+/// (`ChainDynamics::model_torque`; C = 0), m1 = its `inertia_lower_bound`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NominalChain {
+    /// The nominal parameters (the plant's, scaled by 1 + `controller.model_error`).
+    pub dynamics: ChainDynamics,
+    /// M̂, computed once (constant).
+    mass: SMatrix<f64, CHAIN_DOF, CHAIN_DOF>,
+    inertia_lower_bound: f64,
+}
+
+impl NominalChain {
+    /// The known part of the chain with nominal parameters `dynamics`.
+    pub fn new(dynamics: ChainDynamics) -> Self {
+        Self {
+            dynamics,
+            mass: dynamics.mass_matrix(),
+            inertia_lower_bound: dynamics.inertia_lower_bound(),
+        }
+    }
+
+    /// M̂ q̈_r + ĝ(q): `ChainDynamics::model_torque` with M̂ precomputed (same arithmetic).
+    #[inline]
+    fn torque(
+        &self,
+        q: &SVector<f64, CHAIN_DOF>,
+        qddot_r: &SVector<f64, CHAIN_DOF>,
+    ) -> SVector<f64, CHAIN_DOF> {
+        self.mass * qddot_r + self.dynamics.gravity(q)
+    }
+}
+
 /// The known model of the configured plant, for n = N.
 #[derive(Debug, Clone, Copy, PartialEq)]
+// By value on purpose (see the module doc): boxing the chain's M̂ would put a heap pointer in
+// the loop.
+#[allow(clippy::large_enum_variant)]
 pub enum KnownPart<const N: usize> {
     /// The motor: M = diag(known inertia), known part M q̈_r (Sec. V).
     Inertia(KnownInertia<N>),
     /// The 2-link arm (only ever built with N = 2, see [`KnownPart::from_config`]).
     Arm(NominalArm),
+    /// The 6-joint chain (only ever built with N = 6).
+    Chain(NominalChain),
+    /// `controller.known_model = "none"`: 0, with m1 from
+    /// `Config::unmodelled_inertia_lower_bound`.
+    None(NoKnownModel),
 }
 
 #[inline]
@@ -77,10 +117,17 @@ impl<const N: usize> KnownPart<N> {
     /// The known model the config asks for, for a plant of n = N (checked).
     pub fn from_config(cfg: &Config) -> Result<Self, BuildError> {
         crate::check_dof::<N>(cfg)?;
+        if cfg.controller.known_model == KnownModelKind::None {
+            return Ok(Self::None(NoKnownModel {
+                inertia_lower_bound: cfg.unmodelled_inertia_lower_bound()?,
+            }));
+        }
         Ok(match cfg.plant.model {
             PlantModel::DcMotorLugre => Self::Inertia(cfg.known_model::<N>()?),
             // check_dof made N = 2 here.
             PlantModel::TwoLinkArm => Self::Arm(NominalArm::new(cfg.arm_known_dynamics()?)),
+            // check_dof made N = 6 here.
+            PlantModel::SerialChain => Self::Chain(NominalChain::new(cfg.chain_known_dynamics()?)),
         })
     }
 }
@@ -101,6 +148,14 @@ impl<const N: usize> KnownModel<N> for KnownPart<N> {
                 let t = a.known_part(&to2(q), &to2(qdot), &to2(qdot_r), &to2(qddot_r));
                 SVector::from_fn(|i, _| t[i])
             }
+            Self::Chain(c) => {
+                // Constructed only for N = 6: the copies are exact.
+                let q6 = SVector::<f64, CHAIN_DOF>::from_fn(|i, _| q[i]);
+                let a6 = SVector::<f64, CHAIN_DOF>::from_fn(|i, _| qddot_r[i]);
+                let t = c.torque(&q6, &a6);
+                SVector::from_fn(|i, _| t[i])
+            }
+            Self::None(m) => m.known_part(q, qdot, qdot_r, qddot_r),
         }
     }
 
@@ -108,6 +163,8 @@ impl<const N: usize> KnownModel<N> for KnownPart<N> {
         match self {
             Self::Inertia(m) => m.inertia_lower_bound(),
             Self::Arm(a) => a.inertia_lower_bound(),
+            Self::Chain(c) => c.inertia_lower_bound,
+            Self::None(m) => KnownModel::<N>::inertia_lower_bound(m),
         }
     }
 
@@ -123,6 +180,21 @@ impl<const N: usize> KnownModel<N> for KnownPart<N> {
                 }
                 a.validate()
             }
+            Self::Chain(c) => {
+                if N != CHAIN_DOF {
+                    return Err(ControlError::NotPositive {
+                        name: "known_model_dof",
+                        value: N as f64,
+                    });
+                }
+                c.dynamics
+                    .validate()
+                    .map_err(|e| ControlError::NotPositive {
+                        name: "model_error",
+                        value: e.value(),
+                    })
+            }
+            Self::None(m) => KnownModel::<N>::validate(m),
         }
     }
 }
@@ -184,5 +256,55 @@ mod tests {
                 built: 1
             }
         ));
+    }
+
+    #[test]
+    fn chain_and_no_model_known_parts() {
+        let text = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../configs/chain.toml"
+        ))
+        .unwrap();
+        let mut cfg = Config::from_toml_str(&text).unwrap();
+        let k = KnownPart::<6>::from_config(&cfg).unwrap();
+        let nominal = cfg.plant.chain_params().unwrap().dynamics.scaled(1.2);
+        let q = SVector::<f64, 6>::from_fn(|i, _| 0.2 * i as f64 - 0.5);
+        let a = SVector::<f64, 6>::from_fn(|i, _| 1.0 + i as f64);
+        // The precomputed M̂ gives exactly ChainDynamics::model_torque.
+        assert_eq!(
+            k.known_part(&q, &q, &q, &a),
+            nominal.model_torque(&q, &q, &q, &a)
+        );
+        assert_eq!(k.inertia_lower_bound(), nominal.inertia_lower_bound());
+        // The chain's config is refused for n = 2, naming both sizes.
+        assert!(matches!(
+            KnownPart::<2>::from_config(&cfg),
+            Err(BuildError::DofMismatch {
+                configured: 6,
+                built: 2
+            })
+        ));
+        assert!(matches!(
+            crate::build_plant::<2>(&cfg),
+            Err(BuildError::DofMismatch {
+                configured: 6,
+                built: 2
+            })
+        ));
+        // "none": 0, with the plant's own m1 unless configured.
+        cfg.controller.known_model = KnownModelKind::None;
+        cfg.controller.model_error = None;
+        let k = KnownPart::<6>::from_config(&cfg).unwrap();
+        assert_eq!(k.known_part(&q, &q, &q, &a), SVector::<f64, 6>::zeros());
+        let own = cfg
+            .plant
+            .chain_params()
+            .unwrap()
+            .dynamics
+            .inertia_lower_bound();
+        assert_eq!(k.inertia_lower_bound(), own);
+        cfg.controller.inertia_lower_bound = Some(0.01);
+        let k = KnownPart::<6>::from_config(&cfg).unwrap();
+        assert_eq!(k.inertia_lower_bound(), 0.01);
     }
 }

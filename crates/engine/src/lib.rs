@@ -37,10 +37,10 @@ mod period;
 mod plant;
 
 pub use controller::{
-    Answer, ControllerCore, ControllerCounters, ControllerNode, ControllerStep, Law, Measurement,
-    StateRefusal, RULE_CAPACITY,
+    Answer, ControllerCore, ControllerCounters, ControllerNode, ControllerStep, Fls, Law,
+    Measurement, StateRefusal, RULE_CAPACITY,
 };
-pub use known::{KnownPart, NominalArm};
+pub use known::{KnownPart, NominalArm, NominalChain};
 pub use log::{
     log_header, log_header_with, read_log, write_log_row, LogReadError, LogRow, MeasuredColumns,
     RunSummary,
