@@ -52,7 +52,7 @@ fn nodes<const N: usize>(c: &mut Criterion, cfg: &Config) {
     let mut plant = PlantNode::<N>::from_config(cfg).expect("plant");
     let mut ctrl = ControllerNode::<N>::from_config(cfg).expect("controller");
     let t0 = 1_000_000_000u64;
-    let state_at = |plant: &PlantNode<N>, k: u64| -> StateSample<N> {
+    let state_at = |plant: &mut PlantNode<N>, k: u64| -> StateSample<N> {
         let applied = Applied {
             u: [0.0; N],
             flags: 0,
@@ -63,14 +63,14 @@ fn nodes<const N: usize>(c: &mut Criterion, cfg: &Config) {
     };
     let mut k = 0u64;
     while k < 1500 {
-        let s = state_at(&plant, k);
+        let s = state_at(&mut plant, k);
         if let Answer::Command(cmd, _) = ctrl.on_state(&s, s.t_tick_ns, 0) {
             plant.arbiter().offer(&cmd, k, u64::MAX);
         }
         plant.advance();
         k += 1;
     }
-    let s = state_at(&plant, k);
+    let s = state_at(&mut plant, k);
     c.benchmark_group("controller_period")
         .bench_function(format!("n{N}"), |b| {
             b.iter(|| {

@@ -307,7 +307,7 @@ fn a_killed_logger_is_restarted_and_every_state_is_accounted_for() {
     let dir = Scratch::new("loggerkill");
     let inst = instance("loggerkill");
     let out = dir.path().join("runs");
-    let run = Guarded::spawn(&mut Command::new(exe()).args([
+    let run = Guarded::spawn(Command::new(exe()).args([
         "run",
         "--no-plots",
         "--duration",

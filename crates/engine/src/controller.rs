@@ -7,11 +7,11 @@
 use crate::known::KnownPart;
 use crate::BuildError;
 use fuzzyloop_config::{Config, FlsInput, FlsStructure, LawKind};
+use fuzzyloop_control::velocity::VelocityEstimator;
 use fuzzyloop_control::{
     BaselineLaw, ControlError, ControlInput, ControlOutput, DesiredJoints, FuzzyApproximator,
     GridFls, PerJointFls, RobustFuzzyLaw,
 };
-use fuzzyloop_control::velocity::VelocityEstimator;
 use fuzzyloop_fls::FuzzyBasis;
 use fuzzyloop_samples::{
     CommandSample, HeaderMismatch, SenderId, StateSample, COMMAND_FLAG_ADAPTATION_FROZEN,
