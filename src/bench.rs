@@ -435,6 +435,8 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
             plots: false,
             quiet: true,
             report: false,
+            json: false,
+            thresholds: Default::default(),
         })?;
         drop(_load);
         bar.inc(1);

@@ -8,6 +8,7 @@ mod bench;
 mod bench_ipc;
 mod deploy;
 mod plot;
+mod report;
 mod run;
 mod sim;
 
@@ -40,6 +41,13 @@ enum ControllerChoice {
     Robust,
     Baseline,
     Both,
+}
+
+/// The law of a supervised run (one per run).
+#[derive(Clone, Copy, ValueEnum, PartialEq)]
+enum RunLaw {
+    Robust,
+    Baseline,
 }
 
 #[derive(Subcommand)]
@@ -78,7 +86,7 @@ enum Command {
         out: PathBuf,
         /// Law (overrides controller.law).
         #[arg(long, value_enum)]
-        controller: Option<ControllerChoice>,
+        controller: Option<RunLaw>,
         /// Fail instead of running best effort when RT settings are refused.
         #[arg(long)]
         require_rt: bool,
@@ -88,6 +96,24 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Print the report as JSON (the content of <run dir>/report.json) instead of text.
+        #[arg(long)]
+        json: bool,
+        /// Fail (exit 3) with more deadline misses than N.
+        #[arg(long, value_name = "N")]
+        max_misses: Option<u64>,
+        /// Fail (exit 3) with more safe-state entries than N.
+        #[arg(long, value_name = "N")]
+        max_safe_state_entries: Option<u64>,
+        /// Fail (exit 3) when the tracking RMS error after 2 s exceeds RAD (or there is none).
+        #[arg(long, value_name = "RAD", value_parser = parse_non_negative)]
+        max_rms: Option<f64>,
+        /// Fail (exit 3) when the controller response p99 exceeds DUR (e.g. 500us).
+        #[arg(long, value_name = "DUR", value_parser = parse_duration)]
+        max_response_p99: Option<f64>,
+        /// Fail (exit 3) when the logger lost more than N samples (states + commands).
+        #[arg(long, value_name = "N")]
+        max_lost_samples: Option<u64>,
     },
     /// Benchmarks: loop jitter vs cyclictest, IPC latency.
     Bench {
@@ -215,9 +241,19 @@ enum ConfigAction {
 }
 
 /// Exit status of the CLI, as of the three processes (`fuzzyloop_services::common::exit_with`).
-const EXIT_CODES: &str = "Exit status: 0 when the run completed and the report was printed; \
-1 when a process failed, the run was interrupted or another error occurred; 2 for a bad \
-configuration (file or override, the key is named) or command line.";
+const EXIT_CODES: &str = "Exit status: 0 when the run completed and the report was printed \
+(and passed its --max-... thresholds); 2 for a bad configuration (file or override, the key \
+is named) or command line; 3 when the run completed but breached a --max-... threshold (the \
+message names it and the measured value); 130 / 143 when SIGINT / SIGTERM ended the run (the \
+report of what ran is printed and written first); 1 for anything else (a process failed).";
+
+/// A threshold given as a plain number that must be >= 0.
+fn parse_non_negative(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
+        _ => Err(format!("{s:?} is not a number >= 0")),
+    }
+}
 
 /// The config of a subcommand that takes only `--config` (the one loader of the CLI and the
 /// processes: file or defaults, validated, warnings logged).
@@ -288,15 +324,17 @@ fn real_main(command: Command) -> Result<()> {
             require_rt,
             no_plots,
             quiet,
+            json,
+            max_misses,
+            max_safe_state_entries,
+            max_rms,
+            max_response_p99,
+            max_lost_samples,
         } => {
-            let law = match controller {
-                Some(ControllerChoice::Robust) => Some(LawKind::Robust),
-                Some(ControllerChoice::Baseline) => Some(LawKind::Baseline),
-                Some(ControllerChoice::Both) => {
-                    anyhow::bail!("run takes one law: --controller robust or baseline")
-                }
-                None => None,
-            };
+            let law = controller.map(|c| match c {
+                RunLaw::Robust => LawKind::Robust,
+                RunLaw::Baseline => LawKind::Baseline,
+            });
             let mut cfg = config.load()?;
             if let Some(law) = law.filter(|l| *l != cfg.controller.law) {
                 // The warnings depend on the law (the robust law's gain limit).
@@ -310,8 +348,17 @@ fn real_main(command: Command) -> Result<()> {
                 out,
                 require_rt,
                 plots: !no_plots,
-                quiet,
+                // The JSON on stdout is for a program: no progress bar beside it.
+                quiet: quiet || json,
                 report: true,
+                json,
+                thresholds: report::Thresholds {
+                    max_misses,
+                    max_safe_state_entries,
+                    max_rms,
+                    max_response_p99,
+                    max_lost_samples,
+                },
             })
             .map(|_| ())
         }

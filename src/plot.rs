@@ -398,6 +398,25 @@ pub fn write_log_plots<const N: usize>(
     Ok(out)
 }
 
+/// What the title of a run's figures names besides the law.
+pub struct PlotTitle {
+    /// Instance name.
+    pub instance: String,
+    /// Start of the run (RFC 3339).
+    pub started: String,
+}
+
+/// The figures of a supervised run (see below).
+pub fn write_run_plots<const N: usize>(
+    dir: &Path,
+    name: &str,
+    rows: &[LogRow<N>],
+    law: LawKind,
+    _title: &PlotTitle,
+) -> Result<Vec<PathBuf>> {
+    write_log_plots(dir, name, rows, law)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,15 +1,17 @@
 //! `fuzzyloop run`: start logger, controller and plant as three processes on one instance,
 //! supervise them, stop them, and print one report.
 
+use crate::plot::PlotTitle;
+use crate::report::{Inputs, RunReport};
 use anyhow::{bail, Context, Result};
 use fuzzyloop_config::{Config, LawKind};
-use fuzzyloop_engine::{read_log, with_dof, DofVisitor, RunSummary};
+use fuzzyloop_engine::{log_segments, read_run_log, with_dof, DofVisitor, RunSummary};
 use fuzzyloop_ipc::{Instance, Role};
-use fuzzyloop_rt::Percentiles;
+use fuzzyloop_services::common::ExitStatusError;
 use fuzzyloop_services::summary::{self, ControllerSummary, LoggerSummary, PlantSummary};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::atomic::Ordering;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 /// Options of one supervised run.
@@ -21,7 +23,14 @@ pub struct RunOptions {
     pub quiet: bool,
     /// Print the report (the benchmark reads the summaries itself).
     pub report: bool,
+    /// Print the report as JSON instead of text.
+    pub json: bool,
+    /// Pass/fail limits (exit 3 when one is breached).
+    pub thresholds: crate::report::Thresholds,
 }
+
+/// Exit status of a run that breached a `--max-…` threshold (README, "Exit status").
+pub const EXIT_THRESHOLD: u8 = 3;
 
 struct Proc {
     role: &'static str,
@@ -104,12 +113,7 @@ fn spawn(role: &'static str, exe: &Path, args: &[String], run_dir: &Path) -> Res
     Ok(Proc { role, child })
 }
 
-fn wait_ready(
-    p: &mut Proc,
-    run_dir: &Path,
-    timeout: Duration,
-    term: &std::sync::atomic::AtomicBool,
-) -> Result<()> {
+fn wait_ready(p: &mut Proc, run_dir: &Path, timeout: Duration, term: &AtomicUsize) -> Result<()> {
     let marker = run_dir.join(format!("{}.ready", p.role));
     let start = Instant::now();
     while !marker.exists() {
@@ -120,8 +124,8 @@ fn wait_ready(
                 tail(&run_dir.join(format!("{}.log", p.role)), 10)
             );
         }
-        if term.load(Ordering::Relaxed) {
-            bail!("interrupted");
+        if let Some(sig) = received(term) {
+            return Err(interrupted(sig, "during start-up, before the loop ran").into());
         }
         if start.elapsed() > timeout {
             bail!(
@@ -160,22 +164,34 @@ pub fn read_json(path: &Path) -> Result<serde_json::Value> {
     serde_json::from_str(&text).with_context(|| format!("{} is not valid JSON", path.display()))
 }
 
-/// A latency in us with one decimal, "-" when nothing was recorded.
-fn us(p: &Percentiles, v: fn(&Percentiles) -> u64) -> String {
-    if p.count == 0 {
-        "-".into()
-    } else {
-        format!("{:.1}", v(p) as f64 / 1000.0)
+/// The signal that ended the run, if one did.
+fn received(term: &AtomicUsize) -> Option<i32> {
+    match term.load(Ordering::Relaxed) {
+        0 => None,
+        sig => Some(sig as i32),
     }
 }
 
-/// What the report takes from the log: the figures of merit and, if asked, the plots, for
-/// the n of the run.
+/// The error of an interrupted run: exit 128 + signal, as a shell reports a signal.
+fn interrupted(sig: i32, what: &str) -> ExitStatusError {
+    let name = if sig == libc::SIGINT {
+        "SIGINT"
+    } else {
+        "SIGTERM"
+    };
+    ExitStatusError {
+        code: 128 + sig as u8,
+        message: format!("interrupted by {name} {what}"),
+    }
+}
+
+/// What the report takes from the log (all its segments, in order): the figures of merit
+/// and, if asked, the plots, for the n of the run.
 struct LogReport<'a> {
-    log: &'a Path,
     run_dir: &'a Path,
     law: LawKind,
     plots: bool,
+    title: PlotTitle,
 }
 
 /// The log's summary, and the plots written (or why not).
@@ -184,10 +200,10 @@ type LogFigures = (RunSummary, Option<Result<Vec<PathBuf>>>);
 impl DofVisitor for LogReport<'_> {
     type Output = Result<LogFigures>;
     fn visit<const N: usize>(self) -> Result<LogFigures> {
-        let rows = read_log::<N>(self.log)?;
-        let plots = self
-            .plots
-            .then(|| crate::plot::write_log_plots(self.run_dir, "run", &rows, self.law));
+        let rows = read_run_log::<N>(self.run_dir)?;
+        let plots = self.plots.then(|| {
+            crate::plot::write_run_plots(self.run_dir, "run", &rows, self.law, &self.title)
+        });
         Ok((RunSummary::from_rows(&rows), plots))
     }
 }
@@ -216,10 +232,12 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
     std::fs::write(&cfg_path, cfg.to_toml_string())
         .with_context(|| format!("cannot write {}", cfg_path.display()))?;
 
-    let term = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    // The signal number, so the exit status can say which (130 for SIGINT, 143 for SIGTERM).
+    let term = std::sync::Arc::new(AtomicUsize::new(0));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, std::sync::Arc::clone(&term))?;
+        signal_hook::flag::register_usize(sig, std::sync::Arc::clone(&term), sig as usize)?;
     }
+    let started_at = std::time::SystemTime::now();
     let mut args = vec![
         "--config".to_string(),
         cfg_path.display().to_string(),
@@ -257,8 +275,10 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
             .as_ref()
             .and_then(|n| instance.status_subscriber(n).ok());
         loop {
-            if term.load(Ordering::Relaxed) {
-                bail!("interrupted: stopping all processes");
+            if received(&term).is_some() {
+                // Stopped below like a finished run; the services write their summaries.
+                bar.finish_and_clear();
+                return Ok(());
             }
             for p in procs.iter_mut() {
                 if let Some(st) = p.child.try_wait()? {
@@ -307,134 +327,90 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
     })();
     stop_all(&mut procs);
     result?;
+    let signal = received(&term);
     if opts.report {
-        report(&run_dir, cfg, opts.plots)?;
+        let report = report(&run_dir, cfg, &opts, started_at, signal.is_some())?;
+        if opts.json {
+            print!("{}", report.to_json());
+        } else {
+            print!("{}", report.to_text());
+        }
+        if let Some(sig) = signal {
+            return Err(interrupted(
+                sig,
+                &format!(
+                    "after {} of {} ticks (report above)",
+                    report.ticks, report.planned_ticks
+                ),
+            )
+            .into());
+        }
+        if !report.breaches.is_empty() {
+            return Err(ExitStatusError {
+                code: EXIT_THRESHOLD,
+                message: format!("run failed its thresholds: {}", report.breaches.join("; ")),
+            }
+            .into());
+        }
+    } else if let Some(sig) = signal {
+        return Err(interrupted(sig, "(no report)").into());
     }
     Ok(run_dir)
 }
 
-fn report(run_dir: &Path, cfg: &Config, plots: bool) -> Result<()> {
+/// Build the report of a stopped run from its summaries and log, and write report.json.
+fn report(
+    run_dir: &Path,
+    cfg: &Config,
+    opts: &RunOptions,
+    started: std::time::SystemTime,
+    interrupted: bool,
+) -> Result<RunReport> {
     let Summaries {
         plant,
-        controller: ctrl,
+        controller,
         logger,
     } = Summaries::read(run_dir)?;
-    let log = run_dir.join("log.csv");
+    let log_files = log_segments(run_dir).unwrap_or_default();
     // The log is read once, for its n, for the error and the plots; a log that cannot be read
-    // is reported after the rest of the report.
+    // is reported in the report, not as a failure of the run.
     let figures = with_dof(
         cfg.dof(),
         LogReport {
-            log: &log,
             run_dir,
             law: cfg.controller.law,
-            plots,
+            plots: opts.plots,
+            title: PlotTitle {
+                instance: cfg.ipc.instance.clone(),
+                started: humantime::format_rfc3339_seconds(started).to_string(),
+            },
         },
     )
     .map_err(anyhow::Error::from)
     .and_then(|r| r);
-    let r = &plant.latency_ns.response;
-    let w = &plant.latency_ns.wakeup;
-    println!("fuzzyloop run: {}", run_dir.display());
-    println!(
-        "  ticks                 {} of {} planned",
-        plant.ticks, plant.planned_ticks
-    );
-    match &figures {
-        Ok((s, _)) => match s.rms_error_after_2s {
-            Some(rms) => println!(
-                "  tracking RMS error    {rms:.4e} rad after 2 s ({} periods)",
-                s.periods_after_2s
-            ),
-            None => println!(
-                "  tracking RMS error    none: no period after 2 s with a command ({} rows in the log)",
-                s.periods
-            ),
-        },
-        Err(_) => println!("  tracking RMS error    unknown: the log cannot be read (below)"),
-    }
-    println!(
-        "  deadline misses       {} (max consecutive {}, safe-state entries {})",
-        plant.deadline_misses, plant.max_consecutive_misses, plant.safe_state_entries
-    );
-    println!(
-        "  refused samples       plant: {} commands (header {}, non-finite {}), controller: {} states (header {}, stale {}, off-clock {}, catching up {}); non-finite states answered with u = 0: {}",
-        plant.refused_header_commands + plant.refused_non_finite_commands,
-        plant.refused_header_commands,
-        plant.refused_non_finite_commands,
-        ctrl.refused_header + ctrl.refused_stale + ctrl.refused_off_clock + ctrl.catching_up,
-        ctrl.refused_header,
-        ctrl.refused_stale,
-        ctrl.refused_off_clock,
-        ctrl.catching_up,
-        ctrl.non_finite_states
-    );
-    println!(
-        "  drive/integrator      {} periods at the drive limit, {} over the substep budget, {} plant faults",
-        plant.drive_limited_periods, plant.substep_budget_periods, plant.plant_faults
-    );
-    println!(
-        "  controller response   p50 {} us  p99 {} us  p99.9 {} us  max {} us  (state published -> command at plant)",
-        us(r, |p| p.p50),
-        us(r, |p| p.p99),
-        us(r, |p| p.p99_9),
-        us(r, |p| p.max)
-    );
-    println!(
-        "  tick wake-up          p50 {} us  p99 {} us  max {} us",
-        us(w, |p| p.p50),
-        us(w, |p| p.p99),
-        us(w, |p| p.max)
-    );
-    let c = &ctrl.latency_ns.compute;
-    println!(
-        "  controller compute    p50 {} us  p99 {} us",
-        us(c, |p| p.p50),
-        us(c, |p| p.p99)
-    );
-    println!(
-        "  samples logged        states {} (lost {}), commands {} (lost {}), rows {}",
-        logger.states_received,
-        logger.states_lost,
-        logger.commands_received,
-        logger.commands_lost,
-        logger.rows
-    );
-    println!(
-        "  loop allocations      plant {}, controller {} (system allocator calls in the loop body)",
-        plant.loop_allocations, ctrl.loop_allocations
-    );
-    let cpu = |c: Option<usize>| c.map(|c| c.to_string()).unwrap_or_else(|| "any".into());
-    let policy = |p: i32| {
-        if p > 0 {
-            format!("FIFO {p}")
-        } else {
-            "SCHED_OTHER (best effort)".to_string()
-        }
+    let (tracking, plots) = match figures {
+        Ok((s, p)) => (Ok(s), p.map(|p| p.map_err(|e| format!("{e:#}")))),
+        Err(e) => (Err(format!("{e:#}")), None),
     };
-    println!(
-        "  real-time             plant {} cpu {}, controller {} cpu {}",
-        policy(plant.rt.fifo_priority),
-        cpu(plant.rt.cpu),
-        policy(ctrl.rt.fifo_priority),
-        cpu(ctrl.rt.cpu)
-    );
-    for (role, ws) in [
-        ("plant", &plant.rt.warnings),
-        ("controller", &ctrl.rt.warnings),
-    ] {
-        for w in ws {
-            println!("  warning ({role}): {w}");
-        }
-    }
-    println!("  log                   {}", log.display());
-    let (_, plotted) = figures?;
-    match plotted {
-        Some(Ok(paths)) => paths
-            .iter()
-            .for_each(|p| println!("  plot                  {}", p.display())),
-        Some(Err(e)) => println!("  (no plots: {e:#})"),
-        None => {}
-    }
-    Ok(())
+    let config_toml = std::fs::read_to_string(run_dir.join("config.toml"))
+        .unwrap_or_else(|_| cfg.to_toml_string());
+    let report = RunReport::build(Inputs {
+        run_dir,
+        config_toml: &config_toml,
+        law: match cfg.controller.law {
+            LawKind::Robust => "robust",
+            LawKind::Baseline => "baseline",
+        },
+        started,
+        interrupted,
+        plant: &plant,
+        controller: &controller,
+        logger: &logger,
+        tracking,
+        log_files,
+        plots,
+        thresholds: opts.thresholds,
+    });
+    report.write(run_dir)?;
+    Ok(report)
 }

@@ -71,28 +71,15 @@ pub struct ServiceArgs {
     pub forever: bool,
 }
 
-/// "10s", "500ms", "2m", "100us" or plain seconds → seconds.
+/// A command-line duration → seconds: `fuzzyloop_config::parse_duration` (the parser of the
+/// config file's strings), which requires a unit, and > 0.
 pub fn parse_duration(s: &str) -> Result<f64, String> {
-    let s = s.trim();
-    let (num, scale) = if let Some(v) = s.strip_suffix("ms") {
-        (v, 1e-3)
-    } else if let Some(v) = s.strip_suffix("us") {
-        (v, 1e-6)
-    } else if let Some(v) = s.strip_suffix('s') {
-        (v, 1.0)
-    } else if let Some(v) = s.strip_suffix('m') {
-        (v, 60.0)
+    let v = fuzzyloop_config::parse_duration(s)?;
+    if v > 0.0 {
+        Ok(v)
     } else {
-        (s, 1.0)
-    };
-    let v: f64 = num
-        .trim()
-        .parse()
-        .map_err(|_| format!("invalid duration {s:?}: use e.g. 10s, 500ms, 2m"))?;
-    if !(v.is_finite() && v > 0.0) {
-        return Err(format!("invalid duration {s:?}: must be > 0"));
+        Err(format!("invalid duration {s:?}: must be > 0"))
     }
-    Ok(v * scale)
 }
 
 impl ServiceArgs {
@@ -262,13 +249,27 @@ pub fn process_cpu_seconds() -> f64 {
     tv(ru.ru_utime) + tv(ru.ru_stime)
 }
 
-/// Run a service main and turn an error into a message and exit code 1 (2 for bad config).
+/// An outcome with an exit status of its own (README, "Exit status"): 3 for a run that breached
+/// a `--max-…` threshold, 128 + signal for a run ended by SIGINT/SIGTERM.
+#[derive(Debug, thiserror::Error)]
+#[error("{message}")]
+pub struct ExitStatusError {
+    /// The exit status.
+    pub code: u8,
+    /// What happened (printed after "error: ").
+    pub message: String,
+}
+
+/// Run a main and turn an error into a message and its exit status: 2 for a bad config or
+/// command line, an [`ExitStatusError`]'s own code, 1 for anything else.
 pub fn exit_with(result: Result<()>) -> std::process::ExitCode {
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            if e.downcast_ref::<fuzzyloop_config::ConfigError>().is_some() {
+            if let Some(s) = e.downcast_ref::<ExitStatusError>() {
+                std::process::ExitCode::from(s.code)
+            } else if e.downcast_ref::<fuzzyloop_config::ConfigError>().is_some() {
                 std::process::ExitCode::from(2)
             } else {
                 std::process::ExitCode::FAILURE

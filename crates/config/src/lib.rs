@@ -69,6 +69,36 @@ fn invalid(key: &str, value: impl std::fmt::Debug, rule: impl Into<String>) -> C
     }
 }
 
+/// A duration as the config file's strings and the command line write it — `"1ms"`, `"10s"`,
+/// `"1.5s"`, `"2m"`, `"100us"` (humantime) — in seconds. A unit is required: a bare `5` is
+/// refused (the config file's plain numbers are seconds; see [`seconds`]).
+pub fn parse_duration(s: &str) -> Result<f64, String> {
+    let t = s.trim();
+    if !t.is_empty() && t.parse::<f64>().is_ok() {
+        return Err(format!(
+            "invalid duration {s:?}: give a unit, e.g. {t}s or {t}ms"
+        ));
+    }
+    humantime::parse_duration(t)
+        .map(|d| d.as_secs_f64())
+        .map_err(|e| format!("invalid duration {s:?}: {e} (use e.g. 10s, 500ms, 100us, 2m)"))
+}
+
+/// serde: a duration key of the file, seconds as a number (`period = 0.001`) or a string of
+/// [`parse_duration`] (`period = "1ms"`). Written back as seconds.
+fn seconds<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Secs {
+        Number(f64),
+        Text(String),
+    }
+    match Secs::deserialize(d)? {
+        Secs::Number(v) => Ok(v),
+        Secs::Text(t) => parse_duration(&t).map_err(serde::de::Error::custom),
+    }
+}
+
 /// A whole run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
@@ -93,9 +123,11 @@ pub struct Config {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Timing {
-    /// Ts [s].
+    /// Ts [s] (a number of seconds or a string such as "1ms").
+    #[serde(deserialize_with = "seconds")]
     pub period: f64,
-    /// Length of a run [s].
+    /// Length of a run [s] (a number of seconds or a string such as "10s").
+    #[serde(deserialize_with = "seconds")]
     pub duration: f64,
     /// RK4 substeps of the plant per period (≥ 1; default 10).
     pub substeps: u32,
@@ -816,7 +848,8 @@ pub struct RtConfig {
     pub require: bool,
     /// Consecutive missed commands before the plant goes to u = 0.
     pub watchdog_periods: u32,
-    /// How long the plant waits for the controller before ticking [s].
+    /// How long the plant waits for the controller before ticking [s] (number or "5s").
+    #[serde(deserialize_with = "seconds")]
     pub connect_timeout: f64,
     /// Controller waits by spinning on the subscriber instead of sleeping on the event.
     pub busy_wait: bool,
@@ -863,11 +896,25 @@ impl Default for IpcConfig {
 pub struct LoggingConfig {
     /// Parent directory of run directories.
     pub dir: String,
+    /// Start a new log segment once the current one reaches this many bytes (0 = never;
+    /// else at least [`MIN_ROTATE_SIZE`]). docs/log-format.md, "Segments".
+    pub rotate_size: u64,
+    /// Start a new log segment after this long [s] (0 = never; number or "1h").
+    #[serde(deserialize_with = "seconds")]
+    pub rotate_interval: f64,
 }
+
+/// Smallest `logging.rotate_size` (a segment must hold its header and some rows).
+pub const MIN_ROTATE_SIZE: u64 = 4096;
 
 impl Default for LoggingConfig {
     fn default() -> Self {
-        Self { dir: "runs".into() }
+        Self {
+            dir: "runs".into(),
+            // ~15 min of the motor's log at 1 kHz per segment: bounded files under --forever.
+            rotate_size: 256 << 20,
+            rotate_interval: 0.0,
+        }
     }
 }
 
@@ -1264,6 +1311,21 @@ impl Config {
                 "must not be empty",
             ));
         }
+        let lg = &self.logging;
+        if lg.rotate_size != 0 && lg.rotate_size < MIN_ROTATE_SIZE {
+            return Err(invalid(
+                "logging.rotate_size",
+                lg.rotate_size,
+                format!("0 (no rotation by size) or at least {MIN_ROTATE_SIZE} bytes"),
+            ));
+        }
+        if !(lg.rotate_interval.is_finite() && lg.rotate_interval >= 0.0) {
+            return Err(invalid(
+                "logging.rotate_interval",
+                lg.rotate_interval,
+                "0 (no rotation by time) or a duration, e.g. \"1h\"",
+            ));
+        }
 
         Ok(self.warnings())
     }
@@ -1636,8 +1698,44 @@ logger_buffer = 1024
 
 [logging]
 dir = "runs"
+rotate_size = 268435456
+rotate_interval = 0.0
 "#;
         assert_eq!(Config::default().to_toml_string(), expected);
+    }
+
+    /// Duration keys read numbers (seconds) and humantime strings alike, through the parser
+    /// the command line uses; a bare number string and a bad rotation are refused by key.
+    #[test]
+    fn durations_and_rotation_keys() {
+        let c = Config::from_toml_str(
+            "[timing]\nperiod = \"1ms\"\nduration = \"2.5s\"\n[rt]\nconnect_timeout = \"500ms\"\n[logging]\nrotate_interval = \"1h\"\nrotate_size = 65536\n",
+        )
+        .unwrap();
+        assert_eq!(c.timing.period, 1e-3);
+        assert_eq!(c.timing.duration, 2.5);
+        assert_eq!(c.rt.connect_timeout, 0.5);
+        assert_eq!(c.logging.rotate_interval, 3600.0);
+        assert_eq!(c.logging.rotate_size, 65536);
+        // Written back as seconds, read again to the same config.
+        assert_eq!(Config::from_toml_str(&c.to_toml_string()).unwrap(), c);
+        assert_eq!(
+            Config::from_toml_str("[timing]\nduration = 3\n")
+                .unwrap()
+                .timing
+                .duration,
+            3.0
+        );
+        assert_eq!(parse_duration("100us"), Ok(1e-4));
+        let bare = parse_duration("5").unwrap_err();
+        assert!(bare.contains("give a unit"), "{bare}");
+        let e = Config::from_toml_str("[timing]\nperiod = \"fast\"\n").unwrap_err();
+        assert!(e.to_string().contains("period"), "{e}");
+        let e = Config::from_toml_str("[logging]\nrotate_size = 100\n").unwrap_err();
+        assert!(
+            e.to_string().contains("logging.rotate_size") && e.to_string().contains("100"),
+            "{e}"
+        );
     }
 
     #[test]

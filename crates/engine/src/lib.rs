@@ -41,7 +41,10 @@ pub use controller::{
     StateRefusal, RULE_CAPACITY,
 };
 pub use known::{KnownPart, NominalArm};
-pub use log::{log_header, read_log, write_log_row, LogReadError, LogRow, RunSummary};
+pub use log::{
+    log_header, log_segment_name, log_segments, read_log, read_run_log, write_log_row,
+    LogReadError, LogRow, RunSummary,
+};
 pub use loopback::{Loopback, MissSchedule, VIRTUAL_T0_NS};
 pub(crate) use model::check_dof;
 pub use model::{build_plant, with_dof, DofVisitor, DynPlant, SUPPORTED_DOF};

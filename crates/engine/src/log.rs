@@ -213,6 +213,20 @@ pub fn write_log_row<const N: usize>(w: &mut impl Write, row: &LogRow<N>) -> std
 /// Why a log could not be read.
 #[derive(Debug, thiserror::Error)]
 pub enum LogReadError {
+    /// The run directory could not be listed.
+    #[error("cannot list run directory {path}: {source}")]
+    Dir {
+        /// The directory.
+        path: String,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The run directory holds no log segment.
+    #[error("{path} holds no log (log.csv)")]
+    NoLog {
+        /// The directory.
+        path: String,
+    },
     /// The file could not be opened or read.
     #[error("cannot read log {path}: {source}")]
     Io {
@@ -451,5 +465,100 @@ impl RunSummary {
         }
         s.rms_error_after_2s = (n > 0).then(|| (sq / n as f64).sqrt());
         s
+    }
+}
+
+/// File name of segment `i` (1-based) of a run directory's log: `log.csv`, then `log-2.csv`,
+/// `log-3.csv`, … A logger never reuses a name: it rotates to the next one (`logging.rotate_*`)
+/// and a logger restarted in the same run directory starts after the last one that exists.
+/// docs/log-format.md describes the segments.
+pub fn log_segment_name(i: u32) -> String {
+    if i <= 1 {
+        "log.csv".to_string()
+    } else {
+        format!("log-{i}.csv")
+    }
+}
+
+/// The segment number of a file name of [`log_segment_name`]'s form.
+fn segment_number(name: &str) -> Option<u32> {
+    if name == "log.csv" {
+        return Some(1);
+    }
+    let n: u32 = name
+        .strip_prefix("log-")?
+        .strip_suffix(".csv")?
+        .parse()
+        .ok()?;
+    // "log-1.csv" and "log-02.csv" are not names we write.
+    (n >= 2 && log_segment_name(n) == name).then_some(n)
+}
+
+/// The log segments of a run directory, in order (segment number, not name order).
+pub fn log_segments(dir: &std::path::Path) -> std::io::Result<Vec<std::path::PathBuf>> {
+    let mut found = Vec::new();
+    for e in std::fs::read_dir(dir)? {
+        let e = e?;
+        if let Some(n) = e.file_name().to_str().and_then(segment_number) {
+            found.push((n, e.path()));
+        }
+    }
+    found.sort();
+    Ok(found.into_iter().map(|(_, p)| p).collect())
+}
+
+/// The whole log of a run directory: every segment of [`log_segments`] read with
+/// [`read_log`] and joined in order (each segment has its own header).
+pub fn read_run_log<const N: usize>(dir: &std::path::Path) -> Result<Vec<LogRow<N>>, LogReadError> {
+    let segments = log_segments(dir).map_err(|e| LogReadError::Dir {
+        path: dir.display().to_string(),
+        source: e,
+    })?;
+    if segments.is_empty() {
+        return Err(LogReadError::NoLog {
+            path: dir.display().to_string(),
+        });
+    }
+    let mut rows = Vec::new();
+    for s in segments {
+        rows.extend(read_log::<N>(&s)?);
+    }
+    Ok(rows)
+}
+
+#[cfg(test)]
+mod segment_tests {
+    use super::*;
+
+    #[test]
+    fn segment_names_round_trip_and_order_by_number() {
+        for i in 1..=12 {
+            assert_eq!(segment_number(&log_segment_name(i)), Some(i));
+        }
+        for bad in [
+            "log-1.csv",
+            "log-02.csv",
+            "log-x.csv",
+            "log.csv.tmp",
+            "mylog.csv",
+        ] {
+            assert_eq!(segment_number(bad), None, "{bad}");
+        }
+        let dir = std::env::temp_dir().join(format!("fuzzyloop-seg-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let header = log_header::<1>(false);
+        // log-10.csv sorts before log-2.csv by name; the reader must go by number.
+        for (i, k) in [(1u32, 0u64), (2, 1), (10, 3), (3, 2)] {
+            let row = format!("{k},{},1,0,1,0,0,0,0,0,0,0,1\n", k as f64 * 1e-3);
+            std::fs::write(dir.join(log_segment_name(i)), format!("{header}\n{row}")).unwrap();
+        }
+        std::fs::write(dir.join("log-x.csv"), "junk").unwrap();
+        let rows = read_run_log::<1>(&dir).unwrap();
+        assert_eq!(rows.iter().map(|r| r.k).collect::<Vec<_>>(), [0, 1, 2, 3]);
+        let _ = std::fs::remove_dir_all(&dir);
+        assert!(matches!(
+            read_run_log::<1>(&dir),
+            Err(LogReadError::Dir { .. })
+        ));
     }
 }

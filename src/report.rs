@@ -1,0 +1,651 @@
+//! The report of a supervised run: one typed struct, [`RunReport`], built from the three
+//! summaries and the log, written to `<run_dir>/report.json`, printed as JSON (`run --json`)
+//! or rendered as text. The text is rendered from the struct, so the file and the screen
+//! cannot disagree. Thresholds (`--max-misses` …) are checked against the same struct.
+
+use anyhow::{Context, Result};
+use fuzzyloop_engine::RunSummary;
+use fuzzyloop_rt::Percentiles;
+use fuzzyloop_services::summary::{ControllerSummary, LoggerSummary, PlantSummary};
+use serde::{Deserialize, Serialize};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// Version of the report's schema (bump when a field changes meaning or is removed).
+pub const REPORT_SCHEMA: u32 = 1;
+
+/// Everything `fuzzyloop run` reports about one run.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct RunReport {
+    /// [`REPORT_SCHEMA`].
+    pub schema: u32,
+    /// The run directory.
+    pub run_dir: String,
+    /// Instance name.
+    pub instance: String,
+    /// robust | baseline.
+    pub law: String,
+    /// n of the loop.
+    pub dof: usize,
+    /// Wall-clock start of the run (RFC 3339, UTC).
+    pub started_utc: String,
+    /// The run was ended by SIGINT/SIGTERM before the planned end (the figures are of what ran).
+    pub interrupted: bool,
+    /// sha256 of the run's `config.toml` (the effective configuration).
+    pub config_sha256: String,
+    /// Build id and package version of the executable.
+    pub build: BuildInfo,
+    /// Where it ran.
+    pub machine: Machine,
+    /// Periods run and planned.
+    pub ticks: u64,
+    /// Periods planned.
+    pub planned_ticks: u64,
+    /// Tracking figures from the log (None when the log cannot be read: `log_error` says why).
+    pub tracking: Option<RunSummary>,
+    /// Why the log could not be read.
+    pub log_error: Option<String>,
+    /// Deadline misses and the safe state.
+    pub deadlines: Deadlines,
+    /// Samples refused at the trust boundaries.
+    pub refused: Refused,
+    /// Drive and integrator limits.
+    pub limits: Limits,
+    /// Latencies [ns].
+    pub latency_ns: Latencies,
+    /// What the logger recorded.
+    pub logged: Logged,
+    /// System-allocator calls in the loop bodies (must be 0).
+    pub loop_allocations: Allocations,
+    /// Real-time settings in force.
+    pub realtime: Realtime,
+    /// The log segments, in order.
+    pub log_files: Vec<String>,
+    /// The plots written.
+    pub plots: Vec<String>,
+    /// Why no plots were written, if asked for and failed.
+    pub plot_error: Option<String>,
+    /// Thresholds checked and the breaches found.
+    pub thresholds: Thresholds,
+    /// Breached thresholds, each naming the limit and the measured value (empty: passed).
+    pub breaches: Vec<String>,
+}
+
+/// The executable.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct BuildInfo {
+    /// Build id (git commit and state, see crates/ipc).
+    pub build_id: String,
+    /// Cargo package version.
+    pub version: String,
+}
+
+/// The machine.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Machine {
+    /// Host name.
+    pub hostname: String,
+    /// Kernel: `uname -srv`.
+    pub kernel: String,
+    /// `uname -m`.
+    pub arch: String,
+    /// Online CPUs.
+    pub cpus: usize,
+}
+
+impl Machine {
+    /// This machine (uname(2), available_parallelism).
+    pub fn this() -> Self {
+        // SAFETY: uname fills a caller-owned struct of fixed-size NUL-terminated strings.
+        let mut u: libc::utsname = unsafe { std::mem::zeroed() };
+        let ok = unsafe { libc::uname(&mut u) } == 0;
+        let field = |f: &[libc::c_char]| -> String {
+            if !ok {
+                return "unknown".into();
+            }
+            let bytes: Vec<u8> = f
+                .iter()
+                .take_while(|&&c| c != 0)
+                .map(|&c| c as u8)
+                .collect();
+            String::from_utf8_lossy(&bytes).into_owned()
+        };
+        Self {
+            hostname: field(&u.nodename),
+            kernel: format!(
+                "{} {} {}",
+                field(&u.sysname),
+                field(&u.release),
+                field(&u.version)
+            ),
+            arch: field(&u.machine),
+            cpus: std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1),
+        }
+    }
+}
+
+/// Deadline misses and the safe state.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Deadlines {
+    /// Periods without a valid command.
+    pub misses: u64,
+    /// Longest run of consecutive misses.
+    pub max_consecutive: u64,
+    /// Watchdog trips into u = 0.
+    pub safe_state_entries: u64,
+    /// Periods in the safe state.
+    pub safe_state_periods: u64,
+    /// Commands published after their deadline.
+    pub late_commands: u64,
+}
+
+/// Samples refused at the trust boundaries.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Refused {
+    /// Commands the plant refused for their header.
+    pub plant_header: u64,
+    /// Commands the plant refused for a NaN or infinite value.
+    pub plant_non_finite: u64,
+    /// States the controller refused for their header.
+    pub controller_header: u64,
+    /// States refused as stale.
+    pub controller_stale: u64,
+    /// States refused as off the plant's clock.
+    pub controller_off_clock: u64,
+    /// States left unanswered while catching up.
+    pub controller_catching_up: u64,
+    /// Non-finite states answered with u = 0.
+    pub non_finite_states: u64,
+}
+
+/// Drive and integrator limits.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Limits {
+    /// Periods at the drive limit.
+    pub drive_limited_periods: u64,
+    /// Periods over the substep budget.
+    pub substep_budget_periods: u64,
+    /// Periods the model could not advance.
+    pub plant_faults: u64,
+}
+
+/// Latencies [ns].
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Latencies {
+    /// State published → command accepted at the plant.
+    pub response: Percentiles,
+    /// Tick wake-up: actual wake − scheduled t_k.
+    pub wakeup: Percentiles,
+    /// Law compute per state.
+    pub controller_compute: Percentiles,
+}
+
+/// What the logger recorded.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Logged {
+    /// State samples received.
+    pub states: u64,
+    /// State samples lost.
+    pub states_lost: u64,
+    /// Command samples received.
+    pub commands: u64,
+    /// Command samples lost.
+    pub commands_lost: u64,
+    /// Rows in the log.
+    pub rows: u64,
+}
+
+/// Allocator calls in the loop bodies.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Allocations {
+    /// Plant.
+    pub plant: u64,
+    /// Controller.
+    pub controller: u64,
+}
+
+/// Real-time settings of one process.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct RtInForce {
+    /// "SCHED_FIFO" or "SCHED_OTHER".
+    pub policy: String,
+    /// SCHED_FIFO priority (0 for SCHED_OTHER).
+    pub priority: i32,
+    /// CPU pinned to.
+    pub cpu: Option<usize>,
+    /// Memory locked.
+    pub memory_locked: bool,
+    /// Settings requested but not applied.
+    pub warnings: Vec<String>,
+}
+
+impl From<&fuzzyloop_rt::RtReport> for RtInForce {
+    fn from(r: &fuzzyloop_rt::RtReport) -> Self {
+        Self {
+            policy: if r.fifo_priority > 0 {
+                "SCHED_FIFO"
+            } else {
+                "SCHED_OTHER"
+            }
+            .into(),
+            priority: r.fifo_priority,
+            cpu: r.cpu,
+            memory_locked: r.memory_locked,
+            warnings: r.warnings.clone(),
+        }
+    }
+}
+
+/// Real-time settings of the two loop processes.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Realtime {
+    /// Plant.
+    pub plant: RtInForce,
+    /// Controller.
+    pub controller: RtInForce,
+}
+
+/// Pass/fail limits of a run (`run --max-…`); None = not checked.
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq)]
+pub struct Thresholds {
+    /// Most deadline misses allowed.
+    pub max_misses: Option<u64>,
+    /// Most safe-state entries allowed.
+    pub max_safe_state_entries: Option<u64>,
+    /// Largest tracking RMS error after 2 s [rad].
+    pub max_rms: Option<f64>,
+    /// Largest controller response p99 [s].
+    pub max_response_p99: Option<f64>,
+    /// Most samples (states + commands) the logger may lose.
+    pub max_lost_samples: Option<u64>,
+}
+
+impl Thresholds {
+    /// Whether any limit is set.
+    pub fn any(&self) -> bool {
+        *self != Self::default()
+    }
+}
+
+/// The inputs of a report.
+pub struct Inputs<'a> {
+    pub run_dir: &'a Path,
+    pub config_toml: &'a str,
+    pub law: &'a str,
+    pub started: std::time::SystemTime,
+    pub interrupted: bool,
+    pub plant: &'a PlantSummary,
+    pub controller: &'a ControllerSummary,
+    pub logger: &'a LoggerSummary,
+    pub tracking: Result<RunSummary, String>,
+    pub log_files: Vec<PathBuf>,
+    pub plots: Option<Result<Vec<PathBuf>, String>>,
+    pub thresholds: Thresholds,
+}
+
+/// sha256 of a text, hex.
+pub fn sha256_hex(text: &str) -> String {
+    use sha2::Digest;
+    sha2::Sha256::digest(text.as_bytes())
+        .iter()
+        .fold(String::with_capacity(64), |mut s, b| {
+            let _ = write!(s, "{b:02x}");
+            s
+        })
+}
+
+impl RunReport {
+    /// The report of a run from its summaries and log figures; thresholds checked.
+    pub fn build(i: Inputs<'_>) -> Self {
+        let (p, c, l) = (i.plant, i.controller, i.logger);
+        let (tracking, log_error) = match i.tracking {
+            Ok(s) => (Some(s), None),
+            Err(e) => (None, Some(e)),
+        };
+        let (plots, plot_error) = match i.plots {
+            Some(Ok(v)) => (v.iter().map(|p| p.display().to_string()).collect(), None),
+            Some(Err(e)) => (Vec::new(), Some(e)),
+            None => (Vec::new(), None),
+        };
+        let mut r = Self {
+            schema: REPORT_SCHEMA,
+            run_dir: i.run_dir.display().to_string(),
+            instance: p.instance.clone(),
+            law: i.law.to_string(),
+            dof: p.dof,
+            started_utc: humantime::format_rfc3339_seconds(i.started).to_string(),
+            interrupted: i.interrupted,
+            config_sha256: sha256_hex(i.config_toml),
+            build: BuildInfo {
+                build_id: fuzzyloop_ipc::build_id().to_string(),
+                version: env!("CARGO_PKG_VERSION").to_string(),
+            },
+            machine: Machine::this(),
+            ticks: p.ticks,
+            planned_ticks: p.planned_ticks,
+            tracking,
+            log_error,
+            deadlines: Deadlines {
+                misses: p.deadline_misses,
+                max_consecutive: p.max_consecutive_misses,
+                safe_state_entries: p.safe_state_entries,
+                safe_state_periods: p.safe_state_periods,
+                late_commands: p.late_commands,
+            },
+            refused: Refused {
+                plant_header: p.refused_header_commands,
+                plant_non_finite: p.refused_non_finite_commands,
+                controller_header: c.refused_header,
+                controller_stale: c.refused_stale,
+                controller_off_clock: c.refused_off_clock,
+                controller_catching_up: c.catching_up,
+                non_finite_states: c.non_finite_states,
+            },
+            limits: Limits {
+                drive_limited_periods: p.drive_limited_periods,
+                substep_budget_periods: p.substep_budget_periods,
+                plant_faults: p.plant_faults,
+            },
+            latency_ns: Latencies {
+                response: p.latency_ns.response.clone(),
+                wakeup: p.latency_ns.wakeup.clone(),
+                controller_compute: c.latency_ns.compute.clone(),
+            },
+            logged: Logged {
+                states: l.states_received,
+                states_lost: l.states_lost,
+                commands: l.commands_received,
+                commands_lost: l.commands_lost,
+                rows: l.rows,
+            },
+            loop_allocations: Allocations {
+                plant: p.loop_allocations,
+                controller: c.loop_allocations,
+            },
+            realtime: Realtime {
+                plant: (&p.rt).into(),
+                controller: (&c.rt).into(),
+            },
+            log_files: i
+                .log_files
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect(),
+            plots,
+            plot_error,
+            thresholds: i.thresholds,
+            breaches: Vec::new(),
+        };
+        r.breaches = r.check();
+        r
+    }
+
+    /// The thresholds this run breaks, each naming the option, its limit and the measured value.
+    pub fn check(&self) -> Vec<String> {
+        let t = &self.thresholds;
+        let mut out = Vec::new();
+        if let Some(max) = t.max_misses {
+            if self.deadlines.misses > max {
+                out.push(format!(
+                    "--max-misses {max}: {} deadline misses",
+                    self.deadlines.misses
+                ));
+            }
+        }
+        if let Some(max) = t.max_safe_state_entries {
+            if self.deadlines.safe_state_entries > max {
+                out.push(format!(
+                    "--max-safe-state-entries {max}: {} safe-state entries",
+                    self.deadlines.safe_state_entries
+                ));
+            }
+        }
+        if let Some(max) = t.max_rms {
+            // No figure is a failure too: a limit that cannot be checked must not pass.
+            match self.tracking.as_ref().and_then(|s| s.rms_error_after_2s) {
+                Some(rms) if rms <= max => {}
+                Some(rms) => out.push(format!(
+                    "--max-rms {max:e}: tracking RMS error {rms:.4e} rad after 2 s"
+                )),
+                None => out.push(format!(
+                    "--max-rms {max:e}: no tracking RMS error (no period after 2 s with a command, or no log)"
+                )),
+            }
+        }
+        if let Some(max) = t.max_response_p99 {
+            let r = &self.latency_ns.response;
+            let p99 = r.p99 as f64 * 1e-9;
+            if r.count == 0 {
+                out.push(format!(
+                    "--max-response-p99 {}: no controller response was measured",
+                    fmt_seconds(max)
+                ));
+            } else if p99 > max {
+                out.push(format!(
+                    "--max-response-p99 {}: controller response p99 {:.1} us",
+                    fmt_seconds(max),
+                    r.p99 as f64 / 1e3
+                ));
+            }
+        }
+        if let Some(max) = t.max_lost_samples {
+            let lost = self.logged.states_lost + self.logged.commands_lost;
+            if lost > max {
+                out.push(format!(
+                    "--max-lost-samples {max}: {lost} samples lost by the logger ({} states, {} commands)",
+                    self.logged.states_lost, self.logged.commands_lost
+                ));
+            }
+        }
+        out
+    }
+
+    /// Write `<run_dir>/report.json` (temp file + rename, as the summaries).
+    pub fn write(&self, run_dir: &Path) -> Result<PathBuf> {
+        let p = run_dir.join("report.json");
+        let tmp = run_dir.join(".report.json.partial");
+        std::fs::write(&tmp, self.to_json())
+            .with_context(|| format!("cannot write {}", tmp.display()))?;
+        std::fs::rename(&tmp, &p).with_context(|| format!("cannot write {}", p.display()))?;
+        Ok(p)
+    }
+
+    /// Pretty JSON with a final newline.
+    pub fn to_json(&self) -> String {
+        // Plain data of numbers, strings and vectors: serialising cannot fail.
+        let mut s = serde_json::to_string_pretty(self).unwrap_or_default();
+        s.push('\n');
+        s
+    }
+
+    /// The report as text, every figure from this struct.
+    pub fn to_text(&self) -> String {
+        let mut o = String::new();
+        let mut line = |label: &str, text: String| {
+            let _ = writeln!(o, "  {label:<21} {text}");
+        };
+        let head = format!(
+            "fuzzyloop run: {}{}",
+            self.run_dir,
+            if self.interrupted {
+                "  (interrupted: figures of what ran)"
+            } else {
+                ""
+            }
+        );
+        line(
+            "law, instance",
+            format!(
+                "{} (n = {}), {}, started {}",
+                self.law, self.dof, self.instance, self.started_utc
+            ),
+        );
+        line(
+            "ticks",
+            format!("{} of {} planned", self.ticks, self.planned_ticks),
+        );
+        line(
+            "tracking RMS error",
+            match (&self.tracking, &self.log_error) {
+                (Some(s), _) => match s.rms_error_after_2s {
+                    Some(rms) => {
+                        format!("{rms:.4e} rad after 2 s ({} periods)", s.periods_after_2s)
+                    }
+                    None => format!(
+                        "none: no period after 2 s with a command ({} rows in the log)",
+                        s.periods
+                    ),
+                },
+                (None, Some(e)) => format!("unknown: the log cannot be read: {e}"),
+                (None, None) => "unknown".into(),
+            },
+        );
+        let d = &self.deadlines;
+        line(
+            "deadline misses",
+            format!(
+                "{} (max consecutive {}, safe-state entries {})",
+                d.misses, d.max_consecutive, d.safe_state_entries
+            ),
+        );
+        let f = &self.refused;
+        line(
+            "refused samples",
+            format!(
+                "plant: {} commands (header {}, non-finite {}), controller: {} states (header {}, stale {}, off-clock {}, catching up {}); non-finite states answered with u = 0: {}",
+                f.plant_header + f.plant_non_finite,
+                f.plant_header,
+                f.plant_non_finite,
+                f.controller_header + f.controller_stale + f.controller_off_clock + f.controller_catching_up,
+                f.controller_header,
+                f.controller_stale,
+                f.controller_off_clock,
+                f.controller_catching_up,
+                f.non_finite_states
+            ),
+        );
+        let lim = &self.limits;
+        line(
+            "drive/integrator",
+            format!(
+                "{} periods at the drive limit, {} over the substep budget, {} plant faults",
+                lim.drive_limited_periods, lim.substep_budget_periods, lim.plant_faults
+            ),
+        );
+        let (r, w, c) = (
+            &self.latency_ns.response,
+            &self.latency_ns.wakeup,
+            &self.latency_ns.controller_compute,
+        );
+        line(
+            "controller response",
+            format!(
+                "p50 {} us  p99 {} us  p99.9 {} us  max {} us  (state published -> command at plant)",
+                us(r, r.p50),
+                us(r, r.p99),
+                us(r, r.p99_9),
+                us(r, r.max)
+            ),
+        );
+        line(
+            "tick wake-up",
+            format!(
+                "p50 {} us  p99 {} us  max {} us",
+                us(w, w.p50),
+                us(w, w.p99),
+                us(w, w.max)
+            ),
+        );
+        line(
+            "controller compute",
+            format!("p50 {} us  p99 {} us", us(c, c.p50), us(c, c.p99)),
+        );
+        let g = &self.logged;
+        line(
+            "samples logged",
+            format!(
+                "states {} (lost {}), commands {} (lost {}), rows {}",
+                g.states, g.states_lost, g.commands, g.commands_lost, g.rows
+            ),
+        );
+        line(
+            "loop allocations",
+            format!(
+                "plant {}, controller {} (system allocator calls in the loop body)",
+                self.loop_allocations.plant, self.loop_allocations.controller
+            ),
+        );
+        let rt = |r: &RtInForce| {
+            let policy = if r.priority > 0 {
+                format!("FIFO {}", r.priority)
+            } else {
+                "SCHED_OTHER (best effort)".to_string()
+            };
+            let cpu = r.cpu.map(|c| c.to_string()).unwrap_or_else(|| "any".into());
+            format!("{policy} cpu {cpu}")
+        };
+        line(
+            "real-time",
+            format!(
+                "plant {}, controller {}",
+                rt(&self.realtime.plant),
+                rt(&self.realtime.controller)
+            ),
+        );
+        for (role, r) in [
+            ("plant", &self.realtime.plant),
+            ("controller", &self.realtime.controller),
+        ] {
+            for w in &r.warnings {
+                line(&format!("warning ({role})"), w.clone());
+            }
+        }
+        line(
+            "machine",
+            format!(
+                "{}, {} CPUs, {} {}, build {}",
+                self.machine.hostname,
+                self.machine.cpus,
+                self.machine.kernel,
+                self.machine.arch,
+                self.build.build_id
+            ),
+        );
+        for l in &self.log_files {
+            line("log", l.clone());
+        }
+        for p in &self.plots {
+            line("plot", p.clone());
+        }
+        if let Some(e) = &self.plot_error {
+            line("plot", format!("none: {e}"));
+        }
+        line("report", format!("{}/report.json", self.run_dir));
+        if self.thresholds.any() {
+            if self.breaches.is_empty() {
+                line("thresholds", "passed".into());
+            } else {
+                for b in &self.breaches {
+                    line("THRESHOLD BREACHED", b.clone());
+                }
+            }
+        }
+        format!("{head}\n{o}")
+    }
+}
+
+/// A latency in us with one decimal, "-" when nothing was recorded.
+fn us(p: &Percentiles, v: u64) -> String {
+    if p.count == 0 {
+        "-".into()
+    } else {
+        format!("{:.1}", v as f64 / 1000.0)
+    }
+}
+
+/// Seconds as the command line writes them (250us, 1.5ms, 2s).
+pub fn fmt_seconds(s: f64) -> String {
+    humantime::format_duration(std::time::Duration::from_secs_f64(s.max(0.0))).to_string()
+}
