@@ -6,7 +6,7 @@ use crate::plot::{write_ccdf_png, write_png, Panel, Series};
 use crate::run::{self, RunOptions, Summaries};
 use anyhow::{bail, Context, Result};
 use fuzzyloop_config::Config;
-use fuzzyloop_engine::{read_log, with_dof, DofVisitor};
+use fuzzyloop_engine::{read_run_log, with_dof, DofVisitor};
 use fuzzyloop_rt::Percentiles;
 use fuzzyloop_samples::STATE_FLAG_COMMAND_MISSED;
 use hdrhistogram::Histogram;
@@ -355,7 +355,8 @@ fn us(p: Option<&Percentiles>, v: fn(&Percentiles) -> u64) -> String {
 
 /// Round 1's response time series and deadline misses from the run's log, for its n.
 struct ResponseSeries<'a> {
-    log: &'a Path,
+    /// The run directory (all its log segments).
+    run_dir: &'a Path,
     /// Where the misses are marked [us].
     period_us: f64,
 }
@@ -367,7 +368,7 @@ impl DofVisitor for ResponseSeries<'_> {
     type Output = Result<Series2>;
     fn visit<const N: usize>(self) -> Result<Series2> {
         let (mut series, mut misses) = (Vec::new(), Vec::new());
-        for r in read_log::<N>(self.log)? {
+        for r in read_run_log::<N>(self.run_dir)? {
             let Some(t) = &r.timing else { continue };
             if let Some(cp) = t.t_cmd_pub_ns {
                 series.push((r.t, cp.saturating_sub(t.t_state_pub_ns) as f64 / 1000.0));
@@ -459,7 +460,7 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
             (series, miss_marks) = with_dof(
                 cfg.dof(),
                 ResponseSeries {
-                    log: &run_dir.join("log.csv"),
+                    run_dir: &run_dir,
                     period_us: opts.period * 1e6,
                 },
             )??;
@@ -605,7 +606,12 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
             y_label: "us",
             series: vec![
                 Series::new("response", series, BLUE),
-                Series::new("deadline miss", miss_marks, RED),
+                // Misses are events: one marker each, not a line joining the first to the last.
+                Series::markers(
+                    format!("deadline miss ({})", miss_marks.len()),
+                    miss_marks,
+                    RED,
+                ),
             ],
             log_y: true,
         }],

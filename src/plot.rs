@@ -40,34 +40,51 @@ fn ensure_font() -> Result<()> {
     .map_err(|e| anyhow!(e))
 }
 
-/// Mesh, one line per series (points passing `$keep`), legend: shared by every chart kind,
+/// Mesh, one line or set of markers per series (points passing `$keep`), legend in the upper
+/// right (the panel's range leaves head room for it, [`bounds`]): shared by every chart kind,
 /// whatever its coordinate types (linear or log axes).
 macro_rules! draw_chart {
-    ($chart:expr, $x_label:expr, $y_label:expr, $series:expr, $keep:expr) => {{
+    ($chart:expr, $x_label:expr, $y_label:expr, $series:expr, $keep:expr, $y_fmt:expr) => {{
         let mut chart = $chart.map_err(|e| anyhow!("{e}"))?;
         chart
             .configure_mesh()
             .x_desc($x_label)
             .y_desc($y_label)
             .label_style(("sans-serif", 14))
+            .x_label_formatter(&|v: &f64| tick_label(*v, 0.0))
+            .y_label_formatter(&$y_fmt)
             .draw()
             .map_err(|e| anyhow!("{e}"))?;
         for s in $series {
             let color = s.color;
-            chart
-                .draw_series(LineSeries::new(
-                    s.points.iter().copied().filter($keep),
-                    color.stroke_width(2),
-                ))
-                .map_err(|e| anyhow!("{e}"))?
-                .label(s.label.as_str())
-                .legend(move |(x, y)| {
+            let points = s.points.iter().copied().filter($keep);
+            let drawn = match s.kind {
+                SeriesKind::Line => chart
+                    .draw_series(LineSeries::new(points, color.stroke_width(2)))
+                    .map_err(|e| anyhow!("{e}"))?,
+                SeriesKind::Dashed => chart
+                    .draw_series(DashedLineSeries::new(points, 8, 6, color.stroke_width(2)))
+                    .map_err(|e| anyhow!("{e}"))?,
+                SeriesKind::Points => chart
+                    .draw_series(points.map(|p| Circle::new(p, 3, color.filled())))
+                    .map_err(|e| anyhow!("{e}"))?,
+            };
+            if s.label.is_empty() {
+                continue;
+            }
+            match s.kind {
+                SeriesKind::Points => drawn
+                    .label(s.label.as_str())
+                    .legend(move |(x, y)| Circle::new((x + 10, y), 3, color.filled())),
+                _ => drawn.label(s.label.as_str()).legend(move |(x, y)| {
                     PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-                });
+                }),
+            };
         }
         chart
             .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
             .label_font(("sans-serif", 14))
             .draw()
@@ -75,19 +92,72 @@ macro_rules! draw_chart {
     }};
 }
 
+/// A tick label with as many decimals as the axis step needs, and never "-0.0": a value that
+/// rounds to zero is written "0".
+fn tick_label(v: f64, step: f64) -> String {
+    let decimals = if step > 0.0 && step.is_finite() {
+        (-step.log10().floor()).clamp(0.0, 8.0) as usize
+    } else if v.abs() >= 10.0 {
+        // The x axes: seconds (one decimal is enough) or microseconds (none).
+        0
+    } else {
+        1
+    };
+    let text = format!("{v:.decimals$}");
+    if text
+        .trim_start_matches('-')
+        .chars()
+        .all(|c| c == '0' || c == '.')
+    {
+        "0".into()
+    } else {
+        text
+    }
+}
+
+/// How a series is drawn.
+#[derive(Clone, Copy, PartialEq)]
+pub enum SeriesKind {
+    /// A line through the points.
+    Line,
+    /// A dashed line (a limit: the deadline).
+    Dashed,
+    /// One marker per point (events: deadline misses, safe-state periods).
+    Points,
+}
+
 /// One curve of a panel.
 pub struct Series {
     pub label: String,
     pub points: Vec<(f64, f64)>,
     pub color: RGBColor,
+    pub kind: SeriesKind,
 }
 
 impl Series {
+    /// A line.
     pub fn new(label: impl Into<String>, points: Vec<(f64, f64)>, color: RGBColor) -> Self {
         Self {
             label: label.into(),
             points,
             color,
+            kind: SeriesKind::Line,
+        }
+    }
+
+    /// Markers, one per point.
+    pub fn markers(label: impl Into<String>, points: Vec<(f64, f64)>, color: RGBColor) -> Self {
+        Self {
+            kind: SeriesKind::Points,
+            ..Self::new(label, points, color)
+        }
+    }
+
+    /// A dashed line.
+    pub fn dashed(label: impl Into<String>, points: Vec<(f64, f64)>, color: RGBColor) -> Self {
+        Self {
+            kind: SeriesKind::Dashed,
+            ..Self::new(label, points, color)
         }
     }
 }
@@ -130,20 +200,53 @@ fn bounds(panel: &Panel) -> (f64, f64, f64, f64) {
     if x1 <= x0 {
         x1 = x0 + 1.0;
     }
+    // Head room above the data for the legend (upper right), so it does not cover curves.
+    let legend_rows = panel.series.iter().filter(|s| !s.label.is_empty()).count() as f64;
     if panel.log_y {
-        (x0, x1, y0 / 1.5, y1 * 1.5)
+        let decades = (y1 / y0).log10().max(1.0);
+        (
+            x0,
+            x1,
+            y0 / 1.5,
+            y1 * 10f64.powf(decades * 0.12 * legend_rows + 0.1),
+        )
     } else {
-        let pad = ((y1 - y0) * 0.05).max(1e-12);
-        (x0, x1, y0 - pad, y1 + pad)
+        let span = (y1 - y0).max(y1.abs().max(y0.abs()) * 1e-3).max(1e-12);
+        let pad = span * 0.05;
+        (x0, x1, y0 - pad, y1 + pad + span * 0.12 * legend_rows)
     }
 }
 
 /// Panels stacked vertically into one PNG.
 pub fn write_png(path: &Path, panels: &[Panel], width: u32) -> Result<()> {
+    write_png_titled(path, None, panels, width)
+}
+
+/// Height of a figure's own title above its panels.
+const FIGURE_TITLE_HEIGHT: u32 = 40;
+
+/// Panels stacked vertically into one PNG, under a figure title if given.
+pub fn write_png_titled(
+    path: &Path,
+    title: Option<&str>,
+    panels: &[Panel],
+    width: u32,
+) -> Result<()> {
     ensure_font()?;
-    let height = 300 * panels.len() as u32;
+    let top = if title.is_some() {
+        FIGURE_TITLE_HEIGHT
+    } else {
+        0
+    };
+    let height = 300 * panels.len() as u32 + top;
     let root = BitMapBackend::new(path, (width, height)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+    let root = match title {
+        Some(t) => root
+            .titled(t, ("sans-serif", 22))
+            .map_err(|e| anyhow!("{e}"))?,
+        None => root,
+    };
     let areas = root.split_evenly((panels.len(), 1));
     for (area, panel) in areas.iter().zip(panels) {
         let (x0, x1, y0, y1) = bounds(panel);
@@ -155,13 +258,16 @@ pub fn write_png(path: &Path, panels: &[Panel], width: u32) -> Result<()> {
             .y_label_area_size(70);
         let keep =
             |&(x, y): &(f64, f64)| x.is_finite() && y.is_finite() && (!panel.log_y || y > 0.0);
+        // Ticks: about 10 per axis; decimals from that step.
+        let step = (y1 - y0) / 10.0;
         if panel.log_y {
             draw_chart!(
                 builder.build_cartesian_2d(x0..x1, (y0..y1).log_scale()),
                 panel.x_label,
                 panel.y_label,
                 &panel.series,
-                keep
+                keep,
+                |v: &f64| tick_label(*v, v.abs().max(1e-12) / 10.0)
             );
         } else {
             draw_chart!(
@@ -169,7 +275,8 @@ pub fn write_png(path: &Path, panels: &[Panel], width: u32) -> Result<()> {
                 panel.x_label,
                 panel.y_label,
                 &panel.series,
-                keep
+                keep,
+                |v: &f64| tick_label(*v, step)
             );
         }
     }
@@ -217,7 +324,8 @@ pub fn write_ccdf_png(path: &Path, title: &str, series: &[Series]) -> Result<()>
         "latency [us]",
         "P(latency > x)",
         series,
-        |&(x, y): &(f64, f64)| x > 0.0 && y > 0.0
+        |&(x, y): &(f64, f64)| x > 0.0 && y > 0.0,
+        |v: &f64| tick_label(*v, v.abs().max(1e-12) / 10.0)
     );
     root.present()
         .map_err(|e| anyhow!("{e}"))
@@ -371,7 +479,15 @@ pub fn write_log_plots<const N: usize>(
             ));
         }
         panels.push(panel(
-            joint_title::<N>("Friction and its compensation", j),
+            // The baseline (5.5) has no friction compensation: its panel shows F alone.
+            joint_title::<N>(
+                if law == LawKind::Robust {
+                    "Friction and its compensation"
+                } else {
+                    "Friction (the baseline does not compensate it)"
+                },
+                j,
+            ),
             "Nm",
             friction,
         ));
@@ -406,15 +522,244 @@ pub struct PlotTitle {
     pub started: String,
 }
 
-/// The figures of a supervised run (see below).
+/// The figures of a supervised run, made for a latency bench: `name_tracking.png` (tracking
+/// error and command per joint with deadline-miss and safe-state markers; ρ̂, ε̂ for the robust
+/// law only) and `name_latency.png` (per period: tick wake-up and command published, measured
+/// from t_k, with the deadline t_k + Ts drawn), both titled with law, instance and date; then
+/// the paper's layout ([`write_log_plots`]) for comparison with `fuzzyloop sim`.
 pub fn write_run_plots<const N: usize>(
     dir: &Path,
     name: &str,
     rows: &[LogRow<N>],
     law: LawKind,
-    _title: &PlotTitle,
+    title: &PlotTitle,
 ) -> Result<Vec<PathBuf>> {
-    write_log_plots(dir, name, rows, law)
+    let col = Columns {
+        rows,
+        every: (rows.len() / 2000).max(1),
+    };
+    let law_name = match law {
+        LawKind::Robust => "robust fuzzy law (4.8)",
+        LawKind::Baseline => "baseline (5.5)",
+    };
+    let heading = |what: &str| {
+        format!(
+            "{what}: {law_name}, instance {}, {}",
+            title.instance, title.started
+        )
+    };
+    let flagged = |bit: u32, y: &dyn Fn(&LogRow<N>) -> Option<f64>| -> Vec<(f64, f64)> {
+        rows.iter()
+            .filter(|r| r.timing.is_some_and(|t| t.plant_flags & bit != 0))
+            .filter_map(|r| y(r).map(|y| (r.t, y)))
+            .collect()
+    };
+    // Markers sit on the curve they annotate; a period without a command marks at the last
+    // value before it.
+    let last_value = |f: &dyn Fn(&LogRow<N>) -> Option<f64>| {
+        let mut last = 0.0;
+        let values: Vec<f64> = rows
+            .iter()
+            .map(|r| {
+                if let Some(v) = f(r) {
+                    last = v;
+                }
+                last
+            })
+            .collect();
+        move |r: &LogRow<N>| {
+            let i = rows.partition_point(|x| x.k < r.k);
+            values.get(i).copied()
+        }
+    };
+    let panel = |title: String, y_label, series| Panel {
+        title,
+        x_label: "t [s]",
+        y_label,
+        series,
+        log_y: false,
+    };
+    let mut out = Vec::new();
+    let mut panels = Vec::new();
+    for j in 0..N {
+        let e = joint_name::<N>("q", j);
+        let d = joint_name::<N>("q_d", j);
+        let at = last_value(&|r: &LogRow<N>| r.error().map(|e| e[j]));
+        let mut series = vec![Series::new(
+            format!("{e} - {d}"),
+            col.command(|r, c| r.state.q[j] - c.q_d[j]),
+            BLUE,
+        )];
+        series.extend(event_markers(&flagged, &at));
+        panels.push(panel(joint_title::<N>("Tracking error", j), "rad", series));
+    }
+    for j in 0..N {
+        let at = last_value(&|r: &LogRow<N>| r.timing.map(|t| t.applied_u[j]));
+        let mut series = vec![Series::new(
+            joint_name::<N>("u applied", j),
+            decimate(
+                rows.iter()
+                    .filter_map(|r| r.timing.map(|t| (r.t, t.applied_u[j]))),
+                col.every,
+            ),
+            GREEN,
+        )];
+        series.extend(event_markers(&flagged, &at));
+        panels.push(panel(
+            joint_title::<N>("Command applied by the plant", j),
+            "Nm",
+            series,
+        ));
+    }
+    if law == LawKind::Robust {
+        panels.push(panel(
+            "Bound estimates (4.21), (4.22)".into(),
+            "",
+            vec![
+                Series::new("rho_hat", col.command(|_, c| c.rho_hat), BLUE),
+                Series::new("eps_hat", col.command(|_, c| c.eps_hat), RED),
+            ],
+        ));
+    }
+    let p = dir.join(format!("{name}_tracking.png"));
+    write_png_titled(&p, Some(&heading("Tracking")), &panels, 1100)?;
+    out.push(p);
+
+    // Latency per period from the log's CLOCK_MONOTONIC stamps, relative to the tick t_k.
+    // Bucket maxima, not every n-th point: a decimated latency curve would hide the spikes.
+    let period_us = rows
+        .windows(2)
+        .find_map(|w| match (w[0].timing, w[1].timing) {
+            (Some(a), Some(b)) if w[1].k == w[0].k + 1 => {
+                Some(b.t_tick_ns.saturating_sub(a.t_tick_ns) as f64 / 1e3)
+            }
+            _ => None,
+        })
+        .unwrap_or(1000.0);
+    let us_since_tick = |f: fn(&fuzzyloop_engine::log::TimingColumns<N>) -> Option<u64>| {
+        bucket_max(
+            rows.iter().filter_map(|r| {
+                let t = r.timing?;
+                let v = f(&t)?;
+                // At least 1 us: the log axis has no zero (a wake-up on the tick itself).
+                Some((r.t, (v.saturating_sub(t.t_tick_ns) as f64 / 1e3).max(1.0)))
+            }),
+            col.every,
+        )
+    };
+    let (t0, t1) = (
+        rows.first().map(|r| r.t).unwrap_or(0.0),
+        rows.last().map(|r| r.t).unwrap_or(1.0),
+    );
+    let misses = flagged(fuzzyloop_samples::STATE_FLAG_COMMAND_MISSED, &|_| {
+        Some(period_us)
+    });
+    let safe = flagged(fuzzyloop_samples::STATE_FLAG_SAFE_STATE, &|_| {
+        Some(period_us * 2.0)
+    });
+    let deadline = || {
+        Series::dashed(
+            format!("deadline t_k + Ts ({period_us:.0} us)"),
+            vec![(t0, period_us), (t1, period_us)],
+            BLACK,
+        )
+    };
+    let mut response = vec![
+        Series::new(
+            "command published (t_cmd_pub - t_k)",
+            us_since_tick(|t| t.t_cmd_pub_ns),
+            GREEN,
+        ),
+        deadline(),
+        Series::markers(format!("deadline miss ({})", misses.len()), misses, RED),
+    ];
+    if !safe.is_empty() {
+        response.push(Series::markers(
+            format!("safe state ({} periods)", safe.len()),
+            safe,
+            MAGENTA,
+        ));
+    }
+    let wakeup = vec![
+        Series::new(
+            "tick wake-up (t_wake - t_k)",
+            us_since_tick(|t| Some(t.t_wake_ns)),
+            BLUE,
+        ),
+        deadline(),
+    ];
+    let p = dir.join(format!("{name}_latency.png"));
+    write_png_titled(
+        &p,
+        Some(&heading("Latency per period")),
+        &[
+            Panel {
+                title: "Command published, from the scheduled tick t_k (largest per plotted point)"
+                    .into(),
+                x_label: "t [s]",
+                y_label: "us after t_k",
+                series: response,
+                log_y: true,
+            },
+            Panel {
+                title: "Plant tick wake-up, from t_k (largest per plotted point)".into(),
+                x_label: "t [s]",
+                y_label: "us after t_k",
+                series: wakeup,
+                log_y: true,
+            },
+        ],
+        1100,
+    )?;
+    out.push(p);
+    out.extend(write_log_plots(dir, name, rows, law)?);
+    Ok(out)
+}
+
+/// Deadline-miss and safe-state markers on a curve (`at` gives the curve's value at a row);
+/// none when the run had none (no empty legend entries).
+fn event_markers<'a, const N: usize>(
+    flagged: &dyn Fn(u32, &dyn Fn(&LogRow<N>) -> Option<f64>) -> Vec<(f64, f64)>,
+    at: &'a dyn Fn(&LogRow<N>) -> Option<f64>,
+) -> Vec<Series> {
+    let mut out = Vec::new();
+    for (bit, label, color) in [
+        (
+            fuzzyloop_samples::STATE_FLAG_COMMAND_MISSED,
+            "deadline miss",
+            RED,
+        ),
+        (
+            fuzzyloop_samples::STATE_FLAG_SAFE_STATE,
+            "safe state",
+            MAGENTA,
+        ),
+    ] {
+        let pts = flagged(bit, at);
+        if !pts.is_empty() {
+            out.push(Series::markers(
+                format!("{label} ({})", pts.len()),
+                pts,
+                color,
+            ));
+        }
+    }
+    out
+}
+
+/// The largest y of every `every` consecutive points (at the x of the largest).
+fn bucket_max(points: impl Iterator<Item = (f64, f64)>, every: usize) -> Vec<(f64, f64)> {
+    let mut out: Vec<(f64, f64)> = Vec::new();
+    for (i, p) in points.enumerate() {
+        if i % every.max(1) == 0 {
+            out.push(p);
+        } else if let Some(last) = out.last_mut() {
+            if p.1 > last.1 {
+                *last = p;
+            }
+        }
+    }
+    out
 }
 
 #[cfg(test)]
