@@ -11,6 +11,7 @@ pub mod common;
 pub mod controller;
 pub mod logger;
 pub mod plant;
+pub mod segments;
 pub mod summary;
 
 /// A role's entry point: its command line, program name first.

@@ -5,6 +5,7 @@
 //! SIGTERM/SIGINT or when the plant is gone.
 
 use crate::common::{self as service, ServiceArgs};
+use crate::segments::{Rotation, SegmentWriter};
 use crate::summary::{self, LoggerSummary};
 use anyhow::{Context, Result};
 use clap::Parser;
@@ -13,7 +14,7 @@ use fuzzyloop_engine::{log_header, write_log_row, LogRow};
 use fuzzyloop_ipc::{Instance, Role};
 use fuzzyloop_samples::{CommandSample, StateSample};
 use std::collections::BTreeMap;
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::time::Duration;
 
 #[derive(Parser)]
@@ -82,61 +83,6 @@ fn write_row<const N: usize>(
     write_log_row(w, &LogRow::from_samples(period, s, c).with_timing(s, c))
 }
 
-/// Cut `file` back to just after its last newline; returns the number of complete data rows
-/// (lines after the header). Reads backwards in 64 KiB steps, so a large log costs little.
-fn truncate_to_last_row(file: &std::fs::File) -> std::io::Result<u64> {
-    use std::io::{Read, Seek, SeekFrom};
-    let mut f = file;
-    let len = f.metadata()?.len();
-    let mut end = len;
-    let mut keep = 0u64;
-    let mut buf = vec![0u8; 1 << 16];
-    while end > 0 {
-        let start = end.saturating_sub(buf.len() as u64);
-        let n = (end - start) as usize;
-        f.seek(SeekFrom::Start(start))?;
-        f.read_exact(&mut buf[..n])?;
-        if let Some(i) = buf[..n].iter().rposition(|&b| b == b'\n') {
-            keep = start + i as u64 + 1;
-            break;
-        }
-        end = start;
-    }
-    file.set_len(keep)?;
-    f.seek(SeekFrom::Start(0))?;
-    let mut lines = 0u64;
-    loop {
-        let n = f.read(&mut buf)?;
-        if n == 0 {
-            break;
-        }
-        lines += buf[..n].iter().filter(|&&b| b == b'\n').count() as u64;
-    }
-    Ok(lines.saturating_sub(1))
-}
-
-fn open_new_log(dir: &std::path::Path) -> Result<(std::path::PathBuf, std::fs::File)> {
-    for i in 1..10_000 {
-        let name = if i == 1 {
-            "log.csv".to_string()
-        } else {
-            format!("log-{i}.csv")
-        };
-        let path = dir.join(name);
-        match std::fs::OpenOptions::new()
-            .read(true)
-            .write(true)
-            .create_new(true)
-            .open(&path)
-        {
-            Ok(f) => return Ok((path, f)),
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
-            Err(e) => return Err(e).with_context(|| format!("cannot create {}", path.display())),
-        }
-    }
-    anyhow::bail!("{} already holds 9999 logs; move them away", dir.display())
-}
-
 fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
     let run_dir = cli.common.run_dir();
     std::fs::create_dir_all(&run_dir)
@@ -146,11 +92,14 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
     let node = instance.node(Role::Logger)?;
     let ports = instance.logger_ports::<N>(&node, cfg.ipc.logger_buffer)?;
 
-    // Never overwrite an earlier log: log.csv, else log-2.csv, log-3.csv, … (a restarted logger
-    // under systemd starts a new file next to the old one).
-    let (log_path, file) = open_new_log(&run_dir)?;
-    let mut w = BufWriter::with_capacity(1 << 16, file);
-    writeln!(w, "{}", log_header::<N>(true)).context("writing log header")?;
+    // Numbered segments, never overwritten, rotated by logging.rotate_size / rotate_interval
+    // (crate::segments): a restarted logger starts a new segment after the last one.
+    let mut w = SegmentWriter::open(
+        &run_dir,
+        &log_header::<N>(true),
+        Rotation::from_config(&cfg.logging),
+    )?;
+    let log_path = w.path().to_path_buf();
     let notify = service::SdNotify::from_env();
     service::mark_ready(&run_dir, "logger", &notify)?;
     let mut watchdog = service::WatchdogFeeder::new(&notify);
@@ -165,7 +114,6 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
     let mut commands = Stream::default();
     let mut pending_states: BTreeMap<u64, StateSample<N>> = BTreeMap::new();
     let mut pending_cmds: BTreeMap<u64, CommandSample<N>> = BTreeMap::new();
-    let mut rows = 0u64;
     let mut rows_without_command = 0u64;
     let mut seen_plant = false;
     let mut idle_since = std::time::Instant::now();
@@ -218,14 +166,13 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
             if cmd.is_none() {
                 rows_without_command += 1;
             }
-            if let Err(e) = write_row(&mut w, period, &s, cmd.as_ref()) {
+            if let Err(e) = w.row(|w| write_row(w, period, &s, cmd.as_ref())) {
                 write_error = Some(format!(
                     "writing {} failed at period {k}: {e}",
-                    log_path.display()
+                    w.path().display()
                 ));
                 break 'main;
             }
-            rows += 1;
         }
         // Commands whose state was lost can never be joined.
         if let Some(&oldest) = pending_states.keys().next() {
@@ -237,30 +184,14 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
         watchdog.feed(fuzzyloop_rt::now_ns());
         std::thread::sleep(Duration::from_millis(2));
     }
-    // Flush and fsync. On any write error (a full disk, say) drop what is still buffered and
-    // cut the file back to its last complete row, so the log never ends in half a line.
-    let flushed = if write_error.is_none() {
-        w.flush()
-    } else {
-        Ok(())
-    };
-    let (file, _unwritten) = w.into_parts();
-    if let Err(e) = flushed {
-        write_error = Some(format!("flushing {} failed: {e}", log_path.display()));
-    }
-    if write_error.is_some() {
-        match truncate_to_last_row(&file) {
-            Ok(complete) => rows = complete,
-            Err(e) => {
-                write_error = Some(format!(
-                    "{}; and cutting it back to whole rows failed: {e}",
-                    write_error.unwrap_or_default()
-                ))
-            }
-        }
-    }
-    if let Err(e) = file.sync_all() {
-        write_error.get_or_insert(format!("fsync of {} failed: {e}", log_path.display()));
+    // Flush and fsync; after a write error the segment is cut back to its last whole row.
+    let closed = w.close(write_error.is_some());
+    let rows = closed.rows;
+    if let Some(e) = closed.error {
+        write_error = Some(match write_error {
+            Some(w) => format!("{w}; {e}"),
+            None => e,
+        });
     }
     let summary = LoggerSummary {
         role: "logger".into(),
@@ -268,6 +199,11 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
         build: fuzzyloop_ipc::build_id().into(),
         dof: N,
         log: log_path.display().to_string(),
+        segments: closed
+            .segments
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect(),
         rows,
         rows_without_command,
         states_received: states.received,

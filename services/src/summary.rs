@@ -160,8 +160,11 @@ pub struct LoggerSummary {
     pub build: String,
     /// n of the loop.
     pub dof: usize,
-    /// The log file.
+    /// The first log segment this logger wrote.
     pub log: String,
+    /// Every segment it wrote, in order (docs/log-format.md, "Segments").
+    #[serde(default)]
+    pub segments: Vec<String>,
     /// Complete rows in it.
     pub rows: u64,
     /// Rows without a command (missed or lost).

@@ -42,8 +42,8 @@ pub use controller::{
 };
 pub use known::{KnownPart, NominalArm};
 pub use log::{
-    log_header, log_segment_name, log_segments, read_log, read_run_log, write_log_row,
-    LogReadError, LogRow, RunSummary,
+    log_header, log_segment_name, log_segment_number, log_segments, read_log, read_run_log,
+    write_log_row, LogReadError, LogRow, RunSummary,
 };
 pub use loopback::{Loopback, MissSchedule, VIRTUAL_T0_NS};
 pub(crate) use model::check_dof;

@@ -481,7 +481,7 @@ pub fn log_segment_name(i: u32) -> String {
 }
 
 /// The segment number of a file name of [`log_segment_name`]'s form.
-fn segment_number(name: &str) -> Option<u32> {
+pub fn log_segment_number(name: &str) -> Option<u32> {
     if name == "log.csv" {
         return Some(1);
     }
@@ -499,7 +499,7 @@ pub fn log_segments(dir: &std::path::Path) -> std::io::Result<Vec<std::path::Pat
     let mut found = Vec::new();
     for e in std::fs::read_dir(dir)? {
         let e = e?;
-        if let Some(n) = e.file_name().to_str().and_then(segment_number) {
+        if let Some(n) = e.file_name().to_str().and_then(log_segment_number) {
             found.push((n, e.path()));
         }
     }
@@ -533,7 +533,7 @@ mod segment_tests {
     #[test]
     fn segment_names_round_trip_and_order_by_number() {
         for i in 1..=12 {
-            assert_eq!(segment_number(&log_segment_name(i)), Some(i));
+            assert_eq!(log_segment_number(&log_segment_name(i)), Some(i));
         }
         for bad in [
             "log-1.csv",
@@ -542,7 +542,7 @@ mod segment_tests {
             "log.csv.tmp",
             "mylog.csv",
         ] {
-            assert_eq!(segment_number(bad), None, "{bad}");
+            assert_eq!(log_segment_number(bad), None, "{bad}");
         }
         let dir = std::env::temp_dir().join(format!("fuzzyloop-seg-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();

@@ -1,0 +1,344 @@
+//! The logger's output: a run directory's log as numbered segments (`log.csv`, `log-2.csv`, …;
+//! names from `fuzzyloop_engine::log_segment_name`, joined by `read_run_log`). A new segment
+//! starts when the current one reaches `logging.rotate_size` bytes or is
+//! `logging.rotate_interval` old, always between two rows and with its own header, so no row
+//! is lost, split or written twice at a boundary. Segments are created with `create_new`: an
+//! existing one is never overwritten, and a logger (re)started in a run directory that has
+//! segments starts after the last of them. docs/log-format.md, "Segments".
+
+use anyhow::{Context, Result};
+use fuzzyloop_engine::{log_segment_name, log_segment_number, log_segments};
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+/// Counts the bytes written through it (the size of the current segment, buffered or not).
+pub struct Counting<W> {
+    inner: W,
+    bytes: u64,
+}
+
+impl<W: Write> Write for Counting<W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.inner.write(buf)?;
+        self.bytes += n as u64;
+        Ok(n)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
+    }
+}
+
+/// When to start a new segment.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rotation {
+    /// Bytes per segment (0 = no limit).
+    pub size: u64,
+    /// Age of a segment [ns] (0 = no limit).
+    pub interval_ns: u64,
+}
+
+impl Rotation {
+    /// From `logging.rotate_size` and `logging.rotate_interval` (validated by crates/config).
+    pub fn from_config(l: &fuzzyloop_config::LoggingConfig) -> Self {
+        Self {
+            size: l.rotate_size,
+            interval_ns: (l.rotate_interval * 1e9) as u64,
+        }
+    }
+}
+
+/// The log of one logger process: the segment being written and those it wrote before.
+pub struct SegmentWriter {
+    dir: PathBuf,
+    header: String,
+    rotation: Rotation,
+    number: u32,
+    path: PathBuf,
+    w: Counting<BufWriter<File>>,
+    opened_ns: u64,
+    rows_before: u64,
+    rows_here: u64,
+    written: Vec<PathBuf>,
+}
+
+/// How the log ended ([`SegmentWriter::close`]).
+pub struct Closed {
+    /// Complete rows over all segments of this process.
+    pub rows: u64,
+    /// The segments this process wrote, in order.
+    pub segments: Vec<PathBuf>,
+    /// What went wrong while closing (flush, truncation, fsync).
+    pub error: Option<String>,
+}
+
+/// The number of the first segment a logger starting in `dir` writes: one after the last
+/// existing segment (gaps are never filled, so the order of segments is the order of time).
+fn next_number(dir: &Path) -> Result<u32> {
+    let existing = log_segments(dir).with_context(|| format!("cannot list {}", dir.display()))?;
+    let last = existing
+        .iter()
+        .filter_map(|p| log_segment_number(p.file_name()?.to_str()?))
+        .max();
+    Ok(last.map_or(1, |n| n + 1))
+}
+
+/// Create segment `number` (or the next free one after it) with `create_new`.
+fn create(dir: &Path, mut number: u32) -> Result<(u32, PathBuf, File)> {
+    loop {
+        let path = dir.join(log_segment_name(number));
+        match std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create_new(true)
+            .open(&path)
+        {
+            Ok(f) => return Ok((number, path, f)),
+            // Another logger of the same run directory got there first: take the next.
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists && number < u32::MAX => {
+                number += 1
+            }
+            Err(e) => return Err(e).with_context(|| format!("cannot create {}", path.display())),
+        }
+    }
+}
+
+impl SegmentWriter {
+    /// Start the first segment of this process in `dir` and write its header.
+    pub fn open(dir: &Path, header: &str, rotation: Rotation) -> Result<Self> {
+        let (number, path, file) = create(dir, next_number(dir)?)?;
+        let mut s = Self {
+            dir: dir.to_path_buf(),
+            header: header.to_string(),
+            rotation,
+            number,
+            written: vec![path.clone()],
+            path,
+            w: Counting {
+                inner: BufWriter::with_capacity(1 << 16, file),
+                bytes: 0,
+            },
+            opened_ns: fuzzyloop_rt::now_ns(),
+            rows_before: 0,
+            rows_here: 0,
+        };
+        writeln!(s.w, "{}", s.header)
+            .with_context(|| format!("writing the header of {}", s.path.display()))?;
+        Ok(s)
+    }
+
+    /// The segment being written.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Rows written so far, over all segments of this process.
+    pub fn rows(&self) -> u64 {
+        self.rows_before + self.rows_here
+    }
+
+    fn due(&self, now_ns: u64) -> bool {
+        (self.rotation.size != 0 && self.w.bytes >= self.rotation.size)
+            || (self.rotation.interval_ns != 0
+                && now_ns.saturating_sub(self.opened_ns) >= self.rotation.interval_ns)
+    }
+
+    /// Close the current segment (flush, fsync) and start the next with its header.
+    fn rotate(&mut self, now_ns: u64) -> std::io::Result<()> {
+        self.w.flush()?;
+        self.w.inner.get_ref().sync_all()?;
+        let (number, path, file) = create(&self.dir, self.number.saturating_add(1))
+            .map_err(|e| std::io::Error::other(format!("{e:#}")))?;
+        self.number = number;
+        self.path = path.clone();
+        self.written.push(path);
+        self.w = Counting {
+            inner: BufWriter::with_capacity(1 << 16, file),
+            bytes: 0,
+        };
+        self.opened_ns = now_ns;
+        self.rows_before += self.rows_here;
+        self.rows_here = 0;
+        writeln!(self.w, "{}", self.header)
+    }
+
+    /// Write one row with `f` (which writes it and its newline), starting a new segment first
+    /// when the current one is due.
+    pub fn row(
+        &mut self,
+        f: impl FnOnce(&mut Counting<BufWriter<File>>) -> std::io::Result<()>,
+    ) -> std::io::Result<()> {
+        if self.rotation
+            != (Rotation {
+                size: 0,
+                interval_ns: 0,
+            })
+        {
+            let now = fuzzyloop_rt::now_ns();
+            if self.rows_here > 0 && self.due(now) {
+                self.rotate(now)?;
+            }
+        }
+        f(&mut self.w)?;
+        self.rows_here += 1;
+        Ok(())
+    }
+
+    /// Flush and fsync. After a write error (`failed`: a full disk, say) what is still
+    /// buffered is dropped and the current segment is cut back to its last complete row, so a
+    /// log never ends in half a line; the row count is then that of the file.
+    pub fn close(self, failed: bool) -> Closed {
+        let path = self.path.display().to_string();
+        let mut inner = self.w.inner;
+        let mut error = None;
+        let mut cut = failed;
+        if !failed {
+            if let Err(e) = inner.flush() {
+                error = Some(format!("flushing {path} failed: {e}"));
+                cut = true;
+            }
+        }
+        // What is still buffered after a failure may be half a row: dropped, never written.
+        let (file, _unwritten) = inner.into_parts();
+        let mut rows_here = self.rows_here;
+        if cut {
+            match truncate_to_last_row(&file) {
+                Ok(complete) => rows_here = complete,
+                Err(e) => {
+                    error = Some(format!(
+                        "{}cutting {path} back to whole rows failed: {e}",
+                        error.map(|e| e + "; ").unwrap_or_default()
+                    ))
+                }
+            }
+        }
+        if let Err(e) = file.sync_all() {
+            error.get_or_insert(format!("fsync of {path} failed: {e}"));
+        }
+        Closed {
+            rows: self.rows_before + rows_here,
+            segments: self.written,
+            error,
+        }
+    }
+}
+
+/// Cut `file` back to just after its last newline; returns the number of complete data rows
+/// (lines after the header). Reads backwards in 64 KiB steps, so a large log costs little.
+fn truncate_to_last_row(file: &File) -> std::io::Result<u64> {
+    use std::io::{Read, Seek, SeekFrom};
+    let mut f = file;
+    let len = f.metadata()?.len();
+    let mut end = len;
+    let mut keep = 0u64;
+    let mut buf = vec![0u8; 1 << 16];
+    while end > 0 {
+        let start = end.saturating_sub(buf.len() as u64);
+        let n = (end - start) as usize;
+        f.seek(SeekFrom::Start(start))?;
+        f.read_exact(&mut buf[..n])?;
+        if let Some(i) = buf[..n].iter().rposition(|&b| b == b'\n') {
+            keep = start + i as u64 + 1;
+            break;
+        }
+        end = start;
+    }
+    file.set_len(keep)?;
+    f.seek(SeekFrom::Start(0))?;
+    let mut lines = 0u64;
+    loop {
+        let n = f.read(&mut buf)?;
+        if n == 0 {
+            break;
+        }
+        lines += buf[..n].iter().filter(|&&b| b == b'\n').count() as u64;
+    }
+    Ok(lines.saturating_sub(1))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scratch(tag: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("fuzzyloop-seg-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    /// Rotation by size: every segment starts with the header, rows are whole and in order,
+    /// none lost or doubled; a second writer in the same directory starts after the last
+    /// segment and leaves the earlier ones untouched.
+    #[test]
+    fn rotation_keeps_every_row_once_and_never_overwrites() {
+        let dir = scratch("rot");
+        let rot = Rotation {
+            size: 4096,
+            interval_ns: 0,
+        };
+        let mut w = SegmentWriter::open(&dir, "k,v", rot).unwrap();
+        for k in 0..2000u64 {
+            w.row(|w| writeln!(w, "{k},{}", k * 7)).unwrap();
+        }
+        let c = w.close(false);
+        assert!(c.error.is_none());
+        assert_eq!(c.rows, 2000);
+        assert!(c.segments.len() > 3, "{:?}", c.segments);
+        let before: Vec<Vec<u8>> = c
+            .segments
+            .iter()
+            .map(|p| std::fs::read(p).unwrap())
+            .collect();
+        let mut ks = Vec::new();
+        for (p, bytes) in c.segments.iter().zip(&before) {
+            let text = std::str::from_utf8(bytes).unwrap();
+            let mut lines = text.lines();
+            assert_eq!(lines.next(), Some("k,v"), "{}", p.display());
+            // Rotation happens once a segment reached the size: at most one row beyond it.
+            assert!(
+                bytes.len() < 4096 + 32,
+                "{} is {} bytes",
+                p.display(),
+                bytes.len()
+            );
+            ks.extend(lines.map(|l| l.split(',').next().unwrap().parse::<u64>().unwrap()));
+        }
+        assert_eq!(ks, (0..2000).collect::<Vec<_>>());
+
+        let w2 = SegmentWriter::open(&dir, "k,v", rot).unwrap();
+        let expected = dir.join(log_segment_name(c.segments.len() as u32 + 1));
+        assert_eq!(w2.path(), expected);
+        drop(w2.close(false));
+        for (p, bytes) in c.segments.iter().zip(&before) {
+            assert_eq!(&std::fs::read(p).unwrap(), bytes, "{} changed", p.display());
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// A failed write leaves the segment cut back to its last whole row.
+    #[test]
+    fn close_after_failure_cuts_to_whole_rows() {
+        let dir = scratch("cut");
+        let mut w = SegmentWriter::open(
+            &dir,
+            "k,v",
+            Rotation {
+                size: 0,
+                interval_ns: 0,
+            },
+        )
+        .unwrap();
+        w.row(|w| writeln!(w, "0,0")).unwrap();
+        w.row(|w| writeln!(w, "1,7")).unwrap();
+        w.w.flush().unwrap();
+        // Half a row reaches the file, then the "disk is full".
+        write!(w.w, "2,1").unwrap();
+        w.w.flush().unwrap();
+        let path = w.path().to_path_buf();
+        let c = w.close(true);
+        assert_eq!(c.rows, 2);
+        assert_eq!(std::fs::read_to_string(path).unwrap(), "k,v\n0,0\n1,7\n");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
