@@ -169,18 +169,17 @@ pub fn install(o: &InstallOptions) -> Result<()> {
 }
 
 /// Print the live counters of a running instance, read over iceoryx2.
-pub fn status(instance: &str, json: bool, timeout: Duration) -> Result<()> {
+pub fn status(
+    instance: &str,
+    json: bool,
+    timeout: Duration,
+    watch: Option<Duration>,
+) -> Result<()> {
     let inst = Instance::new(instance)?;
-    let roles = [
-        ("plant", Role::Plant),
-        ("controller", Role::Controller),
-        ("logger", Role::Logger),
-    ];
-    let pids: Vec<(&str, Option<i32>)> =
-        roles.iter().map(|(n, r)| (*n, inst.running(*r))).collect();
+    let pids = role_pids(&inst);
     if pids[0].1.is_none() {
         bail!(
-            "instance {instance:?} has no running plant (processes: {})",
+            "instance {instance:?} has no running plant (processes: {}); `fuzzyloop status --list` shows the running instances",
             describe(&pids)
         );
     }
@@ -192,27 +191,111 @@ pub fn status(instance: &str, json: bool, timeout: Duration) -> Result<()> {
     }
     let node = inst.node(Role::Monitor)?;
     let sub = inst.status_subscriber(&node)?;
-    let start = Instant::now();
-    let status = loop {
-        let mut latest = None;
-        while let Ok(Some(s)) = sub.receive() {
-            latest = Some(*s);
+    // --watch ends on Ctrl-C (exit 0) or when the plant is gone.
+    let term = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    if watch.is_some() {
+        for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+            signal_hook::flag::register(sig, std::sync::Arc::clone(&term))?;
         }
-        if let Some(s) = latest {
-            break s;
+    }
+    loop {
+        let start = Instant::now();
+        let status = loop {
+            let mut latest = None;
+            while let Ok(Some(s)) = sub.receive() {
+                latest = Some(*s);
+            }
+            if let Some(s) = latest {
+                break s;
+            }
+            if term.load(std::sync::atomic::Ordering::Relaxed) {
+                return Ok(());
+            }
+            if start.elapsed() > timeout {
+                if watch.is_some() && inst.running(Role::Plant).is_none() {
+                    eprintln!("instance {instance:?}: the plant has stopped");
+                    return Ok(());
+                }
+                bail!("instance {instance:?}: no status from the plant within {timeout:?} (is it still waiting for its controller?)");
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        let pids = role_pids(&inst);
+        match (json, watch.is_some()) {
+            // One JSON object per line while watching (a stream a program can read line by line).
+            (true, true) => println!(
+                "{}",
+                serde_json::to_string(&status_json(instance, &pids, &status))?
+            ),
+            (true, false) => println!(
+                "{}",
+                serde_json::to_string_pretty(&status_json(instance, &pids, &status))?
+            ),
+            (false, _) => print!("{}", status_text(instance, &pids, &status)),
         }
-        if start.elapsed() > timeout {
-            bail!("instance {instance:?}: no status from the plant within {timeout:?} (is it still waiting for its controller?)");
+        let Some(every) = watch else {
+            return Ok(());
+        };
+        use std::io::Write;
+        std::io::stdout().flush()?;
+        let until = Instant::now() + every;
+        while Instant::now() < until {
+            if term.load(std::sync::atomic::Ordering::Relaxed) {
+                return Ok(());
+            }
+            std::thread::sleep(Duration::from_millis(20).min(every));
         }
-        std::thread::sleep(Duration::from_millis(20));
-    };
+    }
+}
+
+/// PIDs of the three roles of an instance (None: not running).
+fn role_pids(inst: &Instance) -> Vec<(&'static str, Option<i32>)> {
+    [
+        ("plant", Role::Plant),
+        ("controller", Role::Controller),
+        ("logger", Role::Logger),
+    ]
+    .iter()
+    .map(|(n, r)| (*n, inst.running(*r)))
+    .collect()
+}
+
+/// `status --list`: the instances iceoryx2's service discovery finds, with their processes.
+pub fn list(json: bool) -> Result<()> {
+    let found = Instance::discover();
+    let rows: Vec<(String, Vec<(&str, Option<i32>)>, usize)> = found
+        .iter()
+        .map(|(i, services)| (i.name().to_string(), role_pids(i), services.len()))
+        .collect();
     if json {
+        let v: Vec<serde_json::Value> = rows
+            .iter()
+            .map(|(name, pids, services)| {
+                serde_json::json!({
+                    "instance": name,
+                    "running": pids.iter().any(|(_, p)| p.is_some()),
+                    "pids": pids.iter().map(|(n, p)| (n.to_string(), serde_json::json!(p))).collect::<serde_json::Map<_, _>>(),
+                    "services": services,
+                })
+            })
+            .collect();
+        println!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(());
+    }
+    if rows.is_empty() {
+        println!("no fuzzyloop instance has services on this machine");
+    }
+    for (name, pids, services) in &rows {
+        let running = pids.iter().any(|(_, p)| p.is_some());
         println!(
-            "{}",
-            serde_json::to_string_pretty(&status_json(instance, &pids, &status))?
+            "{name}  {}  ({services} services){}",
+            describe(pids),
+            if running {
+                ""
+            } else {
+                "  no live process: leftovers, removed by the next run of this instance"
+            }
         );
-    } else {
-        print!("{}", status_text(instance, &pids, &status));
     }
     Ok(())
 }

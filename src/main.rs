@@ -7,6 +7,7 @@
 mod bench;
 mod bench_ipc;
 mod deploy;
+mod outdir;
 mod plot;
 mod report;
 mod run;
@@ -60,12 +61,16 @@ enum Command {
         /// Which law(s) to run.
         #[arg(long, value_enum, default_value = "both")]
         controller: ControllerChoice,
-        /// Output directory.
+        /// Output directory; must be empty or new unless --clean.
         #[arg(long, default_value = "sim-out")]
         out: PathBuf,
         /// Skip the PNG plots.
         #[arg(long)]
         no_plots: bool,
+        /// Into a non-empty --out: first remove the files sim writes there (<law>.csv,
+        /// <law>_*.png, summary.json), nothing else.
+        #[arg(long)]
+        clean: bool,
     },
     /// Start plant, controller and logger as three processes over iceoryx2, supervise, report.
     #[command(
@@ -144,12 +149,33 @@ enum Command {
         /// Instance name.
         #[arg(long, default_value = "fuzzyloop")]
         instance: String,
-        /// JSON output.
+        /// JSON output (with --watch: one object per line).
         #[arg(long)]
         json: bool,
         /// How long to wait for a status sample.
         #[arg(long, default_value = "2s", value_parser = parse_duration)]
         timeout: f64,
+        /// Print the status again every --interval until Ctrl-C or the plant stops.
+        #[arg(long, conflicts_with = "list")]
+        watch: bool,
+        /// Time between two statuses of --watch.
+        #[arg(long, default_value = "1s", value_parser = parse_duration, requires = "watch")]
+        interval: f64,
+        /// List the instances running on this machine (iceoryx2 service discovery).
+        #[arg(long, conflicts_with = "instance")]
+        list: bool,
+    },
+    /// Shell completion script for SHELL on stdout (e.g. `fuzzyloop completions bash >
+    /// /etc/bash_completion.d/fuzzyloop`).
+    Completions {
+        /// The shell.
+        shell: clap_complete::Shell,
+    },
+    /// Man pages (roff): fuzzyloop.1 on stdout, or one page per command into --out DIR.
+    Man {
+        /// Write fuzzyloop.1, fuzzyloop-run.1, ... into this directory.
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// Configuration tools.
     Config {
@@ -199,9 +225,14 @@ enum BenchKind {
         /// Background load on both cores during both halves (stress-ng).
         #[arg(long, value_enum, default_value = "none")]
         load: bench::Load,
-        /// Where the JSON, Markdown and PNG go.
-        #[arg(long, default_value = "docs/results")]
+        /// Where the JSON, Markdown and PNG go (never into the checkout's docs/results unless
+        /// asked); must be empty or new unless --append.
+        #[arg(long, default_value = "bench-out")]
         out: PathBuf,
+        /// Into a non-empty --out: add this bench's files (named by time stamp) beside the
+        /// others, e.g. `--out docs/results --append`.
+        #[arg(long)]
+        append: bool,
     },
     /// One-way and round-trip latency over iceoryx2 between two processes (busy-wait, event)
     /// and between two threads (floor).
@@ -209,9 +240,12 @@ enum BenchKind {
         /// Round trips per case.
         #[arg(long, default_value_t = 20000)]
         iterations: u64,
-        /// Where the JSON and Markdown go.
-        #[arg(long, default_value = "docs/results")]
+        /// Where the JSON and Markdown go; must be empty or new unless --append.
+        #[arg(long, default_value = "bench-out")]
         out: PathBuf,
+        /// Into a non-empty --out: add this bench's files (named by time stamp).
+        #[arg(long)]
+        append: bool,
     },
     /// The echo side of `bench ipc` (started by it).
     #[command(hide = true)]
@@ -246,6 +280,44 @@ const EXIT_CODES: &str = "Exit status: 0 when the run completed and the report w
 is named) or command line; 3 when the run completed but breached a --max-... threshold (the \
 message names it and the measured value); 130 / 143 when SIGINT / SIGTERM ended the run (the \
 report of what ran is printed and written first); 1 for anything else (a process failed).";
+
+/// `fuzzyloop man`: the page of the whole command on stdout, or one page per visible
+/// subcommand (`fuzzyloop-run.1`, `fuzzyloop-bench-jitter.1`, ...) into `out`.
+fn man(out: Option<PathBuf>) -> Result<()> {
+    let cmd = <Cli as clap::CommandFactory>::command();
+    let Some(dir) = out else {
+        let mut buf = Vec::new();
+        clap_mangen::Man::new(cmd).render(&mut buf)?;
+        use std::io::Write;
+        std::io::stdout().write_all(&buf)?;
+        return Ok(());
+    };
+    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    clap_mangen::generate_to(cmd, &dir)
+        .with_context(|| format!("cannot write man pages into {}", dir.display()))?;
+    let mut pages: Vec<_> = std::fs::read_dir(&dir)?
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|e| e == "1"))
+        .collect();
+    pages.sort();
+    for p in pages {
+        println!("{}", p.display());
+    }
+    Ok(())
+}
+
+/// A bench's output folder: new or empty, or anything with --append.
+fn prepare_bench_out(out: &Path, command: &str, append: bool) -> Result<()> {
+    let policy = if append {
+        outdir::NonEmpty::Append
+    } else {
+        outdir::NonEmpty::Refuse {
+            option: "--append (adds this bench's time-stamped files beside them)",
+        }
+    };
+    outdir::prepare(out, command, policy).map(|_| ())
+}
 
 /// A threshold given as a plain number that must be >= 0.
 fn parse_non_negative(s: &str) -> Result<f64, String> {
@@ -287,6 +359,10 @@ fn main() -> std::process::ExitCode {
             Command::Controller { args } => ("fuzzyloop controller", controller::main, args),
             Command::Logger { args } => ("fuzzyloop logger", logger::main, args),
             command => {
+                // `fuzzyloop … | head` ends quietly as other tools do, instead of a panic on
+                // the closed pipe. The roles keep ignoring SIGPIPE (they write files).
+                // SAFETY: setting a signal's disposition to its default at start-up.
+                unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
                 // Config warnings are logged as the processes log them (stderr).
                 service::init_tracing();
                 // As the processes: a bad config exits 2, any other error 1.
@@ -308,6 +384,7 @@ fn real_main(command: Command) -> Result<()> {
             controller,
             out,
             no_plots,
+            clean,
         } => {
             let cfg = load_config(config)?;
             let laws: &[LawKind] = match controller {
@@ -315,6 +392,16 @@ fn real_main(command: Command) -> Result<()> {
                 ControllerChoice::Baseline => &[LawKind::Baseline],
                 ControllerChoice::Both => &[LawKind::Baseline, LawKind::Robust],
             };
+            let policy = if clean {
+                outdir::NonEmpty::Clean { owned: &sim::owns }
+            } else {
+                outdir::NonEmpty::Refuse {
+                    option: "--clean (removes only the files sim writes)",
+                }
+            };
+            for p in outdir::prepare(&out, "sim", policy)? {
+                println!("removed {}", p.display());
+            }
             sim::run(&cfg, laws, &out, !no_plots).context("sim failed")
         }
         Command::Run {
@@ -371,12 +458,14 @@ fn real_main(command: Command) -> Result<()> {
                     rounds,
                     load,
                     out,
+                    append,
                 },
         } => {
             let cfg = load_config(config)?;
             if rounds == 0 {
                 anyhow::bail!("--rounds must be >= 1");
             }
+            prepare_bench_out(&out, "bench jitter", append)?;
             bench::jitter(bench::JitterOptions {
                 config: cfg,
                 duration,
@@ -388,11 +477,17 @@ fn real_main(command: Command) -> Result<()> {
             .map(|_| ())
         }
         Command::Bench {
-            which: BenchKind::Ipc { iterations, out },
+            which:
+                BenchKind::Ipc {
+                    iterations,
+                    out,
+                    append,
+                },
         } => {
             if iterations == 0 {
                 anyhow::bail!("--iterations must be >= 1");
             }
+            prepare_bench_out(&out, "bench ipc", append)?;
             bench_ipc::run(iterations, out).map(|_| ())
         }
         Command::Bench {
@@ -417,10 +512,27 @@ fn real_main(command: Command) -> Result<()> {
             create_user: !no_user,
         }),
         Command::Status {
+            list: true, json, ..
+        } => deploy::list(json),
+        Command::Status {
             instance,
             json,
             timeout,
-        } => deploy::status(&instance, json, std::time::Duration::from_secs_f64(timeout)),
+            watch,
+            interval,
+            list: false,
+        } => deploy::status(
+            &instance,
+            json,
+            std::time::Duration::from_secs_f64(timeout),
+            watch.then(|| std::time::Duration::from_secs_f64(interval)),
+        ),
+        Command::Completions { shell } => {
+            let mut cmd = <Cli as clap::CommandFactory>::command();
+            clap_complete::generate(shell, &mut cmd, "fuzzyloop", &mut std::io::stdout());
+            Ok(())
+        }
+        Command::Man { out } => man(out),
         Command::Config {
             action: ConfigAction::Print { config },
         } => {

@@ -26,6 +26,19 @@ pub fn write_csv<const N: usize>(path: &Path, rows: &[LogRow<N>]) -> Result<()> 
     Ok(())
 }
 
+/// Whether `name` is a file `sim` writes into its output folder (what `sim --clean` removes).
+pub fn owns(name: &str) -> bool {
+    let laws = ["robust", "baseline"];
+    name == "summary.json"
+        || laws.iter().any(|l| {
+            name == format!("{l}.csv")
+                || name == format!("{l}.csv.partial")
+                || ["states", "error_friction", "bounds"]
+                    .iter()
+                    .any(|p| name == format!("{l}_{p}.png"))
+        })
+}
+
 /// The summary as JSON (`rms_error_after_2s_rad` is null when the run has no period after 2 s).
 pub fn summary_json(law: LawKind, s: &RunSummary) -> serde_json::Value {
     serde_json::json!({

@@ -199,6 +199,30 @@ impl Instance {
         format!("fuzzyloop.{}.{}", self.name, role.as_str())
     }
 
+    /// The instances that have iceoryx2 services on this machine (service discovery of
+    /// `fuzzyloop/<instance>/…`), sorted, each with its service names. An instance whose
+    /// processes all died may still be listed until a new node cleans up after it: check
+    /// [`Instance::running`].
+    pub fn discover() -> Vec<(Instance, Vec<String>)> {
+        set_log_level(LogLevel::Error);
+        let mut found: std::collections::BTreeMap<String, Vec<String>> = Default::default();
+        let _ = Svc::list(Config::global_config(), |s| {
+            let name = s.static_details.name().as_str().to_string();
+            let inst = name
+                .strip_prefix("fuzzyloop/")
+                .and_then(|rest| rest.split_once('/'))
+                .map(|(i, _)| i.to_string());
+            if let Some(i) = inst {
+                found.entry(i).or_default().push(name);
+            }
+            CallbackProgression::Continue
+        });
+        found
+            .into_iter()
+            .filter_map(|(name, services)| Instance::new(&name).ok().map(|i| (i, services)))
+            .collect()
+    }
+
     /// PID of a live process holding `role` in this instance, if any.
     pub fn running(&self, role: Role) -> Option<i32> {
         let want = self.node_name(role);
