@@ -1,0 +1,403 @@
+//! A tool people script and trust (issue 15), checked on real runs of the three processes
+//! over iceoryx2: `report.json` holds the printed figures, thresholds fail a run with the
+//! reason, SIGINT ends a run with the report of what ran, the logger's segments lose no row
+//! and a restarted logger never overwrites one, role logs carry no colour codes, `sim` and
+//! `bench` do not mix results into a used folder, completions and man pages generate, and
+//! durations need a unit on the command line.
+
+mod common;
+
+use common::*;
+use fuzzyloop_services::summary::{self, LoggerSummary, PlantSummary};
+use serde_json::Value;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+const T: Duration = Duration::from_secs(90);
+
+fn fl() -> Command {
+    Command::new(bin("fuzzyloop"))
+}
+
+/// The report line whose label is `label` (two-space indent, label padded to 21 columns).
+fn line<'a>(report: &'a str, label: &str) -> &'a str {
+    report
+        .lines()
+        .find(|l| l.starts_with(&format!("  {label:<21} ")))
+        .unwrap_or_else(|| panic!("no line {label:?} in\n{report}"))
+}
+
+fn us(v: &Value) -> String {
+    format!("{:.1}", v.as_u64().unwrap() as f64 / 1000.0)
+}
+
+#[test]
+fn report_json_holds_the_printed_figures_and_thresholds_pass_or_fail_with_the_reason() {
+    let dir = Scratch::new("rjson");
+    // A passing run (generous limits): exit 0, "passed", and every printed figure is the
+    // file's.
+    let inst = instance("rjson");
+    let out = run_ok(
+        loop_run(&bin("fuzzyloop"), &inst, "2500ms", &dir.path().join("a")).args([
+            "--max-misses",
+            "1000000",
+            "--max-rms",
+            "1",
+            "--max-response-p99",
+            "10s",
+        ]),
+        T,
+    );
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    let run_dir = run_dir_in(&dir.path().join("a"));
+    let j = read_json(&run_dir.join("report.json"));
+    assert_eq!(j["schema"], 1);
+    assert_eq!(j["instance"], inst.as_str());
+    assert_eq!(j["law"], "robust");
+    assert_eq!(j["config_sha256"].as_str().unwrap().len(), 64);
+    assert!(j["machine"]["cpus"].as_u64().unwrap() >= 1);
+    assert!(!j["machine"]["kernel"].as_str().unwrap().is_empty());
+    assert!(j["build"]["build_id"].as_str().unwrap().starts_with("0."));
+    assert_eq!(j["interrupted"], false);
+    assert_eq!(
+        line(&text, "ticks"),
+        format!("  ticks                 {} of 2500 planned", j["ticks"])
+    );
+    let rms = j["tracking"]["rms_error_after_2s"].as_f64().unwrap();
+    assert_eq!(
+        line(&text, "tracking RMS error"),
+        format!(
+            "  tracking RMS error    {rms:.4e} rad after 2 s ({} periods)",
+            j["tracking"]["periods_after_2s"]
+        )
+    );
+    let d = &j["deadlines"];
+    assert_eq!(
+        line(&text, "deadline misses"),
+        format!(
+            "  deadline misses       {} (max consecutive {}, safe-state entries {})",
+            d["misses"], d["max_consecutive"], d["safe_state_entries"]
+        )
+    );
+    let r = &j["latency_ns"]["response"];
+    assert_eq!(
+        line(&text, "controller response"),
+        format!(
+            "  controller response   p50 {} us  p99 {} us  p99.9 {} us  max {} us  (state published -> command at plant)",
+            us(&r["p50"]), us(&r["p99"]), us(&r["p99_9"]), us(&r["max"])
+        )
+    );
+    let g = &j["logged"];
+    assert_eq!(
+        line(&text, "samples logged"),
+        format!(
+            "  samples logged        states {} (lost {}), commands {} (lost {}), rows {}",
+            g["states"], g["states_lost"], g["commands"], g["commands_lost"], g["rows"]
+        )
+    );
+    // The file's figures are the summaries' (one source).
+    let plant: PlantSummary = summary::read(&run_dir.join("plant.json")).unwrap();
+    assert_eq!(j["ticks"].as_u64(), Some(plant.ticks));
+    assert_eq!(d["misses"].as_u64(), Some(plant.deadline_misses));
+    assert_eq!(r["p99"].as_u64(), Some(plant.latency_ns.response.p99));
+    assert_eq!(
+        j["log_files"][0].as_str().unwrap(),
+        run_dir.join("log.csv").display().to_string()
+    );
+    assert_eq!(line(&text, "thresholds"), "  thresholds            passed");
+    assert_eq!(j["breaches"].as_array().unwrap().len(), 0);
+
+    // A failing run printed as JSON: exit 3, the reasons name the limit and the measured
+    // value, and stdout is the file.
+    let inst = instance("rfail");
+    let out = run(
+        loop_run(&bin("fuzzyloop"), &inst, "2500ms", &dir.path().join("b")).args([
+            "--json",
+            "--max-rms",
+            "1e-12",
+            "--max-response-p99",
+            "1ns",
+        ]),
+        T,
+    );
+    assert_eq!(out.status.code(), Some(3), "{}", stderr(&out));
+    let run_dir = run_dir_in(&dir.path().join("b"));
+    let file = std::fs::read_to_string(run_dir.join("report.json")).unwrap();
+    assert_eq!(String::from_utf8_lossy(&out.stdout), file);
+    let j: Value = serde_json::from_str(&file).unwrap();
+    let rms = j["tracking"]["rms_error_after_2s"].as_f64().unwrap();
+    let p99 = us(&j["latency_ns"]["response"]["p99"]);
+    let err = stderr(&out);
+    for want in [
+        format!("--max-rms 1e-12: tracking RMS error {rms:.4e} rad after 2 s"),
+        format!("--max-response-p99 1ns: controller response p99 {p99} us"),
+    ] {
+        assert!(err.contains(&want), "{want:?} not in {err}");
+        assert!(
+            j["breaches"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .any(|b| b.as_str() == Some(want.as_str())),
+            "{want:?} not in {}",
+            j["breaches"]
+        );
+    }
+}
+
+#[test]
+fn sigint_ends_a_run_with_the_report_of_what_ran() {
+    let dir = Scratch::new("sigint");
+    let inst = instance("sigint");
+    let sup = Guarded::spawn(&mut loop_run(&bin("fuzzyloop"), &inst, "30s", dir.path()));
+    // Wait for the plant to tick, then Ctrl-C the supervisor alone (a terminal would signal
+    // the whole group; the services handle SIGINT as SIGTERM either way).
+    let start = Instant::now();
+    while !std::fs::read_dir(dir.path())
+        .unwrap()
+        .flatten()
+        .any(|e| e.path().join("plant.ready").exists())
+    {
+        assert!(start.elapsed() < T, "plant never became ready");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(1500));
+    sup.signal(libc::SIGINT);
+    let out = sup.wait(T);
+    assert_eq!(out.status.code(), Some(130), "{}", stderr(&out));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("(interrupted: figures of what ran)"),
+        "{text}"
+    );
+    let j = read_json(&run_dir_in(dir.path()).join("report.json"));
+    assert_eq!(j["interrupted"], true);
+    let ticks = j["ticks"].as_u64().unwrap();
+    assert!(ticks > 500 && ticks < 30_000, "{ticks}");
+    assert_eq!(j["planned_ticks"].as_u64(), Some(30_000));
+    assert_eq!(
+        line(&text, "ticks"),
+        format!("  ticks                 {ticks} of 30000 planned")
+    );
+    assert!(
+        stderr(&out).contains(&format!(
+            "interrupted by SIGINT after {ticks} of 30000 ticks"
+        )),
+        "{}",
+        stderr(&out)
+    );
+}
+
+#[test]
+fn rotated_segments_hold_every_row_once_and_role_logs_have_no_colour_codes() {
+    let dir = Scratch::new("rotate");
+    let cfg = dir.path().join("rotate.toml");
+    std::fs::write(&cfg, "[logging]\nrotate_size = 65536\n").unwrap();
+    let inst = instance("rotate");
+    let out_dir = dir.path().join("runs");
+    let out = run_ok(
+        loop_run(&bin("fuzzyloop"), &inst, "3s", &out_dir)
+            .arg("--config")
+            .arg(&cfg),
+        T,
+    );
+    let run_dir = run_dir_in(&out_dir);
+    let segments = fuzzyloop_engine::log_segments(&run_dir).unwrap();
+    assert!(segments.len() >= 5, "{segments:?}");
+    let header = fuzzyloop_engine::log_header::<1>(true);
+    for s in &segments {
+        let text = std::fs::read_to_string(s).unwrap();
+        assert!(text.starts_with(&format!("{header}\n")), "{}", s.display());
+        assert!(text.ends_with('\n'), "{} ends in half a row", s.display());
+        assert!(
+            text.len() < 65536 + 1024,
+            "{} is {} bytes",
+            s.display(),
+            text.len()
+        );
+    }
+    let rows = fuzzyloop_engine::read_run_log::<1>(&run_dir).unwrap();
+    let plant: PlantSummary = summary::read(&run_dir.join("plant.json")).unwrap();
+    let logger: LoggerSummary = summary::read(&run_dir.join("logger.json")).unwrap();
+    // Rows across segments = ticks, in order, no period missing or twice.
+    assert_eq!(rows.len() as u64, plant.ticks);
+    assert_eq!(logger.rows, plant.ticks);
+    assert!(rows.iter().enumerate().all(|(i, r)| r.k == i as u64));
+    let listed: Vec<String> = segments.iter().map(|p| p.display().to_string()).collect();
+    assert_eq!(logger.segments, listed);
+    let report = read_json(&run_dir.join("report.json"));
+    assert_eq!(report["log_files"], serde_json::json!(listed));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(
+        text.lines().filter(|l| l.starts_with("  log   ")).count(),
+        segments.len(),
+        "{text}"
+    );
+    for role in ["plant", "controller", "logger"] {
+        let log = std::fs::read(run_dir.join(format!("{role}.log"))).unwrap();
+        assert!(!log.is_empty(), "{role}.log is empty");
+        assert!(!log.contains(&0x1b), "{role}.log has ANSI escape bytes");
+    }
+}
+
+#[test]
+fn a_logger_restarted_in_its_run_dir_starts_a_new_segment() {
+    let dir = Scratch::new("relog");
+    let inst = instance("relog");
+    let logger = |n: usize| {
+        let ready = dir.path().join("logger.ready");
+        let _ = std::fs::remove_file(&ready);
+        let g = Guarded::spawn(
+            role_cmd("logger")
+                .args(["--instance", &inst, "--run-dir"])
+                .arg(dir.path()),
+        );
+        wait_for_file(&ready, T);
+        g.signal(libc::SIGTERM);
+        let out = g.wait(T);
+        assert!(out.status.success(), "logger {n}: {}", stderr(&out));
+        summary::read::<LoggerSummary>(&dir.path().join("logger.json")).unwrap()
+    };
+    let first = logger(1);
+    assert_eq!(
+        first.segments,
+        [dir.path().join("log.csv").display().to_string()]
+    );
+    let before = std::fs::read(dir.path().join("log.csv")).unwrap();
+    let second = logger(2);
+    assert_eq!(
+        second.segments,
+        [dir.path().join("log-2.csv").display().to_string()]
+    );
+    assert_eq!(std::fs::read(dir.path().join("log.csv")).unwrap(), before);
+    // A gap is never filled: with log-2 removed and log-3 present the next is log-4.
+    std::fs::remove_file(dir.path().join("log-2.csv")).unwrap();
+    std::fs::copy(dir.path().join("log.csv"), dir.path().join("log-3.csv")).unwrap();
+    let third = logger(3);
+    assert_eq!(
+        third.segments,
+        [dir.path().join("log-4.csv").display().to_string()]
+    );
+}
+
+#[test]
+fn sim_and_bench_refuse_a_used_folder_and_sim_clean_removes_only_its_files() {
+    let dir = Scratch::new("used");
+    let out = dir.path();
+    std::fs::write(out.join("robust.csv"), "stale\n").unwrap();
+    std::fs::write(out.join("notes.txt"), "mine\n").unwrap();
+    let r = run(fl().args(["sim", "--no-plots", "--out"]).arg(out), T);
+    assert_eq!(r.status.code(), Some(2), "{}", stderr(&r));
+    assert!(
+        stderr(&r).contains("is not empty") && stderr(&r).contains("--clean"),
+        "{}",
+        stderr(&r)
+    );
+    assert_eq!(
+        std::fs::read_to_string(out.join("robust.csv")).unwrap(),
+        "stale\n"
+    );
+    let r = run_ok(
+        fl().args(["sim", "--no-plots", "--clean", "--out"])
+            .arg(out),
+        T,
+    );
+    assert!(
+        String::from_utf8_lossy(&r.stdout)
+            .contains(&format!("removed {}", out.join("robust.csv").display())),
+        "{}",
+        String::from_utf8_lossy(&r.stdout)
+    );
+    assert_eq!(
+        std::fs::read_to_string(out.join("notes.txt")).unwrap(),
+        "mine\n"
+    );
+    let csv = std::fs::read_to_string(out.join("robust.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 10_001);
+    // The benches refuse before running anything.
+    for args in [
+        vec![
+            "bench",
+            "jitter",
+            "--duration",
+            "1s",
+            "--rounds",
+            "1",
+            "--out",
+        ],
+        vec!["bench", "ipc", "--iterations", "10", "--out"],
+    ] {
+        let started = Instant::now();
+        let r = run(fl().args(&args).arg(out), T);
+        assert_eq!(r.status.code(), Some(2), "{args:?}: {}", stderr(&r));
+        assert!(stderr(&r).contains("--append"), "{}", stderr(&r));
+        assert!(started.elapsed() < Duration::from_secs(5));
+    }
+    // Their default folder is not the checkout's docs/results.
+    let help = run_ok(fl().args(["bench", "jitter", "--help"]), T);
+    let help = String::from_utf8_lossy(&help.stdout);
+    assert!(help.contains("[default: bench-out]"), "{help}");
+}
+
+#[test]
+fn completions_and_man_pages_generate() {
+    for shell in ["bash", "zsh", "fish", "elvish", "powershell"] {
+        let out = run_ok(fl().args(["completions", shell]), T);
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            text.contains("max-response-p99") && text.contains("completions"),
+            "{shell}: {}",
+            &text[..text.len().min(300)]
+        );
+    }
+    let page = run_ok(fl().arg("man"), T);
+    let page = String::from_utf8_lossy(&page.stdout);
+    assert!(page.contains(".TH fuzzyloop 1"), "{page}");
+    let dir = Scratch::new("man");
+    let out = run_ok(fl().args(["man", "--out"]).arg(dir.path()), T);
+    let listed = String::from_utf8_lossy(&out.stdout);
+    for name in [
+        "fuzzyloop.1",
+        "fuzzyloop-run.1",
+        "fuzzyloop-bench-jitter.1",
+        "fuzzyloop-status.1",
+    ] {
+        let p = dir.path().join(name);
+        assert!(listed.contains(&p.display().to_string()), "{listed}");
+        let text = std::fs::read_to_string(&p).unwrap();
+        assert!(text.contains(".TH"), "{name}");
+    }
+    let run_page = std::fs::read_to_string(dir.path().join("fuzzyloop-run.1")).unwrap();
+    assert!(run_page.contains("max\\-misses"), "{run_page}");
+}
+
+#[test]
+fn durations_need_a_unit_on_the_command_line_and_read_the_same_in_the_config_file() {
+    let r = run(fl().args(["run", "--quiet", "--duration", "5"]), T);
+    assert_eq!(r.status.code(), Some(2), "{}", stderr(&r));
+    assert!(
+        stderr(&r).contains("give a unit, e.g. 5s"),
+        "{}",
+        stderr(&r)
+    );
+    let r = run(fl().args(["run", "--controller", "both"]), T);
+    assert_eq!(r.status.code(), Some(2), "{}", stderr(&r));
+    assert!(
+        stderr(&r).contains("[possible values: robust, baseline]"),
+        "{}",
+        stderr(&r)
+    );
+    let dir = Scratch::new("dur");
+    let f = dir.path().join("d.toml");
+    std::fs::write(&f, "[timing]\nperiod = \"1ms\"\nduration = \"2.5s\"\n").unwrap();
+    let out = run_ok(fl().args(["config", "print", "--config"]).arg(&f), T);
+    let toml = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        toml.contains("period = 0.001\n") && toml.contains("duration = 2.5\n"),
+        "{toml}"
+    );
+    std::fs::write(&f, "[timing]\nduration = \"5 parsecs\"\n").unwrap();
+    let r = run(fl().args(["config", "check"]).arg(&f), T);
+    assert_eq!(r.status.code(), Some(2), "{}", stderr(&r));
+    assert!(stderr(&r).contains("duration"), "{}", stderr(&r));
+}
