@@ -263,7 +263,9 @@ fn role_pids(inst: &Instance) -> Vec<(&'static str, Option<i32>)> {
 /// `status --list`: the instances iceoryx2's service discovery finds, with their processes.
 pub fn list(json: bool) -> Result<()> {
     let found = Instance::discover();
-    let rows: Vec<(String, Vec<(&str, Option<i32>)>, usize)> = found
+    // (instance, role PIDs, number of services)
+    type Row<'a> = (String, Vec<(&'a str, Option<i32>)>, usize);
+    let rows: Vec<Row> = found
         .iter()
         .map(|(i, services)| (i.name().to_string(), role_pids(i), services.len()))
         .collect();

@@ -716,10 +716,14 @@ pub fn write_run_plots<const N: usize>(
     Ok(out)
 }
 
+/// The points (t_k, value at row k) of the rows whose plant flags have a bit set.
+type Flagged<'a, const N: usize> =
+    dyn Fn(u32, &dyn Fn(&LogRow<N>) -> Option<f64>) -> Vec<(f64, f64)> + 'a;
+
 /// Deadline-miss and safe-state markers on a curve (`at` gives the curve's value at a row);
 /// none when the run had none (no empty legend entries).
 fn event_markers<'a, const N: usize>(
-    flagged: &dyn Fn(u32, &dyn Fn(&LogRow<N>) -> Option<f64>) -> Vec<(f64, f64)>,
+    flagged: &Flagged<N>,
     at: &'a dyn Fn(&LogRow<N>) -> Option<f64>,
 ) -> Vec<Series> {
     let mut out = Vec::new();

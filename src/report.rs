@@ -349,9 +349,9 @@ impl RunReport {
                 plant_faults: p.plant_faults,
             },
             latency_ns: Latencies {
-                response: p.latency_ns.response.clone(),
-                wakeup: p.latency_ns.wakeup.clone(),
-                controller_compute: c.latency_ns.compute.clone(),
+                response: p.latency_ns.response,
+                wakeup: p.latency_ns.wakeup,
+                controller_compute: c.latency_ns.compute,
             },
             logged: Logged {
                 states: l.states_received,
