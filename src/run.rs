@@ -282,6 +282,12 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
             }
             for p in procs.iter_mut() {
                 if let Some(st) = p.child.try_wait()? {
+                    // Ctrl-C in a terminal reaches the children too: their exit is the
+                    // interruption's, not a failure.
+                    if received(&term).is_some() {
+                        bar.finish_and_clear();
+                        return Ok(());
+                    }
                     if p.role == "plant" && st.success() {
                         bar.finish_and_clear();
                         return Ok(());

@@ -401,3 +401,56 @@ fn durations_need_a_unit_on_the_command_line_and_read_the_same_in_the_config_fil
     assert_eq!(r.status.code(), Some(2), "{}", stderr(&r));
     assert!(stderr(&r).contains("duration"), "{}", stderr(&r));
 }
+
+#[test]
+fn status_lists_running_instances_and_watches_one_until_its_plant_stops() {
+    let dir = Scratch::new("watch");
+    let inst = instance("watch");
+    let sup = Guarded::spawn(&mut loop_run(&bin("fuzzyloop"), &inst, "3s", dir.path()));
+    // The instance appears in --list once its services exist.
+    let start = Instant::now();
+    let listed = loop {
+        let out = run(fl().args(["status", "--list", "--json"]), T);
+        let v: Value = serde_json::from_slice(&out.stdout).unwrap_or(Value::Null);
+        if let Some(e) = v
+            .as_array()
+            .and_then(|a| a.iter().find(|e| e["instance"] == inst.as_str()))
+        {
+            if e["pids"]["plant"].is_number() {
+                break e.clone();
+            }
+        }
+        assert!(start.elapsed() < T, "{inst} never listed");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert_eq!(listed["running"], true, "{listed}");
+    // --watch prints one JSON object per line until the plant has stopped, then exits 0.
+    let out = run_ok(
+        fl().args([
+            "status",
+            "--watch",
+            "--interval",
+            "200ms",
+            "--json",
+            "--instance",
+            &inst,
+        ]),
+        T,
+    );
+    let ticks: Vec<u64> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| {
+            serde_json::from_str::<Value>(l).unwrap()["ticks"]
+                .as_u64()
+                .unwrap()
+        })
+        .collect();
+    assert!(ticks.len() >= 4, "{ticks:?}");
+    assert!(ticks.windows(2).all(|w| w[0] <= w[1]), "{ticks:?}");
+    assert!(
+        stderr(&out).contains("the plant has stopped"),
+        "{}",
+        stderr(&out)
+    );
+    assert!(sup.wait(T).status.success());
+}
