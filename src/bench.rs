@@ -605,7 +605,7 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
             x_label: "t [s]",
             y_label: "us",
             series: vec![
-                Series::new("response", series, BLUE),
+                Series::new("response", series, BLUE).thin(),
                 // Misses are events: one marker each, not a line joining the first to the last.
                 Series::markers(
                     format!("deadline miss ({})", miss_marks.len()),

@@ -60,7 +60,7 @@ macro_rules! draw_chart {
             let points = s.points.iter().copied().filter($keep);
             let drawn = match s.kind {
                 SeriesKind::Line => chart
-                    .draw_series(LineSeries::new(points, color.stroke_width(2)))
+                    .draw_series(LineSeries::new(points, color.stroke_width(s.width)))
                     .map_err(|e| anyhow!("{e}"))?,
                 SeriesKind::Dashed => chart
                     .draw_series(DashedLineSeries::new(points, 8, 6, color.stroke_width(2)))
@@ -132,6 +132,8 @@ pub struct Series {
     pub points: Vec<(f64, f64)>,
     pub color: RGBColor,
     pub kind: SeriesKind,
+    /// Line width [px]: 2, or 1 for jagged data (thick zig-zags grow miter spikes).
+    pub width: u32,
 }
 
 impl Series {
@@ -142,7 +144,14 @@ impl Series {
             points,
             color,
             kind: SeriesKind::Line,
+            width: 2,
         }
+    }
+
+    /// The same, drawn 1 px wide (latency per period: a thick zig-zag draws spikes past the
+    /// axis at its sharp turns).
+    pub fn thin(self) -> Self {
+        Self { width: 1, ..self }
     }
 
     /// Markers, one per point.
@@ -208,12 +217,12 @@ fn bounds(panel: &Panel) -> (f64, f64, f64, f64) {
             x0,
             x1,
             y0 / 1.5,
-            y1 * 10f64.powf(decades * 0.12 * legend_rows + 0.1),
+            y1 * 10f64.powf(decades * 0.2 * legend_rows + 0.1),
         )
     } else {
         let span = (y1 - y0).max(y1.abs().max(y0.abs()) * 1e-3).max(1e-12);
         let pad = span * 0.05;
-        (x0, x1, y0 - pad, y1 + pad + span * 0.12 * legend_rows)
+        (x0, x1, y0 - pad, y1 + pad + span * 0.2 * legend_rows)
     }
 }
 
@@ -664,15 +673,31 @@ pub fn write_run_plots<const N: usize>(
             BLACK,
         )
     };
-    let mut response = vec![
-        Series::new(
-            "command published (t_cmd_pub - t_k)",
-            us_since_tick(|t| t.t_cmd_pub_ns),
-            GREEN,
-        ),
+    // One line per run of periods with a command: a miss is a gap, not a line across it.
+    let mut response: Vec<Series> = Vec::new();
+    for run in rows.split(|r| r.timing.and_then(|t| t.t_cmd_pub_ns).is_none()) {
+        if run.is_empty() {
+            continue;
+        }
+        let label = if response.is_empty() {
+            "command published (t_cmd_pub - t_k)"
+        } else {
+            ""
+        };
+        let points = bucket_max(
+            run.iter().filter_map(|r| {
+                let t = r.timing?;
+                let v = t.t_cmd_pub_ns?;
+                Some((r.t, (v.saturating_sub(t.t_tick_ns) as f64 / 1e3).max(1.0)))
+            }),
+            col.every,
+        );
+        response.push(Series::new(label, points, GREEN).thin());
+    }
+    response.extend([
         deadline(),
         Series::markers(format!("deadline miss ({})", misses.len()), misses, RED),
-    ];
+    ]);
     if !safe.is_empty() {
         response.push(Series::markers(
             format!("safe state ({} periods)", safe.len()),
@@ -685,7 +710,8 @@ pub fn write_run_plots<const N: usize>(
             "tick wake-up (t_wake - t_k)",
             us_since_tick(|t| Some(t.t_wake_ns)),
             BLUE,
-        ),
+        )
+        .thin(),
         deadline(),
     ];
     let p = dir.join(format!("{name}_latency.png"));
