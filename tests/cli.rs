@@ -215,7 +215,8 @@ fn a_sim_shorter_than_2s_says_it_has_no_error_figure() {
             .args(["sim", "--no-plots", "--config"])
             .arg(&cfg)
             .arg("--out")
-            .arg(dir.path()),
+            // A folder of its own: sim refuses one that holds the config file.
+            .arg(dir.path().join("out")),
         T,
     );
     let stdout = String::from_utf8_lossy(&out.stdout);
@@ -225,7 +226,7 @@ fn a_sim_shorter_than_2s_says_it_has_no_error_figure() {
     );
     assert!(!stdout.contains("NaN"), "{stdout}");
     assert!(!stdout.contains("baseline / robust"), "{stdout}");
-    let s = read_json(&dir.path().join("summary.json"));
+    let s = read_json(&dir.path().join("out").join("summary.json"));
     for law in ["baseline", "robust"] {
         assert!(s[law]["rms_error_after_2s_rad"].is_null(), "{}", s[law]);
         assert_eq!(s[law]["periods_after_2s"].as_u64(), Some(0));
