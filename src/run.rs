@@ -1,33 +1,18 @@
 //! `fuzzyloop run`: start logger, controller and plant as three processes on one instance,
 //! supervise them, stop them, and print one report.
 
+use crate::plot::PlotTitle;
+use crate::report::{Inputs, RunReport};
 use anyhow::{bail, Context, Result};
 use fuzzyloop_config::{Config, LawKind};
-use fuzzyloop_engine::{read_log, with_dof, DofVisitor, RunSummary};
+use fuzzyloop_engine::{log_segments, read_run_log, with_dof, DofVisitor, RunSummary};
 use fuzzyloop_ipc::{Instance, Role};
-use fuzzyloop_rt::Percentiles;
+use fuzzyloop_services::common::ExitStatusError;
 use fuzzyloop_services::summary::{self, ControllerSummary, LoggerSummary, PlantSummary};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::atomic::Ordering;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
-
-/// How often `run` restarts a logger that died while the loop ran.
-const MAX_LOGGER_RESTARTS: usize = 3;
-
-/// The newest log file of a run directory (log.csv, log-2.csv, …: the one a logger wrote last).
-fn newest_log(run_dir: &Path) -> Option<PathBuf> {
-    (1..10_000)
-        .map(|i| {
-            run_dir.join(if i == 1 {
-                "log.csv".to_string()
-            } else {
-                format!("log-{i}.csv")
-            })
-        })
-        .take_while(|p| p.exists())
-        .last()
-}
 
 /// Options of one supervised run.
 pub struct RunOptions {
@@ -38,7 +23,17 @@ pub struct RunOptions {
     pub quiet: bool,
     /// Print the report (the benchmark reads the summaries itself).
     pub report: bool,
+    /// Print the report as JSON instead of text.
+    pub json: bool,
+    /// Pass/fail limits (exit 3 when one is breached).
+    pub thresholds: crate::report::Thresholds,
 }
+
+/// How often `run` restarts a logger that died while the loop ran.
+const MAX_LOGGER_RESTARTS: usize = 3;
+
+/// Exit status of a run that breached a `--max-…` threshold (README, "Exit status").
+pub const EXIT_THRESHOLD: u8 = 3;
 
 struct Proc {
     role: &'static str,
@@ -131,12 +126,7 @@ fn spawn_as(
     Ok(Proc { role, child })
 }
 
-fn wait_ready(
-    p: &mut Proc,
-    run_dir: &Path,
-    timeout: Duration,
-    term: &std::sync::atomic::AtomicBool,
-) -> Result<()> {
+fn wait_ready(p: &mut Proc, run_dir: &Path, timeout: Duration, term: &AtomicUsize) -> Result<()> {
     wait_marker(p, &format!("{}.log", p.role), run_dir, timeout, term)
 }
 
@@ -145,7 +135,7 @@ fn wait_marker(
     log_name: &str,
     run_dir: &Path,
     timeout: Duration,
-    term: &std::sync::atomic::AtomicBool,
+    term: &AtomicUsize,
 ) -> Result<()> {
     let marker = run_dir.join(format!("{}.ready", p.role));
     let start = Instant::now();
@@ -157,8 +147,8 @@ fn wait_marker(
                 tail(&run_dir.join(log_name), 10)
             );
         }
-        if term.load(Ordering::Relaxed) {
-            bail!("interrupted");
+        if let Some(sig) = received(term) {
+            return Err(interrupted(sig, "during start-up, before the loop ran").into());
         }
         if start.elapsed() > timeout {
             bail!(
@@ -178,63 +168,63 @@ pub struct Summaries {
     pub plant: PlantSummary,
     pub controller: ControllerSummary,
     /// What the loggers logged, together (a logger restarted by the supervisor writes its own
-    /// file and summary).
+    /// segments and summary).
     pub logger: LogAccount,
 }
 
-/// The logging of a run across all its loggers, counted from the files themselves: a logger
-/// killed before its summary still left its rows.
+/// The logging of a run across all its loggers, counted from the segments themselves: a
+/// logger killed before its summary still left its rows.
 #[derive(Debug, Default)]
 pub struct LogAccount {
-    /// The log files in order, with their complete data rows.
+    /// The log segments in order, with their complete data rows.
     pub files: Vec<(PathBuf, u64)>,
-    /// Rows in all files.
+    /// Rows in all segments.
     pub rows: u64,
-    /// States received by the loggers that wrote a summary.
-    pub states_received: u64,
-    /// States lost: published by the plant and in no log file (exact, across restarts).
+    /// States lost: published by the plant and in no segment (exact, across restarts).
     pub states_lost: u64,
     /// Commands received / lost (gaps) by the loggers that wrote a summary.
     pub commands_received: u64,
     pub commands_lost: u64,
+    /// Commands the loggers refused (future periods, wrong quote, duplicates).
+    pub refused_commands: u64,
     /// Loggers that left no summary (killed).
     pub without_summary: usize,
-    /// Summaries of the loggers, in file order.
+    /// Summaries of the loggers, in segment order.
     pub summaries: Vec<LoggerSummary>,
 }
 
 impl LogAccount {
     fn read(run_dir: &Path, states_published: u64) -> Result<Self> {
         let mut a = Self::default();
-        for i in 1..10_000 {
-            let (log, name) = if i == 1 {
-                ("log.csv".to_string(), "logger".to_string())
-            } else {
-                (format!("log-{i}.csv"), format!("logger-{i}"))
-            };
-            let log = run_dir.join(log);
-            if !log.exists() {
-                break;
-            }
+        let segments = log_segments(run_dir)?;
+        if segments.is_empty() {
+            bail!("{} has no log (log.csv)", run_dir.display());
+        }
+        for log in segments {
             let text =
                 std::fs::read(&log).with_context(|| format!("cannot read {}", log.display()))?;
             // Complete rows only: lines ended by a newline, after the header.
             let rows = (text.iter().filter(|&&b| b == b'\n').count() as u64).saturating_sub(1);
             a.rows += rows;
-            a.files.push((log, rows));
-            let sp = run_dir.join(format!("{name}.json"));
+            // Each logger's summary is named after its first segment.
+            let sp = run_dir.join(format!(
+                "{}.json",
+                fuzzyloop_services::logger::summary_name(&log)
+            ));
             if sp.exists() {
                 let s: LoggerSummary = summary::read(&sp)?;
-                a.states_received += s.states_received;
                 a.commands_received += s.commands_received;
                 a.commands_lost += s.commands_lost;
+                a.refused_commands += s.refused_commands;
                 a.summaries.push(s);
-            } else {
+            } else if !a
+                .summaries
+                .iter()
+                .any(|s| s.segments.iter().any(|p| Path::new(p) == log))
+            {
                 a.without_summary += 1;
             }
-        }
-        if a.files.is_empty() {
-            bail!("{} has no log (log.csv)", run_dir.display());
+            a.files.push((log, rows));
         }
         a.states_lost = states_published.saturating_sub(a.rows);
         Ok(a)
@@ -253,6 +243,13 @@ impl Summaries {
     }
 }
 
+/// The last log segment of a run directory (the one a logger wrote last).
+fn newest_log(run_dir: &Path) -> Option<PathBuf> {
+    log_segments(run_dir)
+        .ok()
+        .and_then(|v| v.into_iter().last())
+}
+
 /// A JSON file without a schema of ours (the plant's histogram buckets, cyclictest's output).
 pub fn read_json(path: &Path) -> Result<serde_json::Value> {
     let text =
@@ -260,22 +257,34 @@ pub fn read_json(path: &Path) -> Result<serde_json::Value> {
     serde_json::from_str(&text).with_context(|| format!("{} is not valid JSON", path.display()))
 }
 
-/// A latency in us with one decimal, "-" when nothing was recorded.
-fn us(p: &Percentiles, v: fn(&Percentiles) -> u64) -> String {
-    if p.count == 0 {
-        "-".into()
-    } else {
-        format!("{:.1}", v(p) as f64 / 1000.0)
+/// The signal that ended the run, if one did.
+fn received(term: &AtomicUsize) -> Option<i32> {
+    match term.load(Ordering::Relaxed) {
+        0 => None,
+        sig => Some(sig as i32),
     }
 }
 
-/// What the report takes from the log: the figures of merit and, if asked, the plots, for
-/// the n of the run.
+/// The error of an interrupted run: exit 128 + signal, as a shell reports a signal.
+fn interrupted(sig: i32, what: &str) -> ExitStatusError {
+    let name = if sig == libc::SIGINT {
+        "SIGINT"
+    } else {
+        "SIGTERM"
+    };
+    ExitStatusError {
+        code: 128 + sig as u8,
+        message: format!("interrupted by {name} {what}"),
+    }
+}
+
+/// What the report takes from the log (all its segments, in order): the figures of merit
+/// and, if asked, the plots, for the n of the run.
 struct LogReport<'a> {
-    log: &'a Path,
     run_dir: &'a Path,
     law: LawKind,
     plots: bool,
+    title: PlotTitle,
 }
 
 /// The log's summary, and the plots written (or why not).
@@ -284,10 +293,10 @@ type LogFigures = (RunSummary, Option<Result<Vec<PathBuf>>>);
 impl DofVisitor for LogReport<'_> {
     type Output = Result<LogFigures>;
     fn visit<const N: usize>(self) -> Result<LogFigures> {
-        let rows = read_log::<N>(self.log)?;
-        let plots = self
-            .plots
-            .then(|| crate::plot::write_log_plots(self.run_dir, "run", &rows, self.law));
+        let rows = read_run_log::<N>(self.run_dir)?;
+        let plots = self.plots.then(|| {
+            crate::plot::write_run_plots(self.run_dir, "run", &rows, self.law, &self.title)
+        });
         Ok((RunSummary::from_rows(&rows), plots))
     }
 }
@@ -325,10 +334,12 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
     std::fs::write(&cfg_path, cfg.to_toml_string())
         .with_context(|| format!("cannot write {}", cfg_path.display()))?;
 
-    let term = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    // The signal number, so the exit status can say which (130 for SIGINT, 143 for SIGTERM).
+    let term = std::sync::Arc::new(AtomicUsize::new(0));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, std::sync::Arc::clone(&term))?;
+        signal_hook::flag::register_usize(sig, std::sync::Arc::clone(&term), sig as usize)?;
     }
+    let started_at = std::time::SystemTime::now();
     let mut args = vec![
         "--config".to_string(),
         cfg_path.display().to_string(),
@@ -368,12 +379,20 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
             .as_ref()
             .and_then(|n| instance.status_subscriber(n).ok());
         loop {
-            if term.load(Ordering::Relaxed) {
-                bail!("interrupted: stopping all processes");
+            if received(&term).is_some() {
+                // Stopped below like a finished run; the services write their summaries.
+                bar.finish_and_clear();
+                return Ok(());
             }
             let mut logger_died = None;
             for (i, p) in procs.iter_mut().enumerate() {
                 if let Some(st) = p.child.try_wait()? {
+                    // Ctrl-C in a terminal reaches the children too: their exit is the
+                    // interruption's, not a failure.
+                    if received(&term).is_some() {
+                        bar.finish_and_clear();
+                        return Ok(());
+                    }
                     if p.role == "plant" && st.success() {
                         bar.finish_and_clear();
                         return Ok(());
@@ -390,9 +409,9 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
                 }
             }
             if let Some((i, st)) = logger_died {
-                // The loop is healthy: keep it running. Repair the dead logger's file (whole
-                // rows only) and start a new logger, which writes a new file (nothing is
-                // overwritten); after MAX_LOGGER_RESTARTS, go on without one.
+                // The loop is healthy: keep it running. Repair the dead logger's last segment
+                // (whole rows only) and start a new logger, which writes new segments (nothing
+                // is overwritten); after MAX_LOGGER_RESTARTS, go on without one.
                 procs.remove(i);
                 let repaired = newest_log(&run_dir).map(|p| {
                     let rows = fuzzyloop_services::logger::repair_log(&p);
@@ -410,19 +429,12 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
                 );
                 if !logger_given_up && logger_events.len() < MAX_LOGGER_RESTARTS {
                     let n = logger_events.len() + 2;
+                    let log_name = format!("logger-{n}.log");
                     let _ = std::fs::remove_file(run_dir.join("logger.ready"));
-                    let mut p =
-                        spawn_as("logger", &format!("logger-{n}.log"), &exe, &args, &run_dir)?;
-                    let started = wait_marker(
-                        &mut p,
-                        &format!("logger-{n}.log"),
-                        &run_dir,
-                        Duration::from_secs(10),
-                        &term,
-                    );
-                    match started {
+                    let mut p = spawn_as("logger", &log_name, &exe, &args, &run_dir)?;
+                    match wait_marker(&mut p, &log_name, &run_dir, Duration::from_secs(10), &term) {
                         Ok(()) => {
-                            logger_events.push(format!("{what}; restarted (logger-{n}.log)"));
+                            logger_events.push(format!("{what}; restarted ({log_name})"));
                             procs.push(p);
                         }
                         Err(e) => {
@@ -433,7 +445,10 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
                         }
                     }
                 } else {
-                    logger_events.push(format!("{what}; not restarted again (at most {MAX_LOGGER_RESTARTS} restarts); the loop ran on without a logger"));
+                    logger_events.push(format!(
+                        "{what}; not restarted again (at most {MAX_LOGGER_RESTARTS} restarts); the loop ran on without a logger"
+                    ));
+                    logger_given_up = true;
                 }
                 bar.println(format!(
                     "warning: {}",
@@ -474,145 +489,99 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
     })();
     stop_all(&mut procs);
     result?;
+    let signal = received(&term);
     if opts.report {
-        report(&run_dir, cfg, opts.plots, &logger_events)?;
+        let report = report(
+            &run_dir,
+            cfg,
+            &opts,
+            started_at,
+            signal.is_some(),
+            &logger_events,
+        )?;
+        if opts.json {
+            print!("{}", report.to_json());
+        } else {
+            print!("{}", report.to_text());
+        }
+        if let Some(sig) = signal {
+            return Err(interrupted(
+                sig,
+                &format!(
+                    "after {} of {} ticks (report above)",
+                    report.ticks, report.planned_ticks
+                ),
+            )
+            .into());
+        }
+        if !report.breaches.is_empty() {
+            return Err(ExitStatusError {
+                code: EXIT_THRESHOLD,
+                message: format!("run failed its thresholds: {}", report.breaches.join("; ")),
+            }
+            .into());
+        }
+    } else if let Some(sig) = signal {
+        return Err(interrupted(sig, "(no report)").into());
     }
     Ok(run_dir)
 }
 
-fn report(run_dir: &Path, cfg: &Config, plots: bool, logger_events: &[String]) -> Result<()> {
+/// Build the report of a stopped run from its summaries and log, and write report.json.
+fn report(
+    run_dir: &Path,
+    cfg: &Config,
+    opts: &RunOptions,
+    started: std::time::SystemTime,
+    interrupted: bool,
+    logger_events: &[String],
+) -> Result<RunReport> {
     let Summaries {
         plant,
-        controller: ctrl,
+        controller,
         logger,
     } = Summaries::read(run_dir)?;
-    let log = run_dir.join("log.csv");
+    let log_files = log_segments(run_dir).unwrap_or_default();
     // The log is read once, for its n, for the error and the plots; a log that cannot be read
-    // is reported after the rest of the report.
+    // is reported in the report, not as a failure of the run.
     let figures = with_dof(
         cfg.dof(),
         LogReport {
-            log: &log,
             run_dir,
             law: cfg.controller.law,
-            plots,
+            plots: opts.plots,
+            title: PlotTitle {
+                instance: cfg.ipc.instance.clone(),
+                started: humantime::format_rfc3339_seconds(started).to_string(),
+            },
         },
     )
     .map_err(anyhow::Error::from)
     .and_then(|r| r);
-    let r = &plant.latency_ns.response;
-    let w = &plant.latency_ns.wakeup;
-    println!("fuzzyloop run: {}", run_dir.display());
-    println!(
-        "  ticks                 {} of {} planned",
-        plant.ticks, plant.planned_ticks
-    );
-    match &figures {
-        Ok((s, _)) => match s.rms_error_after_2s {
-            Some(rms) => println!(
-                "  tracking RMS error    {rms:.4e} rad after 2 s ({} periods)",
-                s.periods_after_2s
-            ),
-            None => println!(
-                "  tracking RMS error    none: no period after 2 s with a command ({} rows in the log)",
-                s.periods
-            ),
-        },
-        Err(_) => println!("  tracking RMS error    unknown: the log cannot be read (below)"),
-    }
-    println!(
-        "  deadline misses       {} (max consecutive {}, safe-state entries {})",
-        plant.deadline_misses, plant.max_consecutive_misses, plant.safe_state_entries
-    );
-    println!(
-        "  refused samples       plant: {} commands (header {}, non-finite {}, not its controller {}), controller: {} states (header {}, stale {}, off-clock {}, catching up {}, not its plant {}); non-finite states answered with u = 0: {}",
-        plant.refused_header_commands + plant.refused_non_finite_commands + plant.refused_sender_commands,
-        plant.refused_header_commands,
-        plant.refused_non_finite_commands,
-        plant.refused_sender_commands,
-        ctrl.refused_header + ctrl.refused_stale + ctrl.refused_off_clock + ctrl.catching_up + ctrl.refused_foreign,
-        ctrl.refused_header,
-        ctrl.refused_stale,
-        ctrl.refused_off_clock,
-        ctrl.catching_up,
-        ctrl.refused_foreign,
-        ctrl.non_finite_states
-    );
-    println!(
-        "  drive/integrator      {} periods at the drive limit, {} over the substep budget, {} plant faults",
-        plant.drive_limited_periods, plant.substep_budget_periods, plant.plant_faults
-    );
-    println!(
-        "  controller response   p50 {} us  p99 {} us  p99.9 {} us  max {} us  (state published -> command at plant)",
-        us(r, |p| p.p50),
-        us(r, |p| p.p99),
-        us(r, |p| p.p99_9),
-        us(r, |p| p.max)
-    );
-    println!(
-        "  tick wake-up          p50 {} us  p99 {} us  max {} us",
-        us(w, |p| p.p50),
-        us(w, |p| p.p99),
-        us(w, |p| p.max)
-    );
-    let c = &ctrl.latency_ns.compute;
-    println!(
-        "  controller compute    p50 {} us  p99 {} us",
-        us(c, |p| p.p50),
-        us(c, |p| p.p99)
-    );
-    println!(
-        "  samples logged        states {} of {} published (lost {}), commands {} (lost {}), rows {}{}",
-        logger.rows,
-        plant.states_published,
-        logger.states_lost,
-        logger.commands_received,
-        logger.commands_lost,
-        logger.rows,
-        if logger.files.len() > 1 {
-            format!(" in {} files", logger.files.len())
-        } else {
-            String::new()
-        }
-    );
-    for e in logger_events {
-        println!("  warning (logger): {e}");
-    }
-    println!(
-        "  loop allocations      plant {}, controller {} (system allocator calls in the loop body)",
-        plant.loop_allocations, ctrl.loop_allocations
-    );
-    let cpu = |c: Option<usize>| c.map(|c| c.to_string()).unwrap_or_else(|| "any".into());
-    let policy = |p: i32| {
-        if p > 0 {
-            format!("FIFO {p}")
-        } else {
-            "SCHED_OTHER (best effort)".to_string()
-        }
+    let (tracking, plots) = match figures {
+        Ok((s, p)) => (Ok(s), p.map(|p| p.map_err(|e| format!("{e:#}")))),
+        Err(e) => (Err(format!("{e:#}")), None),
     };
-    println!(
-        "  real-time             plant {} cpu {}, controller {} cpu {}",
-        policy(plant.rt.fifo_priority),
-        cpu(plant.rt.cpu),
-        policy(ctrl.rt.fifo_priority),
-        cpu(ctrl.rt.cpu)
-    );
-    for (role, ws) in [
-        ("plant", &plant.rt.warnings),
-        ("controller", &ctrl.rt.warnings),
-    ] {
-        for w in ws {
-            println!("  warning ({role}): {w}");
-        }
-    }
-    println!("  log                   {}", log.display());
-    let (_, plotted) = figures?;
-    match plotted {
-        Some(Ok(paths)) => paths
-            .iter()
-            .for_each(|p| println!("  plot                  {}", p.display())),
-        Some(Err(e)) => println!("  (no plots: {e:#})"),
-        None => {}
-    }
-    Ok(())
+    let config_toml = std::fs::read_to_string(run_dir.join("config.toml"))
+        .unwrap_or_else(|_| cfg.to_toml_string());
+    let report = RunReport::build(Inputs {
+        run_dir,
+        config_toml: &config_toml,
+        law: match cfg.controller.law {
+            LawKind::Robust => "robust",
+            LawKind::Baseline => "baseline",
+        },
+        started,
+        interrupted,
+        plant: &plant,
+        controller: &controller,
+        logger: &logger,
+        logger_events,
+        tracking,
+        log_files,
+        plots,
+        thresholds: opts.thresholds,
+    });
+    report.write(run_dir)?;
+    Ok(report)
 }

@@ -42,8 +42,8 @@ pub use controller::{
 };
 pub use known::{KnownPart, NominalArm, NominalChain};
 pub use log::{
-    log_header, log_header_with, read_log, write_log_row, LogReadError, LogRow, MeasuredColumns,
-    RunSummary,
+    log_header, log_header_with, log_segment_name, log_segment_number, log_segments, read_log,
+    read_run_log, write_log_row, LogReadError, LogRow, MeasuredColumns, RunSummary,
 };
 pub use loopback::{Loopback, MissSchedule, LOOPBACK_SENDER, VIRTUAL_T0_NS};
 pub(crate) use model::check_dof;
