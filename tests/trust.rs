@@ -205,7 +205,7 @@ fn the_plant_clamps_1e9_nm_commands_and_refuses_nan_ones() {
             assert_ne!(next.flags & STATE_FLAG_DRIVE_LIMITED, 0);
         }
         if prev.header.seq % 2 == 0 && prev.header.seq >= 20 {
-            // A NaN is never applied: a miss, the last command held.
+            // A NaN is never applied: a miss.
             assert_ne!(next.flags & STATE_FLAG_COMMAND_MISSED, 0);
             assert!(next.applied_command[0].is_finite());
             // Sent before the plant closed that period (its next tick), it was offered for
@@ -213,6 +213,8 @@ fn the_plant_clamps_1e9_nm_commands_and_refuses_nan_ones() {
             // ignored as such (not applied either).
             if published_at[&prev.header.seq] < next.t_tick_ns {
                 nan_in_time += 1;
+                // Refused by the drive: u = 0 for that period.
+                assert_eq!(next.applied_command, [0.0], "period {}", next.header.seq);
                 assert_ne!(
                     next.flags & STATE_FLAG_COMMAND_REFUSED,
                     0,

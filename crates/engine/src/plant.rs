@@ -106,6 +106,7 @@ pub struct Arbiter<const N: usize> {
     pending: Option<[f64; N]>,
     refused_since_decision: bool,
     foreign_since_decision: bool,
+    non_finite_since_decision: bool,
     bound: Option<SenderId>,
     consecutive: u64,
     in_safe_state: bool,
@@ -128,6 +129,7 @@ impl<const N: usize> Arbiter<N> {
             pending: None,
             refused_since_decision: false,
             foreign_since_decision: false,
+            non_finite_since_decision: false,
             bound: None,
             consecutive: 0,
             in_safe_state: false,
@@ -199,6 +201,7 @@ impl<const N: usize> Arbiter<N> {
         if !c.command.iter().all(|v| v.is_finite()) {
             self.counters.refused_non_finite += 1;
             self.refused_since_decision = true;
+            self.non_finite_since_decision = true;
             return Offer::Refused(CommandRefusal::NonFinite);
         }
         if c.header.t_publish_ns > deadline_ns {
@@ -220,6 +223,7 @@ impl<const N: usize> Arbiter<N> {
         if core::mem::take(&mut self.foreign_since_decision) {
             flags |= STATE_FLAG_FOREIGN_COMMAND;
         }
+        let non_finite = core::mem::take(&mut self.non_finite_since_decision);
         match self.pending.take() {
             Some(u) => {
                 self.held = u;
@@ -232,6 +236,12 @@ impl<const N: usize> Arbiter<N> {
                 self.consecutive += 1;
                 c.max_consecutive_misses = c.max_consecutive_misses.max(self.consecutive);
                 flags |= STATE_FLAG_COMMAND_MISSED;
+                if non_finite {
+                    // The drive refuses a non-finite command as a real drive faults on one:
+                    // u = 0 from this period on (not the last command held, as on a plain
+                    // miss), until a valid command comes.
+                    self.held = [0.0; N];
+                }
                 if self.consecutive >= self.watchdog {
                     if !self.in_safe_state {
                         c.safe_state_entries += 1;

@@ -30,7 +30,7 @@ fn state(seq: u64) -> StateSample<1> {
 }
 
 #[test]
-fn arbiter_refuses_non_finite_and_foreign_layouts_and_holds_the_last_command() {
+fn arbiter_refuses_non_finite_and_foreign_layouts_and_applies_zero_for_a_non_finite_one() {
     let mut a = Arbiter::<1>::new(10, [5.0]);
     assert_eq!(a.offer(&command(0, 0.2), 0, u64::MAX), Offer::Accepted);
     assert_eq!(a.decide().u, [0.2]);
@@ -50,9 +50,10 @@ fn arbiter_refuses_non_finite_and_foreign_layouts_and_holds_the_last_command() {
         a.offer(&foreign, 1, u64::MAX),
         Offer::Refused(CommandRefusal::Header(_))
     ));
-    // Nothing valid for period 1: a miss, the last command held, and flagged as refused.
+    // Nothing valid for period 1: a miss, flagged as refused, and — a non-finite command was
+    // among them — u = 0 (the drive refuses it), not the last command held.
     let d = a.decide();
-    assert_eq!(d.u, [0.2]);
+    assert_eq!(d.u, [0.0]);
     assert_eq!(
         d.flags,
         STATE_FLAG_COMMAND_MISSED | STATE_FLAG_COMMAND_REFUSED
@@ -61,6 +62,25 @@ fn arbiter_refuses_non_finite_and_foreign_layouts_and_holds_the_last_command() {
     assert_eq!(
         (c.refused_non_finite, c.refused_header, c.misses),
         (3, 1, 1)
+    );
+}
+
+#[test]
+fn arbiter_holds_the_last_command_when_only_a_foreign_layout_was_refused() {
+    let mut a = Arbiter::<1>::new(10, [5.0]);
+    assert_eq!(a.offer(&command(0, 0.2), 0, u64::MAX), Offer::Accepted);
+    a.decide();
+    let mut foreign = command(1, 0.3);
+    foreign.header.version = 99;
+    assert!(matches!(
+        a.offer(&foreign, 1, u64::MAX),
+        Offer::Refused(CommandRefusal::Header(_))
+    ));
+    let d = a.decide();
+    assert_eq!(d.u, [0.2], "a plain miss holds the last valid command");
+    assert_eq!(
+        d.flags,
+        STATE_FLAG_COMMAND_MISSED | STATE_FLAG_COMMAND_REFUSED
     );
 }
 

@@ -440,16 +440,6 @@ impl ArmParams {
     }
 }
 
-/// NaN-propagating maximum (f64::max drops a NaN).
-#[inline]
-fn max_nan(a: f64, b: f64) -> f64 {
-    if a.is_nan() || a > b {
-        a
-    } else {
-        b
-    }
-}
-
 /// The 2-link planar arm as a plant: M(q) q̈ + C(q, q̇) q̇ + g(q) + F = u (2.2) with
 /// [`ArmDynamics`] and [`JointFriction`] per joint. State x = (q1, q2, q̇1, q̇2, z1, z2).
 ///
@@ -492,7 +482,7 @@ impl TwoLinkArm {
                 }
                 JointFriction::ViscousCoulomb { viscous, .. } => viscous / m1,
             };
-            base_rate = max_nan(base_rate, rate);
+            base_rate = crate::rk4::max_nan(base_rate, rate);
         }
         Ok(Self {
             params,
@@ -546,13 +536,13 @@ impl TwoLinkArm {
     /// propagates.
     fn stiffness_rate(&self) -> f64 {
         let (v1, v2) = (self.state[2], self.state[3]);
-        let mut rate = max_nan(
+        let mut rate = crate::rk4::max_nan(
             self.base_rate,
             self.coriolis_gain * (libm::fabs(v1) + libm::fabs(v2)),
         );
         for (f, v) in self.params.friction.iter().zip([v1, v2]) {
             if let JointFriction::LuGre(ref l) = *f {
-                rate = max_nan(rate, l.sigma0 * libm::fabs(v) / l.coulomb);
+                rate = crate::rk4::max_nan(rate, l.sigma0 * libm::fabs(v) / l.coulomb);
             }
         }
         rate

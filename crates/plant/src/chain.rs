@@ -203,16 +203,6 @@ impl ChainParams {
     }
 }
 
-/// NaN-propagating maximum.
-#[inline]
-fn max_nan(a: f64, b: f64) -> f64 {
-    if a.is_nan() || a > b {
-        a
-    } else {
-        b
-    }
-}
-
 /// The 6-joint chain as a plant. State x = (q₁…q₆, q̇₁…q̇₆, z₁…z₆).
 ///
 /// ```
@@ -257,7 +247,7 @@ impl SerialChain {
                 }
                 JointFriction::ViscousCoulomb { viscous, .. } => viscous / m1,
             };
-            base_rate = max_nan(base_rate, rate);
+            base_rate = crate::rk4::max_nan(base_rate, rate);
         }
         Ok(Self {
             params,
@@ -308,7 +298,8 @@ impl SerialChain {
         let mut rate = self.base_rate;
         for (j, f) in self.params.friction.iter().enumerate() {
             if let JointFriction::LuGre(ref l) = *f {
-                rate = max_nan(rate, l.sigma0 * libm::fabs(self.state[N + j]) / l.coulomb);
+                rate =
+                    crate::rk4::max_nan(rate, l.sigma0 * libm::fabs(self.state[N + j]) / l.coulomb);
             }
         }
         rate

@@ -15,6 +15,17 @@ pub fn rk4_step<const S: usize>(
     core::array::from_fn(|i| x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]))
 }
 
+/// NaN-propagating maximum (f64::max drops a NaN): the substep-rate estimates of the arm and
+/// the chain must see a NaN to refuse the step.
+#[inline]
+pub(crate) fn max_nan(a: f64, b: f64) -> f64 {
+    if a.is_nan() || a > b {
+        a
+    } else {
+        b
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
