@@ -102,13 +102,20 @@ fn the_plant_takes_commands_only_from_its_bound_controller() {
         dir.path(),
         "[timing]\nduration = 3.0\n[rt]\nwatchdog_periods = 1000\n",
     );
-    let plant = Guarded::spawn(
+    // The plant's stderr goes to a file, so that a failure below can show what it said.
+    let plant_err = dir.path().join("plant.err");
+    let plant = Guarded(Some(
         role_cmd("plant")
             .args(["--instance", &inst, "--config"])
             .arg(&cfg)
             .arg("--run-dir")
-            .arg(dir.path()),
-    );
+            .arg(dir.path())
+            .stdin(std::process::Stdio::null())
+            .stdout(std::process::Stdio::null())
+            .stderr(std::fs::File::create(&plant_err).unwrap())
+            .spawn()
+            .unwrap(),
+    ));
     let i = Instance::new(&inst).unwrap();
     let node = i.node(Role::Monitor).unwrap();
     let buf = Config::default().ipc.logger_buffer;
@@ -118,7 +125,8 @@ fn the_plant_takes_commands_only_from_its_bound_controller() {
         loop {
             assert!(
                 start.elapsed() < Duration::from_secs(10),
-                "no states after {last}"
+                "no states after {last}; the plant said:\n{}",
+                std::fs::read_to_string(&plant_err).unwrap_or_default()
             );
             ports.wait_state_event(Duration::from_millis(20));
             while let Some((s, _)) = ports.try_receive_state().unwrap() {
@@ -248,12 +256,22 @@ fn a_restarted_controller_joins_the_running_plant_without_a_transient() {
     let rows: Vec<LogRow<1>> = read_log(&dir.path().join("l/log.csv")).unwrap();
     // After the second controller's first command: no transient. In normal tracking |q̇|
     // stays below 1.3 rad/s; the old controller's restart drove it to 10.5 rad/s.
-    let first_new = rows
-        .iter()
-        .skip(1600)
-        .position(|r| r.command.is_some())
-        .map(|i| i + 1600)
-        .expect("the restarted controller answered");
+    // The gap the kill left: the first run of ≥ 100 periods without a command (single
+    // deadline misses are shorter), the plant holding its safe state; then the second
+    // controller's first command.
+    let mut run_len = 0usize;
+    let mut first_new = None;
+    for (i, r) in rows.iter().enumerate().skip(1000) {
+        if r.command.is_none() {
+            run_len += 1;
+        } else if run_len >= 100 {
+            first_new = Some(i);
+            break;
+        } else {
+            run_len = 0;
+        }
+    }
+    let first_new = first_new.expect("a gap of >= 100 periods (the kill), then commands again");
     // The start itself (the first 0.5 s): what the join makes bumpless. Later, the fresh
     // controller re-adapts from ρ0, ε0 as at a run's start (its estimates are not handed
     // over), which can show a stick-slip event like the first seconds of any run.
@@ -373,7 +391,7 @@ fn a_killed_logger_is_restarted_and_every_state_is_accounted_for() {
         "the new logger lost nothing after it began"
     );
     assert!(
-        text.contains(&format!("lost {gap})")),
+        text.contains(&format!("published (lost {gap})")),
         "the report's loss is the real gap {gap}:\n{text}"
     );
 }
@@ -549,4 +567,69 @@ fn an_unprivileged_run_after_a_root_run_works() {
     let o = run(&mut c, T);
     assert!(!o.status.success());
     assert!(stderr(&o).contains("/tmp/fuzzyloop-0"), "{}", stderr(&o));
+}
+
+/// The probe "iceoryx2's …global_mgmt is -rw-rw-rw-: an unprivileged user overwrote it and every
+/// later start failed": a corrupted node counter of the domain is replaced and the loop starts;
+/// one planted by another user is refused, naming the file and its owner. Each in a private
+/// domain (its own root, so its own /dev/shm prefix), so no other test is disturbed.
+#[test]
+fn a_corrupted_node_counter_is_replaced_and_a_planted_one_is_named() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = Scratch::new("nodecounter");
+    let root = dir.path().join("ipc");
+    std::fs::create_dir(&root).unwrap();
+    std::fs::set_permissions(&root, std::fs::Permissions::from_mode(0o700)).unwrap();
+    let inst = instance("nodecounter");
+    let run_in = |out: &str| {
+        let mut c = loop_run(&exe(), &inst, "1s", &dir.path().join(out));
+        c.env("FUZZYLOOP_IPC_ROOT", &root);
+        run(&mut c, T)
+    };
+    let o = run_in("a");
+    assert!(o.status.success(), "{}", stderr(&o));
+    let prefix = fuzzyloop_ipc::Domain::at(&root).unwrap().prefix();
+    let counters = || -> Vec<std::path::PathBuf> {
+        std::fs::read_dir("/dev/shm")
+            .unwrap()
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| {
+                let n = p.file_name().unwrap().to_string_lossy().into_owned();
+                n.starts_with(&prefix) && n.ends_with(".global_mgmt")
+            })
+            .collect()
+    };
+    let found = counters();
+    assert_eq!(found.len(), 1, "this domain's node counter: {found:?}");
+    // Another user (or anything) truncates it: every node creation would fail.
+    std::fs::OpenOptions::new()
+        .write(true)
+        .open(&found[0])
+        .unwrap()
+        .set_len(0)
+        .unwrap();
+    let o = run_in("b");
+    assert!(o.status.success(), "repaired and ran: {}", stderr(&o));
+    assert_eq!(
+        std::fs::metadata(&counters()[0]).unwrap().len(),
+        16,
+        "a fresh counter"
+    );
+    let _ = std::fs::remove_file(&counters()[0]);
+    if !is_root() {
+        return;
+    }
+    // Planted by another user (uid 65534), and corrupt: refused with the file and the owner.
+    let planted = found[0].clone();
+    std::fs::write(&planted, b"").unwrap();
+    std::os::unix::fs::chown(&planted, Some(65534), Some(65534)).unwrap();
+    let o = run_in("c");
+    let _ = std::fs::remove_file(&planted);
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert!(
+        e.contains(&planted.display().to_string()) && e.contains("uid 65534"),
+        "{e}"
+    );
 }

@@ -8,7 +8,7 @@ use crate::summary::{self, ControllerLatency, ControllerSummary};
 use anyhow::{Context, Result};
 use clap::Parser;
 use fuzzyloop_config::{Config, PlantLoss};
-use fuzzyloop_engine::{Answer, ControllerNode};
+use fuzzyloop_engine::{Answer, ControllerNode, StateRefusal};
 use fuzzyloop_ipc::{Instance, Peer, Role};
 use fuzzyloop_rt::{
     allocation_count, arm_pool, disarm_pool, now_ns, pool_allocation_count, LatencyHistogram,
@@ -147,14 +147,26 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
             continue;
         };
         let t_recv = now_ns();
-        seen_plant = true;
-        plant_ended = state.flags & fuzzyloop_samples::STATE_FLAG_END_OF_RUN != 0;
-        last_state_at = std::time::Instant::now();
         received += 1 + skipped as u64;
         skipped_total += skipped as u64;
 
         // update: checks, trajectory, law (bounded work whatever the sample holds).
-        let mut c = match ctrl.on_state_from(&state, from, t_recv, skipped) {
+        let answer = ctrl.on_state_from(&state, from, t_recv, skipped);
+        // Only a sample the node took for its plant's (header, clock, publisher) says the
+        // plant is alive or ending: a stray one can neither hide a dead plant nor fake its end.
+        if !matches!(
+            answer,
+            Answer::Refused(
+                StateRefusal::Header(_)
+                    | StateRefusal::OffClock { .. }
+                    | StateRefusal::Foreign { .. }
+            )
+        ) {
+            seen_plant = true;
+            last_state_at = std::time::Instant::now();
+            plant_ended = state.flags & fuzzyloop_samples::STATE_FLAG_END_OF_RUN != 0;
+        }
+        let mut c = match answer {
             Answer::Command(c, _) => {
                 wake.record(t_recv as i64 - state.header.t_publish_ns as i64);
                 c

@@ -221,6 +221,8 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
             // A command answers a state it has seen: it quotes that state's publication time,
             // which no one can know before the state is out. So none for a period no state has
             // reached, none that quotes another state, and one per period.
+            // Counted by its publish_index first: a command refused below is received, not lost.
+            commands.see(c.publish_index, from);
             let answers = pending_states
                 .get(&c.header.seq)
                 .is_some_and(|s| s.header.t_publish_ns == c.t_state_publish_ns);
@@ -228,7 +230,6 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
                 refused_commands += 1;
                 continue;
             }
-            commands.see(c.publish_index, from);
             pending_cmds.insert(c.header.seq, c);
             got = true;
         }

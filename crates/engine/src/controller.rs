@@ -425,6 +425,20 @@ impl<const N: usize> ControllerNode<N> {
                 return Answer::Refused(StateRefusal::Foreign { sender });
             }
             Some(_) => {
+                // A restarted plant only if its sample could be a plant's x_seq: checked
+                // before anything of the old run is dropped (a stray sample resets nothing).
+                if let Err(m) = s.header.check::<N>() {
+                    self.counters.header_refused += 1;
+                    return Answer::Refused(StateRefusal::Header(m));
+                }
+                let seq = s.header.seq;
+                let fits = seq
+                    .checked_mul(self.period_ns)
+                    .is_some_and(|d| d <= s.t_tick_ns && s.t_tick_ns <= t_recv);
+                if !fits {
+                    self.counters.off_clock_refused += 1;
+                    return Answer::Refused(StateRefusal::OffClock { seq });
+                }
                 self.counters.plant_restarts += 1;
                 self.core = self.fresh.clone();
                 self.clock_origin = None;

@@ -49,6 +49,8 @@ pub struct PeriodReport {
     pub late_response_ns: Option<u64>,
     /// STATE_FLAG_* bits of x_k.
     pub flags: u32,
+    /// x_k carried END_OF_RUN: the run ends after this period.
+    pub end_of_run: bool,
 }
 
 impl<const N: usize> PlantNode<N> {
@@ -79,7 +81,11 @@ impl<const N: usize> PlantNode<N> {
             }
         };
         let mut s = self.measure(k, &applied);
-        if k + 1 >= self.planned_periods || stop() {
+        // The last period: planned, or asked for by a signal. Decided once, here, so that the
+        // run ends exactly after the state that says so (a signal arriving later costs one
+        // more period instead of ending the run without the flag).
+        let end_of_run = k + 1 >= self.planned_periods || stop();
+        if end_of_run {
             s.flags |= STATE_FLAG_END_OF_RUN;
         }
         s.t_tick_ns = t_tick;
@@ -99,7 +105,7 @@ impl<const N: usize> PlantNode<N> {
                 }
             }
             let now = link.now_ns();
-            if now >= deadline || stop() {
+            if now >= deadline || (end_of_run && stop()) {
                 break;
             }
             link.wait_command(deadline - now);
@@ -112,6 +118,7 @@ impl<const N: usize> PlantNode<N> {
             response_ns,
             late_response_ns,
             flags: s.flags,
+            end_of_run,
         })
     }
 
@@ -129,10 +136,13 @@ impl<const N: usize> PlantNode<N> {
     ) -> Result<u64, L::Error> {
         self.planned_periods = periods;
         let mut k = 0;
-        while k < periods && !stop() {
+        while k < periods {
             let r = self.period(k, t0 + k * period_ns, period_ns, link, stop)?;
             on_period(&r, self)?;
             k += 1;
+            if r.end_of_run {
+                break;
+            }
         }
         Ok(k)
     }

@@ -170,19 +170,24 @@ impl<const N: usize> Arbiter<N> {
         deadline_ns: u64,
     ) -> Offer {
         match self.bound {
-            Some(b) if b == sender => {}
+            Some(b) if b == sender => self.offer(c, awaited, deadline_ns),
             Some(_) if !self.in_safe_state => {
                 self.counters.refused_sender += 1;
                 self.refused_since_decision = true;
                 self.foreign_since_decision = true;
-                return Offer::Refused(CommandRefusal::ForeignSender(sender));
+                Offer::Refused(CommandRefusal::ForeignSender(sender))
             }
+            // Unbound, or the bound controller silent into the safe state: a sender is bound
+            // only by a command that passes every check (a stray sample binds nothing).
             _ => {
-                self.bound = Some(sender);
-                self.counters.controller_binds += 1;
+                let offer = self.offer(c, awaited, deadline_ns);
+                if offer == Offer::Accepted {
+                    self.bound = Some(sender);
+                    self.counters.controller_binds += 1;
+                }
+                offer
             }
         }
-        self.offer(c, awaited, deadline_ns)
     }
 
     /// Offer a received sample while waiting for the command of period `awaited`, whose

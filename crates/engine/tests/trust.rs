@@ -235,3 +235,108 @@ fn a_lossless_loop_has_no_misses_and_reproduces_the_paper_run() {
     let rms = run.summary.rms_error_after_2s.unwrap();
     assert!((2e-3..3e-3).contains(&rms), "{rms}");
 }
+
+/// Two senders at once on the command stream (iceoryx2 admits one; this is the arbiter's own
+/// line behind that): the plant binds to the first valid command, refuses the other sender
+/// (counted, flagged FOREIGN_COMMAND), is not rebound by a stray sample, and binds a new
+/// sender only after the safe state and only with a command that passes every check.
+#[test]
+fn arbiter_binds_one_sender_and_a_stray_sample_binds_nothing() {
+    use fuzzyloop_samples::{SenderId, STATE_FLAG_FOREIGN_COMMAND};
+    let (a, b) = (SenderId(11), SenderId(22));
+    let mut arb = Arbiter::<1>::new(3, [5.0]);
+    // A stray sample (wrong header) from b while unbound binds nothing.
+    let mut stray = command(0, 0.1);
+    stray.header.version = 99;
+    assert!(matches!(
+        arb.offer_from(&stray, b, 0, u64::MAX),
+        Offer::Refused(CommandRefusal::Header(_))
+    ));
+    assert_eq!(arb.bound_sender(), None);
+    assert_eq!(
+        arb.offer_from(&command(0, 0.2), a, 0, u64::MAX),
+        Offer::Accepted
+    );
+    assert_eq!(arb.bound_sender(), Some(a));
+    assert_eq!(arb.decide().u, [0.2]);
+    // b while a is alive: refused, counted, flagged; a's command still applies.
+    assert_eq!(
+        arb.offer_from(&command(1, 4.0), b, 1, u64::MAX),
+        Offer::Refused(CommandRefusal::ForeignSender(b))
+    );
+    assert_eq!(
+        arb.offer_from(&command(1, 0.3), a, 1, u64::MAX),
+        Offer::Accepted
+    );
+    let d = arb.decide();
+    assert_eq!(d.u, [0.3]);
+    assert_ne!(d.flags & STATE_FLAG_FOREIGN_COMMAND, 0);
+    assert_eq!(arb.counters().refused_sender, 1);
+    // a falls silent: 3 misses into the safe state.
+    for _ in 0..3 {
+        arb.decide();
+    }
+    assert!(arb.in_safe_state());
+    // In the safe state a stray sample from b still binds nothing…
+    assert!(matches!(
+        arb.offer_from(&stray, b, 5, u64::MAX),
+        Offer::Refused(CommandRefusal::Header(_))
+    ));
+    assert_eq!(arb.bound_sender(), Some(a));
+    // …a valid command from b does: the restarted controller.
+    assert_eq!(
+        arb.offer_from(&command(5, 0.4), b, 5, u64::MAX),
+        Offer::Accepted
+    );
+    assert_eq!(arb.bound_sender(), Some(b));
+    assert_eq!(arb.counters().controller_binds, 2);
+    assert_eq!(arb.decide().u, [0.4]);
+    // And now a is the stranger.
+    assert_eq!(
+        arb.offer_from(&command(6, 0.5), a, 6, u64::MAX),
+        Offer::Refused(CommandRefusal::ForeignSender(a))
+    );
+}
+
+/// Two state senders: the controller binds to the first plant, refuses another while it is
+/// alive, and a stray sample after the silence resets nothing; a valid one is a new plant run.
+#[test]
+fn controller_binds_one_plant_and_a_stray_sample_resets_nothing() {
+    use fuzzyloop_samples::SenderId;
+    let (p1, p2) = (SenderId(1), SenderId(2));
+    let mut c = node();
+    for k in 0..5 {
+        let s = state(k);
+        assert!(matches!(
+            c.on_state_from(&s, p1, s.t_tick_ns, 0),
+            Answer::Command(..)
+        ));
+    }
+    // p2 within the silence window: refused.
+    let s = state(5);
+    assert!(matches!(
+        c.on_state_from(&s, p2, s.t_tick_ns, 0),
+        Answer::Refused(StateRefusal::Foreign { .. })
+    ));
+    assert_eq!(c.counters().foreign_refused, 1);
+    // Long after p1's last sample, a stray sample from p2 (another layout) resets nothing.
+    let late = T0 + 10_000 * TS_NS;
+    let mut stray = state(0);
+    stray.header.dof = 7;
+    assert!(matches!(
+        c.on_state_from(&stray, p2, late, 0),
+        Answer::Refused(StateRefusal::Header(_))
+    ));
+    assert_eq!(c.counters().plant_restarts, 0);
+    assert_eq!(c.core().next_k(), 5, "the old run's trajectory is kept");
+    // A valid state of a new plant run from p2: a fresh controller.
+    let mut s = state(0);
+    s.t_tick_ns = late;
+    s.header.t_publish_ns = late;
+    assert!(matches!(
+        c.on_state_from(&s, p2, late, 0),
+        Answer::Command(..)
+    ));
+    assert_eq!(c.counters().plant_restarts, 1);
+    assert_eq!(c.core().next_k(), 1);
+}

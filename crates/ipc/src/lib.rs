@@ -178,19 +178,25 @@ pub enum IpcError {
 /// by default, so that one user's loops can neither block nor be blocked by another's (a root
 /// run used to leave iceoryx2's shared `/tmp/iceoryx2` readable by root only):
 ///
-/// - `$FUZZYLOOP_IPC_ROOT` if set (the systemd units set `/run/fuzzyloop/ipc`, created by
-///   systemd for the service user), else `/tmp/fuzzyloop-<uid>`, created mode 0700;
-/// - prefix `fl<uid>_` of the root directory's owner.
+/// - `$FUZZYLOOP_IPC_ROOT` if set (the systemd units set `/run/fuzzyloop/ipc`, made by
+///   `fuzzyloop-prepare.service` for the service user), else `/tmp/fuzzyloop-<uid>`, created
+///   mode 0700;
+/// - prefix `fl<uid>x<tag>_`: the root directory's owner and an FNV-1a tag of its path, so
+///   that two domains never share a file in /dev/shm.
 ///
 /// Who may read and write: the owner of the root directory (iceoryx2 creates its service files
 /// owner-only) and root. What remains shared: iceoryx2's node counter segment
-/// `/dev/shm/fl<uid>_…global_mgmt` is created world-writable by iceoryx2 itself; the units
-/// give the services a private /dev/shm (docs/deploy.md) so that no other user can reach it.
+/// `/dev/shm/fl<uid>x<tag>_…global_mgmt` is created world-writable by iceoryx2 itself: a
+/// damaged one of ours is replaced, one planted by another user is refused naming it
+/// (docs/architecture.md "Who may read and write the shared memory").
 #[derive(Debug, Clone)]
 pub struct Domain {
     root: std::path::PathBuf,
     config: iceoryx2::config::Config,
 }
+
+/// Size of iceoryx2 0.10's node counter segment in /dev/shm (see [`Domain`]).
+const NODE_COUNTER_LEN: u64 = 16;
 
 /// Environment variable naming the iceoryx2 root directory of the instances ([`Domain`]).
 pub const IPC_ROOT_ENV: &str = "FUZZYLOOP_IPC_ROOT";
@@ -226,9 +232,18 @@ impl Domain {
             Ok(()) => {}
             Err(e) => return Err(perm(format!("cannot create it: {e}"))),
         }
-        let meta = std::fs::metadata(root).map_err(|e| perm(format!("cannot read it: {e}")))?;
+        // Not through a symlink, and only this user's own directory — root included: a
+        // directory another user made (say /tmp/fuzzyloop-0 before root's first run) is theirs
+        // to fill with registry files and planted links.
+        let meta =
+            std::fs::symlink_metadata(root).map_err(|e| perm(format!("cannot read it: {e}")))?;
+        if !meta.is_dir() {
+            return Err(perm(
+                "it is not a directory (a symlink is refused too)".into(),
+            ));
+        }
         let me = euid();
-        if meta.uid() != me && me != 0 {
+        if meta.uid() != me {
             return Err(perm(format!(
                 "it belongs to uid {}, this process runs as uid {me}; remove it, run as its owner, or set {IPC_ROOT_ENV} to a directory of your own",
                 meta.uid()
@@ -259,7 +274,16 @@ impl Domain {
         let path = iceoryx2::prelude::Path::new(dir.as_bytes())
             .map_err(|e| err(format!("not usable as iceoryx2's root path: {e:?}")))?;
         config.global.set_root_path(&path);
-        let prefix = format!("fl{}_", meta.uid());
+        // Per user and per root: two domains never share a file in /dev/shm (FNV-1a of the
+        // root path; a stable, dependency-free 32-bit tag is enough to keep them apart).
+        let tag = root
+            .as_os_str()
+            .as_encoded_bytes()
+            .iter()
+            .fold(0x811c_9dc5u32, |h, &b| {
+                (h ^ b as u32).wrapping_mul(0x0100_0193)
+            });
+        let prefix = format!("fl{}x{tag:08x}_", meta.uid());
         config.global.prefix = FileName::new(prefix.as_bytes())
             .map_err(|e| err(format!("prefix {prefix:?}: {e:?}")))?;
         Ok(Self {
@@ -305,6 +329,52 @@ impl Domain {
     /// The root directory.
     pub fn root(&self) -> &std::path::Path {
         &self.root
+    }
+
+    /// The shared-memory file-name prefix of this domain.
+    pub fn prefix(&self) -> String {
+        self.config.global.prefix.to_string()
+    }
+
+    /// iceoryx2's node counter of this domain (`/dev/shm/<prefix>…global_mgmt`), which
+    /// iceoryx2 creates world-writable: remove it if it is ours, so that the next node creates
+    /// a fresh one (a node id is unique by pid and creation time as well, so a counter
+    /// restarting from 0 cannot collide); refuse, naming it, if another user planted it.
+    /// Returns how many were removed.
+    fn repair_node_counter(&self, only_damaged: bool) -> Result<usize, IpcError> {
+        use std::os::unix::fs::MetadataExt;
+        let prefix = self.prefix();
+        let mut removed = 0;
+        let Ok(dir) = std::fs::read_dir("/dev/shm") else {
+            return Ok(0);
+        };
+        for e in dir.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if !(name.starts_with(&prefix) && name.ends_with(".global_mgmt")) {
+                continue;
+            }
+            let path = e.path();
+            let Ok(meta) = std::fs::symlink_metadata(&path) else {
+                continue;
+            };
+            if meta.uid() != euid() {
+                return Err(IpcError::Domain {
+                    path: path.display().to_string(),
+                    reason: format!(
+                        "iceoryx2's node counter of this domain belongs to uid {} (another user created it to block this user's loops); remove it as root",
+                        meta.uid()
+                    ),
+                });
+            }
+            // iceoryx2 0.10 creates it with 16 bytes; a shorter one cannot be mapped, and
+            // opening it would wait out iceoryx2's creation timeouts (~10 s) before failing.
+            if (!only_damaged || meta.len() < NODE_COUNTER_LEN)
+                && std::fs::remove_file(&path).is_ok()
+            {
+                removed += 1;
+            }
+        }
+        Ok(removed)
     }
 
     /// The iceoryx2 configuration of this domain (root path and prefix set).
@@ -496,6 +566,8 @@ impl Instance {
             .truncate(false)
             .write(true)
             .mode(0o600)
+            // Never through a symlink someone planted in the root.
+            .custom_flags(libc::O_NOFOLLOW)
             .open(&path)
             .map_err(|e| IpcError::Domain {
                 path: path.display().to_string(),
@@ -503,6 +575,13 @@ impl Instance {
             })?;
         // SAFETY: flock on a file descriptor we own; no memory is passed.
         if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+            let e = std::io::Error::last_os_error();
+            if e.raw_os_error() != Some(libc::EWOULDBLOCK) {
+                return Err(IpcError::Domain {
+                    path: path.display().to_string(),
+                    reason: format!("cannot lock the instance lock: {e}"),
+                });
+            }
             let role_pid = match what {
                 "plant" => self.running(Role::Plant),
                 "controller" => self.running(Role::Controller),
@@ -543,16 +622,29 @@ impl Instance {
             root: self.domain.root.display().to_string(),
             reason: format!("{e:?}"),
         })?;
-        let node = NodeBuilder::new()
-            .name(&node_name)
-            .config(&self.domain.config)
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<Svc>()
+        // A truncated counter is replaced before iceoryx2 would wait on it.
+        self.domain.repair_node_counter(true)?;
+        let create = || {
+            NodeBuilder::new()
+                .name(&node_name)
+                .config(&self.domain.config)
+                .signal_handling_mode(SignalHandlingMode::Disabled)
+                .create::<Svc>()
+        };
+        // iceoryx2's node counter is world-writable: a corrupted one (another user truncated
+        // or overwrote it) makes every node creation fail. Replace ours once and retry.
+        let node = match create() {
+            Ok(n) => n,
+            Err(first) => match self.domain.repair_node_counter(false)? {
+                0 => Err(first),
+                _ => create(),
+            }
             .map_err(|e| IpcError::Node {
                 name: name.clone(),
                 root: self.domain.root.display().to_string(),
                 reason: format!("{e:?}"),
-            })?;
+            })?,
+        };
         node.try_cleanup_dead_nodes();
         Ok(RoleNode { node, _lock: lock })
     }
