@@ -302,8 +302,9 @@ fn two_runs_of_one_instance_never_both_run() {
             dir.path().join(format!("a{trial}")),
             dir.path().join(format!("b{trial}")),
         ];
-        let a = Guarded::spawn(&mut loop_run(&exe(), &inst, "1s", &outs[0]));
-        let b = Guarded::spawn(&mut loop_run(&exe(), &inst, "1s", &outs[1]));
+        // 3 s each: long enough that the two surely overlap, however late one starts.
+        let a = Guarded::spawn(&mut loop_run(&exe(), &inst, "3s", &outs[0]));
+        let b = Guarded::spawn(&mut loop_run(&exe(), &inst, "3s", &outs[1]));
         let (oa, ob) = (a.wait(T), b.wait(T));
         let ok = [oa.status.success(), ob.status.success()];
         assert_eq!(
@@ -452,9 +453,12 @@ fn commands_for_future_periods_are_never_logged() {
     assert!(l.status.success(), "{}", stderr(&l));
     drop(ports);
     let ls: LoggerSummary = summary::read(&dir.path().join("logger.json")).unwrap();
-    assert_eq!(
-        ls.refused_commands, future_sent,
-        "every future command refused"
+    // Every future command refused (a real command can add to the count only if this
+    // non-real-time test process stalled past the logger's 100-period window).
+    assert!(
+        ls.refused_commands >= future_sent,
+        "{} refused of {future_sent} future commands",
+        ls.refused_commands
     );
     let rows: Vec<LogRow<1>> = read_log(&dir.path().join("log.csv")).unwrap();
     assert_eq!(rows.len(), 1000);
