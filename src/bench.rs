@@ -6,6 +6,7 @@ use crate::plot::{write_ccdf_png, write_png, Panel, Series};
 use crate::run::{self, RunOptions, Summaries};
 use anyhow::{bail, Context, Result};
 use fuzzyloop_config::Config;
+use fuzzyloop_config::{CpuDmaLatency, WaitMode};
 use fuzzyloop_engine::{read_run_log, with_dof, DofVisitor};
 use fuzzyloop_rt::Percentiles;
 use fuzzyloop_samples::STATE_FLAG_COMMAND_MISSED;
@@ -17,6 +18,11 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 
 const GREEN: RGBColor = RGBColor(0, 140, 0);
+const ORANGE: RGBColor = RGBColor(230, 120, 0);
+const PURPLE: RGBColor = RGBColor(130, 40, 160);
+const GREY: RGBColor = RGBColor(90, 90, 90);
+const TEAL: RGBColor = RGBColor(0, 130, 130);
+const BROWN: RGBColor = RGBColor(140, 80, 30);
 
 /// Background load during both halves of a round.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -35,6 +41,10 @@ pub struct JitterOptions {
     pub rounds: u32,
     pub load: Load,
     pub out: PathBuf,
+    /// PM QoS choices to run, each with its own cyclictest (empty: the config's).
+    pub cpu_dma_latency: Vec<CpuDmaLatency>,
+    /// Wait strategies of the loop to run (empty: the config's).
+    pub waits: Vec<WaitMode>,
 }
 
 fn new_hist() -> Histogram<u64> {
@@ -135,14 +145,20 @@ struct JitterReport {
     duration_s: f64,
     rounds: u32,
     load: String,
-    priority: u8,
+    priorities: Prios,
     cpus: Cpus,
-    #[serde(rename = "loop")]
-    loop_: LoopTotals,
-    per_round: Vec<Round>,
-    cyclictest: CyclictestTotals,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    ratios_loop_over_cyclictest: Option<Ratios>,
+    /// How misses are counted on both sides (the same way).
+    counting: &'static str,
+    /// One per PM QoS choice: the loop under each wait strategy and cyclictest, same QoS.
+    conditions: Vec<Condition>,
+}
+
+const COUNTING: &str = "a missed deadline is a period whose deadline passed unmet: for the loop, every period whose command k did not reach the plant before t_{k+1} (a 5 ms stall counts about 5); for cyclictest, per thread, every wake-up later than one period plus every cycle it skipped after oversleeping (planned cycles - cycles counted); cyclictest's comparable count is the sum over its threads (one per loop thread, same CPU and priority), an upper bound of the periods in which any of them missed";
+
+#[derive(Serialize)]
+struct Prios {
+    plant: u8,
+    controller: u8,
 }
 
 #[derive(Serialize)]
@@ -151,17 +167,48 @@ struct Cpus {
     controller: i32,
 }
 
-/// The loop's figures over all rounds.
+#[derive(Serialize)]
+struct Condition {
+    /// rt.cpu_dma_latency_us of the loop's processes and the hold during cyclictest.
+    cpu_dma_latency_us: CpuDmaLatency,
+    loops: Vec<LoopVariant>,
+    cyclictest: CyclictestTotals,
+    /// Loop / cyclictest, per wait strategy (None where cyclictest did not run).
+    ratios: Vec<Ratios>,
+}
+
+#[derive(Serialize)]
+struct LoopVariant {
+    wait: WaitMode,
+    /// Some run of this variant did not get the PM QoS it asked for (see warnings).
+    qos_not_held: bool,
+    totals: LoopTotals,
+    per_round: Vec<RoundLoop>,
+}
+
+/// The loop's figures over all rounds of one variant.
 #[derive(Serialize)]
 struct LoopTotals {
     ticks: u64,
     deadline_misses: u64,
+    /// = deadline_misses (already every period), the count compared with cyclictest's.
+    comparable_misses: u64,
     miss_ratio: f64,
     safe_state_entries: u64,
     states_published: u64,
     states_logged: u64,
     states_lost: u64,
+    /// CPU time / wall time of each process (mean over rounds).
+    cpu_fraction: Sides,
+    /// Time spent polling / wall time (mean over rounds).
+    spin_cpu_fraction: Sides,
     latency_ns: LoopLatency,
+}
+
+#[derive(Serialize, Default, Clone, Copy)]
+struct Sides {
+    plant: f64,
+    controller: f64,
 }
 
 #[derive(Serialize)]
@@ -171,19 +218,13 @@ struct LoopLatency {
     plant_compute: Percentiles,
     period_interval: Percentiles,
     controller_compute: Percentiles,
-}
-
-#[derive(Serialize)]
-struct Round {
-    round: u32,
-    #[serde(rename = "loop")]
-    loop_: RoundLoop,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    cyclictest: Option<RoundCyclictest>,
+    /// Spin strategy: the controller's absolute-sleep lateness (its CPU's timer wake-up).
+    controller_timer_wakeup: Percentiles,
 }
 
 #[derive(Serialize)]
 struct RoundLoop {
+    round: u32,
     ticks: u64,
     deadline_misses: u64,
     wakeup_ns: Percentiles,
@@ -191,20 +232,35 @@ struct RoundLoop {
 }
 
 #[derive(Serialize)]
-struct RoundCyclictest {
+struct CtThread {
+    /// Which loop thread it stands for.
+    role: &'static str,
+    cpu: i32,
+    priority: u8,
+    planned_cycles: u64,
     cycles: u64,
-    over_period: u64,
+    over_period_wakeups: u64,
+    skipped_cycles: u64,
+    histogram_overflows: u64,
     wakeup_ns: Percentiles,
+}
+
+#[derive(Serialize)]
+struct RoundCt {
+    round: u32,
+    comparable_misses: u64,
+    threads: Vec<CtThread>,
 }
 
 #[derive(Serialize)]
 #[serde(untagged)]
 enum CyclictestTotals {
     Measured {
-        cycles: u64,
-        over_period_wakeups: u64,
-        histogram_overflows: u64,
-        wakeup_ns: Percentiles,
+        /// Raw counts, summed over rounds, per thread (plant's CPU first).
+        threads: Vec<CtThread>,
+        /// Sum over threads of over-period wake-ups + skipped cycles.
+        comparable_misses: u64,
+        per_round: Vec<RoundCt>,
     },
     Unavailable {
         available: bool,
@@ -215,11 +271,13 @@ enum CyclictestTotals {
 
 #[derive(Serialize)]
 struct Ratios {
+    wait: WaitMode,
+    /// Loop tick wake-up / cyclictest's thread on the plant's CPU.
+    wakeup_p50: Option<f64>,
     wakeup_p99: Option<f64>,
-    wakeup_p99_9: Option<f64>,
     wakeup_max: Option<f64>,
-    response_p99_vs_cyclictest_p99: Option<f64>,
-    misses_vs_over_period: Option<f64>,
+    /// Comparable misses, loop / cyclictest.
+    misses: Option<f64>,
 }
 
 fn have(cmd: &str) -> bool {
@@ -267,78 +325,159 @@ fn start_load(load: Load, seconds: f64) -> Result<LoadGuard> {
     Ok(LoadGuard(Some(child)))
 }
 
-struct CyclictestResult {
+/// One cyclictest thread's result.
+struct CtResult {
+    role: &'static str,
+    cpu: i32,
+    priority: u8,
     wakeup: Histogram<u64>,
+    planned: u64,
     over_period: u64,
     overflows: u64,
-    cycles: u64,
 }
 
-fn cyclictest(cfg: &Config, duration: f64, period: f64, dir: &Path) -> Result<CyclictestResult> {
-    let period_us = (period * 1e6).round().max(1.0) as u64;
-    let limit_us = (10 * period_us).max(20_000);
-    let json_path = dir.join("cyclictest.json");
-    let mut cmd = Command::new("cyclictest");
-    cmd.args(["-m", "-q", "-t", "1"])
-        .arg(format!("-p{}", cfg.rt.plant_priority.max(1)))
-        .arg(format!("-i{period_us}"))
-        .arg(format!("-D{}", duration.ceil() as u64))
-        .arg(format!("-h{limit_us}"))
-        .arg(format!("--json={}", json_path.display()))
-        .arg(format!(
-            "--histfile={}",
-            dir.join("cyclictest.hist").display()
-        ));
-    if cfg.rt.plant_cpu >= 0 {
-        cmd.arg(format!("-a{}", cfg.rt.plant_cpu));
+impl CtResult {
+    fn cycles(&self) -> u64 {
+        self.wakeup.len()
     }
-    let out = cmd
-        .stdin(Stdio::null())
-        .output()
-        .context("cannot run cyclictest")?;
-    if !out.status.success() {
-        bail!(
-            "cyclictest failed ({}): {}",
-            out.status,
-            String::from_utf8_lossy(&out.stderr).trim()
-        );
+    fn skipped(&self) -> u64 {
+        self.planned.saturating_sub(self.cycles())
     }
-    let v: Value = serde_json::from_str(
-        &std::fs::read_to_string(&json_path).context("cyclictest wrote no JSON")?,
-    )
-    .context("cyclictest JSON")?;
-    let mut wakeup = new_hist();
-    let mut over = 0;
-    let th = &v["thread"]["0"];
-    if let Some(map) = th["histogram"].as_object() {
-        for (us, count) in map {
-            let (Ok(us), Some(c)) = (us.parse::<u64>(), count.as_u64()) else {
-                continue;
-            };
-            wakeup.saturating_record_n((us * 1000).max(1), c);
-            if us >= period_us {
-                over += c;
-            }
+    fn comparable_misses(&self) -> u64 {
+        self.over_period + self.skipped()
+    }
+    fn thread(&self) -> CtThread {
+        CtThread {
+            role: self.role,
+            cpu: self.cpu,
+            priority: self.priority,
+            planned_cycles: self.planned,
+            cycles: self.cycles(),
+            over_period_wakeups: self.over_period,
+            skipped_cycles: self.skipped(),
+            histogram_overflows: self.overflows,
+            wakeup_ns: percentiles(&self.wakeup),
         }
     }
-    // Overflows (beyond the histogram range) are over-period by construction.
-    let hist_text = std::fs::read_to_string(dir.join("cyclictest.hist")).unwrap_or_default();
-    let overflows = hist_text
-        .lines()
-        .find(|l| l.starts_with("# Histogram Overflows"))
-        .and_then(|l| l.split(':').nth(1))
-        .and_then(|s| s.trim().parse::<u64>().ok())
-        .unwrap_or(0);
-    if overflows > 0 {
-        let max_us = th["max"].as_u64().unwrap_or(limit_us);
-        wakeup.saturating_record_n(max_us * 1000, overflows);
+    fn add(&mut self, o: &CtResult) {
+        self.wakeup.add(&o.wakeup).ok();
+        self.planned += o.planned;
+        self.over_period += o.over_period;
+        self.overflows += o.overflows;
     }
-    Ok(CyclictestResult {
-        cycles: wakeup.len(),
-        wakeup,
-        over_period: over + overflows,
-        overflows,
-    })
+}
+
+/// cyclictest like the loop: one process per loop thread (plant, controller), each one thread
+/// on that thread's CPU at its SCHED_FIFO priority (cyclictest gives all threads of one process
+/// the same priority, the loop's differ), both at once; `--laptop` so that cyclictest does not
+/// set the PM QoS itself — the bench holds `qos` for it, as the loop's processes hold theirs.
+fn cyclictest(
+    cfg: &Config,
+    qos: CpuDmaLatency,
+    duration: f64,
+    period: f64,
+    dir: &Path,
+) -> Result<Vec<CtResult>> {
+    let _hold = match qos.us() {
+        Some(us) => Some(fuzzyloop_rt::CpuDmaLatencyHold::new(us).with_context(|| {
+            format!(
+                "cannot hold {} at {us} us for cyclictest",
+                fuzzyloop_rt::CPU_DMA_LATENCY
+            )
+        })?),
+        None => None,
+    };
+    let period_us = (period * 1e6).round().max(1.0) as u64;
+    let limit_us = (10 * period_us).max(20_000);
+    let seconds = duration.ceil() as u64;
+    let threads = [
+        ("plant", cfg.rt.plant_cpu, cfg.rt.plant_priority.max(1)),
+        (
+            "controller",
+            cfg.rt.controller_cpu,
+            cfg.rt.controller_priority.max(1),
+        ),
+    ];
+    let mut children = Vec::new();
+    for (i, (role, cpu, prio)) in threads.iter().enumerate() {
+        let mut cmd = Command::new("cyclictest");
+        cmd.args(["-m", "-q", "-t", "1", "--laptop"])
+            .arg(format!("-p{prio}"))
+            .arg(format!("-i{period_us}"))
+            .arg(format!("-D{seconds}"))
+            .arg(format!("-h{limit_us}"))
+            .arg(format!(
+                "--json={}",
+                dir.join(format!("cyclictest-{i}.json")).display()
+            ))
+            .arg(format!(
+                "--histfile={}",
+                dir.join(format!("cyclictest-{i}.hist")).display()
+            ));
+        if *cpu >= 0 {
+            cmd.arg(format!("-a{cpu}"));
+        }
+        let child = cmd
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .context("cannot run cyclictest")?;
+        children.push((*role, *cpu, *prio, child));
+    }
+    let mut results = Vec::new();
+    for (i, (role, cpu, prio, child)) in children.into_iter().enumerate() {
+        let out = child.wait_with_output().context("cyclictest")?;
+        if !out.status.success() {
+            bail!(
+                "cyclictest failed ({}): {}",
+                out.status,
+                String::from_utf8_lossy(&out.stderr).trim()
+            );
+        }
+        let json_path = dir.join(format!("cyclictest-{i}.json"));
+        let v: Value = serde_json::from_str(
+            &std::fs::read_to_string(&json_path).context("cyclictest wrote no JSON")?,
+        )
+        .context("cyclictest JSON")?;
+        let mut wakeup = new_hist();
+        let mut over = 0;
+        let th = &v["thread"]["0"];
+        if let Some(map) = th["histogram"].as_object() {
+            for (us, count) in map {
+                let (Ok(us), Some(c)) = (us.parse::<u64>(), count.as_u64()) else {
+                    continue;
+                };
+                wakeup.saturating_record_n((us * 1000).max(1), c);
+                if us >= period_us {
+                    over += c;
+                }
+            }
+        }
+        // Overflows (beyond the histogram range) are over-period by construction.
+        let hist_text =
+            std::fs::read_to_string(dir.join(format!("cyclictest-{i}.hist"))).unwrap_or_default();
+        let overflows = hist_text
+            .lines()
+            .find(|l| l.starts_with("# Histogram Overflows"))
+            .and_then(|l| l.split(':').nth(1))
+            .and_then(|s| s.trim().parse::<u64>().ok())
+            .unwrap_or(0);
+        if overflows > 0 {
+            let max_us = th["max"].as_u64().unwrap_or(limit_us);
+            wakeup.saturating_record_n(max_us * 1000, overflows);
+        }
+        results.push(CtResult {
+            role,
+            cpu,
+            priority: prio,
+            wakeup,
+            planned: (seconds as f64 / period).round() as u64,
+            over_period: over + overflows,
+            overflows,
+        });
+    }
+    Ok(results)
 }
 
 fn ratio(x: u64, y: u64) -> Option<f64> {
@@ -381,12 +520,109 @@ impl DofVisitor for ResponseSeries<'_> {
     }
 }
 
+/// One loop variant's accumulators over the rounds.
+struct LoopAcc {
+    wait: WaitMode,
+    h: Vec<Histogram<u64>>,
+    ctrl_compute: Histogram<u64>,
+    timer_wakeup: Histogram<u64>,
+    ticks: u64,
+    misses: u64,
+    safe_entries: u64,
+    states_pub: u64,
+    states_logged: u64,
+    states_lost: u64,
+    cpu: Sides,
+    spin: Sides,
+    qos_not_held: bool,
+    rounds: Vec<RoundLoop>,
+    /// Round 1's response series and miss markers.
+    series: Series2,
+}
+
+const LOOP_HISTOGRAMS: [&str; 4] = ["wakeup", "response", "plant_compute", "period_interval"];
+
+impl LoopAcc {
+    fn new(wait: WaitMode) -> Self {
+        Self {
+            wait,
+            h: LOOP_HISTOGRAMS.iter().map(|_| new_hist()).collect(),
+            ctrl_compute: new_hist(),
+            timer_wakeup: new_hist(),
+            ticks: 0,
+            misses: 0,
+            safe_entries: 0,
+            states_pub: 0,
+            states_logged: 0,
+            states_lost: 0,
+            cpu: Sides::default(),
+            spin: Sides::default(),
+            qos_not_held: false,
+            rounds: Vec::new(),
+            series: Default::default(),
+        }
+    }
+
+    fn variant(&self, rounds: u32) -> LoopVariant {
+        let n = rounds.max(1) as f64;
+        let mean = |s: Sides| Sides {
+            plant: s.plant / n,
+            controller: s.controller / n,
+        };
+        LoopVariant {
+            wait: self.wait,
+            qos_not_held: self.qos_not_held,
+            totals: LoopTotals {
+                ticks: self.ticks,
+                deadline_misses: self.misses,
+                comparable_misses: self.misses,
+                miss_ratio: ratio(self.misses, self.ticks).unwrap_or(0.0),
+                safe_state_entries: self.safe_entries,
+                states_published: self.states_pub,
+                states_logged: self.states_logged,
+                states_lost: self.states_lost,
+                cpu_fraction: mean(self.cpu),
+                spin_cpu_fraction: mean(self.spin),
+                latency_ns: LoopLatency {
+                    wakeup: percentiles(&self.h[0]),
+                    response: percentiles(&self.h[1]),
+                    plant_compute: percentiles(&self.h[2]),
+                    period_interval: percentiles(&self.h[3]),
+                    controller_compute: percentiles(&self.ctrl_compute),
+                    controller_timer_wakeup: percentiles(&self.timer_wakeup),
+                },
+            },
+            per_round: Vec::new(),
+        }
+    }
+}
+
 /// Run the benchmark; returns the JSON report path.
 pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
     let mut cfg = opts.config.clone();
     cfg.timing.period = opts.period;
     cfg.timing.duration = opts.duration;
     cfg.validate()?;
+    let qos_list = if opts.cpu_dma_latency.is_empty() {
+        vec![cfg.rt.cpu_dma_latency_us]
+    } else {
+        opts.cpu_dma_latency.clone()
+    };
+    let wait_list = if opts.waits.is_empty() {
+        vec![cfg.rt.wait]
+    } else {
+        opts.waits.clone()
+    };
+    // Every variant must be a valid run before the first one starts.
+    for &q in &qos_list {
+        for &w in &wait_list {
+            let mut v = cfg.clone();
+            v.rt.cpu_dma_latency_us = q;
+            v.rt.wait = w;
+            v.validate()
+                .with_context(|| format!("variant cpu_dma_latency {q}, wait {w:?}"))?;
+        }
+    }
     let mut ct_available = have("cyclictest");
     let mut ct_reason = String::from("cyclictest not found: apt-get install rt-tests");
     if !ct_available {
@@ -407,112 +643,188 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
     let work = std::env::temp_dir().join(format!("fuzzyloop-{tag}"));
     std::fs::create_dir_all(&work)?;
 
-    let names = ["wakeup", "response", "plant_compute", "period_interval"];
-    let mut loop_h: Vec<Histogram<u64>> = names.iter().map(|_| new_hist()).collect();
-    let mut ctrl_compute = new_hist();
-    let mut ct_h = new_hist();
-    let (mut ticks, mut misses, mut safe_entries, mut ct_over, mut ct_cycles, mut ct_overflows) =
-        (0u64, 0u64, 0u64, 0u64, 0u64, 0u64);
-    let (mut states_pub, mut states_recv, mut states_lost) = (0u64, 0u64, 0u64);
-    let mut rounds = Vec::new();
-    let mut series: Vec<(f64, f64)> = Vec::new();
-    let mut miss_marks: Vec<(f64, f64)> = Vec::new();
-    let bar = indicatif::ProgressBar::new(opts.rounds as u64 * 2);
+    // Per condition: the loop variants and cyclictest's threads.
+    let mut loops: Vec<Vec<LoopAcc>> = qos_list
+        .iter()
+        .map(|_| wait_list.iter().map(|&w| LoopAcc::new(w)).collect())
+        .collect();
+    let mut cts: Vec<Vec<CtResult>> = qos_list.iter().map(|_| Vec::new()).collect();
+    let mut ct_rounds: Vec<Vec<RoundCt>> = qos_list.iter().map(|_| Vec::new()).collect();
+    let halves = opts.rounds as u64 * qos_list.len() as u64 * (wait_list.len() as u64 + 1);
+    let bar = indicatif::ProgressBar::new(halves);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
-            "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} halves  {msg}",
+            "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} runs  {msg}",
         )
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     for round in 1..=opts.rounds {
-        bar.set_message(format!("round {round}: loop"));
-        let _load = start_load(opts.load, opts.duration)?;
-        let mut rcfg = cfg.clone();
-        rcfg.ipc.instance = format!("bench{}-{round}", std::process::id());
-        let run_dir = run::run(RunOptions {
-            config: rcfg,
-            out: Some(work.clone()),
-            require_rt: false,
-            plots: false,
-            quiet: true,
-            report: false,
-            json: false,
-            thresholds: Default::default(),
-        })?;
-        drop(_load);
-        bar.inc(1);
-        let Summaries { plant, logger, .. } = Summaries::read(&run_dir)?;
-        // The histogram buckets have no schema of ours: (value ns, count) pairs.
-        let ph = run::read_json(&run_dir.join("plant-histograms.json"))?;
-        let ch = run::read_json(&run_dir.join("controller-histograms.json"))?;
-        for (h, n) in loop_h.iter_mut().zip(names) {
-            add_buckets(h, &ph[n], 1);
-        }
-        add_buckets(&mut ctrl_compute, &ch["compute"], 1);
-        ticks += plant.ticks;
-        misses += plant.deadline_misses;
-        safe_entries += plant.safe_state_entries;
-        states_pub += plant.states_published;
-        states_recv += logger.rows;
-        states_lost += logger.states_lost;
-        if round == 1 {
-            // Time series of the response (command published − state published) from the log.
-            (series, miss_marks) = with_dof(
-                cfg.dof(),
-                ResponseSeries {
-                    run_dir: &run_dir,
-                    period_us: opts.period * 1e6,
-                },
-            )??;
-        }
-        let mut r = Round {
-            round,
-            loop_: RoundLoop {
-                ticks: plant.ticks,
-                deadline_misses: plant.deadline_misses,
-                wakeup_ns: plant.latency_ns.wakeup,
-                response_ns: plant.latency_ns.response,
-            },
-            cyclictest: None,
-        };
-        if ct_available {
-            bar.set_message(format!("round {round}: cyclictest"));
-            let _load = start_load(opts.load, opts.duration)?;
-            let ct = cyclictest(&cfg, opts.duration, opts.period, &work);
-            drop(_load);
-            // Without the rights cyclictest needs (SCHED_FIFO, mlockall) the loop's own figures
-            // are still a result: keep them, say why the anchor is missing.
-            let ct = match ct {
-                Ok(ct) => ct,
-                Err(e) => {
-                    ct_reason = format!(
-                        "cyclictest failed ({e:#}); it needs root or CAP_SYS_NICE + CAP_IPC_LOCK"
+        for (qi, &qos) in qos_list.iter().enumerate() {
+            for acc in loops[qi].iter_mut() {
+                bar.set_message(format!(
+                    "round {round}: loop, cpu_dma_latency {qos}, {} wait",
+                    wait_name(acc.wait)
+                ));
+                let _load = start_load(opts.load, opts.duration)?;
+                let mut rcfg = cfg.clone();
+                rcfg.rt.cpu_dma_latency_us = qos;
+                rcfg.rt.wait = acc.wait;
+                rcfg.ipc.instance = format!("bench{}-{round}", std::process::id());
+                let run_dir = run::run(RunOptions {
+                    config: rcfg,
+                    out: Some(work.clone()),
+                    require_rt: false,
+                    plots: false,
+                    quiet: true,
+                    report: false,
+                    json: false,
+                    thresholds: Default::default(),
+                })?;
+                drop(_load);
+                bar.inc(1);
+                let Summaries {
+                    plant,
+                    controller,
+                    logger,
+                } = Summaries::read(&run_dir)?;
+                if qos.us().is_some()
+                    && (plant.rt.cpu_dma_latency_us != qos.us()
+                        || controller.rt.cpu_dma_latency_us != qos.us())
+                {
+                    acc.qos_not_held = true;
+                    eprintln!(
+                        "warning: round {round}: the loop did not hold cpu_dma_latency {qos} (root needed); its figures are marked qos_not_held"
                     );
-                    eprintln!("warning: {ct_reason}; reporting the loop's own figures only");
-                    ct_available = false;
-                    bar.inc(1);
-                    rounds.push(r);
-                    continue;
                 }
-            };
-            r.cyclictest = Some(RoundCyclictest {
-                cycles: ct.cycles,
-                over_period: ct.over_period,
-                wakeup_ns: percentiles(&ct.wakeup),
-            });
-            ct_h.add(&ct.wakeup).ok();
-            ct_over += ct.over_period;
-            ct_cycles += ct.cycles;
-            ct_overflows += ct.overflows;
+                // The histogram buckets have no schema of ours: (value ns, count) pairs.
+                let ph = run::read_json(&run_dir.join("plant-histograms.json"))?;
+                let ch = run::read_json(&run_dir.join("controller-histograms.json"))?;
+                for (h, n) in acc.h.iter_mut().zip(LOOP_HISTOGRAMS) {
+                    add_buckets(h, &ph[n], 1);
+                }
+                add_buckets(&mut acc.ctrl_compute, &ch["compute"], 1);
+                add_buckets(&mut acc.timer_wakeup, &ch["timer_wakeup"], 1);
+                acc.ticks += plant.ticks;
+                acc.misses += plant.deadline_misses;
+                acc.safe_entries += plant.safe_state_entries;
+                acc.states_pub += plant.states_published;
+                acc.states_logged += logger.rows;
+                acc.states_lost += logger.states_lost;
+                acc.cpu.plant += plant.cpu_time_s / plant.wall_time_s.max(1e-9);
+                acc.cpu.controller += controller.cpu_time_s / controller.wall_time_s.max(1e-9);
+                acc.spin.plant += plant.wait.spin_cpu_fraction;
+                acc.spin.controller += controller.wait.spin_cpu_fraction;
+                if round == 1 {
+                    // Time series of the response (command published − state published).
+                    acc.series = with_dof(
+                        cfg.dof(),
+                        ResponseSeries {
+                            run_dir: &run_dir,
+                            period_us: opts.period * 1e6,
+                        },
+                    )??;
+                }
+                acc.rounds.push(RoundLoop {
+                    round,
+                    ticks: plant.ticks,
+                    deadline_misses: plant.deadline_misses,
+                    wakeup_ns: plant.latency_ns.wakeup,
+                    response_ns: plant.latency_ns.response,
+                });
+                let _ = std::fs::remove_dir_all(&run_dir);
+            }
+            if ct_available {
+                bar.set_message(format!("round {round}: cyclictest, cpu_dma_latency {qos}"));
+                let _load = start_load(opts.load, opts.duration)?;
+                let ct = cyclictest(&cfg, qos, opts.duration, opts.period, &work);
+                drop(_load);
+                bar.inc(1);
+                // Without the rights cyclictest needs (SCHED_FIFO, mlockall, the PM QoS file)
+                // the loop's own figures are still a result: keep them, say why the anchor is
+                // missing.
+                match ct {
+                    Ok(threads) => {
+                        ct_rounds[qi].push(RoundCt {
+                            round,
+                            comparable_misses: threads
+                                .iter()
+                                .map(CtResult::comparable_misses)
+                                .sum(),
+                            threads: threads.iter().map(CtResult::thread).collect(),
+                        });
+                        if cts[qi].is_empty() {
+                            cts[qi] = threads;
+                        } else {
+                            for (acc, t) in cts[qi].iter_mut().zip(&threads) {
+                                acc.add(t);
+                            }
+                        }
+                    }
+                    Err(e) => {
+                        ct_reason = format!(
+                            "cyclictest failed ({e:#}); it needs root or CAP_SYS_NICE + CAP_IPC_LOCK"
+                        );
+                        eprintln!("warning: {ct_reason}; reporting the loop's own figures only");
+                        ct_available = false;
+                    }
+                }
+            } else {
+                bar.inc(1);
+            }
         }
-        bar.inc(1);
-        rounds.push(r);
     }
     bar.finish_and_clear();
 
-    let loop_wakeup = percentiles(&loop_h[0]);
-    let loop_response = percentiles(&loop_h[1]);
-    let ct_wakeup = percentiles(&ct_h);
+    let mut conditions = Vec::new();
+    for (qi, &qos) in qos_list.iter().enumerate() {
+        let variants: Vec<LoopVariant> = loops[qi]
+            .iter_mut()
+            .map(|a| {
+                let mut v = a.variant(opts.rounds);
+                v.per_round = std::mem::take(&mut a.rounds);
+                v
+            })
+            .collect();
+        let (cyclictest, ratios) = if ct_available && !cts[qi].is_empty() {
+            let plant_ct = percentiles(&cts[qi][0].wakeup);
+            let ct_misses: u64 = cts[qi].iter().map(CtResult::comparable_misses).sum();
+            let ratios = variants
+                .iter()
+                .map(|v| {
+                    let w = &v.totals.latency_ns.wakeup;
+                    Ratios {
+                        wait: v.wait,
+                        wakeup_p50: ratio(w.p50, plant_ct.p50),
+                        wakeup_p99: ratio(w.p99, plant_ct.p99),
+                        wakeup_max: ratio(w.max, plant_ct.max),
+                        misses: ratio(v.totals.comparable_misses, ct_misses),
+                    }
+                })
+                .collect();
+            (
+                CyclictestTotals::Measured {
+                    threads: cts[qi].iter().map(CtResult::thread).collect(),
+                    comparable_misses: ct_misses,
+                    per_round: std::mem::take(&mut ct_rounds[qi]),
+                },
+                ratios,
+            )
+        } else {
+            (
+                CyclictestTotals::Unavailable {
+                    available: false,
+                    reason: ct_reason.clone(),
+                },
+                Vec::new(),
+            )
+        };
+        conditions.push(Condition {
+            cpu_dma_latency_us: qos,
+            loops: variants,
+            cyclictest,
+            ratios,
+        });
+    }
     let report = JitterReport {
         benchmark: "jitter",
         machine: machine(),
@@ -520,48 +832,16 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
         duration_s: opts.duration,
         rounds: opts.rounds,
         load: format!("{:?}", opts.load).to_lowercase(),
-        priority: cfg.rt.plant_priority,
+        priorities: Prios {
+            plant: cfg.rt.plant_priority,
+            controller: cfg.rt.controller_priority,
+        },
         cpus: Cpus {
             plant: cfg.rt.plant_cpu,
             controller: cfg.rt.controller_cpu,
         },
-        loop_: LoopTotals {
-            ticks,
-            deadline_misses: misses,
-            miss_ratio: ratio(misses, ticks).unwrap_or(0.0),
-            safe_state_entries: safe_entries,
-            states_published: states_pub,
-            states_logged: states_recv,
-            states_lost,
-            latency_ns: LoopLatency {
-                wakeup: loop_wakeup,
-                response: loop_response,
-                plant_compute: percentiles(&loop_h[2]),
-                period_interval: percentiles(&loop_h[3]),
-                controller_compute: percentiles(&ctrl_compute),
-            },
-        },
-        per_round: rounds,
-        cyclictest: if ct_available {
-            CyclictestTotals::Measured {
-                cycles: ct_cycles,
-                over_period_wakeups: ct_over,
-                histogram_overflows: ct_overflows,
-                wakeup_ns: ct_wakeup,
-            }
-        } else {
-            CyclictestTotals::Unavailable {
-                available: false,
-                reason: ct_reason.clone(),
-            }
-        },
-        ratios_loop_over_cyclictest: ct_available.then(|| Ratios {
-            wakeup_p99: ratio(loop_wakeup.p99, ct_wakeup.p99),
-            wakeup_p99_9: ratio(loop_wakeup.p99_9, ct_wakeup.p99_9),
-            wakeup_max: ratio(loop_wakeup.max, ct_wakeup.max),
-            response_p99_vs_cyclictest_p99: ratio(loop_response.p99, ct_wakeup.p99),
-            misses_vs_over_period: ratio(misses, ct_over),
-        }),
+        counting: COUNTING,
+        conditions,
     };
 
     let json_path = opts.out.join(format!("{tag}.json"));
@@ -582,41 +862,58 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
         }
         pts
     };
-    let mut series_dist = vec![
-        Series::new("loop tick wake-up", dist(&loop_h[0]), BLUE),
-        Series::new("loop controller response", dist(&loop_h[1]), GREEN),
-    ];
-    if ct_available {
-        series_dist.push(Series::new("cyclictest wake-up", dist(&ct_h), RED));
+    let palette = [BLUE, GREEN, RED, ORANGE, PURPLE, GREY, TEAL, BROWN];
+    let mut colors = palette.iter().cycle();
+    let mut series_dist = Vec::new();
+    let mut panels = Vec::new();
+    for (qi, &qos) in qos_list.iter().enumerate() {
+        for (wi, acc) in loops[qi].iter().enumerate() {
+            let w = wait_name(acc.wait);
+            if wi == 0 {
+                series_dist.push(Series::new(
+                    format!("loop tick wake-up, QoS {qos}"),
+                    dist(&acc.h[0]),
+                    *colors.next().unwrap_or(&BLUE),
+                ));
+            }
+            series_dist.push(Series::new(
+                format!("response ({w} wait), QoS {qos}"),
+                dist(&acc.h[1]),
+                *colors.next().unwrap_or(&BLUE),
+            ));
+            let (series, marks) = acc.series.clone();
+            panels.push((format!("Round 1, cpu_dma_latency {qos}, {w} wait: command published - state published; deadline misses at the period line"), series, marks));
+        }
+        if let Some(t) = cts[qi].first().filter(|_| ct_available) {
+            series_dist.push(Series::new(
+                format!("cyclictest wake-up (plant CPU), QoS {qos}"),
+                dist(&t.wakeup),
+                *colors.next().unwrap_or(&RED),
+            ));
+        }
     }
     let png1 = opts.out.join(format!("{tag}_latency.png"));
     write_ccdf_png(
         &png1,
-        "Latency tails: loop vs cyclictest (same period, priority, CPU)",
+        "Latency tails: loop vs cyclictest (same period, priorities, CPUs, PM QoS)",
         &series_dist,
     )?;
     let png2 = opts.out.join(format!("{tag}_timeseries.png"));
-    write_png(
-        &png2,
-        &[Panel {
-            title:
-                "Round 1: command published - state published, deadline misses at the period line"
-                    .into(),
+    let panels: Vec<Panel> = panels
+        .into_iter()
+        .map(|(title, series, marks)| Panel {
+            title,
             x_label: "t [s]",
             y_label: "us",
             series: vec![
                 Series::new("response", series, BLUE).thin(),
                 // Misses are events: one marker each, not a line joining the first to the last.
-                Series::markers(
-                    format!("deadline miss ({})", miss_marks.len()),
-                    miss_marks,
-                    RED,
-                ),
+                Series::markers(format!("deadline miss ({})", marks.len()), marks, RED),
             ],
             log_y: true,
-        }],
-        1000,
-    )?;
+        })
+        .collect();
+    write_png(&png2, &panels, 1000)?;
     println!(
         "\nreport: {}\nplots:  {}\n        {}",
         json_path.display(),
@@ -627,22 +924,107 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
     Ok(json_path)
 }
 
+fn wait_name(w: WaitMode) -> &'static str {
+    match w {
+        WaitMode::Event => "event",
+        WaitMode::Spin => "spin",
+    }
+}
+
 fn markdown(r: &JitterReport) -> String {
-    let l = &r.loop_.latency_ns;
-    let (ct_wakeup, ct_line) = match &r.cyclictest {
-        CyclictestTotals::Measured {
-            cycles,
-            over_period_wakeups,
-            wakeup_ns,
-            ..
-        } => (
-            Some(wakeup_ns),
-            format!("cyclictest over-period wake-ups {over_period_wakeups} of {cycles} cycles"),
-        ),
-        CyclictestTotals::Unavailable { reason, .. } => {
-            (None, format!("cyclictest not run: {reason}"))
+    let f2 = |v: Option<f64>| v.map(|x| format!("{x:.2}")).unwrap_or_else(|| "–".into());
+    let pct = |x: f64| format!("{:.1}", 100.0 * x);
+    let mut s = format!(
+        "# Jitter benchmark: period {} us, {} x {} s, load {}\n\nMachine: {} ({}), kernel {}, {} CPUs. SCHED_FIFO plant {} on CPU {}, controller {} on CPU {}; cyclictest: one process per loop thread, same CPU and priority, `--laptop` with the PM QoS held by the bench as the loop holds it.\n\nCounting: {}.\n\n",
+        (r.period_s * 1e6).round(),
+        r.rounds,
+        r.duration_s,
+        r.load,
+        r.machine.cpu,
+        r.machine.preemption,
+        r.machine.kernel,
+        r.machine.cpus,
+        r.priorities.plant,
+        r.cpus.plant,
+        r.priorities.controller,
+        r.cpus.controller,
+        r.counting,
+    );
+    s += "| PM QoS | wait | loop wake-up p50 / p99 [us] | cyclictest (plant CPU) p50 / p99 [us] | ratio p50 / p99 | response p50 / p99 [us] | misses loop / cyclictest | ratio | CPU plant / controller [%] | of it spinning [%] |\n|---|---|---|---|---|---|---|---|---|---|\n";
+    for c in &r.conditions {
+        let (ct_w, ct_m) = match &c.cyclictest {
+            CyclictestTotals::Measured {
+                threads,
+                comparable_misses,
+                ..
+            } => (
+                threads.first().map(|t| &t.wakeup_ns),
+                Some(*comparable_misses),
+            ),
+            CyclictestTotals::Unavailable { .. } => (None, None),
+        };
+        for (i, v) in c.loops.iter().enumerate() {
+            let l = &v.totals.latency_ns;
+            let q = c.ratios.get(i);
+            s += &format!(
+                "| {}{} | {} | {} / {} | {} / {} | {} / {} | {} / {} | {} / {} | {} | {} / {} | {} / {} |\n",
+                c.cpu_dma_latency_us,
+                if v.qos_not_held { " (not held)" } else { "" },
+                wait_name(v.wait),
+                us(Some(&l.wakeup), |p| p.p50),
+                us(Some(&l.wakeup), |p| p.p99),
+                us(ct_w, |p| p.p50),
+                us(ct_w, |p| p.p99),
+                f2(q.and_then(|q| q.wakeup_p50)),
+                f2(q.and_then(|q| q.wakeup_p99)),
+                us(Some(&l.response), |p| p.p50),
+                us(Some(&l.response), |p| p.p99),
+                v.totals.comparable_misses,
+                ct_m.map(|m| m.to_string()).unwrap_or_else(|| "–".into()),
+                f2(q.and_then(|q| q.misses)),
+                pct(v.totals.cpu_fraction.plant),
+                pct(v.totals.cpu_fraction.controller),
+                pct(v.totals.spin_cpu_fraction.plant),
+                pct(v.totals.spin_cpu_fraction.controller),
+            );
         }
-    };
+    }
+    s += "\nPer round (misses; worst tick wake-up, i.e. the longest stall, in us):\n\n| PM QoS | run | round | misses | worst wake-up [us] |\n|---|---|---|---|---|\n";
+    for c in &r.conditions {
+        for v in &c.loops {
+            for x in &v.per_round {
+                s += &format!(
+                    "| {} | loop, {} wait | {} | {} | {} |\n",
+                    c.cpu_dma_latency_us,
+                    wait_name(v.wait),
+                    x.round,
+                    x.deadline_misses,
+                    us(Some(&x.wakeup_ns), |p| p.max)
+                );
+            }
+        }
+        if let CyclictestTotals::Measured { per_round, .. } = &c.cyclictest {
+            for x in per_round {
+                let worst = x.threads.iter().map(|t| t.wakeup_ns.max).max().unwrap_or(0);
+                s += &format!(
+                    "| {} | cyclictest ({}) | {} | {} | {:.1} |\n",
+                    c.cpu_dma_latency_us,
+                    x.threads
+                        .iter()
+                        .map(|t| format!(
+                            "{}: {} over + {} skipped",
+                            t.role, t.over_period_wakeups, t.skipped_cycles
+                        ))
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                    x.round,
+                    x.comparable_misses,
+                    worst as f64 / 1000.0
+                );
+            }
+        }
+    }
+    s += "\n| latency [us] | p50 | p90 | p99 | p99.9 | p99.99 | max |\n|---|---|---|---|---|---|---|\n";
     let row = |name: &str, v: Option<&Percentiles>| {
         format!(
             "| {name} | {} | {} | {} | {} | {} | {} |\n",
@@ -654,47 +1036,46 @@ fn markdown(r: &JitterReport) -> String {
             us(v, |p| p.max)
         )
     };
-    let mut s = format!(
-        "# Jitter benchmark: period {} us, {} x {} s, load {}\n\nMachine: {} ({}), kernel {}, {} CPUs. SCHED_FIFO {}, plant CPU {}, controller CPU {}.\n\n",
-        (r.period_s * 1e6).round(),
-        r.rounds,
-        r.duration_s,
-        r.load,
-        r.machine.cpu,
-        r.machine.preemption,
-        r.machine.kernel,
-        r.machine.cpus,
-        r.priority,
-        r.cpus.plant,
-        r.cpus.controller,
-    );
-    s += &format!(
-        "**Deadline misses:** loop {} of {} ticks ({:.3} %), safe state entered {}x; {ct_line}.\n\n",
-        r.loop_.deadline_misses,
-        r.loop_.ticks,
-        r.loop_.miss_ratio * 100.0,
-        r.loop_.safe_state_entries,
-    );
-    s += "| latency [us] | p50 | p90 | p99 | p99.9 | p99.99 | max |\n|---|---|---|---|---|---|---|\n";
-    s += &row("loop tick wake-up", Some(&l.wakeup));
-    s += &row("cyclictest wake-up", ct_wakeup);
-    s += &row(
-        "controller response (state pub -> cmd at plant)",
-        Some(&l.response),
-    );
-    s += &row("period-to-period interval", Some(&l.period_interval));
-    s += &row("plant compute", Some(&l.plant_compute));
-    s += &row("controller compute", Some(&l.controller_compute));
-    if let Some(q) = &r.ratios_loop_over_cyclictest {
-        let f = |v: Option<f64>| v.map(|x| format!("{x:.2}")).unwrap_or_else(|| "–".into());
-        s += &format!(
-            "\nRatios loop / cyclictest: wake-up p99 {}, p99.9 {}, max {}; response p99 / cyclictest p99 {}; misses / over-period wake-ups {}.\n",
-            f(q.wakeup_p99),
-            f(q.wakeup_p99_9),
-            f(q.wakeup_max),
-            f(q.response_p99_vs_cyclictest_p99),
-            f(q.misses_vs_over_period)
-        );
+    for c in &r.conditions {
+        let q = c.cpu_dma_latency_us;
+        for v in &c.loops {
+            let l = &v.totals.latency_ns;
+            let w = wait_name(v.wait);
+            s += &row(&format!("QoS {q}, {w}: loop tick wake-up"), Some(&l.wakeup));
+            s += &row(
+                &format!("QoS {q}, {w}: response (state pub -> cmd at plant)"),
+                Some(&l.response),
+            );
+            s += &row(
+                &format!("QoS {q}, {w}: period-to-period interval"),
+                Some(&l.period_interval),
+            );
+            s += &row(
+                &format!("QoS {q}, {w}: plant compute"),
+                Some(&l.plant_compute),
+            );
+            s += &row(
+                &format!("QoS {q}, {w}: controller compute"),
+                Some(&l.controller_compute),
+            );
+            if l.controller_timer_wakeup.count > 0 {
+                s += &row(
+                    &format!("QoS {q}, {w}: controller timer wake-up"),
+                    Some(&l.controller_timer_wakeup),
+                );
+            }
+        }
+        if let CyclictestTotals::Measured { threads, .. } = &c.cyclictest {
+            for t in threads {
+                s += &row(
+                    &format!(
+                        "QoS {q}: cyclictest wake-up, {} CPU {} prio {}",
+                        t.role, t.cpu, t.priority
+                    ),
+                    Some(&t.wakeup_ns),
+                );
+            }
+        }
     }
     s
 }

@@ -137,6 +137,8 @@ fn rt(cpu: usize) -> Vec<String> {
         priority: 80,
         cpu: Some(cpu),
         lock_memory: true,
+        // The bench holds the PM QoS itself, for exactly the conditions it measures.
+        cpu_dma_latency_us: None,
         require: false,
     })
     .map(|r| r.warnings)

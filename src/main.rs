@@ -206,6 +206,22 @@ enum Command {
     },
 }
 
+/// `--wait` of `bench jitter` (rt.wait).
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum WaitArg {
+    Event,
+    Spin,
+}
+
+impl From<WaitArg> for fuzzyloop_config::WaitMode {
+    fn from(w: WaitArg) -> Self {
+        match w {
+            WaitArg::Event => Self::Event,
+            WaitArg::Spin => Self::Spin,
+        }
+    }
+}
+
 #[derive(Subcommand)]
 enum BenchKind {
     /// The three-process loop and cyclictest, interleaved, same period/priority/CPU.
@@ -225,6 +241,15 @@ enum BenchKind {
         /// Background load on both cores during both halves (stress-ng).
         #[arg(long, value_enum, default_value = "none")]
         load: bench::Load,
+        /// PM QoS choices, each run by the loop and by cyclictest under the same hold:
+        /// comma-separated `off` or µs (e.g. `off,0`); default: the config's
+        /// rt.cpu_dma_latency_us.
+        #[arg(long, value_delimiter = ',')]
+        cpu_dma_latency: Vec<fuzzyloop_config::CpuDmaLatency>,
+        /// Wait strategies of the loop, comma-separated (`event,spin`); default: the config's
+        /// rt.wait.
+        #[arg(long, value_delimiter = ',', value_enum)]
+        wait: Vec<WaitArg>,
         /// Where the JSON, Markdown and PNG go (never into the checkout's docs/results unless
         /// asked); must be empty or new unless --append.
         #[arg(long, default_value = "bench-out")]
@@ -457,6 +482,8 @@ fn real_main(command: Command) -> Result<()> {
                     period,
                     rounds,
                     load,
+                    cpu_dma_latency,
+                    wait,
                     out,
                     append,
                 },
@@ -473,6 +500,8 @@ fn real_main(command: Command) -> Result<()> {
                 rounds,
                 load,
                 out,
+                cpu_dma_latency,
+                waits: wait.into_iter().map(Into::into).collect(),
             })
             .map(|_| ())
         }

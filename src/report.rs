@@ -6,7 +6,7 @@
 use anyhow::{Context, Result};
 use fuzzyloop_engine::RunSummary;
 use fuzzyloop_rt::Percentiles;
-use fuzzyloop_services::summary::{ControllerSummary, PlantSummary};
+use fuzzyloop_services::summary::{ControllerSummary, PlantSummary, WaitSummary};
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -230,8 +230,23 @@ pub struct RtInForce {
     pub cpu: Option<usize>,
     /// Memory locked.
     pub memory_locked: bool,
+    /// PM QoS held for the process's lifetime [µs] (None: off, or not granted: see warnings).
+    pub cpu_dma_latency_us: Option<u32>,
+    /// Its wait strategy and what the spinning cost (filled by [`RtInForce::with_wait`]).
+    pub wait: WaitSummary,
+    /// CPU time / wall time of the process.
+    pub cpu_fraction: f64,
     /// Settings requested but not applied.
     pub warnings: Vec<String>,
+}
+
+impl RtInForce {
+    /// With the side's wait figures and CPU share.
+    fn with_wait(mut self, wait: &WaitSummary, cpu_s: f64, wall_s: f64) -> Self {
+        self.wait = wait.clone();
+        self.cpu_fraction = cpu_s / wall_s.max(1e-9);
+        self
+    }
 }
 
 impl From<&fuzzyloop_rt::RtReport> for RtInForce {
@@ -246,6 +261,9 @@ impl From<&fuzzyloop_rt::RtReport> for RtInForce {
             priority: r.fifo_priority,
             cpu: r.cpu,
             memory_locked: r.memory_locked,
+            cpu_dma_latency_us: r.cpu_dma_latency_us,
+            wait: WaitSummary::default(),
+            cpu_fraction: 0.0,
             warnings: r.warnings.clone(),
         }
     }
@@ -391,8 +409,8 @@ impl RunReport {
                 controller: c.loop_allocations,
             },
             realtime: Realtime {
-                plant: (&p.rt).into(),
-                controller: (&c.rt).into(),
+                plant: RtInForce::from(&p.rt).with_wait(&p.wait, p.cpu_time_s, p.wall_time_s),
+                controller: RtInForce::from(&c.rt).with_wait(&c.wait, c.cpu_time_s, c.wall_time_s),
             },
             log_files: i
                 .log_files
@@ -628,12 +646,46 @@ impl RunReport {
             let cpu = r.cpu.map(|c| c.to_string()).unwrap_or_else(|| "any".into());
             format!("{policy} cpu {cpu}")
         };
+        let waits = |r: &RtInForce| {
+            let mut s = r.wait.strategy.clone();
+            if r.wait.spin_window_ns > 0 {
+                s += &format!(
+                    " ({:.0} us window, {:.1} % CPU spinning, {} hits, {} fallbacks)",
+                    r.wait.spin_window_ns as f64 / 1000.0,
+                    100.0 * r.wait.spin_cpu_fraction,
+                    r.wait.spin_hits,
+                    r.wait.spin_fallbacks
+                );
+            }
+            format!("{s}, CPU {:.1} %", 100.0 * r.cpu_fraction)
+        };
+        let qos = |r: &RtInForce| {
+            r.cpu_dma_latency_us
+                .map(|us| format!("held at {us} us"))
+                .unwrap_or_else(|| "off".into())
+        };
         line(
             "real-time",
             format!(
                 "plant {}, controller {}",
                 rt(&self.realtime.plant),
                 rt(&self.realtime.controller)
+            ),
+        );
+        line(
+            "waits",
+            format!(
+                "plant {}; controller {}",
+                waits(&self.realtime.plant),
+                waits(&self.realtime.controller)
+            ),
+        );
+        line(
+            "cpu_dma_latency",
+            format!(
+                "plant {}, controller {}",
+                qos(&self.realtime.plant),
+                qos(&self.realtime.controller)
             ),
         );
         for (role, r) in [

@@ -125,9 +125,10 @@ fn loop_bodies_do_not_allocate_and_controller_sleeps() {
     assert_eq!(ctrl.loop_allocations, 0, "controller: {ctrl:?}");
     // iceoryx2's per-loan block comes from the pre-allocated pool instead: one per publish.
     assert!(p.loop_pool_allocations >= 5000);
-    // Not busy-polling by default: CPU time is a small share of wall time (a spinning
-    // controller would be at ~100 %).
-    assert!(!ctrl.busy_wait);
+    // Event waits by default: no polling, and CPU time is a small share of wall time (an
+    // unbounded spin would be at ~100 %).
+    assert_eq!(ctrl.wait.strategy, "event");
+    assert_eq!((ctrl.wait.spin_ns_total, p.wait.spin_ns_total), (0, 0));
     let share = ctrl.cpu_time_s / ctrl.wall_time_s;
     assert!(share < 0.5, "controller used {:.0} % CPU", share * 100.0);
 }

@@ -289,6 +289,7 @@ pub fn apply_rt_logged(
         priority,
         cpu: usize::try_from(cpu).ok(),
         lock_memory: rt.lock_memory,
+        cpu_dma_latency_us: rt.cpu_dma_latency_us.us(),
         require: rt.require,
     })?;
     for w in &report.warnings {

@@ -1,15 +1,15 @@
 //! fuzzyloop-controller: the robust fuzzy law (or the baseline) as a process. A thin shell:
-//! it sleeps on the state event (no busy polling unless `rt.busy_wait`), hands the newest
-//! state to the engine's `ControllerNode` (which checks it and runs trajectory + law) and
-//! publishes the answer.
+//! it waits for the state as the engine's `WaitStrategy` says (`rt.wait`: the event, or a
+//! bounded poll from just before the next tick), hands the newest state to the engine's
+//! `ControllerNode` (which checks it and runs trajectory + law) and publishes the answer.
 
 use crate::common::{self as service, ServiceArgs};
 use crate::summary::{self, ControllerLatency, ControllerSummary};
 use anyhow::{Context, Result};
 use clap::Parser;
 use fuzzyloop_config::{Config, PlantLoss};
-use fuzzyloop_engine::{Answer, ControllerNode, StateRefusal};
-use fuzzyloop_ipc::{Instance, Peer, Role};
+use fuzzyloop_engine::{Answer, ControllerNode, StateRefusal, StateWait, WaitStrategy};
+use fuzzyloop_ipc::{ControllerPorts, Instance, Peer, Role};
 use fuzzyloop_rt::{
     allocation_count, arm_pool, disarm_pool, now_ns, pool_allocation_count, LatencyHistogram,
 };
@@ -33,6 +33,31 @@ struct Cli {
 /// The `fuzzyloop-controller` process: `args` is its command line, program name first.
 pub fn main(args: Vec<std::ffi::OsString>) -> std::process::ExitCode {
     service::role_main::<Cli>(args)
+}
+
+/// The engine's view of the controller's state subscriber and clock.
+struct StateLink<'a, const N: usize> {
+    ports: &'a ControllerPorts<N>,
+}
+
+impl<const N: usize> StateWait for StateLink<'_, N> {
+    #[inline]
+    fn now_ns(&mut self) -> u64 {
+        now_ns()
+    }
+    #[inline]
+    fn sleep_until_ns(&mut self, t_ns: u64) {
+        fuzzyloop_rt::sleep_until_ns(t_ns)
+    }
+    #[inline]
+    fn state_ready(&mut self) -> bool {
+        self.ports.has_state()
+    }
+    #[inline]
+    fn wait_state_event(&mut self, timeout_ns: u64) {
+        self.ports
+            .wait_state_event(Duration::from_nanos(timeout_ns));
+    }
 }
 
 impl service::RoleMain for Cli {
@@ -67,6 +92,13 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
 
     let mut compute = LatencyHistogram::new();
     let mut wake = LatencyHistogram::new();
+    let mut timer_wakeup = LatencyHistogram::new();
+    let wait = WaitStrategy::from_config(cfg);
+    let period_ns = fuzzyloop_engine::period_ns(cfg);
+    // t_{k+1} of the last state answered: where the spin strategy expects the next one.
+    let mut next_tick: Option<u64> = None;
+    let (mut spin_total, mut spin_hits, mut spin_fallbacks) = (0u64, 0u64, 0u64);
+    let mut link = StateLink { ports: &ports };
     let mut received = 0u64;
     let mut skipped_total = 0u64;
     let mut seen_plant = false;
@@ -75,7 +107,6 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
     let mut plants_lost = 0u64;
     let mut plant_ended = false;
     let mut stop_error: Option<String> = None;
-    let busy = cfg.rt.busy_wait;
     let cpu_start = service::process_cpu_seconds();
     let started = std::time::Instant::now();
     arm_pool();
@@ -88,8 +119,15 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
     while !service::terminated(&term) {
         watchdog.feed(now_ns());
         // read: newest state (older ones are stale: their deadline has passed).
-        if !busy {
-            ports.wait_state_event(Duration::from_millis(50));
+        let w = wait.wait_for_state(&mut link, next_tick, 50_000_000);
+        spin_total += w.spin_ns;
+        if w.spin_hit {
+            spin_hits += 1;
+        } else if wait.spins() && w.spin_ns >= wait.spin_ns {
+            spin_fallbacks += 1;
+        }
+        if let Some(late) = w.timer_wakeup_ns {
+            timer_wakeup.record(late as i64);
         }
         let mut newest: Option<(StateSample<N>, fuzzyloop_ipc::SenderId)> = None;
         let mut skipped = 0u32;
@@ -169,6 +207,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
         let mut c = match answer {
             Answer::Command(c, _) => {
                 wake.record(t_recv as i64 - state.header.t_publish_ns as i64);
+                next_tick = Some(state.t_tick_ns.saturating_add(period_ns));
                 c
             }
             Answer::Safe(c) => c,
@@ -181,6 +220,10 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
         c.compute_ns = t_pub - t_recv;
         c.header.t_publish_ns = t_pub;
         ports.publish_command(c)?;
+        if w.spin_hit {
+            // Off the response path: the state's wake-up was not needed, consume it.
+            ports.drain_state_events();
+        }
         compute.record((t_pub - t_recv) as i64);
         if !counting {
             counting = true;
@@ -219,19 +262,24 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
         adaptation_frozen_periods: k.adaptation_frozen,
         loop_allocations,
         loop_pool_allocations,
-        busy_wait: busy,
+        wait: summary::WaitSummary::new(wait, spin_total, spin_hits, spin_fallbacks, wall),
         wall_time_s: wall,
         cpu_time_s: cpu,
         rt,
         latency_ns: ControllerLatency {
             compute: compute.percentiles(),
             state_to_wake: wake.percentiles(),
+            timer_wakeup: timer_wakeup.percentiles(),
         },
         final_bounds: ctrl.core().law().bound_estimates(),
         error: stop_error.clone(),
     };
     let path = summary::write(&run_dir, "controller", &s).context("writing controller summary")?;
-    let histograms = serde_json::json!({ "unit": "ns", "compute": compute.buckets() });
+    let histograms = serde_json::json!({
+        "unit": "ns",
+        "compute": compute.buckets(),
+        "timer_wakeup": timer_wakeup.buckets(),
+    });
     summary::write(&run_dir, "controller-histograms", &histograms)
         .context("writing controller histograms")?;
     let refused = k.header_refused + k.stale_refused + k.off_clock_refused + k.foreign_refused;

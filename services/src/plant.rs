@@ -60,8 +60,16 @@ impl<const N: usize> PlantLink<N> for IpcLink<'_, N> {
         sleep_until_ns(t_ns)
     }
     #[inline]
-    fn publish_state(&mut self, s: &StateSample<N>) -> Result<(), IpcError> {
-        self.ports.publish_state(*s)
+    fn publish_state(&mut self, s: &StateSample<N>, wake: bool) -> Result<(), IpcError> {
+        if wake {
+            self.ports.publish_state(*s)
+        } else {
+            self.ports.publish_state_quietly(*s)
+        }
+    }
+    #[inline]
+    fn wake_controller(&mut self) -> Result<(), IpcError> {
+        self.ports.notify_state()
     }
     #[inline]
     fn try_receive_command(&mut self) -> Result<Option<(CommandSample<N>, SenderId)>, IpcError> {
@@ -71,6 +79,10 @@ impl<const N: usize> PlantLink<N> for IpcLink<'_, N> {
     fn wait_command(&mut self, timeout_ns: u64) {
         self.ports
             .wait_command_event(Duration::from_nanos(timeout_ns));
+    }
+    #[inline]
+    fn consume_wakeups(&mut self) {
+        self.ports.drain_command_events();
     }
 }
 
@@ -123,6 +135,9 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
     // Live status: counters and coarse histograms only, so that nothing is computed here.
     let mut status = LoopStatus::new::<N>(if cli.common.forever { 0 } else { periods });
     let mut last_wake = 0u64;
+    let (mut spin_total, mut spin_hits, mut spin_fallbacks) = (0u64, 0u64, 0u64);
+    let wait = plant.wait_strategy();
+    let cpu_start = service::process_cpu_seconds();
     let mut link = IpcLink { ports: &ports };
     let stop = || service::terminated(&term);
 
@@ -147,6 +162,12 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
             }
             last_wake = r.t_wake;
             compute.record(r.t_publish.saturating_sub(r.t_wake) as i64);
+            spin_total += r.spin_ns;
+            if r.spin_hit {
+                spin_hits += 1;
+            } else if wait.spins() && r.spin_ns >= wait.spin_ns {
+                spin_fallbacks += 1;
+            }
             for resp in [r.late_response_ns, r.response_ns].into_iter().flatten() {
                 response.record(resp as i64);
                 status.response.record(resp);
@@ -171,6 +192,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
     let loop_pool_allocations = pool_allocation_count() - pool_before;
     disarm_pool();
     let wall = started.elapsed().as_secs_f64();
+    let cpu = service::process_cpu_seconds() - cpu_start;
 
     let a = *plant.arbiter_counters();
     let m = *plant.model_counters();
@@ -208,6 +230,8 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
         loop_pool_allocations,
         wall_time_s: wall,
         period_ns,
+        cpu_time_s: cpu,
+        wait: summary::WaitSummary::new(wait, spin_total, spin_hits, spin_fallbacks, wall),
         rt,
         latency_ns: PlantLatency {
             wakeup: wakeup.percentiles(),

@@ -76,6 +76,12 @@ pub struct PlantSummary {
     pub wall_time_s: f64,
     /// Ts [ns].
     pub period_ns: u64,
+    /// CPU time of the process [s].
+    #[serde(default)]
+    pub cpu_time_s: f64,
+    /// How it waited for commands, and what the spinning cost.
+    #[serde(default)]
+    pub wait: WaitSummary,
     /// Real-time settings in force.
     pub rt: RtReport,
     /// Latencies.
@@ -93,6 +99,47 @@ pub struct ControllerLatency {
     pub compute: Percentiles,
     /// State published → controller awake with it.
     pub state_to_wake: Percentiles,
+    /// Spin strategy: lateness of the absolute sleep that ends `rt.spin_lead` before each
+    /// tick (the controller CPU's timer wake-up, as cyclictest measures it).
+    #[serde(default)]
+    pub timer_wakeup: Percentiles,
+}
+
+/// A side's wait strategy and its cost (`rt.wait`, docs/latency.md).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct WaitSummary {
+    /// "event" or "spin".
+    pub strategy: String,
+    /// Longest poll per wait [ns] (0 for event waits).
+    pub spin_window_ns: u64,
+    /// Time spent polling, all waits [ns].
+    pub spin_ns_total: u64,
+    /// spin_ns_total / wall time: the CPU share the polling took.
+    pub spin_cpu_fraction: f64,
+    /// Waits that found the sample while polling.
+    pub spin_hits: u64,
+    /// Waits that polled their whole window and fell back to the event.
+    pub spin_fallbacks: u64,
+}
+
+impl WaitSummary {
+    /// Build from counters over `wall_s` seconds.
+    pub fn new(
+        strategy: fuzzyloop_engine::WaitStrategy,
+        spin_ns_total: u64,
+        hits: u64,
+        fallbacks: u64,
+        wall_s: f64,
+    ) -> Self {
+        Self {
+            strategy: if strategy.spins() { "spin" } else { "event" }.into(),
+            spin_window_ns: strategy.spin_ns,
+            spin_ns_total,
+            spin_cpu_fraction: spin_ns_total as f64 * 1e-9 / wall_s.max(1e-9),
+            spin_hits: hits,
+            spin_fallbacks: fallbacks,
+        }
+    }
 }
 
 /// `controller.json`.
@@ -148,8 +195,8 @@ pub struct ControllerSummary {
     pub loop_allocations: u64,
     /// Blocks served by the pre-allocated pool in the loop body.
     pub loop_pool_allocations: u64,
-    /// Spinning instead of sleeping on the state event.
-    pub busy_wait: bool,
+    /// How it waited for states, and what the spinning cost.
+    pub wait: WaitSummary,
     /// Wall time [s].
     pub wall_time_s: f64,
     /// CPU time [s].

@@ -1359,8 +1359,110 @@ pub struct RtConfig {
     /// How long the plant waits for the controller before ticking [s] (number or "5s").
     #[serde(deserialize_with = "seconds")]
     pub connect_timeout: f64,
-    /// Controller waits by spinning on the subscriber instead of sleeping on the event.
-    pub busy_wait: bool,
+    /// PM QoS: the plant and the controller each hold `/dev/cpu_dma_latency` at this many µs
+    /// for their lifetime (`"off"`: no request). docs/latency.md says what each choice costs.
+    pub cpu_dma_latency_us: CpuDmaLatency,
+    /// How the plant waits for command k and the controller for state k (docs/latency.md).
+    pub wait: WaitMode,
+    /// `wait = "spin"`: the longest each side polls before falling back to the event wait [s]
+    /// (number or "100us").
+    #[serde(deserialize_with = "seconds")]
+    pub spin_window: f64,
+    /// `wait = "spin"`: how long before the next tick t_{k+1} the controller ends its absolute
+    /// sleep and starts polling for x_{k+1} [s].
+    #[serde(deserialize_with = "seconds")]
+    pub spin_lead: f64,
+    /// Retired (an unbounded spin at SCHED_FIFO starves the CPU's kernel threads): refused
+    /// with a pointer to `wait = "spin"`. Read only to say so.
+    #[serde(default, skip_serializing)]
+    pub busy_wait: Option<bool>,
+}
+
+/// `rt.cpu_dma_latency_us`: off, or the latency in µs to request from the PM QoS interface.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CpuDmaLatency {
+    /// No request: the idle governor picks any C-state (on a VM with haltpoll: halts the vCPU).
+    #[default]
+    Off,
+    /// Hold /dev/cpu_dma_latency at this many µs (0: no deep idle at all).
+    Us(u32),
+}
+
+impl CpuDmaLatency {
+    /// The requested µs, if any.
+    pub fn us(self) -> Option<u32> {
+        match self {
+            Self::Off => None,
+            Self::Us(v) => Some(v),
+        }
+    }
+}
+
+impl std::fmt::Display for CpuDmaLatency {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Off => f.write_str("off"),
+            Self::Us(v) => write!(f, "{v} us"),
+        }
+    }
+}
+
+impl std::str::FromStr for CpuDmaLatency {
+    type Err = String;
+    /// `off` or a number of µs (`0`, `10`, `10us`).
+    fn from_str(s: &str) -> Result<Self, String> {
+        let t = s.trim();
+        if t.eq_ignore_ascii_case("off") {
+            return Ok(Self::Off);
+        }
+        t.trim_end_matches("us")
+            .trim()
+            .parse::<u32>()
+            .map(Self::Us)
+            .map_err(|_| {
+                format!("invalid cpu_dma_latency {s:?}: \"off\" or a whole number of µs, e.g. 0")
+            })
+    }
+}
+
+impl Serialize for CpuDmaLatency {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Self::Off => s.serialize_str("off"),
+            Self::Us(v) => s.serialize_u32(*v),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for CpuDmaLatency {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            Number(i64),
+            Text(String),
+        }
+        match Raw::deserialize(d)? {
+            Raw::Number(v) => u32::try_from(v).map(Self::Us).map_err(|_| {
+                serde::de::Error::custom(format!(
+                    "cpu_dma_latency_us = {v}: \"off\" or a number of µs >= 0"
+                ))
+            }),
+            Raw::Text(t) => t.parse().map_err(serde::de::Error::custom),
+        }
+    }
+}
+
+/// `rt.wait`: the wait strategy of both sides of the loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WaitMode {
+    /// Sleep on the iceoryx2 event (no CPU while waiting; each hand-over pays an OS wake-up).
+    #[default]
+    Event,
+    /// Poll for at most `spin_window` (the plant after publishing x_k; the controller from
+    /// `spin_lead` before t_{k+1}), then the event wait.
+    Spin,
 }
 
 impl Default for RtConfig {
@@ -1374,7 +1476,11 @@ impl Default for RtConfig {
             require: false,
             watchdog_periods: 10,
             connect_timeout: 5.0,
-            busy_wait: false,
+            cpu_dma_latency_us: CpuDmaLatency::Off,
+            wait: WaitMode::Event,
+            spin_window: 100e-6,
+            spin_lead: 20e-6,
+            busy_wait: None,
         }
     }
 }
@@ -1482,6 +1588,11 @@ pub mod bounds {
     pub const LOGGER_BUFFER: usize = 1 << 20;
     /// controller.max_catch_up [periods per state].
     pub const MAX_CATCH_UP: u32 = 1_000_000;
+    /// rt.cpu_dma_latency_us [µs]: 0 … 100 ms (beyond, no idle state is excluded anyway).
+    pub const CPU_DMA_LATENCY_US: u32 = 100_000;
+    /// rt.spin_window, rt.spin_lead as a fraction of timing.period: each side spins for at
+    /// most half the period, so that its CPU's kernel threads still run every period.
+    pub const SPIN_FRACTION: f64 = 0.5;
 }
 
 fn within(key: &str, v: f64, (lo, hi): (f64, f64)) -> Result<(), ConfigError> {
@@ -2041,6 +2152,49 @@ impl Config {
         }
         positive("rt.connect_timeout", rt.connect_timeout)?;
         within("rt.connect_timeout", rt.connect_timeout, bounds::TIMEOUT_S)?;
+        if let Some(v) = rt.busy_wait {
+            return Err(invalid(
+                "rt.busy_wait",
+                v,
+                "retired: an unbounded spin at SCHED_FIFO starves the CPU's kernel threads; use rt.wait = \"spin\" (bounded by rt.spin_window) or remove the key",
+            ));
+        }
+        if let CpuDmaLatency::Us(v) = rt.cpu_dma_latency_us {
+            if v > bounds::CPU_DMA_LATENCY_US {
+                return Err(invalid(
+                    "rt.cpu_dma_latency_us",
+                    v,
+                    format!("\"off\" or 0..={} µs", bounds::CPU_DMA_LATENCY_US),
+                ));
+            }
+        }
+        let spin_max = bounds::SPIN_FRACTION * t.period;
+        for (key, v, lo_open) in [
+            ("rt.spin_window", rt.spin_window, true),
+            ("rt.spin_lead", rt.spin_lead, false),
+        ] {
+            if !v.is_finite() || v < 0.0 || (lo_open && v == 0.0) || v > spin_max {
+                return Err(invalid(
+                    key,
+                    v,
+                    format!(
+                        "must be {} and at most {} x timing.period = {spin_max} s (the spinning side must leave its CPU every period)",
+                        if lo_open { "> 0" } else { ">= 0" },
+                        bounds::SPIN_FRACTION
+                    ),
+                ));
+            }
+        }
+        if rt.wait == WaitMode::Spin && rt.plant_cpu >= 0 && rt.plant_cpu == rt.controller_cpu {
+            return Err(invalid(
+                "rt.wait",
+                "spin",
+                format!(
+                    "plant and controller share CPU {}: the spinning side would hold the CPU the other needs to answer; use wait = \"event\" on one CPU, or pin them apart",
+                    rt.plant_cpu
+                ),
+            ));
+        }
 
         let inst = &self.ipc.instance;
         if inst.is_empty()
@@ -2150,6 +2304,12 @@ impl Config {
                     ),
                 });
             }
+        }
+        if self.rt.wait == WaitMode::Spin && (self.rt.plant_cpu < 0 || self.rt.controller_cpu < 0) {
+            w.push(ConfigWarning {
+                key: "rt.wait".into(),
+                message: "wait = \"spin\" with an unpinned plant or controller: if the scheduler puts both on one CPU, every spin window is lost waiting for the other; pin them to different CPUs (rt.plant_cpu, rt.controller_cpu)".into(),
+            });
         }
         for (j, (drive, u)) in self.plant.drive_limit.iter().zip(&c.u_limit).enumerate() {
             if drive < u {
@@ -2503,7 +2663,10 @@ lock_memory = true
 require = false
 watchdog_periods = 10
 connect_timeout = 5.0
-busy_wait = false
+cpu_dma_latency_us = "off"
+wait = "event"
+spin_window = 0.0001
+spin_lead = 0.00002
 
 [ipc]
 instance = "fuzzyloop"
@@ -2517,6 +2680,44 @@ rotate_size = 268435456
 rotate_interval = 0.0
 "#;
         assert_eq!(Config::default().to_toml_string(), expected);
+    }
+
+    /// The latency keys of issue 10: PM QoS off or µs, the wait strategy, the spin bounds,
+    /// spin on a shared CPU refused, the retired busy_wait named, and a round trip.
+    #[test]
+    fn latency_keys() {
+        let c = Config::from_toml_str(
+            "[rt]\ncpu_dma_latency_us = 0\nwait = \"spin\"\nspin_window = \"50us\"\nspin_lead = \"10us\"\n",
+        )
+        .unwrap();
+        assert_eq!(c.rt.cpu_dma_latency_us, CpuDmaLatency::Us(0));
+        assert_eq!(c.rt.wait, WaitMode::Spin);
+        assert!((c.rt.spin_window - 50e-6).abs() < 1e-12);
+        assert!((c.rt.spin_lead - 10e-6).abs() < 1e-12);
+        let back = Config::from_toml_str(&c.to_toml_string()).unwrap();
+        assert_eq!(back, c);
+        let off = Config::from_toml_str("[rt]\ncpu_dma_latency_us = \"off\"\n").unwrap();
+        assert_eq!(off.rt.cpu_dma_latency_us, CpuDmaLatency::Off);
+        assert_eq!(Config::default().rt.cpu_dma_latency_us, CpuDmaLatency::Off);
+        assert_eq!(Config::default().rt.wait, WaitMode::Event);
+        let err = |toml: &str| Config::from_toml_str(toml).unwrap_err().to_string();
+        assert!(err("[rt]\ncpu_dma_latency_us = -1\n").contains("cpu_dma_latency_us"));
+        assert!(err("[rt]\ncpu_dma_latency_us = \"fast\"\n").contains("off"));
+        assert!(err("[rt]\ncpu_dma_latency_us = 200000\n").contains("rt.cpu_dma_latency_us"));
+        assert!(err("[rt]\nwait = \"yield\"\n").contains("wait"));
+        let e = err("[rt]\nwait = \"spin\"\nspin_window = \"600us\"\n");
+        assert!(e.contains("rt.spin_window") && e.contains("0.0005"), "{e}");
+        assert!(err("[rt]\nspin_window = 0\n").contains("rt.spin_window"));
+        assert!(err("[rt]\nspin_lead = -1e-6\n").contains("rt.spin_lead"));
+        let e = err("[rt]\nwait = \"spin\"\nplant_cpu = 0\ncontroller_cpu = 0\n");
+        assert!(e.contains("rt.wait") && e.contains("share CPU 0"), "{e}");
+        // Event waits on one CPU are fine.
+        Config::from_toml_str("[rt]\nplant_cpu = 0\ncontroller_cpu = 0\n").unwrap();
+        let e = err("[rt]\nbusy_wait = true\n");
+        assert!(e.contains("rt.busy_wait") && e.contains("retired"), "{e}");
+        let unpinned =
+            Config::from_toml_str("[rt]\nwait = \"spin\"\ncontroller_cpu = -1\n").unwrap();
+        assert!(unpinned.warnings().iter().any(|w| w.key == "rt.wait"));
     }
 
     /// Duration keys read numbers (seconds) and humantime strings alike, through the parser

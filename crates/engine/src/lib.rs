@@ -35,6 +35,7 @@ mod loopback;
 mod model;
 mod period;
 mod plant;
+mod wait;
 
 pub use controller::{
     Answer, ControllerCore, ControllerCounters, ControllerNode, ControllerStep, Fls, Law,
@@ -52,6 +53,7 @@ pub use period::{PeriodReport, PlantLink};
 pub use plant::{
     Applied, Arbiter, ArbiterCounters, CommandRefusal, ModelCounters, Offer, PlantNode,
 };
+pub use wait::{StateWait, WaitOutcome, WaitStrategy};
 
 use fuzzyloop_config::{Config, LawKind};
 

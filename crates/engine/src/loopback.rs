@@ -87,7 +87,7 @@ impl<const N: usize> PlantLink<N> for Loopback<'_, N> {
         self.now = self.now.max(t_ns);
     }
 
-    fn publish_state(&mut self, s: &StateSample<N>) -> Result<(), Self::Error> {
+    fn publish_state(&mut self, s: &StateSample<N>, _wake: bool) -> Result<(), Self::Error> {
         let command = match self
             .controller
             .on_state_from(s, LOOPBACK_SENDER, self.now, 0)
@@ -113,5 +113,10 @@ impl<const N: usize> PlantLink<N> for Loopback<'_, N> {
     fn wait_command(&mut self, timeout_ns: u64) {
         // Nothing else can arrive: the period ends.
         self.now += timeout_ns;
+    }
+
+    fn relax(&mut self) {
+        // The virtual clock must move, or a poll for a lost command would never end.
+        self.now += 1_000;
     }
 }

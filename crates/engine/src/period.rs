@@ -4,7 +4,9 @@
 //! 2. offer every command that came in since the wait ended (a command for k−1 that was
 //!    published before t_k still counts), let the arbiter decide u, advance x_{k−1} → x_k;
 //! 3. publish the state sample x_k (which wakes the controller);
-//! 4. wait for command k until t_{k+1}, offering every sample that arrives.
+//! 4. wait for command k until t_{k+1}, offering every sample that arrives: with the spin
+//!    strategy ([`crate::WaitStrategy`]) first by polling for at most `rt.spin_window`, then
+//!    on the event.
 //!
 //! The plant process runs it over iceoryx2, the offline simulator over [`crate::Loopback`].
 
@@ -22,13 +24,27 @@ pub trait PlantLink<const N: usize> {
     fn now_ns(&mut self) -> u64;
     /// Sleep until the absolute time `t_ns`.
     fn sleep_until_ns(&mut self, t_ns: u64);
-    /// Publish x_k and wake the controller.
-    fn publish_state(&mut self, s: &StateSample<N>) -> Result<(), Self::Error>;
+    /// Publish x_k; wake the controller's event wait if `wake` (else [`wake_controller`]
+    /// follows when needed).
+    ///
+    /// [`wake_controller`]: PlantLink::wake_controller
+    fn publish_state(&mut self, s: &StateSample<N>, wake: bool) -> Result<(), Self::Error>;
+    /// Wake the controller's event wait (a state was published with `wake = false`).
+    fn wake_controller(&mut self) -> Result<(), Self::Error> {
+        Ok(())
+    }
     /// The next received command sample and its publisher, if any (any sender, any content:
     /// the arbiter checks both).
     fn try_receive_command(&mut self) -> Result<Option<(CommandSample<N>, SenderId)>, Self::Error>;
     /// Block until a command may have arrived or `timeout_ns` passed.
     fn wait_command(&mut self, timeout_ns: u64);
+    /// One step of the spin strategy's poll loop (a CPU pause hint; a virtual clock advances).
+    fn relax(&mut self) {
+        core::hint::spin_loop();
+    }
+    /// A command was taken by polling: consume its pending wake-up (without blocking) so the
+    /// next event wait does not return for it.
+    fn consume_wakeups(&mut self) {}
 }
 
 /// Timing of one period, for histograms and status (all ns, CLOCK_MONOTONIC).
@@ -51,6 +67,10 @@ pub struct PeriodReport {
     pub flags: u32,
     /// x_k carried END_OF_RUN: the run ends after this period.
     pub end_of_run: bool,
+    /// Time spent polling for command k (spin strategy) [ns].
+    pub spin_ns: u64,
+    /// Command k was accepted while polling.
+    pub spin_hit: bool,
 }
 
 impl<const N: usize> PlantNode<N> {
@@ -93,22 +113,46 @@ impl<const N: usize> PlantNode<N> {
         let t_publish = link.now_ns();
         s.compute_ns = t_publish.saturating_sub(t_wake);
         s.header.t_publish_ns = t_publish;
-        link.publish_state(&s)?;
-
         let deadline = t_tick + period_ns;
+        // Poll until here (spin strategy), then sleep on the event.
+        let spin_end = deadline.min(t_publish + self.wait.spin_ns);
+        // Spin strategy: while the controller's own poll window (from spin_lead before t_k)
+        // is open it is polling, or still in its timed sleep, and needs no wake-up: the
+        // event's system call stays off the hand-over. If no command comes within our own
+        // window, the controller is in its event wait after all: wake it then.
+        let mut wake_pending = self.wait.spins()
+            && t_publish < t_tick.saturating_sub(self.wait.lead_ns) + self.wait.spin_ns;
+        link.publish_state(&s, !wake_pending)?;
+
         let mut response_ns = None;
+        let mut spin_hit = false;
+        let mut now;
         'wait: loop {
             while let Some((c, from)) = link.try_receive_command()? {
                 if self.arbiter().offer_from(&c, from, k, deadline) == Offer::Accepted {
-                    response_ns = Some(link.now_ns().saturating_sub(t_publish));
+                    now = link.now_ns();
+                    response_ns = Some(now.saturating_sub(t_publish));
+                    spin_hit = now < spin_end;
                     break 'wait;
                 }
             }
-            let now = link.now_ns();
+            now = link.now_ns();
             if now >= deadline || (end_of_run && stop()) {
                 break;
             }
-            link.wait_command(deadline - now);
+            if now < spin_end {
+                link.relax();
+            } else {
+                if wake_pending {
+                    wake_pending = false;
+                    link.wake_controller()?;
+                }
+                link.wait_command(deadline - now);
+            }
+        }
+        let spin_ns = now.min(spin_end).saturating_sub(t_publish);
+        if spin_hit {
+            link.consume_wakeups();
         }
         Ok(PeriodReport {
             k,
@@ -119,6 +163,8 @@ impl<const N: usize> PlantNode<N> {
             late_response_ns,
             flags: s.flags,
             end_of_run,
+            spin_ns,
+            spin_hit,
         })
     }
 

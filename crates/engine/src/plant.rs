@@ -291,6 +291,8 @@ pub struct PlantNode<const N: usize> {
     substeps: u32,
     max_substeps: u32,
     counters: ModelCounters,
+    /// How the period waits for command k (`rt.wait`).
+    pub(crate) wait: crate::WaitStrategy,
     /// Periods of the current [`run`](Self::run) (its last state carries END_OF_RUN).
     pub(crate) planned_periods: u64,
 }
@@ -310,8 +312,14 @@ impl<const N: usize> PlantNode<N> {
             substeps: cfg.timing.substeps,
             max_substeps: cfg.timing.max_substeps,
             counters: ModelCounters::default(),
+            wait: crate::WaitStrategy::from_config(cfg),
             planned_periods: u64::MAX,
         })
+    }
+
+    /// The wait strategy of its period.
+    pub fn wait_strategy(&self) -> crate::WaitStrategy {
+        self.wait
     }
 
     /// The arbiter (offer commands to it while waiting).

@@ -1012,7 +1012,19 @@ impl<const N: usize> PlantPorts<N> {
     /// Publish x_k and wake the controller.
     #[inline]
     pub fn publish_state(&self, s: StateSample<N>) -> Result<(), IpcError> {
-        publish(&self.state_publisher, s, "state")?;
+        self.publish_state_quietly(s)?;
+        self.notify_state()
+    }
+
+    /// Publish x_k without waking anyone (the spin strategy: the controller is polling).
+    #[inline]
+    pub fn publish_state_quietly(&self, s: StateSample<N>) -> Result<(), IpcError> {
+        publish(&self.state_publisher, s, "state").map(|_| ())
+    }
+
+    /// Wake the controller's event wait.
+    #[inline]
+    pub fn notify_state(&self) -> Result<(), IpcError> {
         self.state_notifier
             .notify()
             .map(|_| ())
@@ -1034,6 +1046,13 @@ impl<const N: usize> PlantPorts<N> {
         let mut woke = false;
         let _ = self.command_listener.timed_wait(|_| woke = true, timeout);
         woke
+    }
+
+    /// Consume the command events already signalled (without blocking): after a command was
+    /// taken by polling, so that the next event wait does not wake for it again.
+    #[inline]
+    pub fn drain_command_events(&self) {
+        let _ = self.command_listener.try_wait(|_| {});
     }
 
     /// Number of command publishers (a controller is connected when ≥ 1).
@@ -1069,6 +1088,19 @@ impl<const N: usize> ControllerPorts<N> {
     #[inline]
     pub fn try_receive_state(&self) -> Result<Option<(StateSample<N>, SenderId)>, IpcError> {
         receive(&self.state_subscriber, "state")
+    }
+
+    /// A state is queued (not taken): the spin strategy's poll.
+    #[inline]
+    pub fn has_state(&self) -> bool {
+        self.state_subscriber.has_samples().unwrap_or(false)
+    }
+
+    /// Consume the state events already signalled (without blocking), after a state was
+    /// found by polling.
+    #[inline]
+    pub fn drain_state_events(&self) {
+        let _ = self.state_listener.try_wait(|_| {});
     }
 
     /// Publish u_k and wake the plant.

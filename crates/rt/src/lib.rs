@@ -12,12 +12,14 @@
 
 mod alloc;
 mod histogram;
+pub mod pm_qos;
 mod setup;
 
 pub use alloc::{
     allocation_count, arm_pool, disarm_pool, pool_allocation_count, CountingAllocator,
 };
 pub use histogram::{LatencyHistogram, Percentiles};
+pub use pm_qos::{CpuDmaLatencyHold, CPU_DMA_LATENCY};
 pub use setup::{apply_rt, RtError, RtReport, RtRequest};
 
 /// CLOCK_MONOTONIC now, in ns (vDSO: no system call).

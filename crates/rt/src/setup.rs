@@ -12,6 +12,9 @@ pub struct RtRequest {
     pub cpu: Option<usize>,
     /// mlockall(MCL_CURRENT | MCL_FUTURE) and pre-fault the stack.
     pub lock_memory: bool,
+    /// Hold /dev/cpu_dma_latency at this many µs for the process's lifetime (PM QoS); None =
+    /// no request.
+    pub cpu_dma_latency_us: Option<u32>,
     /// Fail instead of degrading to best effort.
     pub require: bool,
 }
@@ -29,6 +32,14 @@ pub enum RtError {
         priority: u8,
         /// What the OS said.
         reason: String,
+    },
+    /// /dev/cpu_dma_latency could not be opened or written.
+    #[error("cannot hold {} at {us} us: {source} (needs root, or a unit that opens the file to the service's group: docs/latency.md)", crate::pm_qos::CPU_DMA_LATENCY)]
+    CpuDmaLatency {
+        /// Requested latency.
+        us: u32,
+        /// What the OS said.
+        source: std::io::Error,
     },
     /// The CPU does not exist or may not be used.
     #[error("cannot pin to CPU {cpu}: {reason}")]
@@ -51,6 +62,9 @@ pub struct RtReport {
     pub policy_inherited: bool,
     /// CPU pinned to.
     pub cpu: Option<usize>,
+    /// PM QoS request held for the process's lifetime [µs] (None: no request held).
+    #[serde(default)]
+    pub cpu_dma_latency_us: Option<u32>,
     /// Things requested but not applied (best-effort mode).
     pub warnings: Vec<String>,
 }
@@ -59,7 +73,7 @@ impl RtReport {
     /// One line for logs.
     pub fn describe(&self) -> String {
         format!(
-            "memory locked: {}, SCHED_FIFO priority: {}{}, cpu: {}",
+            "memory locked: {}, SCHED_FIFO priority: {}{}, cpu: {}, cpu_dma_latency: {}",
             self.memory_locked,
             self.fifo_priority,
             if self.policy_inherited {
@@ -69,7 +83,10 @@ impl RtReport {
             },
             self.cpu
                 .map(|c| c.to_string())
-                .unwrap_or_else(|| "any".into())
+                .unwrap_or_else(|| "any".into()),
+            self.cpu_dma_latency_us
+                .map(|us| format!("held at {us} us"))
+                .unwrap_or_else(|| "off".into())
         )
     }
 }
@@ -110,6 +127,13 @@ pub fn apply_rt(req: &RtRequest) -> Result<RtReport, RtError> {
                 RtError::LockMemory(std::io::Error::last_os_error()),
                 &mut report,
             )?;
+        }
+    }
+
+    if let Some(us) = req.cpu_dma_latency_us {
+        match crate::pm_qos::hold_for_process(us) {
+            Ok(held) => report.cpu_dma_latency_us = Some(held),
+            Err(source) => fail(RtError::CpuDmaLatency { us, source }, &mut report)?,
         }
     }
 

@@ -1,0 +1,158 @@
+//! The spin strategy runs the same period as the event wait: with the offline loop (commands
+//! arrive at once) a run is row-for-row identical, and a lost command — for which the plant
+//! polls its whole window, then waits — gives the same misses and safe-state policy.
+
+use fuzzyloop_config::{Config, LawKind, WaitMode};
+use fuzzyloop_engine::{simulate_loop, MissSchedule, PlantLink, PlantNode, WaitStrategy};
+use fuzzyloop_samples::{CommandSample, SenderId, StateSample};
+
+fn run(wait: WaitMode, schedule: &MissSchedule) -> fuzzyloop_engine::LoopRun<1> {
+    let mut cfg = Config::default();
+    cfg.timing.duration = 2.0;
+    cfg.rt.wait = wait;
+    simulate_loop::<1>(&cfg, LawKind::Robust, schedule).expect("paper config builds")
+}
+
+#[test]
+fn spin_and_event_give_the_same_run() {
+    for schedule in [MissSchedule::none(), MissSchedule::stall(500, 20)] {
+        let (e, s) = (
+            run(WaitMode::Event, &schedule),
+            run(WaitMode::Spin, &schedule),
+        );
+        assert_eq!(e.rows.len(), s.rows.len());
+        for (a, b) in e.rows.iter().zip(&s.rows) {
+            assert_eq!(a.state.q, b.state.q, "k = {}", a.k);
+            assert_eq!(
+                a.command.map(|c| c.u),
+                b.command.map(|c| c.u),
+                "k = {}",
+                a.k
+            );
+        }
+        assert_eq!(e.arbiter.misses, s.arbiter.misses);
+        assert_eq!(e.arbiter.safe_state_entries, s.arbiter.safe_state_entries);
+    }
+    assert_eq!(
+        run(WaitMode::Spin, &MissSchedule::stall(500, 20))
+            .arbiter
+            .misses,
+        20
+    );
+}
+
+/// A link on a virtual clock whose command arrives `delay` after the state; records whether
+/// and when the plant woke the controller's event wait.
+struct Link {
+    now: u64,
+    delay: u64,
+    pending: Option<(u64, CommandSample<1>)>,
+    woke_with_publish: Vec<bool>,
+    late_wakes: Vec<u64>,
+    waits: u32,
+}
+
+impl PlantLink<1> for Link {
+    type Error = core::convert::Infallible;
+    fn now_ns(&mut self) -> u64 {
+        self.now
+    }
+    fn sleep_until_ns(&mut self, t: u64) {
+        self.now = self.now.max(t);
+    }
+    fn publish_state(&mut self, s: &StateSample<1>, wake: bool) -> Result<(), Self::Error> {
+        self.woke_with_publish.push(wake);
+        let mut c = CommandSample::<1>::zeroed(s.header.seq);
+        c.t_state_publish_ns = s.header.t_publish_ns;
+        self.pending = Some((self.now + self.delay, c));
+        Ok(())
+    }
+    fn wake_controller(&mut self) -> Result<(), Self::Error> {
+        self.late_wakes.push(self.now);
+        Ok(())
+    }
+    fn try_receive_command(&mut self) -> Result<Option<(CommandSample<1>, SenderId)>, Self::Error> {
+        match self.pending {
+            Some((at, mut c)) if at <= self.now => {
+                self.pending = None;
+                c.header.t_publish_ns = self.now;
+                Ok(Some((c, SenderId(7))))
+            }
+            _ => Ok(None),
+        }
+    }
+    fn wait_command(&mut self, timeout: u64) {
+        self.waits += 1;
+        self.now = match self.pending {
+            Some((at, _)) => at.min(self.now + timeout),
+            None => self.now + timeout,
+        };
+    }
+    fn relax(&mut self) {
+        self.now += 500;
+    }
+}
+
+/// The plant's half of the spin strategy: a command within the window is taken by polling
+/// (no event wait, no wake-up of the controller); one that comes later makes the plant wake
+/// the controller once, at the end of its window, and then wait on the event.
+#[test]
+fn plant_polls_its_window_and_wakes_the_controller_only_when_needed() {
+    let mut cfg = Config::default();
+    cfg.rt.wait = WaitMode::Spin;
+    cfg.rt.spin_window = 100e-6;
+    cfg.rt.spin_lead = 20e-6;
+    let t0 = 1_000_000_000;
+    for (delay, hit) in [(10_000u64, true), (300_000, false)] {
+        let mut plant = PlantNode::<1>::from_config(&cfg).unwrap();
+        assert_eq!(
+            plant.wait_strategy(),
+            WaitStrategy {
+                spin_ns: 100_000,
+                lead_ns: 20_000
+            }
+        );
+        let mut link = Link {
+            now: 0,
+            delay,
+            pending: None,
+            woke_with_publish: vec![],
+            late_wakes: vec![],
+            waits: 0,
+        };
+        let r = plant
+            .period(0, t0, 1_000_000, &mut link, &|| false)
+            .unwrap();
+        assert_eq!(
+            link.woke_with_publish,
+            [false],
+            "published at the tick: controller polling"
+        );
+        assert_eq!(r.spin_hit, hit, "{r:?}");
+        assert!(r.response_ns.is_some());
+        if hit {
+            assert!((10_000..=10_500).contains(&r.spin_ns), "{r:?}");
+            assert_eq!((link.waits, link.late_wakes.len()), (0, 0));
+        } else {
+            assert_eq!(r.spin_ns, 100_000);
+            assert_eq!(link.late_wakes, [t0 + 100_000]);
+            assert_eq!(link.waits, 1);
+        }
+    }
+    // Published after the controller's window closed (t0 - 20 us + 100 us; a late plant
+    // wake-up): wake it at once, with the state.
+    let mut plant = PlantNode::<1>::from_config(&cfg).unwrap();
+    let mut link = Link {
+        now: t0 + 90_000,
+        delay: 10_000,
+        pending: None,
+        woke_with_publish: vec![],
+        late_wakes: vec![],
+        waits: 0,
+    };
+    let r = plant
+        .period(0, t0, 1_000_000, &mut link, &|| false)
+        .unwrap();
+    assert_eq!(link.woke_with_publish, [true]);
+    assert!(r.spin_hit && link.late_wakes.is_empty(), "{r:?}");
+}
