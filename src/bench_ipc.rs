@@ -265,15 +265,56 @@ fn threads_floor(iterations: u64) -> (LatencyHistogram, LatencyHistogram) {
     (one_way, rtt)
 }
 
-/// Run all three cases and write JSON + Markdown to `out`.
-pub fn run(iterations: u64, out: PathBuf) -> Result<PathBuf> {
+/// iceoryx2's own benchmarks (`benchmark-event`, `benchmark-publish-subscribe` of the
+/// iceoryx2 repository, built by the user) run under the same PM QoS hold: their figure is the
+/// mean one-way time of back-to-back hand-overs between two threads (total / 2 / iterations).
+fn iceoryx2_reference(dir: &std::path::Path, iterations: u64) -> Result<Vec<(String, f64)>> {
+    let mut out = Vec::new();
+    for (bin, label) in [
+        (
+            "benchmark-publish-subscribe",
+            "iceoryx2 benchmark-publish-subscribe (threads, busy)",
+        ),
+        (
+            "benchmark-event",
+            "iceoryx2 benchmark-event (threads, event)",
+        ),
+    ] {
+        let exe = dir.join(bin);
+        let o = Command::new(&exe)
+            .args(["--bench-ipc", "-i", &iterations.to_string()])
+            .stdin(Stdio::null())
+            .output()
+            .with_context(|| format!("cannot run {}", exe.display()))?;
+        let text = String::from_utf8_lossy(&o.stdout);
+        let ns = text
+            .lines()
+            .find(|l| l.starts_with("iceoryx2::service::ipc::Service "))
+            .and_then(|l| l.split("Latency: ").nth(1))
+            .and_then(|r| r.split(' ').next())
+            .and_then(|v| v.parse::<f64>().ok())
+            .with_context(|| {
+                format!("{} printed no ipc::Service latency: {text}", exe.display())
+            })?;
+        out.push((label.to_string(), ns));
+    }
+    Ok(out)
+}
+
+/// Run all three cases under each PM QoS choice and write JSON + Markdown to `out`.
+pub fn run(
+    iterations: u64,
+    qos_list: &[fuzzyloop_config::CpuDmaLatency],
+    iceoryx2_bench_dir: Option<&std::path::Path>,
+    out: PathBuf,
+) -> Result<PathBuf> {
     let warnings = rt(0);
     for w in &warnings {
         eprintln!("warning: {w}");
     }
-    let mut results = serde_json::Map::new();
+    let mut conditions = Vec::new();
     let mut md = format!(
-        "# IPC latency: {iterations} round trips of a {}-byte sample\n\n| case | one-way p50 | p99 | p99.9 | max | round-trip p50 | p99 | max |\n|---|---|---|---|---|---|---|---|\n",
+        "# IPC latency: {iterations} round trips of a {}-byte sample\n\n| PM QoS | case | one-way p50 | p99 | p99.9 | max | round-trip p50 | p99 | max |\n|---|---|---|---|---|---|---|---|---|\n",
         std::mem::size_of::<Ping>()
     );
     let names = [
@@ -281,36 +322,71 @@ pub fn run(iterations: u64, out: PathBuf) -> Result<PathBuf> {
         "iceoryx2_two_process_busy_wait",
         "iceoryx2_two_process_event",
     ];
-    for name in names {
-        let (ow, rt) = match name {
-            "threads_busy_wait_floor" => threads_floor(iterations),
-            "iceoryx2_two_process_busy_wait" => two_process(Mode::Busy, iterations)?,
-            _ => two_process(Mode::Event, iterations)?,
+    let mut reference_md = String::new();
+    for &qos in qos_list {
+        // System-wide while held: both processes of a case (and iceoryx2's benchmark) see it.
+        let _hold = match qos.us().map(fuzzyloop_rt::CpuDmaLatencyHold::new) {
+            Some(Err(e)) => {
+                // Without root the other conditions are still a result: say why this one is
+                // missing instead of failing the bench.
+                let reason = format!(
+                    "cannot hold {} at {qos}: {e} (root needed)",
+                    fuzzyloop_rt::CPU_DMA_LATENCY
+                );
+                eprintln!("warning: {reason}; skipping that condition");
+                md += &format!("| {qos} | not run: {reason} | | | | | | | |\n");
+                conditions.push(json!({ "cpu_dma_latency_us": qos, "skipped": reason }));
+                continue;
+            }
+            hold => hold.and_then(Result::ok),
         };
-        let us = |v: u64| format!("{:.2}", v as f64 / 1000.0);
-        md += &format!(
-            "| {name} | {} | {} | {} | {} | {} | {} | {} |\n",
-            us(ow.quantile(0.5)),
-            us(ow.quantile(0.99)),
-            us(ow.quantile(0.999)),
-            us(ow.max()),
-            us(rt.quantile(0.5)),
-            us(rt.quantile(0.99)),
-            us(rt.max())
-        );
-        results.insert(
-            name.into(),
-            json!({ "one_way_ns": ow.to_json(), "round_trip_ns": rt.to_json() }),
-        );
+        let mut results = serde_json::Map::new();
+        for name in names {
+            let (ow, rt) = match name {
+                "threads_busy_wait_floor" => threads_floor(iterations),
+                "iceoryx2_two_process_busy_wait" => two_process(Mode::Busy, iterations)?,
+                _ => two_process(Mode::Event, iterations)?,
+            };
+            let us = |v: u64| format!("{:.2}", v as f64 / 1000.0);
+            md += &format!(
+                "| {qos} | {name} | {} | {} | {} | {} | {} | {} | {} |\n",
+                us(ow.quantile(0.5)),
+                us(ow.quantile(0.99)),
+                us(ow.quantile(0.999)),
+                us(ow.max()),
+                us(rt.quantile(0.5)),
+                us(rt.quantile(0.99)),
+                us(rt.max())
+            );
+            results.insert(
+                name.into(),
+                json!({ "one_way_ns": ow.to_json(), "round_trip_ns": rt.to_json() }),
+            );
+        }
+        let mut reference = serde_json::Map::new();
+        if let Some(dir) = iceoryx2_bench_dir {
+            for (label, ns) in iceoryx2_reference(dir, iterations.max(10_000))? {
+                reference_md += &format!("| {qos} | {label} | {:.2} |\n", ns / 1000.0);
+                reference.insert(label, json!(ns));
+            }
+        }
+        conditions.push(json!({
+            "cpu_dma_latency_us": qos,
+            "cases": results,
+            "iceoryx2_own_benchmarks_mean_one_way_ns": reference,
+        }));
     }
-    md += "\nAll figures in µs. One-way: receive stamp of the peer − send stamp (same CLOCK_MONOTONIC). Main side pinned to CPU 0, peer to CPU 1, SCHED_FIFO 80 where permitted.\n";
+    md += "\nAll figures in µs. One-way: receive stamp of the peer − send stamp (same CLOCK_MONOTONIC). Main side pinned to CPU 0, peer to CPU 1, SCHED_FIFO 80 where permitted. In event mode each round trip is followed by 200 µs of sleep, so that every wake-up is from a really idle CPU, as in the loop (a back-to-back benchmark wakes CPUs that are still polling in the idle governor). PM QoS: /dev/cpu_dma_latency held by the bench during the row's cases.\n";
+    if !reference_md.is_empty() {
+        md += &format!("\niceoryx2's own benchmarks, same PM QoS hold (`--bench-ipc`, two threads of one process on CPUs 0 and 1, back to back, mean one-way = total time / 2 / iterations; not percentiles):\n\n| PM QoS | benchmark | mean one-way [µs] |\n|---|---|---|\n{reference_md}");
+    }
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let stamp = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_secs())
         .unwrap_or(0);
     let path = out.join(format!("ipc-{stamp}.json"));
-    let report = json!({ "benchmark": "ipc", "iterations": iterations, "sample_bytes": std::mem::size_of::<Ping>(), "rt_warnings": warnings, "cases": results });
+    let report = json!({ "benchmark": "ipc", "iterations": iterations, "sample_bytes": std::mem::size_of::<Ping>(), "rt_warnings": warnings, "conditions": conditions });
     std::fs::write(&path, serde_json::to_string_pretty(&report)?)?;
     std::fs::write(out.join(format!("ipc-{stamp}.md")), &md)?;
     print!("{md}");

@@ -265,6 +265,15 @@ enum BenchKind {
         /// Round trips per case.
         #[arg(long, default_value_t = 20000)]
         iterations: u64,
+        /// PM QoS choices, each case run under each (`off` or µs, comma-separated); a value
+        /// needs root.
+        #[arg(long, value_delimiter = ',', default_value = "off,0")]
+        cpu_dma_latency: Vec<fuzzyloop_config::CpuDmaLatency>,
+        /// The target/release directory of an iceoryx2 checkout with its benchmarks built
+        /// (`cargo build --release -p benchmark-event -p benchmark-publish-subscribe`): run
+        /// them under the same PM QoS and put their figures beside these.
+        #[arg(long)]
+        iceoryx2_bench_dir: Option<PathBuf>,
         /// Where the JSON and Markdown go; must be empty or new unless --append.
         #[arg(long, default_value = "bench-out")]
         out: PathBuf,
@@ -509,6 +518,8 @@ fn real_main(command: Command) -> Result<()> {
             which:
                 BenchKind::Ipc {
                     iterations,
+                    cpu_dma_latency,
+                    iceoryx2_bench_dir,
                     out,
                     append,
                 },
@@ -517,7 +528,13 @@ fn real_main(command: Command) -> Result<()> {
                 anyhow::bail!("--iterations must be >= 1");
             }
             prepare_bench_out(&out, "bench ipc", append)?;
-            bench_ipc::run(iterations, out).map(|_| ())
+            bench_ipc::run(
+                iterations,
+                &cpu_dma_latency,
+                iceoryx2_bench_dir.as_deref(),
+                out,
+            )
+            .map(|_| ())
         }
         Command::Bench {
             which:

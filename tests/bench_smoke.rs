@@ -41,10 +41,14 @@ fn jitter_benchmark_report_is_complete_and_consistent() {
                 "2s",
                 "--rounds",
                 "1",
+                "--cpu-dma-latency",
+                "off",
+                "--wait",
+                "event,spin",
                 "--out",
             ])
             .arg(dir.path()),
-        Duration::from_secs(120),
+        Duration::from_secs(180),
     );
     let files: Vec<_> = std::fs::read_dir(dir.path())
         .unwrap()
@@ -71,50 +75,107 @@ fn jitter_benchmark_report_is_complete_and_consistent() {
             r["machine"]
         );
     }
-    let l = &r["loop"];
-    assert_eq!(l["ticks"].as_u64(), Some(2000));
-    assert!(l["deadline_misses"].as_u64().unwrap() <= 2000);
-    assert_eq!(
-        l["states_logged"].as_u64().unwrap() + l["states_lost"].as_u64().unwrap(),
-        l["states_published"].as_u64().unwrap()
-    );
-    for h in [
-        "wakeup",
-        "response",
-        "plant_compute",
-        "period_interval",
-        "controller_compute",
-    ] {
-        assert_ordered(h, &l["latency_ns"][h]);
+    assert!(r["counting"]
+        .as_str()
+        .is_some_and(|s| s.contains("skipped")));
+    let conditions = r["conditions"].as_array().expect("conditions");
+    assert_eq!(conditions.len(), 1);
+    let c = &conditions[0];
+    assert_eq!(c["cpu_dma_latency_us"], "off");
+    let loops = c["loops"].as_array().expect("loops");
+    assert_eq!(loops.len(), 2, "one variant per wait strategy");
+    for (v, wait) in loops.iter().zip(["event", "spin"]) {
+        assert_eq!(v["wait"], wait);
+        let l = &v["totals"];
+        assert_eq!(l["ticks"].as_u64(), Some(2000), "{wait}");
+        assert!(l["deadline_misses"].as_u64().unwrap() <= 2000);
+        assert_eq!(l["comparable_misses"], l["deadline_misses"]);
+        assert_eq!(
+            l["states_logged"].as_u64().unwrap() + l["states_lost"].as_u64().unwrap(),
+            l["states_published"].as_u64().unwrap()
+        );
+        for h in [
+            "wakeup",
+            "response",
+            "plant_compute",
+            "period_interval",
+            "controller_compute",
+        ] {
+            assert_ordered(h, &l["latency_ns"][h]);
+        }
+        // Every tick recorded one wake-up latency, and one interval between two.
+        assert_eq!(
+            percentiles("wakeup", &l["latency_ns"]["wakeup"]).count,
+            2000
+        );
+        assert_eq!(
+            percentiles("period_interval", &l["latency_ns"]["period_interval"]).count,
+            1999
+        );
+        // Event waits never poll; the spin strategy polls on both sides (a share of the
+        // wall time in (0, 1)) and its controller sleeps to the lead before each tick.
+        let spin = &l["spin_cpu_fraction"];
+        let timer = percentiles("timer", &l["latency_ns"]["controller_timer_wakeup"]);
+        for side in ["plant", "controller"] {
+            let f = spin[side].as_f64().unwrap();
+            if wait == "event" {
+                assert_eq!(f, 0.0, "{side}");
+            } else {
+                assert!(f > 0.0 && f < 1.0, "{side}: {f}");
+            }
+            let cpu = l["cpu_fraction"][side].as_f64().unwrap();
+            assert!(cpu > 0.0 && cpu >= f, "{side}: cpu {cpu}, spinning {f}");
+        }
+        if wait == "event" {
+            assert_eq!(timer.count, 0);
+        } else {
+            assert!(timer.count > 1000, "{timer:?}");
+        }
+        // The round's figures are the plant's summary of that round (one round: the totals).
+        let round = &v["per_round"][0];
+        assert_eq!(round["ticks"], l["ticks"]);
+        assert_eq!(round["deadline_misses"], l["deadline_misses"]);
+        let w = percentiles("per_round wakeup", &round["wakeup_ns"]);
+        assert_eq!(w.count, 2000);
+        assert_eq!(
+            w.max,
+            percentiles("wakeup", &l["latency_ns"]["wakeup"]).max,
+            "round max vs merged buckets"
+        );
     }
-    // Every tick recorded one wake-up latency, and one interval between two.
-    assert_eq!(
-        percentiles("wakeup", &l["latency_ns"]["wakeup"]).count,
-        2000
-    );
-    assert_eq!(
-        percentiles("period_interval", &l["latency_ns"]["period_interval"]).count,
-        1999
-    );
-    // The round's figures are the plant's summary of that round (one round: the totals).
-    let round = &r["per_round"][0]["loop"];
-    assert_eq!(round["ticks"], l["ticks"]);
-    assert_eq!(round["deadline_misses"], l["deadline_misses"]);
-    let w = percentiles("per_round wakeup", &round["wakeup_ns"]);
-    assert_eq!(w.count, 2000);
-    assert_eq!(
-        w.max,
-        percentiles("wakeup", &l["latency_ns"]["wakeup"]).max,
-        "round max vs merged buckets"
-    );
-    if r["cyclictest"]["available"].as_bool() != Some(false) {
-        let c = &r["cyclictest"];
-        assert!(c["cycles"].as_u64().unwrap() > 1000, "{c}");
-        assert!(c["over_period_wakeups"].as_u64().unwrap() <= c["cycles"].as_u64().unwrap());
-        assert_ordered("cyclictest", &c["wakeup_ns"]);
-        assert!(r["ratios_loop_over_cyclictest"]["wakeup_p99"]
-            .as_f64()
-            .is_some());
+    let ct = &c["cyclictest"];
+    if ct["available"].as_bool() != Some(false) {
+        // One cyclictest thread per loop thread: the plant's CPU and priority, then the
+        // controller's; misses counted as the loop counts them.
+        let threads = ct["threads"].as_array().expect("threads");
+        assert_eq!(threads.len(), 2);
+        let mut comparable = 0;
+        for (t, role) in threads.iter().zip(["plant", "controller"]) {
+            assert_eq!(t["role"], role);
+            let planned = t["planned_cycles"].as_u64().unwrap();
+            let cycles = t["cycles"].as_u64().unwrap();
+            let skipped = t["skipped_cycles"].as_u64().unwrap();
+            assert_eq!(planned, 2000);
+            assert!(cycles > 1000 && cycles <= planned, "{t}");
+            assert_eq!(cycles + skipped, planned, "{t}");
+            assert_ordered(role, &t["wakeup_ns"]);
+            comparable += t["over_period_wakeups"].as_u64().unwrap() + skipped;
+        }
+        assert_eq!(
+            (threads[0]["cpu"].as_i64(), threads[1]["cpu"].as_i64()),
+            (Some(0), Some(1))
+        );
+        assert_eq!(
+            (
+                threads[0]["priority"].as_u64(),
+                threads[1]["priority"].as_u64()
+            ),
+            (Some(80), Some(79))
+        );
+        assert_eq!(ct["comparable_misses"].as_u64(), Some(comparable));
+        let ratios = c["ratios"].as_array().expect("ratios");
+        assert_eq!(ratios.len(), 2);
+        assert!(ratios[0]["wakeup_p50"].as_f64().is_some());
     } else {
         eprintln!("cyclictest not installed: loop-only report checked");
     }
@@ -125,7 +186,15 @@ fn ipc_benchmark_report_is_complete_and_consistent() {
     let dir = Scratch::new("ipc");
     run_ok(
         Command::new(bin("fuzzyloop"))
-            .args(["bench", "ipc", "--iterations", "300", "--out"])
+            .args([
+                "bench",
+                "ipc",
+                "--iterations",
+                "300",
+                "--cpu-dma-latency",
+                "off,0",
+                "--out",
+            ])
             .arg(dir.path()),
         Duration::from_secs(120),
     );
@@ -135,28 +204,38 @@ fn ipc_benchmark_report_is_complete_and_consistent() {
         .map(|e| e.path())
         .find(|p| p.extension().is_some_and(|e| e == "json"))
         .expect("json");
-    let r = read_json(&json);
-    for case in [
-        "threads_busy_wait_floor",
-        "iceoryx2_two_process_busy_wait",
-        "iceoryx2_two_process_event",
-    ] {
-        for k in ["one_way_ns", "round_trip_ns"] {
-            let p = &r["cases"][case][k];
-            assert_eq!(p["count"].as_u64(), Some(300), "{case}.{k}");
-            let v: Vec<u64> = ["p50", "p90", "p99", "p99_9", "max"]
-                .iter()
-                .map(|q| p[*q].as_u64().unwrap())
-                .collect();
+    let report = read_json(&json);
+    let conditions = report["conditions"].as_array().expect("conditions");
+    assert_eq!(conditions[0]["cpu_dma_latency_us"], "off");
+    assert_eq!(conditions[1]["cpu_dma_latency_us"], 0);
+    for r in conditions {
+        if let Some(why) = r["skipped"].as_str() {
+            // Only the PM QoS hold may be missing, and only without root.
+            assert!(!is_root() && r["cpu_dma_latency_us"] == 0, "{why}");
+            continue;
+        }
+        for case in [
+            "threads_busy_wait_floor",
+            "iceoryx2_two_process_busy_wait",
+            "iceoryx2_two_process_event",
+        ] {
+            for k in ["one_way_ns", "round_trip_ns"] {
+                let p = &r["cases"][case][k];
+                assert_eq!(p["count"].as_u64(), Some(300), "{case}.{k}");
+                let v: Vec<u64> = ["p50", "p90", "p99", "p99_9", "max"]
+                    .iter()
+                    .map(|q| p[*q].as_u64().unwrap())
+                    .collect();
+                assert!(
+                    v.windows(2).all(|w| w[0] <= w[1]),
+                    "{case}.{k} out of order: {p}"
+                );
+            }
+            // A round trip contains a one-way trip.
             assert!(
-                v.windows(2).all(|w| w[0] <= w[1]),
-                "{case}.{k} out of order: {p}"
+                r["cases"][case]["round_trip_ns"]["p50"].as_u64()
+                    >= r["cases"][case]["one_way_ns"]["p50"].as_u64()
             );
         }
-        // A round trip contains a one-way trip.
-        assert!(
-            r["cases"][case]["round_trip_ns"]["p50"].as_u64()
-                >= r["cases"][case]["one_way_ns"]["p50"].as_u64()
-        );
     }
 }

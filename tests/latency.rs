@@ -1,0 +1,135 @@
+//! The latency settings of issue 10 on real runs of the three processes over iceoryx2: the
+//! spin strategy and the PM QoS hold are applied by both processes and reported (report.json,
+//! the printed report, the summaries), the retired key and a spin on a shared CPU are refused
+//! by name. No timing is asserted: the benchmarks measure (docs/latency.md).
+
+mod common;
+
+use common::*;
+use fuzzyloop_services::summary::{self, ControllerSummary, PlantSummary};
+use std::process::Command;
+use std::time::Duration;
+
+const T: Duration = Duration::from_secs(90);
+
+#[test]
+fn spin_strategy_and_pm_qos_are_applied_and_reported() {
+    let dir = Scratch::new("latency");
+    let cfg = dir.path().join("spin.toml");
+    std::fs::write(
+        &cfg,
+        "[rt]\nwait = \"spin\"\nspin_window = \"150us\"\nspin_lead = \"10us\"\ncpu_dma_latency_us = 0\n",
+    )
+    .unwrap();
+    let inst = instance("spin");
+    let out = run_ok(
+        loop_run(&bin("fuzzyloop"), &inst, "2s", &dir.path().join("r"))
+            .arg("--config")
+            .arg(&cfg),
+        T,
+    );
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    let run_dir = run_dir_in(&dir.path().join("r"));
+    let j = read_json(&run_dir.join("report.json"));
+    let p: PlantSummary = summary::read(&run_dir.join("plant.json")).unwrap();
+    let c: ControllerSummary = summary::read(&run_dir.join("controller.json")).unwrap();
+    for (side, w, rt) in [
+        ("plant", &p.wait, &j["realtime"]["plant"]),
+        ("controller", &c.wait, &j["realtime"]["controller"]),
+    ] {
+        assert_eq!(w.strategy, "spin", "{side}");
+        assert_eq!(w.spin_window_ns, 150_000, "{side}");
+        // Every wait either found its sample while polling or polled its whole window.
+        assert!(w.spin_hits > 0, "{side}: {w:?}");
+        assert!(w.spin_fallbacks <= 2000, "{side}: {w:?}");
+        assert!(
+            w.spin_cpu_fraction > 0.0 && w.spin_cpu_fraction < 1.0,
+            "{side}: {w:?}"
+        );
+        assert!(
+            w.spin_ns_total as f64 <= 2000.0 * 150_000.0 + 150_000.0,
+            "{side}: {w:?}"
+        );
+        assert_eq!(rt["wait"]["strategy"], "spin", "{side}");
+        assert_eq!(
+            rt["wait"]["spin_hits"].as_u64(),
+            Some(w.spin_hits),
+            "{side}"
+        );
+        if is_root() {
+            assert_eq!(rt["cpu_dma_latency_us"].as_u64(), Some(0), "{side}");
+        } else {
+            // Not granted: said, and the run went on best effort.
+            assert!(rt["cpu_dma_latency_us"].is_null(), "{side}");
+            assert!(
+                rt["warnings"].as_array().unwrap().iter().any(|w| w
+                    .as_str()
+                    .is_some_and(|w| w.contains("/dev/cpu_dma_latency"))),
+                "{side}: {rt}"
+            );
+        }
+    }
+    // The controller's absolute sleep before each tick was measured (one per answered state,
+    // less the first and those that came too late to sleep).
+    assert!(c.latency_ns.timer_wakeup.count > 1000, "{:?}", c.latency_ns);
+    let waits = text
+        .lines()
+        .find(|l| l.starts_with("  waits "))
+        .unwrap_or_else(|| panic!("no waits line in\n{text}"));
+    assert!(
+        waits.contains("plant spin (150 us window") && waits.contains("controller spin"),
+        "{waits}"
+    );
+    let qos = text
+        .lines()
+        .find(|l| l.starts_with("  cpu_dma_latency "))
+        .unwrap_or_else(|| panic!("no cpu_dma_latency line in\n{text}"));
+    if is_root() {
+        assert!(
+            qos.contains("plant held at 0 us, controller held at 0 us"),
+            "{qos}"
+        );
+    } else {
+        assert!(qos.contains("plant off, controller off"), "{qos}");
+    }
+    assert_eq!(p.ticks, 2000);
+}
+
+#[test]
+fn retired_and_contradictory_latency_settings_are_refused_by_name() {
+    let dir = Scratch::new("latency-bad");
+    for (toml, key, says) in [
+        (
+            "[rt]\nbusy_wait = true\n",
+            "rt.busy_wait",
+            "rt.wait = \"spin\"",
+        ),
+        (
+            "[rt]\nwait = \"spin\"\nplant_cpu = 0\ncontroller_cpu = 0\n",
+            "rt.wait",
+            "share CPU 0",
+        ),
+        (
+            "[rt]\nspin_window = \"2ms\"\n",
+            "rt.spin_window",
+            "timing.period",
+        ),
+        (
+            "[rt]\ncpu_dma_latency_us = \"low\"\n",
+            "cpu_dma_latency_us",
+            "off",
+        ),
+    ] {
+        let f = dir.path().join("bad.toml");
+        std::fs::write(&f, toml).unwrap();
+        let o = run(
+            Command::new(bin("fuzzyloop"))
+                .args(["config", "check"])
+                .arg(&f),
+            T,
+        );
+        assert_eq!(o.status.code(), Some(2), "{toml}");
+        let e = stderr(&o);
+        assert!(e.contains(key) && e.contains(says), "{toml}: {e}");
+    }
+}
