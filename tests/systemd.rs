@@ -173,6 +173,19 @@ fn target_runs_supervises_and_stops_under_real_systemd() {
     ] {
         assert!(links.contains(l), "install-units links: {links}");
     }
+    // The services hold the PM QoS as the unprivileged service user (the prepare unit opens
+    // the file to their group); the host's file is put back as it was afterwards.
+    let qos_file = std::path::Path::new("/dev/cpu_dma_latency");
+    let _qos_restore = qos_file.exists().then(|| QosRestore::new(qos_file));
+    assert!(g
+        .exec(&[
+            "sed",
+            "-i",
+            "s/^cpu_dma_latency_us = .*/cpu_dma_latency_us = 0/",
+            "/etc/fuzzyloop/fuzzyloop.toml"
+        ])
+        .status
+        .success());
     assert!(g.exec(&["systemctl", "daemon-reload"]).status.success());
     let t1 = Instant::now();
     let start = g.exec(&["timeout", "40", "systemctl", "start", "fuzzyloop.target"]);
@@ -235,6 +248,21 @@ fn target_runs_supervises_and_stops_under_real_systemd() {
             format!("SYSLOG_IDENTIFIER={name}"),
             "journal tag of {unit}"
         );
+    }
+    if qos_file.exists() {
+        for unit in [
+            "fuzzyloop-plant@fuzzyloop.service",
+            "fuzzyloop-controller@fuzzyloop.service",
+        ] {
+            let fds = g.sh(&format!(
+                "ls -l /proc/$(systemctl show -p MainPID --value {unit})/fd"
+            ));
+            assert!(
+                fds.contains("/dev/cpu_dma_latency"),
+                "{unit} holds no PM QoS request (rt.cpu_dma_latency_us = 0):\n{fds}\n{}",
+                journal(&g)
+            );
+        }
     }
     // Real time came from the units (the process reports inherited FIFO).
     let sched =
@@ -402,4 +430,34 @@ fn target_runs_supervises_and_stops_under_real_systemd() {
         start_time.as_secs_f64(),
         restart_time.as_secs_f64()
     );
+}
+
+/// Puts a file's owner, group and mode back on drop (the guest's prepare unit changes the
+/// host's /dev/cpu_dma_latency through the bind mount).
+struct QosRestore {
+    path: std::path::PathBuf,
+    uid: u32,
+    gid: u32,
+    mode: u32,
+}
+
+impl QosRestore {
+    fn new(path: &std::path::Path) -> Self {
+        use std::os::unix::fs::MetadataExt;
+        let m = std::fs::metadata(path).expect("stat /dev/cpu_dma_latency");
+        Self {
+            path: path.to_path_buf(),
+            uid: m.uid(),
+            gid: m.gid(),
+            mode: m.mode() & 0o7777,
+        }
+    }
+}
+
+impl Drop for QosRestore {
+    fn drop(&mut self) {
+        use std::os::unix::fs::PermissionsExt;
+        let _ = std::os::unix::fs::chown(&self.path, Some(self.uid), Some(self.gid));
+        let _ = std::fs::set_permissions(&self.path, std::fs::Permissions::from_mode(self.mode));
+    }
 }

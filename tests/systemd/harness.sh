@@ -34,6 +34,8 @@ mount -t sysfs -o ro sysfs "$R/sys"
 mount -t cgroup2 cgroup2 "$R/sys/fs/cgroup"
 mount -t tmpfs -o mode=755 tmpfs "$R/dev"
 for d in null zero full random urandom tty; do touch "$R/dev/$d"; mount --bind "/dev/$d" "$R/dev/$d"; done
+# PM QoS (rt.cpu_dma_latency_us): the host's file, so that a hold in the guest is a real one.
+if [ -e /dev/cpu_dma_latency ]; then touch "$R/dev/cpu_dma_latency"; mount --bind /dev/cpu_dma_latency "$R/dev/cpu_dma_latency"; fi
 mkdir -p "$R/dev/pts" "$R/dev/shm"
 mount -t devpts -o newinstance,ptmxmode=0666 devpts "$R/dev/pts"; ln -sf pts/ptmx "$R/dev/ptmx"
 mount -t tmpfs -o mode=1777 tmpfs "$R/dev/shm"
