@@ -7,6 +7,7 @@
 mod bench;
 mod bench_ipc;
 mod deploy;
+mod interop;
 mod outdir;
 mod plot;
 mod report;
@@ -164,6 +165,17 @@ enum Command {
         /// List the instances running on this machine (iceoryx2 service discovery).
         #[arg(long, conflicts_with = "instance")]
         list: bool,
+    },
+    /// The wire contract of an instance for third-party clients, as JSON (docs/interop.md):
+    /// the iceoryx2 root path and prefix of its domain, each service's name, type name, size
+    /// and QoS.
+    Interop {
+        /// Instance name.
+        #[arg(long, default_value = "fuzzyloop")]
+        instance: String,
+        /// Run configuration (TOML) for n and ipc.logger_buffer; paper defaults when absent.
+        #[arg(long)]
+        config: Option<PathBuf>,
     },
     /// Shell completion script for SHELL on stdout (e.g. `fuzzyloop completions bash >
     /// /etc/bash_completion.d/fuzzyloop`).
@@ -527,6 +539,14 @@ fn real_main(command: Command) -> Result<()> {
             std::time::Duration::from_secs_f64(timeout),
             watch.then(|| std::time::Duration::from_secs_f64(interval)),
         ),
+        Command::Interop { instance, config } => {
+            let cfg = load_config(config)?;
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&interop::contract_json(&cfg, &instance)?)?
+            );
+            Ok(())
+        }
         Command::Completions { shell } => {
             let mut cmd = <Cli as clap::CommandFactory>::command();
             clap_complete::generate(shell, &mut cmd, "fuzzyloop", &mut std::io::stdout());

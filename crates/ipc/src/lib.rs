@@ -58,6 +58,108 @@ pub fn build_id() -> &'static str {
     })
 }
 
+/// QoS of every publish-subscribe service of an instance (state, command, status): creators
+/// and openers use these values, and a third-party client must request no more than them
+/// (iceoryx2 refuses an open that asks for more) — docs/interop.md "QoS".
+pub mod qos {
+    /// Publishers per stream: exactly one (the trust boundary, docs/architecture.md).
+    pub const MAX_PUBLISHERS: usize = 1;
+    /// Subscribers per stream: controller/plant, logger, monitors and clients share them.
+    pub const MAX_SUBSCRIBERS: usize = 8;
+    /// Nodes that may open one service.
+    pub const MAX_NODES: usize = 16;
+    /// Samples a subscriber may hold at once.
+    pub const MAX_BORROWED_SAMPLES: usize = 2;
+    /// No history: a late subscriber gets only samples published after it joined.
+    pub const HISTORY_SIZE: usize = 0;
+    /// A full subscriber buffer drops its oldest sample; the publisher never blocks.
+    pub const SAFE_OVERFLOW: bool = true;
+    /// The state and command services' subscriber buffer bound is `ipc.logger_buffer`, at
+    /// least this.
+    pub const MIN_STREAM_BUFFER: usize = 16;
+    /// Buffer of the plant's and the controller's own subscribers.
+    pub const PEER_BUFFER: usize = 8;
+    /// Subscriber buffer bound (and monitor buffer) of the status service.
+    pub const STATUS_BUFFER: usize = 4;
+    /// Event services (`state-event`, `command-event`): listeners.
+    pub const EVENT_MAX_LISTENERS: usize = 8;
+    /// Event services: notifiers.
+    pub const EVENT_MAX_NOTIFIERS: usize = 4;
+    /// Event services: nodes.
+    pub const EVENT_MAX_NODES: usize = 16;
+
+    /// The subscriber buffer bound of the state and command services for `ipc.logger_buffer`.
+    pub const fn stream_buffer(logger_buffer: usize) -> usize {
+        if logger_buffer > MIN_STREAM_BUFFER {
+            logger_buffer
+        } else {
+            MIN_STREAM_BUFFER
+        }
+    }
+}
+
+/// Service-name suffixes of an instance (`fuzzyloop/<instance>/<suffix>`).
+pub mod service {
+    /// StateSample<N>, plant → controller, logger, clients.
+    pub const STATE: &str = "state";
+    /// CommandSample<N>, controller → plant, logger, clients.
+    pub const COMMAND: &str = "command";
+    /// LoopStatus, plant → monitors, a few times a second.
+    pub const STATUS: &str = "status";
+    /// Event: the plant published a state.
+    pub const STATE_EVENT: &str = "state-event";
+    /// Event: the controller published a command.
+    pub const COMMAND_EVENT: &str = "command-event";
+    /// Attribute keys every pub-sub service declares: n, sample version, build.
+    pub const ATTR_DOF: &str = "fuzzyloop.dof";
+    /// See [`ATTR_DOF`].
+    pub const ATTR_VERSION: &str = "fuzzyloop.version";
+    /// See [`ATTR_DOF`].
+    pub const ATTR_BUILD: &str = "fuzzyloop.build";
+}
+
+/// One service of the wire contract, as a client must open it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ServiceContract {
+    /// Suffix ([`service`]).
+    pub what: &'static str,
+    /// The full iceoryx2 service name.
+    pub name: String,
+    /// "publish_subscribe" or "event".
+    pub pattern: &'static str,
+    /// iceoryx2 payload type name (pub-sub only).
+    pub type_name: Option<&'static str>,
+    /// Payload size and alignment [bytes] (pub-sub only).
+    pub size: usize,
+    /// See `size`.
+    pub alignment: usize,
+    /// `fuzzyloop.dof` attribute (pub-sub only; 0 for the status).
+    pub dof: usize,
+    /// Subscriber buffer bound (pub-sub only).
+    pub subscriber_max_buffer_size: usize,
+}
+
+/// Everything a third-party client needs to reach an instance (`fuzzyloop interop`,
+/// docs/interop.md): the domain's iceoryx2 config values and each service's name, type and
+/// QoS. The facts live here; the CLI only prints them.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Contract {
+    /// Instance name.
+    pub instance: String,
+    /// iceoryx2 `global.root_path` (with a trailing slash, as iceoryx2 wants it).
+    pub root_path: String,
+    /// iceoryx2 `global.prefix`.
+    pub prefix: String,
+    /// Sample version (`fuzzyloop.version` attribute, part of the type names).
+    pub sample_version: u32,
+    /// Degrees of freedom of the streams.
+    pub dof: usize,
+    /// Build id the services declare (`fuzzyloop.build`; a client need not require it).
+    pub build: String,
+    /// The services.
+    pub services: Vec<ServiceContract>,
+}
+
 /// Which process a node belongs to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Role {
@@ -688,9 +790,9 @@ impl Instance {
             Ok((k.try_into().map_err(|_| ())?, v.try_into().map_err(|_| ())?))
         };
         let (Ok((dk, dv)), Ok((vk, vv)), Ok((bk, bv))) = (
-            kv("fuzzyloop.dof", &dof),
-            kv("fuzzyloop.version", &ver),
-            kv("fuzzyloop.build", build_id()),
+            kv(service::ATTR_DOF, &dof),
+            kv(service::ATTR_VERSION, &ver),
+            kv(service::ATTR_BUILD, build_id()),
         ) else {
             return (AttributeSpecifier::new(), AttributeVerifier::new());
         };
@@ -724,9 +826,9 @@ impl Instance {
                         .unwrap_or_else(|| "?".into())
                 };
                 out = Some([
-                    get("fuzzyloop.dof"),
-                    get("fuzzyloop.version"),
-                    get("fuzzyloop.build"),
+                    get(service::ATTR_DOF),
+                    get(service::ATTR_VERSION),
+                    get(service::ATTR_BUILD),
                 ]);
                 return CallbackProgression::Stop;
             }
@@ -782,17 +884,17 @@ impl Instance {
         let builder = || {
             node.service_builder(&sname)
                 .publish_subscribe::<T>()
-                .enable_safe_overflow(true)
+                .enable_safe_overflow(qos::SAFE_OVERFLOW)
                 .subscriber_max_buffer_size(max_buffer)
-                .subscriber_max_borrowed_samples(2)
-                .history_size(0)
+                .subscriber_max_borrowed_samples(qos::MAX_BORROWED_SAMPLES)
+                .history_size(qos::HISTORY_SIZE)
                 // One publisher per stream (the plant's states and status, the controller's
                 // commands): a second local process cannot join the loop's streams while their
                 // owner is connected (the trust boundary's first line; the engine also binds
                 // each stream to its sender).
-                .max_publishers(1)
-                .max_subscribers(8)
-                .max_nodes(16)
+                .max_publishers(qos::MAX_PUBLISHERS)
+                .max_subscribers(qos::MAX_SUBSCRIBERS)
+                .max_nodes(qos::MAX_NODES)
         };
         let open = builder().open_with_attributes(&verifier);
         use iceoryx2::service::builder::publish_subscribe::{
@@ -801,7 +903,7 @@ impl Instance {
         match open {
             // Opening only requires "at least" our QoS: a service someone else created with room
             // for more publishers is not ours.
-            Ok(f) if f.static_config().max_publishers() != 1 => Err(IpcError::Service {
+            Ok(f) if f.static_config().max_publishers() != qos::MAX_PUBLISHERS => Err(IpcError::Service {
                 what: "service",
                 service: name,
                 reason: format!(
@@ -853,9 +955,9 @@ impl Instance {
             .map_err(|e| service_err("event name", &name, e))?;
         node.service_builder(&sname)
             .event()
-            .max_listeners(8)
-            .max_notifiers(4)
-            .max_nodes(16)
+            .max_listeners(qos::EVENT_MAX_LISTENERS)
+            .max_notifiers(qos::EVENT_MAX_NOTIFIERS)
+            .max_nodes(qos::EVENT_MAX_NODES)
             .open_or_create()
             .map_err(|e| service_err("event", &name, e))
     }
@@ -880,16 +982,16 @@ impl Instance {
         node: &Node<Svc>,
         logger_buffer: usize,
     ) -> Result<PlantPorts<N>, IpcError> {
-        let buf = logger_buffer.max(16);
-        let state = self.pubsub::<StateSample<N>, N>(node, "state", buf)?;
-        let command = self.pubsub::<CommandSample<N>, N>(node, "command", buf)?;
+        let buf = qos::stream_buffer(logger_buffer);
+        let state = self.pubsub::<StateSample<N>, N>(node, service::STATE, buf)?;
+        let command = self.pubsub::<CommandSample<N>, N>(node, service::COMMAND, buf)?;
         // The status service is the same for every n (dof attribute 0): a monitor need not know n.
-        let status = self.pubsub::<LoopStatus, 0>(node, "status", 4)?;
+        let status = self.pubsub::<LoopStatus, 0>(node, service::STATUS, qos::STATUS_BUFFER)?;
         Ok(PlantPorts {
             state_publisher: publisher(&state, "state")?,
-            state_notifier: self.notifier(node, "state-event")?,
-            command_subscriber: subscriber(&command, 8, "command")?,
-            command_listener: self.listener(node, "command-event")?,
+            state_notifier: self.notifier(node, service::STATE_EVENT)?,
+            command_subscriber: subscriber(&command, qos::PEER_BUFFER, "command")?,
+            command_listener: self.listener(node, service::COMMAND_EVENT)?,
             status_publisher: publisher(&status, "status")?,
             command_service: command,
         })
@@ -901,14 +1003,14 @@ impl Instance {
         node: &Node<Svc>,
         logger_buffer: usize,
     ) -> Result<ControllerPorts<N>, IpcError> {
-        let buf = logger_buffer.max(16);
-        let state = self.pubsub::<StateSample<N>, N>(node, "state", buf)?;
-        let command = self.pubsub::<CommandSample<N>, N>(node, "command", buf)?;
+        let buf = qos::stream_buffer(logger_buffer);
+        let state = self.pubsub::<StateSample<N>, N>(node, service::STATE, buf)?;
+        let command = self.pubsub::<CommandSample<N>, N>(node, service::COMMAND, buf)?;
         Ok(ControllerPorts {
-            state_subscriber: subscriber(&state, 8, "state")?,
-            state_listener: self.listener(node, "state-event")?,
+            state_subscriber: subscriber(&state, qos::PEER_BUFFER, "state")?,
+            state_listener: self.listener(node, service::STATE_EVENT)?,
             command_publisher: publisher(&command, "command")?,
-            command_notifier: self.notifier(node, "command-event")?,
+            command_notifier: self.notifier(node, service::COMMAND_EVENT)?,
             state_service: state,
         })
     }
@@ -919,14 +1021,77 @@ impl Instance {
         node: &Node<Svc>,
         logger_buffer: usize,
     ) -> Result<LoggerPorts<N>, IpcError> {
-        let buf = logger_buffer.max(16);
-        let state = self.pubsub::<StateSample<N>, N>(node, "state", buf)?;
-        let command = self.pubsub::<CommandSample<N>, N>(node, "command", buf)?;
+        let buf = qos::stream_buffer(logger_buffer);
+        let state = self.pubsub::<StateSample<N>, N>(node, service::STATE, buf)?;
+        let command = self.pubsub::<CommandSample<N>, N>(node, service::COMMAND, buf)?;
         Ok(LoggerPorts {
             state_subscriber: subscriber(&state, buf, "state")?,
             command_subscriber: subscriber(&command, buf, "command")?,
             state_service: state,
         })
+    }
+
+    /// The wire contract of this instance for n = `N` and `ipc.logger_buffer` (see
+    /// [`Contract`]): what a third-party client configures to open its services.
+    pub fn contract<const N: usize>(&self, logger_buffer: usize) -> Contract {
+        use fuzzyloop_samples::type_name;
+        let stream = qos::stream_buffer(logger_buffer);
+        let pubsub = |what, tn, size, alignment, dof, buf| ServiceContract {
+            what,
+            name: self.service(what),
+            pattern: "publish_subscribe",
+            type_name: Some(tn),
+            size,
+            alignment,
+            dof,
+            subscriber_max_buffer_size: buf,
+        };
+        let event = |what| ServiceContract {
+            what,
+            name: self.service(what),
+            pattern: "event",
+            type_name: None,
+            size: 0,
+            alignment: 0,
+            dof: 0,
+            subscriber_max_buffer_size: 0,
+        };
+        Contract {
+            instance: self.name.clone(),
+            root_path: self.domain.config.global.root_path().to_string(),
+            prefix: self.domain.prefix(),
+            sample_version: SAMPLE_VERSION,
+            dof: N,
+            build: build_id().to_string(),
+            services: vec![
+                pubsub(
+                    service::STATE,
+                    type_name::<StateSample<N>>(),
+                    core::mem::size_of::<StateSample<N>>(),
+                    core::mem::align_of::<StateSample<N>>(),
+                    N,
+                    stream,
+                ),
+                pubsub(
+                    service::COMMAND,
+                    type_name::<CommandSample<N>>(),
+                    core::mem::size_of::<CommandSample<N>>(),
+                    core::mem::align_of::<CommandSample<N>>(),
+                    N,
+                    stream,
+                ),
+                pubsub(
+                    service::STATUS,
+                    type_name::<LoopStatus>(),
+                    core::mem::size_of::<LoopStatus>(),
+                    core::mem::align_of::<LoopStatus>(),
+                    0,
+                    qos::STATUS_BUFFER,
+                ),
+                event(service::STATE_EVENT),
+                event(service::COMMAND_EVENT),
+            ],
+        }
     }
 
     /// A monitor's subscriber to the plant's live status.
@@ -935,8 +1100,8 @@ impl Instance {
         node: &Node<Svc>,
     ) -> Result<Subscriber<Svc, LoopStatus, ()>, IpcError> {
         subscriber(
-            &self.pubsub::<LoopStatus, 0>(node, "status", 4)?,
-            4,
+            &self.pubsub::<LoopStatus, 0>(node, service::STATUS, qos::STATUS_BUFFER)?,
+            qos::STATUS_BUFFER,
             "status",
         )
     }

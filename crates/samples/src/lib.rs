@@ -13,8 +13,94 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 
-/// Bumped whenever a sample's layout or meaning changes; checked on connect.
+/// Bumped whenever a sample's layout or meaning changes; checked on connect (the
+/// `fuzzyloop.version` attribute) and part of every iceoryx2 type name ([`TYPE_NAME_PREFIX`]).
 pub const SAMPLE_VERSION: u32 = 2;
+
+/// Every iceoryx2 type name of the wire contract starts with it (docs/interop.md): the names
+/// are `fuzzyloop/<Type>/v<SAMPLE_VERSION>[/n<N>]`, independent of Rust paths, so that a
+/// rename inside this crate cannot break a client, and a layout change (a new version) is
+/// refused by iceoryx2 itself (incompatible types) instead of being misread.
+pub const TYPE_NAME_PREFIX: &str = "fuzzyloop/";
+
+/// Longest type name [`wire_name`] builds (iceoryx2 allows 256 bytes).
+const TYPE_NAME_CAP: usize = 64;
+
+/// A type name `fuzzyloop/<ty>/v<SAMPLE_VERSION>` (and `/n<dof>` when `dof` is `Some`), built
+/// at compile time: the derive's `#[type_name("…")]` takes only a literal, which cannot
+/// carry the const generic N, so the generic samples name themselves through this (the one
+/// home of the naming scheme).
+const fn wire_name(ty: &str, dof: Option<usize>) -> ([u8; TYPE_NAME_CAP], usize) {
+    let mut out = [0u8; TYPE_NAME_CAP];
+    let mut len = 0;
+    let parts: [&[u8]; 3] = [TYPE_NAME_PREFIX.as_bytes(), ty.as_bytes(), b"/v"];
+    let mut p = 0;
+    while p < parts.len() {
+        let mut i = 0;
+        while i < parts[p].len() {
+            out[len] = parts[p][i];
+            len += 1;
+            i += 1;
+        }
+        p += 1;
+    }
+    len = push_decimal(&mut out, len, SAMPLE_VERSION as usize);
+    if let Some(n) = dof {
+        out[len] = b'/';
+        out[len + 1] = b'n';
+        len = push_decimal(&mut out, len + 2, n);
+    }
+    (out, len)
+}
+
+const fn push_decimal(out: &mut [u8; TYPE_NAME_CAP], mut len: usize, mut v: usize) -> usize {
+    let mut digits = [0u8; 20];
+    let mut d = 0;
+    loop {
+        digits[d] = b'0' + (v % 10) as u8;
+        d += 1;
+        v /= 10;
+        if v == 0 {
+            break;
+        }
+    }
+    while d > 0 {
+        d -= 1;
+        out[len] = digits[d];
+        len += 1;
+    }
+    len
+}
+
+const fn wire_str(name: &'static ([u8; TYPE_NAME_CAP], usize)) -> &'static str {
+    match core::str::from_utf8(name.0.split_at(name.1).0) {
+        Ok(s) => s,
+        Err(_) => panic!("type names are ASCII"),
+    }
+}
+
+const fn str_eq(a: &str, b: &str) -> bool {
+    let (a, b) = (a.as_bytes(), b.as_bytes());
+    if a.len() != b.len() {
+        return false;
+    }
+    let mut i = 0;
+    while i < a.len() {
+        if a[i] != b[i] {
+            return false;
+        }
+        i += 1;
+    }
+    true
+}
+
+/// The iceoryx2 type name `T` registers its services with (what a client must declare to open
+/// them; docs/interop.md). A safe wrapper: the names of this crate are plain `&'static str`.
+pub fn type_name<T: ZeroCopySend>() -> &'static str {
+    // SAFETY: `type_name` is unsafe only because an implementor promises layout equality
+    // across languages; reading the name has no precondition.
+    unsafe { <T as ZeroCopySend>::type_name() }
+}
 
 /// Flag in [`StateSample::flags`]: the command for the previous period did not arrive in
 /// time and the last valid command was held (a deadline miss).
@@ -120,9 +206,10 @@ impl SampleHeader {
     }
 }
 
-/// Plant → controller (and logger): the measured state x_k at tick t_k.
+/// Plant → controller (and logger): the measured state x_k at tick t_k. iceoryx2 type name
+/// [`StateSample::TYPE_NAME`], `fuzzyloop/StateSample/v2/n<N>`.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StateSample<const N: usize> {
     /// seq = k, t_publish_ns = when the plant published it.
     pub header: SampleHeader,
@@ -175,9 +262,10 @@ impl<const N: usize> StateSample<N> {
     }
 }
 
-/// Controller → plant (and logger): u_k for state k, with the law's diagnostics.
+/// Controller → plant (and logger): u_k for state k, with the law's diagnostics. iceoryx2 type
+/// name [`CommandSample::TYPE_NAME`], `fuzzyloop/CommandSample/v2/n<N>`.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CommandSample<const N: usize> {
     /// seq = k of the state it answers, t_publish_ns = when the controller published it.
     pub header: SampleHeader,
@@ -240,6 +328,118 @@ impl<const N: usize> CommandSample<N> {
             flags: 0,
             skipped_states: 0,
         }
+    }
+}
+
+impl<const N: usize> StateSample<N> {
+    const NAME: ([u8; TYPE_NAME_CAP], usize) = wire_name("StateSample", Some(N));
+    /// Its iceoryx2 type name, `fuzzyloop/StateSample/v<SAMPLE_VERSION>/n<N>`.
+    pub const TYPE_NAME: &'static str = wire_str(&Self::NAME);
+}
+
+impl<const N: usize> CommandSample<N> {
+    const NAME: ([u8; TYPE_NAME_CAP], usize) = wire_name("CommandSample", Some(N));
+    /// Its iceoryx2 type name, `fuzzyloop/CommandSample/v<SAMPLE_VERSION>/n<N>`.
+    pub const TYPE_NAME: &'static str = wire_str(&Self::NAME);
+}
+
+impl LoopStatus {
+    const NAME: ([u8; TYPE_NAME_CAP], usize) = wire_name("LoopStatus", None);
+    /// Its iceoryx2 type name, `fuzzyloop/LoopStatus/v<SAMPLE_VERSION>` (the derive's
+    /// `#[type_name]` literal, checked equal to the scheme at compile time).
+    pub const TYPE_NAME: &'static str = wire_str(&Self::NAME);
+}
+
+// The literal in LoopStatus's `#[type_name]` follows SAMPLE_VERSION: bumping one without the
+// other does not compile.
+const _: () = assert!(str_eq(LoopStatus::TYPE_NAME, "fuzzyloop/LoopStatus/v2"));
+
+// By hand rather than derived: the derive names a generic type by a literal or by its Rust
+// path (`fuzzyloop_samples::StateSample<1>`), and the wire name must carry N (see
+// `wire_name`).
+// SAFETY: #[repr(C)], only u32/u64/f64 fields and arrays of them (no pointers, no handles);
+// the field calls below check at compile time that every field is ZeroCopySend, as the derive
+// does.
+unsafe impl<const N: usize> ZeroCopySend for StateSample<N> {
+    unsafe fn type_name() -> &'static str {
+        Self::TYPE_NAME
+    }
+    fn __is_zero_copy_send(&self) {
+        let Self {
+            header,
+            t_tick_ns,
+            t_wake_ns,
+            position,
+            velocity,
+            friction,
+            applied_command,
+            true_position,
+            true_velocity,
+            flags,
+            reserved,
+            misses_total,
+            compute_ns,
+        } = self;
+        header.__is_zero_copy_send();
+        t_tick_ns.__is_zero_copy_send();
+        t_wake_ns.__is_zero_copy_send();
+        position.__is_zero_copy_send();
+        velocity.__is_zero_copy_send();
+        friction.__is_zero_copy_send();
+        applied_command.__is_zero_copy_send();
+        true_position.__is_zero_copy_send();
+        true_velocity.__is_zero_copy_send();
+        flags.__is_zero_copy_send();
+        reserved.__is_zero_copy_send();
+        misses_total.__is_zero_copy_send();
+        compute_ns.__is_zero_copy_send();
+    }
+}
+
+// SAFETY: as for StateSample.
+unsafe impl<const N: usize> ZeroCopySend for CommandSample<N> {
+    unsafe fn type_name() -> &'static str {
+        Self::TYPE_NAME
+    }
+    fn __is_zero_copy_send(&self) {
+        let Self {
+            header,
+            t_state_publish_ns,
+            t_receive_ns,
+            compute_ns,
+            publish_index,
+            command,
+            desired_position,
+            desired_velocity,
+            filtered_error,
+            compensation,
+            robust_weight_term,
+            robust_approximation_term,
+            weight_bound_estimate,
+            approximation_bound_estimate,
+            effective_gain,
+            gain_limit,
+            flags,
+            skipped_states,
+        } = self;
+        header.__is_zero_copy_send();
+        t_state_publish_ns.__is_zero_copy_send();
+        t_receive_ns.__is_zero_copy_send();
+        compute_ns.__is_zero_copy_send();
+        publish_index.__is_zero_copy_send();
+        command.__is_zero_copy_send();
+        desired_position.__is_zero_copy_send();
+        desired_velocity.__is_zero_copy_send();
+        filtered_error.__is_zero_copy_send();
+        compensation.__is_zero_copy_send();
+        robust_weight_term.__is_zero_copy_send();
+        robust_approximation_term.__is_zero_copy_send();
+        weight_bound_estimate.__is_zero_copy_send();
+        approximation_bound_estimate.__is_zero_copy_send();
+        effective_gain.__is_zero_copy_send();
+        gain_limit.__is_zero_copy_send();
+        flags.__is_zero_copy_send();
+        skipped_states.__is_zero_copy_send();
     }
 }
 
@@ -346,8 +546,11 @@ impl CoarseHistogram {
 
 /// Live counters of a running loop, published by the plant a few times a second. Everything
 /// here is a counter or a [`CoarseHistogram`]: nothing is computed in the real-time thread.
+/// The same for every n, so its type name has no `/n` part (checked against
+/// [`SAMPLE_VERSION`] at compile time, below).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("fuzzyloop/LoopStatus/v2")]
 pub struct LoopStatus {
     /// Header (seq = status counter).
     pub header: SampleHeader,
@@ -395,6 +598,22 @@ impl LoopStatus {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn type_names_carry_version_and_n() {
+        assert_eq!(type_name::<StateSample<1>>(), "fuzzyloop/StateSample/v2/n1");
+        assert_eq!(type_name::<StateSample<6>>(), "fuzzyloop/StateSample/v2/n6");
+        assert_eq!(
+            type_name::<CommandSample<2>>(),
+            "fuzzyloop/CommandSample/v2/n2"
+        );
+        assert_eq!(
+            type_name::<CommandSample<123>>(),
+            "fuzzyloop/CommandSample/v2/n123"
+        );
+        assert_eq!(type_name::<LoopStatus>(), "fuzzyloop/LoopStatus/v2");
+        assert_eq!(type_name::<LoopStatus>(), LoopStatus::TYPE_NAME);
+    }
 
     #[test]
     fn coarse_quantiles_are_within_one_bucket() {
