@@ -1,0 +1,406 @@
+"""Read a running fuzzyloop loop from Python over iceoryx2 (its own Python bindings).
+
+The wire contract this mirrors is docs/interop.md: service names ``fuzzyloop/<instance>/...``,
+iceoryx2 type names ``fuzzyloop/<Type>/v2[/n<N>]``, the ``#[repr(C)]`` layouts below, the QoS a
+client must request, and the private iceoryx2 domain of the user who runs the loop (root
+directory and shared-memory prefix). A test (tests/interop.rs) runs this module against a real
+loop and compares what it received with the loop's own log.
+
+    import fuzzyloop_client as fl
+    with fl.Client("fuzzyloop", dof=1) as c:
+        for kind, sample in c.samples(timeout=5.0):
+            print(kind, sample.header.seq)
+
+Only subscribers: a client never publishes, so it cannot disturb the loop (one subscriber
+more of the ``max_subscribers`` = 8 each stream allows).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import os
+import subprocess
+import time
+from dataclasses import dataclass
+from typing import Dict, Iterator, Optional, Tuple, Type
+
+#: docs/interop.md "Samples": bumped with every layout change; part of each type name.
+SAMPLE_VERSION = 2
+#: docs/interop.md "QoS" (crates/ipc `qos`): what the loop creates its services with.
+MAX_PUBLISHERS = 1
+MAX_SUBSCRIBERS = 8
+MAX_NODES = 16
+MAX_BORROWED_SAMPLES = 2
+HISTORY_SIZE = 0
+STATUS_BUFFER = 4
+#: ``STATE_FLAG_END_OF_RUN``: the plant's last period.
+STATE_FLAG_END_OF_RUN = 512
+IPC_ROOT_ENV = "FUZZYLOOP_IPC_ROOT"
+
+STATE_FLAGS = {
+    "COMMAND_MISSED": 1,
+    "SAFE_STATE": 2,
+    "DRIVE_LIMITED": 4,
+    "COMMAND_REFUSED": 8,
+    "SUBSTEP_BUDGET": 16,
+    "PLANT_FAULT": 32,
+    "VELOCITY_NOT_SENT": 64,
+    "SENSOR_MODEL": 128,
+    "FOREIGN_COMMAND": 256,
+    "END_OF_RUN": 512,
+}
+COMMAND_FLAGS = {
+    "SATURATED": 1,
+    "OVER_GAIN_LIMIT": 2,
+    "SAFE_ANSWER": 4,
+    "ADAPTATION_FROZEN": 8,
+}
+
+
+class SampleHeader(ctypes.Structure):
+    _fields_ = [
+        ("version", ctypes.c_uint32),
+        ("dof", ctypes.c_uint32),
+        ("seq", ctypes.c_uint64),
+        ("t_publish_ns", ctypes.c_uint64),
+    ]
+
+
+_STATE_CACHE: Dict[int, type] = {}
+_COMMAND_CACHE: Dict[int, type] = {}
+
+
+def state_sample(n: int) -> Type[ctypes.Structure]:
+    """The ctypes mirror of ``StateSample<n>`` (docs/interop.md "state")."""
+    if n not in _STATE_CACHE:
+        f64n = ctypes.c_double * n
+
+        class StateSample(ctypes.Structure):
+            _fields_ = [
+                ("header", SampleHeader),
+                ("t_tick_ns", ctypes.c_uint64),
+                ("t_wake_ns", ctypes.c_uint64),
+                ("position", f64n),
+                ("velocity", f64n),
+                ("friction", f64n),
+                ("applied_command", f64n),
+                ("true_position", f64n),
+                ("true_velocity", f64n),
+                ("flags", ctypes.c_uint32),
+                ("reserved", ctypes.c_uint32),
+                ("misses_total", ctypes.c_uint64),
+                ("compute_ns", ctypes.c_uint64),
+            ]
+
+            @staticmethod
+            def type_name() -> str:
+                return f"fuzzyloop/StateSample/v{SAMPLE_VERSION}/n{n}"
+
+        StateSample.__name__ = f"StateSample{n}"
+        _STATE_CACHE[n] = StateSample
+    return _STATE_CACHE[n]
+
+
+def command_sample(n: int) -> Type[ctypes.Structure]:
+    """The ctypes mirror of ``CommandSample<n>`` (docs/interop.md "command")."""
+    if n not in _COMMAND_CACHE:
+        f64n = ctypes.c_double * n
+
+        class CommandSample(ctypes.Structure):
+            _fields_ = [
+                ("header", SampleHeader),
+                ("t_state_publish_ns", ctypes.c_uint64),
+                ("t_receive_ns", ctypes.c_uint64),
+                ("compute_ns", ctypes.c_uint64),
+                ("publish_index", ctypes.c_uint64),
+                ("command", f64n),
+                ("desired_position", f64n),
+                ("desired_velocity", f64n),
+                ("filtered_error", f64n),
+                ("compensation", f64n),
+                ("robust_weight_term", f64n),
+                ("robust_approximation_term", f64n),
+                ("weight_bound_estimate", ctypes.c_double),
+                ("approximation_bound_estimate", ctypes.c_double),
+                ("effective_gain", ctypes.c_double),
+                ("gain_limit", ctypes.c_double),
+                ("flags", ctypes.c_uint32),
+                ("skipped_states", ctypes.c_uint32),
+            ]
+
+            @staticmethod
+            def type_name() -> str:
+                return f"fuzzyloop/CommandSample/v{SAMPLE_VERSION}/n{n}"
+
+        CommandSample.__name__ = f"CommandSample{n}"
+        _COMMAND_CACHE[n] = CommandSample
+    return _COMMAND_CACHE[n]
+
+
+COARSE_BUCKETS = 20 * 8
+
+
+class CoarseHistogram(ctypes.Structure):
+    """Latency histogram, 8 buckets per octave from 1 us (docs/interop.md "status")."""
+
+    _fields_ = [
+        ("below", ctypes.c_uint64),
+        ("buckets", ctypes.c_uint64 * COARSE_BUCKETS),
+        ("above", ctypes.c_uint64),
+        ("max_ns", ctypes.c_uint64),
+    ]
+
+
+class LoopStatus(ctypes.Structure):
+    """Live counters the plant publishes a few times a second (the same for every n)."""
+
+    _fields_ = [
+        ("header", SampleHeader),
+        ("ticks", ctypes.c_uint64),
+        ("misses", ctypes.c_uint64),
+        ("safe_state", ctypes.c_uint64),
+        ("safe_state_entries", ctypes.c_uint64),
+        ("refused_commands", ctypes.c_uint64),
+        ("drive_limited_periods", ctypes.c_uint64),
+        ("substep_budget_periods", ctypes.c_uint64),
+        ("planned_ticks", ctypes.c_uint64),
+        ("response", CoarseHistogram),
+        ("wakeup", CoarseHistogram),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return f"fuzzyloop/LoopStatus/v{SAMPLE_VERSION}"
+
+
+def fnv1a32(data: bytes) -> int:
+    h = 0x811C9DC5
+    for b in data:
+        h = ((h ^ b) * 0x01000193) & 0xFFFFFFFF
+    return h
+
+
+@dataclass
+class Domain:
+    """The iceoryx2 domain of a user's loops: ``global.root_path`` and ``global.prefix``."""
+
+    root_path: str
+    prefix: str
+
+    @staticmethod
+    def from_env() -> "Domain":
+        """As the loop computes it (docs/interop.md "Domain"): ``$FUZZYLOOP_IPC_ROOT`` or
+        ``/tmp/fuzzyloop-<euid>``; prefix ``fl<owner uid>x<fnv1a32(root) as 8 hex>_``."""
+        root = os.environ.get(IPC_ROOT_ENV) or f"/tmp/fuzzyloop-{os.geteuid()}"
+        try:
+            owner = os.stat(root).st_uid
+        except OSError as e:
+            raise RuntimeError(
+                f"iceoryx2 root {root} of the fuzzyloop domain: {e}; is a loop running as this "
+                f"user (or set {IPC_ROOT_ENV} as the loop has it)?"
+            ) from e
+        tag = fnv1a32(os.fsencode(root))
+        return Domain(
+            root_path=root if root.endswith("/") else root + "/",
+            prefix=f"fl{owner}x{tag:08x}_",
+        )
+
+    @staticmethod
+    def from_contract(contract: dict) -> "Domain":
+        """From the JSON of ``fuzzyloop interop``."""
+        ice = contract["iceoryx2"]
+        return Domain(root_path=ice["global.root_path"], prefix=ice["global.prefix"])
+
+    @staticmethod
+    def from_fuzzyloop(instance: str = "fuzzyloop", exe: str = "fuzzyloop") -> "Domain":
+        """Ask the executable (``fuzzyloop interop``) instead of recomputing the prefix."""
+        out = subprocess.run(
+            [exe, "interop", "--instance", instance], check=True, capture_output=True, text=True
+        )
+        return Domain.from_contract(json.loads(out.stdout))
+
+    def config(self):
+        import iceoryx2 as iox2
+
+        cfg = iox2.config.default()
+        g = cfg.global_cfg
+        g.root_path = iox2.Path.new(self.root_path)
+        g.prefix = iox2.FileName.new(self.prefix)
+        return cfg
+
+
+def _iox2():
+    try:
+        import iceoryx2 as iox2
+    except ImportError as e:  # the message a user (and the test) needs
+        raise ImportError(
+            "the iceoryx2 Python bindings are missing: python3 -m pip install iceoryx2==0.10.0"
+        ) from e
+    return iox2
+
+
+def copy_payload(sample, t: Type[ctypes.Structure]) -> ctypes.Structure:
+    """A copy of the sample's payload (the shared-memory sample is released right after)."""
+    return t.from_buffer_copy(ctypes.string_at(sample.payload_ptr, ctypes.sizeof(t)))
+
+
+class Client:
+    """Subscribers to the state, command and (optionally) status streams of one instance."""
+
+    def __init__(
+        self,
+        instance: str = "fuzzyloop",
+        dof: int = 1,
+        domain: Optional[Domain] = None,
+        open_timeout: float = 10.0,
+        status: bool = False,
+        node_name: Optional[str] = None,
+    ):
+        iox2 = _iox2()
+        iox2.set_log_level(iox2.LogLevel.Error)
+        self.instance = instance
+        self.dof = dof
+        self.domain = domain or Domain.from_env()
+        self.State = state_sample(dof)
+        self.Command = command_sample(dof)
+        cfg = self.domain.config()
+        name = node_name or f"fuzzyloop.{instance}.client-py-{os.getpid()}"
+        self.node = (
+            iox2.NodeBuilder.new()
+            .name(iox2.NodeName.new(name))
+            .config(cfg)
+            .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
+            .create(iox2.ServiceType.Ipc)
+        )
+        deadline = time.monotonic() + open_timeout
+        self.state = self._subscriber("state", self.State, str(dof), deadline)
+        self.command = self._subscriber("command", self.Command, str(dof), deadline)
+        self.status = (
+            self._subscriber("status", LoopStatus, "0", deadline) if status else None
+        )
+
+    def _subscriber(self, what: str, t, dof: str, deadline: float):
+        """Open (never create: the loop creates its services with its build's attributes)
+        ``fuzzyloop/<instance>/<what>``, retrying until it exists or ``deadline``."""
+        iox2 = _iox2()
+        name = iox2.ServiceName.new(f"fuzzyloop/{self.instance}/{what}")
+        verifier = (
+            iox2.AttributeVerifier.new()
+            .require(iox2.AttributeKey.new("fuzzyloop.dof"), iox2.AttributeValue.new(dof))
+            .require(
+                iox2.AttributeKey.new("fuzzyloop.version"),
+                iox2.AttributeValue.new(str(SAMPLE_VERSION)),
+            )
+        )
+        while True:
+            try:
+                service = (
+                    self.node.service_builder(name)
+                    .publish_subscribe(t)
+                    .enable_safe_overflow(True)
+                    .history_size(HISTORY_SIZE)
+                    .subscriber_max_borrowed_samples(MAX_BORROWED_SAMPLES)
+                    # "at least": the loop's bound is ipc.logger_buffer; read it below.
+                    .subscriber_max_buffer_size(1)
+                    .max_publishers(MAX_PUBLISHERS)
+                    .max_subscribers(MAX_SUBSCRIBERS)
+                    .max_nodes(MAX_NODES)
+                    .open_with_attributes(verifier)
+                )
+                break
+            except iox2.PublishSubscribeOpenError as e:
+                if "DoesNotExist" not in repr(e) or time.monotonic() > deadline:
+                    raise RuntimeError(
+                        f"cannot open fuzzyloop/{self.instance}/{what} in {self.domain}: {e!r} "
+                        f"(DoesNotExist: no loop of that instance in this domain; "
+                        f"IncompatibleTypes/Attributes: another n or sample version)"
+                    ) from e
+                time.sleep(0.02)
+        # The largest buffer the service allows: the client drains it between polls and
+        # never loses samples unless it stalls longer than that many periods.
+        buf = service.static_config.subscriber_max_buffer_size
+        return service.subscriber_builder().buffer_size(buf).create()
+
+    def _drain(self, sub, t):
+        while True:
+            sample = sub.receive()
+            if sample is None:
+                return
+            value = copy_payload(sample, t)
+            sample.delete()  # at most MAX_BORROWED_SAMPLES may be held
+            yield value
+
+    def poll(self) -> Iterator[Tuple[str, ctypes.Structure]]:
+        """Every sample queued now, as ("state" | "command" | "status", copy)."""
+        for s in self._drain(self.state, self.State):
+            yield "state", s
+        for c in self._drain(self.command, self.Command):
+            yield "command", c
+        if self.status is not None:
+            for st in self._drain(self.status, LoopStatus):
+                yield "status", st
+
+    def samples(
+        self, timeout: Optional[float] = None, interval: float = 0.002
+    ) -> Iterator[Tuple[str, ctypes.Structure]]:
+        """Poll every ``interval`` s until ``timeout`` s (None: forever) or the plant's last
+        state (``END_OF_RUN``), then one more poll for the command answering it."""
+        end = None if timeout is None else time.monotonic() + timeout
+        last = False
+        while end is None or time.monotonic() < end:
+            for kind, s in self.poll():
+                if kind == "state" and s.flags & STATE_FLAG_END_OF_RUN:
+                    last = True
+                yield kind, s
+            if last:
+                time.sleep(0.05)
+                yield from self.poll()
+                return
+            time.sleep(interval)
+
+    def close(self):
+        for attr in ("state", "command", "status"):
+            port = getattr(self, attr, None)
+            if port is not None:
+                port.delete()
+                setattr(self, attr, None)
+        # The node goes with its last reference (the bindings have no explicit delete).
+        self.node = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class Joiner:
+    """Joins states and commands by seq (a command answers the state of the same seq)."""
+
+    def __init__(self, max_pending: int = 1000):
+        self.states: Dict[int, ctypes.Structure] = {}
+        self.commands: Dict[int, ctypes.Structure] = {}
+        self.max_pending = max_pending
+
+    def add(self, kind: str, s) -> Iterator[Tuple[ctypes.Structure, Optional[ctypes.Structure]]]:
+        """Pairs complete after this sample; a state waits for its command up to
+        ``max_pending`` later states."""
+        seq = s.header.seq
+        if kind == "state":
+            self.states[seq] = s
+            if seq in self.commands:
+                yield self.states.pop(seq), self.commands.pop(seq)
+            for old in sorted(k for k in self.states if k + self.max_pending < seq):
+                yield self.states.pop(old), self.commands.pop(old, None)
+        elif kind == "command":
+            if seq in self.states:
+                yield self.states.pop(seq), s
+            else:
+                self.commands[seq] = s
+
+    def flush(self) -> Iterator[Tuple[ctypes.Structure, Optional[ctypes.Structure]]]:
+        for seq in sorted(self.states):
+            yield self.states[seq], self.commands.get(seq)
+        self.states.clear()
+        self.commands.clear()
