@@ -274,8 +274,9 @@ class Client:
             .create(iox2.ServiceType.Ipc)
         )
         deadline = time.monotonic() + open_timeout
-        self.state = self._subscriber("state", self.State, str(dof), deadline)
+        # Commands first: then the command answering every state received is received too.
         self.command = self._subscriber("command", self.Command, str(dof), deadline)
+        self.state = self._subscriber("state", self.State, str(dof), deadline)
         self.status = (
             self._subscriber("status", LoopStatus, "0", deadline) if status else None
         )
@@ -376,30 +377,42 @@ class Client:
 
 
 class Joiner:
-    """Joins states and commands by seq (a command answers the state of the same seq)."""
+    """Joins states and commands by seq (a command answers the state of the same seq) and
+    gives the pairs in seq order: a state waits for its command until ``max_pending`` later
+    states arrived (then it is given with None: the controller did not answer it, or the
+    command was lost)."""
 
     def __init__(self, max_pending: int = 1000):
         self.states: Dict[int, ctypes.Structure] = {}
         self.commands: Dict[int, ctypes.Structure] = {}
         self.max_pending = max_pending
+        self.newest = -1
 
     def add(self, kind: str, s) -> Iterator[Tuple[ctypes.Structure, Optional[ctypes.Structure]]]:
-        """Pairs complete after this sample; a state waits for its command up to
-        ``max_pending`` later states."""
+        """The pairs complete after this sample, in seq order."""
         seq = s.header.seq
         if kind == "state":
             self.states[seq] = s
-            if seq in self.commands:
-                yield self.states.pop(seq), self.commands.pop(seq)
-            for old in sorted(k for k in self.states if k + self.max_pending < seq):
-                yield self.states.pop(old), self.commands.pop(old, None)
+            self.newest = max(self.newest, seq)
         elif kind == "command":
-            if seq in self.states:
-                yield self.states.pop(seq), s
+            self.commands[seq] = s
+        yield from self._ready()
+
+    def _ready(self):
+        while self.states:
+            oldest = min(self.states)
+            if oldest in self.commands:
+                yield self.states.pop(oldest), self.commands.pop(oldest)
+            elif oldest + self.max_pending < self.newest:
+                yield self.states.pop(oldest), None
             else:
-                self.commands[seq] = s
+                break
+        # Commands whose state never came (it was published before we subscribed, or lost).
+        for seq in [k for k in self.commands if k + self.max_pending < self.newest]:
+            del self.commands[seq]
 
     def flush(self) -> Iterator[Tuple[ctypes.Structure, Optional[ctypes.Structure]]]:
+        """Everything still pending, in seq order."""
         for seq in sorted(self.states):
             yield self.states[seq], self.commands.get(seq)
         self.states.clear()
