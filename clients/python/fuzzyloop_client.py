@@ -343,17 +343,25 @@ class Client:
                 yield "status", st
 
     def samples(
-        self, timeout: Optional[float] = None, interval: float = 0.002
+        self,
+        timeout: Optional[float] = None,
+        interval: float = 0.002,
+        idle: Optional[float] = None,
     ) -> Iterator[Tuple[str, ctypes.Structure]]:
-        """Poll every ``interval`` s until ``timeout`` s (None: forever) or the plant's last
+        """Poll every ``interval`` s until ``timeout`` s (None: forever), ``idle`` s without
+        a sample after the first (None: no limit; a plant that died sends no END_OF_RUN) or the plant's last
         state (``END_OF_RUN``), then one more poll for the command answering it."""
         end = None if timeout is None else time.monotonic() + timeout
         last = False
+        seen: Optional[float] = None  # the idle limit starts with the first sample
         while end is None or time.monotonic() < end:
             for kind, s in self.poll():
+                seen = time.monotonic()
                 if kind == "state" and s.flags & STATE_FLAG_END_OF_RUN:
                     last = True
                 yield kind, s
+            if idle is not None and seen is not None and time.monotonic() - seen > idle:
+                return
             if last:
                 time.sleep(0.05)
                 yield from self.poll()

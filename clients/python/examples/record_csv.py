@@ -4,7 +4,8 @@ command answering it, joined by seq; empty command fields when none arrived).
 
     python3 clients/python/examples/record_csv.py --instance fuzzyloop --out rec.csv
 
-Stops at the plant's last period (END_OF_RUN), after --duration, or on Ctrl-C.
+Stops at the plant's last period (END_OF_RUN), after --duration, after --idle-timeout
+without samples, or on Ctrl-C.
 Floats are written with repr(), the shortest text that reads back as the same double.
 """
 
@@ -85,6 +86,7 @@ def main():
     ap.add_argument("--out", required=True, help="CSV file to write (refused if it exists)")
     ap.add_argument("--duration", type=float, default=None, help="seconds (default: until the run ends)")
     ap.add_argument("--open-timeout", type=float, default=10.0, help="seconds to wait for the loop's services")
+    ap.add_argument("--idle-timeout", type=float, default=5.0, help="stop after this many seconds without a sample once one came (a plant that died)")
     ap.add_argument("--ready", help="file created once subscribed (for scripts)")
     a = ap.parse_args()
     if os.path.exists(a.out):
@@ -99,7 +101,7 @@ def main():
         w.writerow(header(a.dof))
         joiner = fl.Joiner()
         try:
-            for kind, s in client.samples(timeout=a.duration):
+            for kind, s in client.samples(timeout=a.duration, idle=a.idle_timeout):
                 states += kind == "state"
                 commands += kind == "command"
                 for st, c in joiner.add(kind, s):
