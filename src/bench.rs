@@ -227,6 +227,9 @@ struct RoundLoop {
     round: u32,
     ticks: u64,
     deadline_misses: u64,
+    /// Time the hypervisor ran something else on our vCPUs during the run, all CPUs
+    /// [USER_HZ ticks of /proc/stat "steal"].
+    steal_ticks: u64,
     wakeup_ns: Percentiles,
     response_ns: Percentiles,
 }
@@ -249,6 +252,8 @@ struct CtThread {
 struct RoundCt {
     round: u32,
     comparable_misses: u64,
+    /// As for the loop's rounds.
+    steal_ticks: u64,
     threads: Vec<CtThread>,
 }
 
@@ -480,6 +485,19 @@ fn cyclictest(
     Ok(results)
 }
 
+/// The steal time of all CPUs so far [USER_HZ ticks] (0 where /proc/stat has none).
+fn steal_ticks() -> u64 {
+    std::fs::read_to_string("/proc/stat")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .next()
+                .and_then(|l| l.split_whitespace().nth(8))
+                .and_then(|v| v.parse().ok())
+        })
+        .unwrap_or(0)
+}
+
 fn ratio(x: u64, y: u64) -> Option<f64> {
     (y > 0).then(|| x as f64 / y as f64)
 }
@@ -666,6 +684,7 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
                     wait_name(acc.wait)
                 ));
                 let _load = start_load(opts.load, opts.duration)?;
+                let steal0 = steal_ticks();
                 let mut rcfg = cfg.clone();
                 rcfg.rt.cpu_dma_latency_us = qos;
                 rcfg.rt.wait = acc.wait;
@@ -680,6 +699,7 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
                     json: false,
                     thresholds: Default::default(),
                 })?;
+                let steal = steal_ticks().saturating_sub(steal0);
                 drop(_load);
                 bar.inc(1);
                 let Summaries {
@@ -728,6 +748,7 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
                     round,
                     ticks: plant.ticks,
                     deadline_misses: plant.deadline_misses,
+                    steal_ticks: steal,
                     wakeup_ns: plant.latency_ns.wakeup,
                     response_ns: plant.latency_ns.response,
                 });
@@ -736,7 +757,9 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
             if ct_available {
                 bar.set_message(format!("round {round}: cyclictest, cpu_dma_latency {qos}"));
                 let _load = start_load(opts.load, opts.duration)?;
+                let steal0 = steal_ticks();
                 let ct = cyclictest(&cfg, qos, opts.duration, opts.period, &work);
+                let steal = steal_ticks().saturating_sub(steal0);
                 drop(_load);
                 bar.inc(1);
                 // Without the rights cyclictest needs (SCHED_FIFO, mlockall, the PM QoS file)
@@ -989,17 +1012,18 @@ fn markdown(r: &JitterReport) -> String {
             );
         }
     }
-    s += "\nPer round (misses; worst tick wake-up, i.e. the longest stall, in us):\n\n| PM QoS | run | round | misses | worst wake-up [us] |\n|---|---|---|---|---|\n";
+    s += "\nPer round (misses; worst tick wake-up, i.e. the longest stall, in us; hypervisor steal time during the run in 10 ms ticks):\n\n| PM QoS | run | round | misses | worst wake-up [us] | steal |\n|---|---|---|---|---|---|\n";
     for c in &r.conditions {
         for v in &c.loops {
             for x in &v.per_round {
                 s += &format!(
-                    "| {} | loop, {} wait | {} | {} | {} |\n",
+                    "| {} | loop, {} wait | {} | {} | {} | {} |\n",
                     c.cpu_dma_latency_us,
                     wait_name(v.wait),
                     x.round,
                     x.deadline_misses,
-                    us(Some(&x.wakeup_ns), |p| p.max)
+                    us(Some(&x.wakeup_ns), |p| p.max),
+                    x.steal_ticks
                 );
             }
         }
@@ -1007,7 +1031,7 @@ fn markdown(r: &JitterReport) -> String {
             for x in per_round {
                 let worst = x.threads.iter().map(|t| t.wakeup_ns.max).max().unwrap_or(0);
                 s += &format!(
-                    "| {} | cyclictest ({}) | {} | {} | {:.1} |\n",
+                    "| {} | cyclictest ({}) | {} | {} | {:.1} | {} |\n",
                     c.cpu_dma_latency_us,
                     x.threads
                         .iter()
@@ -1019,7 +1043,8 @@ fn markdown(r: &JitterReport) -> String {
                         .join(", "),
                     x.round,
                     x.comparable_misses,
-                    worst as f64 / 1000.0
+                    worst as f64 / 1000.0,
+                    x.steal_ticks
                 );
             }
         }
