@@ -773,6 +773,7 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
                                 .iter()
                                 .map(CtResult::comparable_misses)
                                 .sum(),
+                            steal_ticks: steal,
                             threads: threads.iter().map(CtResult::thread).collect(),
                         });
                         if cts[qi].is_empty() {
