@@ -230,6 +230,8 @@ struct RoundLoop {
     /// Time the hypervisor ran something else on our vCPUs during the run, all CPUs
     /// [USER_HZ ticks of /proc/stat "steal"].
     steal_ticks: u64,
+    /// The plant's own code past its deadline (not a late wake-up): periods, longest [ns].
+    plant_self_overrun: fuzzyloop_services::summary::Overrun,
     wakeup_ns: Percentiles,
     response_ns: Percentiles,
 }
@@ -749,6 +751,7 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
                     ticks: plant.ticks,
                     deadline_misses: plant.deadline_misses,
                     steal_ticks: steal,
+                    plant_self_overrun: plant.self_overrun,
                     wakeup_ns: plant.latency_ns.wakeup,
                     response_ns: plant.latency_ns.response,
                 });
@@ -1013,18 +1016,20 @@ fn markdown(r: &JitterReport) -> String {
             );
         }
     }
-    s += "\nPer round (misses; worst tick wake-up, i.e. the longest stall, in us; hypervisor steal time during the run in 10 ms ticks):\n\n| PM QoS | run | round | misses | worst wake-up [us] | steal |\n|---|---|---|---|---|---|\n";
+    s += "\nPer round (misses; worst tick wake-up, i.e. the longest stall, in us; hypervisor steal time during the run in 10 ms ticks; the plant's own overruns — periods its code was still running at the next tick, and the longest):\n\n| PM QoS | run | round | misses | worst wake-up [us] | steal | plant overruns (longest us) |\n|---|---|---|---|---|---|---|\n";
     for c in &r.conditions {
         for v in &c.loops {
             for x in &v.per_round {
                 s += &format!(
-                    "| {} | loop, {} wait | {} | {} | {} | {} |\n",
+                    "| {} | loop, {} wait | {} | {} | {} | {} | {} ({:.1}) |\n",
                     c.cpu_dma_latency_us,
                     wait_name(v.wait),
                     x.round,
                     x.deadline_misses,
                     us(Some(&x.wakeup_ns), |p| p.max),
-                    x.steal_ticks
+                    x.steal_ticks,
+                    x.plant_self_overrun.periods,
+                    x.plant_self_overrun.max_ns as f64 / 1000.0
                 );
             }
         }
@@ -1032,7 +1037,7 @@ fn markdown(r: &JitterReport) -> String {
             for x in per_round {
                 let worst = x.threads.iter().map(|t| t.wakeup_ns.max).max().unwrap_or(0);
                 s += &format!(
-                    "| {} | cyclictest ({}) | {} | {} | {:.1} | {} |\n",
+                    "| {} | cyclictest ({}) | {} | {} | {:.1} | {} | – |\n",
                     c.cpu_dma_latency_us,
                     x.threads
                         .iter()

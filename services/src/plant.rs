@@ -136,6 +136,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
     let mut status = LoopStatus::new::<N>(if cli.common.forever { 0 } else { periods });
     let mut last_wake = 0u64;
     let (mut spin_total, mut spin_hits, mut spin_fallbacks) = (0u64, 0u64, 0u64);
+    let (mut overrun_periods, mut overrun_max, mut overrun_max_k) = (0u64, 0u64, 0u64);
     let wait = plant.wait_strategy();
     let cpu_start = service::process_cpu_seconds();
     let mut link = IpcLink { ports: &ports };
@@ -161,6 +162,17 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
                 interval.record(r.t_wake as i64 - last_wake as i64);
             }
             last_wake = r.t_wake;
+            // The tail's evidence: was the plant itself still busy at t_{k+1} (its own code or
+            // a system call, after command k came in time), or asleep and woken late (the OS,
+            // the hypervisor)? Measured at the end of this period's bookkeeping; a period
+            // without its command ends in a timed wait, whose lateness is the OS's.
+            let overrun = now_ns().saturating_sub(r.t_tick + period_ns);
+            if overrun > 0 && r.response_ns.is_some() {
+                overrun_periods += 1;
+                if overrun > overrun_max {
+                    (overrun_max, overrun_max_k) = (overrun, r.k);
+                }
+            }
             compute.record(r.t_publish.saturating_sub(r.t_wake) as i64);
             spin_total += r.spin_ns;
             if r.spin_hit {
@@ -231,6 +243,11 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
         wall_time_s: wall,
         period_ns,
         cpu_time_s: cpu,
+        self_overrun: summary::Overrun {
+            periods: overrun_periods,
+            max_ns: overrun_max,
+            max_at_period: overrun_max_k,
+        },
         wait: summary::WaitSummary::new(wait, spin_total, spin_hits, spin_fallbacks, wall),
         rt,
         latency_ns: PlantLatency {

@@ -79,6 +79,9 @@ pub struct PlantSummary {
     /// CPU time of the process [s].
     #[serde(default)]
     pub cpu_time_s: f64,
+    /// Periods the plant's own code (period + bookkeeping) ran past the deadline.
+    #[serde(default)]
+    pub self_overrun: Overrun,
     /// How it waited for commands, and what the spinning cost.
     #[serde(default)]
     pub wait: WaitSummary,
@@ -103,6 +106,18 @@ pub struct ControllerLatency {
     /// tick (the controller CPU's timer wake-up, as cyclictest measures it).
     #[serde(default)]
     pub timer_wakeup: Percentiles,
+}
+
+/// The plant still busy with period k at t_{k+1}: its own time past the deadline, as opposed
+/// to a late wake-up (asleep while the OS or the hypervisor ran something else).
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq, Eq)]
+pub struct Overrun {
+    /// Periods that ended after their deadline.
+    pub periods: u64,
+    /// The longest such overrun [ns].
+    pub max_ns: u64,
+    /// Its period k.
+    pub max_at_period: u64,
 }
 
 /// A side's wait strategy and its cost (`rt.wait`, docs/latency.md).
