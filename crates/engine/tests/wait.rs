@@ -52,6 +52,19 @@ struct Link {
     waits: u32,
 }
 
+impl Link {
+    fn at(now: u64, delay: u64) -> Self {
+        Self {
+            now,
+            delay,
+            pending: None,
+            woke_with_publish: vec![],
+            late_wakes: vec![],
+            waits: 0,
+        }
+    }
+}
+
 impl PlantLink<1> for Link {
     type Error = core::convert::Infallible;
     fn now_ns(&mut self) -> u64 {
@@ -112,14 +125,7 @@ fn plant_polls_its_window_and_wakes_the_controller_only_when_needed() {
                 lead_ns: 20_000
             }
         );
-        let mut link = Link {
-            now: 0,
-            delay,
-            pending: None,
-            woke_with_publish: vec![],
-            late_wakes: vec![],
-            waits: 0,
-        };
+        let mut link = Link::at(0, delay);
         let r = plant
             .period(0, t0, 1_000_000, &mut link, &|| false)
             .unwrap();
@@ -142,14 +148,7 @@ fn plant_polls_its_window_and_wakes_the_controller_only_when_needed() {
     // Published after the controller's window closed (t0 - 20 us + 100 us; a late plant
     // wake-up): wake it at once, with the state.
     let mut plant = PlantNode::<1>::from_config(&cfg).unwrap();
-    let mut link = Link {
-        now: t0 + 90_000,
-        delay: 10_000,
-        pending: None,
-        woke_with_publish: vec![],
-        late_wakes: vec![],
-        waits: 0,
-    };
+    let mut link = Link::at(t0 + 90_000, 10_000);
     let r = plant
         .period(0, t0, 1_000_000, &mut link, &|| false)
         .unwrap();
