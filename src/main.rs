@@ -7,6 +7,7 @@
 mod bench;
 mod bench_ipc;
 mod deploy;
+mod live;
 mod outdir;
 mod plot;
 mod report;
@@ -164,6 +165,21 @@ enum Command {
         /// List the instances running on this machine (iceoryx2 service discovery).
         #[arg(long, conflicts_with = "instance")]
         list: bool,
+    },
+    /// Foxglove WebSocket view of a running loop (ws://BIND:PORT): q, q_d, u, s, rho_hat,
+    /// eps_hat, response latency and misses live, for Foxglove, Lichtblick or any client of the
+    /// Foxglove WebSocket protocol (docs/foxglove.md). Give it the run's --config and --instance.
+    Live {
+        /// --config (the run's: n and the buffer sizes), --instance, --duration (stop after;
+        /// default: until Ctrl-C).
+        #[command(flatten)]
+        config: ConfigArgs,
+        /// TCP port.
+        #[arg(long, default_value_t = 8765)]
+        port: u16,
+        /// Address to listen on (127.0.0.1: this machine only).
+        #[arg(long, default_value = "127.0.0.1")]
+        bind: String,
     },
     /// Shell completion script for SHELL on stdout (e.g. `fuzzyloop completions bash >
     /// /etc/bash_completion.d/fuzzyloop`).
@@ -527,6 +543,21 @@ fn real_main(command: Command) -> Result<()> {
             std::time::Duration::from_secs_f64(timeout),
             watch.then(|| std::time::Duration::from_secs_f64(interval)),
         ),
+        Command::Live { config, port, bind } => {
+            let duration = config.duration.map(std::time::Duration::from_secs_f64);
+            // --duration is how long the view runs, not the loop's length.
+            let cfg = ConfigArgs {
+                duration: None,
+                ..config
+            }
+            .load()?;
+            live::live(live::LiveOptions {
+                config: cfg,
+                port,
+                bind,
+                duration,
+            })
+        }
         Command::Completions { shell } => {
             let mut cmd = <Cli as clap::CommandFactory>::command();
             clap_complete::generate(shell, &mut cmd, "fuzzyloop", &mut std::io::stdout());

@@ -10,6 +10,7 @@
 pub mod common;
 pub mod controller;
 pub mod logger;
+pub mod mcap_log;
 pub mod plant;
 pub mod segments;
 pub mod summary;

@@ -91,14 +91,13 @@ impl Stream {
     }
 }
 
-fn write_row<const N: usize>(
-    w: &mut impl Write,
-    row: &mut Vec<u8>,
+/// The row of period `s.header.seq`, as the CSV and the MCAP write it.
+fn log_row<const N: usize>(
     period: f64,
     measured: bool,
     s: &StateSample<N>,
     c: Option<&CommandSample<N>>,
-) -> std::io::Result<()> {
+) -> LogRow<N> {
     // No command for this state (missed or lost): the controller columns stay empty.
     let mut r = LogRow::from_samples(period, s, c).with_timing(s, c);
     // The columns follow the header written at the start, whatever a sample claims.
@@ -106,21 +105,34 @@ fn write_row<const N: usize>(
         q: s.position,
         qdot: (s.flags & STATE_FLAG_VELOCITY_NOT_SENT == 0).then_some(s.velocity),
     });
+    r
+}
+
+fn write_row<const N: usize>(
+    w: &mut impl Write,
+    row: &mut Vec<u8>,
+    r: &LogRow<N>,
+) -> std::io::Result<()> {
     // The row is formatted whole and handed over in one write_all, so the BufWriter's flushes
     // fall on row boundaries: a logger killed at any instant leaves whole rows on disk (up to
     // a write(2) cut by the kill itself, which the supervisor repairs: `repair_log`).
     row.clear();
-    write_log_row(row, &r)?;
+    write_log_row(row, r)?;
     w.write_all(row)
 }
 
 /// Cut a log left by a logger that died back to its last complete row; returns the number
-/// of complete data rows. For the supervisor, after the logger's death.
+/// of complete data rows. For the supervisor, after the logger's death. Its MCAP, if there
+/// is one, is cut back to its last whole record (`crate::mcap_log::repair_mcap`).
 pub fn repair_log(path: &std::path::Path) -> std::io::Result<u64> {
     let f = std::fs::OpenOptions::new()
         .read(true)
         .write(true)
         .open(path)?;
+    let mcap = crate::mcap_log::mcap_path(path);
+    if mcap.exists() {
+        crate::mcap_log::repair_mcap(&mcap)?;
+    }
     crate::segments::truncate_to_last_row(&f)
 }
 
@@ -152,6 +164,10 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
         &log_header_with::<N>(true, measured),
         Rotation::from_config(&cfg.logging),
     )?;
+    // logging.format = "both": an MCAP of the same rows beside each segment (crate::mcap_log).
+    if cfg.logging.log_format()?.mcap() {
+        w = w.with_mcap(instance.name(), N)?;
+    }
     let log_path = w.path().to_path_buf();
     let notify = service::SdNotify::from_env();
     service::mark_ready(&run_dir, "logger", &notify)?;
@@ -280,8 +296,10 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
             if cmd.is_none() {
                 rows_without_command += 1;
             }
-            if let Err(e) =
-                w.row(|w| write_row(w, &mut row_buf, period, measured, &s, cmd.as_ref()))
+            let r = log_row(period, measured, &s, cmd.as_ref());
+            if let Err(e) = w
+                .row(|w| write_row(w, &mut row_buf, &r))
+                .and_then(|()| w.mcap_row(&r))
             {
                 write_error = Some(format!(
                     "writing {} failed at period {k}: {e}",
@@ -320,6 +338,12 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
             .iter()
             .map(|p| p.display().to_string())
             .collect(),
+        mcap_segments: closed
+            .mcap_segments
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect(),
+        mcap_rows: closed.mcap_rows,
         rows,
         rows_without_command,
         states_received: states.received,

@@ -6,8 +6,9 @@
 //! existing one is never overwritten, and a logger (re)started in a run directory that has
 //! segments starts after the last of them. docs/log-format.md, "Segments".
 
+use crate::mcap_log::McapSegment;
 use anyhow::{Context, Result};
-use fuzzyloop_engine::{log_segment_name, log_segment_number, log_segments};
+use fuzzyloop_engine::{log_segment_name, log_segment_number, log_segments, LogRow};
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -60,6 +61,17 @@ pub struct SegmentWriter {
     rows_before: u64,
     rows_here: u64,
     written: Vec<PathBuf>,
+    mcap: Option<McapOut>,
+}
+
+/// The MCAP files beside the segments (`logging.format = "both"`): one per segment, rotated
+/// with it.
+struct McapOut {
+    instance: String,
+    dof: usize,
+    current: Option<McapSegment>,
+    written: Vec<PathBuf>,
+    rows_before: u64,
 }
 
 /// How the log ended ([`SegmentWriter::close`]).
@@ -70,6 +82,11 @@ pub struct Closed {
     pub segments: Vec<PathBuf>,
     /// What went wrong while closing (flush, truncation, fsync).
     pub error: Option<String>,
+    /// The MCAP files this process wrote, in order (empty without MCAP).
+    pub mcap_segments: Vec<PathBuf>,
+    /// Rows whose messages are in the MCAP files (None without MCAP); equal to `rows` unless
+    /// a write failed (the MCAP is cut back to its last whole chunk).
+    pub mcap_rows: Option<u64>,
 }
 
 /// The number of the first segment a logger starting in `dir` writes: one after the last
@@ -121,10 +138,39 @@ impl SegmentWriter {
             opened_ns: fuzzyloop_rt::now_ns(),
             rows_before: 0,
             rows_here: 0,
+            mcap: None,
         };
         writeln!(s.w, "{}", s.header)
             .with_context(|| format!("writing the header of {}", s.path.display()))?;
         Ok(s)
+    }
+
+    /// Also write each segment as MCAP (`log.mcap` beside `log.csv`, …) for an instance with
+    /// `dof` joints; [`Self::mcap_row`] adds a row's messages.
+    pub fn with_mcap(mut self, instance: &str, dof: usize) -> Result<Self> {
+        let seg = McapSegment::create(&self.path, instance, dof).with_context(|| {
+            format!(
+                "cannot create {}",
+                crate::mcap_log::mcap_path(&self.path).display()
+            )
+        })?;
+        self.mcap = Some(McapOut {
+            instance: instance.into(),
+            dof,
+            written: vec![seg.path().to_path_buf()],
+            current: Some(seg),
+            rows_before: 0,
+        });
+        Ok(self)
+    }
+
+    /// Add `row`'s messages to the current MCAP (no-op without MCAP); call it right after
+    /// [`Self::row`] wrote the row's CSV line, so both land in the same segment number.
+    pub fn mcap_row<const N: usize>(&mut self, row: &LogRow<N>) -> std::io::Result<()> {
+        match self.mcap.as_mut().and_then(|m| m.current.as_mut()) {
+            Some(seg) => seg.row(row),
+            None => Ok(()),
+        }
     }
 
     /// The segment being written.
@@ -138,7 +184,13 @@ impl SegmentWriter {
     }
 
     fn due(&self, now_ns: u64) -> bool {
-        (self.rotation.size != 0 && self.w.bytes >= self.rotation.size)
+        // The larger of the two files of the segment decides.
+        let mcap = self
+            .mcap
+            .as_ref()
+            .and_then(|m| m.current.as_ref())
+            .map_or(0, |m| m.bytes());
+        (self.rotation.size != 0 && self.w.bytes.max(mcap) >= self.rotation.size)
             || (self.rotation.interval_ns != 0
                 && now_ns.saturating_sub(self.opened_ns) >= self.rotation.interval_ns)
     }
@@ -147,8 +199,22 @@ impl SegmentWriter {
     fn rotate(&mut self, now_ns: u64) -> std::io::Result<()> {
         self.w.flush()?;
         self.w.inner.get_ref().sync_all()?;
+        if let Some(m) = self.mcap.as_mut() {
+            if let Some(seg) = m.current.take() {
+                let (rows, err) = seg.close(false);
+                m.rows_before += rows;
+                if let Some(e) = err {
+                    return Err(std::io::Error::other(e));
+                }
+            }
+        }
         let (number, path, file) = create(&self.dir, self.number.saturating_add(1))
             .map_err(|e| std::io::Error::other(format!("{e:#}")))?;
+        if let Some(m) = self.mcap.as_mut() {
+            let seg = McapSegment::create(&path, &m.instance, m.dof)?;
+            m.written.push(seg.path().to_path_buf());
+            m.current = Some(seg);
+        }
         self.number = number;
         self.path = path.clone();
         self.written.push(path);
@@ -215,10 +281,25 @@ impl SegmentWriter {
         if let Err(e) = file.sync_all() {
             error.get_or_insert(format!("fsync of {path} failed: {e}"));
         }
+        let (mcap_segments, mcap_rows) = match self.mcap {
+            Some(mut m) => {
+                if let Some(seg) = m.current.take() {
+                    let (rows, e) = seg.close(failed);
+                    m.rows_before += rows;
+                    if let Some(e) = e {
+                        error = Some(error.map(|x| x + "; ").unwrap_or_default() + &e);
+                    }
+                }
+                (m.written, Some(m.rows_before))
+            }
+            None => (Vec::new(), None),
+        };
         Closed {
             rows: self.rows_before + rows_here,
             segments: self.written,
             error,
+            mcap_segments,
+            mcap_rows,
         }
     }
 }

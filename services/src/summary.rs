@@ -180,6 +180,13 @@ pub struct LoggerSummary {
     /// Every segment it wrote, in order (docs/log-format.md, "Segments").
     #[serde(default)]
     pub segments: Vec<String>,
+    /// The MCAP files it wrote beside the segments (`logging.format = "both"`), in order.
+    #[serde(default)]
+    pub mcap_segments: Vec<String>,
+    /// Rows whose messages are in those MCAP files: `rows`, unless a write failed (the MCAP
+    /// is then cut back to its last whole chunk). None without MCAP.
+    #[serde(default)]
+    pub mcap_rows: Option<u64>,
     /// Complete rows in it.
     pub rows: u64,
     /// Rows without a command (missed or lost).

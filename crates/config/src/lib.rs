@@ -1431,6 +1431,44 @@ pub struct LoggingConfig {
     /// Start a new log segment after this long [s] (0 = never; number or "1h").
     #[serde(deserialize_with = "seconds")]
     pub rotate_interval: f64,
+    /// What the logger writes: `"csv"` (the log the report, plots and tools read) or
+    /// `"both"` (the CSV and, segment by segment, an MCAP file of the same rows for Foxglove /
+    /// PlotJuggler). docs/log-format.md, "MCAP". Read it with [`LoggingConfig::log_format`].
+    pub format: String,
+}
+
+/// The logger's output files (`logging.format`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LogFormat {
+    /// `log.csv` segments only.
+    Csv,
+    /// `log.csv` and `log.mcap` segments, the same rows.
+    Both,
+}
+
+impl LogFormat {
+    /// The accepted values of `logging.format`.
+    pub const VALUES: &'static str = "\"csv\" or \"both\" (CSV + MCAP)";
+
+    /// Whether an MCAP file is written next to each CSV segment.
+    pub fn mcap(self) -> bool {
+        self == LogFormat::Both
+    }
+}
+
+impl LoggingConfig {
+    /// `logging.format` as a [`LogFormat`]; an error names the key, the value and the rule.
+    pub fn log_format(&self) -> Result<LogFormat, ConfigError> {
+        match self.format.as_str() {
+            "csv" => Ok(LogFormat::Csv),
+            "both" => Ok(LogFormat::Both),
+            other => Err(invalid(
+                "logging.format",
+                other,
+                format!("must be {}", LogFormat::VALUES),
+            )),
+        }
+    }
 }
 
 /// Smallest `logging.rotate_size` (a segment must hold its header and some rows).
@@ -1443,6 +1481,10 @@ impl Default for LoggingConfig {
             // ~15 min of the motor's log at 1 kHz per segment: bounded files under --forever.
             rotate_size: 256 << 20,
             rotate_interval: 0.0,
+            // CSV only by default: the report, plots and tools read the CSV, and an MCAP
+            // (JSON, zstd) next to it is extra disk and CPU a user asks for
+            // (docs/log-format.md, "MCAP").
+            format: "csv".into(),
         }
     }
 }
@@ -2086,6 +2128,7 @@ impl Config {
                 "0 (no rotation by time) or a duration, e.g. \"1h\"",
             ));
         }
+        lg.log_format()?;
 
         Ok(self.warnings())
     }
@@ -2515,6 +2558,7 @@ on_plant_loss = "exit"
 dir = "runs"
 rotate_size = 268435456
 rotate_interval = 0.0
+format = "csv"
 "#;
         assert_eq!(Config::default().to_toml_string(), expected);
     }
@@ -2546,6 +2590,19 @@ rotate_interval = 0.0
         assert!(bare.contains("give a unit"), "{bare}");
         let e = Config::from_toml_str("[timing]\nperiod = \"fast\"\n").unwrap_err();
         assert!(e.to_string().contains("period"), "{e}");
+        let c = Config::from_toml_str("[logging]\nformat = \"both\"\n").unwrap();
+        assert_eq!(c.logging.log_format().unwrap(), LogFormat::Both);
+        assert_eq!(
+            Config::default().logging.log_format().unwrap(),
+            LogFormat::Csv
+        );
+        let e = Config::from_toml_str("[logging]\nformat = \"parquet\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("logging.format") && e.contains("parquet") && e.contains("\"both\""),
+            "{e}"
+        );
         let e = Config::from_toml_str("[logging]\nrotate_size = 100\n").unwrap_err();
         assert!(
             e.to_string().contains("logging.rotate_size") && e.to_string().contains("100"),

@@ -1,0 +1,460 @@
+//! `fuzzyloop live`: the Foxglove WebSocket view of a running loop (docs/foxglove.md).
+//!
+//! A non-real-time process with plain iceoryx2 subscribers — the logger's QoS (safe overflow:
+//! the plant and controller overwrite what this process has not read, they never wait for it)
+//! — that serves the subset of the Foxglove WebSocket protocol v1 (subprotocol
+//! `foxglove.websocket.v1`) a viewer needs: `serverInfo`, `advertise`, `subscribe`,
+//! `unsubscribe` and binary `messageData`. The messages are the MCAP log's
+//! (`fuzzyloop_telemetry`: one encoding for both) plus the plant's live status.
+//!
+//! Every client has its own thread and a bounded queue: a slow client loses messages (counted,
+//! reported) and never holds back the subscriber loop or the other clients.
+
+use anyhow::{bail, Context, Result};
+use fuzzyloop_config::Config;
+use fuzzyloop_engine::{DofVisitor, LogRow};
+use fuzzyloop_ipc::{Instance, Role};
+use fuzzyloop_samples::StateSample;
+use fuzzyloop_telemetry as tm;
+use std::collections::VecDeque;
+use std::net::{TcpListener, TcpStream};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{self, Receiver, SyncSender, TrySendError};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use tungstenite::handshake::server::{Request, Response};
+use tungstenite::protocol::WebSocketConfig;
+use tungstenite::{Message, WebSocket};
+
+/// The Foxglove WebSocket subprotocol served.
+pub const SUBPROTOCOL: &str = "foxglove.websocket.v1";
+/// Messages queued per client before new ones are dropped (≈ 0.3 s of all channels at 1 kHz).
+const CLIENT_QUEUE: usize = 1024;
+/// Bytes tungstenite may hold for a client whose socket does not drain.
+const CLIENT_WRITE_BUFFER: usize = 4 << 20;
+/// States kept to join the commands that answer them (the loop is one period deep).
+const STATE_RING: usize = 64;
+
+/// Channel ids advertised (fixed: one set of channels per process).
+const STATE: u32 = 1;
+const COMMAND: u32 = 2;
+const STATUS: u32 = 3;
+
+/// `fuzzyloop live` options.
+pub struct LiveOptions {
+    pub config: Config,
+    pub port: u16,
+    pub bind: String,
+    /// Stop after this long (tests; None = until SIGINT/SIGTERM).
+    pub duration: Option<Duration>,
+}
+
+/// One message for the clients: channel, log time [ns], JSON payload.
+struct Frame {
+    channel: u32,
+    time_ns: u64,
+    payload: Vec<u8>,
+}
+
+/// What the subscriber loop sees of a client.
+struct Client {
+    tx: SyncSender<Arc<Frame>>,
+    /// Subscribed channels (index = channel id).
+    wants: Arc<[AtomicBool; 4]>,
+    dropped: Arc<AtomicU64>,
+    gone: Arc<AtomicBool>,
+    peer: String,
+}
+
+type Clients = Arc<Mutex<Vec<Client>>>;
+
+/// Run the live view until SIGINT/SIGTERM (or `duration`).
+pub fn live(opts: LiveOptions) -> Result<()> {
+    fuzzyloop_engine::with_dof(opts.config.dof(), Live(opts))?
+}
+
+struct Live(LiveOptions);
+
+impl DofVisitor for Live {
+    type Output = Result<()>;
+    fn visit<const N: usize>(self) -> Result<()> {
+        serve::<N>(self.0)
+    }
+}
+
+fn advertise(instance: &str, n: usize) -> String {
+    let ch = |id: u32, what: &str, name: &str, schema: String| {
+        serde_json::json!({
+            "id": id,
+            "topic": tm::topic(instance, what),
+            "encoding": tm::MESSAGE_ENCODING,
+            "schemaName": name,
+            "schema": schema,
+            "schemaEncoding": tm::SCHEMA_ENCODING,
+        })
+    };
+    serde_json::json!({
+        "op": "advertise",
+        "channels": [
+            ch(STATE, "state", tm::STATE_SCHEMA, tm::state_schema(n)),
+            ch(COMMAND, "command", tm::COMMAND_SCHEMA, tm::command_schema(n)),
+            ch(STATUS, "status", tm::STATUS_SCHEMA, tm::status_schema()),
+        ],
+    })
+    .to_string()
+}
+
+fn serve<const N: usize>(opts: LiveOptions) -> Result<()> {
+    let cfg = &opts.config;
+    let instance = Instance::new(&cfg.ipc.instance)?;
+    let listener = TcpListener::bind((opts.bind.as_str(), opts.port))
+        .with_context(|| format!("cannot listen on {}:{}", opts.bind, opts.port))?;
+    let addr = listener.local_addr()?;
+    let term = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&term))?;
+    }
+    // A monitor node: no role lock, any number of them beside the loop.
+    let node = instance.node(Role::Monitor)?;
+    // The logger's QoS and buffer (the services are created with ipc.logger_buffer).
+    let ports = instance.logger_ports::<N>(&node, cfg.ipc.logger_buffer)?;
+    let status = instance.status_subscriber(&node)?;
+    eprintln!(
+        "fuzzyloop live: instance {:?} on ws://{addr} (Foxglove: Open connection -> Foxglove WebSocket)",
+        instance.name()
+    );
+
+    let clients: Clients = Arc::new(Mutex::new(Vec::new()));
+    let hello = Arc::new((
+        serde_json::json!({
+            "op": "serverInfo",
+            "name": format!("fuzzyloop live {} ({})", instance.name(), fuzzyloop_ipc::build_id()),
+            "capabilities": [],
+            "metadata": {"instance": instance.name(), "dof": N.to_string()},
+            "sessionId": format!("{}-{}", std::process::id(), fuzzyloop_rt::now_ns()),
+        })
+        .to_string(),
+        advertise(instance.name(), N),
+    ));
+    {
+        let clients = Arc::clone(&clients);
+        let term = Arc::clone(&term);
+        std::thread::Builder::new()
+            .name("live-accept".into())
+            .spawn(move || accept(listener, clients, hello, term))?;
+    }
+
+    let period = cfg.timing.period;
+    let mut ring: VecDeque<StateSample<N>> = VecDeque::with_capacity(STATE_RING);
+    let mut next_seq: Option<u64> = None;
+    let (mut states, mut states_lost, mut commands, mut unjoined) = (0u64, 0u64, 0u64, 0u64);
+    let start = Instant::now();
+    let mut last_report = Instant::now();
+    let mut buf = Vec::with_capacity(1024);
+    while !term.load(Ordering::Relaxed) && opts.duration.is_none_or(|d| start.elapsed() < d) {
+        let mut got = false;
+        while let Some((s, _)) = ports.try_receive_state()? {
+            if s.header.check::<N>().is_err() {
+                continue;
+            }
+            got = true;
+            states += 1;
+            // Gaps: what this process did not read in time (its buffer overflowed) or a
+            // restarted plant (seq back to 0: a new count).
+            if let Some(n) = next_seq {
+                if s.header.seq > n {
+                    states_lost += s.header.seq - n;
+                }
+            }
+            next_seq = Some(s.header.seq + 1);
+            if ring.len() == STATE_RING {
+                ring.pop_front();
+            }
+            ring.push_back(s);
+            let row = row_of(period, &s, None);
+            buf.clear();
+            tm::write_state(&mut buf, &row);
+            broadcast(&clients, STATE, tm::state_log_time(&row), &buf);
+        }
+        while let Some((c, _)) = ports.try_receive_command()? {
+            if c.header.check::<N>().is_err() {
+                continue;
+            }
+            got = true;
+            commands += 1;
+            // Joined with the state it answers, as the logger does (the row's command half).
+            let Some(s) = ring.iter().rev().find(|s| {
+                s.header.seq == c.header.seq && s.header.t_publish_ns == c.t_state_publish_ns
+            }) else {
+                unjoined += 1;
+                continue;
+            };
+            let row = row_of(period, s, Some(&c));
+            buf.clear();
+            if tm::write_command(&mut buf, &row) {
+                broadcast(&clients, COMMAND, tm::command_log_time(&row), &buf);
+            }
+        }
+        while let Ok(Some(st)) = status.receive() {
+            buf.clear();
+            tm::write_status(&mut buf, &st);
+            broadcast(&clients, STATUS, fuzzyloop_rt::now_ns(), &buf);
+        }
+        if last_report.elapsed() > Duration::from_secs(5) {
+            last_report = Instant::now();
+            report(&clients, states, states_lost, commands, unjoined);
+        }
+        if !got {
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+    report(&clients, states, states_lost, commands, unjoined);
+    Ok(())
+}
+
+/// The row the logger would write for `s` (and `c`), so that a live message equals the
+/// log's message of the same period.
+fn row_of<const N: usize>(
+    period: f64,
+    s: &StateSample<N>,
+    c: Option<&fuzzyloop_samples::CommandSample<N>>,
+) -> LogRow<N> {
+    LogRow::from_samples(period, s, c).with_timing(s, c)
+}
+
+fn report(clients: &Clients, states: u64, lost: u64, commands: u64, unjoined: u64) {
+    let list = clients.lock().map(|c| {
+        c.iter()
+            .map(|c| format!("{} dropped {}", c.peer, c.dropped.load(Ordering::Relaxed)))
+            .collect::<Vec<_>>()
+    });
+    eprintln!(
+        "fuzzyloop live: states {states} (not read in time {lost}), commands {commands} (without their state {unjoined}); clients: {}",
+        match list {
+            Ok(l) if l.is_empty() => "none".to_string(),
+            Ok(l) => l.join(", "),
+            Err(_) => "?".into(),
+        }
+    );
+}
+
+/// Hand a message to every client subscribed to `channel`; a full queue drops it (counted).
+fn broadcast(clients: &Clients, channel: u32, time_ns: u64, payload: &[u8]) {
+    let Ok(mut list) = clients.lock() else {
+        return;
+    };
+    list.retain(|c| !c.gone.load(Ordering::Relaxed));
+    let mut frame: Option<Arc<Frame>> = None;
+    for c in list.iter() {
+        if !c.wants[channel as usize].load(Ordering::Relaxed) {
+            continue;
+        }
+        let f = frame
+            .get_or_insert_with(|| {
+                Arc::new(Frame {
+                    channel,
+                    time_ns,
+                    payload: payload.to_vec(),
+                })
+            })
+            .clone();
+        match c.tx.try_send(f) {
+            Ok(()) => {}
+            Err(TrySendError::Full(_)) => {
+                c.dropped.fetch_add(1, Ordering::Relaxed);
+            }
+            Err(TrySendError::Disconnected(_)) => c.gone.store(true, Ordering::Relaxed),
+        }
+    }
+}
+
+fn accept(
+    listener: TcpListener,
+    clients: Clients,
+    hello: Arc<(String, String)>,
+    term: Arc<AtomicBool>,
+) {
+    for stream in listener.incoming() {
+        if term.load(Ordering::Relaxed) {
+            break;
+        }
+        let Ok(stream) = stream else { continue };
+        let peer = stream
+            .peer_addr()
+            .map(|a| a.to_string())
+            .unwrap_or_else(|_| "?".into());
+        let (tx, rx) = mpsc::sync_channel(CLIENT_QUEUE);
+        let wants: Arc<[AtomicBool; 4]> = Arc::new(Default::default());
+        let dropped = Arc::new(AtomicU64::new(0));
+        let gone = Arc::new(AtomicBool::new(false));
+        if let Ok(mut l) = clients.lock() {
+            l.push(Client {
+                tx,
+                wants: Arc::clone(&wants),
+                dropped: Arc::clone(&dropped),
+                gone: Arc::clone(&gone),
+                peer: peer.clone(),
+            });
+        }
+        let hello = Arc::clone(&hello);
+        let spawned = std::thread::Builder::new()
+            .name("live-client".into())
+            .spawn(move || {
+                if let Err(e) = client(stream, &hello, rx, &wants, &dropped) {
+                    eprintln!("fuzzyloop live: client {peer}: {e:#}");
+                }
+                gone.store(true, Ordering::Relaxed);
+            });
+        if let Err(e) = spawned {
+            eprintln!("fuzzyloop live: cannot start a client thread: {e}");
+        }
+    }
+}
+
+/// One client: handshake, serverInfo + advertise, then its subscriptions and messages.
+fn client(
+    stream: TcpStream,
+    hello: &(String, String),
+    rx: Receiver<Arc<Frame>>,
+    wants: &[AtomicBool; 4],
+    dropped: &AtomicU64,
+) -> Result<()> {
+    stream.set_nodelay(true)?;
+    let select = |req: &Request, mut resp: Response| {
+        let offered = req
+            .headers()
+            .get_all("Sec-WebSocket-Protocol")
+            .iter()
+            .filter_map(|v| v.to_str().ok())
+            .flat_map(|v| v.split(',').map(str::trim))
+            .any(|p| p == SUBPROTOCOL);
+        // The server must select the subprotocol (Foxglove closes otherwise); a client that
+        // offers none still gets the data.
+        if offered {
+            resp.headers_mut().insert(
+                "Sec-WebSocket-Protocol",
+                tungstenite::http::HeaderValue::from_static(SUBPROTOCOL),
+            );
+        }
+        Ok(resp)
+    };
+    let config = WebSocketConfig::default().max_write_buffer_size(CLIENT_WRITE_BUFFER);
+    let mut ws = tungstenite::accept_hdr_with_config(stream, select, Some(config))
+        .map_err(|e| anyhow::anyhow!("handshake failed: {e}"))?;
+    ws.get_ref()
+        .set_read_timeout(Some(Duration::from_millis(5)))?;
+    ws.get_ref()
+        .set_write_timeout(Some(Duration::from_secs(1)))?;
+    ws.send(Message::text(hello.0.clone()))?;
+    ws.send(Message::text(hello.1.clone()))?;
+    // subscription id per channel id
+    let mut subs: [Option<u32>; 4] = [None; 4];
+    loop {
+        match ws.read() {
+            Ok(Message::Text(t)) => on_text(&mut ws, t.as_str(), &mut subs, wants)?,
+            Ok(Message::Close(_)) => return Ok(()),
+            Ok(_) => {}
+            Err(tungstenite::Error::Io(e))
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) => {}
+            Err(tungstenite::Error::ConnectionClosed | tungstenite::Error::AlreadyClosed) => {
+                return Ok(())
+            }
+            Err(e) => bail!("{e}"),
+        }
+        let mut wrote = false;
+        while let Ok(f) = rx.try_recv() {
+            let Some(sub) = subs[f.channel as usize] else {
+                continue;
+            };
+            let mut b = Vec::with_capacity(13 + f.payload.len());
+            b.push(0x01); // messageData
+            b.extend_from_slice(&sub.to_le_bytes());
+            b.extend_from_slice(&f.time_ns.to_le_bytes());
+            b.extend_from_slice(&f.payload);
+            match ws.write(Message::binary(b)) {
+                Ok(()) => wrote = true,
+                // The socket does not drain: this message is lost for this client (counted).
+                Err(tungstenite::Error::WriteBufferFull(_)) => {
+                    dropped.fetch_add(1, Ordering::Relaxed);
+                }
+                Err(tungstenite::Error::Io(e))
+                    if matches!(
+                        e.kind(),
+                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                    ) =>
+                {
+                    wrote = true
+                }
+                Err(tungstenite::Error::ConnectionClosed | tungstenite::Error::AlreadyClosed) => {
+                    return Ok(())
+                }
+                Err(e) => bail!("{e}"),
+            }
+        }
+        if wrote {
+            match ws.flush() {
+                Ok(()) => {}
+                Err(tungstenite::Error::Io(e))
+                    if matches!(
+                        e.kind(),
+                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                    ) => {}
+                Err(tungstenite::Error::ConnectionClosed | tungstenite::Error::AlreadyClosed) => {
+                    return Ok(())
+                }
+                Err(e) => bail!("{e}"),
+            }
+        }
+    }
+}
+
+/// A client's JSON message: subscribe / unsubscribe (anything else is answered with a status).
+fn on_text(
+    ws: &mut WebSocket<TcpStream>,
+    text: &str,
+    subs: &mut [Option<u32>; 4],
+    wants: &[AtomicBool; 4],
+) -> Result<()> {
+    let v: serde_json::Value = match serde_json::from_str(text) {
+        Ok(v) => v,
+        Err(e) => return status(ws, 2, &format!("not JSON: {e}")),
+    };
+    match v["op"].as_str() {
+        Some("subscribe") => {
+            for s in v["subscriptions"].as_array().into_iter().flatten() {
+                let (Some(id), Some(ch)) = (s["id"].as_u64(), s["channelId"].as_u64()) else {
+                    continue;
+                };
+                match usize::try_from(ch).ok().filter(|&c| (1..4).contains(&c)) {
+                    Some(c) => {
+                        subs[c] = Some(id as u32);
+                        wants[c].store(true, Ordering::Relaxed);
+                    }
+                    None => status(ws, 1, &format!("no channel {ch}"))?,
+                }
+            }
+        }
+        Some("unsubscribe") => {
+            for id in v["subscriptionIds"].as_array().into_iter().flatten() {
+                for c in 1..4 {
+                    if subs[c].is_some() && subs[c].map(u64::from) == id.as_u64() {
+                        subs[c] = None;
+                        wants[c].store(false, Ordering::Relaxed);
+                    }
+                }
+            }
+        }
+        other => status(ws, 1, &format!("unsupported op {other:?}"))?,
+    }
+    Ok(())
+}
+
+fn status(ws: &mut WebSocket<TcpStream>, level: u8, message: &str) -> Result<()> {
+    ws.send(Message::text(
+        serde_json::json!({"op": "status", "level": level, "message": message}).to_string(),
+    ))?;
+    Ok(())
+}
