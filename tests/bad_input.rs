@@ -282,32 +282,35 @@ fn leftovers_of_a_killed_process_are_cleaned_at_start() {
     assert_eq!(services_of(&inst), Vec::<String>::new());
 }
 
-#[test]
-fn a_full_disk_stops_the_logger_cleanly_and_leaves_whole_rows() {
-    let _nodes = shared();
-    // A 200 KiB tmpfs as the logger's run directory, in a private mount namespace.
+/// A logger whose run directory is a `size` tmpfs (a private mount namespace) with `config`
+/// runs into a full disk; returns the scratch dir and its `out` (the logs copied there), or
+/// None when this machine cannot mount one.
+fn full_disk(tag: &str, size: &str, config: &str) -> Option<(Scratch, std::path::PathBuf)> {
     if !(is_root() && have("unshare")) {
         eprintln!("skipped: needs root and util-linux unshare to mount a small tmpfs in a private namespace");
-        return;
+        return None;
     }
-    let dir = Scratch::new("full");
+    let dir = Scratch::new(tag);
     let small = dir.path().join("small");
     let out = dir.path().join("out");
     std::fs::create_dir_all(&small).unwrap();
     std::fs::create_dir_all(&out).unwrap();
-    let inst = instance("full");
+    let cfg = dir.path().join("logger.toml");
+    std::fs::write(&cfg, config).unwrap();
+    let inst = instance(tag);
     let script = format!(
-        "mount -t tmpfs -o size=200k tmpfs {small}
-         {fl} logger --instance {inst} --run-dir {small} 2> {out}/logger.err & L=$!
+        "mount -t tmpfs -o size={size} tmpfs {small}
+         {fl} logger --instance {inst} --config {cfg} --run-dir {small} 2> {out}/logger.err & L=$!
          while [ ! -e {small}/logger.ready ]; do sleep 0.01; done
          {fl} controller --instance {inst} --run-dir {out} 2> {out}/ctrl.err &
          while [ ! -e {out}/controller.ready ]; do sleep 0.01; done
          {fl} plant --instance {inst} --run-dir {out} --duration 3s 2> {out}/plant.err; echo $? > {out}/plant.rc
          wait $L; echo $? > {out}/logger.rc
          wait
-         cp {small}/log.csv {out}/log.csv",
+         cp {small}/log.* {out}/",
         small = small.display(),
         out = out.display(),
+        cfg = cfg.display(),
         fl = bin("fuzzyloop").display(),
     );
     let o = run(
@@ -339,4 +342,73 @@ fn a_full_disk_stops_the_logger_cleanly_and_leaves_whole_rows() {
         );
     }
     assert_eq!(services_of(&inst), Vec::<String>::new());
+    Some((dir, out))
+}
+
+#[test]
+fn a_full_disk_stops_the_logger_cleanly_and_leaves_whole_rows() {
+    let _nodes = shared();
+    let Some((_dir, out)) = full_disk("full", "200k", "") else {
+        return;
+    };
+    assert!(
+        !out.join("log.mcap").exists(),
+        "MCAP without logging.format"
+    );
+}
+
+/// The same with the MCAP beside the CSV: it is cut back to its last whole chunk (no record
+/// cut, readable by an independent reader), periods 0, 1, 2, … as far as the CSV's or less.
+#[test]
+fn a_full_disk_leaves_a_readable_mcap_of_whole_records() {
+    let _nodes = shared();
+    let Some((dir, out)) = full_disk("fullmcap", "400k", "[logging]\nformat = \"both\"\n") else {
+        return;
+    };
+    let ok = Command::new("python3")
+        .args(["-c", "import mcap"])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    assert!(
+        ok,
+        "the Python package \"mcap\" is missing: run `python3 -m pip install mcap` (.ci/run does)"
+    );
+    let json = dir.path().join("mcap.jsonl");
+    run_ok(
+        Command::new("python3")
+            .arg(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/py/read_mcap.py"))
+            .arg(&json)
+            .arg(out.join("log.mcap")),
+        T,
+    );
+    let f: serde_json::Value =
+        serde_json::from_str(std::fs::read_to_string(&json).unwrap().trim()).unwrap();
+    assert_eq!(f["whole_records"], true, "a record was cut: {}", f["file"]);
+    // Cut, not finished: no footer, the reader reads to the end of the last whole chunk.
+    assert_eq!(f["footer"], false);
+    assert!(
+        f["schemas"]["fuzzyloop.State"].is_object(),
+        "{}",
+        f["schemas"]
+    );
+    let csv_rows = std::fs::read_to_string(out.join("log.csv"))
+        .unwrap()
+        .lines()
+        .count()
+        - 1;
+    let ks: Vec<u64> = f["messages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|m| m[3].get("friction").is_some())
+        .map(|m| m[3]["k"].as_u64().unwrap())
+        .collect();
+    assert!(!ks.is_empty(), "no state in the MCAP");
+    assert!(
+        ks.len() <= csv_rows,
+        "{} MCAP states, {csv_rows} CSV rows",
+        ks.len()
+    );
+    assert_eq!(ks, (0..ks.len() as u64).collect::<Vec<_>>());
 }

@@ -135,6 +135,7 @@ fn mcap_log_read_by_python_mcap_has_every_period_the_schemas_and_the_csv_values(
         // ... each MCAP was finished (summary + footer) and read whole, with both schemas,
         assert_eq!(f["footer"], true, "{}", f["file"]);
         assert_eq!(f["truncated"], false, "{}", f["file"]);
+        assert_eq!(f["whole_records"], true, "{}", f["file"]);
         for (name, props) in [("fuzzyloop.State", "q"), ("fuzzyloop.Command", "rho_hat")] {
             let s = &f["schemas"][name];
             assert_eq!(s["encoding"], "jsonschema", "{name} in {}", f["file"]);
