@@ -61,6 +61,9 @@ pub struct RunReport {
     pub realtime: Realtime,
     /// The log segments, in order.
     pub log_files: Vec<String>,
+    /// The MCAP files beside them (`logging.format = "both"`), in order.
+    #[serde(default)]
+    pub mcap_files: Vec<String>,
     /// The plots written.
     pub plots: Vec<String>,
     /// Why no plots were written, if asked for and failed.
@@ -399,6 +402,14 @@ impl RunReport {
                 .iter()
                 .map(|p| p.display().to_string())
                 .collect(),
+            // Each segment's MCAP, where the logger wrote one (or a dead one left it).
+            mcap_files: i
+                .log_files
+                .iter()
+                .map(|p| p.with_extension("mcap"))
+                .filter(|p| p.exists())
+                .map(|p| p.display().to_string())
+                .collect(),
             plots,
             plot_error,
             thresholds: i.thresholds,
@@ -657,6 +668,9 @@ impl RunReport {
         );
         for l in &self.log_files {
             line("log", l.clone());
+        }
+        for l in &self.mcap_files {
+            line("mcap", l.clone());
         }
         for p in &self.plots {
             line("plot", p.clone());

@@ -422,4 +422,125 @@ mod tests {
         assert_eq!(std::fs::read_to_string(path).unwrap(), "k,v\n0,0\n1,7\n");
         let _ = std::fs::remove_dir_all(&dir);
     }
+
+    fn row(k: u64) -> LogRow<1> {
+        let mut st = fuzzyloop_samples::StateSample::<1>::zeroed(k);
+        st.true_position = [k as f64 * 1e-3];
+        st.header.t_publish_ns = 1_000 + k;
+        let c = fuzzyloop_samples::CommandSample::<1>::zeroed(k);
+        // Every third period without a command (a miss): no command message.
+        let c = (k % 3 != 0).then_some(&c);
+        LogRow::from_samples(0.001, &st, c).with_timing(&st, c)
+    }
+
+    /// The messages of an MCAP file (mcap's own reader), as (channel, sequence).
+    fn messages(path: &Path) -> Vec<(u16, u32)> {
+        let buf = std::fs::read(path).unwrap();
+        mcap::MessageStream::new(&buf)
+            .unwrap()
+            .map(|m| {
+                let m = m.unwrap();
+                (m.channel.id, m.sequence)
+            })
+            .collect()
+    }
+
+    /// With MCAP, each CSV segment has its MCAP with exactly its rows (rotation at the same
+    /// row), every file finished; the closed state counts the MCAP's rows.
+    #[test]
+    fn mcap_segments_rotate_with_the_csv_and_hold_its_rows() {
+        let dir = scratch("mcap");
+        let rot = Rotation {
+            size: 8192,
+            interval_ns: 0,
+        };
+        let mut w = SegmentWriter::open(&dir, "k", rot)
+            .unwrap()
+            .with_mcap("x", 1)
+            .unwrap();
+        for k in 0..1300u64 {
+            let r = row(k);
+            w.row(|w| writeln!(w, "{k}")).unwrap();
+            w.mcap_row(&r).unwrap();
+        }
+        let c = w.close(false);
+        assert!(c.error.is_none(), "{:?}", c.error);
+        assert_eq!(c.mcap_rows, Some(1300));
+        assert_eq!(c.mcap_segments.len(), c.segments.len());
+        assert!(c.segments.len() > 1, "{:?}", c.segments);
+        let mut ks = Vec::new();
+        for (csv, m) in c.segments.iter().zip(&c.mcap_segments) {
+            assert_eq!(m, &crate::mcap_log::mcap_path(csv));
+            let rows: Vec<u32> = std::fs::read_to_string(csv)
+                .unwrap()
+                .lines()
+                .skip(1)
+                .map(|l| l.parse().unwrap())
+                .collect();
+            let msgs = messages(m);
+            let states: Vec<u32> = msgs.iter().filter(|m| m.0 == 1).map(|m| m.1).collect();
+            let commands: Vec<u32> = msgs.iter().filter(|m| m.0 == 2).map(|m| m.1).collect();
+            assert_eq!(states, rows, "{}", m.display());
+            let want: Vec<u32> = rows.iter().copied().filter(|k| k % 3 != 0).collect();
+            assert_eq!(commands, want);
+            ks.extend(rows);
+        }
+        assert_eq!(ks, (0..1300).collect::<Vec<_>>());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// A file cut anywhere (a killed logger) is repaired to its last whole record; the chunks
+    /// before the cut stay readable.
+    #[test]
+    fn repair_cuts_an_mcap_to_whole_records() {
+        let dir = scratch("repair");
+        let rot = Rotation {
+            size: 0,
+            interval_ns: 0,
+        };
+        let mut w = SegmentWriter::open(&dir, "k", rot)
+            .unwrap()
+            .with_mcap("x", 1)
+            .unwrap();
+        for k in 0..1200u64 {
+            w.row(|w| writeln!(w, "{k}")).unwrap();
+            w.mcap_row(&row(k)).unwrap();
+        }
+        let c = w.close(false);
+        let path = c.mcap_segments[0].clone();
+        let whole = std::fs::read(&path).unwrap();
+        // A finished file is left alone.
+        assert_eq!(
+            crate::mcap_log::repair_mcap(&path).unwrap(),
+            whole.len() as u64
+        );
+        // Cut in the middle of the second chunk (rows 500..999).
+        let cut = whole.len() * 2 / 3;
+        std::fs::write(&path, &whole[..cut]).unwrap();
+        let kept = crate::mcap_log::repair_mcap(&path).unwrap();
+        assert!(kept < cut as u64 && kept > 8);
+        let left = std::fs::read(&path).unwrap();
+        assert_eq!(left.len() as u64, kept);
+        // Read record by record (no summary): whole chunks of FLUSH_ROWS rows each.
+        let mut states = 0u64;
+        for r in mcap::read::LinearReader::new_with_options(
+            &left,
+            mcap::read::Options::IgnoreEndMagic.into(),
+        )
+        .unwrap()
+        {
+            if let mcap::records::Record::Chunk { header, data } = r.unwrap() {
+                for m in mcap::read::ChunkReader::new(header, &data).unwrap() {
+                    if let mcap::records::Record::Message { header, .. } = m.unwrap() {
+                        states += u64::from(header.channel_id == 1);
+                    }
+                }
+            }
+        }
+        assert!(
+            states > 0 && states % crate::mcap_log::FLUSH_ROWS == 0,
+            "{states}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
