@@ -429,7 +429,7 @@ mod tests {
         st.header.t_publish_ns = 1_000 + k;
         let c = fuzzyloop_samples::CommandSample::<1>::zeroed(k);
         // Every third period without a command (a miss): no command message.
-        let c = (k % 3 != 0).then_some(&c);
+        let c = (!k.is_multiple_of(3)).then_some(&c);
         LogRow::from_samples(0.001, &st, c).with_timing(&st, c)
     }
 
@@ -481,7 +481,11 @@ mod tests {
             let states: Vec<u32> = msgs.iter().filter(|m| m.0 == 1).map(|m| m.1).collect();
             let commands: Vec<u32> = msgs.iter().filter(|m| m.0 == 2).map(|m| m.1).collect();
             assert_eq!(states, rows, "{}", m.display());
-            let want: Vec<u32> = rows.iter().copied().filter(|k| k % 3 != 0).collect();
+            let want: Vec<u32> = rows
+                .iter()
+                .copied()
+                .filter(|k| !k.is_multiple_of(3))
+                .collect();
             assert_eq!(commands, want);
             ks.extend(rows);
         }
@@ -538,7 +542,7 @@ mod tests {
             }
         }
         assert!(
-            states > 0 && states % crate::mcap_log::FLUSH_ROWS == 0,
+            states > 0 && states.is_multiple_of(crate::mcap_log::FLUSH_ROWS),
             "{states}"
         );
         let _ = std::fs::remove_dir_all(&dir);
