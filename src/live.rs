@@ -68,6 +68,9 @@ struct Client {
 
 type Clients = Arc<Mutex<Vec<Client>>>;
 
+/// Messages dropped for clients that have since disconnected (the report keeps them).
+static DROPPED_BY_GONE: AtomicU64 = AtomicU64::new(0);
+
 /// Run the live view until SIGINT/SIGTERM (or `duration`).
 pub fn live(opts: LiveOptions) -> Result<()> {
     fuzzyloop_engine::with_dof(opts.config.dof(), Live(opts))?
@@ -229,7 +232,8 @@ fn report(clients: &Clients, states: u64, lost: u64, commands: u64, unjoined: u6
             .collect::<Vec<_>>()
     });
     eprintln!(
-        "fuzzyloop live: states {states} (not read in time {lost}), commands {commands} (without their state {unjoined}); clients: {}",
+        "fuzzyloop live: states {states} (not read in time {lost}), commands {commands} (without their state {unjoined}); dropped for clients gone {}; clients: {}",
+        DROPPED_BY_GONE.load(Ordering::Relaxed),
         match list {
             Ok(l) if l.is_empty() => "none".to_string(),
             Ok(l) => l.join(", "),
@@ -243,7 +247,13 @@ fn broadcast(clients: &Clients, channel: u32, time_ns: u64, payload: &[u8]) {
     let Ok(mut list) = clients.lock() else {
         return;
     };
-    list.retain(|c| !c.gone.load(Ordering::Relaxed));
+    list.retain(|c| {
+        let gone = c.gone.load(Ordering::Relaxed);
+        if gone {
+            DROPPED_BY_GONE.fetch_add(c.dropped.load(Ordering::Relaxed), Ordering::Relaxed);
+        }
+        !gone
+    });
     let mut frame: Option<Arc<Frame>> = None;
     for c in list.iter() {
         if !c.wants[channel as usize].load(Ordering::Relaxed) {
