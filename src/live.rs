@@ -26,6 +26,14 @@ use tungstenite::handshake::server::{Request, Response};
 use tungstenite::protocol::WebSocketConfig;
 use tungstenite::{Message, WebSocket};
 
+/// A line on stderr; a closed stderr (`run --live` stops reading it) is not an error of the view.
+macro_rules! say {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($t)*);
+    }};
+}
+
 /// The Foxglove WebSocket subprotocol served.
 pub const SUBPROTOCOL: &str = "foxglove.websocket.v1";
 /// Messages queued per client before new ones are dropped (≈ 0.3 s of all channels at 1 kHz).
@@ -122,7 +130,7 @@ fn serve<const N: usize>(opts: LiveOptions) -> Result<()> {
     // The logger's QoS and buffer (the services are created with ipc.logger_buffer).
     let ports = instance.logger_ports::<N>(&node, cfg.ipc.logger_buffer)?;
     let status = instance.status_subscriber(&node)?;
-    eprintln!(
+    say!(
         "fuzzyloop live: instance {:?} on ws://{addr} (Foxglove: Open connection -> Foxglove WebSocket)",
         instance.name()
     );
@@ -231,7 +239,7 @@ fn report(clients: &Clients, states: u64, lost: u64, commands: u64, unjoined: u6
             .map(|c| format!("{} dropped {}", c.peer, c.dropped.load(Ordering::Relaxed)))
             .collect::<Vec<_>>()
     });
-    eprintln!(
+    say!(
         "fuzzyloop live: states {states} (not read in time {lost}), commands {commands} (without their state {unjoined}); dropped for clients gone {}; clients: {}",
         DROPPED_BY_GONE.load(Ordering::Relaxed),
         match list {
@@ -311,12 +319,12 @@ fn accept(
             .name("live-client".into())
             .spawn(move || {
                 if let Err(e) = client(stream, &hello, rx, &wants, &dropped) {
-                    eprintln!("fuzzyloop live: client {peer}: {e:#}");
+                    say!("fuzzyloop live: client {peer}: {e:#}");
                 }
                 gone.store(true, Ordering::Relaxed);
             });
         if let Err(e) = spawned {
-            eprintln!("fuzzyloop live: cannot start a client thread: {e}");
+            say!("fuzzyloop live: cannot start a client thread: {e}");
         }
     }
 }
@@ -467,4 +475,63 @@ fn status(ws: &mut WebSocket<TcpStream>, level: u8, message: &str) -> Result<()>
         serde_json::json!({"op": "status", "level": level, "message": message}).to_string(),
     ))?;
     Ok(())
+}
+
+/// The live view a `fuzzyloop run --live` started beside its loop.
+pub struct Beside(std::process::Child);
+
+/// Start `fuzzyloop live` for the run's config and instance on `port` (127.0.0.1), its output
+/// discarded (it would cut through the progress bar); warns when it exits at once (a port in
+/// use, say). The loop does not depend on it.
+pub fn spawn_beside_run(
+    config: &fuzzyloop_services::common::ConfigArgs,
+    port: u16,
+    quiet: bool,
+) -> Result<Beside> {
+    let exe = std::env::current_exe().context("cannot find the fuzzyloop executable")?;
+    let mut cmd = std::process::Command::new(exe);
+    cmd.args(["live", "--port", &port.to_string()]);
+    if let Some(c) = &config.config {
+        cmd.arg("--config").arg(c);
+    }
+    if let Some(i) = &config.instance {
+        cmd.args(["--instance", i]);
+    }
+    let mut child = cmd
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .context("cannot start fuzzyloop live")?;
+    std::thread::sleep(Duration::from_millis(300));
+    if let Ok(Some(st)) = child.try_wait() {
+        let mut err = String::new();
+        if let Some(mut e) = child.stderr.take() {
+            let _ = std::io::Read::read_to_string(&mut e, &mut err);
+        }
+        eprintln!("warning: the live view exited ({st}): {}", err.trim());
+    } else {
+        // Its periodic counters are not shown beside the run's report.
+        drop(child.stderr.take());
+        if !quiet {
+            eprintln!("live view: ws://127.0.0.1:{port} (Foxglove: Open connection -> Foxglove WebSocket)");
+        }
+    }
+    Ok(Beside(child))
+}
+
+impl Beside {
+    /// SIGTERM, then wait (it stops within a few ms).
+    pub fn stop(mut self) {
+        if let Ok(None) = self.0.try_wait() {
+            // SAFETY: kill(2) on a child we spawned and have not reaped.
+            unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
+            let deadline = Instant::now() + Duration::from_secs(2);
+            while matches!(self.0.try_wait(), Ok(None)) && Instant::now() < deadline {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            let _ = self.0.kill();
+        }
+        let _ = self.0.wait();
+    }
 }

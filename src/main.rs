@@ -120,6 +120,10 @@ enum Command {
         /// Fail (exit 3) when the logger lost more than N samples (states + commands).
         #[arg(long, value_name = "N")]
         max_lost_samples: Option<u64>,
+        /// Also serve the Foxglove live view on ws://127.0.0.1:PORT while the run lasts
+        /// (`fuzzyloop live` as a separate, non-real-time process; default port 8765).
+        #[arg(long, value_name = "PORT", num_args = 0..=1, default_missing_value = "8765")]
+        live: Option<u16>,
     },
     /// Benchmarks: loop jitter vs cyclictest, IPC latency.
     Bench {
@@ -433,6 +437,7 @@ fn real_main(command: Command) -> Result<()> {
             max_rms,
             max_response_p99,
             max_lost_samples,
+            live,
         } => {
             let law = controller.map(|c| match c {
                 RunLaw::Robust => LawKind::Robust,
@@ -446,7 +451,10 @@ fn real_main(command: Command) -> Result<()> {
                     tracing::warn!("{w}");
                 }
             }
-            run::run(run::RunOptions {
+            let live_view = live
+                .map(|port| live::spawn_beside_run(&config, port, quiet || json))
+                .transpose()?;
+            let result = run::run(run::RunOptions {
                 config: cfg,
                 out,
                 require_rt,
@@ -462,8 +470,11 @@ fn real_main(command: Command) -> Result<()> {
                     max_response_p99,
                     max_lost_samples,
                 },
-            })
-            .map(|_| ())
+            });
+            if let Some(v) = live_view {
+                v.stop();
+            }
+            result.map(|_| ())
         }
         Command::Bench {
             which:

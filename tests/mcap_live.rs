@@ -321,3 +321,41 @@ fn live_view_serves_the_foxglove_protocol_with_increasing_periods_during_a_run()
         stderr(&o)
     );
 }
+
+/// `run --live PORT` serves the same view for the length of the run and stops it with the run.
+#[test]
+fn run_with_live_serves_the_view_while_it_runs() {
+    need_python("websockets", "websockets");
+    let dir = Scratch::new("runlive");
+    let inst = instance("runlive");
+    let port = free_port();
+    let out = dir.path().join("out");
+    let run = Guarded::spawn(
+        loop_run(&bin("fuzzyloop"), &inst, "4s", &out).args(["--live", &port.to_string()]),
+    );
+    let got = dir.path().join("client.json");
+    run_ok(
+        Command::new("python3")
+            .arg(py_script("foxglove_client.py"))
+            .arg(&got)
+            .args([format!("ws://127.0.0.1:{port}"), "100".into(), "20".into()]),
+        T,
+    );
+    let v: Value = serde_json::from_slice(&std::fs::read(&got).unwrap()).unwrap();
+    let ks: Vec<u64> = v["got"]["state"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m["payload"]["k"].as_u64().unwrap())
+        .collect();
+    assert!(ks.len() >= 100, "{} states", ks.len());
+    assert!(ks.windows(2).all(|w| w[0] < w[1]), "not increasing: {ks:?}");
+    let o = run.wait(T);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // The view ended with the run: its port is free again.
+    assert!(
+        std::net::TcpListener::bind(("127.0.0.1", port)).is_ok(),
+        "the live view still holds port {port}"
+    );
+    assert_eq!(services_of(&inst), Vec::<String>::new());
+}
