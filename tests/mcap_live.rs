@@ -359,3 +359,81 @@ fn run_with_live_serves_the_view_while_it_runs() {
     );
     assert_eq!(services_of(&inst), Vec::<String>::new());
 }
+
+/// A SIGKILLed logger's MCAP is repaired by `run` to whole records: an independent reader
+/// gets its periods 0, 1, … (whole chunks, at most the killed logger's CSV rows); the
+/// restarted logger's MCAP is finished and holds exactly its CSV's rows.
+#[test]
+fn a_killed_loggers_mcap_is_cut_to_whole_records_and_readable() {
+    use fuzzyloop_ipc::{Instance, Role};
+    need_python("mcap", "mcap");
+    let dir = Scratch::new("mcapkill");
+    let inst = instance("mcapkill");
+    let cfg = dir.path().join("both.toml");
+    std::fs::write(&cfg, "[logging]\nformat = \"both\"\n").unwrap();
+    let out = dir.path().join("out");
+    let run = Guarded::spawn(
+        loop_run(&bin("fuzzyloop"), &inst, "3s", &out)
+            .arg("--config")
+            .arg(&cfg),
+    );
+    let i = Instance::new(&inst).unwrap();
+    let start = std::time::Instant::now();
+    let pid = loop {
+        if let (Some(p), Some(_)) = (i.running(Role::Logger), i.running(Role::Plant)) {
+            break p;
+        }
+        assert!(start.elapsed() < T, "no logger");
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    // Past the first chunk (500 rows), inside a later one.
+    std::thread::sleep(Duration::from_millis(1300));
+    unsafe { libc::kill(pid, libc::SIGKILL) };
+    let o = run.wait(T);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rd = run_dir_in(&out);
+    let read = dir.path().join("mcap.jsonl");
+    run_ok(
+        Command::new("python3")
+            .arg(py_script("read_mcap.py"))
+            .arg(&read)
+            .args([rd.join("log.mcap"), rd.join("log-2.mcap")]),
+        T,
+    );
+    let files: Vec<Value> = std::fs::read_to_string(&read)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let state_ks = |f: &Value| -> Vec<u64> {
+        f["messages"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|m| m[3].get("friction").is_some())
+            .map(|m| m[3]["k"].as_u64().unwrap())
+            .collect()
+    };
+    let csv_ks = |name: &str| -> Vec<u64> {
+        fuzzyloop_engine::read_log::<1>(&rd.join(name))
+            .unwrap()
+            .iter()
+            .map(|r| r.k)
+            .collect()
+    };
+    let (killed, restarted) = (&files[0], &files[1]);
+    assert_eq!(killed["whole_records"], true, "repaired to whole records");
+    assert_eq!(killed["footer"], false, "a killed logger finishes nothing");
+    let ks = state_ks(killed);
+    let first_csv = csv_ks("log.csv");
+    assert!(!ks.is_empty(), "the chunks before the kill are readable");
+    assert!(
+        ks.len() <= first_csv.len(),
+        "{} > {}",
+        ks.len(),
+        first_csv.len()
+    );
+    assert_eq!(ks, first_csv[..ks.len()].to_vec());
+    assert_eq!(restarted["footer"], true);
+    assert_eq!(state_ks(restarted), csv_ks("log-2.csv"));
+}
