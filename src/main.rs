@@ -8,6 +8,7 @@ mod bench;
 mod bench_ipc;
 mod deploy;
 mod interop;
+mod live;
 mod outdir;
 mod plot;
 mod report;
@@ -120,6 +121,10 @@ enum Command {
         /// Fail (exit 3) when the logger lost more than N samples (states + commands).
         #[arg(long, value_name = "N")]
         max_lost_samples: Option<u64>,
+        /// Also serve the Foxglove live view on ws://127.0.0.1:PORT while the run lasts
+        /// (`fuzzyloop live` as a separate, non-real-time process; default port 8765).
+        #[arg(long, value_name = "PORT", num_args = 0..=1, default_missing_value = "8765")]
+        live: Option<u16>,
     },
     /// Benchmarks: loop jitter vs cyclictest, IPC latency.
     Bench {
@@ -176,6 +181,21 @@ enum Command {
         /// Run configuration (TOML) for n and ipc.logger_buffer; paper defaults when absent.
         #[arg(long)]
         config: Option<PathBuf>,
+    },
+    /// Foxglove WebSocket view of a running loop (ws://BIND:PORT): q, q_d, u, s, rho_hat,
+    /// eps_hat, response latency and misses live, for Foxglove, Lichtblick or any client of the
+    /// Foxglove WebSocket protocol (docs/foxglove.md). Give it the run's --config and --instance.
+    Live {
+        /// --config (the run's: n and the buffer sizes), --instance, --duration (stop after;
+        /// default: until Ctrl-C).
+        #[command(flatten)]
+        config: ConfigArgs,
+        /// TCP port.
+        #[arg(long, default_value_t = 8765)]
+        port: u16,
+        /// Address to listen on (127.0.0.1: this machine only).
+        #[arg(long, default_value = "127.0.0.1")]
+        bind: String,
     },
     /// Shell completion script for SHELL on stdout (e.g. `fuzzyloop completions bash >
     /// /etc/bash_completion.d/fuzzyloop`).
@@ -463,6 +483,7 @@ fn real_main(command: Command) -> Result<()> {
             max_rms,
             max_response_p99,
             max_lost_samples,
+            live,
         } => {
             let law = controller.map(|c| match c {
                 RunLaw::Robust => LawKind::Robust,
@@ -476,7 +497,10 @@ fn real_main(command: Command) -> Result<()> {
                     tracing::warn!("{w}");
                 }
             }
-            run::run(run::RunOptions {
+            let live_view = live
+                .map(|port| live::spawn_beside_run(&config, port, quiet || json))
+                .transpose()?;
+            let result = run::run(run::RunOptions {
                 config: cfg,
                 out,
                 require_rt,
@@ -492,8 +516,11 @@ fn real_main(command: Command) -> Result<()> {
                     max_response_p99,
                     max_lost_samples,
                 },
-            })
-            .map(|_| ())
+            });
+            if let Some(v) = live_view {
+                v.stop();
+            }
+            result.map(|_| ())
         }
         Command::Bench {
             which:
@@ -592,6 +619,21 @@ fn real_main(command: Command) -> Result<()> {
                 serde_json::to_string_pretty(&interop::contract_json(&cfg, &instance)?)?
             );
             Ok(())
+        }
+        Command::Live { config, port, bind } => {
+            let duration = config.duration.map(std::time::Duration::from_secs_f64);
+            // --duration is how long the view runs, not the loop's length.
+            let cfg = ConfigArgs {
+                duration: None,
+                ..config
+            }
+            .load()?;
+            live::live(live::LiveOptions {
+                config: cfg,
+                port,
+                bind,
+                duration,
+            })
         }
         Command::Completions { shell } => {
             let mut cmd = <Cli as clap::CommandFactory>::command();

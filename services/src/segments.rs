@@ -6,8 +6,9 @@
 //! existing one is never overwritten, and a logger (re)started in a run directory that has
 //! segments starts after the last of them. docs/log-format.md, "Segments".
 
+use crate::mcap_log::McapSegment;
 use anyhow::{Context, Result};
-use fuzzyloop_engine::{log_segment_name, log_segment_number, log_segments};
+use fuzzyloop_engine::{log_segment_name, log_segment_number, log_segments, LogRow};
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -60,6 +61,17 @@ pub struct SegmentWriter {
     rows_before: u64,
     rows_here: u64,
     written: Vec<PathBuf>,
+    mcap: Option<McapOut>,
+}
+
+/// The MCAP files beside the segments (`logging.format = "both"`): one per segment, rotated
+/// with it.
+struct McapOut {
+    instance: String,
+    dof: usize,
+    current: Option<McapSegment>,
+    written: Vec<PathBuf>,
+    rows_before: u64,
 }
 
 /// How the log ended ([`SegmentWriter::close`]).
@@ -70,6 +82,11 @@ pub struct Closed {
     pub segments: Vec<PathBuf>,
     /// What went wrong while closing (flush, truncation, fsync).
     pub error: Option<String>,
+    /// The MCAP files this process wrote, in order (empty without MCAP).
+    pub mcap_segments: Vec<PathBuf>,
+    /// Rows whose messages are in the MCAP files (None without MCAP); equal to `rows` unless
+    /// a write failed (the MCAP is cut back to its last whole chunk).
+    pub mcap_rows: Option<u64>,
 }
 
 /// The number of the first segment a logger starting in `dir` writes: one after the last
@@ -121,10 +138,39 @@ impl SegmentWriter {
             opened_ns: fuzzyloop_rt::now_ns(),
             rows_before: 0,
             rows_here: 0,
+            mcap: None,
         };
         writeln!(s.w, "{}", s.header)
             .with_context(|| format!("writing the header of {}", s.path.display()))?;
         Ok(s)
+    }
+
+    /// Also write each segment as MCAP (`log.mcap` beside `log.csv`, …) for an instance with
+    /// `dof` joints; [`Self::mcap_row`] adds a row's messages.
+    pub fn with_mcap(mut self, instance: &str, dof: usize) -> Result<Self> {
+        let seg = McapSegment::create(&self.path, instance, dof).with_context(|| {
+            format!(
+                "cannot create {}",
+                crate::mcap_log::mcap_path(&self.path).display()
+            )
+        })?;
+        self.mcap = Some(McapOut {
+            instance: instance.into(),
+            dof,
+            written: vec![seg.path().to_path_buf()],
+            current: Some(seg),
+            rows_before: 0,
+        });
+        Ok(self)
+    }
+
+    /// Add `row`'s messages to the current MCAP (no-op without MCAP); call it right after
+    /// [`Self::row`] wrote the row's CSV line, so both land in the same segment number.
+    pub fn mcap_row<const N: usize>(&mut self, row: &LogRow<N>) -> std::io::Result<()> {
+        match self.mcap.as_mut().and_then(|m| m.current.as_mut()) {
+            Some(seg) => seg.row(row),
+            None => Ok(()),
+        }
     }
 
     /// The segment being written.
@@ -138,7 +184,13 @@ impl SegmentWriter {
     }
 
     fn due(&self, now_ns: u64) -> bool {
-        (self.rotation.size != 0 && self.w.bytes >= self.rotation.size)
+        // The larger of the two files of the segment decides.
+        let mcap = self
+            .mcap
+            .as_ref()
+            .and_then(|m| m.current.as_ref())
+            .map_or(0, |m| m.bytes());
+        (self.rotation.size != 0 && self.w.bytes.max(mcap) >= self.rotation.size)
             || (self.rotation.interval_ns != 0
                 && now_ns.saturating_sub(self.opened_ns) >= self.rotation.interval_ns)
     }
@@ -147,8 +199,22 @@ impl SegmentWriter {
     fn rotate(&mut self, now_ns: u64) -> std::io::Result<()> {
         self.w.flush()?;
         self.w.inner.get_ref().sync_all()?;
+        if let Some(m) = self.mcap.as_mut() {
+            if let Some(seg) = m.current.take() {
+                let (rows, err) = seg.close(false);
+                m.rows_before += rows;
+                if let Some(e) = err {
+                    return Err(std::io::Error::other(e));
+                }
+            }
+        }
         let (number, path, file) = create(&self.dir, self.number.saturating_add(1))
             .map_err(|e| std::io::Error::other(format!("{e:#}")))?;
+        if let Some(m) = self.mcap.as_mut() {
+            let seg = McapSegment::create(&path, &m.instance, m.dof)?;
+            m.written.push(seg.path().to_path_buf());
+            m.current = Some(seg);
+        }
         self.number = number;
         self.path = path.clone();
         self.written.push(path);
@@ -215,10 +281,25 @@ impl SegmentWriter {
         if let Err(e) = file.sync_all() {
             error.get_or_insert(format!("fsync of {path} failed: {e}"));
         }
+        let (mcap_segments, mcap_rows) = match self.mcap {
+            Some(mut m) => {
+                if let Some(seg) = m.current.take() {
+                    let (rows, e) = seg.close(failed);
+                    m.rows_before += rows;
+                    if let Some(e) = e {
+                        error = Some(error.map(|x| x + "; ").unwrap_or_default() + &e);
+                    }
+                }
+                (m.written, Some(m.rows_before))
+            }
+            None => (Vec::new(), None),
+        };
         Closed {
             rows: self.rows_before + rows_here,
             segments: self.written,
             error,
+            mcap_segments,
+            mcap_rows,
         }
     }
 }
@@ -339,6 +420,131 @@ mod tests {
         let c = w.close(true);
         assert_eq!(c.rows, 2);
         assert_eq!(std::fs::read_to_string(path).unwrap(), "k,v\n0,0\n1,7\n");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    fn row(k: u64) -> LogRow<1> {
+        let mut st = fuzzyloop_samples::StateSample::<1>::zeroed(k);
+        st.true_position = [k as f64 * 1e-3];
+        st.header.t_publish_ns = 1_000 + k;
+        let c = fuzzyloop_samples::CommandSample::<1>::zeroed(k);
+        // Every third period without a command (a miss): no command message.
+        let c = (!k.is_multiple_of(3)).then_some(&c);
+        LogRow::from_samples(0.001, &st, c).with_timing(&st, c)
+    }
+
+    /// The messages of an MCAP file (mcap's own reader), as (channel, sequence).
+    fn messages(path: &Path) -> Vec<(u16, u32)> {
+        let buf = std::fs::read(path).unwrap();
+        mcap::MessageStream::new(&buf)
+            .unwrap()
+            .map(|m| {
+                let m = m.unwrap();
+                (m.channel.id, m.sequence)
+            })
+            .collect()
+    }
+
+    /// With MCAP, each CSV segment has its MCAP with exactly its rows (rotation at the same
+    /// row), every file finished; the closed state counts the MCAP's rows.
+    #[test]
+    fn mcap_segments_rotate_with_the_csv_and_hold_its_rows() {
+        let dir = scratch("mcap");
+        let rot = Rotation {
+            size: 8192,
+            interval_ns: 0,
+        };
+        let mut w = SegmentWriter::open(&dir, "k", rot)
+            .unwrap()
+            .with_mcap("x", 1)
+            .unwrap();
+        for k in 0..1300u64 {
+            let r = row(k);
+            w.row(|w| writeln!(w, "{k}")).unwrap();
+            w.mcap_row(&r).unwrap();
+        }
+        let c = w.close(false);
+        assert!(c.error.is_none(), "{:?}", c.error);
+        assert_eq!(c.mcap_rows, Some(1300));
+        assert_eq!(c.mcap_segments.len(), c.segments.len());
+        assert!(c.segments.len() > 1, "{:?}", c.segments);
+        let mut ks = Vec::new();
+        for (csv, m) in c.segments.iter().zip(&c.mcap_segments) {
+            assert_eq!(m, &crate::mcap_log::mcap_path(csv));
+            let rows: Vec<u32> = std::fs::read_to_string(csv)
+                .unwrap()
+                .lines()
+                .skip(1)
+                .map(|l| l.parse().unwrap())
+                .collect();
+            let msgs = messages(m);
+            let states: Vec<u32> = msgs.iter().filter(|m| m.0 == 1).map(|m| m.1).collect();
+            let commands: Vec<u32> = msgs.iter().filter(|m| m.0 == 2).map(|m| m.1).collect();
+            assert_eq!(states, rows, "{}", m.display());
+            let want: Vec<u32> = rows
+                .iter()
+                .copied()
+                .filter(|k| !k.is_multiple_of(3))
+                .collect();
+            assert_eq!(commands, want);
+            ks.extend(rows);
+        }
+        assert_eq!(ks, (0..1300).collect::<Vec<_>>());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// A file cut anywhere (a killed logger) is repaired to its last whole record; the chunks
+    /// before the cut stay readable.
+    #[test]
+    fn repair_cuts_an_mcap_to_whole_records() {
+        let dir = scratch("repair");
+        let rot = Rotation {
+            size: 0,
+            interval_ns: 0,
+        };
+        let mut w = SegmentWriter::open(&dir, "k", rot)
+            .unwrap()
+            .with_mcap("x", 1)
+            .unwrap();
+        for k in 0..1200u64 {
+            w.row(|w| writeln!(w, "{k}")).unwrap();
+            w.mcap_row(&row(k)).unwrap();
+        }
+        let c = w.close(false);
+        let path = c.mcap_segments[0].clone();
+        let whole = std::fs::read(&path).unwrap();
+        // A finished file is left alone.
+        assert_eq!(
+            crate::mcap_log::repair_mcap(&path).unwrap(),
+            whole.len() as u64
+        );
+        // Cut in the middle of the second chunk (rows 500..999).
+        let cut = whole.len() * 2 / 3;
+        std::fs::write(&path, &whole[..cut]).unwrap();
+        let kept = crate::mcap_log::repair_mcap(&path).unwrap();
+        assert!(kept < cut as u64 && kept > 8);
+        let left = std::fs::read(&path).unwrap();
+        assert_eq!(left.len() as u64, kept);
+        // Read record by record (no summary): whole chunks of FLUSH_ROWS rows each.
+        let mut states = 0u64;
+        for r in mcap::read::LinearReader::new_with_options(
+            &left,
+            mcap::read::Options::IgnoreEndMagic.into(),
+        )
+        .unwrap()
+        {
+            if let mcap::records::Record::Chunk { header, data } = r.unwrap() {
+                for m in mcap::read::ChunkReader::new(header, &data).unwrap() {
+                    if let mcap::records::Record::Message { header, .. } = m.unwrap() {
+                        states += u64::from(header.channel_id == 1);
+                    }
+                }
+            }
+        }
+        assert!(
+            states > 0 && states.is_multiple_of(crate::mcap_log::FLUSH_ROWS),
+            "{states}"
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
