@@ -909,7 +909,12 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
                 *colors.next().unwrap_or(&BLUE),
             ));
             let (series, marks) = acc.series.clone();
-            panels.push((format!("Round 1, cpu_dma_latency {qos}, {w} wait: command published - state published; deadline misses at the period line"), series, marks));
+            // Short enough for a 1000 px wide panel.
+            panels.push((
+                format!("Round 1, PM QoS {qos}, {w} wait: cmd pub - state pub, misses at 1 period"),
+                series,
+                marks,
+            ));
         }
         if let Some(t) = cts[qi].first().filter(|_| ct_available) {
             series_dist.push(Series::new(

@@ -32,11 +32,17 @@ fn assert_ordered(name: &str, v: &Value) -> Percentiles {
 #[test]
 fn jitter_benchmark_report_is_complete_and_consistent() {
     let dir = Scratch::new("jitter");
+    // The spin strategy needs plant and controller on CPUs of their own.
+    let cfg_dir = Scratch::new("jitter-cfg");
+    let cfg = cfg_dir.path().join("two-cpus.toml");
+    std::fs::write(&cfg, "[rt]\nplant_cpu = 0\ncontroller_cpu = 1\n").unwrap();
     run_ok(
         Command::new(bin("fuzzyloop"))
+            .arg("bench")
+            .arg("jitter")
+            .arg("--config")
+            .arg(&cfg)
             .args([
-                "bench",
-                "jitter",
                 "--duration",
                 "2s",
                 "--rounds",

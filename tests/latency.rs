@@ -18,7 +18,7 @@ fn spin_strategy_and_pm_qos_are_applied_and_reported() {
     let cfg = dir.path().join("spin.toml");
     std::fs::write(
         &cfg,
-        "[rt]\nwait = \"spin\"\nspin_window = \"150us\"\nspin_lead = \"10us\"\ncpu_dma_latency_us = 0\n",
+        "[rt]\ncontroller_cpu = 1\nwait = \"spin\"\nspin_window = \"150us\"\nspin_lead = \"10us\"\ncpu_dma_latency_us = 0\n",
     )
     .unwrap();
     let inst = instance("spin");

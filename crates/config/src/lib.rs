@@ -1471,7 +1471,9 @@ impl Default for RtConfig {
             plant_priority: 80,
             controller_priority: 79,
             plant_cpu: 0,
-            controller_cpu: 1,
+            // Same CPU as the plant: measured to miss fewer deadlines and answer 7x faster with
+            // event waits than two CPUs on the project VM (docs/latency.md "Placement").
+            controller_cpu: 0,
             lock_memory: true,
             require: false,
             watchdog_periods: 10,
@@ -2701,7 +2703,7 @@ step_time = 0.0
 plant_priority = 80
 controller_priority = 79
 plant_cpu = 0
-controller_cpu = 1
+controller_cpu = 0
 lock_memory = true
 require = false
 watchdog_periods = 10
@@ -2731,7 +2733,7 @@ format = "csv"
     #[test]
     fn latency_keys() {
         let c = Config::from_toml_str(
-            "[rt]\ncpu_dma_latency_us = 0\nwait = \"spin\"\nspin_window = \"50us\"\nspin_lead = \"10us\"\n",
+            "[rt]\ncontroller_cpu = 1\ncpu_dma_latency_us = 0\nwait = \"spin\"\nspin_window = \"50us\"\nspin_lead = \"10us\"\n",
         )
         .unwrap();
         assert_eq!(c.rt.cpu_dma_latency_us, CpuDmaLatency::Us(0));
@@ -2749,12 +2751,15 @@ format = "csv"
         assert!(err("[rt]\ncpu_dma_latency_us = \"fast\"\n").contains("off"));
         assert!(err("[rt]\ncpu_dma_latency_us = 200000\n").contains("rt.cpu_dma_latency_us"));
         assert!(err("[rt]\nwait = \"yield\"\n").contains("wait"));
-        let e = err("[rt]\nwait = \"spin\"\nspin_window = \"600us\"\n");
+        let e = err("[rt]\nwait = \"spin\"\ncontroller_cpu = 1\nspin_window = \"600us\"\n");
         assert!(e.contains("rt.spin_window") && e.contains("0.0005"), "{e}");
         assert!(err("[rt]\nspin_window = 0\n").contains("rt.spin_window"));
         assert!(err("[rt]\nspin_lead = -1e-6\n").contains("rt.spin_lead"));
-        let e = err("[rt]\nwait = \"spin\"\nplant_cpu = 0\ncontroller_cpu = 0\n");
+        // The default placement (both on CPU 0) refuses the spin strategy.
+        let e = err("[rt]\nwait = \"spin\"\n");
         assert!(e.contains("rt.wait") && e.contains("share CPU 0"), "{e}");
+        let e = err("[rt]\nwait = \"spin\"\nplant_cpu = 1\ncontroller_cpu = 1\n");
+        assert!(e.contains("rt.wait") && e.contains("share CPU 1"), "{e}");
         // Event waits on one CPU are fine.
         Config::from_toml_str("[rt]\nplant_cpu = 0\ncontroller_cpu = 0\n").unwrap();
         let e = err("[rt]\nbusy_wait = true\n");
