@@ -511,8 +511,14 @@ pub fn spawn_beside_run(
         }
         eprintln!("warning: the live view exited ({st}): {}", err.trim());
     } else {
-        // Its periodic counters are not shown beside the run's report.
-        drop(child.stderr.take());
+        // Its periodic counters are not shown beside the run's report: read and discarded, not
+        // closed (a closed pipe would make its last message fail and the view exit before it
+        // had removed its iceoryx2 node).
+        if let Some(mut e) = child.stderr.take() {
+            std::thread::spawn(move || {
+                let _ = std::io::copy(&mut e, &mut std::io::sink());
+            });
+        }
         if !quiet {
             eprintln!("live view: ws://127.0.0.1:{port} (Foxglove: Open connection -> Foxglove WebSocket)");
         }
