@@ -145,14 +145,22 @@ fn rt(cpu: usize) -> Vec<String> {
     .unwrap_or_default()
 }
 
+/// A node in this user's private iceoryx2 domain (crates/ipc `Domain`), as the loop uses: the
+/// shared default root of iceoryx2 may belong to another user.
+fn bench_node() -> Result<Node<Svc>> {
+    let domain = fuzzyloop_ipc::Domain::from_env()?;
+    NodeBuilder::new()
+        .config(domain.iceoryx2_config())
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Svc>()
+        .map_err(|e| anyhow::anyhow!("cannot create the bench's iceoryx2 node: {e:?}"))
+}
+
 /// The echo peer: receive, stamp, send back, `iterations` times (hidden subcommand).
 pub fn peer(instance: &str, mode: Mode, iterations: u64) -> Result<()> {
     let _ = rt(1);
     set_log_level(LogLevel::Error);
-    let node = NodeBuilder::new()
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<Svc>()
-        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let node = bench_node()?;
     let p = ports(&node, instance, "pong", "ping")?;
     for _ in 0..iterations {
         let Some(mut s) = p.receive(mode, Duration::from_secs(10))? else {
@@ -167,10 +175,7 @@ pub fn peer(instance: &str, mode: Mode, iterations: u64) -> Result<()> {
 fn two_process(mode: Mode, iterations: u64) -> Result<(LatencyHistogram, LatencyHistogram)> {
     let instance = format!("ipc{}-{:?}", std::process::id(), mode).to_lowercase();
     set_log_level(LogLevel::Error);
-    let node = NodeBuilder::new()
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<Svc>()
-        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let node = bench_node()?;
     let p = ports(&node, &instance, "ping", "pong")?;
     let exe = std::env::current_exe()?;
     let mut child = Command::new(exe)
