@@ -372,15 +372,10 @@ fn client(
             Ok(Message::Text(t)) => on_text(&mut ws, t.as_str(), &mut subs, wants)?,
             Ok(Message::Close(_)) => return Ok(()),
             Ok(_) => {}
-            Err(tungstenite::Error::Io(e))
-                if matches!(
-                    e.kind(),
-                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                ) => {}
-            Err(tungstenite::Error::ConnectionClosed | tungstenite::Error::AlreadyClosed) => {
-                return Ok(())
-            }
-            Err(e) => bail!("{e}"),
+            Err(e) => match ws_outcome(e)? {
+                WsOutcome::Retry => {}
+                WsOutcome::Closed => return Ok(()),
+            },
         }
         let mut wrote = false;
         while let Ok(f) = rx.try_recv() {
@@ -398,32 +393,18 @@ fn client(
                 Err(tungstenite::Error::WriteBufferFull(_)) => {
                     dropped.fetch_add(1, Ordering::Relaxed);
                 }
-                Err(tungstenite::Error::Io(e))
-                    if matches!(
-                        e.kind(),
-                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                    ) =>
-                {
-                    wrote = true
-                }
-                Err(tungstenite::Error::ConnectionClosed | tungstenite::Error::AlreadyClosed) => {
-                    return Ok(())
-                }
-                Err(e) => bail!("{e}"),
+                Err(e) => match ws_outcome(e)? {
+                    // Queued in tungstenite's buffer: flushed below.
+                    WsOutcome::Retry => wrote = true,
+                    WsOutcome::Closed => return Ok(()),
+                },
             }
         }
         if wrote {
-            match ws.flush() {
-                Ok(()) => {}
-                Err(tungstenite::Error::Io(e))
-                    if matches!(
-                        e.kind(),
-                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                    ) => {}
-                Err(tungstenite::Error::ConnectionClosed | tungstenite::Error::AlreadyClosed) => {
-                    return Ok(())
+            if let Err(e) = ws.flush() {
+                if ws_outcome(e)? == WsOutcome::Closed {
+                    return Ok(());
                 }
-                Err(e) => bail!("{e}"),
             }
         }
     }
@@ -539,5 +520,33 @@ impl Beside {
             let _ = self.0.kill();
         }
         let _ = self.0.wait();
+    }
+}
+
+/// What a WebSocket error means for a client's thread.
+#[derive(Debug, PartialEq, Eq)]
+enum WsOutcome {
+    /// The non-blocking socket is not ready (read timeout, full send buffer): go on.
+    Retry,
+    /// The client went away.
+    Closed,
+}
+
+/// Classify an error of `read`, `write` or `flush` once for all three; anything else ends the
+/// client's thread with the error.
+fn ws_outcome(e: tungstenite::Error) -> Result<WsOutcome> {
+    match e {
+        tungstenite::Error::Io(e)
+            if matches!(
+                e.kind(),
+                std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+            ) =>
+        {
+            Ok(WsOutcome::Retry)
+        }
+        tungstenite::Error::ConnectionClosed | tungstenite::Error::AlreadyClosed => {
+            Ok(WsOutcome::Closed)
+        }
+        e => bail!("{e}"),
     }
 }
