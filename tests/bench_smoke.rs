@@ -32,7 +32,7 @@ fn assert_ordered(name: &str, v: &Value) -> Percentiles {
 #[test]
 fn jitter_benchmark_report_is_complete_and_consistent() {
     let dir = Scratch::new("jitter");
-    // The spin strategy needs plant and controller on CPUs of their own.
+    // The spin strategy needs plant and controller on CPUs of their own (said explicitly).
     let cfg_dir = Scratch::new("jitter-cfg");
     let cfg = cfg_dir.path().join("two-cpus.toml");
     std::fs::write(&cfg, "[rt]\nplant_cpu = 0\ncontroller_cpu = 1\n").unwrap();

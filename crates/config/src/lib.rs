@@ -1471,9 +1471,10 @@ impl Default for RtConfig {
             plant_priority: 80,
             controller_priority: 79,
             plant_cpu: 0,
-            // Same CPU as the plant: measured to miss fewer deadlines and answer 7x faster with
-            // event waits than two CPUs on the project VM (docs/latency.md "Placement").
-            controller_cpu: 0,
+            // Its own CPU. Sharing the plant's CPU missed fewer deadlines and answered 7x faster
+            // on the project VM, but a restarted controller once hung the plant for 60 s there
+            // (docs/latency.md "Placement"): not the default until that is understood.
+            controller_cpu: 1,
             lock_memory: true,
             require: false,
             watchdog_periods: 10,
@@ -2703,7 +2704,7 @@ step_time = 0.0
 plant_priority = 80
 controller_priority = 79
 plant_cpu = 0
-controller_cpu = 0
+controller_cpu = 1
 lock_memory = true
 require = false
 watchdog_periods = 10
@@ -2755,9 +2756,6 @@ format = "csv"
         assert!(e.contains("rt.spin_window") && e.contains("0.0005"), "{e}");
         assert!(err("[rt]\nspin_window = 0\n").contains("rt.spin_window"));
         assert!(err("[rt]\nspin_lead = -1e-6\n").contains("rt.spin_lead"));
-        // The default placement (both on CPU 0) refuses the spin strategy.
-        let e = err("[rt]\nwait = \"spin\"\n");
-        assert!(e.contains("rt.wait") && e.contains("share CPU 0"), "{e}");
         let e = err("[rt]\nwait = \"spin\"\nplant_cpu = 1\ncontroller_cpu = 1\n");
         assert!(e.contains("rt.wait") && e.contains("share CPU 1"), "{e}");
         // Event waits on one CPU are fine.
