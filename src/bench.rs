@@ -5,7 +5,7 @@
 use crate::plot::{write_ccdf_png, write_png, Panel, Series};
 use crate::run::{self, RunOptions, Summaries};
 use anyhow::{bail, Context, Result};
-use fuzzyloop_config::Config;
+use fuzzyloop_config::{Config, ValidConfig};
 use fuzzyloop_config::{CpuDmaLatency, WaitMode};
 use fuzzyloop_engine::{read_run_log, with_dof, DofVisitor};
 use fuzzyloop_rt::Percentiles;
@@ -35,7 +35,7 @@ pub enum Load {
 
 /// Options of `bench jitter`.
 pub struct JitterOptions {
-    pub config: Config,
+    pub config: ValidConfig,
     pub duration: f64,
     pub period: f64,
     pub rounds: u32,
@@ -619,10 +619,10 @@ impl LoopAcc {
 
 /// Run the benchmark; returns the JSON report path.
 pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
-    let mut cfg = opts.config.clone();
-    cfg.timing.period = opts.period;
-    cfg.timing.duration = opts.duration;
-    cfg.validate()?;
+    let (cfg, _) = opts.config.modified(|c| {
+        c.timing.period = opts.period;
+        c.timing.duration = opts.duration;
+    })?;
     let qos_list = if opts.cpu_dma_latency.is_empty() {
         vec![cfg.rt.cpu_dma_latency_us]
     } else {
@@ -636,11 +636,11 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
     // Every variant must be a valid run before the first one starts.
     for &q in &qos_list {
         for &w in &wait_list {
-            let mut v = cfg.clone();
-            v.rt.cpu_dma_latency_us = q;
-            v.rt.wait = w;
-            v.validate()
-                .with_context(|| format!("variant cpu_dma_latency {q}, wait {w:?}"))?;
+            cfg.modified(|v| {
+                v.rt.cpu_dma_latency_us = q;
+                v.rt.wait = w;
+            })
+            .with_context(|| format!("variant cpu_dma_latency {q}, wait {w:?}"))?;
         }
     }
     let mut ct_available = have("cyclictest");
@@ -687,10 +687,11 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
                 ));
                 let _load = start_load(opts.load, opts.duration)?;
                 let steal0 = steal_ticks();
-                let mut rcfg = cfg.clone();
-                rcfg.rt.cpu_dma_latency_us = qos;
-                rcfg.rt.wait = acc.wait;
-                rcfg.ipc.instance = format!("bench{}-{round}", std::process::id());
+                let (rcfg, _) = cfg.modified(|rcfg| {
+                    rcfg.rt.cpu_dma_latency_us = qos;
+                    rcfg.rt.wait = acc.wait;
+                    rcfg.ipc.instance = format!("bench{}-{round}", std::process::id());
+                })?;
                 let run_dir = run::run(RunOptions {
                     config: rcfg,
                     out: Some(work.clone()),

@@ -11,7 +11,7 @@
 //! reported) and never holds back the subscriber loop or the other clients.
 
 use anyhow::{bail, Context, Result};
-use fuzzyloop_config::Config;
+use fuzzyloop_config::ValidConfig;
 use fuzzyloop_engine::{DofVisitor, LogRow};
 use fuzzyloop_ipc::{Instance, Role};
 use fuzzyloop_samples::StateSample;
@@ -50,7 +50,7 @@ const STATUS: u32 = 3;
 
 /// `fuzzyloop live` options.
 pub struct LiveOptions {
-    pub config: Config,
+    pub config: ValidConfig,
     pub port: u16,
     pub bind: String,
     /// Stop after this long (tests; None = until SIGINT/SIGTERM).

@@ -16,8 +16,8 @@ mod run;
 mod sim;
 
 use anyhow::{Context, Result};
-use clap::{Parser, Subcommand, ValueEnum};
-use fuzzyloop_config::{Config, LawKind};
+use clap::{Parser, Subcommand};
+use fuzzyloop_config::{LawKind, ValidConfig};
 use fuzzyloop_services::common::{self as service, parse_duration, ConfigArgs};
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
@@ -39,19 +39,30 @@ struct Cli {
     command: Command,
 }
 
-#[derive(Clone, Copy, ValueEnum, PartialEq)]
-enum ControllerChoice {
-    Robust,
-    Baseline,
-    Both,
+/// `--controller` of `run`: a registered law (`controller.law` names, from the registry).
+fn law_parser() -> impl clap::builder::TypedValueParser<Value = LawKind> {
+    use clap::builder::TypedValueParser;
+    clap::builder::PossibleValuesParser::new(LawKind::ALL.iter().map(|l| l.name()))
+        .try_map(|s| LawKind::from_name(&s).ok_or("unknown law"))
 }
 
-/// The law of a supervised run (one per run).
-#[derive(Clone, Copy, ValueEnum, PartialEq)]
-enum RunLaw {
-    Robust,
-    Baseline,
+/// `--controller` of `sim`: a registered law, `both` (the paper's comparison: baseline and
+/// robust) or `all` (every registered law).
+fn sim_laws_parser() -> impl clap::builder::TypedValueParser<Value = SimLaws> {
+    use clap::builder::TypedValueParser;
+    let names = LawKind::ALL.iter().map(|l| l.name()).chain(["both", "all"]);
+    clap::builder::PossibleValuesParser::new(names).try_map(|s| match s.as_str() {
+        "both" => Ok(SimLaws(vec![LawKind::Baseline, LawKind::Robust])),
+        "all" => Ok(SimLaws(LawKind::ALL.to_vec())),
+        name => LawKind::from_name(name)
+            .map(|l| SimLaws(vec![l]))
+            .ok_or("unknown law"),
+    })
 }
+
+/// The laws `sim` runs (one value of `--controller`).
+#[derive(Clone, Debug)]
+struct SimLaws(Vec<LawKind>);
 
 #[derive(Subcommand)]
 enum Command {
@@ -60,9 +71,9 @@ enum Command {
         /// Run configuration (TOML); built-in paper defaults when absent.
         #[arg(long)]
         config: Option<PathBuf>,
-        /// Which law(s) to run.
-        #[arg(long, value_enum, default_value = "both")]
-        controller: ControllerChoice,
+        /// Which law(s) to run: a law, both (baseline and robust) or all.
+        #[arg(long, value_parser = sim_laws_parser(), default_value = "both")]
+        controller: SimLaws,
         /// Output directory; must be empty or new unless --clean.
         #[arg(long, default_value = "sim-out")]
         out: PathBuf,
@@ -92,8 +103,8 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
         /// Law (overrides controller.law).
-        #[arg(long, value_enum)]
-        controller: Option<RunLaw>,
+        #[arg(long, value_parser = law_parser())]
+        controller: Option<LawKind>,
         /// Fail instead of running best effort when RT settings are refused.
         #[arg(long)]
         require_rt: bool,
@@ -395,7 +406,7 @@ fn parse_non_negative(s: &str) -> Result<f64, String> {
 
 /// The config of a subcommand that takes only `--config` (the one loader of the CLI and the
 /// processes: file or defaults, validated, warnings logged).
-fn load_config(config: Option<PathBuf>) -> Result<Config> {
+fn load_config(config: Option<PathBuf>) -> Result<ValidConfig> {
     ConfigArgs {
         config,
         ..ConfigArgs::default()
@@ -453,11 +464,7 @@ fn real_main(command: Command) -> Result<()> {
             clean,
         } => {
             let cfg = load_config(config)?;
-            let laws: &[LawKind] = match controller {
-                ControllerChoice::Robust => &[LawKind::Robust],
-                ControllerChoice::Baseline => &[LawKind::Baseline],
-                ControllerChoice::Both => &[LawKind::Baseline, LawKind::Robust],
-            };
+            let laws: &[LawKind] = &controller.0;
             let policy = if clean {
                 outdir::NonEmpty::Clean { owned: &sim::owns }
             } else {
@@ -485,17 +492,14 @@ fn real_main(command: Command) -> Result<()> {
             max_lost_samples,
             live,
         } => {
-            let law = controller.map(|c| match c {
-                RunLaw::Robust => LawKind::Robust,
-                RunLaw::Baseline => LawKind::Baseline,
-            });
             let mut cfg = config.load()?;
-            if let Some(law) = law.filter(|l| *l != cfg.controller.law) {
+            if let Some(law) = controller.filter(|l| *l != cfg.controller.law) {
                 // The warnings depend on the law (the robust law's gain limit).
-                cfg.controller.law = law;
-                for w in cfg.validate()? {
+                let (changed, warnings) = cfg.modified(|c| c.controller.law = law)?;
+                for w in warnings {
                     tracing::warn!("{w}");
                 }
+                cfg = changed;
             }
             let live_view = live
                 .map(|port| live::spawn_beside_run(&config, port, quiet || json))

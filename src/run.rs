@@ -4,7 +4,7 @@
 use crate::plot::PlotTitle;
 use crate::report::{Inputs, RunReport};
 use anyhow::{bail, Context, Result};
-use fuzzyloop_config::{Config, LawKind};
+use fuzzyloop_config::{Config, LawKind, ValidConfig};
 use fuzzyloop_engine::{log_segments, read_run_log, with_dof, DofVisitor, RunSummary};
 use fuzzyloop_ipc::{Instance, Role};
 use fuzzyloop_services::common::ExitStatusError;
@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 
 /// Options of one supervised run.
 pub struct RunOptions {
-    pub config: Config,
+    pub config: ValidConfig,
     pub out: Option<PathBuf>,
     pub require_rt: bool,
     pub plots: bool,

@@ -2,7 +2,7 @@
 
 use crate::plot::write_log_plots;
 use anyhow::{Context, Result};
-use fuzzyloop_config::{Config, LawKind};
+use fuzzyloop_config::{LawKind, ValidConfig};
 use fuzzyloop_engine::{
     log_header_with, simulate_loop, with_dof, write_log_row, DofVisitor, LogRow, MissSchedule,
     RunSummary,
@@ -73,7 +73,7 @@ pub fn error_after_2s(s: &RunSummary) -> String {
 }
 
 /// Run `sim` for each law and write everything to `out`, for the configured n.
-pub fn run(cfg: &Config, laws: &[LawKind], out: &Path, plots: bool) -> Result<()> {
+pub fn run(cfg: &ValidConfig, laws: &[LawKind], out: &Path, plots: bool) -> Result<()> {
     with_dof(
         cfg.dof(),
         Sim {
@@ -86,7 +86,7 @@ pub fn run(cfg: &Config, laws: &[LawKind], out: &Path, plots: bool) -> Result<()
 }
 
 struct Sim<'a> {
-    cfg: &'a Config,
+    cfg: &'a ValidConfig,
     laws: &'a [LawKind],
     out: &'a Path,
     plots: bool,
@@ -99,7 +99,12 @@ impl DofVisitor for Sim<'_> {
     }
 }
 
-fn run_n<const N: usize>(cfg: &Config, laws: &[LawKind], out: &Path, plots: bool) -> Result<()> {
+fn run_n<const N: usize>(
+    cfg: &ValidConfig,
+    laws: &[LawKind],
+    out: &Path,
+    plots: bool,
+) -> Result<()> {
     std::fs::create_dir_all(out)
         .with_context(|| format!("cannot create output directory {}", out.display()))?;
     let mut summaries = serde_json::Map::new();

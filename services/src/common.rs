@@ -3,7 +3,7 @@
 
 use anyhow::{Context, Result};
 use clap::Args;
-use fuzzyloop_config::Config;
+use fuzzyloop_config::ValidConfig;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -29,27 +29,28 @@ impl ConfigArgs {
     /// Load the config (the file, validated, its warnings logged; or the defaults), apply
     /// `--instance` and `--duration`, and validate the result again when they changed it.
     /// A bad file or value is a [`fuzzyloop_config::ConfigError`] ([`exit_with`]: exit 2).
-    pub fn load(&self) -> Result<Config> {
-        let mut cfg = match &self.config {
+    pub fn load(&self) -> Result<ValidConfig> {
+        let cfg = match &self.config {
             Some(p) => {
-                let (cfg, warnings) = Config::load(p)?;
+                let (cfg, warnings) = ValidConfig::load(p)?;
                 for w in warnings {
                     tracing::warn!("{w}");
                 }
                 cfg
             }
-            None => Config::default(),
+            None => ValidConfig::default(),
         };
-        let overridden = self.instance.is_some() || self.duration.is_some();
-        if let Some(i) = &self.instance {
-            cfg.ipc.instance = i.clone();
+        if self.instance.is_none() && self.duration.is_none() {
+            return Ok(cfg);
         }
-        if let Some(d) = self.duration {
-            cfg.timing.duration = d;
-        }
-        if overridden || self.config.is_none() {
-            cfg.validate()?;
-        }
+        let (cfg, _) = cfg.modified(|cfg| {
+            if let Some(i) = &self.instance {
+                cfg.ipc.instance = i.clone();
+            }
+            if let Some(d) = self.duration {
+                cfg.timing.duration = d;
+            }
+        })?;
         Ok(cfg)
     }
 }
@@ -85,16 +86,16 @@ pub fn parse_duration(s: &str) -> Result<f64, String> {
 impl ServiceArgs {
     /// Load the config with the command-line overrides applied, validated
     /// ([`ConfigArgs::load`], then `--require-rt`).
-    pub fn load(&self) -> Result<Config> {
-        let mut cfg = self.config.load()?;
-        if self.require_rt {
-            cfg.rt.require = true;
+    pub fn load(&self) -> Result<ValidConfig> {
+        let cfg = self.config.load()?;
+        if !self.require_rt {
+            return Ok(cfg);
         }
-        Ok(cfg)
+        Ok(cfg.modified(|cfg| cfg.rt.require = true)?.0)
     }
 
     /// Periods to run: `timing.duration / timing.period`, or unbounded with `--forever`.
-    pub fn periods(&self, cfg: &Config) -> u64 {
+    pub fn periods(&self, cfg: &ValidConfig) -> u64 {
         if self.forever {
             u64::MAX
         } else {
@@ -307,12 +308,12 @@ pub trait RoleMain: clap::Parser {
     /// The role's common service arguments.
     fn service_args(&self) -> &ServiceArgs;
     /// Run the role for n = N on the loaded, validated config.
-    fn run_n<const N: usize>(&self, cfg: &Config) -> Result<()>;
+    fn run_n<const N: usize>(&self, cfg: &ValidConfig) -> Result<()>;
 }
 
 struct Visit<'a, R: RoleMain> {
     role: &'a R,
-    cfg: &'a Config,
+    cfg: &'a ValidConfig,
 }
 
 impl<R: RoleMain> fuzzyloop_engine::DofVisitor for Visit<'_, R> {

@@ -7,7 +7,7 @@ use crate::common::{self as service, ServiceArgs};
 use crate::summary::{self, ControllerLatency, ControllerSummary};
 use anyhow::{Context, Result};
 use clap::Parser;
-use fuzzyloop_config::{Config, PlantLoss};
+use fuzzyloop_config::{PlantLoss, ValidConfig};
 use fuzzyloop_engine::{Answer, ControllerNode, StateRefusal, StateWait, WaitStrategy};
 use fuzzyloop_ipc::{ControllerPorts, Instance, Peer, Role};
 use fuzzyloop_rt::{
@@ -65,12 +65,12 @@ impl service::RoleMain for Cli {
     fn service_args(&self) -> &ServiceArgs {
         &self.common
     }
-    fn run_n<const N: usize>(&self, cfg: &Config) -> Result<()> {
+    fn run_n<const N: usize>(&self, cfg: &ValidConfig) -> Result<()> {
         run_n::<N>(self, cfg)
     }
 }
 
-fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
+fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
     let run_dir = cli.common.run_dir();
     let term = service::termination_flag()?;
     let instance = Instance::new(&cfg.ipc.instance)?;

@@ -9,7 +9,7 @@ use crate::segments::{Rotation, SegmentWriter};
 use crate::summary::{self, LoggerSummary};
 use anyhow::{Context, Result};
 use clap::Parser;
-use fuzzyloop_config::Config;
+use fuzzyloop_config::ValidConfig;
 use fuzzyloop_engine::{log_header_with, write_log_row, LogRow, MeasuredColumns};
 use fuzzyloop_ipc::{Instance, Role};
 use fuzzyloop_samples::{CommandSample, StateSample, STATE_FLAG_VELOCITY_NOT_SENT};
@@ -41,7 +41,7 @@ impl service::RoleMain for Cli {
     fn service_args(&self) -> &ServiceArgs {
         &self.common
     }
-    fn run_n<const N: usize>(&self, cfg: &Config) -> Result<()> {
+    fn run_n<const N: usize>(&self, cfg: &ValidConfig) -> Result<()> {
         run_n::<N>(self, cfg)
     }
 }
@@ -146,7 +146,7 @@ pub fn summary_name(log: &std::path::Path) -> String {
         .unwrap_or_else(|| "logger".into())
 }
 
-fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
+fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
     let run_dir = cli.common.run_dir();
     std::fs::create_dir_all(&run_dir)
         .with_context(|| format!("cannot create run directory {}", run_dir.display()))?;

@@ -7,7 +7,7 @@ use crate::common::{self as service, ServiceArgs};
 use crate::summary::{self, PlantLatency, PlantSummary};
 use anyhow::{bail, Context, Result};
 use clap::Parser;
-use fuzzyloop_config::Config;
+use fuzzyloop_config::ValidConfig;
 use fuzzyloop_engine::{PeriodReport, PlantLink, PlantNode};
 use fuzzyloop_ipc::{Instance, IpcError, PlantPorts, Role};
 use fuzzyloop_rt::{
@@ -39,7 +39,7 @@ impl service::RoleMain for Cli {
     fn service_args(&self) -> &ServiceArgs {
         &self.common
     }
-    fn run_n<const N: usize>(&self, cfg: &Config) -> Result<()> {
+    fn run_n<const N: usize>(&self, cfg: &ValidConfig) -> Result<()> {
         run_n::<N>(self, cfg)
     }
 }
@@ -89,7 +89,7 @@ impl<const N: usize> PlantLink<N> for IpcLink<'_, N> {
 fn wait_for_controller<const N: usize>(
     ports: &PlantPorts<N>,
     instance: &Instance,
-    cfg: &Config,
+    cfg: &ValidConfig,
     term: &AtomicBool,
 ) -> Result<()> {
     let wait_start = std::time::Instant::now();
@@ -109,7 +109,7 @@ fn wait_for_controller<const N: usize>(
     Ok(())
 }
 
-fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
+fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
     let run_dir = cli.common.run_dir();
     let term = service::termination_flag()?;
     let instance = Instance::new(&cfg.ipc.instance)?;

@@ -30,11 +30,21 @@
 //! assert!(law.bound_estimates().0 > 0.0); // ρ̂_{k+1} grew (4.21)
 //! ```
 #![no_std]
+// Parameter tables (their Vec fields) are built when a config is checked, never in a period.
+extern crate alloc;
 
+mod baseline;
+pub mod family;
 mod law;
+mod robust;
 pub mod velocity;
 
+pub use baseline::{Baseline, BaselineParams};
+pub use family::{ControlLaw, LawContext, LawFamily, LawWarning};
 pub use law::*;
+pub use robust::{
+    BoundsKind, Fls, FlsConfig, FlsInput, FlsStructure, Robust, RobustLaw, RobustParams, MAX_RULES,
+};
 
 /// The law's defaults of paper.md §5 (the Sec. V example), the one home of these numbers:
 /// [`Gains::default`], [`EstimatorParams::default`] and [`BoundEstimation::known_defaults`]

@@ -6,13 +6,11 @@
 
 use crate::known::KnownPart;
 use crate::BuildError;
-use fuzzyloop_config::{Config, FlsInput, FlsStructure, LawKind};
+use fuzzyloop_config::{LawKind, ValidConfig};
 use fuzzyloop_control::velocity::VelocityEstimator;
 use fuzzyloop_control::{
-    BaselineLaw, ControlError, ControlInput, ControlOutput, DesiredJoints, FuzzyApproximator,
-    GridFls, PerJointFls, RobustFuzzyLaw,
+    ControlInput, ControlLaw, ControlOutput, DesiredJoints, LawContext, LawFamily,
 };
-use fuzzyloop_fls::FuzzyBasis;
 use fuzzyloop_samples::{
     CommandSample, HeaderMismatch, SenderId, StateSample, COMMAND_FLAG_ADAPTATION_FROZEN,
     COMMAND_FLAG_OVER_GAIN_LIMIT, COMMAND_FLAG_SAFE_ANSWER, COMMAND_FLAG_SATURATED,
@@ -21,95 +19,67 @@ use fuzzyloop_samples::{
 use fuzzyloop_trajectory::{Reference, TrajectoryFilter};
 use nalgebra::SVector;
 
-/// Compile-time rule capacity of the controller's FLS (= `fuzzyloop_config::MAX_RULES`).
-pub const RULE_CAPACITY: usize = fuzzyloop_config::MAX_RULES;
+/// Compile-time rule capacity of the controller's FLS (= `fuzzyloop_control::MAX_RULES`).
+pub const RULE_CAPACITY: usize = fuzzyloop_control::MAX_RULES;
 
-/// The configured FLS structure (`controller.fls.structure`, `.input`), as an enum for the
-/// same reason as [`Law`]; the motor's grid path is the Sec. V arithmetic unchanged.
-#[derive(Debug, Clone, Copy, PartialEq)]
-#[allow(clippy::large_enum_variant)]
-pub enum Fls<const N: usize> {
-    /// Rules over the whole q̇ vector.
-    Grid(GridFls<N, RULE_CAPACITY>),
-    /// One rule base per joint on q̇ⱼ.
-    PerJoint(PerJointFls<N, 1, RULE_CAPACITY>),
-    /// One rule base per joint on (qⱼ, q̇ⱼ).
-    PerJointPositionVelocity(PerJointFls<N, 2, RULE_CAPACITY>),
-}
+macro_rules! laws {
+    ($($table:ident : $var:ident => $fam:ty;)*) => {
+        /// The configured law, one variant per registered law (generated from the registry,
+        /// `fuzzyloop_config::control_laws!`), as an enum so that the task holds it by value
+        /// (no allocation, no dynamic dispatch in the loop).
+        #[derive(Debug, Clone, Copy)]
+        // Held by value on purpose: boxing the large variant would put a heap pointer in the
+        // loop.
+        #[allow(clippy::large_enum_variant)]
+        pub enum Law<const N: usize> {
+            $(
+                #[doc = concat!("`controller.law = \"", stringify!($table), "\"`.")]
+                $var(<$fam as LawFamily>::Law<N, KnownPart<N>>),
+            )*
+        }
 
-impl<const N: usize> Fls<N> {
-    /// The FLS a validated config asks for, for n = N.
-    pub fn from_config(cfg: &Config) -> Result<Self, BuildError> {
-        let f = &cfg.controller.fls;
-        let w0 = f.nominal_weights::<N>()?;
-        Ok(match (f.structure, f.input) {
-            (FlsStructure::Grid, _) => {
-                // check() refuses a grid over (q, q̇) with its key.
-                f.check::<N>()?;
-                let basis = FuzzyBasis::new(&f.rules::<N>()?).map_err(BuildError::Fls)?;
-                Self::Grid(GridFls::new(basis, w0))
+        impl<const N: usize> Law<N> {
+            /// The law `cfg` selects, with the configured known model, for n = N.
+            fn from_config(cfg: &ValidConfig, ctx: LawContext<N, KnownPart<N>>) -> Result<Self, BuildError> {
+                let c = &cfg.controller;
+                let table = |e: fuzzyloop_params::ParamError| {
+                    BuildError::Param(e.within(&format!("controller.{}", c.law.name())))
+                };
+                Ok(match c.law {
+                    $(
+                        LawKind::$var => Self::$var(match &c.$table {
+                            Some(p) => <$fam as LawFamily>::build::<N, KnownPart<N>>(p, ctx),
+                            None => <$fam as LawFamily>::build::<N, KnownPart<N>>(&Default::default(), ctx),
+                        }.map_err(table)?),
+                    )*
+                })
             }
-            (FlsStructure::PerJoint, FlsInput::Velocity) => Self::PerJoint(
-                PerJointFls::new(f.per_joint_basis::<N, 1>()?, w0).map_err(BuildError::Control)?,
-            ),
-            (FlsStructure::PerJoint, FlsInput::PositionVelocity) => Self::PerJointPositionVelocity(
-                PerJointFls::new(f.per_joint_basis::<N, 2>()?, w0).map_err(BuildError::Control)?,
-            ),
-        })
-    }
+
+            #[inline]
+            fn update(&mut self, input: &ControlInput<N>, adapt: bool) -> ControlOutput<N> {
+                match self {
+                    $(Self::$var(l) => ControlLaw::update(l, input, adapt),)*
+                }
+            }
+
+            /// (ρ̂, ε̂) of a law that estimates them; (0, 0) otherwise.
+            pub fn bound_estimates(&self) -> (f64, f64) {
+                match self {
+                    $(Self::$var(l) => ControlLaw::bound_estimates(l),)*
+                }
+            }
+
+            /// Whether the law freezes its adaptation on a period after a miss.
+            pub fn freezes_adaptation_on_miss(&self) -> bool {
+                match self {
+                    $(Self::$var(l) => l.freezes_adaptation_on_miss(),)*
+                }
+            }
+        }
+    };
 }
 
-impl<const N: usize> FuzzyApproximator<N> for Fls<N> {
-    #[inline]
-    fn evaluate(
-        &self,
-        position: &SVector<f64, N>,
-        velocity: &SVector<f64, N>,
-    ) -> (SVector<f64, N>, f64) {
-        match self {
-            Self::Grid(f) => f.evaluate(position, velocity),
-            Self::PerJoint(f) => f.evaluate(position, velocity),
-            Self::PerJointPositionVelocity(f) => f.evaluate(position, velocity),
-        }
-    }
-
-    fn validate(&self) -> Result<(), ControlError> {
-        match self {
-            Self::Grid(f) => f.validate(),
-            Self::PerJoint(f) => f.validate(),
-            Self::PerJointPositionVelocity(f) => f.validate(),
-        }
-    }
-}
-
-/// The configured law, as an enum so that the task holds it by value (no allocation, no
-/// dynamic dispatch in the loop).
-#[derive(Debug, Clone, Copy)]
-// Held by value on purpose: boxing the large variant would put a heap pointer in the loop.
-#[allow(clippy::large_enum_variant)]
-pub enum Law<const N: usize> {
-    /// (4.8) with (4.21)–(4.24) or known bounds.
-    Robust(RobustFuzzyLaw<N, Fls<N>, KnownPart<N>>),
-    /// (5.5), with the same known model.
-    Baseline(BaselineLaw<N, KnownPart<N>>),
-}
-
-impl<const N: usize> Law<N> {
-    fn update(&mut self, input: &ControlInput<N>, adapt: bool) -> ControlOutput<N> {
-        match self {
-            Self::Robust(l) => l.update_with(input, adapt),
-            Self::Baseline(l) => l.update(input),
-        }
-    }
-
-    /// (ρ̂, ε̂) of the robust law; (0, 0) for the baseline.
-    pub fn bound_estimates(&self) -> (f64, f64) {
-        match self {
-            Self::Robust(l) => l.bound_estimates(),
-            Self::Baseline(_) => (0.0, 0.0),
-        }
-    }
-}
+fuzzyloop_config::control_laws!(laws);
 
 /// What the controller is given of x_k: the content of a state sample it trusts (measured
 /// q_k; q̇_k measured or estimated from the measured positions).
@@ -153,26 +123,18 @@ pub const JOIN_BLEND_S: f64 = 1.0;
 impl<const N: usize> ControllerCore<N> {
     /// Build from a validated config whose plant has n = N (the config's builders check
     /// each parameter set; see `fuzzyloop_config`).
-    pub fn from_config(cfg: &Config) -> Result<Self, BuildError> {
+    pub fn from_config(cfg: &ValidConfig) -> Result<Self, BuildError> {
         crate::check_dof::<N>(cfg)?;
         let c = &cfg.controller;
         let ts = cfg.timing.period;
-        let gains = c.gains::<N>()?;
-        let model = KnownPart::<N>::from_config(cfg)?;
-        let u_limit = c.output_limit::<N>()?;
-        let law = match c.law {
-            LawKind::Baseline => Law::Baseline(
-                BaselineLaw::new(gains, model, u_limit, ts).map_err(BuildError::Control)?,
-            ),
-            LawKind::Robust => {
-                let fls = Fls::<N>::from_config(cfg)?;
-                let bounds = c.bound_estimation()?;
-                Law::Robust(
-                    RobustFuzzyLaw::new(gains, fls, bounds, model, u_limit, ts)
-                        .map_err(BuildError::Control)?,
-                )
-            }
-        };
+        let law = Law::from_config(
+            cfg,
+            LawContext {
+                known: KnownPart::<N>::from_config(cfg)?,
+                u_limit: c.output_limit::<N>()?,
+                period: ts,
+            },
+        )?;
         let t = &cfg.trajectory;
         let poles = t.poles()?;
         let references = t.references::<N>()?;
@@ -376,14 +338,15 @@ pub struct ControllerNode<const N: usize> {
 
 impl<const N: usize> ControllerNode<N> {
     /// Build from a validated config whose plant has n = N.
-    pub fn from_config(cfg: &Config) -> Result<Self, BuildError> {
+    pub fn from_config(cfg: &ValidConfig) -> Result<Self, BuildError> {
         let core = ControllerCore::from_config(cfg)?;
+        let freeze_on_miss = core.law().freezes_adaptation_on_miss();
         Ok(Self {
             fresh: core.clone(),
             core,
             period_ns: crate::period_ns(cfg),
             max_catch_up: cfg.controller.max_catch_up.max(1) as u64,
-            freeze_on_miss: cfg.controller.freeze_adaptation_on_miss,
+            freeze_on_miss,
             clock_origin: None,
             bound: None,
             silence_ns: crate::period_ns(cfg).saturating_mul(cfg.rt.watchdog_periods.max(1) as u64),

@@ -1,203 +1,122 @@
-//! The controller's known part of f(x) (paper eq. 4.4) for each plant model, as one enum so
-//! that the law holds it by value: [`Law`](crate::Law) stays `Copy`, the motor path keeps its
-//! statically dispatched `KnownInertia` arithmetic (bit-identical), and the loop neither
-//! allocates nor goes through a vtable. (A `Box<dyn KnownModel<N> + Send>` would do the job
-//! too, but would make the law non-`Copy`, put a heap pointer and an indirect call in every
-//! period, and need a clone-through-vtable for the controller's restart copy.)
+//! The controller's known part of f(x) (paper eq. 4.4) for each registered plant model, as
+//! one enum generated from the registry (`fuzzyloop_config::plant_models!`), so that the law
+//! holds it by value: [`Law`](crate::Law) stays `Copy`, the motor path keeps its statically
+//! dispatched `KnownInertia` arithmetic (bit-identical), and the loop neither allocates nor
+//! goes through a vtable. (A `Box<dyn KnownModel<N> + Send>` would do the job too, but would
+//! make the law non-`Copy`, put a heap pointer and an indirect call in every period, and need
+//! a clone-through-vtable for the controller's restart copy.) Each model's nominal model is
+//! its own (`fuzzyloop_plant::PlantModel::Nominal`), in the model's file.
 
 use crate::BuildError;
-use fuzzyloop_config::{Config, KnownModelKind, PlantModel};
-use fuzzyloop_control::{ControlError, KnownInertia, KnownModel, NoKnownModel};
-use fuzzyloop_plant::{ArmDynamics, ChainDynamics, CHAIN_DOF};
-use nalgebra::{SMatrix, SVector};
+use fuzzyloop_config::{KnownModelKind, PlantModel, ValidConfig};
+use fuzzyloop_control::{ControlError, KnownModel, NoKnownModel};
+use nalgebra::SVector;
 
-/// The nominal arm model as the controller's known part, n = 2:
-/// M̂(q) q̈_r + Ĉ(q, q̇) q̇_r + ĝ(q) = `ArmDynamics::model_torque` of the nominal parameters
-/// (the formulas live only in the plant crate), m1 = its `inertia_lower_bound`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct NominalArm {
-    /// The nominal parameters (the plant's, scaled by 1 + `controller.model_error`).
-    pub dynamics: ArmDynamics,
-    /// m1 of the nominal model, computed once.
-    inertia_lower_bound: f64,
-}
-
-impl NominalArm {
-    /// The known part of the arm with nominal parameters `dynamics`.
-    pub fn new(dynamics: ArmDynamics) -> Self {
-        Self {
-            dynamics,
-            inertia_lower_bound: dynamics.inertia_lower_bound(),
-        }
-    }
-}
-
-impl KnownModel<2> for NominalArm {
-    fn known_part(
-        &self,
-        q: &SVector<f64, 2>,
-        qdot: &SVector<f64, 2>,
-        qdot_r: &SVector<f64, 2>,
-        qddot_r: &SVector<f64, 2>,
-    ) -> SVector<f64, 2> {
-        self.dynamics.model_torque(q, qdot, qdot_r, qddot_r)
-    }
-
-    fn inertia_lower_bound(&self) -> f64 {
-        self.inertia_lower_bound
-    }
-
-    /// `ArmDynamics::validate`, reported as a non-positive `known_model` parameter.
-    fn validate(&self) -> Result<(), ControlError> {
-        match self.dynamics.validate() {
-            Ok(()) => Ok(()),
-            Err(e) => Err(ControlError::NotPositive {
-                name: "model_error",
-                value: e.value(),
-            }),
-        }
-    }
-}
-
-/// The nominal chain model as the controller's known part, n = 6: M̂ q̈_r + ĝ(q)
-/// (`ChainDynamics::model_torque`; C = 0), m1 = its `inertia_lower_bound`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct NominalChain {
-    /// The nominal parameters (the plant's, scaled by 1 + `controller.model_error`).
-    pub dynamics: ChainDynamics,
-    /// M̂, computed once (constant).
-    mass: SMatrix<f64, CHAIN_DOF, CHAIN_DOF>,
-    inertia_lower_bound: f64,
-}
-
-impl NominalChain {
-    /// The known part of the chain with nominal parameters `dynamics`.
-    pub fn new(dynamics: ChainDynamics) -> Self {
-        Self {
-            dynamics,
-            mass: dynamics.mass_matrix(),
-            inertia_lower_bound: dynamics.inertia_lower_bound(),
-        }
-    }
-
-    /// M̂ q̈_r + ĝ(q): `ChainDynamics::model_torque` with M̂ precomputed (same arithmetic).
-    #[inline]
-    fn torque(
-        &self,
-        q: &SVector<f64, CHAIN_DOF>,
-        qddot_r: &SVector<f64, CHAIN_DOF>,
-    ) -> SVector<f64, CHAIN_DOF> {
-        self.mass * qddot_r + self.dynamics.gravity(q)
-    }
-}
-
-/// The known model of the configured plant, for n = N.
-#[derive(Debug, Clone, Copy, PartialEq)]
-// By value on purpose (see the module doc): boxing the chain's M̂ would put a heap pointer in
-// the loop.
-#[allow(clippy::large_enum_variant)]
-pub enum KnownPart<const N: usize> {
-    /// The motor: M = diag(known inertia), known part M q̈_r (Sec. V).
-    Inertia(KnownInertia<N>),
-    /// The 2-link arm (only ever built with N = 2, see [`KnownPart::from_config`]).
-    Arm(NominalArm),
-    /// The 6-joint chain (only ever built with N = 6).
-    Chain(NominalChain),
-    /// `controller.known_model = "none"`: 0, with m1 from
-    /// `Config::unmodelled_inertia_lower_bound`.
-    None(NoKnownModel),
-}
-
+/// The first M entries of an N-vector as an M-vector. Only called where M = N (a variant is
+/// built only for its model's n, checked by `check_dof`), so the copy is exact.
 #[inline]
-fn to2<const N: usize>(v: &SVector<f64, N>) -> SVector<f64, 2> {
-    SVector::from([v[0], v[1]])
+fn resize<const N: usize, const M: usize>(v: &SVector<f64, N>) -> SVector<f64, M> {
+    SVector::from_fn(|i, _| v[i])
 }
 
-impl<const N: usize> KnownPart<N> {
-    /// The known model the config asks for, for a plant of n = N (checked).
-    pub fn from_config(cfg: &Config) -> Result<Self, BuildError> {
-        crate::check_dof::<N>(cfg)?;
-        if cfg.controller.known_model == KnownModelKind::None {
-            return Ok(Self::None(NoKnownModel {
-                inertia_lower_bound: cfg.unmodelled_inertia_lower_bound()?,
-            }));
+macro_rules! known_parts {
+    ($($table:ident : $var:ident => $ty:ty, $n:literal;)*) => {
+        /// The known model of the configured plant, for n = N: one variant per registered
+        /// model (holding that model's `Nominal`, of its own n), and `None`.
+        #[derive(Debug, Clone, Copy, PartialEq)]
+        // By value on purpose (see the module doc): boxing the chain's M̂ would put a heap
+        // pointer in the loop.
+        #[allow(clippy::large_enum_variant)]
+        pub enum KnownPart<const N: usize> {
+            $(
+                #[doc = concat!("The nominal model of `plant.", stringify!($table), "` (n = ", stringify!($n), ").")]
+                $var(<$ty as fuzzyloop_plant::PlantModel<$n>>::Nominal),
+            )*
+            /// `controller.known_model = "none"`: 0, with m1 from
+            /// `Config::unmodelled_inertia_lower_bound`.
+            None(NoKnownModel),
         }
-        Ok(match cfg.plant.model {
-            PlantModel::DcMotorLugre => Self::Inertia(cfg.known_model::<N>()?),
-            // check_dof made N = 2 here.
-            PlantModel::TwoLinkArm => Self::Arm(NominalArm::new(cfg.arm_known_dynamics()?)),
-            // check_dof made N = 6 here.
-            PlantModel::SerialChain => Self::Chain(NominalChain::new(cfg.chain_known_dynamics()?)),
-        })
-    }
-}
 
-impl<const N: usize> KnownModel<N> for KnownPart<N> {
-    #[inline]
-    fn known_part(
-        &self,
-        q: &SVector<f64, N>,
-        qdot: &SVector<f64, N>,
-        qdot_r: &SVector<f64, N>,
-        qddot_r: &SVector<f64, N>,
-    ) -> SVector<f64, N> {
-        match self {
-            Self::Inertia(m) => m.known_part(q, qdot, qdot_r, qddot_r),
-            Self::Arm(a) => {
-                // Constructed only for N = 2, so the indices 0, 1 exist and the copy is exact.
-                let t = a.known_part(&to2(q), &to2(qdot), &to2(qdot_r), &to2(qddot_r));
-                SVector::from_fn(|i, _| t[i])
+        impl<const N: usize> KnownPart<N> {
+            /// The known model the config asks for, for a plant of n = N (checked).
+            pub fn from_config(cfg: &ValidConfig) -> Result<Self, BuildError> {
+                crate::check_dof::<N>(cfg)?;
+                if cfg.controller.known_model == KnownModelKind::None {
+                    return Ok(Self::None(NoKnownModel {
+                        inertia_lower_bound: cfg.unmodelled_inertia_lower_bound()?,
+                    }));
+                }
+                let spec = cfg.nominal_spec();
+                let table = |e: fuzzyloop_params::ParamError| BuildError::Param(e.within("controller"));
+                Ok(match cfg.plant.model {
+                    $(
+                        PlantModel::$var => {
+                            let nominal = match &cfg.plant.$table {
+                                Some(p) => <$ty as fuzzyloop_plant::PlantModel<$n>>::nominal(p, &spec),
+                                None => <$ty as fuzzyloop_plant::PlantModel<$n>>::nominal(&Default::default(), &spec),
+                            };
+                            Self::$var(nominal.map_err(table)?)
+                        }
+                    )*
+                })
             }
-            Self::Chain(c) => {
-                // Constructed only for N = 6: the copies are exact.
-                let q6 = SVector::<f64, CHAIN_DOF>::from_fn(|i, _| q[i]);
-                let a6 = SVector::<f64, CHAIN_DOF>::from_fn(|i, _| qddot_r[i]);
-                let t = c.torque(&q6, &a6);
-                SVector::from_fn(|i, _| t[i])
+
+            /// n of the model this known part is for (N for `None`).
+            fn model_dof(&self) -> usize {
+                match self {
+                    $(Self::$var(_) => $n,)*
+                    Self::None(_) => N,
+                }
             }
-            Self::None(m) => m.known_part(q, qdot, qdot_r, qddot_r),
         }
-    }
 
-    fn inertia_lower_bound(&self) -> f64 {
-        match self {
-            Self::Inertia(m) => m.inertia_lower_bound(),
-            Self::Arm(a) => a.inertia_lower_bound(),
-            Self::Chain(c) => c.inertia_lower_bound,
-            Self::None(m) => KnownModel::<N>::inertia_lower_bound(m),
-        }
-    }
+        impl<const N: usize> KnownModel<N> for KnownPart<N> {
+            #[inline]
+            fn known_part(
+                &self,
+                q: &SVector<f64, N>,
+                qdot: &SVector<f64, N>,
+                qdot_r: &SVector<f64, N>,
+                qddot_r: &SVector<f64, N>,
+            ) -> SVector<f64, N> {
+                match self {
+                    $(
+                        // Built only for N = its n, so the copies are exact.
+                        Self::$var(k) => resize::<$n, N>(&k.known_part(
+                            &resize::<N, $n>(q),
+                            &resize::<N, $n>(qdot),
+                            &resize::<N, $n>(qdot_r),
+                            &resize::<N, $n>(qddot_r),
+                        )),
+                    )*
+                    Self::None(m) => m.known_part(q, qdot, qdot_r, qddot_r),
+                }
+            }
 
-    fn validate(&self) -> Result<(), ControlError> {
-        match self {
-            Self::Inertia(m) => m.validate(),
-            Self::Arm(a) => {
-                if N != 2 {
+            fn inertia_lower_bound(&self) -> f64 {
+                match self {
+                    $(Self::$var(k) => k.inertia_lower_bound(),)*
+                    Self::None(m) => KnownModel::<N>::inertia_lower_bound(m),
+                }
+            }
+
+            fn validate(&self) -> Result<(), ControlError> {
+                if self.model_dof() != N {
                     return Err(ControlError::NotPositive {
                         name: "known_model_dof",
                         value: N as f64,
                     });
                 }
-                a.validate()
-            }
-            Self::Chain(c) => {
-                if N != CHAIN_DOF {
-                    return Err(ControlError::NotPositive {
-                        name: "known_model_dof",
-                        value: N as f64,
-                    });
+                match self {
+                    $(Self::$var(k) => k.validate(),)*
+                    Self::None(m) => KnownModel::<N>::validate(m),
                 }
-                c.dynamics
-                    .validate()
-                    .map_err(|e| ControlError::NotPositive {
-                        name: "model_error",
-                        value: e.value(),
-                    })
             }
-            Self::None(m) => KnownModel::<N>::validate(m),
         }
-    }
+    };
 }
+
+fuzzyloop_config::plant_models!(known_parts);
 
 #[cfg(test)]
 mod tests {

@@ -15,7 +15,7 @@
 //! the one registry of plant models.
 //!
 //! ```
-//! use fuzzyloop_config::{Config, LawKind};
+//! use fuzzyloop_config::{LawKind, ValidConfig};
 //! use fuzzyloop_engine::{simulate_loop, MissSchedule};
 //! let mut cfg = Config::default();
 //! cfg.timing.duration = 1.0;
@@ -38,10 +38,12 @@ mod plant;
 mod wait;
 
 pub use controller::{
-    Answer, ControllerCore, ControllerCounters, ControllerNode, ControllerStep, Fls, Law,
-    Measurement, StateRefusal, RULE_CAPACITY,
+    Answer, ControllerCore, ControllerCounters, ControllerNode, ControllerStep, Law, Measurement,
+    StateRefusal, RULE_CAPACITY,
 };
-pub use known::{KnownPart, NominalArm, NominalChain};
+pub use fuzzyloop_control::Fls;
+pub use fuzzyloop_plant::{NominalArm, NominalChain};
+pub use known::KnownPart;
 pub use log::{
     log_header, log_header_with, log_segment_name, log_segment_number, log_segments, read_log,
     read_run_log, write_log_row, LogReadError, LogRow, MeasuredColumns, RunSummary,
@@ -55,7 +57,7 @@ pub use plant::{
 };
 pub use wait::{StateWait, WaitOutcome, WaitStrategy};
 
-use fuzzyloop_config::{Config, LawKind};
+use fuzzyloop_config::{LawKind, ValidConfig};
 
 /// Why a task could not be built from a config.
 #[derive(Debug, thiserror::Error)]
@@ -63,6 +65,9 @@ pub enum BuildError {
     /// The config breaks a rule.
     #[error(transparent)]
     Config(#[from] fuzzyloop_config::ConfigError),
+    /// A model's or a law's table breaks a rule (the key is the full key).
+    #[error("invalid config: `{}` = {}: {}", .0.key(), .0.value(), .0.rule())]
+    Param(fuzzyloop_params::ParamError),
     /// The plant model rejected its parameters.
     #[error("plant: {0}")]
     Plant(fuzzyloop_plant::PlantError),
@@ -98,7 +103,7 @@ pub enum BuildError {
 }
 
 /// Ts in whole ns, as the plant's clock ticks (t_k = t0 + k·Ts).
-pub fn period_ns(cfg: &Config) -> u64 {
+pub fn period_ns(cfg: &ValidConfig) -> u64 {
     (cfg.timing.period * 1e9).round() as u64
 }
 
@@ -121,12 +126,11 @@ pub struct LoopRun<const N: usize> {
 /// [`Loopback`] on a virtual clock, `law` in place of `controller.law`, commands lost where
 /// `schedule` says. Without losses this is the paper run of paper.md §5.
 pub fn simulate_loop<const N: usize>(
-    config: &Config,
+    config: &ValidConfig,
     law: LawKind,
     schedule: &MissSchedule,
 ) -> Result<LoopRun<N>, BuildError> {
-    let mut cfg = config.clone();
-    cfg.controller.law = law;
+    let cfg = config.with_law(law)?;
     let mut controller = ControllerNode::<N>::from_config(&cfg)?;
     let mut plant = PlantNode::<N>::from_config(&cfg)?;
     let periods = cfg.periods();

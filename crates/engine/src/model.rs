@@ -1,40 +1,23 @@
-//! Which plant model a config selects, and which n the code is instantiated for. This is
-//! the one registry: adding a plant model touches this file (and the plant crate), never the
-//! services, which only ask for "the configured plant of n = N".
+//! The configured plant model, built for the n the code is instantiated for. The models and
+//! their n come from the registry (`fuzzyloop_config::registry`); nothing here names one.
 
 use crate::BuildError;
-use fuzzyloop_config::{Config, PlantModel};
-use fuzzyloop_plant::{DcMotorLuGre, Plant, SerialChain, TwoLinkArm, CHAIN_DOF};
+use fuzzyloop_config::{PlantVisitor, ValidConfig};
+use fuzzyloop_plant::Plant;
+
+pub use fuzzyloop_config::{DofVisitor, SUPPORTED_DOF};
 
 /// The configured plant model behind one pointer (built once, before the loop; the loop
 /// calls it through a vtable and never allocates).
 pub type DynPlant<const N: usize> = Box<dyn Plant<N> + Send>;
 
-/// The numbers of degrees of freedom the engine, the samples and the services are built for.
-pub const SUPPORTED_DOF: &[usize] = &[1, 2, CHAIN_DOF];
-
-/// Code generic in n, run for the n a config asks for: `visit::<N>()` is called with N equal
-/// to the runtime n (see [`with_dof`]).
-pub trait DofVisitor {
-    /// What the visit returns.
-    type Output;
-    /// Run for n = N.
-    fn visit<const N: usize>(self) -> Self::Output;
-}
-
-/// Call `v.visit::<n>()`; an n the build does not support is an error naming the supported
-/// ones.
+/// Call `v.visit::<n>()`; an n no registered model has is an error naming the supported ones.
 pub fn with_dof<V: DofVisitor>(n: usize, v: V) -> Result<V::Output, BuildError> {
-    match n {
-        1 => Ok(v.visit::<1>()),
-        2 => Ok(v.visit::<2>()),
-        CHAIN_DOF => Ok(v.visit::<CHAIN_DOF>()),
-        _ => Err(BuildError::UnsupportedDof { dof: n }),
-    }
+    fuzzyloop_config::with_dof(n, v).ok_or(BuildError::UnsupportedDof { dof: n })
 }
 
 /// Fails unless the config's plant has n = N.
-pub(crate) fn check_dof<const N: usize>(cfg: &Config) -> Result<(), BuildError> {
+pub(crate) fn check_dof<const N: usize>(cfg: &ValidConfig) -> Result<(), BuildError> {
     if cfg.dof() == N {
         Ok(())
     } else {
@@ -45,8 +28,9 @@ pub(crate) fn check_dof<const N: usize>(cfg: &Config) -> Result<(), BuildError> 
     }
 }
 
-/// A model of n = M as a plant of n = N: Ok only when M = N (the check is a type-id
-/// comparison at build time, not in the loop).
+/// A model of n = M as a plant of n = N: Ok only when M = N. Rust cannot prove M = N to the
+/// type checker without a runtime check (no const-generic equality bound on stable), so this
+/// is a type-id comparison, once, when the plant is built; never in the loop.
 fn as_dof<const M: usize, const N: usize>(
     p: Box<dyn Plant<M> + Send>,
 ) -> Result<DynPlant<N>, BuildError> {
@@ -59,21 +43,21 @@ fn as_dof<const M: usize, const N: usize>(
         })
 }
 
-/// The plant model of a validated config, for n = N.
-pub fn build_plant<const N: usize>(cfg: &Config) -> Result<DynPlant<N>, BuildError> {
-    check_dof::<N>(cfg)?;
-    match cfg.plant.model {
-        PlantModel::DcMotorLugre => {
-            let motor = DcMotorLuGre::new(cfg.plant.motor_params()?).map_err(BuildError::Plant)?;
-            as_dof::<1, N>(Box::new(motor))
-        }
-        PlantModel::TwoLinkArm => {
-            let arm = TwoLinkArm::new(cfg.plant.arm_params()?).map_err(BuildError::Plant)?;
-            as_dof::<2, N>(Box::new(arm))
-        }
-        PlantModel::SerialChain => {
-            let chain = SerialChain::new(cfg.plant.chain_params()?).map_err(BuildError::Plant)?;
-            as_dof::<CHAIN_DOF, N>(Box::new(chain))
+/// The plant model of a validated config at its x(0), for n = N.
+pub fn build_plant<const N: usize>(cfg: &ValidConfig) -> Result<DynPlant<N>, BuildError> {
+    struct Build<'a, const N: usize>(&'a ValidConfig);
+    impl<const N: usize> PlantVisitor for Build<'_, N> {
+        type Output = Result<DynPlant<N>, BuildError>;
+        fn visit<const M: usize, P: fuzzyloop_plant::PlantModel<M>>(
+            self,
+            params: &P::Params,
+        ) -> Self::Output {
+            let initial = self.0.plant.initial_state::<M>()?;
+            let model = P::from_params(params, &initial)
+                .map_err(|e| BuildError::Param(e.within("plant")))?;
+            as_dof::<M, N>(Box::new(model))
         }
     }
+    check_dof::<N>(cfg)?;
+    cfg.plant.visit(Build::<N>(cfg))
 }

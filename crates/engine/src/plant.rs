@@ -11,7 +11,7 @@
 
 use crate::model::{build_plant, DynPlant};
 use crate::BuildError;
-use fuzzyloop_config::Config;
+use fuzzyloop_config::ValidConfig;
 use fuzzyloop_plant::hil::{Drive, Sensor};
 use fuzzyloop_plant::StepReport;
 use fuzzyloop_samples::{
@@ -299,7 +299,7 @@ pub struct PlantNode<const N: usize> {
 
 impl<const N: usize> PlantNode<N> {
     /// Build from a validated config whose plant has n = N.
-    pub fn from_config(cfg: &Config) -> Result<Self, BuildError> {
+    pub fn from_config(cfg: &ValidConfig) -> Result<Self, BuildError> {
         crate::check_dof::<N>(cfg)?;
         let drive_limit = cfg.plant.drive_limit::<N>()?;
         let drive = Drive::new(cfg.plant.drive_params()?, drive_limit, cfg.timing.period)

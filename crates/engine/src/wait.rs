@@ -10,7 +10,7 @@
 //!   window is bounded (≤ half the period, `fuzzyloop_config::bounds::SPIN_FRACTION`) so that a
 //!   spinning SCHED_FIFO thread leaves its CPU to the kernel's threads every period.
 
-use fuzzyloop_config::{Config, WaitMode};
+use fuzzyloop_config::{ValidConfig, WaitMode};
 
 /// The wait strategy of one side, from `rt.wait`, `rt.spin_window`, `rt.spin_lead`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -29,7 +29,7 @@ impl WaitStrategy {
     };
 
     /// From a validated config.
-    pub fn from_config(cfg: &Config) -> Self {
+    pub fn from_config(cfg: &ValidConfig) -> Self {
         match cfg.rt.wait {
             WaitMode::Event => Self::EVENT,
             WaitMode::Spin => Self {

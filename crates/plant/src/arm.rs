@@ -6,7 +6,10 @@
 //! stable equilibrium), and with `g = 0` the arm moves in a horizontal plane.
 
 use crate::lugre::guarded_rk4;
-use crate::{LuGre, Plant, PlantError, StepReport};
+use crate::{InitialState, LuGre, NominalSpec, Plant, PlantError, PlantModel, StepReport};
+use alloc::vec::Vec;
+use fuzzyloop_control::{ControlError, KnownModel};
+use fuzzyloop_params::ParamError;
 use nalgebra::{SMatrix, SVector};
 
 /// The rigid-body model of a 2-link planar arm: M(q), C(q, q̇), g(q) and the energy in closed
@@ -1239,5 +1242,276 @@ mod tests {
             }
         );
         assert_eq!(pos.joint(), None);
+    }
+}
+
+/// Friction kind of one joint's table (`kind` of `[[plant.arm.friction]]`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FrictionKind {
+    /// LuGre (5.2)–(5.4): `sigma0`, `sigma1`, `sigma2`, `coulomb`, `stiction`,
+    /// `stribeck_velocity`.
+    Lugre,
+    /// F = viscous·q̇ + coulomb·sgn(q̇): `viscous`, `coulomb`.
+    ViscousCoulomb,
+}
+
+/// One joint's friction as a table (one `[[plant.<model>.friction]]` per joint). The keys a
+/// kind does not use are ignored; defaults are the motor's LuGre ([`JointFriction::default`])
+/// and viscous = 0.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct JointFrictionConfig {
+    /// lugre | viscous_coulomb.
+    pub kind: FrictionKind,
+    /// σ0 [Nm/rad] (LuGre).
+    pub sigma0: f64,
+    /// σ1 [Nm·s/rad] (LuGre).
+    pub sigma1: f64,
+    /// σ2 [Nm·s/rad] (LuGre).
+    pub sigma2: f64,
+    /// Fc [Nm] (both kinds).
+    pub coulomb: f64,
+    /// Fs [Nm] (LuGre).
+    pub stiction: f64,
+    /// vs [rad/s] (LuGre).
+    pub stribeck_velocity: f64,
+    /// Viscous coefficient [Nm·s/rad] (viscous_coulomb).
+    pub viscous: f64,
+}
+
+impl Default for JointFrictionConfig {
+    fn default() -> Self {
+        Self::from_friction(&JointFriction::default())
+    }
+}
+
+impl JointFrictionConfig {
+    /// The table of a joint friction.
+    pub fn from_friction(f: &JointFriction) -> Self {
+        let l = LuGre::default();
+        match *f {
+            JointFriction::LuGre(l) => Self {
+                kind: FrictionKind::Lugre,
+                sigma0: l.sigma0,
+                sigma1: l.sigma1,
+                sigma2: l.sigma2,
+                coulomb: l.coulomb,
+                stiction: l.stiction,
+                stribeck_velocity: l.stribeck_velocity,
+                viscous: 0.0,
+            },
+            JointFriction::ViscousCoulomb { viscous, coulomb } => Self {
+                kind: FrictionKind::ViscousCoulomb,
+                sigma0: l.sigma0,
+                sigma1: l.sigma1,
+                sigma2: l.sigma2,
+                coulomb,
+                stiction: l.stiction,
+                stribeck_velocity: l.stribeck_velocity,
+                viscous,
+            },
+        }
+    }
+
+    /// The joint friction of this table (checked by the model's `validate`).
+    pub fn friction(&self) -> JointFriction {
+        match self.kind {
+            FrictionKind::Lugre => JointFriction::LuGre(LuGre {
+                sigma0: self.sigma0,
+                sigma1: self.sigma1,
+                sigma2: self.sigma2,
+                coulomb: self.coulomb,
+                stiction: self.stiction,
+                stribeck_velocity: self.stribeck_velocity,
+            }),
+            FrictionKind::ViscousCoulomb => JointFriction::ViscousCoulomb {
+                viscous: self.viscous,
+                coulomb: self.coulomb,
+            },
+        }
+    }
+}
+
+/// One friction table per joint of an N-joint model, checked for their number.
+pub(crate) fn joint_frictions<const N: usize>(
+    key: &str,
+    tables: &[JointFrictionConfig],
+) -> Result<[JointFriction; N], ParamError> {
+    if tables.len() != N {
+        return Err(ParamError::new(
+            key,
+            tables,
+            alloc::format!(
+                "needs one table per joint: the plant has n = {N}, {} given",
+                tables.len()
+            ),
+        ));
+    }
+    Ok(core::array::from_fn(|j| tables[j].friction()))
+}
+
+/// The 2-link arm's table `[plant.arm]` (`plant.model = "two_link_arm"`). Defaults:
+/// [`ArmParams::default`] (the Pelican arm, LuGre at both joints).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ArmConfig {
+    /// Link masses mᵢ [kg].
+    pub mass: Vec<f64>,
+    /// Link lengths lᵢ [m].
+    pub length: Vec<f64>,
+    /// Distance from joint i to the centre of mass of link i, lcᵢ [m].
+    pub com_distance: Vec<f64>,
+    /// Link inertias about their centres of mass Iᵢ [kg·m²].
+    pub inertia: Vec<f64>,
+    /// g [m/s²] (0 = a horizontal arm).
+    pub gravity: f64,
+    /// One friction table per joint.
+    pub friction: Vec<JointFrictionConfig>,
+}
+
+impl Default for ArmConfig {
+    fn default() -> Self {
+        let p = ArmParams::default();
+        let d = p.dynamics;
+        Self {
+            mass: d.mass.to_vec(),
+            length: d.length.to_vec(),
+            com_distance: d.com_distance.to_vec(),
+            inertia: d.inertia.to_vec(),
+            gravity: d.g,
+            friction: p
+                .friction
+                .iter()
+                .map(JointFrictionConfig::from_friction)
+                .collect(),
+        }
+    }
+}
+
+impl ArmConfig {
+    /// The arm's parameters at x(0), checked by [`ArmParams::validate`]; an error names the
+    /// key relative to `[plant]` (`arm.mass[1]`, `arm.friction[0].stiction`, …).
+    pub fn params(&self, initial: &InitialState<2>) -> Result<ArmParams, ParamError> {
+        use fuzzyloop_params::per_joint;
+        let p = ArmParams {
+            dynamics: ArmDynamics {
+                mass: per_joint("arm.mass", &self.mass)?,
+                length: per_joint("arm.length", &self.length)?,
+                com_distance: per_joint("arm.com_distance", &self.com_distance)?,
+                inertia: per_joint("arm.inertia", &self.inertia)?,
+                g: self.gravity,
+            },
+            friction: joint_frictions("arm.friction", &self.friction)?,
+            initial: crate::model::initial_state_array(initial),
+        };
+        p.validate().map_err(arm_param_error)?;
+        Ok(p)
+    }
+}
+
+/// An arm parameter under its `[plant]` key.
+fn arm_param_error(e: PlantError) -> ParamError {
+    crate::model::plant_param_error(e, |name, j| {
+        let j = j.unwrap_or(0);
+        match name {
+            "gravity" => "arm.gravity".into(),
+            "inertia_lower_bound" | "inertia_upper_bound" => "arm.inertia".into(),
+            name @ ("mass" | "length" | "com_distance" | "inertia") => {
+                alloc::format!("arm.{name}[{j}]")
+            }
+            name => alloc::format!("arm.friction[{j}].{name}"),
+        }
+    })
+}
+
+/// The nominal arm model as the controller's known part, n = 2:
+/// M̂(q) q̈_r + Ĉ(q, q̇) q̇_r + ĝ(q) = [`ArmDynamics::model_torque`] of the nominal parameters,
+/// m1 = their `inertia_lower_bound`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NominalArm {
+    /// The nominal parameters (the plant's, scaled by 1 + `controller.model_error`).
+    pub dynamics: ArmDynamics,
+    /// m1 of the nominal model, computed once.
+    inertia_lower_bound: f64,
+}
+
+impl NominalArm {
+    /// The known part of the arm with nominal parameters `dynamics`.
+    pub fn new(dynamics: ArmDynamics) -> Self {
+        Self {
+            dynamics,
+            inertia_lower_bound: dynamics.inertia_lower_bound(),
+        }
+    }
+}
+
+impl KnownModel<2> for NominalArm {
+    fn known_part(
+        &self,
+        q: &SVector<f64, 2>,
+        qdot: &SVector<f64, 2>,
+        qdot_r: &SVector<f64, 2>,
+        qddot_r: &SVector<f64, 2>,
+    ) -> SVector<f64, 2> {
+        self.dynamics.model_torque(q, qdot, qdot_r, qddot_r)
+    }
+
+    fn inertia_lower_bound(&self) -> f64 {
+        self.inertia_lower_bound
+    }
+
+    /// `ArmDynamics::validate`, reported as a non-positive `known_model` parameter.
+    fn validate(&self) -> Result<(), ControlError> {
+        match self.dynamics.validate() {
+            Ok(()) => Ok(()),
+            Err(e) => Err(ControlError::NotPositive {
+                name: "model_error",
+                value: e.value(),
+            }),
+        }
+    }
+}
+
+impl PlantModel<2> for TwoLinkArm {
+    const NAME: &'static str = "two_link_arm";
+    const TABLE: &'static str = "arm";
+    const DESCRIPTION: &'static str =
+        "2-link planar arm (Pelican parameters), LuGre or viscous+Coulomb friction per joint (docs/arm.md)";
+    const STATE: &'static [&'static str] = &["q", "qdot", "z"];
+    type Params = ArmConfig;
+    type Nominal = NominalArm;
+
+    fn validate(params: &ArmConfig) -> Result<(), ParamError> {
+        params.params(&InitialState::at_rest()).map(|_| ())
+    }
+
+    fn from_params(params: &ArmConfig, initial: &InitialState<2>) -> Result<Self, ParamError> {
+        Self::new(params.params(initial)?).map_err(arm_param_error)
+    }
+
+    /// The plant's arm with every mass and inertia times 1 + `controller.model_error`.
+    fn nominal(params: &ArmConfig, spec: &NominalSpec<'_>) -> Result<NominalArm, ParamError> {
+        crate::model::no_known_inertia(spec, "arm")?;
+        let e = crate::model::model_error(spec)?;
+        let d = params
+            .params(&InitialState::at_rest())?
+            .dynamics
+            .scaled(1.0 + e);
+        d.validate().map_err(|err| {
+            ParamError::new(
+                "model_error",
+                e,
+                alloc::format!("the scaled nominal arm model is invalid: {err}"),
+            )
+        })?;
+        Ok(NominalArm::new(d))
+    }
+
+    fn inertia_lower_bound_of(params: &ArmConfig) -> f64 {
+        params
+            .params(&InitialState::at_rest())
+            .map(|p| p.dynamics.inertia_lower_bound())
+            .unwrap_or(f64::NAN)
     }
 }

@@ -10,9 +10,12 @@
 //!   (the gravity of a planar chain hanging down): gⱼ = Σ_{i ≥ j} Gᵢ sin θᵢ, coupled through
 //!   the absolute angles. q = 0 is a stable rest state.
 
-use crate::arm::JointFriction;
+use crate::arm::{joint_frictions, JointFriction, JointFrictionConfig};
 use crate::lugre::guarded_rk4;
-use crate::{Plant, PlantError, StepReport};
+use crate::{InitialState, NominalSpec, Plant, PlantError, PlantModel, StepReport};
+use alloc::vec::Vec;
+use fuzzyloop_control::{ControlError, KnownModel};
+use fuzzyloop_params::ParamError;
 use nalgebra::{SMatrix, SVector};
 
 /// Degrees of freedom of [`SerialChain`].
@@ -464,5 +467,174 @@ mod tests {
         p.initial[2 * N + 5] = f64::NAN;
         let e = p.validate().unwrap_err();
         assert_eq!((e.parameter(), e.joint()), ("z0", Some(5)));
+    }
+}
+
+/// The chain's table `[plant.chain]` (`plant.model = "serial_chain"`). Defaults:
+/// [`ChainParams::default`].
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ChainConfig {
+    /// Diagonal inertias Dᵢ [kg·m²], one per joint.
+    pub inertia: Vec<f64>,
+    /// ρ of the coupling K_ij = ρ^|i−j| (0 ≤ ρ < 1).
+    pub coupling: f64,
+    /// Gravity torque amplitudes Gᵢ [Nm], one per joint.
+    pub gravity_torque: Vec<f64>,
+    /// One friction table per joint.
+    pub friction: Vec<JointFrictionConfig>,
+}
+
+impl Default for ChainConfig {
+    fn default() -> Self {
+        let p = ChainParams::default();
+        let d = p.dynamics;
+        Self {
+            inertia: d.inertia.to_vec(),
+            coupling: d.coupling,
+            gravity_torque: d.gravity_torque.to_vec(),
+            friction: p
+                .friction
+                .iter()
+                .map(JointFrictionConfig::from_friction)
+                .collect(),
+        }
+    }
+}
+
+impl ChainConfig {
+    /// The chain's parameters at x(0), checked by [`ChainParams::validate`]; an error names
+    /// the key relative to `[plant]` (`chain.inertia[4]`, `chain.friction[2].stiction`, …).
+    pub fn params(&self, initial: &InitialState<N>) -> Result<ChainParams, ParamError> {
+        use fuzzyloop_params::per_joint;
+        let p = ChainParams {
+            dynamics: ChainDynamics {
+                inertia: per_joint("chain.inertia", &self.inertia)?,
+                coupling: self.coupling,
+                gravity_torque: per_joint("chain.gravity_torque", &self.gravity_torque)?,
+            },
+            friction: joint_frictions("chain.friction", &self.friction)?,
+            initial: crate::model::initial_state_array(initial),
+        };
+        p.validate().map_err(chain_param_error)?;
+        Ok(p)
+    }
+}
+
+/// A chain parameter under its `[plant]` key.
+fn chain_param_error(e: PlantError) -> ParamError {
+    if let PlantError::Negative {
+        name: "coupling",
+        value,
+        ..
+    } = e
+    {
+        return ParamError::new(
+            "chain.coupling",
+            value,
+            "must be finite, >= 0 and < 1 (M positive definite)",
+        );
+    }
+    crate::model::plant_param_error(e, |name, j| {
+        let j = j.unwrap_or(0);
+        match name {
+            "coupling" => "chain.coupling".into(),
+            "inertia_lower_bound" => "chain.inertia".into(),
+            name @ ("inertia" | "gravity_torque") => alloc::format!("chain.{name}[{j}]"),
+            name => alloc::format!("chain.friction[{j}].{name}"),
+        }
+    })
+}
+
+/// The nominal chain model as the controller's known part, n = 6: M̂ q̈_r + ĝ(q)
+/// ([`ChainDynamics::model_torque`]; C = 0), m1 = its `inertia_lower_bound`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NominalChain {
+    /// The nominal parameters (the plant's, scaled by 1 + `controller.model_error`).
+    pub dynamics: ChainDynamics,
+    /// M̂, computed once (constant).
+    mass: SMatrix<f64, N, N>,
+    inertia_lower_bound: f64,
+}
+
+impl NominalChain {
+    /// The known part of the chain with nominal parameters `dynamics`.
+    pub fn new(dynamics: ChainDynamics) -> Self {
+        Self {
+            dynamics,
+            mass: dynamics.mass_matrix(),
+            inertia_lower_bound: dynamics.inertia_lower_bound(),
+        }
+    }
+}
+
+impl KnownModel<N> for NominalChain {
+    /// M̂ q̈_r + ĝ(q): `ChainDynamics::model_torque` with M̂ precomputed (same arithmetic).
+    #[inline]
+    fn known_part(
+        &self,
+        q: &SVector<f64, N>,
+        _qdot: &SVector<f64, N>,
+        _qdot_r: &SVector<f64, N>,
+        qddot_r: &SVector<f64, N>,
+    ) -> SVector<f64, N> {
+        self.mass * qddot_r + self.dynamics.gravity(q)
+    }
+
+    fn inertia_lower_bound(&self) -> f64 {
+        self.inertia_lower_bound
+    }
+
+    fn validate(&self) -> Result<(), ControlError> {
+        match self.dynamics.validate() {
+            Ok(()) => Ok(()),
+            Err(e) => Err(ControlError::NotPositive {
+                name: "model_error",
+                value: e.value(),
+            }),
+        }
+    }
+}
+
+impl PlantModel<N> for SerialChain {
+    const NAME: &'static str = "serial_chain";
+    const TABLE: &'static str = "chain";
+    const DESCRIPTION: &'static str =
+        "synthetic 6-joint chain with constant coupled inertia and gravity (docs/arm.md)";
+    const STATE: &'static [&'static str] = &["q", "qdot", "z"];
+    type Params = ChainConfig;
+    type Nominal = NominalChain;
+
+    fn validate(params: &ChainConfig) -> Result<(), ParamError> {
+        params.params(&InitialState::at_rest()).map(|_| ())
+    }
+
+    fn from_params(params: &ChainConfig, initial: &InitialState<N>) -> Result<Self, ParamError> {
+        Self::new(params.params(initial)?).map_err(chain_param_error)
+    }
+
+    /// The plant's chain with every inertia and gravity torque times 1 + `controller.model_error`.
+    fn nominal(params: &ChainConfig, spec: &NominalSpec<'_>) -> Result<NominalChain, ParamError> {
+        crate::model::no_known_inertia(spec, "chain")?;
+        let e = crate::model::model_error(spec)?;
+        let d = params
+            .params(&InitialState::at_rest())?
+            .dynamics
+            .scaled(1.0 + e);
+        d.validate().map_err(|err| {
+            ParamError::new(
+                "model_error",
+                e,
+                alloc::format!("the scaled nominal chain model is invalid: {err}"),
+            )
+        })?;
+        Ok(NominalChain::new(d))
+    }
+
+    fn inertia_lower_bound_of(params: &ChainConfig) -> f64 {
+        params
+            .params(&InitialState::at_rest())
+            .map(|p| p.dynamics.inertia_lower_bound())
+            .unwrap_or(f64::NAN)
     }
 }

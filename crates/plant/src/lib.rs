@@ -16,18 +16,25 @@
 //! assert!(motor.position()[0].abs() < 1e-2);
 //! ```
 #![no_std]
+// Parameter tables (their Vec fields) are built when a config is checked, never in a period.
+extern crate alloc;
 
 mod arm;
 mod chain;
 pub mod hil;
 mod lugre;
+pub mod model;
 mod rk4;
 
-pub use arm::{ArmDynamics, ArmParams, JointFriction, TwoLinkArm};
-pub use chain::{ChainDynamics, ChainParams, SerialChain, CHAIN_DOF};
+pub use arm::{
+    ArmConfig, ArmDynamics, ArmParams, FrictionKind, JointFriction, JointFrictionConfig,
+    NominalArm, TwoLinkArm,
+};
+pub use chain::{ChainConfig, ChainDynamics, ChainParams, NominalChain, SerialChain, CHAIN_DOF};
 pub use lugre::{
     validate_drive_limit, DcMotorLuGre, LuGre, MotorParams, PlantError, DEFAULT_DRIVE_LIMIT,
 };
+pub use model::{InitialState, NominalSpec, PlantModel};
 pub use rk4::rk4_step;
 
 use nalgebra::SVector;

@@ -164,8 +164,10 @@ pub fn validate_drive_limit(limit: &[f64]) -> Result<(), PlantError> {
     Ok(())
 }
 
-/// LuGre friction model, eqs. (5.2)–(5.4).
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// LuGre friction model, eqs. (5.2)–(5.4). As a table (`[plant.motor.friction]`, a joint of
+/// `[[plant.arm.friction]]`): absent keys take the Sec. V motor's values.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct LuGre {
     /// σ0, bristle stiffness [Nm/rad].
     pub sigma0: f64,
@@ -264,14 +266,18 @@ impl LuGre {
     }
 }
 
-/// Parameters of the Sec. V DC servo (paper.md §5 table).
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Parameters of the Sec. V DC servo (paper.md §5 table); as the table `[plant.motor]`
+/// (`inertia`, `[plant.motor.friction]`), absent keys the paper's values.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct MotorParams {
     /// J, inertia [kg·m²].
     pub inertia: f64,
     /// The LuGre friction.
     pub friction: LuGre,
-    /// q(0) [rad], q̇(0) [rad/s], z(0) [rad].
+    /// q(0) [rad], q̇(0) [rad/s], z(0) [rad]: not part of the table (the run's x(0) is
+    /// `plant.initial_*`, common to every model).
+    #[serde(skip)]
     pub initial: [f64; 3],
 }
 
@@ -655,4 +661,78 @@ mod tests {
         assert_eq!(substep_count(0.0, 10, 5), (5, true));
         assert_eq!(substep_count(0.0, 10, 0), (1, true));
     }
+}
+
+impl crate::PlantModel<1> for DcMotorLuGre {
+    const NAME: &'static str = "dc_motor_lugre";
+    const TABLE: &'static str = "motor";
+    const DESCRIPTION: &'static str =
+        "DC motor with gearbox and LuGre friction, eqs. (5.1)-(5.4): the paper's Sec. V example";
+    const STATE: &'static [&'static str] = &["q", "qdot", "z"];
+    type Params = MotorParams;
+    type Nominal = fuzzyloop_control::KnownInertia<1>;
+
+    fn validate(params: &MotorParams) -> Result<(), fuzzyloop_params::ParamError> {
+        let p = MotorParams {
+            initial: [0.0; 3],
+            ..*params
+        };
+        p.validate().map_err(motor_param_error)
+    }
+
+    fn from_params(
+        params: &MotorParams,
+        initial: &crate::InitialState<1>,
+    ) -> Result<Self, fuzzyloop_params::ParamError> {
+        Self::new(MotorParams {
+            initial: crate::model::initial_state_array(initial),
+            ..*params
+        })
+        .map_err(motor_param_error)
+    }
+
+    /// M = diag(`controller.known_inertia`), or the plant's J when absent (Sec. V).
+    fn nominal(
+        params: &MotorParams,
+        spec: &crate::NominalSpec<'_>,
+    ) -> Result<Self::Nominal, fuzzyloop_params::ParamError> {
+        use fuzzyloop_control::KnownModel;
+        if let Some(e) = spec.model_error {
+            return Err(fuzzyloop_params::ParamError::new(
+                "model_error",
+                e,
+                "only for plant models other than \"dc_motor_lugre\"; the motor's known model is controller.known_inertia",
+            ));
+        }
+        let inertia = match spec.known_inertia {
+            Some(v) => fuzzyloop_params::per_joint::<1>("known_inertia", v)?,
+            None => [params.inertia],
+        };
+        let model = fuzzyloop_control::KnownInertia::new(SVector::from(inertia));
+        model.validate().map_err(|_| match spec.known_inertia {
+            Some(_) => fuzzyloop_params::ParamError::new(
+                "known_inertia[0]",
+                inertia[0],
+                fuzzyloop_params::RULE_POSITIVE,
+            ),
+            None => fuzzyloop_params::ParamError::absolute(
+                "plant.motor.inertia",
+                inertia[0],
+                fuzzyloop_params::RULE_POSITIVE,
+            ),
+        })?;
+        Ok(model)
+    }
+
+    fn inertia_lower_bound_of(params: &MotorParams) -> f64 {
+        params.inertia
+    }
+}
+
+/// A motor parameter under its `[plant]` key: `motor.inertia`, `motor.friction.<name>`.
+fn motor_param_error(e: PlantError) -> fuzzyloop_params::ParamError {
+    crate::model::plant_param_error(e, |name, _| match name {
+        "inertia" => "motor.inertia".into(),
+        name => alloc::format!("motor.friction.{name}"),
+    })
 }
