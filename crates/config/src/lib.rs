@@ -123,6 +123,12 @@ impl Config {
         Ok(cfg)
     }
 
+    /// Validate (the selected tables made explicit first) into a [`ValidConfig`], dropping
+    /// the warnings.
+    pub fn validated(self) -> Result<ValidConfig, ConfigError> {
+        Ok(ValidConfig::new(self)?.0)
+    }
+
     /// Make the selected model's and law's tables explicit: an arm config without
     /// `[plant.arm]` gets the arm's defaults, so that `config print` shows the arm's
     /// parameters and printing and parsing back round-trips.

@@ -1,27 +1,57 @@
-
 use super::*;
+use fuzzyloop_control::family::gains_from;
+use fuzzyloop_control::velocity::{VelocityEstimation, DEFAULT_ALPHA, DEFAULT_BETA};
+use fuzzyloop_control::{BaselineParams, BoundEstimation, EstimatorParams, Gains, RobustParams};
+use fuzzyloop_fls::Rule;
+use fuzzyloop_plant::hil::DriveParams;
+use fuzzyloop_plant::{
+    ArmParams, ChainDynamics, ChainParams, DcMotorLuGre, JointFriction, MotorParams, SerialChain,
+    TwoLinkArm, DEFAULT_DRIVE_LIMIT,
+};
+use fuzzyloop_trajectory::{FilterPoles, Reference};
 
 fn err_of(toml_text: &str) -> String {
     Config::from_toml_str(toml_text).unwrap_err().to_string()
 }
 
+/// The paper run with the selected model's and law's tables made explicit, as a file without
+/// keys is read (`Config::default()` leaves them absent: their defaults).
+fn paper() -> Config {
+    let mut c = Config::default();
+    c.fill_model_defaults();
+    c
+}
+
+/// The robust law's table of a config whose tables were filled in.
+fn robust(c: &Config) -> &RobustParams {
+    c.controller
+        .robust
+        .as_ref()
+        .expect("[controller.robust] filled in for the selected law")
+}
+
+fn robust_mut(c: &mut Config) -> &mut RobustParams {
+    c.controller
+        .robust
+        .as_mut()
+        .expect("[controller.robust] filled in for the selected law")
+}
+
 #[test]
 fn defaults_are_paper_md() {
-    let c = Config::default();
+    let c = paper();
+    // An empty file is the paper run.
+    assert_eq!(Config::from_toml_str("").unwrap(), c);
     assert_eq!(
         (c.timing.period, c.timing.duration, c.timing.substeps),
         (1e-3, 10.0, 10)
     );
-    assert_eq!((c.controller.lambda[0], c.controller.k[0]), (20.0, 0.1));
-    assert_eq!(
-        (
-            c.controller.gamma1,
-            c.controller.sigma1,
-            c.controller.delta1
-        ),
-        (2.0, 0.1, 0.1)
-    );
-    assert_eq!(c.controller.fls.nominal_weights, vec![vec![0.1, -0.1]]);
+    let r = robust(&c);
+    assert_eq!((r.lambda[0], r.k[0]), (20.0, 0.1));
+    assert_eq!((r.gamma1, r.sigma1, r.delta1), (2.0, 0.1, 0.1));
+    assert_eq!(r.fls.nominal_weights, vec![vec![0.1, -0.1]]);
+    let m = c.plant.motor.as_ref().unwrap();
+    assert_eq!((m.inertia, m.friction.stiction), (0.0023, 0.34));
     assert_eq!(
         (
             c.trajectory.a,
@@ -31,14 +61,29 @@ fn defaults_are_paper_md() {
         (5.0, 20.0, JointValues::All(0.2))
     );
     assert_eq!(c.validate().unwrap(), vec![]);
+    // Absent tables are their defaults: valid too.
+    assert_eq!(Config::default().validate().unwrap(), vec![]);
     assert_eq!(c.periods(), 10_000);
+}
+
+/// `ValidConfig::default()` is valid by construction because this holds.
+#[test]
+fn defaults_are_valid() {
+    let (v, w) = ValidConfig::new(Config::default()).unwrap();
+    assert_eq!(w, vec![]);
+    assert_eq!(v, ValidConfig::default());
+    assert_eq!(ValidConfig::default().validate().unwrap(), vec![]);
+    assert_eq!(
+        Config::default().validated().unwrap(),
+        ValidConfig::default()
+    );
 }
 
 #[test]
 fn round_trips_through_toml() {
-    let mut c = Config::default();
-    c.controller.k = vec![0.123456789012345];
-    c.plant.sigma2 = 1.0 / 3.0;
+    let mut c = paper();
+    robust_mut(&mut c).k = vec![0.123456789012345];
+    c.plant.motor.as_mut().unwrap().friction.sigma2 = 1.0 / 3.0;
     let back = Config::from_toml_str(&c.to_toml_string()).unwrap();
     assert_eq!(back, c);
 }
@@ -46,14 +91,35 @@ fn round_trips_through_toml() {
 #[test]
 fn each_invalid_value_names_its_key() {
     let cases = [
-        ("[controller]\nlambda = [-20.0]", "controller.lambda[0]"),
-        ("[controller]\nk = [0.0]", "controller.k[0]"),
-        ("[controller]\ngamma1 = -2.0", "controller.gamma1"),
-        ("[controller]\ngamma2 = 0.0", "controller.gamma2"),
-        ("[controller]\nsigma1 = 0.0", "controller.sigma1"),
-        ("[controller]\nsigma2 = -0.1", "controller.sigma2"),
-        ("[controller]\ndelta1 = 0.0", "controller.delta1"),
-        ("[controller]\ndelta2 = -1.0", "controller.delta2"),
+        (
+            "[controller.robust]\nlambda = [-20.0]",
+            "controller.robust.lambda[0]",
+        ),
+        ("[controller.robust]\nk = [0.0]", "controller.robust.k[0]"),
+        (
+            "[controller.robust]\ngamma1 = -2.0",
+            "controller.robust.gamma1",
+        ),
+        (
+            "[controller.robust]\ngamma2 = 0.0",
+            "controller.robust.gamma2",
+        ),
+        (
+            "[controller.robust]\nsigma1 = 0.0",
+            "controller.robust.sigma1",
+        ),
+        (
+            "[controller.robust]\nsigma2 = -0.1",
+            "controller.robust.sigma2",
+        ),
+        (
+            "[controller.robust]\ndelta1 = 0.0",
+            "controller.robust.delta1",
+        ),
+        (
+            "[controller.robust]\ndelta2 = -1.0",
+            "controller.robust.delta2",
+        ),
         ("[timing]\nperiod = 0.0", "timing.period"),
         ("[timing]\nsubsteps = 0", "timing.substeps"),
         // The issue 14 probes: keys that set time or work in the real-time path.
@@ -75,22 +141,28 @@ fn each_invalid_value_names_its_key() {
             "trajectory.amplitude[0]",
         ),
         ("[trajectory]\noffset = [-1e5]", "trajectory.offset[0]"),
-        ("[plant]\ninertia = nan", "plant.inertia"),
-        ("[plant]\nsigma0 = inf", "plant.sigma0"),
-        ("[controller]\nrho0 = nan", "controller.rho0"),
+        ("[plant.motor]\ninertia = nan", "plant.motor.inertia"),
+        (
+            "[plant.motor.friction]\nsigma0 = inf",
+            "plant.motor.friction.sigma0",
+        ),
+        ("[controller.robust]\nrho0 = nan", "controller.robust.rho0"),
         ("[trajectory]\namplitude = [inf]", "trajectory.amplitude[0]"),
         (
-            "[controller.fls]\nnominal_weights = [[0.1, nan]]",
-            "controller.fls.nominal_weights[0][1]",
-        ),
-        ("[controller]\nlambda = [20.0, 20.0]", "controller.lambda"),
-        (
-            "[controller.fls]\nnominal_weights = [[0.1, -0.1, 0.0]]",
-            "controller.fls.nominal_weights[0]",
+            "[controller.robust.fls]\nnominal_weights = [[0.1, nan]]",
+            "controller.robust.fls.nominal_weights[0][1]",
         ),
         (
-            "[controller.fls]\nwidths = [[0.05]]",
-            "controller.fls.widths",
+            "[controller.robust]\nlambda = [20.0, 20.0]",
+            "controller.robust.lambda",
+        ),
+        (
+            "[controller.robust.fls]\nnominal_weights = [[0.1, -0.1, 0.0]]",
+            "controller.robust.fls.nominal_weights[0]",
+        ),
+        (
+            "[controller.robust.fls]\nwidths = [[0.05]]",
+            "controller.robust.fls.widths",
         ),
         (
             "[plant]\ninitial_position = [0.0, 1.0]",
@@ -98,8 +170,14 @@ fn each_invalid_value_names_its_key() {
         ),
         ("[ipc]\ninstance = \"a/b\"", "ipc.instance"),
         // Rules that live in the domain crates, mapped to their keys.
-        ("[plant]\nstiction = 0.1", "plant.stiction"),
-        ("[plant]\nsigma1 = -1.0", "plant.sigma1"),
+        (
+            "[plant.motor.friction]\nstiction = 0.1",
+            "plant.motor.friction.stiction",
+        ),
+        (
+            "[plant.motor.friction]\nsigma1 = -1.0",
+            "plant.motor.friction.sigma1",
+        ),
         (
             "[plant]\ninitial_velocity = [nan]",
             "plant.initial_velocity[0]",
@@ -113,19 +191,25 @@ fn each_invalid_value_names_its_key() {
             "[controller]\nknown_inertia = [-1.0]",
             "controller.known_inertia[0]",
         ),
-        ("[controller]\nrho_w = -1.0", "controller.rho_w"),
-        ("[controller]\neps_n = nan", "controller.eps_n"),
         (
-            "[controller.fls]\nwidths = [[0.05], [0.0]]",
-            "controller.fls.widths[1][0]",
+            "[controller.robust]\nrho_w = -1.0",
+            "controller.robust.rho_w",
         ),
         (
-            "[controller.fls]\ncentres = [[nan], [0.05]]",
-            "controller.fls.centres[0][0]",
+            "[controller.robust]\neps_n = nan",
+            "controller.robust.eps_n",
         ),
         (
-            "[controller.fls]\ncentres = []\nwidths = []\nnominal_weights = [[]]",
-            "controller.fls.centres",
+            "[controller.robust.fls]\nwidths = [[0.05], [0.0]]",
+            "controller.robust.fls.widths[1][0]",
+        ),
+        (
+            "[controller.robust.fls]\ncentres = [[nan], [0.05]]",
+            "controller.robust.fls.centres[0][0]",
+        ),
+        (
+            "[controller.robust.fls]\ncentres = []\nwidths = []\nnominal_weights = [[]]",
+            "controller.robust.fls.centres",
         ),
         ("[trajectory]\na = 0.0", "trajectory.a"),
         ("[trajectory]\nb = nan", "trajectory.b"),
@@ -143,6 +227,20 @@ fn each_invalid_value_names_its_key() {
         ("[plant]\ndrive_limit = [-5.0]", "plant.drive_limit[0]"),
         ("[plant]\ndrive_limit = [5.0, 5.0]", "plant.drive_limit"),
         ("[controller]\nmax_catch_up = 0", "controller.max_catch_up"),
+        // The other laws' tables are checked too when given, and when selected.
+        (
+            "[controller.baseline]\nlambda = [-20.0]",
+            "controller.baseline.lambda[0]",
+        ),
+        (
+            "[controller]\nlaw = \"baseline\"\n[controller.baseline]\nk = [0.1, 0.1]",
+            "controller.baseline.k",
+        ),
+        // The motor's friction rule that relates two keys names both.
+        (
+            "[plant.motor.friction]\ncoulomb = 0.5",
+            "plant.motor.friction.stiction",
+        ),
     ];
     for (text, key) in cases {
         let msg = err_of(text);
@@ -172,29 +270,37 @@ fn new_keys_have_their_defaults_and_accept_legal_values() {
 
 #[test]
 fn defaults_are_built_from_the_domain_crates() {
-    let c = Config::default();
-    assert_eq!(c.plant.motor_params().unwrap(), MotorParams::default());
-    assert_eq!(c.plant.drive_limit::<1>().unwrap(), [DEFAULT_DRIVE_LIMIT]);
-    assert_eq!(c.controller.gains::<1>().unwrap(), Gains::default());
+    let c = paper();
+    assert_eq!(c.plant.motor, Some(MotorParams::default()));
+    c.plant.check_model().unwrap();
     assert_eq!(
-        c.controller.estimator_params().unwrap(),
-        EstimatorParams::default()
+        c.plant.initial_state::<1>().unwrap(),
+        fuzzyloop_plant::InitialState::at_rest()
     );
+    assert_eq!(c.plant.drive_limit::<1>().unwrap(), [DEFAULT_DRIVE_LIMIT]);
+    let r = robust(&c);
+    assert_eq!(gains_from::<1>(&r.lambda, &r.k).unwrap(), Gains::default());
+    assert_eq!(r.estimator_params().unwrap(), EstimatorParams::default());
+    c.controller.check_law::<1>(LawKind::Robust).unwrap();
+    // The baseline's defaults are the same gains (like with like in `sim --controller both`).
+    let b = BaselineParams::default();
+    assert_eq!(gains_from::<1>(&b.lambda, &b.k).unwrap(), Gains::default());
+    c.controller.check_law::<1>(LawKind::Baseline).unwrap();
     assert_eq!(
         c.controller.output_limit::<1>().unwrap()[0],
         law_defaults::U_LIMIT
     );
-    let mut known = c.controller.clone();
+    let mut known = r.clone();
     known.bounds = BoundsKind::Known;
     assert_eq!(
         known.bound_estimation().unwrap(),
         BoundEstimation::known_defaults()
     );
     assert_eq!(
-        c.controller.fls.rules::<1>().unwrap(),
+        r.fls.rules::<1>().unwrap(),
         law_defaults::FLS_RULES.to_vec()
     );
-    let w0 = c.controller.fls.nominal_weights::<1>().unwrap();
+    let w0 = r.fls.nominal_weights::<1>().unwrap();
     assert_eq!(
         (w0[(0, 0)], w0[(0, 1)], w0[(0, 2)]),
         (
@@ -208,7 +314,13 @@ fn defaults_are_built_from_the_domain_crates() {
         c.trajectory.references::<1>().unwrap(),
         [Reference::default()]
     );
-    assert_eq!(c.known_model::<1>().unwrap().inertia[0], 0.0023);
+    // The controller's known model: the plant's J unless controller.known_inertia is given.
+    let known = <DcMotorLuGre as fuzzyloop_plant::PlantModel<1>>::nominal(
+        c.plant.motor.as_ref().unwrap(),
+        &c.nominal_spec(),
+    )
+    .unwrap();
+    assert_eq!(known.inertia[0], 0.0023);
     assert_eq!(c.timing.period, law_defaults::PERIOD);
     assert_eq!(c.timing.substeps, fuzzyloop_plant::DEFAULT_SUBSTEPS);
     assert_eq!(c.timing.max_substeps, fuzzyloop_plant::DEFAULT_MAX_SUBSTEPS);
@@ -226,13 +338,6 @@ max_substeps = 1000
 
 [plant]
 model = "dc_motor_lugre"
-inertia = 0.0023
-sigma0 = 260.0
-sigma1 = 0.6
-sigma2 = 0.012
-coulomb = 0.28
-stiction = 0.34
-stribeck_velocity = 0.01
 initial_position = [0.0]
 initial_velocity = [0.0]
 initial_bristle = [0.0]
@@ -250,13 +355,32 @@ slew_rate = 0.0
 current_lag = 0.0
 delay_periods = 0
 
+[plant.motor]
+inertia = 0.0023
+
+[plant.motor.friction]
+sigma0 = 260.0
+sigma1 = 0.6
+sigma2 = 0.012
+coulomb = 0.28
+stiction = 0.34
+stribeck_velocity = 0.01
+
 [controller]
 law = "robust"
-lambda = [20.0]
-k = [0.1]
 u_limit = [5.0]
 known_inertia = []
 known_model = "nominal"
+max_catch_up = 1000
+
+[controller.velocity]
+estimator = "measured"
+alpha = 0.84
+beta = 0.36
+
+[controller.robust]
+lambda = [20.0]
+k = [0.1]
 bounds = "adaptive"
 gamma1 = 2.0
 gamma2 = 2.0
@@ -269,19 +393,13 @@ eps0 = 0.0
 rho_w = 0.5
 eps_n = 0.5
 freeze_adaptation_on_miss = true
-max_catch_up = 1000
 
-[controller.fls]
+[controller.robust.fls]
 structure = "grid"
 input = "velocity"
 centres = [[0.05], [-0.05]]
 widths = [[0.05], [0.05]]
 nominal_weights = [[0.1, -0.1]]
-
-[controller.velocity]
-estimator = "measured"
-alpha = 0.84
-beta = 0.36
 
 [trajectory]
 a = 5.0
@@ -319,7 +437,16 @@ rotate_size = 268435456
 rotate_interval = 0.0
 format = "csv"
 "#;
-    assert_eq!(Config::default().to_toml_string(), expected);
+    assert_eq!(ValidConfig::default().to_toml_string(), expected);
+    // The same text as an empty file's, and it reads back to the same config.
+    assert_eq!(
+        Config::from_toml_str("").unwrap().to_toml_string(),
+        expected
+    );
+    assert_eq!(
+        Config::from_toml_str(expected).unwrap(),
+        *ValidConfig::default()
+    );
 }
 
 /// The latency keys of issue 10: PM QoS off or µs, the wait strategy, the spin bounds,
@@ -500,40 +627,65 @@ fn valid_config_is_validated_once() {
     let (v, w) = ValidConfig::new(Config::default()).unwrap();
     assert!(w.is_empty());
     assert_eq!(v.periods(), 10_000);
-    assert_eq!(v.into_inner(), Config::default());
-    let mut bad = Config::default();
-    bad.controller.delta1 = 0.0;
-    let e = ValidConfig::new(bad).unwrap_err();
-    assert!(e.to_string().contains("`controller.delta1`"), "{e}");
+    // The same config, its selected tables made explicit.
+    assert_eq!(v.into_inner(), paper());
+    let mut bad = paper();
+    robust_mut(&mut bad).delta1 = 0.0;
+    let e = ValidConfig::new(bad.clone()).unwrap_err();
+    assert!(e.to_string().contains("`controller.robust.delta1`"), "{e}");
+    let e = bad.validated().unwrap_err();
+    assert!(e.to_string().contains("`controller.robust.delta1`"), "{e}");
+    // A change to a valid config is validated again.
+    let e = ValidConfig::default()
+        .modified(|c| c.controller.robust.as_mut().unwrap().lambda = vec![-1.0])
+        .unwrap_err();
+    assert!(
+        e.to_string().contains("`controller.robust.lambda[0]`"),
+        "{e}"
+    );
+    let base = ValidConfig::default().with_law(LawKind::Baseline).unwrap();
+    assert_eq!(base.controller.law, LawKind::Baseline);
+    assert_eq!(base.controller.baseline, Some(BaselineParams::default()));
 }
 
 #[test]
 fn unknown_keys_are_rejected_by_name() {
     let msg = err_of("[controller]\ndelta3 = 0.1");
     assert!(msg.contains("delta3"), "{msg}");
+    let msg = err_of("[controller.robust]\ndelta3 = 0.1");
+    assert!(msg.contains("delta3"), "{msg}");
+    let msg = err_of("[plant.motor]\nstiction = 0.1");
+    assert!(msg.contains("stiction"), "{msg}");
     let msg = err_of("[plantt]\ninertia = 1.0");
     assert!(msg.contains("plantt"), "{msg}");
 }
 
-const ARM: &str = "[plant]\nmodel = \"two_link_arm\"\ninitial_position = [0.0, 0.0]\ninitial_velocity = [0.0, 0.0]\ninitial_bristle = [0.0, 0.0]\ndrive_limit = [20.0, 5.0]\n[controller]\nlambda = [20.0, 20.0]\nk = [0.5, 0.1]\nu_limit = [20.0, 5.0]\n[controller.fls]\ncentres = [[0.05, 0.05], [-0.05, -0.05]]\nwidths = [[0.05, 0.05], [0.05, 0.05]]\nnominal_weights = [[0.1, -0.1], [0.1, -0.1]]\n[trajectory]\namplitude = [0.5, 0.5]\noffset = [0.0, 0.0]\n";
+const ARM: &str = "[plant]\nmodel = \"two_link_arm\"\ninitial_position = [0.0, 0.0]\ninitial_velocity = [0.0, 0.0]\ninitial_bristle = [0.0, 0.0]\ndrive_limit = [20.0, 5.0]\n[controller]\nu_limit = [20.0, 5.0]\n[controller.robust]\nlambda = [20.0, 20.0]\nk = [0.5, 0.1]\n[controller.robust.fls]\ncentres = [[0.05, 0.05], [-0.05, -0.05]]\nwidths = [[0.05, 0.05], [0.05, 0.05]]\nnominal_weights = [[0.1, -0.1], [0.1, -0.1]]\n[trajectory]\namplitude = [0.5, 0.5]\noffset = [0.0, 0.0]\n";
 
 #[test]
 fn arm_defaults_are_the_plant_crates() {
     let c = Config::from_toml_str(ARM).unwrap();
     assert_eq!(c.dof(), 2);
     assert_eq!(c.plant.arm, Some(ArmConfig::default()));
-    assert_eq!(c.plant.arm_params().unwrap(), ArmParams::default());
-    // Exact model unless model_error is given.
+    assert_eq!(c.plant.motor, None);
+    let arm = c.plant.arm.as_ref().unwrap();
     assert_eq!(
-        c.arm_known_dynamics().unwrap(),
-        ArmParams::default().dynamics
+        arm.params(&c.plant.initial_state::<2>().unwrap()).unwrap(),
+        ArmParams::default()
     );
+    // Exact model unless model_error is given.
+    let known = |c: &Config| {
+        <TwoLinkArm as fuzzyloop_plant::PlantModel<2>>::nominal(
+            c.plant.arm.as_ref().unwrap(),
+            &c.nominal_spec(),
+        )
+        .unwrap()
+        .dynamics
+    };
+    assert_eq!(known(&c), ArmParams::default().dynamics);
     let mut off = c.clone();
     off.controller.model_error = Some(0.2);
-    assert_eq!(
-        off.arm_known_dynamics().unwrap(),
-        ArmParams::default().dynamics.scaled(1.2)
-    );
+    assert_eq!(known(&off), ArmParams::default().dynamics.scaled(1.2));
     // Printed with its [plant.arm] table; read back, the same config.
     let text = off.to_toml_string();
     assert!(
@@ -547,7 +699,13 @@ fn arm_defaults_are_the_plant_crates() {
         ))
         .unwrap();
     assert_eq!(
-        vc.plant.arm_params().unwrap().friction[1],
+        vc.plant
+            .arm
+            .as_ref()
+            .unwrap()
+            .params(&vc.plant.initial_state::<2>().unwrap())
+            .unwrap()
+            .friction[1],
         JointFriction::ViscousCoulomb {
             viscous: 0.01,
             coulomb: 0.1
@@ -593,16 +751,22 @@ fn arm_errors_name_their_keys() {
     assert!(msg.contains("`plant.initial_velocity[1]`"), "{msg}");
     let msg = err_of(&ARM.replace("lambda = [20.0, 20.0]", "lambda = [20.0]"));
     assert!(
-        msg.contains("`controller.lambda`") && msg.contains("n = 2"),
+        msg.contains("`controller.robust.lambda`") && msg.contains("n = 2"),
         "{msg}"
     );
-    let msg = err_of(&ARM.replace("k = [0.5, 0.1]", "k = [0.5, 0.1]\nmodel_error = -1.0"));
+    let msg = err_of(&ARM.replace("[controller]\n", "[controller]\nmodel_error = -1.0\n"));
     assert!(msg.contains("`controller.model_error`"), "{msg}");
     let msg = err_of(&ARM.replace(
-        "k = [0.5, 0.1]",
-        "k = [0.5, 0.1]\nknown_inertia = [1.0, 1.0]",
+        "[controller]\n",
+        "[controller]\nknown_inertia = [1.0, 1.0]\n",
     ));
     assert!(msg.contains("`controller.known_inertia`"), "{msg}");
+    // Only the selected model's table may be given.
+    let msg = err_of(&format!("{ARM}[plant.motor]\ninertia = 0.0023\n"));
+    assert!(
+        msg.contains("`plant.motor`") && msg.contains("two_link_arm"),
+        "{msg}"
+    );
     // The motor has no model_error.
     let msg = err_of("[controller]\nmodel_error = 0.2");
     assert!(msg.contains("`controller.model_error`"), "{msg}");
@@ -611,7 +775,7 @@ fn arm_errors_name_their_keys() {
 #[test]
 fn per_joint_frequency_and_phase_scalar_or_list_are_validated_and_printed() {
     // A scalar applies to every joint (old files stay valid); a list has one per joint.
-    let base = "[plant]\nmodel = \"two_link_arm\"\ninitial_position = [0.0, 0.0]\ninitial_velocity = [0.0, 0.0]\ninitial_bristle = [0.0, 0.0]\ndrive_limit = [20.0, 5.0]\n[controller]\nlambda = [20.0, 20.0]\nk = [0.5, 0.1]\nu_limit = [20.0, 5.0]\n[controller.fls]\ncentres = [[0.05, 0.05], [-0.05, -0.05]]\nwidths = [[0.05, 0.05], [0.05, 0.05]]\nnominal_weights = [[0.1, -0.1], [0.1, -0.1]]\n[trajectory]\namplitude = [0.5, 0.5]\noffset = [0.0, 0.0]\n";
+    let base = "[plant]\nmodel = \"two_link_arm\"\ninitial_position = [0.0, 0.0]\ninitial_velocity = [0.0, 0.0]\ninitial_bristle = [0.0, 0.0]\ndrive_limit = [20.0, 5.0]\n[controller]\nu_limit = [20.0, 5.0]\n[controller.robust]\nlambda = [20.0, 20.0]\nk = [0.5, 0.1]\n[controller.robust.fls]\ncentres = [[0.05, 0.05], [-0.05, -0.05]]\nwidths = [[0.05, 0.05], [0.05, 0.05]]\nnominal_weights = [[0.1, -0.1], [0.1, -0.1]]\n[trajectory]\namplitude = [0.5, 0.5]\noffset = [0.0, 0.0]\n";
     let c = Config::from_toml_str(&format!("{base}frequency = 0.3\nphase = 1.0\n")).unwrap();
     let r = c.trajectory.references::<2>().unwrap();
     for rj in r {
@@ -661,10 +825,10 @@ fn per_joint_frequency_and_phase_scalar_or_list_are_validated_and_printed() {
 
 #[test]
 fn fls_structure_and_input_keys() {
-    let base = "[plant]\nmodel = \"two_link_arm\"\ninitial_position = [0.0, 0.0]\ninitial_velocity = [0.0, 0.0]\ninitial_bristle = [0.0, 0.0]\ndrive_limit = [20.0, 5.0]\n[controller]\nlambda = [20.0, 20.0]\nk = [0.5, 0.1]\nu_limit = [20.0, 5.0]\n[trajectory]\namplitude = [0.5, 0.5]\noffset = [0.0, 0.0]\n[controller.fls]\nnominal_weights = [[0.1, -0.1], [0.1, -0.1]]\n";
+    let base = "[plant]\nmodel = \"two_link_arm\"\ninitial_position = [0.0, 0.0]\ninitial_velocity = [0.0, 0.0]\ninitial_bristle = [0.0, 0.0]\ndrive_limit = [20.0, 5.0]\n[controller]\nu_limit = [20.0, 5.0]\n[controller.robust]\nlambda = [20.0, 20.0]\nk = [0.5, 0.1]\n[trajectory]\namplitude = [0.5, 0.5]\noffset = [0.0, 0.0]\n[controller.robust.fls]\nnominal_weights = [[0.1, -0.1], [0.1, -0.1]]\n";
     // per_joint on q̇: rule l of joint j is centres[l][j].
     let c = Config::from_toml_str(&format!("{base}structure = \"per_joint\"\ncentres = [[0.05, 0.07], [-0.05, -0.07]]\nwidths = [[0.05, 0.06], [0.05, 0.06]]\n")).unwrap();
-    let b = c.controller.fls.per_joint_basis::<2, 1>().unwrap();
+    let b = robust(&c).fls.per_joint_basis::<2, 1>().unwrap();
     assert_eq!(
         b.joint(1).rules(),
         &[
@@ -674,23 +838,26 @@ fn fls_structure_and_input_keys() {
     );
     // per_joint on (q, q̇): lists are [q1, q2, q̇1, q̇2]; joint 1 reads entries 1 and 3.
     let c = Config::from_toml_str(&format!("{base}structure = \"per_joint\"\ninput = \"position_velocity\"\ncentres = [[0.0, 0.1, 0.05, 0.07], [0.0, -0.1, -0.05, -0.07]]\nwidths = [[1.0, 2.0, 0.05, 0.06], [1.0, 2.0, 0.05, 0.06]]\n")).unwrap();
-    let b = c.controller.fls.per_joint_basis::<2, 2>().unwrap();
+    let b = robust(&c).fls.per_joint_basis::<2, 2>().unwrap();
     assert_eq!(
         b.joint(1).rules()[1],
         Rule::new([-0.1, -0.07], [2.0, 0.06]).unwrap()
     );
     // A bad width is named at its place in the file.
     let e = err_of(&format!("{base}structure = \"per_joint\"\ninput = \"position_velocity\"\ncentres = [[0.0, 0.1, 0.05, 0.07], [0.0, -0.1, -0.05, -0.07]]\nwidths = [[1.0, 2.0, 0.05, 0.06], [1.0, 2.0, 0.05, 0.0]]\n"));
-    assert!(e.contains("`controller.fls.widths[1][3]` = 0.0"), "{e}");
+    assert!(
+        e.contains("`controller.robust.fls.widths[1][3]` = 0.0"),
+        "{e}"
+    );
     let e = err_of(&format!("{base}structure = \"per_joint\"\ninput = \"position_velocity\"\ncentres = [[0.05, 0.07], [-0.05, -0.07]]\nwidths = [[0.05, 0.06], [0.05, 0.06]]\n"));
     assert!(
-        e.contains("`controller.fls.centres[0]`") && e.contains("4 inputs"),
+        e.contains("`controller.robust.fls.centres[0]`") && e.contains("4 inputs"),
         "{e}"
     );
     // No whole-vector grid over (q, q̇).
     let e = err_of(&format!("{base}input = \"position_velocity\"\ncentres = [[0.0, 0.1, 0.05, 0.07], [0.0, 0.1, -0.05, -0.07]]\nwidths = [[1.0, 2.0, 0.05, 0.06], [1.0, 2.0, 0.05, 0.06]]\n"));
     assert!(
-        e.contains("`controller.fls.input`") && e.contains("per_joint"),
+        e.contains("`controller.robust.fls.input`") && e.contains("per_joint"),
         "{e}"
     );
     let e = err_of(&format!("{base}structure = \"rows\"\n"));
@@ -699,7 +866,7 @@ fn fls_structure_and_input_keys() {
 
 #[test]
 fn known_model_none_and_its_inertia_lower_bound() {
-    // Absent: the plant's own m1 (the motor: plant.inertia).
+    // Absent: the plant's own m1 (the motor: plant.motor.inertia).
     let c = Config::from_toml_str("[controller]\nknown_model = \"none\"\n").unwrap();
     assert_eq!(c.unmodelled_inertia_lower_bound().unwrap(), 0.0023);
     let c = Config::from_toml_str(
@@ -728,13 +895,22 @@ fn known_model_none_and_its_inertia_lower_bound() {
 #[test]
 fn chain_defaults_and_errors_name_their_keys() {
     let six = |v: &str| format!("[{v}, {v}, {v}, {v}, {v}, {v}]");
-    let base = format!("[plant]\nmodel = \"serial_chain\"\ninitial_position = {z}\ninitial_velocity = {z}\ninitial_bristle = {z}\ndrive_limit = {d}\n[controller]\nlambda = {l}\nk = {k}\nu_limit = {d}\n[controller.fls]\nstructure = \"per_joint\"\ncentres = [{p}, {n}]\nwidths = [{w}, {w}]\nnominal_weights = [[0.1, -0.1], [0.1, -0.1], [0.1, -0.1], [0.1, -0.1], [0.1, -0.1], [0.1, -0.1]]\n[trajectory]\namplitude = {a}\noffset = {z}\n",
+    let base = format!("[plant]\nmodel = \"serial_chain\"\ninitial_position = {z}\ninitial_velocity = {z}\ninitial_bristle = {z}\ndrive_limit = {d}\n[controller]\nu_limit = {d}\n[controller.robust]\nlambda = {l}\nk = {k}\n[controller.robust.fls]\nstructure = \"per_joint\"\ncentres = [{p}, {n}]\nwidths = [{w}, {w}]\nnominal_weights = [[0.1, -0.1], [0.1, -0.1], [0.1, -0.1], [0.1, -0.1], [0.1, -0.1], [0.1, -0.1]]\n[trajectory]\namplitude = {a}\noffset = {z}\n",
             z = six("0.0"), d = six("10.0"), l = six("20.0"), k = six("0.1"), p = six("0.05"), n = six("-0.05"), w = six("0.05"), a = six("0.3"));
     let c = Config::from_toml_str(&base).unwrap();
     assert_eq!(c.dof(), 6);
-    assert_eq!(c.plant.chain_params().unwrap(), ChainParams::default());
+    assert_eq!(
+        c.plant
+            .chain
+            .as_ref()
+            .unwrap()
+            .params(&c.plant.initial_state::<6>().unwrap())
+            .unwrap(),
+        ChainParams::default()
+    );
     // Filled in, so config print shows it and round-trips.
     let mut filled: Config = toml::from_str(&base).unwrap();
+    assert_eq!(filled.plant.chain, None);
     filled.fill_model_defaults();
     assert_eq!(filled.plant.chain, Some(ChainConfig::default()));
     assert_eq!(
@@ -767,21 +943,25 @@ fn chain_defaults_and_errors_name_their_keys() {
     let c =
         Config::from_toml_str(&base.replace("[controller]\n", "[controller]\nmodel_error = 0.2\n"))
             .unwrap();
-    assert_eq!(
-        c.chain_known_dynamics().unwrap(),
-        ChainDynamics::default().scaled(1.2)
-    );
+    let known = <SerialChain as fuzzyloop_plant::PlantModel<6>>::nominal(
+        c.plant.chain.as_ref().unwrap(),
+        &c.nominal_spec(),
+    )
+    .unwrap();
+    assert_eq!(known.dynamics, ChainDynamics::default().scaled(1.2));
 }
 
 #[test]
 fn warns_when_initial_gain_is_over_the_limit() {
-    let mut c = Config::default();
-    c.controller.rho0 = 0.5;
-    c.controller.eps0 = 0.5;
-    c.controller.delta1 = 0.01;
-    c.controller.delta2 = 0.01;
+    let mut c = paper();
+    let r = robust_mut(&mut c);
+    r.rho0 = 0.5;
+    r.eps0 = 0.5;
+    r.delta1 = 0.01;
+    r.delta2 = 0.01;
     let w = c.validate().unwrap();
     assert_eq!(w.len(), 1);
+    assert_eq!(w[0].key, "controller.robust.delta1");
     assert!(
         w[0].message.contains("exceeds the discrete-time limit"),
         "{}",
@@ -802,14 +982,78 @@ fn per_joint_warning_counts_every_joints_basis() {
     .unwrap();
     let mut c = Config::from_toml_str(&text).unwrap();
     c.controller.model_error = None;
-    c.controller.rho0 = 0.5;
-    c.controller.delta1 = 0.1;
-    c.controller.eps0 = 3.0;
-    c.controller.delta2 = 0.5;
+    let r = robust_mut(&mut c);
+    r.rho0 = 0.5;
+    r.delta1 = 0.1;
+    r.eps0 = 3.0;
+    r.delta2 = 0.5;
     let w = c.validate().unwrap();
     assert_eq!(w.len(), 1, "{w:?}");
     assert!(w[0].message.contains("23.500"), "{}", w[0]);
-    c.controller.fls.structure = FlsStructure::Grid;
-    c.controller.fls.centres = vec![vec![0.05, 0.05], vec![-0.05, -0.05]];
+    let fls = &mut robust_mut(&mut c).fls;
+    fls.structure = FlsStructure::Grid;
+    fls.centres = vec![vec![0.05, 0.05], vec![-0.05, -0.05]];
     assert_eq!(c.validate().unwrap(), vec![]);
+}
+
+/// A file written for the old layout is refused with the key's new place, not serde's bare
+/// "unknown field" (migrate.rs).
+#[test]
+fn moved_keys_are_refused_naming_their_new_place() {
+    for (text, old, new) in [
+        (
+            "[controller]\ngamma1 = 2.0",
+            "controller.gamma1",
+            "controller.robust.gamma1",
+        ),
+        (
+            "[controller]\nlambda = [20.0]",
+            "controller.lambda",
+            "controller.robust.lambda",
+        ),
+        (
+            "[controller.fls]\nwidths = [[0.05], [0.05]]",
+            "controller.fls",
+            "controller.robust.fls",
+        ),
+        (
+            "[plant]\ninertia = 0.0023",
+            "plant.inertia",
+            "plant.motor.inertia",
+        ),
+        (
+            "[plant]\nstiction = 0.34",
+            "plant.stiction",
+            "plant.motor.friction.stiction",
+        ),
+    ] {
+        let e = err_of(text);
+        assert!(
+            e.contains(&format!("`{old}` has moved to `{new}")),
+            "{text:?} gave {e:?}"
+        );
+    }
+    // Through a file too, naming it.
+    let dir = std::env::temp_dir().join(format!("fuzzyloop-config-moved-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("old.toml");
+    std::fs::write(&path, "[controller]\ndelta1 = 0.1\n").unwrap();
+    let e = Config::load(&path).unwrap_err().to_string();
+    std::fs::remove_dir_all(&dir).unwrap();
+    assert!(
+        e.contains("`controller.delta1` has moved to `controller.robust.delta1`")
+            && e.contains("old.toml"),
+        "{e}"
+    );
+}
+
+/// The motor's Fs >= Fc rule names the key it refuses and the key it compares with.
+#[test]
+fn motor_friction_rule_names_both_keys() {
+    let e = err_of("[plant.motor.friction]\ncoulomb = 0.5");
+    assert!(
+        e.contains("`plant.motor.friction.stiction` = 0.34")
+            && e.contains("plant.motor.friction.coulomb (0.5)"),
+        "{e}"
+    );
 }
