@@ -54,9 +54,8 @@ impl Default for SensorConfig {
     }
 }
 
-/// The 6-joint chain's parameters (`[plant.chain]`, used when `plant.model =
-/// "serial_chain"`). Defaults: `fuzzyloop_plant::ChainParams::default()`.
-
+/// The drive's dynamics beyond `plant.drive_limit` (`[plant.drive]`,
+/// `fuzzyloop_plant::hil::DriveParams`). Everything off by default. One setting for every joint.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DriveConfig {
@@ -95,8 +94,6 @@ pub(crate) fn hil_error(e: HilError, prefix: &str) -> ConfigError {
         HilError::Period { value } => invalid("timing.period", value, RULE_POSITIVE),
     }
 }
-
-/// The plant (paper.md §5 table).
 
 /// Code generic in the plant model: `visit::<N, M>(params)` is called with the configured
 /// model's type and n (see [`PlantConfig::visit`]).
