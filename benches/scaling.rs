@@ -48,9 +48,10 @@ const MODELS: [(&str, Option<&str>); 3] = [
 /// Controller and plant period of the model of `cfg` (n = N), after a 1.5 s warm-up of the
 /// closed loop into its tracking regime.
 fn nodes<const N: usize>(c: &mut Criterion, cfg: &Config) {
-    let pns = period_ns(cfg);
-    let mut plant = PlantNode::<N>::from_config(cfg).expect("plant");
-    let mut ctrl = ControllerNode::<N>::from_config(cfg).expect("controller");
+    let cfg = &cfg.clone().validated().expect("valid config");
+    let pns = period_ns(&cfg.clone().validated().expect("valid config"));
+    let mut plant = PlantNode::<N>::from_config(&cfg.clone().validated().expect("valid config")).expect("plant");
+    let mut ctrl = ControllerNode::<N>::from_config(&cfg.clone().validated().expect("valid config")).expect("controller");
     let t0 = 1_000_000_000u64;
     let state_at = |plant: &mut PlantNode<N>, k: u64| -> StateSample<N> {
         let applied = Applied {
@@ -97,12 +98,13 @@ fn nodes<const N: usize>(c: &mut Criterion, cfg: &Config) {
 }
 
 fn sim<const N: usize>(c: &mut Criterion, name: &str, cfg: &Config) {
+    let cfg = &cfg.clone().validated().expect("valid config");
     let mut g = c.benchmark_group("sim_10s");
     g.sample_size(10);
     g.bench_function(name, |b| {
         b.iter(|| {
             black_box(
-                simulate_loop::<N>(cfg, LawKind::Robust, &MissSchedule::none())
+                simulate_loop::<N>(&cfg.clone().validated().expect("valid config"), LawKind::Robust, &MissSchedule::none())
                     .expect("sim")
                     .summary,
             )

@@ -12,9 +12,9 @@ use std::hint::black_box;
 
 fn benches(c: &mut Criterion) {
     let cfg = Config::default();
-    let period_ns = fuzzyloop_engine::period_ns(&cfg);
-    let mut plant = PlantNode::<1>::from_config(&cfg).unwrap();
-    let mut ctrl = ControllerNode::<1>::from_config(&cfg).unwrap();
+    let period_ns = fuzzyloop_engine::period_ns(&cfg.clone().validated().unwrap());
+    let mut plant = PlantNode::<1>::from_config(&cfg.clone().validated().unwrap()).unwrap();
+    let mut ctrl = ControllerNode::<1>::from_config(&cfg.clone().validated().unwrap()).unwrap();
     let t0 = 1_000_000_000u64;
     let state_at = |plant: &mut PlantNode<1>, k: u64| -> StateSample<1> {
         let applied = fuzzyloop_engine::Applied { u: [0.0], flags: 0 };
@@ -63,7 +63,7 @@ fn benches(c: &mut Criterion) {
     g.bench_function("sim_10s_robust", |b| {
         b.iter(|| {
             black_box(
-                simulate_loop::<1>(&cfg, LawKind::Robust, &MissSchedule::none())
+                simulate_loop::<1>(&cfg.clone().validated().unwrap(), LawKind::Robust, &MissSchedule::none())
                     .unwrap()
                     .summary,
             )

@@ -28,7 +28,7 @@ const ROWS: &[(&str, &str)] = &[
 ];
 
 fn run(cfg: &Config, law: LawKind) -> Result<LoopRun<1>> {
-    Ok(simulate_loop::<1>(cfg, law, &MissSchedule::none())?)
+    Ok(simulate_loop::<1>(&cfg.clone().validated().expect("valid config"), law, &MissSchedule::none())?)
 }
 
 fn cell(r: &LoopRun<1>) -> String {

@@ -45,8 +45,8 @@ fn the_shipped_arm_config_is_the_arm_with_a_20_percent_model_error() {
     assert_eq!(cfg.dof(), 2);
     assert_eq!(cfg.controller.model_error, Some(0.2));
     // The nominal model is the plant's arm with masses and inertias 20 % higher.
-    let plant = cfg.plant.arm_params().unwrap().dynamics;
-    assert_eq!(cfg.arm_known_dynamics().unwrap(), plant.scaled(1.2));
+    let plant = arm_dynamics(&cfg);
+    assert_eq!(fuzzyloop_engine::KnownPart::<2>::from_config(&cfg.clone().validated().unwrap()).map(|k| match k { fuzzyloop_engine::KnownPart::TwoLinkArm(a) => a.dynamics, _ => panic!("the arm's nominal model") }).unwrap(), plant.scaled(1.2));
     // The drive can hold the arm against gravity at the shoulder and the elbow.
     let g = plant.gravity_torque_bound();
     for j in 0..2 {
@@ -60,8 +60,8 @@ fn the_shipped_arm_config_is_the_arm_with_a_20_percent_model_error() {
 #[test]
 fn robust_law_is_ten_times_better_than_baseline_on_each_joint_with_20_percent_model_error() {
     let cfg = arm_config();
-    let baseline = simulate_loop::<2>(&cfg, LawKind::Baseline, &MissSchedule::none()).unwrap();
-    let robust = simulate_loop::<2>(&cfg, LawKind::Robust, &MissSchedule::none()).unwrap();
+    let baseline = simulate_loop::<2>(&cfg.clone().validated().unwrap(), LawKind::Baseline, &MissSchedule::none()).unwrap();
+    let robust = simulate_loop::<2>(&cfg.clone().validated().unwrap(), LawKind::Robust, &MissSchedule::none()).unwrap();
     let b = rms_per_joint(&baseline.rows);
     let r = rms_per_joint(&robust.rows);
     println!("RMS after 2 s per joint: baseline {b:?} rad, robust {r:?} rad");
@@ -80,11 +80,7 @@ fn robust_law_is_ten_times_better_than_baseline_on_each_joint_with_20_percent_mo
     }
     // The robust loop stays under the discrete-time gain limit of the true arm, 2·m1/Ts with
     // m1 = 0.010902 kg·m² (21.8 at 1 ms): no chattering loop behind the small error.
-    let m1 = cfg
-        .plant
-        .arm_params()
-        .unwrap()
-        .dynamics
+    let m1 = arm_dynamics(&cfg)
         .inertia_lower_bound();
     let limit = 2.0 * m1 / cfg.timing.period;
     assert!(
@@ -102,7 +98,7 @@ fn a_per_joint_grid_over_position_and_velocity_also_beats_the_baseline_tenfold()
     // set only. Measured (x86-64, release): robust [2.86e-3, 6.84e-4] rad (19× / 190× below
     // the baseline), max loop gain 18.9 (‖ξʲ‖² ∈ [1/4, 1] with 4 rules per joint).
     let mut cfg = arm_config();
-    let f = &mut cfg.controller.fls;
+    let f = &mut cfg.controller.robust.get_or_insert_with(Default::default).fls;
     f.input = FlsInput::PositionVelocity;
     f.centres = vec![
         vec![0.5, 0.5, 0.05, 0.05],
@@ -113,8 +109,8 @@ fn a_per_joint_grid_over_position_and_velocity_also_beats_the_baseline_tenfold()
     f.widths = vec![vec![0.5, 0.5, 0.05, 0.05]; 4];
     f.nominal_weights = vec![vec![0.1, -0.1, 0.1, -0.1]; 2];
     cfg.validate().expect("valid per-joint (q, q̇) grid");
-    let baseline = simulate_loop::<2>(&cfg, LawKind::Baseline, &MissSchedule::none()).unwrap();
-    let robust = simulate_loop::<2>(&cfg, LawKind::Robust, &MissSchedule::none()).unwrap();
+    let baseline = simulate_loop::<2>(&cfg.clone().validated().unwrap(), LawKind::Baseline, &MissSchedule::none()).unwrap();
+    let robust = simulate_loop::<2>(&cfg.clone().validated().unwrap(), LawKind::Robust, &MissSchedule::none()).unwrap();
     let b = rms_per_joint(&baseline.rows);
     let r = rms_per_joint(&robust.rows);
     println!("(q, q̇) grid per joint: baseline {b:?} rad, robust {r:?} rad");
@@ -123,7 +119,7 @@ fn a_per_joint_grid_over_position_and_velocity_also_beats_the_baseline_tenfold()
     }
     // Not the velocity-only FLS: the position sets change the run.
     let velocity_only =
-        simulate_loop::<2>(&arm_config(), LawKind::Robust, &MissSchedule::none()).unwrap();
+        simulate_loop::<2>(&arm_config().validated().unwrap(), LawKind::Robust, &MissSchedule::none()).unwrap();
     assert_ne!(rms_per_joint(&velocity_only.rows), r);
     assert!(robust.summary.max_effective_gain < 21.8);
 }
@@ -145,10 +141,10 @@ fn three_process_arm_run_is_bit_identical_to_sim_until_a_counted_miss_and_replay
     assert_eq!(cfg.dof(), 2);
     let log = read_log::<2>(&dir.join("log.csv")).expect("log.csv of a 2-DOF run");
     let plant: PlantSummary = summary::read(&dir.join("plant.json")).expect("plant.json");
-    assert_identical_until_first_miss::<2>(&cfg, &log, plant.rt.fifo_priority > 0);
+    assert_identical_until_first_miss::<2>(&cfg.clone().validated().unwrap(), &log, plant.rt.fifo_priority > 0);
     assert_eq!(services_of(&inst), Vec::<String>::new());
     // The whole log, misses included, replayed through the engine's own nodes for n = 2.
-    replay_hil_log::<2>(&cfg, &log);
+    replay_hil_log::<2>(&cfg.clone().validated().unwrap(), &log);
 }
 
 #[test]
@@ -205,4 +201,13 @@ fn arm_plant_and_motor_controller_refuse_each_other_naming_both_sizes() {
     ctrl.signal(libc::SIGTERM);
     let _ = ctrl.wait(T);
     assert_eq!(services_of(&inst), Vec::<String>::new());
+}
+
+/// The dynamics of the config's `[plant.arm]` table.
+fn arm_dynamics(cfg: &Config) -> fuzzyloop_plant::ArmDynamics {
+    let table = cfg.plant.arm.as_ref().expect("[plant.arm]");
+    table
+        .params(&fuzzyloop_plant::InitialState::at_rest())
+        .expect("valid table")
+        .dynamics
 }

@@ -26,10 +26,10 @@ fn invalid_config_is_rejected_naming_the_key() {
     let _nodes = shared();
     let dir = Scratch::new("badcfg");
     let cases = [
-        ("[controller]\ndelta1 = 0.0\n", "controller.delta1"),
+        ("[controller.robust]\ndelta1 = 0.0\n", "controller.robust.delta1"),
         ("[timing]\nperiod = -1e-3\n", "timing.period"),
-        ("[plant]\ninertia = nan\n", "plant.inertia"),
-        ("[controller]\nlambda = [20.0, 20.0]\n", "controller.lambda"),
+        ("[plant.motor]\ninertia = nan\n", "plant.motor.inertia"),
+        ("[controller.robust]\nlambda = [20.0, 20.0]\n", "controller.robust.lambda"),
         ("[controller]\nunknown_gain = 1.0\n", "unknown_gain"),
     ];
     for (i, (text, key)) in cases.iter().enumerate() {

@@ -46,14 +46,10 @@ fn the_shipped_chain_config_has_six_joints_per_joint_rules_and_references() {
     let cfg = chain_config();
     assert_eq!(cfg.dof(), N);
     assert!(SUPPORTED_DOF.contains(&N));
-    assert_eq!(cfg.controller.fls.structure, FlsStructure::PerJoint);
+    assert_eq!(cfg.controller.robust.as_ref().expect("robust table").fls.structure, FlsStructure::PerJoint);
     assert!(matches!(cfg.trajectory.frequency, JointValues::Each(ref f) if f.len() == N));
     assert!(matches!(cfg.trajectory.phase, JointValues::Each(ref p) if p.len() == N));
-    let g = cfg
-        .plant
-        .chain_params()
-        .unwrap()
-        .dynamics
+    let g = chain_dynamics(&cfg)
         .gravity_torque_bound();
     for j in 0..N {
         assert!(cfg.plant.drive_limit[j] > g[j], "joint {j}: {g:?}");
@@ -64,8 +60,8 @@ fn the_shipped_chain_config_has_six_joints_per_joint_rules_and_references() {
 #[test]
 fn robust_law_is_ten_times_better_than_baseline_on_each_of_six_joints() {
     let cfg = chain_config();
-    let baseline = simulate_loop::<N>(&cfg, LawKind::Baseline, &MissSchedule::none()).unwrap();
-    let robust = simulate_loop::<N>(&cfg, LawKind::Robust, &MissSchedule::none()).unwrap();
+    let baseline = simulate_loop::<N>(&cfg.clone().validated().unwrap(), LawKind::Baseline, &MissSchedule::none()).unwrap();
+    let robust = simulate_loop::<N>(&cfg.clone().validated().unwrap(), LawKind::Robust, &MissSchedule::none()).unwrap();
     let b = rms_per_joint(&baseline.rows);
     let r = rms_per_joint(&robust.rows);
     println!("RMS after 2 s per joint: baseline {b:?} rad, robust {r:?} rad");
@@ -86,11 +82,7 @@ fn robust_law_is_ten_times_better_than_baseline_on_each_of_six_joints() {
     let c = row.command.as_ref().unwrap();
     assert!((c.q_d[0] - c.q_d[1]).abs() > 1e-3, "{:?}", c.q_d);
     // Under the true chain's gain limit 2·m1/Ts (m1 = 0.01787 kg·m², 35.7 at 1 ms).
-    let m1 = cfg
-        .plant
-        .chain_params()
-        .unwrap()
-        .dynamics
+    let m1 = chain_dynamics(&cfg)
         .inertia_lower_bound();
     assert!(robust.summary.max_effective_gain < 2.0 * m1 / cfg.timing.period);
     assert_eq!(robust.arbiter.misses, 0);
@@ -113,14 +105,14 @@ fn three_process_chain_run_is_bit_identical_to_sim_until_a_counted_miss_and_repl
     assert_eq!(cfg.dof(), N);
     let log = read_log::<N>(&dir.join("log.csv")).expect("log.csv of a 6-DOF run");
     let plant: PlantSummary = summary::read(&dir.join("plant.json")).expect("plant.json");
-    assert_identical_until_first_miss::<N>(&cfg, &log, plant.rt.fifo_priority > 0);
+    assert_identical_until_first_miss::<N>(&cfg.clone().validated().unwrap(), &log, plant.rt.fifo_priority > 0);
     // n = 6 samples and the per-joint FLS keep the loop bodies allocation-free.
     let ctrl: ControllerSummary =
         summary::read(&dir.join("controller.json")).expect("controller.json");
     assert_eq!(plant.loop_allocations, 0, "plant: {plant:?}");
     assert_eq!(ctrl.loop_allocations, 0, "controller: {ctrl:?}");
     assert_eq!(services_of(&inst), Vec::<String>::new());
-    replay_hil_log::<N>(&cfg, &log);
+    replay_hil_log::<N>(&cfg.clone().validated().unwrap(), &log);
 }
 
 #[test]
@@ -162,4 +154,13 @@ fn sim_and_config_print_of_the_chain_from_the_cli() {
         assert!(text.contains(needle), "{needle} not in\n{text}");
     }
     assert_eq!(Config::from_toml_str(&text).unwrap(), chain_config());
+}
+
+/// The dynamics of the config's `[plant.chain]` table.
+fn chain_dynamics(cfg: &Config) -> fuzzyloop_plant::ChainDynamics {
+    let table = cfg.plant.chain.as_ref().expect("[plant.chain]");
+    table
+        .params(&fuzzyloop_plant::InitialState::at_rest())
+        .expect("valid table")
+        .dynamics
 }

@@ -74,7 +74,7 @@ fn config_print_feeds_back_into_the_same_run() {
     let path = dir.path().join("printed.toml");
     std::fs::write(&path, &printed.stdout).unwrap();
     let parsed = fuzzyloop_config::Config::load(&path).unwrap().0;
-    assert_eq!(parsed, fuzzyloop_config::Config::default());
+    assert_eq!(parsed, fuzzyloop_config::ValidConfig::default().into_inner());
     // Same run, same bytes.
     let a = dir.path().join("a");
     let b = dir.path().join("b");
@@ -238,7 +238,7 @@ fn a_sim_shorter_than_2s_says_it_has_no_error_figure() {
 fn a_bad_config_exits_2_like_the_processes_other_errors_1() {
     let dir = Scratch::new("exit");
     let bad = dir.path().join("bad.toml");
-    std::fs::write(&bad, "[controller]\ndelta1 = 0.0\n").unwrap();
+    std::fs::write(&bad, "[controller.robust]\ndelta1 = 0.0\n").unwrap();
     let fl = || {
         let mut c = Command::new(bin("fuzzyloop"));
         c.current_dir(dir.path());
@@ -254,7 +254,7 @@ fn a_bad_config_exits_2_like_the_processes_other_errors_1() {
         let out = run(fl().args(&args).arg(&bad), T);
         assert_eq!(out.status.code(), Some(2), "{args:?}: {}", stderr(&out));
         assert!(
-            stderr(&out).contains("controller.delta1"),
+            stderr(&out).contains("controller.robust.delta1"),
             "{args:?}: {}",
             stderr(&out)
         );

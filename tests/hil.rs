@@ -4,7 +4,7 @@
 mod common;
 
 use common::*;
-use fuzzyloop_config::Config;
+use fuzzyloop_config::ValidConfig;
 use fuzzyloop_engine::{read_log, LogRow};
 use fuzzyloop_samples::STATE_FLAG_COMMAND_MISSED;
 use fuzzyloop_services::summary::{self, ControllerSummary, LoggerSummary, PlantSummary};
@@ -40,8 +40,8 @@ fn rows(run: &Run) -> Vec<LogRow<1>> {
     read_log::<1>(&run.dir.join("log.csv")).expect("log.csv of a 1-DOF run")
 }
 
-fn config(run: &Run) -> Config {
-    Config::load(&run.dir.join("config.toml"))
+fn config(run: &Run) -> ValidConfig {
+    ValidConfig::load(&run.dir.join("config.toml"))
         .expect("run config")
         .0
 }

@@ -8,7 +8,7 @@ use std::path::Path;
 
 /// 2·m1/Ts of the law the config builds.
 fn gain_limit<const N: usize>(cfg: &Config) -> f64 {
-    match ControllerCore::<N>::from_config(cfg).unwrap().law() {
+    match ControllerCore::<N>::from_config(&cfg.clone().validated().expect("valid config")).unwrap().law() {
         Law::Robust(l) => l.gain_limit(),
         Law::Baseline(_) => panic!("robust law expected"),
     }
@@ -28,9 +28,9 @@ fn motor_without_known_inertia_tracks_as_well_as_with_it() {
     // −K s alone 1.341e-1 rad. m1 = plant.inertia = 0.0023 (absent key), limit 4.6.
     let nominal = Config::default();
     let none = without_model(Config::default());
-    let with = simulate_loop::<1>(&nominal, LawKind::Robust, &MissSchedule::none()).unwrap();
-    let without = simulate_loop::<1>(&none, LawKind::Robust, &MissSchedule::none()).unwrap();
-    let base = simulate_loop::<1>(&none, LawKind::Baseline, &MissSchedule::none()).unwrap();
+    let with = simulate_loop::<1>(&nominal.clone().validated().unwrap(), LawKind::Robust, &MissSchedule::none()).unwrap();
+    let without = simulate_loop::<1>(&none.clone().validated().unwrap(), LawKind::Robust, &MissSchedule::none()).unwrap();
+    let base = simulate_loop::<1>(&none.clone().validated().unwrap(), LawKind::Baseline, &MissSchedule::none()).unwrap();
     let (w, wo, b) = (
         with.summary.rms_error_after_2s.unwrap(),
         without.summary.rms_error_after_2s.unwrap(),
@@ -59,8 +59,8 @@ fn arm_without_known_model_still_tracks_but_over_the_gain_limit() {
         std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/arm.toml"))
             .unwrap();
     let cfg = without_model(Config::from_toml_str(&text).unwrap());
-    let robust = simulate_loop::<2>(&cfg, LawKind::Robust, &MissSchedule::none()).unwrap();
-    let base = simulate_loop::<2>(&cfg, LawKind::Baseline, &MissSchedule::none()).unwrap();
+    let robust = simulate_loop::<2>(&cfg.clone().validated().unwrap(), LawKind::Robust, &MissSchedule::none()).unwrap();
+    let base = simulate_loop::<2>(&cfg.clone().validated().unwrap(), LawKind::Baseline, &MissSchedule::none()).unwrap();
     let rms = |rows: &[fuzzyloop_engine::LogRow<2>]| {
         let mut sq = [0.0; 2];
         let mut n = 0;

@@ -31,7 +31,7 @@ struct Summary {
 /// The paper run of `cfg` through the engine's loop (plant node, arbiter, controller node),
 /// as `fuzzyloop sim` runs it.
 fn simulate(cfg: &Config, law: LawKind) -> Result<Run, fuzzyloop_engine::BuildError> {
-    let r = simulate_loop::<1>(cfg, law, &MissSchedule::none())?;
+    let r = simulate_loop::<1>(&cfg.clone().validated().expect("valid config"), law, &MissSchedule::none())?;
     let s: RunSummary = r.summary;
     let rows = r
         .rows
@@ -174,8 +174,8 @@ fn small_delta_crosses_the_gain_limit_and_diverges() {
     // paper.md §4: with δ1 = δ2 = 0.01 the loop gain near s = 0 exceeds 2J/Ts = 4.6 and the
     // run degrades after several seconds; δ = 0.1 stays bounded.
     let mut cfg = Config::default();
-    cfg.controller.delta1 = 0.01;
-    cfg.controller.delta2 = 0.01;
+    cfg.controller.robust.get_or_insert_with(Default::default).delta1 = 0.01;
+    cfg.controller.robust.get_or_insert_with(Default::default).delta2 = 0.01;
     let r = simulate(&cfg, LawKind::Robust).unwrap();
     let limit = fuzzyloop_control::discrete_gain_limit(0.0023, 1e-3);
     let first = r
@@ -205,8 +205,8 @@ fn small_delta_crosses_the_gain_limit_and_diverges() {
     let ok = run(LawKind::Robust);
     assert!(ok.summary.final_rho_hat < 1.0);
     // And validation warns for a config that starts over the limit.
-    cfg.controller.rho0 = 0.5;
-    cfg.controller.eps0 = 0.5;
+    cfg.controller.robust.get_or_insert_with(Default::default).rho0 = 0.5;
+    cfg.controller.robust.get_or_insert_with(Default::default).eps0 = 0.5;
     assert!(!cfg.validate().unwrap().is_empty());
 }
 

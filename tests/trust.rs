@@ -19,7 +19,7 @@ use std::time::{Duration, Instant};
 const T: Duration = Duration::from_secs(60);
 
 fn period_ns() -> u64 {
-    fuzzyloop_engine::period_ns(&Config::default())
+    fuzzyloop_engine::period_ns(&fuzzyloop_config::ValidConfig::default())
 }
 
 #[test]

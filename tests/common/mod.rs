@@ -187,7 +187,7 @@ pub const MIN_IDENTICAL_ROWS_BEST_EFFORT: usize = 1;
 /// columns until its first counted miss (row k's state depends on commands 0..k−1; the first
 /// flagged row is the first that may differ), and that prefix is long enough. Returns it.
 pub fn assert_identical_until_first_miss<const N: usize>(
-    cfg: &fuzzyloop_config::Config,
+    cfg: &fuzzyloop_config::ValidConfig,
     log: &[fuzzyloop_engine::LogRow<N>],
     real_time: bool,
 ) -> usize {
@@ -240,7 +240,7 @@ pub fn assert_identical_until_first_miss<const N: usize>(
 /// (`[plant.drive]`) must be off; the sensor model may be on (its noise is drawn once per
 /// period, as in the run).
 pub fn replay_hil_log<const N: usize>(
-    cfg: &fuzzyloop_config::Config,
+    cfg: &fuzzyloop_config::ValidConfig,
     log: &[fuzzyloop_engine::LogRow<N>],
 ) -> usize {
     use fuzzyloop_engine::{Answer, Applied, ControllerNode, LogRow, Offer, PlantNode};

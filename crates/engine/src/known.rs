@@ -121,6 +121,18 @@ fuzzyloop_config::plant_models!(known_parts);
 #[cfg(test)]
 mod tests {
     use super::*;
+    use fuzzyloop_config::Config;
+    use fuzzyloop_plant::{ArmDynamics, ChainDynamics, InitialState, NominalArm};
+
+    fn arm_dynamics(cfg: &Config) -> ArmDynamics {
+        let table = cfg.plant.arm.as_ref().expect("[plant.arm]");
+        table.params(&InitialState::at_rest()).unwrap().dynamics
+    }
+
+    fn chain_dynamics(cfg: &Config) -> ChainDynamics {
+        let table = cfg.plant.chain.as_ref().expect("[plant.chain]");
+        table.params(&InitialState::at_rest()).unwrap().dynamics
+    }
 
     fn arm_config(model_error: Option<f64>) -> Config {
         let text = std::fs::read_to_string(concat!(
@@ -138,9 +150,9 @@ mod tests {
         // Exact equality: the known part is model_torque of the scaled parameters, nothing
         // else; m1 is the nominal inertia_lower_bound.
         let cfg = arm_config(Some(0.2));
-        let k = KnownPart::<2>::from_config(&cfg).unwrap();
-        let nominal = cfg.plant.arm_params().unwrap().dynamics.scaled(1.2);
-        assert_eq!(k, KnownPart::Arm(NominalArm::new(nominal)));
+        let k = KnownPart::<2>::from_config(&cfg.clone().validated().unwrap()).unwrap();
+        let nominal = arm_dynamics(&cfg).scaled(1.2);
+        assert_eq!(k, KnownPart::TwoLinkArm(NominalArm::new(nominal)));
         let (q, qd, qdr, qddr) = (
             SVector::from([0.3, -1.1]),
             SVector::from([0.7, 0.2]),
@@ -154,20 +166,23 @@ mod tests {
         assert_eq!(k.inertia_lower_bound(), nominal.inertia_lower_bound());
         assert!(k.validate().is_ok());
         // model_error absent = the plant's own arm.
-        let exact = KnownPart::<2>::from_config(&arm_config(None)).unwrap();
+        let exact = KnownPart::<2>::from_config(&arm_config(None).validated().unwrap()).unwrap();
         assert_eq!(
             exact,
-            KnownPart::Arm(NominalArm::new(cfg.plant.arm_params().unwrap().dynamics))
+            KnownPart::TwoLinkArm(NominalArm::new(arm_dynamics(&cfg)))
         );
     }
 
     #[test]
     fn motor_known_part_is_the_known_inertia() {
         let cfg = Config::default();
-        let k = KnownPart::<1>::from_config(&cfg).unwrap();
-        assert_eq!(k, KnownPart::Inertia(cfg.known_model::<1>().unwrap()));
+        let k = KnownPart::<1>::from_config(&cfg.clone().validated().unwrap()).unwrap();
+        assert_eq!(
+            k,
+            KnownPart::DcMotorLugre(fuzzyloop_control::KnownInertia::new(SVector::from([0.0023])))
+        );
         // And the arm's config is refused for n = 1, naming both sizes.
-        let e = KnownPart::<1>::from_config(&arm_config(None)).unwrap_err();
+        let e = KnownPart::<1>::from_config(&arm_config(None).validated().unwrap()).unwrap_err();
         assert!(matches!(
             e,
             BuildError::DofMismatch {
@@ -185,8 +200,8 @@ mod tests {
         ))
         .unwrap();
         let mut cfg = Config::from_toml_str(&text).unwrap();
-        let k = KnownPart::<6>::from_config(&cfg).unwrap();
-        let nominal = cfg.plant.chain_params().unwrap().dynamics.scaled(1.2);
+        let k = KnownPart::<6>::from_config(&cfg.clone().validated().unwrap()).unwrap();
+        let nominal = chain_dynamics(&cfg).scaled(1.2);
         let q = SVector::<f64, 6>::from_fn(|i, _| 0.2 * i as f64 - 0.5);
         let a = SVector::<f64, 6>::from_fn(|i, _| 1.0 + i as f64);
         // The precomputed M̂ gives exactly ChainDynamics::model_torque.
@@ -197,14 +212,14 @@ mod tests {
         assert_eq!(k.inertia_lower_bound(), nominal.inertia_lower_bound());
         // The chain's config is refused for n = 2, naming both sizes.
         assert!(matches!(
-            KnownPart::<2>::from_config(&cfg),
+            KnownPart::<2>::from_config(&cfg.clone().validated().unwrap()),
             Err(BuildError::DofMismatch {
                 configured: 6,
                 built: 2
             })
         ));
         assert!(matches!(
-            crate::build_plant::<2>(&cfg),
+            crate::build_plant::<2>(&cfg.clone().validated().unwrap()),
             Err(BuildError::DofMismatch {
                 configured: 6,
                 built: 2
@@ -213,17 +228,12 @@ mod tests {
         // "none": 0, with the plant's own m1 unless configured.
         cfg.controller.known_model = KnownModelKind::None;
         cfg.controller.model_error = None;
-        let k = KnownPart::<6>::from_config(&cfg).unwrap();
+        let k = KnownPart::<6>::from_config(&cfg.clone().validated().unwrap()).unwrap();
         assert_eq!(k.known_part(&q, &q, &q, &a), SVector::<f64, 6>::zeros());
-        let own = cfg
-            .plant
-            .chain_params()
-            .unwrap()
-            .dynamics
-            .inertia_lower_bound();
+        let own = chain_dynamics(&cfg).inertia_lower_bound();
         assert_eq!(k.inertia_lower_bound(), own);
         cfg.controller.inertia_lower_bound = Some(0.01);
-        let k = KnownPart::<6>::from_config(&cfg).unwrap();
+        let k = KnownPart::<6>::from_config(&cfg.clone().validated().unwrap()).unwrap();
         assert_eq!(k.inertia_lower_bound(), 0.01);
     }
 }

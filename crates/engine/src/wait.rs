@@ -197,11 +197,11 @@ mod tests {
 
     #[test]
     fn from_config() {
-        let mut cfg = Config::default();
-        assert_eq!(WaitStrategy::from_config(&cfg), WaitStrategy::EVENT);
+        let mut cfg = fuzzyloop_config::Config::default();
+        assert_eq!(WaitStrategy::from_config(&cfg.clone().validated().unwrap()), WaitStrategy::EVENT);
         cfg.rt.wait = WaitMode::Spin;
         assert_eq!(
-            WaitStrategy::from_config(&cfg),
+            WaitStrategy::from_config(&cfg.clone().validated().unwrap()),
             WaitStrategy {
                 spin_ns: 100_000,
                 lead_ns: 20_000

@@ -21,7 +21,7 @@ fn short() -> Config {
 }
 
 fn sim(cfg: &Config) -> LoopRun<1> {
-    simulate_loop::<1>(cfg, cfg.controller.law, &MissSchedule::none()).unwrap()
+    simulate_loop::<1>(&cfg.clone().validated().expect("valid config"), cfg.controller.law, &MissSchedule::none()).unwrap()
 }
 
 fn rms(run: &LoopRun<1>) -> f64 {
@@ -30,7 +30,7 @@ fn rms(run: &LoopRun<1>) -> f64 {
 
 /// Commands u_k = f(k) offered to a plant node for periods 0..n; the torques it applied.
 fn applied(cfg: &Config, n: u64, f: impl Fn(u64) -> f64) -> Vec<(f64, u32)> {
-    let mut p = PlantNode::<1>::from_config(cfg).unwrap();
+    let mut p = PlantNode::<1>::from_config(&cfg.clone().validated().expect("valid config")).unwrap();
     (0..n)
         .map(|k| {
             let mut c = CommandSample::<1>::zeroed(k);
@@ -46,7 +46,7 @@ fn applied(cfg: &Config, n: u64, f: impl Fn(u64) -> f64) -> Vec<(f64, u32)> {
 fn all_effects_off_measure_the_truth_and_log_the_paper_columns() {
     let run = sim(&short());
     assert!(run.rows.iter().all(|r| r.measured.is_none()));
-    let mut p = PlantNode::<1>::from_config(&short()).unwrap();
+    let mut p = PlantNode::<1>::from_config(&short().validated().unwrap()).unwrap();
     let s = p.measure(0, &fuzzyloop_engine::Applied { u: [0.0], flags: 0 });
     assert_eq!((s.position, s.velocity), (s.true_position, s.true_velocity));
     assert_eq!(s.flags, 0);
@@ -113,7 +113,7 @@ fn without_a_velocity_sensor_the_controller_estimates_it() {
     }
     // A velocity-less state for a controller set to the measured q̇ (a plant of another
     // config): u = 0, flagged and counted, never the law on a made-up q̇.
-    let mut ctrl = ControllerNode::<1>::from_config(&short()).unwrap();
+    let mut ctrl = ControllerNode::<1>::from_config(&short().validated().unwrap()).unwrap();
     let mut s = StateSample::<1>::zeroed(0);
     s.t_tick_ns = 1_000_000_000;
     s.flags = STATE_FLAG_VELOCITY_NOT_SENT;
@@ -130,7 +130,7 @@ fn controller_output_does_not_depend_on_the_truth_fields() {
     cfg.plant.sensor.counts_per_rev = 1024;
     cfg.plant.sensor.velocity = VelocitySensorKind::None;
     cfg.controller.velocity.estimator = VelocityEstimatorKind::AlphaBeta;
-    let mut a = ControllerNode::<1>::from_config(&cfg).unwrap();
+    let mut a = ControllerNode::<1>::from_config(&cfg.clone().validated().unwrap()).unwrap();
     let mut b = a.clone();
     for k in 0..500u64 {
         let mut s = StateSample::<1>::zeroed(k);
@@ -210,7 +210,7 @@ fn the_drive_clamps_and_flags_after_its_delay() {
         assert_eq!(flags & STATE_FLAG_DRIVE_LIMITED != 0, limited, "k {k}");
         assert!(v.abs() <= 0.2, "k {k}: {v}");
     }
-    let mut p = PlantNode::<1>::from_config(&cfg).unwrap();
+    let mut p = PlantNode::<1>::from_config(&cfg.clone().validated().unwrap()).unwrap();
     let mut c = CommandSample::<1>::zeroed(0);
     c.command = [3.0];
     p.arbiter().offer(&c, 0, u64::MAX);
@@ -226,7 +226,7 @@ fn a_nan_command_is_refused_and_counted_before_the_drive() {
     cfg.plant.drive.delay_periods = 3;
     cfg.plant.drive.slew_rate = 100.0;
     cfg.plant.drive.current_lag = 1e-3;
-    let mut p = PlantNode::<1>::from_config(&cfg).unwrap();
+    let mut p = PlantNode::<1>::from_config(&cfg.clone().validated().unwrap()).unwrap();
     for k in 0..40u64 {
         let mut c = CommandSample::<1>::zeroed(k);
         c.command = [if k % 4 == 1 { f64::NAN } else { 0.5 }];
@@ -290,7 +290,7 @@ fn the_arm_runs_with_per_joint_sensor_and_drive_effects() {
     cfg.plant.drive.delay_periods = 1;
     cfg.plant.drive.current_lag = 5e-4;
     cfg.validate().unwrap();
-    let run = simulate_loop::<2>(&cfg, LawKind::Robust, &MissSchedule::none()).unwrap();
+    let run = simulate_loop::<2>(&cfg.clone().validated().unwrap(), LawKind::Robust, &MissSchedule::none()).unwrap();
     assert_eq!(run.controller.answered, 3000);
     let step = std::f64::consts::TAU / 4096.0;
     for r in &run.rows {

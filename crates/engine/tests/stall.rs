@@ -15,8 +15,8 @@ struct Outcome {
 
 fn stalled_run(freeze: bool, start: u64, len: u64) -> Outcome {
     let mut cfg = Config::default();
-    cfg.controller.freeze_adaptation_on_miss = freeze;
-    let run = simulate_loop::<1>(&cfg, LawKind::Robust, &MissSchedule::stall(start, len))
+    cfg.controller.robust.get_or_insert_with(Default::default).freeze_adaptation_on_miss = freeze;
+    let run = simulate_loop::<1>(&cfg.clone().validated().unwrap(), LawKind::Robust, &MissSchedule::stall(start, len))
         .expect("paper config builds");
     let mut out = Outcome {
         rho_max: 0.0,

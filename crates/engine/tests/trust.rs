@@ -116,7 +116,7 @@ fn arbiter_clamps_at_the_drive_limit_and_trips_the_watchdog() {
 #[test]
 fn a_1e9_nm_command_neither_blows_up_the_plant_nor_its_substep_count() {
     let cfg = Config::default();
-    let mut p = PlantNode::<1>::from_config(&cfg).unwrap();
+    let mut p = PlantNode::<1>::from_config(&cfg.clone().validated().unwrap()).unwrap();
     for k in 0..2000 {
         assert_eq!(
             p.arbiter().offer(&command(k, 1e9), k, u64::MAX),
@@ -139,7 +139,7 @@ fn a_1e9_nm_command_neither_blows_up_the_plant_nor_its_substep_count() {
 }
 
 fn node() -> ControllerNode<1> {
-    ControllerNode::<1>::from_config(&Config::default()).unwrap()
+    ControllerNode::<1>::from_config(&fuzzyloop_config::ValidConfig::default()).unwrap()
 }
 
 #[test]
@@ -201,7 +201,7 @@ fn controller_answers_non_finite_states_with_zero_and_refuses_stale_ones() {
 fn controller_catch_up_is_bounded_per_state() {
     let mut cfg = Config::default();
     cfg.controller.max_catch_up = 100;
-    let mut c = ControllerNode::<1>::from_config(&cfg).unwrap();
+    let mut c = ControllerNode::<1>::from_config(&cfg.clone().validated().unwrap()).unwrap();
     assert!(matches!(c.on_state(&state(0), T0, 0), Answer::Command(..)));
     // 250 periods later (a 250 ms stop): two states left unanswered while catching up, at most
     // 100 trajectory periods each, then the law runs on the plant's clock again.
@@ -226,7 +226,7 @@ fn controller_catch_up_is_bounded_per_state() {
 #[test]
 fn a_lossless_loop_has_no_misses_and_reproduces_the_paper_run() {
     let run =
-        simulate_loop::<1>(&Config::default(), LawKind::Robust, &MissSchedule::none()).unwrap();
+        simulate_loop::<1>(&fuzzyloop_config::ValidConfig::default(), LawKind::Robust, &MissSchedule::none()).unwrap();
     assert_eq!(run.rows.len(), 10_000);
     assert!(run.rows.iter().all(|r| r.command.is_some()));
     assert_eq!(run.arbiter.misses, 0);

@@ -10,7 +10,7 @@ fn run(wait: WaitMode, schedule: &MissSchedule) -> fuzzyloop_engine::LoopRun<1> 
     let mut cfg = Config::default();
     cfg.timing.duration = 2.0;
     cfg.rt.wait = wait;
-    simulate_loop::<1>(&cfg, LawKind::Robust, schedule).expect("paper config builds")
+    simulate_loop::<1>(&cfg.clone().validated().unwrap(), LawKind::Robust, schedule).expect("paper config builds")
 }
 
 #[test]
@@ -117,7 +117,7 @@ fn plant_polls_its_window_and_wakes_the_controller_only_when_needed() {
     cfg.rt.spin_lead = 20e-6;
     let t0 = 1_000_000_000;
     for (delay, hit) in [(10_000u64, true), (300_000, false)] {
-        let mut plant = PlantNode::<1>::from_config(&cfg).unwrap();
+        let mut plant = PlantNode::<1>::from_config(&cfg.clone().validated().unwrap()).unwrap();
         assert_eq!(
             plant.wait_strategy(),
             WaitStrategy {
@@ -147,7 +147,7 @@ fn plant_polls_its_window_and_wakes_the_controller_only_when_needed() {
     }
     // Published after the controller's window closed (t0 - 20 us + 100 us; a late plant
     // wake-up): wake it at once, with the state.
-    let mut plant = PlantNode::<1>::from_config(&cfg).unwrap();
+    let mut plant = PlantNode::<1>::from_config(&cfg.clone().validated().unwrap()).unwrap();
     let mut link = Link::at(t0 + 90_000, 10_000);
     let r = plant
         .period(0, t0, 1_000_000, &mut link, &|| false)
