@@ -11,6 +11,8 @@ mod interop;
 mod live;
 mod outdir;
 mod plot;
+mod replay;
+mod replay_plot;
 mod report;
 mod run;
 mod sim;
@@ -125,6 +127,51 @@ enum Command {
         /// (`fuzzyloop live` as a separate, non-real-time process; default port 8765).
         #[arg(long, value_name = "PORT", num_args = 0..=1, default_missing_value = "8765")]
         live: Option<u16>,
+    },
+    /// Re-run a recorded run offline from its directory (config, the log's schedule of misses,
+    /// refusals and safe state, sensor seed, drive delay) and check it against the log period
+    /// by period; with --controller, --set or --no-misses a what-if, with --sweep a grid of
+    /// what-ifs (docs/replay.md).
+    #[command(after_help = REPLAY_EXIT_CODES)]
+    Replay {
+        /// The run directory (of `fuzzyloop run`: config.toml, log.csv, log-2.csv, ...).
+        run_dir: PathBuf,
+        /// What-if: another law (a `controller.law` value: robust, baseline, ...).
+        #[arg(long, value_name = "LAW")]
+        controller: Option<String>,
+        /// What-if: set any config key (dotted path, TOML value), e.g. controller.gamma=2;
+        /// repeatable.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// What-if: the same periods without a miss, a refusal or a late answer.
+        #[arg(long)]
+        no_misses: bool,
+        /// Replay once per point of a grid: KEY=START:STOP:COUNT (evenly spaced, ends
+        /// included); repeatable, the keys form a grid. Spread over the CPUs.
+        #[arg(long, value_name = "KEY=START:STOP:COUNT")]
+        sweep: Vec<String>,
+        /// The what-if's (or sweep's) directory [default: RUN_DIR/whatif-<options> or
+        /// RUN_DIR/sweep-<keys>]; its own files in it are replaced.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Skip the PNG figures.
+        #[arg(long)]
+        no_plots: bool,
+    },
+    /// Compare two recorded runs (or a run and its what-if): per-joint table (RMS, max error,
+    /// max |u|, safe-state periods) on stdout and as JSON, overlay figures.
+    Compare {
+        /// First run directory (drawn blue; its misses are marked).
+        run_a: PathBuf,
+        /// Second run directory (drawn red).
+        run_b: PathBuf,
+        /// Output directory for comparison.json and the figures [default:
+        /// compare-<A>-<B>]; its own files in it are replaced.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Skip the PNG figures.
+        #[arg(long)]
+        no_plots: bool,
     },
     /// Benchmarks: loop jitter vs cyclictest, IPC latency.
     Bench {
@@ -347,6 +394,13 @@ is named) or command line; 3 when the run completed but breached a --max-... thr
 message names it and the measured value); 130 / 143 when SIGINT / SIGTERM ended the run (the \
 report of what ran is printed and written first); 1 for anything else (a process failed).";
 
+const REPLAY_EXIT_CODES: &str = "Exit status of a replay without what-if options: 0 when every \
+period of the run is in the log and reproduced bit for bit; 3 when a period differs (the first \
+period and field are printed); 4 when the log lost rows or was truncated (reproduced up to the \
+first loss, which is printed). A what-if or sweep exits 0 when it ran. 2 for a bad --set, \
+--sweep or command line (the key is named); 1 for anything else (no run directory, an \
+unreadable log).";
+
 /// `fuzzyloop man`: the page of the whole command on stdout, or one page per visible
 /// subcommand (`fuzzyloop-run.1`, `fuzzyloop-bench-jitter.1`, ...) into `out`.
 fn man(out: Option<PathBuf>) -> Result<()> {
@@ -522,6 +576,29 @@ fn real_main(command: Command) -> Result<()> {
             }
             result.map(|_| ())
         }
+        Command::Replay {
+            run_dir,
+            controller,
+            set,
+            no_misses,
+            sweep,
+            out,
+            no_plots,
+        } => replay::run(replay::ReplayOptions {
+            run_dir,
+            controller,
+            set,
+            no_misses,
+            sweep,
+            out,
+            plots: !no_plots,
+        }),
+        Command::Compare {
+            run_a,
+            run_b,
+            out,
+            no_plots,
+        } => replay::compare(&run_a, &run_b, out, !no_plots),
         Command::Bench {
             which:
                 BenchKind::Jitter {
