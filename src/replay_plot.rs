@@ -31,18 +31,25 @@ fn series<const N: usize>(
     )
 }
 
-/// The periods of `rows` flagged COMMAND_MISSED, at the value `f` gives there.
+/// The periods of `rows` flagged COMMAND_MISSED, at the value `f` gives there (a missed
+/// period without a command is marked at the last value before it).
 fn misses<const N: usize>(
     rows: &[LogRow<N>],
     f: impl Fn(&LogRow<N>) -> Option<f64>,
 ) -> Vec<(f64, f64)> {
-    rows.iter()
-        .filter(|r| {
-            r.timing
-                .is_some_and(|t| t.plant_flags & STATE_FLAG_COMMAND_MISSED != 0)
-        })
-        .filter_map(|r| f(r).map(|v| (r.t, v)))
-        .collect()
+    let mut last = None;
+    let mut out = Vec::new();
+    for r in rows {
+        let v = f(r).or(last);
+        last = v;
+        let missed = r
+            .timing
+            .is_some_and(|t| t.plant_flags & STATE_FLAG_COMMAND_MISSED != 0);
+        if let (true, Some(v)) = (missed, v) {
+            out.push((r.t, v));
+        }
+    }
+    out
 }
 
 /// `tracking_error.png`, `u.png` and `bounds.png` in `dir`: run `a` (blue) against run `b`
@@ -157,8 +164,9 @@ pub fn sweep_figures<const N: usize>(
 ) -> Result<Vec<PathBuf>> {
     match axes {
         [a] => {
-            let panels: Vec<Panel> = figures::<N>()
-                .into_iter()
+            let figs = figures::<N>();
+            let panels: Vec<Panel> = figs
+                .iter()
                 .map(|(name, unit, f)| {
                     let pts: Vec<(f64, f64)> = points
                         .iter()
@@ -179,8 +187,8 @@ pub fn sweep_figures<const N: usize>(
                     }
                     Panel {
                         title: format!("{name} vs {}", a.key),
-                        x_label: "",
-                        y_label: Box::leak(unit.into_boxed_str()),
+                        x_label: a.key.as_str(),
+                        y_label: unit.as_str(),
                         series: s,
                         log_y: false,
                     }
@@ -203,7 +211,21 @@ pub fn sweep_figures<const N: usize>(
                     "sweep_max_u.png".to_string()
                 };
                 let p = dir.join(file);
-                heat_map(&p, &format!("{title}: {name} [{unit}]"), x, y, points, &*f)?;
+                let recorded = match (x.recorded, y.recorded) {
+                    (Some(rx), Some(ry)) => format!(
+                        " (red circle: recorded {}={rx}, {}={ry})",
+                        x.key, y.key
+                    ),
+                    _ => String::new(),
+                };
+                heat_map(
+                    &p,
+                    &format!("{title}: {name} [{unit}]{recorded}"),
+                    x,
+                    y,
+                    points,
+                    &*f,
+                )?;
                 out.push(p);
             }
             Ok(out)
@@ -303,16 +325,6 @@ fn heat_map(
                 12,
                 RED.stroke_width(3),
             )))
-            .map_err(|x| e(&x))?
-            .label(format!("recorded ({rx}, {ry})"))
-            .legend(|(px, py)| Circle::new((px + 10, py), 6, RED.stroke_width(3)));
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 14))
-            .draw()
             .map_err(|x| e(&x))?;
     }
     // The colour bar.

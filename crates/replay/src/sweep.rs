@@ -20,6 +20,9 @@ pub struct Axis {
     pub recorded: Option<f64>,
     /// The key holds an integer (values are rounded).
     pub integer: bool,
+    /// The key holds a per-joint array of this length (a gain such as `controller.k`): the
+    /// value is set for every joint.
+    pub per_joint: Option<usize>,
 }
 
 /// Most points of a grid (a typo in COUNT should not start a million replays).
@@ -55,12 +58,21 @@ impl Axis {
             .filter(|&c| c >= 1)
             .ok_or_else(|| err(format!("COUNT {count:?} is not a whole number >= 1")))?;
         let key = key.trim().to_string();
+        let mut per_joint = None;
         let (recorded, integer) = match get(cfg, &key) {
             Some(toml::Value::Float(v)) => (Some(v), false),
             Some(toml::Value::Integer(v)) => (Some(v as f64), true),
+            Some(toml::Value::Array(a))
+                if !a.is_empty() && a.iter().all(|v| v.as_float().is_some()) =>
+            {
+                per_joint = Some(a.len());
+                let first = a[0].as_float();
+                // The recorded setting, when every joint has the same value.
+                (first.filter(|f| a.iter().all(|v| v.as_float() == Some(*f))), false)
+            }
             Some(other) => {
                 return Err(err(format!(
-                    "`{key}` holds {}, not a number: a sweep varies one number",
+                    "`{key}` holds {}, not a number or an array of numbers: a sweep varies one number",
                     other.type_str()
                 )))
             }
@@ -86,6 +98,7 @@ impl Axis {
             values,
             recorded,
             integer,
+            per_joint,
         })
     }
 }
@@ -142,10 +155,10 @@ pub fn grid(axes: &[Axis]) -> Vec<Vec<f64>> {
 fn point_config(base: &Config, axes: &[Axis], values: &[f64]) -> Result<Config, SetError> {
     let mut cfg = base.clone();
     for (a, &v) in axes.iter().zip(values) {
-        let value = if a.integer {
-            toml::Value::Integer(v as i64)
-        } else {
-            toml::Value::Float(v)
+        let value = match (a.integer, a.per_joint) {
+            (true, _) => toml::Value::Integer(v as i64),
+            (false, Some(n)) => toml::Value::Array(vec![toml::Value::Float(v); n]),
+            (false, None) => toml::Value::Float(v),
         };
         cfg = set_value(&cfg, &a.key, value)?;
     }
