@@ -199,6 +199,9 @@ fn seeded_sensor_and_drive_effects_run_bit_identical_to_sim_until_a_miss() {
         assert_ne!(f & fuzzyloop_samples::STATE_FLAG_VELOCITY_NOT_SENT, 0);
     }
     assert_identical_until_first_miss::<1>(&cfg, &log, p.rt.fifo_priority > 0);
+    // With the drive's delay, slew and lag and the seeded noise, the whole log, misses
+    // included, is the replay of its schedule (`fuzzyloop replay`).
+    replay_hil_log::<1>(&cfg, &log);
     // The drive's torque is the command of two periods earlier, slewed and lagged: the
     // logged applied torque is not the command of the same period.
     let differs = log

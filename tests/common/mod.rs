@@ -232,68 +232,23 @@ pub fn assert_identical_until_first_miss<const N: usize>(
     identical
 }
 
-/// Replay a whole HIL log, misses included, through the engine's own nodes: the plant node
-/// fed the commands the plant applied must reproduce every logged state, and the controller
-/// node fed the states it answered (same ticks, same flags) every logged command, bit for
-/// bit. Returns the number of answered states replayed. The plant is fed the logged
-/// `applied_u`, i.e. the torque after the drive, so the drive's dynamics
-/// (`[plant.drive]`) must be off; the sensor model may be on (its noise is drawn once per
-/// period, as in the run).
+/// Replay a whole HIL log, misses included, through the engine's own nodes with
+/// `fuzzyloop_replay` (what `fuzzyloop replay` runs): the log's schedule — which states the
+/// controller answered and when, which commands reached the plant in time, which samples the
+/// plant refused — drives the plant and controller nodes in closed loop, and every logged row
+/// (state, measurement, command, plant flags, applied torque) must come out bit for bit. The
+/// drive and sensor models may be on (seeded; the drive runs inside the plant node). Returns
+/// the number of answered states replayed.
 pub fn replay_hil_log<const N: usize>(
     cfg: &fuzzyloop_config::Config,
     log: &[fuzzyloop_engine::LogRow<N>],
 ) -> usize {
-    use fuzzyloop_engine::{Answer, Applied, ControllerNode, LogRow, Offer, PlantNode};
-    use fuzzyloop_samples::{CommandSample, StateSample};
-    assert_eq!(
-        cfg.plant.drive,
-        fuzzyloop_config::DriveConfig::default(),
-        "replay feeds the applied torque back: only without [plant.drive] dynamics"
-    );
-    let mut plant = PlantNode::<N>::from_config(cfg).unwrap();
-    let mut ctrl = ControllerNode::<N>::from_config(cfg).unwrap();
-    let mut answered = 0;
-    for (i, r) in log.iter().enumerate() {
-        let t = r.timing.expect("timing");
-        let applied = if i > 0 {
-            let mut c = CommandSample::<N>::zeroed(r.k - 1);
-            c.command = t.applied_u;
-            assert_eq!(
-                plant.arbiter().offer(&c, r.k - 1, u64::MAX),
-                Offer::Accepted
-            );
-            plant.advance()
-        } else {
-            Applied {
-                u: [0.0; N],
-                flags: 0,
-            }
-        };
-        let mut s: StateSample<N> = plant.measure(r.k, &applied);
-        assert_eq!(s.true_position, r.state.q, "state q at period {}", r.k);
-        assert_eq!(
-            s.true_velocity, r.state.qdot,
-            "state qdot at period {}",
-            r.k
-        );
-        if let Some(m) = r.measured {
-            assert_eq!(s.position, m.q, "measured q at period {}", r.k);
-        }
-        let Some(logged) = r.command else { continue };
-        s.t_tick_ns = t.t_tick_ns;
-        s.flags = t.plant_flags;
-        s.header.t_publish_ns = t.t_state_pub_ns;
-        let t_recv = t
-            .t_ctrl_recv_ns
-            .expect("a command row has its receive time");
-        let cmd = match ctrl.on_state(&s, t_recv, 0) {
-            Answer::Command(c, _) | Answer::Safe(c) => c,
-            other => panic!("period {}: the replayed controller refused: {other:?}", r.k),
-        };
-        let replayed = LogRow::from_samples(cfg.timing.period, &s, Some(&cmd)).command;
-        assert_eq!(replayed, Some(logged), "command at period {}", r.k);
-        answered += 1;
-    }
+    let schedule = fuzzyloop_replay::Schedule::from_log(cfg, log).expect("the log's schedule");
+    let run = fuzzyloop_replay::replay::<N>(cfg, &schedule).expect("replay");
+    let v = fuzzyloop_replay::verify(log, &schedule, &run);
+    assert!(v.identical(), "{}", v.line());
+    println!("n = {N}: {}", v.line());
+    let answered = log.iter().filter(|r| r.command.is_some()).count();
     assert!(
         answered > log.len() / 2,
         "controller answered only {answered} of {} states",
