@@ -62,7 +62,10 @@ impl ReplayOptions {
                 }
             })
             .collect();
-        format!("{prefix}-{}", if clean.is_empty() { "same" } else { &clean })
+        format!(
+            "{prefix}-{}",
+            if clean.is_empty() { "same" } else { &clean }
+        )
     }
 }
 
@@ -126,7 +129,8 @@ fn read_rows<const N: usize>(dir: &Path) -> Result<(Vec<LogRow<N>>, Option<Strin
                 let prefix = read_log::<N>(&tmp);
                 let _ = std::fs::remove_file(&tmp);
                 rows.extend(prefix.context("cannot read the rows before the damage")?);
-                let later = segments.len() - 1 - segments.iter().position(|s| s == seg).unwrap_or(0);
+                let later =
+                    segments.len() - 1 - segments.iter().position(|s| s == seg).unwrap_or(0);
                 return Ok((
                     rows,
                     Some(format!(
@@ -181,7 +185,8 @@ fn replay_n<const N: usize>(opts: &ReplayOptions, cfg: Config) -> Result<()> {
     if let Some(d) = &rec.damage {
         println!("log damaged: {d}");
     }
-    let recorded = Schedule::from_log(&rec.cfg, &rec.rows).context("cannot rebuild the run's schedule")?;
+    let recorded =
+        Schedule::from_log(&rec.cfg, &rec.rows).context("cannot rebuild the run's schedule")?;
     let misses = recorded.misses();
     println!(
         "{}: {} periods, {} logged rows, {} recorded misses, {} refusal periods",
@@ -230,10 +235,10 @@ fn replay_n<const N: usize>(opts: &ReplayOptions, cfg: Config) -> Result<()> {
         .into());
     }
     // The what-if directory.
-    let out = opts.out.clone().unwrap_or_else(|| {
-        opts.run_dir
-            .join(opts.slug("whatif", &opts.assignments()))
-    });
+    let out = opts
+        .out
+        .clone()
+        .unwrap_or_else(|| opts.run_dir.join(opts.slug("whatif", &opts.assignments())));
     prepare(&out, "replay", whatif_owns)?;
     write_log(&out.join("log.csv"), &run.rows)?;
     std::fs::write(out.join("config.toml"), what_cfg.to_toml_string())
@@ -291,10 +296,15 @@ fn run_name(dir: &Path) -> String {
 fn write_log<const N: usize>(path: &Path, rows: &[LogRow<N>]) -> Result<()> {
     use std::io::Write;
     let tmp = path.with_extension("csv.partial");
-    let f = std::fs::File::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
+    let f =
+        std::fs::File::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
     let mut w = std::io::BufWriter::new(f);
     let measured = rows.first().is_some_and(|r| r.measured.is_some());
-    writeln!(w, "{}", fuzzyloop_engine::log_header_with::<N>(true, measured))?;
+    writeln!(
+        w,
+        "{}",
+        fuzzyloop_engine::log_header_with::<N>(true, measured)
+    )?;
     for r in rows {
         fuzzyloop_engine::write_log_row(&mut w, r)?;
     }
@@ -447,7 +457,11 @@ fn sweep_n<const N: usize>(
 /// The first `n` lines of the table (and how many more there are).
 fn csv_preview(csv: &str, n: usize) -> String {
     let lines: Vec<&str> = csv.lines().collect();
-    let mut s: String = lines.iter().take(n + 1).map(|l| format!("  {l}\n")).collect();
+    let mut s: String = lines
+        .iter()
+        .take(n + 1)
+        .map(|l| format!("  {l}\n"))
+        .collect();
     if lines.len() > n + 1 {
         s += &format!("  … {} more rows in sweep.csv\n", lines.len() - n - 1);
     }
@@ -506,7 +520,10 @@ impl DofVisitor for CompareCmd<'_> {
             .out
             .unwrap_or_else(|| PathBuf::from(format!("compare-{la}-{lb}")));
         prepare(&out, "compare", whatif_owns)?;
-        write_json(&out.join("comparison.json"), &table_json(&la, &ma, &lb, &mb))?;
+        write_json(
+            &out.join("comparison.json"),
+            &table_json(&la, &ma, &lb, &mb),
+        )?;
         if self.plots {
             let title = format!("{la} vs {lb}");
             for p in replay_plot::overlays(&out, &title, &la, &ra.rows, &lb, &rb.rows)? {

@@ -212,10 +212,9 @@ pub fn sweep_figures<const N: usize>(
                 };
                 let p = dir.join(file);
                 let recorded = match (x.recorded, y.recorded) {
-                    (Some(rx), Some(ry)) => format!(
-                        " (red circle: recorded {}={rx}, {}={ry})",
-                        x.key, y.key
-                    ),
+                    (Some(rx), Some(ry)) => {
+                        format!(" (red circle: recorded {}={rx}, {}={ry})", x.key, y.key)
+                    }
                     _ => String::new(),
                 };
                 heat_map(
@@ -267,10 +266,12 @@ fn heat_map(
     // Cell edges halfway between grid values.
     let edges = |v: &[f64]| -> Vec<f64> {
         let n = v.len();
-        let step = if n > 1 { (v[n - 1] - v[0]) / (n - 1) as f64 } else { 1.0 };
-        (0..=n)
-            .map(|i| v[0] + (i as f64 - 0.5) * step)
-            .collect()
+        let step = if n > 1 {
+            (v[n - 1] - v[0]) / (n - 1) as f64
+        } else {
+            1.0
+        };
+        (0..=n).map(|i| v[0] + (i as f64 - 0.5) * step).collect()
     };
     let (ex, ey) = (edges(&x.values), edges(&y.values));
     let (x0, x1) = (ex[0].min(ex[ex.len() - 1]), ex[0].max(ex[ex.len() - 1]));
@@ -349,7 +350,10 @@ fn heat_map(
         .draw_series((0..steps).map(|i| {
             let a = lo + span * i as f64 / steps as f64;
             let b = lo + span * (i + 1) as f64 / steps as f64;
-            Rectangle::new([(0.0, a), (1.0, b)], color(i as f64 / steps as f64).filled())
+            Rectangle::new(
+                [(0.0, a), (1.0, b)],
+                color(i as f64 / steps as f64).filled(),
+            )
         }))
         .map_err(|x| e(&x))?;
     root.present().map_err(|x| e(&x))?;

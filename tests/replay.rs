@@ -157,7 +157,10 @@ fn a_run_with_injected_misses_is_reproduced_bit_for_bit() {
     // Not a tautology: the same config without the schedule's misses differs from the log.
     let clean = replay::<1>(&cfg, &schedule.clean_like()).unwrap();
     let v = verify(&log, &schedule, &clean);
-    let d = v.first_difference.clone().expect("the misses changed the run");
+    let d = v
+        .first_difference
+        .clone()
+        .expect("the misses changed the run");
     // The first recorded miss is command k lost: if the controller never answered x_k (it was
     // stopped), the loss-free replay differs in row k's command; if it answered late, in
     // x_{k+1}, the first state made without it.
@@ -182,14 +185,22 @@ fn a_no_misses_what_if_equals_sim_of_the_same_config() {
     let run = motor_run();
     let scratch = Scratch::new("rp-nomiss");
     let out = scratch.path().join("whatif");
-    let o = replay_cli(&run.dir, &["--no-misses", "--no-plots", "--out", out.to_str().unwrap()]);
+    let o = replay_cli(
+        &run.dir,
+        &["--no-misses", "--no-plots", "--out", out.to_str().unwrap()],
+    );
     assert!(o.status.success(), "{}\n{}", stdout(&o), stderr(&o));
     let whatif = read_run_log::<1>(&out).unwrap();
     let cfg = config_of(&run.dir);
     let sim = sim_rows(&cfg, &run.dir);
     assert_eq!(whatif.len(), sim.len());
     for (w, s) in whatif.iter().zip(&sim) {
-        assert_eq!((w.k, w.state, w.command), (s.k, s.state, s.command), "period {}", w.k);
+        assert_eq!(
+            (w.k, w.state, w.command),
+            (s.k, s.state, s.command),
+            "period {}",
+            w.k
+        );
     }
     // And against the `fuzzyloop sim` command's own CSV.
     let sim_out = scratch.path().join("sim");
@@ -220,7 +231,10 @@ fn a_baseline_what_if_of_a_robust_run_has_the_baseline_rms_of_sim() {
     let run = motor_run();
     let scratch = Scratch::new("rp-base");
     let out = scratch.path().join("whatif");
-    let o = replay_cli(&run.dir, &["--controller", "baseline", "--out", out.to_str().unwrap()]);
+    let o = replay_cli(
+        &run.dir,
+        &["--controller", "baseline", "--out", out.to_str().unwrap()],
+    );
     assert!(o.status.success(), "{}\n{}", stdout(&o), stderr(&o));
     let text = stdout(&o);
     assert!(text.contains("RMS error t>=2s [rad]"), "{text}");
@@ -228,18 +242,31 @@ fn a_baseline_what_if_of_a_robust_run_has_the_baseline_rms_of_sim() {
     let whatif_rms = cmp["b"]["rms_error_rad"][0].as_f64().unwrap();
     let recorded_rms = cmp["a"]["rms_error_rad"][0].as_f64().unwrap();
     let cfg = config_of(&run.dir);
-    let sim = simulate_loop::<1>(&cfg, fuzzyloop_config::LawKind::Baseline, &MissSchedule::none())
-        .unwrap();
+    let sim = simulate_loop::<1>(
+        &cfg,
+        fuzzyloop_config::LawKind::Baseline,
+        &MissSchedule::none(),
+    )
+    .unwrap();
     let sim_rms = sim.summary.rms_error_after_2s.unwrap();
     // The recorded misses (a 50 ms stall at 1 s) leave the baseline's error after 2 s within
     // a few per cent of the loss-free simulation's; the robust law's is ~3x lower.
     let rel = (whatif_rms - sim_rms).abs() / sim_rms;
     println!("baseline what-if RMS {whatif_rms:.4e}, sim {sim_rms:.4e} ({:.2} %), recorded robust {recorded_rms:.4e}", rel * 100.0);
     assert!(rel < 0.05, "what-if {whatif_rms} vs sim {sim_rms}");
-    assert!(whatif_rms > 1.5 * recorded_rms, "baseline {whatif_rms} vs robust {recorded_rms}");
+    assert!(
+        whatif_rms > 1.5 * recorded_rms,
+        "baseline {whatif_rms} vs robust {recorded_rms}"
+    );
     let report = read_json(&out.join("report.json"));
     assert_eq!(report["controller"], "baseline");
-    for f in ["tracking_error.png", "u.png", "bounds.png", "log.csv", "config.toml"] {
+    for f in [
+        "tracking_error.png",
+        "u.png",
+        "bounds.png",
+        "log.csv",
+        "config.toml",
+    ] {
         assert!(out.join(f).is_file(), "{f}");
     }
     // `compare` of the run and its what-if gives the same table.
@@ -282,7 +309,10 @@ fn a_truncated_log_is_reproduced_up_to_the_cut() {
     std::fs::write(d.join("log.csv"), cut).unwrap();
     let o = replay_cli(&d, &[]);
     let out = stdout(&o);
-    assert!(out.contains("reproduced 1700 of 3000 periods bit for bit"), "{out}");
+    assert!(
+        out.contains("reproduced 1700 of 3000 periods bit for bit"),
+        "{out}"
+    );
     assert!(out.contains("log damaged"), "{out}");
     assert!(out.contains("truncated"), "{out}");
     assert_eq!(o.status.code(), Some(4), "{out}\n{}", stderr(&o));
@@ -290,7 +320,10 @@ fn a_truncated_log_is_reproduced_up_to_the_cut() {
     std::fs::write(d.join("log.csv"), lines[..1201].join("\n") + "\n").unwrap();
     let o = replay_cli(&d, &[]);
     let out = stdout(&o);
-    assert!(out.contains("reproduced 1200 of 3000 periods bit for bit"), "{out}");
+    assert!(
+        out.contains("reproduced 1200 of 3000 periods bit for bit"),
+        "{out}"
+    );
     assert_eq!(o.status.code(), Some(4));
 }
 
@@ -314,7 +347,9 @@ fn an_edited_row_is_reported_at_its_period_and_field() {
     let o = replay_cli(&d, &[]);
     let out = stdout(&o);
     assert!(
-        out.contains(&format!("reproduced {k} of 3000 periods bit for bit; first difference at period {k}, field `u`")),
+        out.contains(&format!(
+            "reproduced {k} of 3000 periods bit for bit; first difference at period {k}, field `u`"
+        )),
         "{out}"
     );
     assert_eq!(o.status.code(), Some(3));
@@ -326,7 +361,10 @@ fn an_edited_row_is_reported_at_its_period_and_field() {
     lines[501] = fields.join(",");
     std::fs::write(d.join("log.csv"), lines.join("\n") + "\n").unwrap();
     let out = stdout(&replay_cli(&d, &[]));
-    assert!(out.contains("first difference at period 500, field `q`"), "{out}");
+    assert!(
+        out.contains("first difference at period 500, field `q`"),
+        "{out}"
+    );
 }
 
 #[test]
@@ -366,7 +404,10 @@ fn a_restarted_logger_is_reproduced_up_to_its_gap_and_matches_after_it() {
     assert!(o.status.success(), "{}", stderr(&o));
     let dir = run_dir_in(&out);
     let log = read_run_log::<1>(&dir).unwrap();
-    let gap = log.windows(2).find(|w| w[1].k != w[0].k + 1).expect("a gap");
+    let gap = log
+        .windows(2)
+        .find(|w| w[1].k != w[0].k + 1)
+        .expect("a gap");
     let (from, to) = (gap[0].k + 1, gap[1].k);
     let o = replay_cli(&dir, &[]);
     let text = stdout(&o);
@@ -376,7 +417,9 @@ fn a_restarted_logger_is_reproduced_up_to_its_gap_and_matches_after_it() {
         format!("periods {from}–{} are not in the log", to - 1)
     };
     assert!(
-        text.contains(&format!("reproduced {from} of 3000 periods bit for bit (up to the first loss: {range}")),
+        text.contains(&format!(
+            "reproduced {from} of 3000 periods bit for bit (up to the first loss: {range}"
+        )),
         "{text}"
     );
     assert_eq!(o.status.code(), Some(4), "{text}");
@@ -411,7 +454,12 @@ fn a_sweep_writes_its_table_and_figure_and_marks_the_recorded_setting() {
     let out = s.path().join("sweep");
     let o = replay_cli(
         &run.dir,
-        &["--sweep", "controller.gamma1=0.5:4:4", "--out", out.to_str().unwrap()],
+        &[
+            "--sweep",
+            "controller.gamma1=0.5:4:4",
+            "--out",
+            out.to_str().unwrap(),
+        ],
     );
     assert!(o.status.success(), "{}\n{}", stdout(&o), stderr(&o));
     let csv = std::fs::read_to_string(out.join("sweep.csv")).unwrap();
@@ -423,7 +471,13 @@ fn a_sweep_writes_its_table_and_figure_and_marks_the_recorded_setting() {
     // the log's.
     let o = replay_cli(
         &run.dir,
-        &["--sweep", "controller.gamma1=2:2:1", "--out", out.to_str().unwrap(), "--no-plots"],
+        &[
+            "--sweep",
+            "controller.gamma1=2:2:1",
+            "--out",
+            out.to_str().unwrap(),
+            "--no-plots",
+        ],
     );
     assert!(o.status.success());
     let j = read_json(&out.join("sweep.json"));
@@ -441,6 +495,12 @@ fn a_sweep_writes_its_table_and_figure_and_marks_the_recorded_setting() {
         ],
     );
     assert!(o.status.success(), "{}", stderr(&o));
-    assert_eq!(std::fs::read_to_string(out.join("sweep.csv")).unwrap().lines().count(), 7);
+    assert_eq!(
+        std::fs::read_to_string(out.join("sweep.csv"))
+            .unwrap()
+            .lines()
+            .count(),
+        7
+    );
     assert!(out.join("sweep_rms.png").is_file() && out.join("sweep_max_u.png").is_file());
 }

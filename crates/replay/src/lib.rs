@@ -101,7 +101,10 @@ pub enum ScheduleError {
 
 impl Schedule {
     /// The schedule of a run's log (all segments, in order) for its config.
-    pub fn from_log<const N: usize>(cfg: &Config, rows: &[LogRow<N>]) -> Result<Self, ScheduleError> {
+    pub fn from_log<const N: usize>(
+        cfg: &Config,
+        rows: &[LogRow<N>],
+    ) -> Result<Self, ScheduleError> {
         let first = rows.first().ok_or(ScheduleError::Empty)?;
         let timing = |r: &LogRow<N>| r.timing.ok_or(ScheduleError::NoTiming { k: r.k });
         let pns = period_ns(cfg);
@@ -331,7 +334,10 @@ pub struct ReplayRun<const N: usize> {
 }
 
 /// Run the engine's plant and controller nodes, built from `cfg`, through `schedule`.
-pub fn replay<const N: usize>(cfg: &Config, schedule: &Schedule) -> Result<ReplayRun<N>, BuildError> {
+pub fn replay<const N: usize>(
+    cfg: &Config,
+    schedule: &Schedule,
+) -> Result<ReplayRun<N>, BuildError> {
     let mut controller = ControllerNode::<N>::from_config(cfg)?;
     let mut plant = PlantNode::<N>::from_config(cfg)?;
     let last = schedule.len().saturating_sub(1) as u64;

@@ -130,9 +130,9 @@ pub fn set_value(cfg: &Config, key: &str, value: toml::Value) -> Result<Config, 
         })?;
     }
     table.insert(parts[parts.len() - 1].to_string(), value);
-    let mut out: Config = root.try_into().map_err(|e: toml::de::Error| {
-        bad(e.message().to_string())
-    })?;
+    let mut out: Config = root
+        .try_into()
+        .map_err(|e: toml::de::Error| bad(e.message().to_string()))?;
     out.fill_model_defaults();
     out.validate().map_err(|source| SetError::Invalid {
         key: key.into(),

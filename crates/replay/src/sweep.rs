@@ -36,9 +36,9 @@ impl Axis {
             arg: arg.into(),
             reason,
         };
-        let (key, range) = arg
-            .split_once('=')
-            .ok_or_else(|| err("expected KEY=START:STOP:COUNT, e.g. controller.gamma=0.5:5:10".into()))?;
+        let (key, range) = arg.split_once('=').ok_or_else(|| {
+            err("expected KEY=START:STOP:COUNT, e.g. controller.gamma=0.5:5:10".into())
+        })?;
         let parts: Vec<&str> = range.split(':').collect();
         let [start, stop, count] = parts[..] else {
             return Err(err("expected START:STOP:COUNT after the key".into()));
@@ -68,14 +68,15 @@ impl Axis {
                 per_joint = Some(a.len());
                 let first = a[0].as_float();
                 // The recorded setting, when every joint has the same value.
-                (first.filter(|f| a.iter().all(|v| v.as_float() == Some(*f))), false)
+                (
+                    first.filter(|f| a.iter().all(|v| v.as_float() == Some(*f))),
+                    false,
+                )
             }
-            Some(other) => {
-                return Err(err(format!(
-                    "`{key}` holds {}, not a number or an array of numbers: a sweep varies one number",
-                    other.type_str()
-                )))
-            }
+            Some(other) => return Err(err(format!(
+                "`{key}` holds {}, not a number or an array of numbers: a sweep varies one number",
+                other.type_str()
+            ))),
             // Not in the printed config (an optional table): a number is assumed.
             None => (None, false),
         };

@@ -90,7 +90,9 @@ pub struct Verdict {
 impl Verdict {
     /// Every period of the run is in the log and reproduced bit for bit.
     pub fn identical(&self) -> bool {
-        self.first_difference.is_none() && self.first_loss.is_none() && self.reproduced == self.periods
+        self.first_difference.is_none()
+            && self.first_loss.is_none()
+            && self.reproduced == self.periods
     }
 
     /// The one-line result: "reproduced 10000 of 10000 periods bit for bit", or where it
@@ -189,16 +191,18 @@ fn compare_row<const N: usize>(
         .or_else(|| joints(k, "qdot", &a.qdot, &b.qdot))
         .or_else(|| joints(k, "friction", &a.friction, &b.friction))
         .or_else(|| match (&log.measured, &rep.measured) {
-            (Some(a), Some(b)) => joints(k, "q_meas", &a.q, &b.q).or_else(|| match (a.qdot, b.qdot) {
-                (Some(x), Some(y)) => joints(k, "qdot_meas", &x, &y),
-                (None, None) => None,
-                (x, y) => Some(Difference {
-                    k,
-                    field: name::<N>("qdot_meas", 0),
-                    logged: format!("{x:?}"),
-                    replayed: format!("{y:?}"),
-                }),
-            }),
+            (Some(a), Some(b)) => {
+                joints(k, "q_meas", &a.q, &b.q).or_else(|| match (a.qdot, b.qdot) {
+                    (Some(x), Some(y)) => joints(k, "qdot_meas", &x, &y),
+                    (None, None) => None,
+                    (x, y) => Some(Difference {
+                        k,
+                        field: name::<N>("qdot_meas", 0),
+                        logged: format!("{x:?}"),
+                        replayed: format!("{y:?}"),
+                    }),
+                })
+            }
             (None, None) => None,
             (x, y) => Some(Difference {
                 k,
@@ -247,7 +251,11 @@ fn compare_row<const N: usize>(
 }
 
 /// Check a replay of `schedule` against the log it came from, period by period.
-pub fn verify<const N: usize>(log: &[LogRow<N>], schedule: &Schedule, run: &ReplayRun<N>) -> Verdict {
+pub fn verify<const N: usize>(
+    log: &[LogRow<N>],
+    schedule: &Schedule,
+    run: &ReplayRun<N>,
+) -> Verdict {
     let lost_commands = schedule.lost_commands();
     let mut v = Verdict {
         periods: schedule.planned_periods.max(schedule.len() as u64),
@@ -292,7 +300,8 @@ pub fn verify<const N: usize>(log: &[LogRow<N>], schedule: &Schedule, run: &Repl
             }
         }
     }
-    if v.first_loss.is_none() && (schedule.len() as u64) < v.periods && v.first_difference.is_none() {
+    if v.first_loss.is_none() && (schedule.len() as u64) < v.periods && v.first_difference.is_none()
+    {
         v.first_loss = Some(Loss::Tail {
             last: schedule.len() as u64 - 1,
             planned: v.periods,
