@@ -129,9 +129,12 @@ pub fn overlays<const N: usize>(
     Ok(out)
 }
 
-/// What a sweep figure shows of a point.
-fn figures<const N: usize>() -> Vec<(String, String, Box<dyn Fn(&Metrics) -> Option<f64>>)> {
-    let mut f: Vec<(String, String, Box<dyn Fn(&Metrics) -> Option<f64>>)> = (0..N)
+/// A figure of a sweep: its name, unit, and what it shows of a point.
+type Figure = (String, String, Box<dyn Fn(&Metrics) -> Option<f64>>);
+
+/// What the sweep figures show.
+fn figures<const N: usize>() -> Vec<Figure> {
+    let mut f: Vec<Figure> = (0..N)
         .map(|j| {
             (
                 if N == 1 {

@@ -73,10 +73,12 @@ impl Axis {
                     false,
                 )
             }
-            Some(other) => return Err(err(format!(
+            Some(other) => {
+                return Err(err(format!(
                 "`{key}` holds {}, not a number or an array of numbers: a sweep varies one number",
                 other.type_str()
-            ))),
+            )))
+            }
             // Not in the printed config (an optional table): a number is assumed.
             None => (None, false),
         };
