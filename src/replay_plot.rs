@@ -222,7 +222,7 @@ pub fn sweep_figures<const N: usize>(
                 };
                 heat_map(
                     &p,
-                    &format!("{title}: {name} [{unit}]{recorded}"),
+                    &format!("{name} [{unit}]{recorded}"),
                     x,
                     y,
                     points,
@@ -280,7 +280,7 @@ fn heat_map(
     let (x0, x1) = (ex[0].min(ex[ex.len() - 1]), ex[0].max(ex[ex.len() - 1]));
     let (y0, y1) = (ey[0].min(ey[ey.len() - 1]), ey[0].max(ey[ey.len() - 1]));
     let mut chart = ChartBuilder::on(&main)
-        .caption(title, ("sans-serif", 20))
+        .caption(title, ("sans-serif", 18))
         .margin(15)
         .x_label_area_size(45)
         .y_label_area_size(80)
