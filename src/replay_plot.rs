@@ -220,14 +220,7 @@ pub fn sweep_figures<const N: usize>(
                     }
                     _ => String::new(),
                 };
-                heat_map(
-                    &p,
-                    &format!("{name} [{unit}]{recorded}"),
-                    x,
-                    y,
-                    points,
-                    &*f,
-                )?;
+                heat_map(&p, &format!("{name} [{unit}]{recorded}"), x, y, points, &*f)?;
                 out.push(p);
             }
             Ok(out)
