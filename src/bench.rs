@@ -700,6 +700,8 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
                     report: false,
                     json: false,
                     thresholds: Default::default(),
+                    external: None,
+                    peer_timeout: 0.0,
                 })?;
                 let steal = steal_ticks().saturating_sub(steal0);
                 drop(_load);

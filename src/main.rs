@@ -7,6 +7,7 @@
 mod bench;
 mod bench_ipc;
 mod deploy;
+mod external;
 mod interop;
 mod live;
 mod outdir;
@@ -46,11 +47,22 @@ enum ControllerChoice {
     Both,
 }
 
-/// The law of a supervised run (one per run).
+/// The controller of a supervised run: fuzzyloop's, with its law, or the user's own process.
 #[derive(Clone, Copy, ValueEnum, PartialEq)]
 enum RunLaw {
     Robust,
     Baseline,
+    /// Your own controller process (docs/interop.md "Writing a controller"): `run` starts
+    /// plant + logger and waits for it.
+    External,
+}
+
+/// The plant of a supervised run, when it is not fuzzyloop's emulator.
+#[derive(Clone, Copy, ValueEnum, PartialEq)]
+enum RunPlant {
+    /// Your own plant process (a real drive, your simulator; docs/interop.md "Writing a
+    /// plant"): `run` starts controller + logger and waits for it.
+    External,
 }
 
 #[derive(Subcommand)]
@@ -91,9 +103,15 @@ enum Command {
         /// Parent directory of run directories [default: logging.dir of the config, "runs"].
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Law (overrides controller.law).
+        /// Law (overrides controller.law), or `external`: your own controller process.
         #[arg(long, value_enum)]
         controller: Option<RunLaw>,
+        /// `external`: your own plant process, driven by fuzzyloop's controller.
+        #[arg(long, value_enum, conflicts_with = "controller")]
+        plant: Option<RunPlant>,
+        /// With an external controller or plant: how long to wait for it (exit 1 after).
+        #[arg(long, value_name = "DUR", default_value = "30s", value_parser = parse_duration)]
+        peer_timeout: f64,
         /// Fail instead of running best effort when RT settings are refused.
         #[arg(long)]
         require_rt: bool,
@@ -474,6 +492,8 @@ fn real_main(command: Command) -> Result<()> {
             config,
             out,
             controller,
+            plant,
+            peer_timeout,
             require_rt,
             no_plots,
             quiet,
@@ -485,11 +505,21 @@ fn real_main(command: Command) -> Result<()> {
             max_lost_samples,
             live,
         } => {
-            let law = controller.map(|c| match c {
-                RunLaw::Robust => LawKind::Robust,
-                RunLaw::Baseline => LawKind::Baseline,
+            let law = controller.and_then(|c| match c {
+                RunLaw::Robust => Some(LawKind::Robust),
+                RunLaw::Baseline => Some(LawKind::Baseline),
+                RunLaw::External => None,
             });
+            let external = match (controller, plant) {
+                (Some(RunLaw::External), _) => Some(external::External::Controller),
+                (_, Some(RunPlant::External)) => Some(external::External::Plant),
+                _ => None,
+            };
             let mut cfg = config.load()?;
+            if external == Some(external::External::Controller) {
+                // The plant waits this long for its controller (rt.connect_timeout).
+                cfg.rt.connect_timeout = peer_timeout;
+            }
             if let Some(law) = law.filter(|l| *l != cfg.controller.law) {
                 // The warnings depend on the law (the robust law's gain limit).
                 cfg.controller.law = law;
@@ -516,6 +546,8 @@ fn real_main(command: Command) -> Result<()> {
                     max_response_p99,
                     max_lost_samples,
                 },
+                external,
+                peer_timeout,
             });
             if let Some(v) = live_view {
                 v.stop();

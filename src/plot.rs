@@ -525,6 +525,9 @@ pub fn write_log_plots<const N: usize>(
 
 /// What the title of a run's figures names besides the law.
 pub struct PlotTitle {
+    /// The law's name in the title when it is not fuzzyloop's (an external controller: its
+    /// figures show no ρ̂, ε̂, which such a law does not have).
+    pub law: Option<String>,
     /// Instance name.
     pub instance: String,
     /// Start of the run (RFC 3339).
@@ -547,9 +550,16 @@ pub fn write_run_plots<const N: usize>(
         rows,
         every: (rows.len() / 2000).max(1),
     };
-    let law_name = match law {
-        LawKind::Robust => "robust fuzzy law (4.8)",
-        LawKind::Baseline => "baseline (5.5)",
+    let law_name = match (&title.law, law) {
+        (Some(name), _) => name.as_str(),
+        (None, LawKind::Robust) => "robust fuzzy law (4.8)",
+        (None, LawKind::Baseline) => "baseline (5.5)",
+    };
+    // A foreign law has no bound estimates: no ρ̂, ε̂ panels (its diagnostics are logged as 0).
+    let law = if title.law.is_some() {
+        LawKind::Baseline
+    } else {
+        law
     };
     let heading = |what: &str| {
         format!(

@@ -72,6 +72,12 @@ pub struct RunReport {
     pub thresholds: Thresholds,
     /// Breached thresholds, each naming the limit and the measured value (empty: passed).
     pub breaches: Vec<String>,
+    /// The role the user's own process took (`run --controller external` → "controller",
+    /// `--plant external` → "plant"): that side's figures are derived from the log, and its
+    /// real-time settings, waits and allocations are not measured (`realtime.<role>` and
+    /// `loop_allocations.<role>` are then 0 and mean nothing).
+    #[serde(default)]
+    pub external: Option<String>,
 }
 
 /// The executable.
@@ -319,6 +325,8 @@ pub struct Inputs<'a> {
     pub log_files: Vec<PathBuf>,
     pub plots: Option<Result<Vec<PathBuf>, String>>,
     pub thresholds: Thresholds,
+    /// The role the user's own process took ("controller" | "plant"), if any.
+    pub external: Option<&'static str>,
 }
 
 /// sha256 of a text, hex.
@@ -432,6 +440,7 @@ impl RunReport {
             plot_error,
             thresholds: i.thresholds,
             breaches: Vec::new(),
+            external: i.external.map(str::to_string),
         };
         r.breaches = r.check();
         r
@@ -541,6 +550,20 @@ impl RunReport {
             "ticks",
             format!("{} of {} planned", self.ticks, self.planned_ticks),
         );
+        let ext = self.external.as_deref();
+        if let Some(role) = ext {
+            line(
+                "external",
+                format!("the {role} was your process: its figures below come from the log (what its samples carry); its real-time settings, waits and allocations are not measured"),
+            );
+        }
+        let side = |role: &str, text: String| {
+            if ext == Some(role) {
+                crate::external::NOT_MEASURED.to_string()
+            } else {
+                text
+            }
+        };
         line(
             "tracking RMS error",
             match (&self.tracking, &self.log_error) {
@@ -645,7 +668,8 @@ impl RunReport {
             "loop allocations",
             format!(
                 "plant {}, controller {} (system allocator calls in the loop body)",
-                self.loop_allocations.plant, self.loop_allocations.controller
+                side("plant", self.loop_allocations.plant.to_string()),
+                side("controller", self.loop_allocations.controller.to_string())
             ),
         );
         let rt = |r: &RtInForce| {
@@ -679,24 +703,24 @@ impl RunReport {
             "real-time",
             format!(
                 "plant {}, controller {}",
-                rt(&self.realtime.plant),
-                rt(&self.realtime.controller)
+                side("plant", rt(&self.realtime.plant)),
+                side("controller", rt(&self.realtime.controller))
             ),
         );
         line(
             "waits",
             format!(
                 "plant {}; controller {}",
-                waits(&self.realtime.plant),
-                waits(&self.realtime.controller)
+                side("plant", waits(&self.realtime.plant)),
+                side("controller", waits(&self.realtime.controller))
             ),
         );
         line(
             "cpu_dma_latency",
             format!(
                 "plant {}, controller {}",
-                qos(&self.realtime.plant),
-                qos(&self.realtime.controller)
+                side("plant", qos(&self.realtime.plant)),
+                side("controller", qos(&self.realtime.controller))
             ),
         );
         for (role, r) in [

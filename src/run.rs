@@ -14,6 +14,8 @@ use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
+pub use crate::external::External;
+
 /// Options of one supervised run.
 pub struct RunOptions {
     pub config: Config,
@@ -27,6 +29,11 @@ pub struct RunOptions {
     pub json: bool,
     /// Pass/fail limits (exit 3 when one is breached).
     pub thresholds: crate::report::Thresholds,
+    /// The role the user's own process takes (`--controller external`, `--plant external`):
+    /// `run` does not start it and waits for it on the instance's streams.
+    pub external: Option<External>,
+    /// How long to wait for the external process [s].
+    pub peer_timeout: f64,
 }
 
 /// How often `run` restarts a logger that died while the loop ran.
@@ -232,6 +239,27 @@ impl LogAccount {
 }
 
 impl Summaries {
+    /// The summaries of a run whose `external` side is the user's process: that side's is
+    /// derived from the log (crate::external), the others are read.
+    pub fn read_with(run_dir: &Path, cfg: &Config, external: Option<External>) -> Result<Self> {
+        use crate::external::{derive, Derived};
+        let Some(ext) = external else {
+            return Self::read(run_dir);
+        };
+        let derived = derive(run_dir, cfg, ext)
+            .with_context(|| format!("cannot read the log of the external {}", ext.role()))?;
+        let (plant, controller) = match derived {
+            Derived::Plant(p) => (*p, summary::read(&run_dir.join("controller.json"))?),
+            Derived::Controller(c) => (summary::read(&run_dir.join("plant.json"))?, *c),
+        };
+        let logger = LogAccount::read(run_dir, plant.states_published)?;
+        Ok(Self {
+            plant,
+            controller,
+            logger,
+        })
+    }
+
     pub fn read(run_dir: &Path) -> Result<Self> {
         let plant: PlantSummary = summary::read(&run_dir.join("plant.json"))?;
         let logger = LogAccount::read(run_dir, plant.states_published)?;
@@ -349,19 +377,48 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
     if opts.require_rt {
         args.push("--require-rt".into());
     }
+    let external = opts.external;
+    // The process that ends the run: the plant, or with an external plant our controller
+    // (it exits after the plant's END_OF_RUN state).
+    let finisher = if external == Some(External::Plant) {
+        "controller"
+    } else {
+        "plant"
+    };
     let mut procs: Vec<Proc> = Vec::new();
     let mut logger_events: Vec<String> = Vec::new();
     let mut logger_given_up = false;
     let started = Instant::now();
     let result = (|| -> Result<()> {
         for role in ["logger", "controller", "plant"] {
-            let p = spawn(role, &exe, &args, &run_dir)?;
+            if external.is_some_and(|e| e.role() == role) {
+                continue;
+            }
+            let mut role_args = args.clone();
+            if role == "controller" && external == Some(External::Plant) {
+                role_args.push("--plant-timeout".into());
+                role_args.push(opts.peer_timeout.to_string());
+            }
+            let p = spawn(role, &exe, &role_args, &run_dir)?;
             procs.push(p);
             let last = procs.len() - 1;
             if role != "plant" {
                 wait_ready(&mut procs[last], &run_dir, Duration::from_secs(10), &term)?;
             }
         }
+        if let Some(e) = external {
+            let msg = format!(
+                "waiting up to {:.0} s for your {} on instance {:?} (docs/interop.md \"Writing a {}\")",
+                opts.peer_timeout,
+                e.role(),
+                instance.name(),
+                e.role()
+            );
+            if !opts.quiet {
+                eprintln!("{msg}");
+            }
+        }
+
         let planned = cfg.timing.duration;
         let bar = if opts.quiet {
             indicatif::ProgressBar::hidden()
@@ -393,9 +450,27 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
                         bar.finish_and_clear();
                         return Ok(());
                     }
-                    if p.role == "plant" && st.success() {
+                    if p.role == finisher && st.success() {
                         bar.finish_and_clear();
                         return Ok(());
+                    }
+                    if p.role == "logger" && st.success() && external == Some(External::Plant) {
+                        // The external plant ended: the logger drained its last states and
+                        // finished before our controller's grace period ran out.
+                        continue;
+                    }
+                    if let Some(e) = external.filter(|_| {
+                        st.code() == Some(fuzzyloop_services::common::EXIT_NO_PEER as i32)
+                    }) {
+                        bail!(
+                            "no external {} connected to instance {:?} within {:.0} s (--peer-timeout): start yours with --instance {} (docs/interop.md \"Writing a {}\"):\n{}",
+                            e.role(),
+                            instance.name(),
+                            opts.peer_timeout,
+                            instance.name(),
+                            e.role(),
+                            tail(&run_dir.join(format!("{}.log", p.role)), 5)
+                        );
                     }
                     if p.role == "logger" {
                         logger_died = Some((i, st));
@@ -478,7 +553,9 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
                     ));
                 }
             }
-            if started.elapsed().as_secs_f64() > planned + cfg.rt.connect_timeout + 30.0 {
+            if started.elapsed().as_secs_f64()
+                > planned + cfg.rt.connect_timeout.max(opts.peer_timeout) + 30.0
+            {
                 bail!(
                     "plant did not finish within {:.0} s of its planned {planned} s",
                     started.elapsed().as_secs_f64()
@@ -540,7 +617,8 @@ fn report(
         plant,
         controller,
         logger,
-    } = Summaries::read(run_dir)?;
+    } = Summaries::read_with(run_dir, cfg, opts.external)?;
+    let external_law = opts.external == Some(External::Controller);
     let log_files = log_segments(run_dir).unwrap_or_default();
     // The log is read once, for its n, for the error and the plots; a log that cannot be read
     // is reported in the report, not as a failure of the run.
@@ -551,6 +629,7 @@ fn report(
             law: cfg.controller.law,
             plots: opts.plots,
             title: PlotTitle {
+                law: external_law.then(|| "external controller".to_string()),
                 instance: cfg.ipc.instance.clone(),
                 started: humantime::format_rfc3339_seconds(started).to_string(),
             },
@@ -568,9 +647,11 @@ fn report(
         run_dir,
         config_toml: &config_toml,
         law: match cfg.controller.law {
+            _ if external_law => "external",
             LawKind::Robust => "robust",
             LawKind::Baseline => "baseline",
         },
+        external: opts.external.map(External::role),
         started,
         interrupted,
         plant: &plant,

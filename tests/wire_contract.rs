@@ -516,3 +516,118 @@ fn python_ctypes_layouts_equal_the_rust_structs() {
         "Python ctypes (left) vs Rust (right)",
     );
 }
+
+/// The flag bits of the document's "State flags" / "Command flags" tables, in order.
+fn doc_flags(doc: &str, heading: &str) -> Vec<(String, u32)> {
+    let start = doc
+        .find(heading)
+        .unwrap_or_else(|| panic!("docs/interop.md has no {heading:?}"));
+    doc[start..]
+        .lines()
+        .skip_while(|l| !l.starts_with("| bit |"))
+        .skip(2)
+        .take_while(|l| l.starts_with('|'))
+        .map(|l| {
+            let cells: Vec<&str> = l.split('|').map(str::trim).collect();
+            (
+                cells[2].trim_matches('`').to_string(),
+                cells[1].parse().expect("a flag bit"),
+            )
+        })
+        .collect()
+}
+
+/// Every flag bit is the same in the document, the Rust constants, the C header and the Python
+/// client (a flag added to one of them alone fails here).
+#[test]
+fn flag_bits_agree_everywhere() {
+    use fuzzyloop_samples::*;
+    let rust_state: Vec<(String, u32)> = [
+        ("COMMAND_MISSED", STATE_FLAG_COMMAND_MISSED),
+        ("SAFE_STATE", STATE_FLAG_SAFE_STATE),
+        ("DRIVE_LIMITED", STATE_FLAG_DRIVE_LIMITED),
+        ("COMMAND_REFUSED", STATE_FLAG_COMMAND_REFUSED),
+        ("SUBSTEP_BUDGET", STATE_FLAG_SUBSTEP_BUDGET),
+        ("PLANT_FAULT", STATE_FLAG_PLANT_FAULT),
+        ("VELOCITY_NOT_SENT", STATE_FLAG_VELOCITY_NOT_SENT),
+        ("SENSOR_MODEL", STATE_FLAG_SENSOR_MODEL),
+        ("FOREIGN_COMMAND", STATE_FLAG_FOREIGN_COMMAND),
+        ("END_OF_RUN", STATE_FLAG_END_OF_RUN),
+    ]
+    .iter()
+    .map(|(n, b)| (n.to_string(), *b))
+    .collect();
+    let rust_command: Vec<(String, u32)> = [
+        ("SATURATED", COMMAND_FLAG_SATURATED),
+        ("OVER_GAIN_LIMIT", COMMAND_FLAG_OVER_GAIN_LIMIT),
+        ("SAFE_ANSWER", COMMAND_FLAG_SAFE_ANSWER),
+        ("ADAPTATION_FROZEN", COMMAND_FLAG_ADAPTATION_FROZEN),
+        ("EXTERNAL_LAW", COMMAND_FLAG_EXTERNAL_LAW),
+    ]
+    .iter()
+    .map(|(n, b)| (n.to_string(), *b))
+    .collect();
+    let d = doc();
+    assert_eq!(
+        doc_flags(&d, "State flags"),
+        rust_state,
+        "doc vs Rust: state"
+    );
+    assert_eq!(
+        doc_flags(&d, "Command flags"),
+        rust_command,
+        "doc vs Rust: command"
+    );
+    // The C header's #defines.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let h = std::fs::read_to_string(root.join("clients/c/fuzzyloop.h")).expect("fuzzyloop.h");
+    let c_flags = |prefix: &str| -> Vec<(String, u32)> {
+        h.lines()
+            .filter_map(|l| l.strip_prefix("#define "))
+            .filter_map(|l| l.strip_prefix(prefix))
+            .map(|l| {
+                let mut it = l.split_whitespace();
+                let name = it.next().unwrap_or_default().to_string();
+                let v = it.next().unwrap_or_default().trim_end_matches('u');
+                (name, v.parse().expect("a flag value"))
+            })
+            .collect()
+    };
+    assert_eq!(
+        c_flags("FUZZYLOOP_STATE_FLAG_"),
+        rust_state,
+        "C vs Rust: state"
+    );
+    assert_eq!(
+        c_flags("FUZZYLOOP_COMMAND_FLAG_"),
+        rust_command,
+        "C vs Rust: command"
+    );
+    // The Python client's dicts (insertion order is the document's).
+    let out = Command::new("python3")
+        .arg("-c")
+        .arg(
+            "import sys\nsys.path.insert(0, sys.argv[1])\nimport fuzzyloop_client as fl\n\
+             for n, b in fl.STATE_FLAGS.items(): print('state', n, b)\n\
+             for n, b in fl.COMMAND_FLAGS.items(): print('command', n, b)\n",
+        )
+        .arg(root.join("clients/python"))
+        .output()
+        .expect("python3 is needed for the Python client");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut expected = String::new();
+    for (kind, flags) in [("state", &rust_state), ("command", &rust_command)] {
+        for (n, b) in flags {
+            expected.push_str(&format!("{kind} {n} {b}\n"));
+        }
+    }
+    assert_lines_eq(
+        &String::from_utf8_lossy(&out.stdout),
+        &expected,
+        "Python flags (left) vs Rust (right)",
+    );
+}

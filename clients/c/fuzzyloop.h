@@ -62,6 +62,7 @@ extern "C" {
 #define FUZZYLOOP_COMMAND_FLAG_OVER_GAIN_LIMIT 2u
 #define FUZZYLOOP_COMMAND_FLAG_SAFE_ANSWER 4u
 #define FUZZYLOOP_COMMAND_FLAG_ADAPTATION_FROZEN 8u
+#define FUZZYLOOP_COMMAND_FLAG_EXTERNAL_LAW 16u
 
 /* Common head of every sample. Times: CLOCK_MONOTONIC ns. */
 typedef struct fuzzyloop_sample_header {

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import ctypes
 import json
+import math
 import os
 import subprocess
 import time
@@ -55,6 +56,7 @@ COMMAND_FLAGS = {
     "OVER_GAIN_LIMIT": 2,
     "SAFE_ANSWER": 4,
     "ADAPTATION_FROZEN": 8,
+    "EXTERNAL_LAW": 16,
 }
 
 
@@ -425,3 +427,362 @@ class Joiner:
             yield self.states[seq], self.commands.get(seq)
         self.states.clear()
         self.commands.clear()
+
+
+# --- Peers: an external controller or plant (docs/interop.md "Writing a controller",
+# "Writing a plant"). A peer publishes on one of the loop's streams, so it must follow the
+# loop's rules: one publisher per stream, the header, seq and timing contract below.
+
+#: docs/interop.md "Command flags": set by every command of a law outside fuzzyloop.
+COMMAND_FLAG_EXTERNAL_LAW = COMMAND_FLAGS["EXTERNAL_LAW"]
+COMMAND_FLAG_SAFE_ANSWER = COMMAND_FLAGS["SAFE_ANSWER"]
+#: The peers' own subscriber buffer (crates/ipc ``qos::PEER_BUFFER``): only the newest sample
+#: matters to a peer.
+PEER_BUFFER = 8
+EVENT_MAX_LISTENERS = 8
+EVENT_MAX_NOTIFIERS = 4
+EVENT_MAX_NODES = 16
+
+
+def now_ns() -> int:
+    """CLOCK_MONOTONIC [ns]: the clock of every timestamp on the wire."""
+    return time.clock_gettime_ns(time.CLOCK_MONOTONIC)
+
+
+def _finite(values) -> bool:
+    return all(math.isfinite(v) for v in values)
+
+
+class Peer:
+    """The ports of an external controller (``role="controller"``) or plant (``"plant"``)
+    on one instance. Opens the loop's services (never creates them: ``fuzzyloop run
+    --controller external`` / ``--plant external`` has created them when it says it waits),
+    and fails with a message naming both sides when the loop is of another n or sample
+    version, or when the stream it must publish on already has its one publisher."""
+
+    def __init__(
+        self,
+        role: str,
+        instance: str = "fuzzyloop",
+        dof: int = 1,
+        domain: Optional[Domain] = None,
+        open_timeout: float = 30.0,
+        sample_version: int = SAMPLE_VERSION,
+    ):
+        if role not in ("controller", "plant"):
+            raise ValueError(f"role {role!r}: 'controller' or 'plant'")
+        iox2 = _iox2()
+        iox2.set_log_level(iox2.LogLevel.Error)
+        self.iox2 = iox2
+        self.role = role
+        self.instance = instance
+        self.dof = dof
+        self.sample_version = sample_version
+        self.domain = domain or Domain.from_env()
+        self.State = state_sample(dof)
+        self.Command = command_sample(dof)
+        self.cfg = self.domain.config()
+        self.node = (
+            iox2.NodeBuilder.new()
+            .name(iox2.NodeName.new(f"fuzzyloop.{instance}.{role}-py-{os.getpid()}"))
+            .config(self.cfg)
+            .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
+            .create(iox2.ServiceType.Ipc)
+        )
+        deadline = time.monotonic() + open_timeout
+        state = self._open("state", self.State, deadline)
+        command = self._open("command", self.Command, deadline)
+        # The stream the other side publishes on: its publisher count says it is there.
+        self.peer_stream = state if role == "controller" else command
+        if role == "controller":
+            self.sub = state.subscriber_builder().buffer_size(PEER_BUFFER).create()
+            self.pub = self._publisher(command, "command")
+            self.listener = self._event("state-event").listener_builder().create()
+            self.notifier = self._event("command-event").notifier_builder().create()
+        else:
+            self.sub = command.subscriber_builder().buffer_size(PEER_BUFFER).create()
+            self.pub = self._publisher(state, "state")
+            self.listener = self._event("command-event").listener_builder().create()
+            self.notifier = self._event("state-event").notifier_builder().create()
+
+    def _declared(self, what: str) -> str:
+        """What the existing service says it is (its fuzzyloop.dof / fuzzyloop.version)."""
+        iox2 = self.iox2
+        want = f"fuzzyloop/{self.instance}/{what}"
+        try:
+            for d in iox2.Service.list(self.cfg, iox2.ServiceType.Ipc):
+                if d.name.to_string() != want:
+                    continue
+                kv = {}
+                for a in d.attributes.values:
+                    kv[a.key.to_string()] = a.value.to_string()
+                return (
+                    f"n = {kv.get('fuzzyloop.dof', '?')}, "
+                    f"sample version {kv.get('fuzzyloop.version', '?')}"
+                )
+        except Exception as e:  # the listing is for the message only
+            return f"another n or sample version ({e!r})"
+        return "another n or sample version"
+
+    def _open(self, what: str, t, deadline: float):
+        iox2 = self.iox2
+        name = iox2.ServiceName.new(f"fuzzyloop/{self.instance}/{what}")
+        verifier = (
+            iox2.AttributeVerifier.new()
+            .require(
+                iox2.AttributeKey.new("fuzzyloop.dof"), iox2.AttributeValue.new(str(self.dof))
+            )
+            .require(
+                iox2.AttributeKey.new("fuzzyloop.version"),
+                iox2.AttributeValue.new(str(self.sample_version)),
+            )
+        )
+        while True:
+            try:
+                return (
+                    self.node.service_builder(name)
+                    .publish_subscribe(t)
+                    .enable_safe_overflow(True)
+                    .history_size(HISTORY_SIZE)
+                    .subscriber_max_borrowed_samples(MAX_BORROWED_SAMPLES)
+                    .subscriber_max_buffer_size(PEER_BUFFER)
+                    .max_publishers(MAX_PUBLISHERS)
+                    .max_subscribers(MAX_SUBSCRIBERS)
+                    .max_nodes(MAX_NODES)
+                    .open_with_attributes(verifier)
+                )
+            except iox2.PublishSubscribeOpenError as e:
+                if "Incompatible" in repr(e):
+                    raise SystemExit(
+                        f"error: fuzzyloop/{self.instance}/{what} belongs to a loop of "
+                        f"{self._declared(what)}; this {self.role} is built for n = {self.dof}, "
+                        f"sample version {self.sample_version}: give both the same n and "
+                        f"version ({e!r})"
+                    ) from e
+                if "DoesNotExist" not in repr(e) or time.monotonic() > deadline:
+                    raise SystemExit(
+                        f"error: cannot open fuzzyloop/{self.instance}/{what} in {self.domain}: "
+                        f"{e!r}; start `fuzzyloop run --{self.role} external --instance "
+                        f"{self.instance}` first (it creates the services and waits for you)"
+                    ) from e
+                time.sleep(0.02)
+
+    def _publisher(self, service, what: str):
+        try:
+            return service.publisher_builder().create()
+        except self.iox2.PublisherCreateError as e:
+            raise SystemExit(
+                f"error: fuzzyloop/{self.instance}/{what} already has its publisher (a "
+                f"fuzzyloop stream has exactly one): another {self.role} runs on instance "
+                f"{self.instance!r}; stop it first ({e!r})"
+            ) from e
+
+    def _event(self, what: str):
+        iox2 = self.iox2
+        return (
+            self.node.service_builder(iox2.ServiceName.new(f"fuzzyloop/{self.instance}/{what}"))
+            .event()
+            .max_listeners(EVENT_MAX_LISTENERS)
+            .max_notifiers(EVENT_MAX_NOTIFIERS)
+            .max_nodes(EVENT_MAX_NODES)
+            .open_or_create()
+        )
+
+    def peer_publishers(self) -> int:
+        """Publishers on the other side's stream (1 once the loop's process is there)."""
+        return self.peer_stream.dynamic_config.number_of_publishers
+
+    def wait(self, timeout_s: float):
+        """Sleep until the peer's event (a state for a controller, a command for a plant) or
+        ``timeout_s``."""
+        self.listener.timed_wait(self.iox2.Duration.from_secs_f64(max(timeout_s, 0.0)))
+
+    def drain_events(self):
+        self.listener.try_wait()
+
+    def receive(self):
+        """The queued samples, oldest first, as (copy, publisher id)."""
+        t = self.State if self.role == "controller" else self.Command
+        while True:
+            s = self.sub.receive()
+            if s is None:
+                return
+            origin = s.header.publisher_id.value
+            value = copy_payload(s, t)
+            s.delete()
+            yield value, origin
+
+    def publish(self, value):
+        """Publish a sample and wake the other side."""
+        self.pub.loan_uninit().write_payload(value).send()
+        self.notifier.notify()
+
+    def header_ok(self, h) -> bool:
+        return h.version == self.sample_version and h.dof == self.dof
+
+    def close(self):
+        for attr in ("sub", "pub", "listener", "notifier"):
+            port = getattr(self, attr, None)
+            if port is not None:
+                port.delete()
+                setattr(self, attr, None)
+        self.peer_stream = None
+        self.node = None
+
+
+@dataclass
+class Reference:
+    """The run's desired trajectory (paper.md §5): r(t) = amplitude·sin(2π·frequency·t) +
+    offset filtered by a·b/((s+a)(s+b)), discretised exactly (zero-order hold on r), as
+    fuzzyloop's controller computes it (crates/trajectory). One joint."""
+
+    period: float = 1e-3
+    amplitude: float = 1.0
+    frequency: float = 0.2
+    offset: float = 0.0
+    phase: float = 0.0
+    a: float = 5.0
+    b: float = 20.0
+    q0: float = 0.0
+
+    @staticmethod
+    def from_config(path: Optional[str]) -> "Reference":
+        """The defaults, or ``timing.period`` and a sine ``[trajectory]`` of a config file."""
+        ref = Reference()
+        if not path:
+            return ref
+        import tomllib
+
+        with open(path, "rb") as f:
+            cfg = tomllib.load(f)
+        first = lambda v, d: (v[0] if isinstance(v, list) else v) if v is not None else d
+        ref.period = cfg.get("timing", {}).get("period", ref.period)
+        t = cfg.get("trajectory", {})
+        if t.get("reference", "sine") != "sine":
+            raise SystemExit(f"error: {path}: this example follows a sine reference only")
+        ref.amplitude = first(t.get("amplitude"), ref.amplitude)
+        ref.frequency = first(t.get("frequency"), ref.frequency)
+        ref.offset = first(t.get("offset"), ref.offset)
+        ref.phase = first(t.get("phase"), ref.phase)
+        ref.a = t.get("a", ref.a)
+        ref.b = t.get("b", ref.b)
+        ref.q0 = first(cfg.get("plant", {}).get("initial_position"), ref.q0)
+        return ref
+
+    def __post_init__(self):
+        a, b, ts = self.a, self.b, self.period
+        # exp(A·Ts) of A = [[0, 1], [−ab, −(a+b)]] (eigenvalues −a, −b; a ≠ b).
+        ea, eb = math.exp(-a * ts), math.exp(-b * ts)
+        d = b - a
+        self.ad = [
+            [(b * ea - a * eb) / d, (ea - eb) / d],
+            [-a * b * (ea - eb) / d, (b * eb - a * ea) / d],
+        ]
+        self.bd = [1.0 - self.ad[0][0], -self.ad[1][0]]
+        self.x, self.v, self.next_k = self.q0, 0.0, 0
+
+    def r(self, k: int) -> float:
+        t = k * self.period
+        return (
+            self.amplitude * math.sin(2.0 * math.pi * self.frequency * t + self.phase)
+            + self.offset
+        )
+
+    def _advance(self, r: float):
+        x, v, ad, bd = self.x, self.v, self.ad, self.bd
+        self.x = ad[0][0] * x + ad[0][1] * v + bd[0] * r
+        self.v = ad[1][0] * x + ad[1][1] * v + bd[1] * r
+
+    def at(self, k: int) -> Tuple[float, float, float]:
+        """(q_d, q̇_d, q̈_d) at period k (k ≥ the last one asked; the filter advances to it)."""
+        if k < self.next_k:
+            self.x, self.v, self.next_k = self.q0, 0.0, 0
+        while self.next_k < k:
+            self._advance(self.r(self.next_k))
+            self.next_k += 1
+        r = self.r(k)
+        qd, vd = self.x, self.v
+        acc = self.a * self.b * (r - qd) - (self.a + self.b) * vd
+        self._advance(r)
+        self.next_k = k + 1
+        return qd, vd, acc
+
+
+class ControllerLoop:
+    """Run a law as the controller of an instance: ``law(k, q, qdot, flags) -> (u, q_d,
+    qdot_d)`` (lists of n floats) is called once per state; this class does the waits, the
+    header check, the binding to the first plant (samples of another publisher are refused
+    while it is alive), the safe answer u = 0 to a non-finite state, the command's header,
+    times, ``publish_index`` and ``EXTERNAL_LAW`` flag, and returns after the plant's
+    END_OF_RUN state."""
+
+    def __init__(self, peer: Peer, plant_timeout: float = 30.0, rebind_after: float = 0.01):
+        self.peer = peer
+        self.plant_timeout = plant_timeout
+        self.rebind_after = rebind_after
+        self.counts = {"commands": 0, "refused_header": 0, "refused_foreign": 0,
+                       "refused_stale": 0, "safe_answers": 0, "skipped": 0}
+
+    def run(self, law) -> dict:
+        peer, n, c = self.peer, self.peer.dof, self.counts
+        bound, bound_at, next_k = None, 0.0, 0
+        started, last = time.monotonic(), None
+        index = 0
+        while True:
+            peer.wait(0.05)
+            newest = None
+            for s, origin in peer.receive():
+                t_recv = now_ns()
+                if not peer.header_ok(s.header):
+                    c["refused_header"] += 1
+                    continue
+                if bound is not None and origin != bound:
+                    if time.monotonic() - bound_at < self.rebind_after:
+                        c["refused_foreign"] += 1
+                        continue
+                elif bound is not None and 0 < s.header.seq < next_k:
+                    c["refused_stale"] += 1
+                    continue
+                bound, bound_at, next_k = origin, time.monotonic(), s.header.seq + 1
+                if newest is not None:
+                    c["skipped"] += 1
+                newest = (s, t_recv)
+            if newest is None:
+                ref = last if last is not None else started
+                if time.monotonic() - ref > self.plant_timeout:
+                    what = "went silent" if last is not None else "published no state"
+                    raise SystemExit(
+                        f"error: the plant of instance {peer.instance!r} {what} for "
+                        f"{self.plant_timeout:.0f} s; start it (`fuzzyloop run --controller "
+                        f"external --instance {peer.instance}`)"
+                    )
+                continue
+            s, t_recv = newest
+            last = time.monotonic()
+            cmd = peer.Command()
+            cmd.header.version, cmd.header.dof, cmd.header.seq = peer.sample_version, n, s.header.seq
+            cmd.t_state_publish_ns = s.header.t_publish_ns
+            cmd.t_receive_ns = t_recv
+            cmd.publish_index = index
+            cmd.flags = COMMAND_FLAG_EXTERNAL_LAW
+            q, qdot = list(s.position), list(s.velocity)
+            out = None
+            if _finite(q) and _finite(qdot):
+                out = law(s.header.seq, q, qdot, s.flags)
+                if out is not None and not all(_finite(v) for v in out):
+                    out = None
+            if out is None:
+                cmd.flags |= COMMAND_FLAG_SAFE_ANSWER  # u = 0 (the zeroed command)
+                c["safe_answers"] += 1
+            else:
+                u, qd, vd = out
+                for j in range(n):
+                    cmd.command[j], cmd.desired_position[j], cmd.desired_velocity[j] = u[j], qd[j], vd[j]
+            t_pub = now_ns()
+            cmd.compute_ns = t_pub - t_recv
+            cmd.header.t_publish_ns = t_pub
+            peer.publish(cmd)
+            index += 1
+            c["commands"] += 1
+            if s.flags & STATE_FLAG_END_OF_RUN:
+                return c

@@ -251,6 +251,10 @@ pub fn process_cpu_seconds() -> f64 {
 
 /// An outcome with an exit status of its own (README, "Exit status"): 3 for a run that breached
 /// a `--max-…` threshold, 128 + signal for a run ended by SIGINT/SIGTERM.
+/// Exit status of a plant or controller whose peer never came (`rt.connect_timeout`, the
+/// controller's `--plant-timeout`): `fuzzyloop run` reports it as "no external … connected".
+pub const EXIT_NO_PEER: u8 = 4;
+
 #[derive(Debug, thiserror::Error)]
 #[error("{message}")]
 pub struct ExitStatusError {

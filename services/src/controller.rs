@@ -28,6 +28,10 @@ struct Cli {
     /// Exit after this long without any state once the plant has gone (s).
     #[arg(long, default_value_t = 0.5)]
     peer_grace: f64,
+    /// Exit (status 4) when no plant has published a state this long after start (s); default:
+    /// wait for one forever. `fuzzyloop run --plant external` sets it (--peer-timeout).
+    #[arg(long)]
+    plant_timeout: Option<f64>,
 }
 
 /// The `fuzzyloop-controller` process: `args` is its command line, program name first.
@@ -139,6 +143,19 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
         }
         let Some((state, from)) = newest else {
             let silent = last_state_at.elapsed().as_secs_f64();
+            if let Some(limit) = cli.plant_timeout.filter(|_| received == 0) {
+                if started.elapsed().as_secs_f64() > limit {
+                    disarm_pool();
+                    return Err(service::ExitStatusError {
+                        code: service::EXIT_NO_PEER,
+                        message: format!(
+                            "no plant published a state on instance {:?} within {limit} s (--plant-timeout); start your plant (docs/interop.md \"Writing a plant\") with the same instance",
+                            instance.name()
+                        ),
+                    }
+                    .into());
+                }
+            }
             if seen_plant && plant_ended && silent > cli.peer_grace {
                 // The plant finished: its last state said so.
                 match cfg.ipc.on_plant_loss {

@@ -246,6 +246,11 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
                 refused_commands += 1;
                 continue;
             }
+            // No NaN into the log from a peer (an external law's diagnostics become 0).
+            let Ok(c) = c.for_log() else {
+                refused_commands += 1;
+                continue;
+            };
             pending_cmds.insert(c.header.seq, c);
             got = true;
         }

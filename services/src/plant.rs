@@ -98,11 +98,15 @@ fn wait_for_controller<const N: usize>(
             bail!("terminated while waiting for the controller");
         }
         if wait_start.elapsed().as_secs_f64() > cfg.rt.connect_timeout {
-            bail!(
-                "no controller connected to instance {:?} within {} s (rt.connect_timeout); start fuzzyloop-controller with the same --instance",
-                instance.name(),
-                cfg.rt.connect_timeout
-            );
+            return Err(service::ExitStatusError {
+                code: service::EXIT_NO_PEER,
+                message: format!(
+                    "no controller connected to instance {:?} within {} s (rt.connect_timeout); start fuzzyloop-controller, or your own controller (docs/interop.md \"Writing a controller\"), with the same --instance",
+                    instance.name(),
+                    cfg.rt.connect_timeout
+                ),
+            }
+            .into());
         }
         std::thread::sleep(Duration::from_millis(5));
     }

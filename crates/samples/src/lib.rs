@@ -142,6 +142,13 @@ pub const COMMAND_FLAG_SAFE_ANSWER: u32 = 4;
 /// Flag in [`CommandSample::flags`]: adaptation (4.21)–(4.22) was frozen for this state (it
 /// was produced without the previous command: anti-windup).
 pub const COMMAND_FLAG_ADAPTATION_FROZEN: u32 = 8;
+/// Flag in [`CommandSample::flags`]: the command comes from a law outside fuzzyloop (an
+/// external controller, docs/interop.md "Writing a controller"). Such a law fills the header,
+/// the timestamps, `publish_index`, `command`, `desired_position` and `desired_velocity`; the
+/// robust law's diagnostics (`filtered_error`, `compensation`, `robust_*`, ρ̂, ε̂,
+/// `effective_gain`, `gain_limit`) mean nothing and are logged as 0 whatever they hold
+/// ([`CommandSample::for_log`]).
+pub const COMMAND_FLAG_EXTERNAL_LAW: u32 = 16;
 
 /// Who published a sample: iceoryx2's unique publisher id (`Sample::origin()`), carried beside
 /// the payload, never in it, so a peer cannot forge it. The engine binds each stream to one
@@ -328,6 +335,53 @@ impl<const N: usize> CommandSample<N> {
             flags: 0,
             skipped_states: 0,
         }
+    }
+}
+
+/// Why a command is not logged ([`CommandSample::for_log`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum UnloggableCommand {
+    /// `command`, `desired_position` or `desired_velocity` holds a NaN or an infinity.
+    NotFinite,
+}
+
+impl<const N: usize> CommandSample<N> {
+    /// The command as the log records it: refused when u, q_d or q̇_d is not finite (the plant
+    /// refuses a non-finite u too); with [`COMMAND_FLAG_EXTERNAL_LAW`] the law's diagnostics are
+    /// set to 0 (a foreign law cannot fill them), otherwise any non-finite diagnostic refuses
+    /// the command. So no NaN reaches the log, the report or the plots from a peer.
+    pub fn for_log(&self) -> Result<Self, UnloggableCommand> {
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        if !(finite(&self.command)
+            && finite(&self.desired_position)
+            && finite(&self.desired_velocity))
+        {
+            return Err(UnloggableCommand::NotFinite);
+        }
+        let mut c = *self;
+        if c.flags & COMMAND_FLAG_EXTERNAL_LAW != 0 {
+            c.filtered_error = [0.0; N];
+            c.compensation = [0.0; N];
+            c.robust_weight_term = [0.0; N];
+            c.robust_approximation_term = [0.0; N];
+            c.weight_bound_estimate = 0.0;
+            c.approximation_bound_estimate = 0.0;
+            c.effective_gain = 0.0;
+            c.gain_limit = 0.0;
+        } else if !(finite(&c.filtered_error)
+            && finite(&c.compensation)
+            && finite(&c.robust_weight_term)
+            && finite(&c.robust_approximation_term)
+            && finite(&[
+                c.weight_bound_estimate,
+                c.approximation_bound_estimate,
+                c.effective_gain,
+                c.gain_limit,
+            ]))
+        {
+            return Err(UnloggableCommand::NotFinite);
+        }
+        Ok(c)
     }
 }
 
@@ -613,6 +667,22 @@ mod tests {
         );
         assert_eq!(type_name::<LoopStatus>(), "fuzzyloop/LoopStatus/v2");
         assert_eq!(type_name::<LoopStatus>(), LoopStatus::TYPE_NAME);
+    }
+
+    #[test]
+    fn external_law_diagnostics_are_logged_as_zero() {
+        let mut c = CommandSample::<1>::zeroed(3);
+        c.command = [0.2];
+        c.weight_bound_estimate = f64::NAN;
+        c.filtered_error = [f64::INFINITY];
+        assert_eq!(c.for_log(), Err(UnloggableCommand::NotFinite));
+        c.flags = COMMAND_FLAG_EXTERNAL_LAW;
+        let logged = c.for_log().expect("external law: diagnostics zeroed");
+        assert_eq!(logged.weight_bound_estimate, 0.0);
+        assert_eq!(logged.filtered_error, [0.0]);
+        assert_eq!(logged.command, [0.2]);
+        c.desired_position = [f64::NAN];
+        assert_eq!(c.for_log(), Err(UnloggableCommand::NotFinite));
     }
 
     #[test]

@@ -1,0 +1,390 @@
+//! The user's own controller or plant in the loop (docs/interop.md "Writing a controller",
+//! "Writing a plant"): `fuzzyloop run --controller external` / `--plant external` with the
+//! shipped example peers as real processes over iceoryx2, each run in a private domain.
+//!
+//! - the Rust (`examples/pd_controller.rs`, crate fuzzyloop-client) and Python
+//!   (`clients/python/examples/pd_controller.py`) PD controllers close the loop on the motor
+//!   for 3 s and reach the baseline's RMS error over the same window (the PD is (5.5)
+//!   rearranged: within 10 % of fuzzyloop's own baseline law simulated offline for the same
+//!   3 s; the paper's ≈ 0.13 rad is the 10 s figure);
+//! - the Python pendulum plant is driven by fuzzyloop's robust law for 3 s;
+//! - an external controller killed mid-run puts the plant into the safe state, and a restarted
+//!   one binds again;
+//! - a second external controller is refused (one publisher per stream, the role's lock);
+//! - a peer of the wrong n or sample version is refused with a message naming both, and a run
+//!   whose peer never comes says so and exits 1.
+//!
+//! Needs python3 with `python3 -m pip install iceoryx2==0.10.0` (.ci/run installs it); without
+//! it the Python tests fail naming that command.
+
+mod common;
+
+use common::{bin, read_json, run_dir_in, Guarded, Scratch};
+use fuzzyloop_config::{Config, LawKind};
+use fuzzyloop_engine::{simulate_loop, MissSchedule};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+const PIP: &str = "python3 -m pip install iceoryx2==0.10.0";
+
+fn client_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("clients/python")
+}
+
+fn require_bindings() {
+    let out = Command::new("python3")
+        .args(["-c", "import iceoryx2, sys; sys.exit(0)"])
+        .output();
+    match out {
+        Ok(o) if o.status.success() => {}
+        Ok(o) => panic!(
+            "the Python peers need iceoryx2's Python bindings: run `{PIP}` ({})",
+            String::from_utf8_lossy(&o.stderr)
+                .lines()
+                .last()
+                .unwrap_or("")
+        ),
+        Err(e) => panic!("python3 is needed for the Python peers ({e}); then `{PIP}`"),
+    }
+}
+
+/// The Rust example, built beside the fuzzyloop executable (`cargo test` builds examples; a
+/// run of this file alone builds it here).
+fn rust_example() -> PathBuf {
+    let exe = bin("fuzzyloop");
+    let dir = exe.parent().expect("target dir").join("examples");
+    let path = dir.join("pd_controller");
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let st = Command::new(cargo)
+        .args(["build", "--release", "--example", "pd_controller"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .status()
+        .expect("cargo build --example pd_controller");
+    assert!(
+        st.success(),
+        "cargo build --release --example pd_controller failed"
+    );
+    assert!(path.exists(), "{} missing after the build", path.display());
+    path
+}
+
+struct Bench {
+    scratch: Scratch,
+    root: PathBuf,
+    out: PathBuf,
+    inst: String,
+}
+
+impl Bench {
+    fn new(tag: &str) -> Self {
+        let scratch = Scratch::new(tag);
+        let root = scratch.path().join("ipc");
+        let out = scratch.path().join("runs");
+        Self {
+            root,
+            out,
+            inst: common::instance(tag),
+            scratch,
+        }
+    }
+
+    /// `fuzzyloop run <role flag> --duration D --json` in this bench's domain.
+    fn run(&self, role: &[&str], duration: &str, extra: &[&str]) -> Guarded {
+        let mut c = Command::new(bin("fuzzyloop"));
+        c.args(["run", "--quiet", "--json", "--duration", duration])
+            .args(role)
+            .args(["--instance", &self.inst, "--out"])
+            .arg(&self.out)
+            .args(extra)
+            .env("FUZZYLOOP_IPC_ROOT", &self.root);
+        Guarded::spawn(&mut c)
+    }
+
+    fn peer(&self, program: &Path, python: bool, args: &[&str]) -> Guarded {
+        let mut c = if python {
+            let mut c = Command::new("python3");
+            c.arg(program);
+            c
+        } else {
+            Command::new(program)
+        };
+        c.args(["--instance", &self.inst])
+            .args(args)
+            .env("FUZZYLOOP_IPC_ROOT", &self.root);
+        Guarded::spawn(&mut c)
+    }
+
+    fn report(&self) -> serde_json::Value {
+        read_json(&run_dir_in(&self.out).join("report.json"))
+    }
+}
+
+fn ok(o: &Output, what: &str) {
+    assert!(
+        o.status.success(),
+        "{what} failed ({}):\n{}\n{}",
+        o.status,
+        String::from_utf8_lossy(&o.stdout),
+        common::stderr(o)
+    );
+}
+
+/// fuzzyloop's own baseline (5.5), simulated offline for `secs`: its RMS error after 2 s.
+fn baseline_rms(secs: f64) -> f64 {
+    let mut cfg = Config::default();
+    cfg.timing.duration = secs;
+    let r = simulate_loop::<1>(&cfg, LawKind::Baseline, &MissSchedule::none()).expect("sim");
+    r.summary.rms_error_after_2s.expect("a period after 2 s")
+}
+
+/// The log has no NaN anywhere, and the robust law's diagnostics of an external law are 0.
+fn log_is_clean(run_dir: &Path, external_law: bool) {
+    let text = std::fs::read_to_string(run_dir.join("log.csv")).expect("log.csv");
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    assert!(
+        !text.contains("NaN") && !text.contains("inf"),
+        "a NaN or inf in the log"
+    );
+    if external_law {
+        let col = header
+            .iter()
+            .position(|h| *h == "rho_hat")
+            .expect("rho_hat column");
+        let mut rows = 0;
+        for l in lines {
+            let cells: Vec<&str> = l.split(',').collect();
+            if let Some(v) = cells.get(col).filter(|v| !v.is_empty()) {
+                assert_eq!(
+                    v.parse::<f64>().expect("number"),
+                    0.0,
+                    "rho_hat of an external law"
+                );
+                rows += 1;
+            }
+        }
+        assert!(rows > 2000, "{rows} rows with a command");
+    }
+}
+
+fn closes_the_loop(tag: &str, program: &Path, python: bool) {
+    let b = Bench::new(tag);
+    let run = b.run(&["--controller", "external"], "3s", &[]);
+    let peer = b.peer(program, python, &["--timeout", "60"]);
+    let run_out = run.wait(Duration::from_secs(120));
+    let peer_out = peer.wait(Duration::from_secs(60));
+    ok(&run_out, "fuzzyloop run --controller external");
+    ok(&peer_out, &format!("{}", program.display()));
+    let r = b.report();
+    assert_eq!(r["law"], "external");
+    assert_eq!(r["external"], "controller");
+    assert_eq!(r["ticks"], 3000);
+    let rms = r["tracking"]["rms_error_after_2s"]
+        .as_f64()
+        .expect("an RMS error after 2 s");
+    let base = baseline_rms(3.0);
+    // Tolerance: 10 % of the offline baseline over the same window. The PD is the same law;
+    // the difference is what the 1 kHz IPC loop adds (held commands on misses).
+    assert!(
+        (rms - base).abs() <= 0.10 * base,
+        "{tag}: RMS {rms:.4} rad vs the baseline's {base:.4} rad (±10 %); misses {}",
+        r["deadlines"]["misses"]
+    );
+    log_is_clean(&run_dir_in(&b.out), true);
+    eprintln!(
+        "{tag}: RMS after 2 s {rms:.4} rad (baseline offline {base:.4}), misses {}, response p50 {} ns",
+        r["deadlines"]["misses"], r["latency_ns"]["response"]["p50"]
+    );
+    drop(b.scratch);
+}
+
+#[test]
+fn rust_pd_controller_closes_the_loop() {
+    closes_the_loop("ext-rust", &rust_example(), false);
+}
+
+#[test]
+fn python_pd_controller_closes_the_loop() {
+    require_bindings();
+    closes_the_loop(
+        "ext-py",
+        &client_dir().join("examples/pd_controller.py"),
+        true,
+    );
+}
+
+#[test]
+fn python_pendulum_plant_is_driven_by_the_robust_law() {
+    require_bindings();
+    let b = Bench::new("ext-plant");
+    let run = b.run(&["--plant", "external"], "3s", &[]);
+    let plant = b.peer(
+        &client_dir().join("examples/pendulum_plant.py"),
+        true,
+        &["--duration", "3", "--timeout", "60"],
+    );
+    let run_out = run.wait(Duration::from_secs(120));
+    let plant_out = plant.wait(Duration::from_secs(90));
+    ok(&plant_out, "pendulum_plant.py");
+    ok(&run_out, "fuzzyloop run --plant external");
+    let r = b.report();
+    assert_eq!(r["law"], "robust");
+    assert_eq!(r["external"], "plant");
+    assert_eq!(r["ticks"], 3000, "states of the Python plant in the log");
+    let rms = r["tracking"]["rms_error_after_2s"].as_f64().expect("RMS");
+    eprintln!(
+        "pendulum: RMS after 2 s {rms:.4} rad, misses {}, response p50 {} ns",
+        r["deadlines"]["misses"], r["latency_ns"]["response"]["p50"]
+    );
+    // The robust law on a plant it does not know (gravity, damping): it tracks the 1 rad sine
+    // to well within a tenth of its amplitude.
+    assert!(rms < 0.1, "pendulum RMS {rms} rad");
+    log_is_clean(&run_dir_in(&b.out), false);
+}
+
+/// Wait until the log has at least `rows` rows (the loop runs).
+fn wait_rows(out: &Path, rows: usize, timeout: Duration) {
+    let start = Instant::now();
+    loop {
+        let n = std::fs::read_dir(out)
+            .ok()
+            .and_then(|mut d| d.find_map(|e| e.ok().map(|e| e.path()).filter(|p| p.is_dir())))
+            .and_then(|d| std::fs::read_to_string(d.join("log.csv")).ok())
+            .map(|t| t.lines().count())
+            .unwrap_or(0);
+        if n >= rows {
+            return;
+        }
+        assert!(
+            start.elapsed() < timeout,
+            "only {n} log rows after {timeout:?}"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn a_killed_external_controller_means_safe_state_and_a_restarted_one_binds() {
+    let ex = rust_example();
+    let b = Bench::new("ext-kill");
+    let run = b.run(&["--controller", "external"], "8s", &[]);
+    let first = b.peer(&ex, false, &["--timeout", "60"]);
+    wait_rows(&b.out, 1500, Duration::from_secs(60));
+    first.signal(libc::SIGKILL);
+    let _ = first.wait(Duration::from_secs(10));
+    // Longer than rt.watchdog_periods (10 ms): the plant enters the safe state.
+    std::thread::sleep(Duration::from_millis(300));
+    let second = b.peer(&ex, false, &["--timeout", "60"]);
+    let run_out = run.wait(Duration::from_secs(120));
+    let second_out = second.wait(Duration::from_secs(60));
+    ok(&run_out, "fuzzyloop run --controller external");
+    ok(&second_out, "the restarted pd_controller");
+    let r = b.report();
+    assert!(
+        r["deadlines"]["safe_state_entries"].as_u64() >= Some(1),
+        "no safe state after the kill: {}",
+        r["deadlines"]
+    );
+    let plant = read_json(&run_dir_in(&b.out).join("plant.json"));
+    assert_eq!(
+        plant["controller_binds"], 2,
+        "the restarted controller bound: {plant}"
+    );
+    assert_eq!(r["ticks"], 8000);
+}
+
+#[test]
+fn a_second_external_controller_is_refused() {
+    require_bindings();
+    let ex = rust_example();
+    let b = Bench::new("ext-two");
+    let run = b.run(&["--controller", "external"], "4s", &[]);
+    let first = b.peer(&ex, false, &["--timeout", "60"]);
+    wait_rows(&b.out, 500, Duration::from_secs(60));
+    // Another Rust client: the instance's controller role is taken.
+    let second = b
+        .peer(&ex, false, &["--timeout", "5"])
+        .wait(Duration::from_secs(30));
+    assert!(!second.status.success(), "a second Rust controller ran");
+    let e = common::stderr(&second);
+    assert!(e.contains("already has a running controller"), "{e}");
+    // A Python one: the command stream already has its one publisher.
+    let py = b
+        .peer(
+            &client_dir().join("examples/pd_controller.py"),
+            true,
+            &["--timeout", "5"],
+        )
+        .wait(Duration::from_secs(30));
+    assert!(!py.status.success(), "a second (Python) controller ran");
+    let e = common::stderr(&py);
+    assert!(e.contains("already has its publisher"), "{e}");
+    let run_out = run.wait(Duration::from_secs(120));
+    ok(&run_out, "fuzzyloop run");
+    ok(&first.wait(Duration::from_secs(30)), "the first controller");
+    let r = b.report();
+    assert_eq!(r["ticks"], 4000);
+    let plant = read_json(&run_dir_in(&b.out).join("plant.json"));
+    assert_eq!(plant["controller_binds"], 1, "{plant}");
+}
+
+#[test]
+fn a_peer_of_another_n_or_version_is_refused_naming_both_and_the_run_says_none_came() {
+    require_bindings();
+    let ex = rust_example();
+    let b = Bench::new("ext-n");
+    let run = b.run(
+        &["--controller", "external"],
+        "3s",
+        &["--peer-timeout", "8s"],
+    );
+    // n = 2 against the motor's n = 1.
+    let two = b
+        .peer(&ex, false, &["--dof", "2", "--timeout", "5"])
+        .wait(Duration::from_secs(30));
+    assert!(
+        !two.status.success(),
+        "an n = 2 controller joined an n = 1 loop"
+    );
+    let e = common::stderr(&two);
+    assert!(
+        e.contains("n = 1, sample version 2") && e.contains("n = 2"),
+        "the message names both n: {e}"
+    );
+    // Sample version 3 against 2.
+    let v3 = b
+        .peer(
+            &client_dir().join("examples/pd_controller.py"),
+            true,
+            &["--sample-version", "3", "--timeout", "5"],
+        )
+        .wait(Duration::from_secs(30));
+    assert!(!v3.status.success(), "a version-3 controller joined");
+    let e = common::stderr(&v3);
+    assert!(
+        e.contains("sample version 2") && e.contains("sample version 3"),
+        "the message names both versions: {e}"
+    );
+    // No valid controller came: the run says so and exits 1.
+    let run_out = run.wait(Duration::from_secs(60));
+    assert_eq!(
+        run_out.status.code(),
+        Some(1),
+        "{}",
+        common::stderr(&run_out)
+    );
+    let e = common::stderr(&run_out);
+    assert!(e.contains("no external controller connected"), "{e}");
+}
+
+#[test]
+fn a_run_whose_external_plant_never_comes_says_so() {
+    let b = Bench::new("ext-noplant");
+    let out = b
+        .run(&["--plant", "external"], "3s", &["--peer-timeout", "2s"])
+        .wait(Duration::from_secs(60));
+    assert_eq!(out.status.code(), Some(1), "{}", common::stderr(&out));
+    let e = common::stderr(&out);
+    assert!(e.contains("no external plant connected"), "{e}");
+}
