@@ -40,6 +40,9 @@ struct Args {
     /// peer of the wrong n).
     #[arg(long, default_value_t = 1)]
     dof: usize,
+    /// Do not apply the config's controller real-time settings (SCHED_FIFO, CPU, mlock).
+    #[arg(long)]
+    no_rt: bool,
 }
 
 struct Pd<const N: usize> {
@@ -75,6 +78,13 @@ fn serve<const N: usize>(args: &Args, cfg: &Config) -> Result<()> {
     };
     // Join first: a loop of another n or sample version is refused here, naming both.
     let mut client = Client::<N>::connect(&opts)?;
+    // Under the conditions of fuzzyloop's own controller (best effort: warnings, not errors).
+    if !args.no_rt {
+        let rt = fuzzyloop_client::apply_realtime(cfg)?;
+        for w in &rt.warnings {
+            eprintln!("pd_controller: real-time setting not applied: {w}");
+        }
+    }
     let mut pd = Pd::<N> {
         reference: Reference::from_config(cfg)?,
         inertia: cfg.plant.inertia,

@@ -453,6 +453,24 @@ def _finite(values) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
+def apply_realtime(priority: int = 79, cpu: Optional[int] = 1) -> list:
+    """fuzzyloop's controller defaults (``rt.controller_priority`` SCHED_FIFO 79 on
+    ``rt.controller_cpu`` 1) for this process, best effort: returns what could not be applied.
+    The same conditions as the built-in controller (a Python law is still slower)."""
+    warnings = []
+    if cpu is not None:
+        try:
+            os.sched_setaffinity(0, {cpu})
+        except OSError as e:
+            warnings.append(f"cpu {cpu}: {e}")
+    if priority > 0:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        except OSError as e:
+            warnings.append(f"SCHED_FIFO {priority}: {e} (needs root or RLIMIT_RTPRIO)")
+    return warnings
+
+
 class Peer:
     """The ports of an external controller (``role="controller"``) or plant (``"plant"``)
     on one instance. Opens the loop's services (never creates them: ``fuzzyloop run
@@ -510,12 +528,13 @@ class Peer:
         iox2 = self.iox2
         want = f"fuzzyloop/{self.instance}/{what}"
         try:
+            get = lambda x: x() if callable(x) else x  # noqa: E731 (methods in 0.10)
             for d in iox2.Service.list(self.cfg, iox2.ServiceType.Ipc):
-                if d.name.to_string() != want:
+                if get(get(d.name).to_string) != want:
                     continue
                 kv = {}
-                for a in d.attributes.values:
-                    kv[a.key.to_string()] = a.value.to_string()
+                for a in get(get(d.attributes).values):
+                    kv[get(get(a.key).to_string)] = get(get(a.value).to_string)
                 return (
                     f"n = {kv.get('fuzzyloop.dof', '?')}, "
                     f"sample version {kv.get('fuzzyloop.version', '?')}"

@@ -124,6 +124,9 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
     let rt = service::apply_rt_logged(cfg.rt.plant_priority, cfg.rt.plant_cpu, &cfg.rt)?;
     tracing::info!("plant of instance {:?}: {}", instance.name(), rt.describe());
     wait_for_controller(&ports, &instance, cfg, &term)?;
+    // A controller that came after our ports (an external one) is connected here, not by the
+    // first send inside the loop.
+    ports.connect_peers();
     let notify = service::SdNotify::from_env();
     service::mark_ready(&run_dir, "plant", &notify)?;
     let mut sd_watchdog = service::WatchdogFeeder::new(&notify);

@@ -31,10 +31,16 @@ def main() -> int:
     p.add_argument("--dof", type=int, default=1, help="n this controller is built for")
     p.add_argument("--sample-version", type=int, default=fl.SAMPLE_VERSION,
                    help="sample version to claim (another one shows the refusal)")
+    p.add_argument("--no-rt", action="store_true",
+                   help="do not apply fuzzyloop's controller defaults (SCHED_FIFO 79, CPU 1)")
     a = p.parse_args()
     ref = fl.Reference.from_config(a.config)
     peer = fl.Peer("controller", a.instance, dof=a.dof, open_timeout=a.timeout,
                    sample_version=a.sample_version)
+
+    if not a.no_rt:
+        for w in fl.apply_realtime():
+            print(f"pd_controller.py: real-time setting not applied: {w}", file=sys.stderr)
 
     def pd(k, q, qdot, flags):
         qd, vd, acc = ref.at(k)

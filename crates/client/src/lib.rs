@@ -112,6 +112,20 @@ impl Options {
     }
 }
 
+/// The controller's real-time settings of the run's config for this process (best effort):
+/// `rt.controller_priority` (SCHED_FIFO), `rt.controller_cpu`, `rt.lock_memory`,
+/// `rt.cpu_dma_latency_us` — what fuzzyloop's own controller applies, so that yours runs
+/// under the same conditions. What could not be applied is in the report's `warnings`.
+pub fn apply_realtime(cfg: &Config) -> Result<fuzzyloop_rt::RtReport, fuzzyloop_rt::RtError> {
+    fuzzyloop_rt::apply_rt(&fuzzyloop_rt::RtRequest {
+        priority: cfg.rt.controller_priority,
+        cpu: usize::try_from(cfg.rt.controller_cpu).ok(),
+        lock_memory: cfg.rt.lock_memory,
+        cpu_dma_latency_us: cfg.rt.cpu_dma_latency_us.us(),
+        require: false,
+    })
+}
+
 /// What went wrong; each says what to do.
 #[derive(Debug, thiserror::Error)]
 pub enum ClientError {
@@ -215,6 +229,19 @@ impl<const N: usize> Client<N> {
     /// or the instance's streams are of another n or sample version (the error names both).
     pub fn connect(opts: &Options) -> Result<Self, ClientError> {
         let instance = Instance::new(&opts.instance)?;
+        // A peer never creates the loop's services (they carry the loop's n and version):
+        // wait until `fuzzyloop run` (its logger and plant) has made them, then open them.
+        let started = Instant::now();
+        let want = ["state", "command"].map(|w| format!("fuzzyloop/{}/{w}", opts.instance));
+        while !want.iter().all(|w| instance.services().contains(w)) {
+            if started.elapsed() > opts.plant_timeout {
+                return Err(ClientError::NoPlant {
+                    instance: opts.instance.clone(),
+                    secs: opts.plant_timeout.as_secs_f64(),
+                });
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
         let node = instance.node(Role::Controller)?;
         let ports = instance.controller_ports::<N>(&node, opts.logger_buffer)?;
         Ok(Self {

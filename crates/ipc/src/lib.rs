@@ -1220,6 +1220,15 @@ impl<const N: usize> PlantPorts<N> {
         let _ = self.command_listener.try_wait(|_| {});
     }
 
+    /// Connect the state publisher and notifier to the subscribers and listeners that exist
+    /// now (iceoryx2 otherwise connects, and allocates, at the next send): for a controller
+    /// that joined after these ports were made, e.g. an external one. Outside the loop.
+    pub fn connect_peers(&self) {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        let _ = self.state_publisher.update_connections();
+        let _ = self.state_notifier.update_connections();
+    }
+
     /// Number of command publishers (a controller is connected when ≥ 1).
     pub fn command_publishers(&self) -> usize {
         self.command_service.dynamic_config().number_of_publishers()
