@@ -5,6 +5,7 @@
 //! `sim` runs the paper's simulation offline, `config print` shows the effective configuration.
 
 mod bench;
+mod bench_controllers;
 mod bench_ipc;
 mod deploy;
 mod external;
@@ -331,6 +332,31 @@ enum BenchKind {
         #[arg(long)]
         append: bool,
     },
+    /// fuzzyloop's controller beside external controllers (your processes), interleaved under
+    /// the same config: the plant's response p50/p99 and the misses of each (docs/interop.md
+    /// "Measuring an external controller").
+    Controllers {
+        /// Run configuration (TOML); built-in paper defaults when absent. The external
+        /// controllers get it as `--config F`.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Length of each run.
+        #[arg(long, default_value = "30s", value_parser = parse_duration)]
+        duration: f64,
+        /// Rounds (each runs every controller once, in the order given).
+        #[arg(long, default_value_t = 3)]
+        rounds: u32,
+        /// `builtin`, or `LABEL=COMMAND` (split at spaces; started with `--instance NAME
+        /// --config F` appended), e.g. `rust=target/release/examples/pd_controller`; repeat.
+        #[arg(long = "controller", value_name = "builtin|LABEL=COMMAND", value_parser = bench_controllers::parse_contender, required = true)]
+        controllers: Vec<bench_controllers::Contender>,
+        /// Where the JSON and Markdown go; must be empty or new unless --append.
+        #[arg(long, default_value = "bench-out")]
+        out: PathBuf,
+        /// Into a non-empty --out: add this bench's files (named by time stamp).
+        #[arg(long)]
+        append: bool,
+    },
     /// The echo side of `bench ipc` (started by it).
     #[command(hide = true)]
     IpcPeer {
@@ -605,6 +631,31 @@ fn real_main(command: Command) -> Result<()> {
                 iceoryx2_bench_dir.as_deref(),
                 out,
             )
+            .map(|_| ())
+        }
+        Command::Bench {
+            which:
+                BenchKind::Controllers {
+                    config,
+                    duration,
+                    rounds,
+                    controllers,
+                    out,
+                    append,
+                },
+        } => {
+            let cfg = load_config(config)?;
+            if rounds == 0 {
+                anyhow::bail!("--rounds must be >= 1");
+            }
+            prepare_bench_out(&out, "bench controllers", append)?;
+            bench_controllers::controllers(bench_controllers::ControllersOptions {
+                config: cfg,
+                duration,
+                rounds,
+                contenders: controllers,
+                out,
+            })
             .map(|_| ())
         }
         Command::Bench {

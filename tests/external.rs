@@ -388,3 +388,47 @@ fn a_run_whose_external_plant_never_comes_says_so() {
     let e = common::stderr(&out);
     assert!(e.contains("no external plant connected"), "{e}");
 }
+
+/// `bench controllers` (deliverable 4's measurement) runs the built-in, the Rust and the Python
+/// controller in one invocation and reports each one's response and misses (a smoke run: the
+/// figures are for a quiet machine, docs/interop.md "Measuring an external controller").
+#[test]
+fn bench_controllers_runs_builtin_rust_and_python() {
+    require_bindings();
+    let ex = rust_example();
+    let b = Bench::new("ext-bench");
+    let out = b.scratch.path().join("bench");
+    let py = client_dir().join("examples/pd_controller.py");
+    let mut c = Command::new(bin("fuzzyloop"));
+    c.args(["bench", "controllers", "--duration", "1s", "--rounds", "1"])
+        .args(["--controller", "builtin"])
+        .arg("--controller")
+        .arg(format!("rust={}", ex.display()))
+        .arg("--controller")
+        .arg(format!("python=python3 {}", py.display()))
+        .arg("--out")
+        .arg(&out)
+        .env("FUZZYLOOP_IPC_ROOT", &b.root);
+    let o = common::run(&mut c, Duration::from_secs(180));
+    ok(&o, "fuzzyloop bench controllers");
+    let json = std::fs::read_dir(&out)
+        .expect("bench out")
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| p.extension().is_some_and(|e| e == "json"))
+        .expect("controllers-*.json");
+    let v = read_json(&json);
+    let cs = v["controllers"].as_array().expect("controllers");
+    let labels: Vec<&str> = cs.iter().filter_map(|c| c["label"].as_str()).collect();
+    assert_eq!(labels, ["builtin", "rust", "python"]);
+    for c in cs {
+        assert_eq!(c["rounds"][0]["ticks"], 1000, "{c}");
+        assert!(c["response_p50_ns"].as_u64() > Some(0), "{c}");
+    }
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        table.contains("| rust |") && table.contains("| python |"),
+        "{table}"
+    );
+    eprintln!("{table}");
+}

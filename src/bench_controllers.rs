@@ -1,0 +1,248 @@
+//! `fuzzyloop bench controllers`: fuzzyloop's own controller beside external controllers (the
+//! user's processes, e.g. the shipped Rust, C and Python PD examples), in one invocation under
+//! the same conditions: the same config (plant priority, CPU, PM QoS, wait strategy, period),
+//! interleaved round by round so that machine noise falls on all alike. Each run is a normal
+//! `run` (`--controller external` for the external ones, which the bench starts with
+//! `--instance NAME --config F` appended); the figures are the plant's own: the controller
+//! response (state published → command at the plant) p50/p99 and the deadline misses.
+
+use crate::run::{self, External, RunOptions};
+use anyhow::{bail, Context, Result};
+use fuzzyloop_config::Config;
+use fuzzyloop_rt::Percentiles;
+use fuzzyloop_services::summary::{self, PlantSummary};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+/// One controller under test: "builtin", or a label and the command that starts it.
+#[derive(Debug, Clone)]
+pub struct Contender {
+    /// Its name in the table.
+    pub label: String,
+    /// None: fuzzyloop's own controller; else the program and its arguments.
+    pub command: Option<Vec<String>>,
+}
+
+/// `--controller builtin` or `--controller LABEL=COMMAND…` (split at whitespace).
+pub fn parse_contender(s: &str) -> Result<Contender, String> {
+    if s == "builtin" {
+        return Ok(Contender {
+            label: "builtin".into(),
+            command: None,
+        });
+    }
+    let Some((label, cmd)) = s.split_once('=') else {
+        return Err(format!(
+            "{s:?}: `builtin` or `LABEL=COMMAND` (e.g. rust=target/release/examples/pd_controller)"
+        ));
+    };
+    let words: Vec<String> = cmd.split_whitespace().map(String::from).collect();
+    if label.is_empty() || words.is_empty() {
+        return Err(format!("{s:?}: LABEL=COMMAND needs both"));
+    }
+    Ok(Contender {
+        label: label.into(),
+        command: Some(words),
+    })
+}
+
+/// Options of `bench controllers`.
+pub struct ControllersOptions {
+    pub config: Config,
+    pub duration: f64,
+    pub rounds: u32,
+    pub contenders: Vec<Contender>,
+    pub out: PathBuf,
+}
+
+#[derive(Debug, Clone, Serialize)]
+struct RoundResult {
+    round: u32,
+    ticks: u64,
+    misses: u64,
+    safe_state_entries: u64,
+    response_ns: Percentiles,
+}
+
+#[derive(Debug, Clone, Serialize)]
+struct ContenderResult {
+    label: String,
+    command: Option<Vec<String>>,
+    rounds: Vec<RoundResult>,
+    /// Medians over the rounds of the per-round p50 / p99 [ns].
+    response_p50_ns: u64,
+    response_p99_ns: u64,
+    misses: u64,
+    /// response_p50 / the builtin's (None without a builtin).
+    p50_ratio_to_builtin: Option<f64>,
+}
+
+fn median(mut v: Vec<u64>) -> u64 {
+    v.sort_unstable();
+    v.get(v.len() / 2).copied().unwrap_or(0)
+}
+
+struct Peer(Child);
+
+impl Drop for Peer {
+    fn drop(&mut self) {
+        // SAFETY: kill(2) on our own child, not yet reaped.
+        unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
+        for _ in 0..100 {
+            if matches!(self.0.try_wait(), Ok(Some(_))) {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn one_run(
+    cfg: &Config,
+    c: &Contender,
+    round: u32,
+    work: &Path,
+    cfg_path: &Path,
+) -> Result<PlantSummary> {
+    let mut rcfg = cfg.clone();
+    rcfg.ipc.instance = format!("benchc{}-{}-{round}", std::process::id(), c.label);
+    let peer = match &c.command {
+        None => None,
+        Some(words) => {
+            let log = work.join(format!("{}-{round}.log", c.label));
+            let f = std::fs::File::create(&log)
+                .with_context(|| format!("cannot create {}", log.display()))?;
+            let child = Command::new(&words[0])
+                .args(&words[1..])
+                .args(["--instance", &rcfg.ipc.instance, "--config"])
+                .arg(cfg_path)
+                .stdin(Stdio::null())
+                .stdout(f.try_clone()?)
+                .stderr(f)
+                .spawn()
+                .with_context(|| format!("cannot start {:?} ({})", words, c.label))?;
+            Some(Peer(child))
+        }
+    };
+    let run_dir = run::run(RunOptions {
+        config: rcfg,
+        out: Some(work.to_path_buf()),
+        require_rt: false,
+        plots: false,
+        quiet: true,
+        report: false,
+        json: false,
+        thresholds: Default::default(),
+        external: c.command.as_ref().map(|_| External::Controller),
+        peer_timeout: 30.0,
+    })
+    .with_context(|| format!("round {round}, {}", c.label))?;
+    drop(peer);
+    summary::read(&run_dir.join("plant.json"))
+}
+
+/// Run the bench; prints the table and writes `controllers-<stamp>.json` / `.md` into `out`.
+pub fn controllers(opts: ControllersOptions) -> Result<PathBuf> {
+    if opts.contenders.is_empty() {
+        bail!("give at least one --controller (builtin, or LABEL=COMMAND)");
+    }
+    let mut cfg = opts.config.clone();
+    cfg.timing.duration = opts.duration;
+    cfg.rt.connect_timeout = 30.0;
+    let work = opts.out.join("controllers-runs");
+    std::fs::create_dir_all(&work).with_context(|| format!("cannot create {}", work.display()))?;
+    // The file the external controllers read (period, trajectory, RT settings, buffer).
+    let cfg_path = work.join("config.toml");
+    std::fs::write(&cfg_path, cfg.to_toml_string())
+        .with_context(|| format!("cannot write {}", cfg_path.display()))?;
+    let mut results: Vec<ContenderResult> = opts
+        .contenders
+        .iter()
+        .map(|c| ContenderResult {
+            label: c.label.clone(),
+            command: c.command.clone(),
+            rounds: Vec::new(),
+            response_p50_ns: 0,
+            response_p99_ns: 0,
+            misses: 0,
+            p50_ratio_to_builtin: None,
+        })
+        .collect();
+    for round in 1..=opts.rounds {
+        for (c, r) in opts.contenders.iter().zip(results.iter_mut()) {
+            eprintln!("round {round}: {}", c.label);
+            let p = one_run(&cfg, c, round, &work, &cfg_path)?;
+            r.rounds.push(RoundResult {
+                round,
+                ticks: p.ticks,
+                misses: p.deadline_misses,
+                safe_state_entries: p.safe_state_entries,
+                response_ns: p.latency_ns.response,
+            });
+        }
+    }
+    for r in results.iter_mut() {
+        r.response_p50_ns = median(r.rounds.iter().map(|x| x.response_ns.p50).collect());
+        r.response_p99_ns = median(r.rounds.iter().map(|x| x.response_ns.p99).collect());
+        r.misses = r.rounds.iter().map(|x| x.misses).sum();
+    }
+    let builtin = results
+        .iter()
+        .find(|r| r.command.is_none())
+        .map(|r| r.response_p50_ns);
+    for r in results.iter_mut() {
+        r.p50_ratio_to_builtin = builtin
+            .filter(|b| *b > 0)
+            .map(|b| r.response_p50_ns as f64 / b as f64);
+    }
+    let mut md = format!(
+        "controllers: {} round(s) of {} s each, interleaved; period {} s, plant SCHED_FIFO {} on CPU {}, controller settings rt.controller_priority {} / rt.controller_cpu {} (the external ones apply them themselves), rt.wait {:?}, cpu_dma_latency {:?}\n\n",
+        opts.rounds,
+        opts.duration,
+        cfg.timing.period,
+        cfg.rt.plant_priority,
+        cfg.rt.plant_cpu,
+        cfg.rt.controller_priority,
+        cfg.rt.controller_cpu,
+        cfg.rt.wait,
+        cfg.rt.cpu_dma_latency_us
+    );
+    md += "| controller | response p50 [us] | response p99 [us] | p50 / builtin | misses (all rounds) | ticks |\n|---|---|---|---|---|---|\n";
+    for r in &results {
+        md += &format!(
+            "| {} | {:.1} | {:.1} | {} | {} | {} |\n",
+            r.label,
+            r.response_p50_ns as f64 / 1e3,
+            r.response_p99_ns as f64 / 1e3,
+            r.p50_ratio_to_builtin
+                .map(|x| format!("{x:.2}"))
+                .unwrap_or_else(|| "-".into()),
+            r.misses,
+            r.rounds.iter().map(|x| x.ticks).sum::<u64>()
+        );
+    }
+    print!("{md}");
+    let stamp = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let json_path = opts.out.join(format!("controllers-{stamp}.json"));
+    std::fs::write(
+        &json_path,
+        serde_json::to_string_pretty(&serde_json::json!({
+            "duration_s": opts.duration,
+            "rounds": opts.rounds,
+            "config": cfg.to_toml_string(),
+            "controllers": results,
+        }))?,
+    )
+    .with_context(|| format!("cannot write {}", json_path.display()))?;
+    let md_path = opts.out.join(format!("controllers-{stamp}.md"));
+    std::fs::write(&md_path, &md).with_context(|| format!("cannot write {}", md_path.display()))?;
+    println!("{}\n{}", json_path.display(), md_path.display());
+    Ok(json_path)
+}
