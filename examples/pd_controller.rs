@@ -56,13 +56,12 @@ struct Pd<const N: usize> {
 impl<const N: usize> Controller<N> for Pd<N> {
     fn on_state(&mut self, x: &State<N>) -> Command<N> {
         let d = self.reference.at(x.k);
-        let mut u = [0.0; N];
-        for j in 0..N {
+        let u: [f64; N] = core::array::from_fn(|j| {
             let v = self.inertia * d.acceleration[j]
                 - self.kd * (x.velocity[j] - d.velocity[j])
                 - self.kp * (x.position[j] - d.position[j]);
-            u[j] = v.clamp(-self.u_max, self.u_max);
-        }
+            v.clamp(-self.u_max, self.u_max)
+        });
         Command {
             u,
             desired_position: d.position,

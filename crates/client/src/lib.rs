@@ -192,11 +192,11 @@ impl Binding {
             .check::<N>()
             .map_err(|_: HeaderMismatch| Refusal::Header)?;
         match self.bound {
-            Some((b, _)) if b == from => {
-                if s.header.seq < self.next_k && s.header.seq != 0 {
-                    return Err(Refusal::Stale);
-                }
+            // A seq of 0 is the same plant restarted on a new clock: taken.
+            Some((b, _)) if b == from && s.header.seq < self.next_k && s.header.seq != 0 => {
+                return Err(Refusal::Stale);
             }
+            Some((b, _)) if b == from => {}
             Some((_, last)) if last.elapsed() < self.rebind_after => return Err(Refusal::Foreign),
             _ => {}
         }
