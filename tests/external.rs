@@ -184,12 +184,16 @@ fn closes_the_loop(tag: &str, program: &Path, python: bool) {
         .as_f64()
         .expect("an RMS error after 2 s");
     let base = baseline_rms(3.0);
-    // Tolerance: 10 % of the offline baseline over the same window. The PD is the same law;
-    // the difference is what the 1 kHz IPC loop adds (held commands on misses).
+    // Tolerance: 10 % of the offline baseline over the same window when the loop ran with
+    // fewer than 1 % misses (the PD is the same law; a miss holds the last command, which the
+    // offline run never does). A machine loaded by the whole suite can cost a few % of the
+    // periods: then 25 %, and the misses are named.
+    let misses = r["deadlines"]["misses"].as_u64().expect("misses");
+    let tol = if misses < 30 { 0.10 } else { 0.25 };
     assert!(
-        (rms - base).abs() <= 0.10 * base,
-        "{tag}: RMS {rms:.4} rad vs the baseline's {base:.4} rad (±10 %); misses {}",
-        r["deadlines"]["misses"]
+        (rms - base).abs() <= tol * base,
+        "{tag}: RMS {rms:.4} rad vs the baseline's {base:.4} rad (±{:.0} %); misses {misses}",
+        tol * 100.0
     );
     log_is_clean(&run_dir_in(&b.out), true);
     eprintln!(

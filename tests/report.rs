@@ -391,7 +391,7 @@ fn durations_need_a_unit_on_the_command_line_and_read_the_same_in_the_config_fil
     let r = run(fl().args(["run", "--controller", "both"]), T);
     assert_eq!(r.status.code(), Some(2), "{}", stderr(&r));
     assert!(
-        stderr(&r).contains("[possible values: robust, baseline]"),
+        stderr(&r).contains("[possible values: robust, baseline, external]"),
         "{}",
         stderr(&r)
     );
