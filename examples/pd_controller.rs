@@ -75,8 +75,6 @@ fn serve<const N: usize>(args: &Args, cfg: &Config) -> Result<()> {
         plant_timeout: Duration::from_secs_f64(args.timeout),
         ..Options::new(&args.instance).with_config(cfg)
     };
-    // Join first: a loop of another n or sample version is refused here, naming both.
-    let mut client = Client::<N>::connect(&opts)?;
     // Under the conditions of fuzzyloop's own controller (best effort: warnings, not errors).
     if !args.no_rt {
         let rt = fuzzyloop_client::apply_realtime(cfg)?;
@@ -84,6 +82,10 @@ fn serve<const N: usize>(args: &Args, cfg: &Config) -> Result<()> {
             eprintln!("pd_controller: real-time setting not applied: {w}");
         }
     }
+    // (Before joining: the plant starts its clock when our command publisher appears, and
+    // locking memory then would cost the first periods.) Join: a loop of another n or sample
+    // version is refused here, naming both.
+    let mut client = Client::<N>::connect(&opts)?;
     let mut pd = Pd::<N> {
         reference: Reference::from_config(cfg)?,
         inertia: cfg.plant.inertia,

@@ -35,12 +35,12 @@ def main() -> int:
                    help="do not apply fuzzyloop's controller defaults (SCHED_FIFO 79, CPU 1)")
     a = p.parse_args()
     ref = fl.Reference.from_config(a.config)
-    peer = fl.Peer("controller", a.instance, dof=a.dof, open_timeout=a.timeout,
-                   sample_version=a.sample_version)
-
     if not a.no_rt:
         for w in fl.apply_realtime():
             print(f"pd_controller.py: real-time setting not applied: {w}", file=sys.stderr)
+    # (before joining: the plant starts its clock when our command publisher appears)
+    peer = fl.Peer("controller", a.instance, dof=a.dof, open_timeout=a.timeout,
+                   sample_version=a.sample_version)
 
     def pd(k, q, qdot, flags):
         qd, vd, acc = ref.at(k)
