@@ -5,8 +5,10 @@
 //! `sim` runs the paper's simulation offline, `config print` shows the effective configuration.
 
 mod bench;
+mod bench_controllers;
 mod bench_ipc;
 mod deploy;
+mod external;
 mod interop;
 mod live;
 mod outdir;
@@ -48,11 +50,22 @@ enum ControllerChoice {
     Both,
 }
 
-/// The law of a supervised run (one per run).
+/// The controller of a supervised run: fuzzyloop's, with its law, or the user's own process.
 #[derive(Clone, Copy, ValueEnum, PartialEq)]
 enum RunLaw {
     Robust,
     Baseline,
+    /// Your own controller process (docs/interop.md "Writing a controller"): `run` starts
+    /// plant + logger and waits for it.
+    External,
+}
+
+/// The plant of a supervised run, when it is not fuzzyloop's emulator.
+#[derive(Clone, Copy, ValueEnum, PartialEq)]
+enum RunPlant {
+    /// Your own plant process (a real drive, your simulator; docs/interop.md "Writing a
+    /// plant"): `run` starts controller + logger and waits for it.
+    External,
 }
 
 #[derive(Subcommand)]
@@ -93,9 +106,15 @@ enum Command {
         /// Parent directory of run directories [default: logging.dir of the config, "runs"].
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Law (overrides controller.law).
+        /// Law (overrides controller.law), or `external`: your own controller process.
         #[arg(long, value_enum)]
         controller: Option<RunLaw>,
+        /// `external`: your own plant process, driven by fuzzyloop's controller.
+        #[arg(long, value_enum, conflicts_with = "controller")]
+        plant: Option<RunPlant>,
+        /// With an external controller or plant: how long to wait for it (exit 1 after).
+        #[arg(long, value_name = "DUR", default_value = "30s", value_parser = parse_duration)]
+        peer_timeout: f64,
         /// Fail instead of running best effort when RT settings are refused.
         #[arg(long)]
         require_rt: bool,
@@ -360,6 +379,31 @@ enum BenchKind {
         #[arg(long)]
         append: bool,
     },
+    /// fuzzyloop's controller beside external controllers (your processes), interleaved under
+    /// the same config: the plant's response p50/p99 and the misses of each (docs/interop.md
+    /// "Measuring an external controller").
+    Controllers {
+        /// Run configuration (TOML); built-in paper defaults when absent. The external
+        /// controllers get it as `--config F`.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Length of each run.
+        #[arg(long, default_value = "30s", value_parser = parse_duration)]
+        duration: f64,
+        /// Rounds (each runs every controller once, in the order given).
+        #[arg(long, default_value_t = 3)]
+        rounds: u32,
+        /// `builtin`, or `LABEL=COMMAND` (split at spaces; started with `--instance NAME
+        /// --config F` appended), e.g. `rust=target/release/examples/pd_controller`; repeat.
+        #[arg(long = "controller", value_name = "builtin|LABEL=COMMAND", value_parser = bench_controllers::parse_contender, required = true)]
+        controllers: Vec<bench_controllers::Contender>,
+        /// Where the JSON and Markdown go; must be empty or new unless --append.
+        #[arg(long, default_value = "bench-out")]
+        out: PathBuf,
+        /// Into a non-empty --out: add this bench's files (named by time stamp).
+        #[arg(long)]
+        append: bool,
+    },
     /// The echo side of `bench ipc` (started by it).
     #[command(hide = true)]
     IpcPeer {
@@ -528,6 +572,8 @@ fn real_main(command: Command) -> Result<()> {
             config,
             out,
             controller,
+            plant,
+            peer_timeout,
             require_rt,
             no_plots,
             quiet,
@@ -539,11 +585,21 @@ fn real_main(command: Command) -> Result<()> {
             max_lost_samples,
             live,
         } => {
-            let law = controller.map(|c| match c {
-                RunLaw::Robust => LawKind::Robust,
-                RunLaw::Baseline => LawKind::Baseline,
+            let law = controller.and_then(|c| match c {
+                RunLaw::Robust => Some(LawKind::Robust),
+                RunLaw::Baseline => Some(LawKind::Baseline),
+                RunLaw::External => None,
             });
+            let external = match (controller, plant) {
+                (Some(RunLaw::External), _) => Some(external::External::Controller),
+                (_, Some(RunPlant::External)) => Some(external::External::Plant),
+                _ => None,
+            };
             let mut cfg = config.load()?;
+            if external == Some(external::External::Controller) {
+                // The plant waits this long for its controller (rt.connect_timeout).
+                cfg.rt.connect_timeout = peer_timeout;
+            }
             if let Some(law) = law.filter(|l| *l != cfg.controller.law) {
                 // The warnings depend on the law (the robust law's gain limit).
                 cfg.controller.law = law;
@@ -570,6 +626,8 @@ fn real_main(command: Command) -> Result<()> {
                     max_response_p99,
                     max_lost_samples,
                 },
+                external,
+                peer_timeout,
             });
             if let Some(v) = live_view {
                 v.stop();
@@ -650,6 +708,31 @@ fn real_main(command: Command) -> Result<()> {
                 iceoryx2_bench_dir.as_deref(),
                 out,
             )
+            .map(|_| ())
+        }
+        Command::Bench {
+            which:
+                BenchKind::Controllers {
+                    config,
+                    duration,
+                    rounds,
+                    controllers,
+                    out,
+                    append,
+                },
+        } => {
+            let cfg = load_config(config)?;
+            if rounds == 0 {
+                anyhow::bail!("--rounds must be >= 1");
+            }
+            prepare_bench_out(&out, "bench controllers", append)?;
+            bench_controllers::controllers(bench_controllers::ControllersOptions {
+                config: cfg,
+                duration,
+                rounds,
+                contenders: controllers,
+                out,
+            })
             .map(|_| ())
         }
         Command::Bench {

@@ -98,11 +98,15 @@ fn wait_for_controller<const N: usize>(
             bail!("terminated while waiting for the controller");
         }
         if wait_start.elapsed().as_secs_f64() > cfg.rt.connect_timeout {
-            bail!(
-                "no controller connected to instance {:?} within {} s (rt.connect_timeout); start fuzzyloop-controller with the same --instance",
-                instance.name(),
-                cfg.rt.connect_timeout
-            );
+            return Err(service::ExitStatusError {
+                code: service::EXIT_NO_PEER,
+                message: format!(
+                    "no controller connected to instance {:?} within {} s (rt.connect_timeout); start fuzzyloop-controller, or your own controller (docs/interop.md \"Writing a controller\"), with the same --instance",
+                    instance.name(),
+                    cfg.rt.connect_timeout
+                ),
+            }
+            .into());
         }
         std::thread::sleep(Duration::from_millis(5));
     }
@@ -120,6 +124,9 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
     let rt = service::apply_rt_logged(cfg.rt.plant_priority, cfg.rt.plant_cpu, &cfg.rt)?;
     tracing::info!("plant of instance {:?}: {}", instance.name(), rt.describe());
     wait_for_controller(&ports, &instance, cfg, &term)?;
+    // A controller that came after our ports (an external one) is connected here, not by the
+    // first send inside the loop.
+    ports.connect_peers();
     let notify = service::SdNotify::from_env();
     service::mark_ready(&run_dir, "plant", &notify)?;
     let mut sd_watchdog = service::WatchdogFeeder::new(&notify);
