@@ -42,6 +42,16 @@ const CLIENT_QUEUE: usize = 1024;
 const CLIENT_WRITE_BUFFER: usize = 4 << 20;
 /// States kept to join the commands that answer them (the loop is one period deep).
 const STATE_RING: usize = 64;
+/// A connection that has not completed its WebSocket handshake within this is closed (338
+/// half-open TCP connections were held open forever, issue 24 item 8).
+pub const HANDSHAKE_TIMEOUT: Duration = Duration::from_secs(5);
+/// Connections served at once (in handshake or connected) by default; more are answered
+/// with HTTP 503 and closed.
+pub const DEFAULT_MAX_CLIENTS: usize = 16;
+/// Stack of a client's thread (it holds a WebSocket and a few buffers, not 8 MiB).
+const CLIENT_STACK: usize = 256 << 10;
+/// After a failed accept (EMFILE, ENFILE, ENOBUFS …) the accept loop waits this long.
+const ACCEPT_BACKOFF: Duration = Duration::from_millis(200);
 
 /// Channel ids advertised (fixed: one set of channels per process).
 const STATE: u32 = 1;
@@ -55,6 +65,100 @@ pub struct LiveOptions {
     pub bind: String,
     /// Stop after this long (tests; None = until SIGINT/SIGTERM).
     pub duration: Option<Duration>,
+    /// Required of every client (`?token=…` in the URL or `Authorization: Bearer …`); must be
+    /// set for a bind address other than the loopback.
+    pub token: Option<String>,
+    /// Browser origins allowed besides the loopback's own (`http://localhost:…`,
+    /// `http://127.0.0.1:…`); a client without an Origin header (not a browser) is allowed.
+    pub allow_origins: Vec<String>,
+    /// Connections served at once.
+    pub max_clients: usize,
+}
+
+/// Who may connect: checked in the handshake, before any telemetry is sent.
+struct Admission {
+    token: Option<String>,
+    allow_origins: Vec<String>,
+}
+
+impl Admission {
+    /// None if `req` may connect, else the HTTP status and why.
+    fn refuse(&self, req: &Request) -> Option<(u16, String)> {
+        // A web page in the user's browser can open ws://127.0.0.1; the browser then sends
+        // its Origin, which we check (issue 24, item 8). Tools that are not browsers send none.
+        if let Some(origin) = req.headers().get("Origin") {
+            let o = origin.to_str().unwrap_or("").trim().to_ascii_lowercase();
+            if !origin_allowed(&o, &self.allow_origins) {
+                return Some((
+                    403,
+                    format!(
+                        "origin {o:?} is not allowed: fuzzyloop live serves browser pages from the loopback only; start it with --allow-origin {o} to allow this one"
+                    ),
+                ));
+            }
+        }
+        if let Some(want) = &self.token {
+            let from_query = req.uri().query().and_then(|q| {
+                q.split('&')
+                    .find_map(|kv| kv.strip_prefix("token="))
+                    .map(str::to_string)
+            });
+            let from_header = req
+                .headers()
+                .get("Authorization")
+                .and_then(|v| v.to_str().ok())
+                .and_then(|v| v.strip_prefix("Bearer "))
+                .map(|v| v.trim().to_string());
+            let ok = [from_query, from_header]
+                .into_iter()
+                .flatten()
+                .any(|got| same_secret(got.as_bytes(), want.as_bytes()));
+            if !ok {
+                return Some((
+                    401,
+                    "a token is required: connect to ws://HOST:PORT/?token=TOKEN (or send Authorization: Bearer TOKEN)".into(),
+                ));
+            }
+        }
+        None
+    }
+}
+
+/// Whether a browser origin may connect: one served from the loopback, or listed.
+fn origin_allowed(origin: &str, allowed: &[String]) -> bool {
+    if allowed
+        .iter()
+        .any(|a| a == "*" || a.trim_end_matches('/').eq_ignore_ascii_case(origin))
+    {
+        return true;
+    }
+    let Some(rest) = origin
+        .strip_prefix("http://")
+        .or_else(|| origin.strip_prefix("https://"))
+    else {
+        return false;
+    };
+    let host = if let Some(v6) = rest.strip_prefix('[') {
+        v6.split(']').next().unwrap_or("")
+    } else {
+        rest.split(':').next().unwrap_or("")
+    };
+    matches!(host, "localhost" | "127.0.0.1" | "::1")
+}
+
+/// Equal secrets, in time independent of where they differ.
+fn same_secret(a: &[u8], b: &[u8]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
+
+/// Whether `bind` is a loopback address (or `localhost`).
+pub fn is_loopback_bind(bind: &str) -> bool {
+    bind.eq_ignore_ascii_case("localhost")
+        || bind
+            .trim_start_matches('[')
+            .trim_end_matches(']')
+            .parse::<std::net::IpAddr>()
+            .is_ok_and(|ip| ip.is_loopback())
 }
 
 /// One message for the clients: channel, log time [ns], JSON payload.
@@ -117,6 +221,15 @@ fn advertise(instance: &str, n: usize) -> String {
 
 fn serve<const N: usize>(opts: LiveOptions) -> Result<()> {
     let cfg = &opts.config;
+    if !is_loopback_bind(&opts.bind) && opts.token.is_none() {
+        bail!(
+            "--bind {} serves the telemetry beyond this machine: give --token TOKEN (or $FUZZYLOOP_LIVE_TOKEN), which every client must present (ws://HOST:PORT/?token=TOKEN)",
+            opts.bind
+        );
+    }
+    if opts.max_clients == 0 {
+        bail!("--max-clients must be >= 1");
+    }
     let instance = Instance::new(&cfg.ipc.instance)?;
     let listener = TcpListener::bind((opts.bind.as_str(), opts.port))
         .with_context(|| format!("cannot listen on {}:{}", opts.bind, opts.port))?;
@@ -150,9 +263,14 @@ fn serve<const N: usize>(opts: LiveOptions) -> Result<()> {
     {
         let clients = Arc::clone(&clients);
         let term = Arc::clone(&term);
+        let admission = Arc::new(Admission {
+            token: opts.token.clone(),
+            allow_origins: opts.allow_origins.clone(),
+        });
+        let max = opts.max_clients;
         std::thread::Builder::new()
             .name("live-accept".into())
-            .spawn(move || accept(listener, clients, hello, term))?;
+            .spawn(move || accept(listener, clients, hello, term, admission, max))?;
     }
 
     let period = cfg.timing.period;
@@ -291,12 +409,37 @@ fn accept(
     clients: Clients,
     hello: Arc<(String, String)>,
     term: Arc<AtomicBool>,
+    admission: Arc<Admission>,
+    max_clients: usize,
 ) {
+    // Connections with a thread (in handshake or connected): at most max_clients.
+    let active = Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let mut accept_errors = 0u64;
     for stream in listener.incoming() {
         if term.load(Ordering::Relaxed) {
             break;
         }
-        let Ok(stream) = stream else { continue };
+        let mut stream = match stream {
+            Ok(s) => s,
+            Err(e) => {
+                // EMFILE and the like persist while the condition lasts: back off instead of
+                // spinning on accept(2), and say so (once per 100).
+                if accept_errors.is_multiple_of(100) {
+                    say!("fuzzyloop live: accept failed ({e}); retrying every {ACCEPT_BACKOFF:?}");
+                }
+                accept_errors += 1;
+                std::thread::sleep(ACCEPT_BACKOFF);
+                continue;
+            }
+        };
+        if active.load(Ordering::Relaxed) >= max_clients {
+            use std::io::Write as _;
+            let _ = stream.set_write_timeout(Some(Duration::from_millis(100)));
+            let _ = stream.write_all(
+                b"HTTP/1.1 503 Service Unavailable\r\nConnection: close\r\nContent-Length: 0\r\n\r\n",
+            );
+            continue;
+        }
         let peer = stream
             .peer_addr()
             .map(|a| a.to_string())
@@ -315,15 +458,21 @@ fn accept(
             });
         }
         let hello = Arc::clone(&hello);
+        let admission = Arc::clone(&admission);
+        let slot = Arc::clone(&active);
+        slot.fetch_add(1, Ordering::Relaxed);
         let spawned = std::thread::Builder::new()
             .name("live-client".into())
+            .stack_size(CLIENT_STACK)
             .spawn(move || {
-                if let Err(e) = client(stream, &hello, rx, &wants, &dropped) {
+                if let Err(e) = client(stream, &hello, &admission, rx, &wants, &dropped) {
                     say!("fuzzyloop live: client {peer}: {e:#}");
                 }
                 gone.store(true, Ordering::Relaxed);
+                slot.fetch_sub(1, Ordering::Relaxed);
             });
         if let Err(e) = spawned {
+            active.fetch_sub(1, Ordering::Relaxed);
             say!("fuzzyloop live: cannot start a client thread: {e}");
         }
     }
@@ -333,12 +482,23 @@ fn accept(
 fn client(
     stream: TcpStream,
     hello: &(String, String),
+    admission: &Admission,
     rx: Receiver<Arc<Frame>>,
     wants: &[AtomicBool; 4],
     dropped: &AtomicU64,
 ) -> Result<()> {
     stream.set_nodelay(true)?;
+    // The handshake is bounded before it reads anything: a peer that connects and sends
+    // nothing (or a byte a minute) is dropped after HANDSHAKE_TIMEOUT.
+    stream.set_read_timeout(Some(HANDSHAKE_TIMEOUT))?;
+    stream.set_write_timeout(Some(HANDSHAKE_TIMEOUT))?;
     let select = |req: &Request, mut resp: Response| {
+        if let Some((code, why)) = admission.refuse(req) {
+            let mut r = tungstenite::handshake::server::ErrorResponse::new(Some(why));
+            *r.status_mut() = tungstenite::http::StatusCode::from_u16(code)
+                .unwrap_or(tungstenite::http::StatusCode::FORBIDDEN);
+            return Err(r);
+        }
         let offered = req
             .headers()
             .get_all("Sec-WebSocket-Protocol")

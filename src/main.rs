@@ -121,6 +121,10 @@ enum Command {
         /// Fail (exit 3) when the logger lost more than N samples (states + commands).
         #[arg(long, value_name = "N")]
         max_lost_samples: Option<u64>,
+        /// Allow up to N plant faults (periods the model could not advance) [default: 0: a run
+        /// with a plant fault exits 3].
+        #[arg(long, value_name = "N")]
+        max_plant_faults: Option<u64>,
         /// Also serve the Foxglove live view on ws://127.0.0.1:PORT while the run lasts
         /// (`fuzzyloop live` as a separate, non-real-time process; default port 8765).
         #[arg(long, value_name = "PORT", num_args = 0..=1, default_missing_value = "8765")]
@@ -193,9 +197,20 @@ enum Command {
         /// TCP port.
         #[arg(long, default_value_t = 8765)]
         port: u16,
-        /// Address to listen on (127.0.0.1: this machine only).
+        /// Address to listen on (127.0.0.1: this machine only; any other needs --token).
         #[arg(long, default_value = "127.0.0.1")]
         bind: String,
+        /// A secret every client must present (ws://HOST:PORT/?token=TOKEN or
+        /// `Authorization: Bearer TOKEN`); required for a non-loopback --bind.
+        #[arg(long, env = "FUZZYLOOP_LIVE_TOKEN", hide_env_values = true)]
+        token: Option<String>,
+        /// A browser origin allowed to connect besides pages served from the loopback
+        /// (e.g. https://app.foxglove.dev); repeatable. Non-browser clients send none.
+        #[arg(long, value_name = "ORIGIN")]
+        allow_origin: Vec<String>,
+        /// Connections served at once (more get HTTP 503).
+        #[arg(long, value_name = "N", default_value_t = live::DEFAULT_MAX_CLIENTS)]
+        max_clients: usize,
     },
     /// Shell completion script for SHELL on stdout (e.g. `fuzzyloop completions bash >
     /// /etc/bash_completion.d/fuzzyloop`).
@@ -344,8 +359,11 @@ enum ConfigAction {
 const EXIT_CODES: &str = "Exit status: 0 when the run completed and the report was printed \
 (and passed its --max-... thresholds); 2 for a bad configuration (file or override, the key \
 is named) or command line; 3 when the run completed but breached a --max-... threshold (the \
-message names it and the measured value); 130 / 143 when SIGINT / SIGTERM ended the run (the \
-report of what ran is printed and written first); 1 for anything else (a process failed).";
+message names it and the measured value), had plant faults beyond --max-plant-faults (0 by \
+default), or ended before its planned ticks while a threshold was set; 130 / 143 when SIGINT / \
+SIGTERM to `run` ended the run (the report of what ran is printed and written first); 1 for \
+anything else (a process failed, or the loop ended early without `run` being asked to stop: \
+the report says which signal and sender ended it).";
 
 /// `fuzzyloop man`: the page of the whole command on stdout, or one page per visible
 /// subcommand (`fuzzyloop-run.1`, `fuzzyloop-bench-jitter.1`, ...) into `out`.
@@ -483,6 +501,7 @@ fn real_main(command: Command) -> Result<()> {
             max_rms,
             max_response_p99,
             max_lost_samples,
+            max_plant_faults,
             live,
         } => {
             let law = controller.map(|c| match c {
@@ -515,6 +534,7 @@ fn real_main(command: Command) -> Result<()> {
                     max_rms,
                     max_response_p99,
                     max_lost_samples,
+                    max_plant_faults,
                 },
             });
             if let Some(v) = live_view {
@@ -620,7 +640,14 @@ fn real_main(command: Command) -> Result<()> {
             );
             Ok(())
         }
-        Command::Live { config, port, bind } => {
+        Command::Live {
+            config,
+            port,
+            bind,
+            token,
+            allow_origin,
+            max_clients,
+        } => {
             let duration = config.duration.map(std::time::Duration::from_secs_f64);
             // --duration is how long the view runs, not the loop's length.
             let cfg = ConfigArgs {
@@ -633,6 +660,9 @@ fn real_main(command: Command) -> Result<()> {
                 port,
                 bind,
                 duration,
+                token,
+                allow_origins: allow_origin,
+                max_clients,
             })
         }
         Command::Completions { shell } => {

@@ -832,8 +832,13 @@ mod tests {
     /// the paper's layout (3 + 2 + 1 panels of 300 px).
     #[test]
     fn log_plots_have_one_panel_per_joint() {
-        if ensure_font().is_err() {
-            eprintln!("no font: skipped");
+        if let Err(e) = ensure_font() {
+            // A skipped test is not a pass: under CI=true (.ci/run installs the font) it fails.
+            assert!(
+                std::env::var("CI").map_or(true, |v| v != "true" && v != "1"),
+                "CI=true and the plot font is missing (fonts-dejavu-core): {e:#}"
+            );
+            eprintln!("skipped: no font for the plot labels (fonts-dejavu-core): {e:#}");
             return;
         }
         let dir = std::env::temp_dir().join(format!("fuzzyloop-plot-test-{}", std::process::id()));

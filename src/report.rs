@@ -72,6 +72,41 @@ pub struct RunReport {
     pub thresholds: Thresholds,
     /// Breached thresholds, each naming the limit and the measured value (empty: passed).
     pub breaches: Vec<String>,
+    /// How the run ended: planned, asked by `run`'s own SIGINT/SIGTERM, or cut short by
+    /// someone else (and by whom).
+    #[serde(default)]
+    pub end: RunEnd,
+}
+
+/// How a run ended (issue 24, item 4).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct RunEnd {
+    /// "planned" (all planned ticks), "interrupted" (SIGINT/SIGTERM to `run`), or
+    /// "truncated" (the loop ended before its planned ticks, not asked by `run`).
+    pub reason: String,
+    /// The termination signal the plant received and its sender (siginfo), if any.
+    pub plant_signal: Option<fuzzyloop_services::summary::EndedBy>,
+}
+
+impl RunEnd {
+    /// True when the loop ended early without `run` being asked to stop.
+    pub fn truncated(&self) -> bool {
+        self.reason == "truncated"
+    }
+    fn describe(&self, ticks: u64, planned: u64) -> String {
+        let by = self
+            .plant_signal
+            .as_ref()
+            .map(|e| format!(": the plant got {e}"))
+            .unwrap_or_default();
+        match self.reason.as_str() {
+            "planned" => format!("planned ({ticks} ticks)"),
+            "interrupted" => format!("interrupted by a signal to `run` after {ticks} of {planned} ticks"),
+            _ => format!(
+                "TRUNCATED after {ticks} of {planned} planned ticks, not asked by `run`{by}"
+            ),
+        }
+    }
 }
 
 /// The executable.
@@ -201,7 +236,7 @@ pub struct Logged {
     pub states_published: u64,
     /// States published and in no segment: published − logged, exactly.
     pub states_lost: u64,
-    /// Command samples received.
+    /// Commands in the log (rows with a command), across every logger's segments.
     pub commands: u64,
     /// Command samples lost.
     pub commands_lost: u64,
@@ -238,6 +273,7 @@ pub struct RtInForce {
     /// Its wait strategy and what the spinning cost (filled by [`RtInForce::with_wait`]).
     pub wait: WaitSummary,
     /// CPU time / wall time of the process.
+    #[serde(with = "fuzzyloop_engine::nonfinite")]
     pub cpu_fraction: f64,
     /// Settings requested but not applied.
     pub warnings: Vec<String>,
@@ -294,6 +330,9 @@ pub struct Thresholds {
     pub max_response_p99: Option<f64>,
     /// Most samples (states + commands) the logger may lose.
     pub max_lost_samples: Option<u64>,
+    /// Most plant faults allowed (None: 0; plant faults are always checked).
+    #[serde(default)]
+    pub max_plant_faults: Option<u64>,
 }
 
 impl Thresholds {
@@ -401,7 +440,7 @@ impl RunReport {
                 states: l.rows,
                 states_published: p.states_published,
                 states_lost: l.states_lost,
-                commands: l.commands_received,
+                commands: l.commands_logged,
                 commands_lost: l.commands_lost,
                 rows: l.rows,
                 loggers,
@@ -432,6 +471,17 @@ impl RunReport {
             plot_error,
             thresholds: i.thresholds,
             breaches: Vec::new(),
+            end: RunEnd {
+                reason: if p.ticks >= p.planned_ticks {
+                    "planned"
+                } else if i.interrupted {
+                    "interrupted"
+                } else {
+                    "truncated"
+                }
+                .into(),
+                plant_signal: p.ended_by.clone(),
+            },
         };
         r.breaches = r.check();
         r
@@ -484,6 +534,20 @@ impl RunReport {
                     r.p99 as f64 / 1e3
                 ));
             }
+        }
+        // Always checked: a model that could not advance is not a run that passed.
+        let max_faults = t.max_plant_faults.unwrap_or(0);
+        if self.limits.plant_faults > max_faults {
+            out.push(format!(
+                "--max-plant-faults {max_faults}: {} plant faults (periods the model could not advance; check the plant parameters)",
+                self.limits.plant_faults
+            ));
+        }
+        if t.any() && self.end.truncated() {
+            out.push(format!(
+                "planned ticks: {}",
+                self.end.describe(self.ticks, self.planned_ticks)
+            ));
         }
         if let Some(max) = t.max_lost_samples {
             let lost = self.logged.states_lost + self.logged.commands_lost;
@@ -541,6 +605,7 @@ impl RunReport {
             "ticks",
             format!("{} of {} planned", self.ticks, self.planned_ticks),
         );
+        line("ended", self.end.describe(self.ticks, self.planned_ticks));
         line(
             "tracking RMS error",
             match (&self.tracking, &self.log_error) {
@@ -731,7 +796,7 @@ impl RunReport {
             line("plot", format!("none: {e}"));
         }
         line("report", format!("{}/report.json", self.run_dir));
-        if self.thresholds.any() {
+        if self.thresholds.any() || !self.breaches.is_empty() {
             if self.breaches.is_empty() {
                 line("thresholds", "passed".into());
             } else {

@@ -182,6 +182,9 @@ pub struct LogAccount {
     pub rows: u64,
     /// States lost: published by the plant and in no segment (exact, across restarts).
     pub states_lost: u64,
+    /// Rows of all segments that hold a command: the commands logged, counted from the
+    /// segments like the states (a killed logger leaves no summary, but its rows).
+    pub commands_logged: u64,
     /// Commands received / lost (gaps) by the loggers that wrote a summary.
     pub commands_received: u64,
     pub commands_lost: u64,
@@ -201,11 +204,9 @@ impl LogAccount {
             bail!("{} has no log (log.csv)", run_dir.display());
         }
         for log in segments {
-            let text =
-                std::fs::read(&log).with_context(|| format!("cannot read {}", log.display()))?;
-            // Complete rows only: lines ended by a newline, after the header.
-            let rows = (text.iter().filter(|&&b| b == b'\n').count() as u64).saturating_sub(1);
+            let (rows, with_command) = count_rows(&log)?;
             a.rows += rows;
+            a.commands_logged += with_command;
             // Each logger's summary is named after its first segment.
             let sp = run_dir.join(format!(
                 "{}.json",
@@ -229,6 +230,33 @@ impl LogAccount {
         a.states_lost = states_published.saturating_sub(a.rows);
         Ok(a)
     }
+}
+
+/// Complete data rows of a log segment and how many of them hold a command (a row without
+/// one has empty controller columns: its third field, `q_d`, is empty). Streamed, through
+/// `safe_file` (no symlink, a regular file, read to its size at open).
+fn count_rows(log: &Path) -> Result<(u64, u64)> {
+    use std::io::BufRead;
+    let f = fuzzyloop_engine::safe_file::open_bounded(log)
+        .with_context(|| format!("cannot read {}", log.display()))?;
+    let mut r = std::io::BufReader::new(f);
+    let mut line = Vec::new();
+    let (mut lines, mut with_command) = (0u64, 0u64);
+    loop {
+        line.clear();
+        let n = r
+            .read_until(b'\n', &mut line)
+            .with_context(|| format!("cannot read {}", log.display()))?;
+        // Complete rows only: lines ended by a newline.
+        if n == 0 || line.last() != Some(&b'\n') {
+            break;
+        }
+        lines += 1;
+        if lines > 1 && line.split(|&b| b == b',').nth(2).is_some_and(|f| !f.is_empty()) {
+            with_command += 1;
+        }
+    }
+    Ok((lines.saturating_sub(1), with_command))
 }
 
 impl Summaries {
@@ -331,8 +359,12 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
     std::fs::create_dir_all(&run_dir)
         .with_context(|| format!("cannot create run directory {}", run_dir.display()))?;
     let cfg_path = run_dir.join("config.toml");
-    std::fs::write(&cfg_path, cfg.to_toml_string())
+    // The roles get the config by its sha256 and refuse any other content; the report is of
+    // this text, not of what the directory holds later (issue 24, item 9).
+    let config_toml = cfg.to_toml_string();
+    std::fs::write(&cfg_path, &config_toml)
         .with_context(|| format!("cannot write {}", cfg_path.display()))?;
+    let config_sha256 = fuzzyloop_services::common::sha256_hex(config_toml.as_bytes());
 
     // The signal number, so the exit status can say which (130 for SIGINT, 143 for SIGTERM).
     let term = std::sync::Arc::new(AtomicUsize::new(0));
@@ -345,6 +377,8 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
         cfg_path.display().to_string(),
         "--run-dir".into(),
         run_dir.display().to_string(),
+        "--config-sha256".into(),
+        config_sha256,
     ];
     if opts.require_rt {
         args.push("--require-rt".into());
@@ -494,6 +528,7 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
         let report = report(
             &run_dir,
             cfg,
+            &config_toml,
             &opts,
             started_at,
             signal.is_some(),
@@ -521,6 +556,24 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
             }
             .into());
         }
+        if report.end.truncated() {
+            // No threshold set (with one, the truncation is a breach above): still a failure.
+            return Err(ExitStatusError {
+                code: 1,
+                message: format!(
+                    "the loop ended after {} of {} planned ticks without `run` being asked to stop{} (report above)",
+                    report.ticks,
+                    report.planned_ticks,
+                    report
+                        .end
+                        .plant_signal
+                        .as_ref()
+                        .map(|e| format!("; the plant got {e}"))
+                        .unwrap_or_default()
+                ),
+            }
+            .into());
+        }
     } else if let Some(sig) = signal {
         return Err(interrupted(sig, "(no report)").into());
     }
@@ -531,6 +584,7 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
 fn report(
     run_dir: &Path,
     cfg: &Config,
+    config_toml: &str,
     opts: &RunOptions,
     started: std::time::SystemTime,
     interrupted: bool,
@@ -562,11 +616,9 @@ fn report(
         Ok((s, p)) => (Ok(s), p.map(|p| p.map_err(|e| format!("{e:#}")))),
         Err(e) => (Err(format!("{e:#}")), None),
     };
-    let config_toml = std::fs::read_to_string(run_dir.join("config.toml"))
-        .unwrap_or_else(|_| cfg.to_toml_string());
     let report = RunReport::build(Inputs {
         run_dir,
-        config_toml: &config_toml,
+        config_toml,
         law: match cfg.controller.law {
             LawKind::Robust => "robust",
             LawKind::Baseline => "baseline",

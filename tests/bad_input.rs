@@ -242,7 +242,7 @@ fn unwritable_dev_shm_is_a_clear_error() {
     let _nodes = shared();
     // A private mount namespace with a read-only /dev/shm (needs root and unshare).
     if !(is_root() && have("unshare")) {
-        eprintln!("skipped: needs root and util-linux unshare to mount a read-only /dev/shm in a private namespace");
+        skip("needs root and util-linux unshare to mount a read-only /dev/shm in a private namespace");
         return;
     }
     let dir = Scratch::new("shm");
@@ -287,7 +287,7 @@ fn leftovers_of_a_killed_process_are_cleaned_at_start() {
 /// None when this machine cannot mount one.
 fn full_disk(tag: &str, size: &str, config: &str) -> Option<(Scratch, std::path::PathBuf)> {
     if !(is_root() && have("unshare")) {
-        eprintln!("skipped: needs root and util-linux unshare to mount a small tmpfs in a private namespace");
+        skip("needs root and util-linux unshare to mount a small tmpfs in a private namespace");
         return None;
     }
     let dir = Scratch::new(tag);

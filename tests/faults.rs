@@ -529,7 +529,7 @@ fn logging_dir_is_where_run_writes_and_an_unusable_one_is_a_clear_error() {
 #[test]
 fn an_unprivileged_run_after_a_root_run_works() {
     if !is_root() || !have("setpriv") {
-        eprintln!("skipped: needs root and setpriv to act as another user");
+        skip("needs root and setpriv to act as another user");
         return;
     }
     let dir = Scratch::new("multiuser");

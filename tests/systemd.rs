@@ -27,7 +27,7 @@ fn install_to(dir: &Path) -> PathBuf {
 #[test]
 fn units_pass_systemd_analyze_verify() {
     if !have("systemd-analyze") {
-        eprintln!("skipped: systemd-analyze not installed (apt-get install systemd)");
+        skip("systemd-analyze not installed (apt-get install systemd)");
         return;
     }
     let dir = Scratch::new("verify");
@@ -129,13 +129,13 @@ fn target_runs_supervises_and_stops_under_real_systemd() {
         || !have("unshare")
         || !have("nsenter")
     {
-        eprintln!("skipped: needs root, /lib/systemd/systemd, unshare and nsenter to boot a systemd in namespaces");
+        skip("needs root, /lib/systemd/systemd, unshare and nsenter to boot a systemd in namespaces");
         return;
     }
     if !Path::new("/sys/fs/cgroup/unified").is_dir()
         && !Path::new("/sys/fs/cgroup/cgroup.controllers").exists()
     {
-        eprintln!("skipped: no cgroup v2 hierarchy to give the guest systemd");
+        skip("no cgroup v2 hierarchy to give the guest systemd");
         return;
     }
     let x = Scratch::new("systemd");

@@ -30,15 +30,47 @@ impl ConfigArgs {
     /// `--instance` and `--duration`, and validate the result again when they changed it.
     /// A bad file or value is a [`fuzzyloop_config::ConfigError`] ([`exit_with`]: exit 2).
     pub fn load(&self) -> Result<Config> {
-        let mut cfg = match &self.config {
-            Some(p) => {
+        self.load_checked(None)
+    }
+
+    /// [`load`](Self::load), and when `sha256` is given, only a file whose content has that
+    /// sha256 (hex): `fuzzyloop run` hands each role the config by its hash, so a config.toml
+    /// swapped in the run directory between the roles' starts is refused, not run (issue 24,
+    /// item 9). The file is read once, not through a symlink, bounded.
+    pub fn load_checked(&self, sha256: Option<&str>) -> Result<Config> {
+        let mut cfg = match (&self.config, sha256) {
+            (Some(p), Some(want)) => {
+                let text = fuzzyloop_engine::safe_file::read_text_bounded(
+                    p,
+                    fuzzyloop_engine::safe_file::MAX_SMALL_FILE,
+                )
+                .with_context(|| format!("cannot read the config {}", p.display()))?;
+                let got = sha256_hex(text.as_bytes());
+                if !got.eq_ignore_ascii_case(want) {
+                    anyhow::bail!(
+                        "{} changed after `fuzzyloop run` wrote it: its sha256 is {got}, the run's config is {want}; refusing to run another configuration than the one reported (was the run directory modified?)",
+                        p.display()
+                    );
+                }
+                Config::from_toml_str(&text).map_err(|e| match e {
+                    fuzzyloop_config::ConfigError::Parse { message, .. } => {
+                        fuzzyloop_config::ConfigError::Parse {
+                            path: Some(p.display().to_string()),
+                            message,
+                        }
+                    }
+                    e => e,
+                })?
+            }
+            (None, Some(_)) => anyhow::bail!("--config-sha256 needs --config"),
+            (Some(p), None) => {
                 let (cfg, warnings) = Config::load(p)?;
                 for w in warnings {
                     tracing::warn!("{w}");
                 }
                 cfg
             }
-            None => Config::default(),
+            (None, None) => Config::default(),
         };
         let overridden = self.instance.is_some() || self.duration.is_some();
         if let Some(i) = &self.instance {
@@ -69,6 +101,22 @@ pub struct ServiceArgs {
     /// Run until stopped (SIGTERM), ignoring timing.duration (plant; for systemd units).
     #[arg(long, conflicts_with = "duration")]
     pub forever: bool,
+    /// Run only a --config file with this sha256 (hex); `fuzzyloop run` passes it, so that
+    /// every role runs the configuration the report names.
+    #[arg(long, value_name = "HEX", requires = "config")]
+    pub config_sha256: Option<String>,
+}
+
+/// sha256 of bytes, lower-case hex (the report's `config_sha256`).
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    use sha2::Digest;
+    use std::fmt::Write as _;
+    sha2::Sha256::digest(bytes)
+        .iter()
+        .fold(String::with_capacity(64), |mut s, b| {
+            let _ = write!(s, "{b:02x}");
+            s
+        })
 }
 
 /// A command-line duration → seconds: `fuzzyloop_config::parse_duration` (the parser of the
@@ -86,7 +134,7 @@ impl ServiceArgs {
     /// Load the config with the command-line overrides applied, validated
     /// ([`ConfigArgs::load`], then `--require-rt`).
     pub fn load(&self) -> Result<Config> {
-        let mut cfg = self.config.load()?;
+        let mut cfg = self.config.load_checked(self.config_sha256.as_deref())?;
         if self.require_rt {
             cfg.rt.require = true;
         }
@@ -114,8 +162,60 @@ pub fn termination_flag() -> Result<Arc<AtomicBool>> {
     for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
         signal_hook::flag::register(sig, Arc::clone(&flag))
             .context("cannot install signal handler")?;
+        // Who asked (issue 24, item 4): the first termination signal's number and the sender's
+        // pid and uid as the kernel gives them in siginfo. Atomic stores only: async-signal-safe.
+        // SAFETY: the action only stores to atomics.
+        unsafe {
+            signal_hook_registry::register_sigaction(sig, |info: &libc::siginfo_t| {
+                if END_SIGNAL
+                    .compare_exchange(0, info.si_signo, Ordering::Relaxed, Ordering::Relaxed)
+                    .is_ok()
+                {
+                    END_PID.store(info.si_pid(), Ordering::Relaxed);
+                    END_UID.store(info.si_uid(), Ordering::Relaxed);
+                }
+            })
+        }
+        .context("cannot install signal handler")?;
     }
     Ok(flag)
+}
+
+static END_SIGNAL: std::sync::atomic::AtomicI32 = std::sync::atomic::AtomicI32::new(0);
+static END_PID: std::sync::atomic::AtomicI32 = std::sync::atomic::AtomicI32::new(0);
+static END_UID: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+
+/// The termination signal this process received first, and who sent it (None: none came).
+pub fn termination_origin() -> Option<crate::summary::EndedBy> {
+    let sig = END_SIGNAL.load(Ordering::Relaxed);
+    (sig != 0).then(|| {
+        let pid = END_PID.load(Ordering::Relaxed);
+        crate::summary::EndedBy {
+            signal: sig,
+            signal_name: match sig {
+                libc::SIGTERM => "SIGTERM",
+                libc::SIGINT => "SIGINT",
+                _ => "signal",
+            }
+            .into(),
+            // pid 0: from the kernel (e.g. a terminal's Ctrl-C).
+            sender_pid: (pid > 0).then_some(pid),
+            sender_uid: (pid > 0).then(|| END_UID.load(Ordering::Relaxed)),
+            sender_command: (pid > 0)
+                .then(|| {
+                    std::fs::read(format!("/proc/{pid}/cmdline"))
+                        .ok()
+                        .map(|b| {
+                            String::from_utf8_lossy(&b)
+                                .split('\0')
+                                .filter(|s| !s.is_empty())
+                                .collect::<Vec<_>>()
+                                .join(" ")
+                        })
+                })
+                .flatten(),
+        }
+    })
 }
 
 /// True once termination was requested.

@@ -125,10 +125,8 @@ fn write_row<const N: usize>(
 /// of complete data rows. For the supervisor, after the logger's death. Its MCAP, if there
 /// is one, is cut back to its last whole record (`crate::mcap_log::repair_mcap`).
 pub fn repair_log(path: &std::path::Path) -> std::io::Result<u64> {
-    let f = std::fs::OpenOptions::new()
-        .read(true)
-        .write(true)
-        .open(path)?;
+    // Not through a symlink (the repair truncates: never a link's target), regular only.
+    let (f, _) = fuzzyloop_engine::safe_file::open_regular(path, true)?;
     let mcap = crate::mcap_log::mcap_path(path);
     if mcap.exists() {
         crate::mcap_log::repair_mcap(&mcap)?;

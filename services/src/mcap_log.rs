@@ -259,11 +259,8 @@ impl McapSegment {
 /// summary, which readers read to its end; `mcap recover` adds the index). Returns the bytes
 /// kept; a finished file (footer and end magic) is left alone.
 pub fn repair_mcap(path: &Path) -> std::io::Result<u64> {
-    let mut f = std::fs::OpenOptions::new()
-        .read(true)
-        .write(true)
-        .open(path)?;
-    let len = f.metadata()?.len();
+    // Not through a symlink (the repair truncates: never a link's target), regular only.
+    let (mut f, len) = fuzzyloop_engine::safe_file::open_regular(path, true)?;
     let mut magic = [0u8; 8];
     if len < 8 || f.read_exact(&mut magic).is_err() || &magic != MAGIC {
         // Not even the magic: nothing a reader could use.

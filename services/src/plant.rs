@@ -137,6 +137,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
     let mut last_wake = 0u64;
     let (mut spin_total, mut spin_hits, mut spin_fallbacks) = (0u64, 0u64, 0u64);
     let (mut overrun_periods, mut overrun_max, mut overrun_max_k) = (0u64, 0u64, 0u64);
+    let mut wakeup_flood_periods = 0u64;
     let wait = plant.wait_strategy();
     let cpu_start = service::process_cpu_seconds();
     let mut link = IpcLink { ports: &ports };
@@ -174,6 +175,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
                 }
             }
             compute.record(r.t_publish.saturating_sub(r.t_wake) as i64);
+            wakeup_flood_periods += r.wakeups_bounded as u64;
             spin_total += r.spin_ns;
             if r.spin_hit {
                 spin_hits += 1;
@@ -223,6 +225,8 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &Config) -> Result<()> {
         ticks,
         planned_ticks: periods,
         terminated_early: ticks < periods,
+        ended_by: service::termination_origin(),
+        wakeup_flood_periods,
         states_published: ticks,
         deadline_misses: a.misses,
         max_consecutive_misses: a.max_consecutive_misses,

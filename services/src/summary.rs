@@ -21,6 +21,40 @@ pub struct PlantLatency {
 }
 
 /// `plant.json`.
+/// The termination signal a process received and its sender (siginfo), if one came.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct EndedBy {
+    /// Signal number.
+    pub signal: i32,
+    /// SIGTERM, SIGINT.
+    pub signal_name: String,
+    /// The sender's pid (None: sent by the kernel, e.g. a terminal).
+    pub sender_pid: Option<i32>,
+    /// The sender's real uid.
+    pub sender_uid: Option<u32>,
+    /// The sender's command line when it was read (the sender may have exited).
+    pub sender_command: Option<String>,
+}
+
+impl std::fmt::Display for EndedBy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}", self.signal_name)?;
+        match self.sender_pid {
+            Some(pid) => {
+                write!(f, " from pid {pid}")?;
+                if let Some(uid) = self.sender_uid {
+                    write!(f, " (uid {uid})")?;
+                }
+                if let Some(c) = &self.sender_command {
+                    write!(f, " `{c}`")?;
+                }
+                Ok(())
+            }
+            None => write!(f, " from the kernel (no sender pid)"),
+        }
+    }
+}
+
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct PlantSummary {
     /// Always "plant".
@@ -37,6 +71,13 @@ pub struct PlantSummary {
     pub planned_ticks: u64,
     /// Stopped by a signal before the planned end.
     pub terminated_early: bool,
+    /// The termination signal and its sender, if one came.
+    #[serde(default)]
+    pub ended_by: Option<EndedBy>,
+    /// Periods whose event wake-ups reached `MAX_WAKEUPS_PER_PERIOD` without a valid command
+    /// (a flood of notifications): the plant slept to the deadline instead.
+    #[serde(default)]
+    pub wakeup_flood_periods: u64,
     /// State samples published.
     pub states_published: u64,
     /// Periods without a valid command (deadline misses).
@@ -73,11 +114,13 @@ pub struct PlantSummary {
     /// Blocks served by the pre-allocated pool in the loop body.
     pub loop_pool_allocations: u64,
     /// Wall time of the loop [s].
+    #[serde(with = "fuzzyloop_engine::nonfinite")]
     pub wall_time_s: f64,
     /// Ts [ns].
     pub period_ns: u64,
     /// CPU time of the process [s].
     #[serde(default)]
+    #[serde(with = "fuzzyloop_engine::nonfinite")]
     pub cpu_time_s: f64,
     /// Periods the plant's own code (period + bookkeeping) ran past the deadline.
     #[serde(default)]
@@ -90,8 +133,10 @@ pub struct PlantSummary {
     /// Latencies.
     pub latency_ns: PlantLatency,
     /// q at the end [rad].
+    #[serde(with = "fuzzyloop_engine::nonfinite::vec")]
     pub final_position: Vec<f64>,
     /// q̇ at the end [rad/s].
+    #[serde(with = "fuzzyloop_engine::nonfinite::vec")]
     pub final_velocity: Vec<f64>,
 }
 
@@ -130,6 +175,7 @@ pub struct WaitSummary {
     /// Time spent polling, all waits [ns].
     pub spin_ns_total: u64,
     /// spin_ns_total / wall time: the CPU share the polling took.
+    #[serde(with = "fuzzyloop_engine::nonfinite")]
     pub spin_cpu_fraction: f64,
     /// Waits that found the sample while polling.
     pub spin_hits: u64,
@@ -213,14 +259,17 @@ pub struct ControllerSummary {
     /// How it waited for states, and what the spinning cost.
     pub wait: WaitSummary,
     /// Wall time [s].
+    #[serde(with = "fuzzyloop_engine::nonfinite")]
     pub wall_time_s: f64,
     /// CPU time [s].
+    #[serde(with = "fuzzyloop_engine::nonfinite")]
     pub cpu_time_s: f64,
     /// Real-time settings in force.
     pub rt: RtReport,
     /// Latencies.
     pub latency_ns: ControllerLatency,
     /// ρ̂, ε̂ at the end.
+    #[serde(with = "fuzzyloop_engine::nonfinite::pair")]
     pub final_bounds: (f64, f64),
     /// Why the controller stopped, if not cleanly.
     pub error: Option<String>,
@@ -295,8 +344,12 @@ pub fn write<T: Serialize>(run_dir: &Path, role: &str, value: &T) -> Result<Path
 
 /// Read a summary written by [`write`].
 pub fn read<T: DeserializeOwned>(path: &Path) -> Result<T> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    // A summary is a few kB: not followed through a symlink, a regular file, bounded.
+    let text = fuzzyloop_engine::safe_file::read_text_bounded(
+        path,
+        fuzzyloop_engine::safe_file::MAX_SMALL_FILE,
+    )
+    .with_context(|| format!("cannot read {}", path.display()))?;
     serde_json::from_str(&text)
         .with_context(|| format!("{} is not a summary of this build", path.display()))
 }

@@ -321,3 +321,15 @@ pub fn run_dir_in(out: &Path) -> PathBuf {
         .find(|p| p.is_dir())
         .expect("run dir")
 }
+
+/// A test whose prerequisite is missing: under `CI=true` that is a failure naming it (a
+/// skipped test is not a pass, and .ci/run installs every prerequisite); elsewhere the test
+/// prints "skipped: …" and the caller returns. Use as `if !ok { return skip("…") }`.
+pub fn skip(prerequisite: &str) {
+    if std::env::var("CI").is_ok_and(|v| v == "true" || v == "1") {
+        panic!(
+            "CI=true and a prerequisite of this test is missing: {prerequisite} (.ci/run installs it)"
+        );
+    }
+    eprintln!("skipped: {prerequisite}");
+}

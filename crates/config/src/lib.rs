@@ -1318,6 +1318,14 @@ pub enum JointValues {
 }
 
 impl JointValues {
+    /// The values as written (one, or one per joint), without a joint count.
+    pub fn values(&self) -> Vec<f64> {
+        match self {
+            Self::All(v) => vec![*v],
+            Self::Each(v) => v.clone(),
+        }
+    }
+
     /// The value of each of N joints; a list must have exactly N entries.
     pub fn per_joint<const N: usize>(&self, key: &str) -> Result<[f64; N], ConfigError> {
         match self {
@@ -1616,6 +1624,11 @@ impl std::fmt::Display for ConfigWarning {
 /// The bounds of the keys that set time or work in the real-time path (one home; the values
 /// are generous for any real use and small enough that nothing can hang or overflow).
 pub mod bounds {
+    /// |controller.gamma1|, gamma2, sigma1, sigma2, rho0, eps0, rho_w, eps_n: adaptation
+    /// gains and bound estimates of (4.21)-(4.22); larger ones overflow the estimates.
+    pub const ADAPTATION: f64 = 1e6;
+    /// controller.delta1, delta2 of (4.19): rho^2/delta1 must stay a finite gain.
+    pub const DELTA: (f64, f64) = (1e-9, 1e9);
     /// timing.period [s]: 10 µs (below, no OS tick of this class is kept) … 1 s.
     pub const PERIOD_S: (f64, f64) = (10e-6, 1.0);
     /// timing.duration [s]: up to a year (`--forever` for unbounded runs).
@@ -1692,6 +1705,15 @@ const RULE_POSITIVE: &str = "must be finite and > 0";
 const RULE_NON_NEGATIVE: &str = "must be finite and >= 0";
 const RULE_FINITE: &str = "must be a finite number";
 
+/// The rule of a parameter outside its physical bounds (fuzzyloop_plant::lugre::bounds).
+fn physical_rule(min: f64, max: f64) -> String {
+    if min > 0.0 {
+        format!("is outside its physical bounds: |value| must be in [{min:e}, {max:e}]")
+    } else {
+        format!("is outside its physical bounds: |value| must be <= {max:e}")
+    }
+}
+
 /// A rejected motor parameter, under its `plant.` key (the motor is joint 0).
 fn plant_error(e: PlantError) -> ConfigError {
     let key = match e.parameter() {
@@ -1709,6 +1731,7 @@ fn plant_error(e: PlantError) -> ConfigError {
         }
         PlantError::Negative { .. } => RULE_NON_NEGATIVE.to_string(),
         PlantError::NotFinite { .. } => RULE_FINITE.to_string(),
+        PlantError::OutOfRange { min, max, .. } => physical_rule(min, max),
         PlantError::StictionBelowCoulomb { fc, .. } => format!("must be >= plant.coulomb ({fc})"),
     };
     invalid(&key, e.value(), rule)
@@ -1733,6 +1756,7 @@ fn arm_error(e: PlantError) -> ConfigError {
         }
         PlantError::Negative { .. } => RULE_NON_NEGATIVE.to_string(),
         PlantError::NotFinite { .. } => RULE_FINITE.to_string(),
+        PlantError::OutOfRange { min, max, .. } => physical_rule(min, max),
         PlantError::StictionBelowCoulomb { fc, .. } => {
             format!("must be >= plant.arm.friction[{j}].coulomb ({fc})")
         }
@@ -1761,6 +1785,7 @@ fn chain_error(e: PlantError) -> ConfigError {
         }
         PlantError::Negative { .. } => RULE_NON_NEGATIVE.to_string(),
         PlantError::NotFinite { .. } => RULE_FINITE.to_string(),
+        PlantError::OutOfRange { min, max, .. } => physical_rule(min, max),
         PlantError::StictionBelowCoulomb { fc, .. } => {
             format!("must be >= plant.chain.friction[{j}].coulomb ({fc})")
         }
@@ -2110,6 +2135,54 @@ impl Config {
                 "must be at least one period",
             ));
         }
+        // A reference above the Nyquist frequency 1/(2·Ts) is aliased: a sine sampled at its
+        // zeros looks like perfect tracking (issue 24, item 6). Warned above 1/(20·Ts).
+        for (j, &f) in self.trajectory.frequency.values().iter().enumerate() {
+            let nyquist = 0.5 / t.period;
+            if f.is_finite() && f > nyquist {
+                let key = match self.trajectory.frequency {
+                    JointValues::All(_) => "trajectory.frequency".to_string(),
+                    JointValues::Each(_) => format!("trajectory.frequency[{j}]"),
+                };
+                return Err(invalid(
+                    &key,
+                    f,
+                    format!(
+                        "must be at most the Nyquist frequency 1/(2*timing.period) = {nyquist} Hz: above it the sampled reference is aliased (a sine sampled at its zeros looks perfectly tracked)"
+                    ),
+                ));
+            }
+        }
+        // The adaptation gains and bound estimates of (4.21)-(4.22): above these the estimates
+        // overflow within a few periods (gamma1 = 1e300 was accepted).
+        let c = &self.controller;
+        for (key, v) in [
+            ("controller.gamma1", c.gamma1),
+            ("controller.gamma2", c.gamma2),
+            ("controller.sigma1", c.sigma1),
+            ("controller.sigma2", c.sigma2),
+            ("controller.rho0", c.rho0),
+            ("controller.eps0", c.eps0),
+            ("controller.rho_w", c.rho_w),
+            ("controller.eps_n", c.eps_n),
+        ] {
+            if v.is_finite() && v.abs() > bounds::ADAPTATION {
+                return Err(invalid(
+                    key,
+                    v,
+                    format!("must be at most {:e}", bounds::ADAPTATION),
+                ));
+            }
+        }
+        for (key, v) in [("controller.delta1", c.delta1), ("controller.delta2", c.delta2)] {
+            if v.is_finite() && v > 0.0 && !(bounds::DELTA.0..=bounds::DELTA.1).contains(&v) {
+                return Err(invalid(
+                    key,
+                    v,
+                    format!("must be within [{:e}, {:e}]", bounds::DELTA.0, bounds::DELTA.1),
+                ));
+            }
+        }
 
         match self.plant.model {
             PlantModel::DcMotorLugre => {
@@ -2325,6 +2398,21 @@ impl Config {
 
     fn warnings(&self) -> Vec<ConfigWarning> {
         let mut w = Vec::new();
+        let tenth_nyquist = 0.05 / self.timing.period;
+        if let Some(f) = self
+            .trajectory
+            .frequency
+            .values()
+            .into_iter()
+            .find(|&f| f > tenth_nyquist)
+        {
+            w.push(ConfigWarning {
+                key: "trajectory.frequency".into(),
+                message: format!(
+                    "{f} Hz is above 1/(20*timing.period) = {tenth_nyquist} Hz: fewer than 20 samples per cycle; the tracking figures describe a coarsely sampled reference"
+                ),
+            });
+        }
         let c = &self.controller;
         if c.law == LawKind::Robust {
             // Initial loop gain near s = 0 with the largest possible ‖ξ‖² (paper.md §4): 1 for

@@ -33,8 +33,10 @@ mod known;
 pub mod log;
 mod loopback;
 mod model;
+pub mod nonfinite;
 mod period;
 mod plant;
+pub mod safe_file;
 mod wait;
 
 pub use controller::{
@@ -49,7 +51,7 @@ pub use log::{
 pub use loopback::{Loopback, MissSchedule, LOOPBACK_SENDER, VIRTUAL_T0_NS};
 pub(crate) use model::check_dof;
 pub use model::{build_plant, with_dof, DofVisitor, DynPlant, SUPPORTED_DOF};
-pub use period::{PeriodReport, PlantLink};
+pub use period::{PeriodReport, PlantLink, MAX_WAKEUPS_PER_PERIOD};
 pub use plant::{
     Applied, Arbiter, ArbiterCounters, CommandRefusal, ModelCounters, Offer, PlantNode,
 };

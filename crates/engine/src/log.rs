@@ -300,10 +300,11 @@ pub fn read_log<const N: usize>(path: &std::path::Path) -> Result<Vec<LogRow<N>>
         path: p.clone(),
         source,
     };
-    let mut r = csv::ReaderBuilder::new()
-        .has_headers(true)
-        .from_path(path)
-        .map_err(io)?;
+    // Not followed through a symlink, regular files only, read to the size at open
+    // (crate::safe_file: a `log-9.csv -> /dev/zero` is refused, not read without end).
+    let file = crate::safe_file::open_bounded(path)
+        .map_err(|e| io(csv::Error::from(std::io::Error::from(e))))?;
+    let mut r = csv::ReaderBuilder::new().has_headers(true).from_reader(file);
     let header = r
         .headers()
         .map_err(io)?
@@ -462,18 +463,25 @@ pub struct RunSummary {
     /// Rows with t_k ≥ 2 s and a command (the RMS is over these).
     pub periods_after_2s: u64,
     /// RMS over joints and t_k ≥ 2 s of q_k − q_d(t_k) [rad]; None when the run has none.
+    #[serde(with = "crate::nonfinite::option", default)]
     pub rms_error_after_2s: Option<f64>,
     /// max |q_k − q_d(t_k)| over t_k ≥ 2 s [rad].
+    #[serde(with = "crate::nonfinite")]
     pub max_error_after_2s: f64,
     /// max |u| over the run [Nm].
+    #[serde(with = "crate::nonfinite")]
     pub max_abs_command: f64,
     /// max |u| over t_k ≥ 1 s [Nm].
+    #[serde(with = "crate::nonfinite")]
     pub max_abs_command_after_1s: f64,
     /// ρ̂ of the last row with a command.
+    #[serde(with = "crate::nonfinite")]
     pub final_rho_hat: f64,
     /// ε̂ of the last row with a command.
+    #[serde(with = "crate::nonfinite")]
     pub final_eps_hat: f64,
     /// Largest linearised gain at s = 0.
+    #[serde(with = "crate::nonfinite")]
     pub max_effective_gain: f64,
 }
 

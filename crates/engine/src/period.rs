@@ -13,6 +13,12 @@
 use crate::plant::{Applied, Offer, PlantNode};
 use fuzzyloop_samples::{CommandSample, SenderId, StateSample, STATE_FLAG_END_OF_RUN};
 
+/// Event wake-ups one period may take without a valid command before the plant stops
+/// waiting on the event and sleeps to the deadline (issue 24, item 1: a foreign notifier in a
+/// loop kept a FIFO 80 plant at 90 % CPU). The controller's own wake-ups are one per command:
+/// a period with more than this many and none valid is a flood, whoever sends it.
+pub const MAX_WAKEUPS_PER_PERIOD: u32 = 16;
+
 /// What the plant period needs from its transport and clock (iceoryx2 ports and
 /// CLOCK_MONOTONIC in the process; a direct hand-over and a virtual clock in sim). Every
 /// method is called from the real-time loop: implementations must not allocate or block
@@ -71,6 +77,10 @@ pub struct PeriodReport {
     pub spin_ns: u64,
     /// Command k was accepted while polling.
     pub spin_hit: bool,
+    /// Event waits that returned in this period.
+    pub wakeups: u32,
+    /// The period hit [`MAX_WAKEUPS_PER_PERIOD`] and slept to its deadline.
+    pub wakeups_bounded: bool,
 }
 
 impl<const N: usize> PlantNode<N> {
@@ -126,6 +136,7 @@ impl<const N: usize> PlantNode<N> {
 
         let mut response_ns = None;
         let mut spin_hit = false;
+        let (mut wakeups, mut wakeups_bounded) = (0u32, false);
         let mut now;
         'wait: loop {
             while let Some((c, from)) = link.try_receive_command()? {
@@ -147,7 +158,15 @@ impl<const N: usize> PlantNode<N> {
                     wake_pending = false;
                     link.wake_controller()?;
                 }
-                link.wait_command(deadline - now);
+                if wakeups >= MAX_WAKEUPS_PER_PERIOD {
+                    // Flooded: no more event waits this period. A command that comes in
+                    // meanwhile is taken at the deadline (the loop's first check above).
+                    wakeups_bounded = true;
+                    link.sleep_until_ns(deadline);
+                } else {
+                    wakeups += 1;
+                    link.wait_command(deadline - now);
+                }
             }
         }
         let spin_ns = now.min(spin_end).saturating_sub(t_publish);
@@ -165,6 +184,8 @@ impl<const N: usize> PlantNode<N> {
             end_of_run,
             spin_ns,
             spin_hit,
+            wakeups,
+            wakeups_bounded,
         })
     }
 

@@ -83,8 +83,11 @@ pub mod qos {
     pub const STATUS_BUFFER: usize = 4;
     /// Event services (`state-event`, `command-event`): listeners.
     pub const EVENT_MAX_LISTENERS: usize = 8;
-    /// Event services: notifiers.
-    pub const EVENT_MAX_NOTIFIERS: usize = 4;
+    /// Event services: notifiers. One: the state event's is the plant's, the command event's
+    /// the controller's; a foreign notifier cannot join to wake the plant in a loop (issue 24,
+    /// item 1). A restarted peer gets the slot back when its dead predecessor's node is cleaned
+    /// up (`Instance::node` does that before it opens the services).
+    pub const EVENT_MAX_NOTIFIERS: usize = 1;
     /// Event services: nodes.
     pub const EVENT_MAX_NODES: usize = 16;
 
@@ -625,22 +628,36 @@ impl Instance {
         out
     }
 
-    /// PID of a live process holding `role` in this instance, if any.
+    /// PID of a live process holding `role` in this instance, if any: the holder of the
+    /// role's lock (`<root>/<instance>.<role>.lock`), which only a process of this domain's
+    /// user can take and the kernel releases when it dies. Not the iceoryx2 node registry: any
+    /// process of the user can make a node *named* like a role (issue 24, item 2).
     pub fn running(&self, role: Role) -> Option<i32> {
-        let want = self.node_name(role);
-        let mut found = None;
-        let _ = Node::<Svc>::list(&self.domain.config, |state| {
-            if let NodeState::Alive(view) = &state {
-                if let Some(d) = view.details() {
-                    if d.name().as_str() == want {
-                        found = Some(view.id().pid::<Svc>().map(|p| p.value()).unwrap_or(-1));
-                        return CallbackProgression::Stop;
-                    }
-                }
-            }
-            CallbackProgression::Continue
-        });
-        found
+        self.lock_holder(role.as_str())
+    }
+
+    /// The pid holding the lock `<root>/<instance>.<what>.lock` (flock), from /proc/locks:
+    /// looked up without taking it, so a process starting at this instant is not disturbed.
+    pub fn lock_holder(&self, what: &str) -> Option<i32> {
+        use std::os::unix::fs::MetadataExt;
+        let path = self.domain.root.join(format!("{}.{what}.lock", self.name));
+        let md = std::fs::symlink_metadata(&path).ok()?;
+        if !md.is_file() {
+            return None;
+        }
+        // glibc's major()/minor() of st_dev, as /proc/locks prints them (hex).
+        let dev = md.dev();
+        let major = ((dev >> 8) & 0xfff) | ((dev >> 32) & !0xfff);
+        let minor = (dev & 0xff) | ((dev >> 12) & !0xff);
+        let want = format!("{major:02x}:{minor:02x}:{}", md.ino());
+        let locks = std::fs::read_to_string("/proc/locks").ok()?;
+        // "1: FLOCK  ADVISORY  WRITE <pid> <maj:min:ino> 0 EOF" (waiters: "1: -> FLOCK …").
+        locks.lines().find_map(|line| {
+            let f: Vec<&str> = line.split_whitespace().collect();
+            (f.len() >= 6 && f[1] == "FLOCK" && f[5] == want)
+                .then(|| f[4].parse::<i32>().ok())
+                .flatten()
+        })
     }
 
     /// Names of this instance's services still registered (none after a clean exit).
@@ -704,17 +721,9 @@ impl Instance {
     /// to the caller.
     pub fn node(&self, role: Role) -> Result<RoleNode, IpcError> {
         let lock = if role != Role::Monitor {
-            let lock = self.lock(role.as_str(), role.as_str())?;
-            if let Some(pid) = self.running(role) {
-                // The lock is free but a live node holds the role: a process of a build from
-                // before the locks.
-                return Err(IpcError::AlreadyRunning {
-                    instance: self.name.clone(),
-                    role: role.as_str(),
-                    pid: Some(pid),
-                });
-            }
-            Some(lock)
+            // The lock alone decides: a live node merely *named* like the role (any process of
+            // this user can make one) does not block it.
+            Some(self.lock(role.as_str(), role.as_str())?)
         } else {
             None
         };
@@ -757,6 +766,11 @@ impl Instance {
     /// ports stop counting as peers. Not for the real-time path: it reads the registry (the
     /// controller and the logger call it only after `ipc.peer_timeout` without states).
     pub fn peer(&self, node: &Node<Svc>, role: Role) -> Peer {
+        // Alive is decided by the role's lock (held by the process, released by the kernel
+        // even after SIGKILL), not by a node's name: a foreign node named like the role must
+        // not keep a dead plant "alive" (issue 24, item 2). The registry then tells a crash
+        // (its node left behind, cleaned up here) from a clean exit.
+        let holder = self.lock_holder(role.as_str());
         let want = self.node_name(role);
         let mut found = Peer::Absent;
         let _ = Node::<Svc>::list(&self.domain.config, |state| {
@@ -771,16 +785,17 @@ impl Instance {
                 ),
                 _ => (None, false),
             };
-            if view_name.as_deref() == Some(want.as_str()) {
-                found = if alive { Peer::Alive } else { Peer::Dead };
-                if alive {
-                    return CallbackProgression::Stop;
-                }
+            if !alive && view_name.as_deref() == Some(want.as_str()) {
+                found = Peer::Dead;
             }
             CallbackProgression::Continue
         });
         node.try_cleanup_dead_nodes();
-        found
+        if holder.is_some() {
+            Peer::Alive
+        } else {
+            found
+        }
     }
 
     fn attributes<const N: usize>() -> (AttributeSpecifier, AttributeVerifier) {
@@ -943,23 +958,110 @@ impl Instance {
         }
     }
 
+    /// The event service `what`, with the attribute and QoS checks of [`Self::pubsub`]: our
+    /// attributes (n 0, sample version, build) are required, and a service that someone
+    /// created with other QoS (a deadline, more notifiers, notifier events) is refused, naming
+    /// what differs.
     fn event(
         &self,
         node: &Node<Svc>,
         what: &'static str,
     ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, IpcError> {
+        use iceoryx2::service::builder::event::{EventCreateError, EventOpenError};
         let name = self.service(what);
         let sname: ServiceName = name
             .as_str()
             .try_into()
             .map_err(|e| service_err("event name", &name, e))?;
-        node.service_builder(&sname)
-            .event()
-            .max_listeners(qos::EVENT_MAX_LISTENERS)
-            .max_notifiers(qos::EVENT_MAX_NOTIFIERS)
-            .max_nodes(qos::EVENT_MAX_NODES)
-            .open_or_create()
-            .map_err(|e| service_err("event", &name, e))
+        let (spec, verifier) = Self::attributes::<0>();
+        let builder = || {
+            node.service_builder(&sname)
+                .event()
+                .max_listeners(qos::EVENT_MAX_LISTENERS)
+                .max_notifiers(qos::EVENT_MAX_NOTIFIERS)
+                .max_nodes(qos::EVENT_MAX_NODES)
+                // Verified on open: a service with a deadline is refused (IncompatibleDeadline).
+                .disable_deadline()
+        };
+        let foreign = |reason: String| IpcError::Service {
+            what: "event",
+            service: name.clone(),
+            reason: format!(
+                "{reason}: it was created by another program; stop that program (or pick another --instance) and start again"
+            ),
+        };
+        match builder().open_with_attributes(&verifier) {
+            Ok(f) => {
+                let c = f.static_config();
+                let mut differs = Vec::new();
+                if c.max_notifiers() != qos::EVENT_MAX_NOTIFIERS {
+                    differs.push(format!(
+                        "max_notifiers {} (fuzzyloop: {})",
+                        c.max_notifiers(),
+                        qos::EVENT_MAX_NOTIFIERS
+                    ));
+                }
+                if let Some(d) = c.deadline() {
+                    differs.push(format!("deadline {d:?} (fuzzyloop: none)"));
+                }
+                for (k, v) in [
+                    ("notifier_created_event", c.notifier_created_event()),
+                    ("notifier_dropped_event", c.notifier_dropped_event()),
+                    ("notifier_dead_event", c.notifier_dead_event()),
+                ] {
+                    if let Some(v) = v {
+                        differs.push(format!("{k} {v:?} (fuzzyloop: none)"));
+                    }
+                }
+                if differs.is_empty() {
+                    Ok(f)
+                } else {
+                    Err(foreign(format!("its QoS differs: {}", differs.join(", "))))
+                }
+            }
+            Err(EventOpenError::DoesNotExist) => {
+                match builder()
+                    .disable_notifier_created_event()
+                    .disable_notifier_dropped_event()
+                    .disable_notifier_dead_event()
+                    .create_with_attributes(&spec)
+                {
+                    Ok(f) => Ok(f),
+                    Err(EventCreateError::AlreadyExists) => self.event(node, what),
+                    Err(e) => Err(service_err("event", &name, e)),
+                }
+            }
+            Err(EventOpenError::IncompatibleDeadline) => {
+                Err(foreign("it has a deadline (fuzzyloop's event services have none)".into()))
+            }
+            Err(EventOpenError::IncompatibleAttributes) => Err(match self.declared(&name) {
+                Some([_, ver, build]) if ver == SAMPLE_VERSION.to_string() && build != "?" => {
+                    IpcError::BuildMismatch {
+                        instance: self.name.clone(),
+                        service: name.clone(),
+                        theirs: build,
+                        ours: build_id().to_string(),
+                    }
+                }
+                _ => foreign(
+                    "it does not declare fuzzyloop's attributes (sample version, build)".into(),
+                ),
+            }),
+            Err(
+                e @ (EventOpenError::DoesNotSupportRequestedAmountOfNotifiers
+                | EventOpenError::DoesNotSupportRequestedAmountOfListeners
+                | EventOpenError::DoesNotSupportRequestedAmountOfNodes
+                | EventOpenError::IncompatibleNotifierCreatedEvent
+                | EventOpenError::IncompatibleNotifierDroppedEvent
+                | EventOpenError::IncompatibleNotifierDeadEvent),
+            ) => Err(foreign(format!("its QoS differs ({e:?})"))),
+            Err(EventOpenError::InsufficientPermissions) => Err(IpcError::Service {
+                what: "event",
+                service: name.clone(),
+                reason: "it belongs to another user (iceoryx2 files are owner-only); run as the loop's user".into(),
+            }),
+            Err(e) => Err(service_err("event", &name, e)),
+        }
     }
 
     fn listener(&self, node: &Node<Svc>, what: &'static str) -> Result<Listener<Svc>, IpcError> {

@@ -6,6 +6,7 @@
 //! stable equilibrium), and with `g = 0` the arm moves in a horizontal plane.
 
 use crate::lugre::guarded_rk4;
+use crate::lugre::{bounds, in_range};
 use crate::{LuGre, Plant, PlantError, StepReport};
 use nalgebra::{SMatrix, SVector};
 
@@ -116,6 +117,17 @@ impl ArmDynamics {
                 joint: None,
             });
         }
+        for (name, values, range) in [
+            ("mass", self.mass, bounds::MASS),
+            ("length", self.length, bounds::LENGTH),
+            ("inertia", self.inertia, bounds::INERTIA),
+            ("com_distance", self.com_distance, (0.0, bounds::LENGTH.1)),
+        ] {
+            for (joint, &value) in values.iter().enumerate() {
+                in_range(name, value, range, Some(joint))?;
+            }
+        }
+        in_range("gravity", self.g, (0.0, bounds::GRAVITY), None)?;
         for (name, value) in [
             ("inertia_lower_bound", self.inertia_lower_bound()),
             ("inertia_upper_bound", self.inertia_upper_bound()),
@@ -359,7 +371,8 @@ impl JointFriction {
                         });
                     }
                 }
-                Ok(())
+                in_range("viscous", viscous, (0.0, bounds::DAMPING), None)?;
+                in_range("coulomb", coulomb, (0.0, bounds::TORQUE), None)
             }
         }
     }
@@ -436,7 +449,7 @@ impl ArmParams {
                 });
             }
         }
-        Ok(())
+        crate::lugre::initial_in_range(&self.initial, 2)
     }
 }
 

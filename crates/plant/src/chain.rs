@@ -90,6 +90,17 @@ impl ChainDynamics {
                 joint: None,
             });
         }
+        for (joint, &value) in self.inertia.iter().enumerate() {
+            crate::lugre::in_range("inertia", value, crate::lugre::bounds::INERTIA, Some(joint))?;
+        }
+        for (joint, &value) in self.gravity_torque.iter().enumerate() {
+            crate::lugre::in_range(
+                "gravity_torque",
+                value,
+                (0.0, crate::lugre::bounds::TORQUE),
+                Some(joint),
+            )?;
+        }
         Ok(())
     }
 
@@ -199,7 +210,7 @@ impl ChainParams {
                 });
             }
         }
-        Ok(())
+        crate::lugre::initial_in_range(&self.initial, N)
     }
 }
 

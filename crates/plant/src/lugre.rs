@@ -36,6 +36,67 @@ pub enum PlantError {
         fc: f64,
         joint: Option<usize>,
     },
+    /// A parameter outside its physical bounds ([`bounds`]): finite and of the right sign, but
+    /// no machine of this bench has it (an inertia of 1e-30 kg·m² made every period a plant
+    /// fault), or an initial state the integrator cannot hold.
+    OutOfRange {
+        name: &'static str,
+        value: f64,
+        min: f64,
+        max: f64,
+        joint: Option<usize>,
+    },
+}
+
+/// Physical bounds of the plant parameters (issue 24, item 5): wide enough for every machine
+/// from a miniature servo to a large industrial joint, narrow enough that the RK4 integrator
+/// at the bench's periods and the f64 state stay meaningful. Each is `(min, max)` of the
+/// magnitude (signed parameters: |value|), in SI units. docs/config.md lists them.
+pub mod bounds {
+    /// Inertias, motor or joint [kg·m²] (a miniature servo's rotor is ~1e-7).
+    pub const INERTIA: (f64, f64) = (1e-8, 1e4);
+    /// Link masses [kg].
+    pub const MASS: (f64, f64) = (1e-4, 1e4);
+    /// Link lengths and centre-of-mass distances [m].
+    pub const LENGTH: (f64, f64) = (1e-4, 1e2);
+    /// Gravitational acceleration [m/s²] (0: horizontal; up to 10 g).
+    pub const GRAVITY: f64 = 100.0;
+    /// Gravity torque amplitudes, Coulomb and stiction levels [Nm].
+    pub const TORQUE: f64 = 1e5;
+    /// LuGre σ0, bristle stiffness [Nm/rad].
+    pub const SIGMA0: (f64, f64) = (1e-6, 1e9);
+    /// LuGre σ1 and viscous coefficients (σ2, viscous) [Nm·s/rad].
+    pub const DAMPING: f64 = 1e6;
+    /// Stribeck velocity [rad/s].
+    pub const STRIBECK_VELOCITY: (f64, f64) = (1e-6, 1e3);
+    /// |q(0)| [rad] (a thousand turns at most).
+    pub const POSITION: f64 = 1e4;
+    /// |q̇(0)| [rad/s].
+    pub const VELOCITY: f64 = 1e4;
+    /// |z(0)|, bristle deflection [rad] (σ0·z is a torque: Fs/σ0 ~ 1e-3 in the paper).
+    pub const BRISTLE: f64 = 1.0;
+}
+
+/// `Ok` when min <= |value| <= max (value already checked finite and of its sign).
+pub(crate) fn in_range(
+    name: &'static str,
+    value: f64,
+    (min, max): (f64, f64),
+    joint: Option<usize>,
+) -> Result<(), PlantError> {
+    let a = libm::fabs(value);
+    // 0 is allowed where min is 0 (a frictionless joint, no gravity).
+    if a <= max && (a >= min || (min == 0.0 && a == 0.0)) {
+        Ok(())
+    } else {
+        Err(PlantError::OutOfRange {
+            name,
+            value,
+            min,
+            max,
+            joint,
+        })
+    }
 }
 
 impl PlantError {
@@ -48,6 +109,7 @@ impl PlantError {
             | Self::NotFinite { name, .. }
             | Self::JointNotPositive { name, .. } => name,
             Self::StictionBelowCoulomb { .. } => "stiction",
+            Self::OutOfRange { name, .. } => name,
         }
     }
 
@@ -59,6 +121,7 @@ impl PlantError {
             | Self::NotFinite { value, .. }
             | Self::JointNotPositive { value, .. } => value,
             Self::StictionBelowCoulomb { fs, .. } => fs,
+            Self::OutOfRange { value, .. } => value,
         }
     }
 
@@ -70,7 +133,8 @@ impl PlantError {
             Self::JointNotPositive { joint, .. } => Some(joint),
             Self::Negative { joint, .. }
             | Self::NotFinite { joint, .. }
-            | Self::StictionBelowCoulomb { joint, .. } => joint,
+            | Self::StictionBelowCoulomb { joint, .. }
+            | Self::OutOfRange { joint, .. } => joint,
         }
     }
 
@@ -96,6 +160,19 @@ impl PlantError {
             Self::StictionBelowCoulomb { fs, fc, .. } => Self::StictionBelowCoulomb {
                 fs,
                 fc,
+                joint: Some(joint),
+            },
+            Self::OutOfRange {
+                name,
+                value,
+                min,
+                max,
+                ..
+            } => Self::OutOfRange {
+                name,
+                value,
+                min,
+                max,
                 joint: Some(joint),
             },
         }
@@ -138,6 +215,20 @@ impl core::fmt::Display for PlantError {
                 "{} Fs = {fs} must be >= Coulomb level Fc = {fc}",
                 Named("stiction", joint)
             ),
+            Self::OutOfRange {
+                name,
+                value,
+                min,
+                max,
+                joint,
+            } => {
+                write!(f, "{} = {value} is outside its physical bounds: ", Named(name, joint))?;
+                if min > 0.0 {
+                    write!(f, "|value| must be in [{min:e}, {max:e}]")
+                } else {
+                    write!(f, "|value| must be <= {max:e}")
+                }
+            }
         }
     }
 }
@@ -248,6 +339,17 @@ impl LuGre {
                 joint: None,
             });
         }
+        in_range("sigma0", self.sigma0, bounds::SIGMA0, None)?;
+        in_range("sigma1", self.sigma1, (0.0, bounds::DAMPING), None)?;
+        in_range("sigma2", self.sigma2, (0.0, bounds::DAMPING), None)?;
+        in_range("coulomb", self.coulomb, (0.0, bounds::TORQUE), None)?;
+        in_range("stiction", self.stiction, (0.0, bounds::TORQUE), None)?;
+        in_range(
+            "stribeck_velocity",
+            self.stribeck_velocity,
+            bounds::STRIBECK_VELOCITY,
+            None,
+        )?;
         Ok(())
     }
 
@@ -312,8 +414,24 @@ impl MotorParams {
                 });
             }
         }
-        Ok(())
+        in_range("inertia", self.inertia, bounds::INERTIA, None)?;
+        initial_in_range(&self.initial, 1)
     }
+}
+
+/// The initial state x(0) = (q, q̇, z) per joint in its bounds ([`bounds::POSITION`] …),
+/// laid out as `[q_0..q_n, qdot_0..qdot_n, z_0..z_n]` for `n` joints.
+pub(crate) fn initial_in_range(initial: &[f64], n: usize) -> Result<(), PlantError> {
+    for (k, &value) in initial.iter().enumerate() {
+        let (name, max) = [
+            ("q0", bounds::POSITION),
+            ("qdot0", bounds::VELOCITY),
+            ("z0", bounds::BRISTLE),
+        ][k / n];
+        let joint = (n > 1).then_some(k % n);
+        in_range(name, value, (0.0, max), joint)?;
+    }
+    Ok(())
 }
 
 /// DC motor with gearbox and LuGre friction: J q̈ + F = u (5.1) with F from (5.2)–(5.4).
