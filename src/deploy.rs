@@ -174,23 +174,27 @@ pub fn status(
     json: bool,
     timeout: Duration,
     watch: Option<Duration>,
+    ipc_root: Option<&std::path::Path>,
 ) -> Result<()> {
-    // The instance may live in another user's domain (the units' /run/fuzzyloop/ipc, another
-    // user's /tmp/fuzzyloop-<uid> for root): the first domain with its plant running.
-    let own = Instance::new(instance)?;
-    let inst = if own.running(Role::Plant).is_some() {
-        own
-    } else {
-        fuzzyloop_ipc::Domain::candidates()
-            .into_iter()
-            .filter_map(|d| Instance::in_domain(instance, d).ok())
-            .find(|i| i.running(Role::Plant).is_some())
-            .unwrap_or(own)
+    // The caller's own domain and the units' (/run/fuzzyloop/ipc), or the one named: never
+    // another user's loop unasked (issue 24, item 3). The first with its plant running.
+    let (domains, warnings) = fuzzyloop_ipc::Domain::visible(ipc_root);
+    for w in &warnings {
+        eprintln!("warning: {w}");
+    }
+    let Some(first) = domains.first().cloned() else {
+        bail!("no domain to look into ({}); name one with --ipc-root DIR", warnings.join("; "));
     };
+    let inst = domains
+        .into_iter()
+        .filter_map(|d| Instance::in_domain(instance, d).ok())
+        .find(|i| i.running(Role::Plant).is_some())
+        .map_or_else(|| Instance::in_domain(instance, first), Ok)?;
     let pids = role_pids(&inst);
     if pids[0].1.is_none() {
         bail!(
-            "instance {instance:?} has no running plant (processes: {}); `fuzzyloop status --list` shows the running instances",
+            "instance {instance:?} has no running plant in {} (processes: {}); `fuzzyloop status --list` shows the running instances",
+            inst.domain().describe(),
             describe(&pids)
         );
     }
@@ -236,13 +240,13 @@ pub fn status(
             // One JSON object per line while watching (a stream a program can read line by line).
             (true, true) => println!(
                 "{}",
-                serde_json::to_string(&status_json(instance, &pids, &status))?
+                serde_json::to_string(&status_json(instance, &inst, &pids, &status))?
             ),
             (true, false) => println!(
                 "{}",
-                serde_json::to_string_pretty(&status_json(instance, &pids, &status))?
+                serde_json::to_string_pretty(&status_json(instance, &inst, &pids, &status))?
             ),
-            (false, _) => print!("{}", status_text(instance, &pids, &status)),
+            (false, _) => print!("{}", status_text(instance, &inst, &pids, &status)),
         }
         let Some(every) = watch else {
             return Ok(());
@@ -272,20 +276,33 @@ fn role_pids(inst: &Instance) -> Vec<(&'static str, Option<i32>)> {
 }
 
 /// `status --list`: the instances iceoryx2's service discovery finds, with their processes.
-pub fn list(json: bool) -> Result<()> {
-    let found = Instance::discover();
-    // (instance, role PIDs, number of services)
-    type Row<'a> = (String, Vec<(&'a str, Option<i32>)>, usize);
+pub fn list(json: bool, ipc_root: Option<&std::path::Path>) -> Result<()> {
+    let (domains, warnings) = fuzzyloop_ipc::Domain::visible(ipc_root);
+    for w in &warnings {
+        eprintln!("warning: {w}");
+    }
+    let found = Instance::discover_in(&domains);
+    // (instance, role PIDs, number of services, whose domain)
+    type Row<'a> = (String, Vec<(&'a str, Option<i32>)>, usize, String, String);
     let rows: Vec<Row> = found
         .iter()
-        .map(|(i, services)| (i.name().to_string(), role_pids(i), services.len()))
+        .map(|(i, services)| {
+            (
+                i.name().to_string(),
+                role_pids(i),
+                services.len(),
+                i.domain().describe(),
+                i.domain().root().display().to_string(),
+            )
+        })
         .collect();
     if json {
         let v: Vec<serde_json::Value> = rows
             .iter()
-            .map(|(name, pids, services)| {
+            .map(|(name, pids, services, _, root)| {
                 serde_json::json!({
                     "instance": name,
+                    "domain": root,
                     "running": pids.iter().any(|(_, p)| p.is_some()),
                     "pids": pids.iter().map(|(n, p)| (n.to_string(), serde_json::json!(p))).collect::<serde_json::Map<_, _>>(),
                     "services": services,
@@ -296,12 +313,19 @@ pub fn list(json: bool) -> Result<()> {
         return Ok(());
     }
     if rows.is_empty() {
-        println!("no fuzzyloop instance has services on this machine");
+        println!(
+            "no fuzzyloop instance has services in {}",
+            domains
+                .iter()
+                .map(|d| d.describe())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
     }
-    for (name, pids, services) in &rows {
+    for (name, pids, services, whose, _) in &rows {
         let running = pids.iter().any(|(_, p)| p.is_some());
         println!(
-            "{name}  {}  ({services} services){}",
+            "{name}  [{whose}]  {}  ({services} services){}",
             describe(pids),
             if running {
                 ""
@@ -327,7 +351,12 @@ fn planned(s: &LoopStatus) -> Option<u64> {
     (s.planned_ticks != 0 && s.planned_ticks != u64::MAX).then_some(s.planned_ticks)
 }
 
-fn status_json(instance: &str, pids: &[(&str, Option<i32>)], s: &LoopStatus) -> serde_json::Value {
+fn status_json(
+    instance: &str,
+    inst: &Instance,
+    pids: &[(&str, Option<i32>)],
+    s: &LoopStatus,
+) -> serde_json::Value {
     let q = |h: &CoarseHistogram| {
         let mut m = serde_json::Map::new();
         m.insert("count".into(), h.count().into());
@@ -339,6 +368,8 @@ fn status_json(instance: &str, pids: &[(&str, Option<i32>)], s: &LoopStatus) -> 
     };
     serde_json::json!({
         "instance": instance,
+        "domain": inst.domain().root().display().to_string(),
+        "domain_owner_uid": inst.domain().owner_uid(),
         "pids": pids.iter().map(|(n, p)| (n.to_string(), serde_json::json!(p))).collect::<serde_json::Map<_, _>>(),
         "dof": s.header.dof,
         "ticks": s.ticks,
@@ -355,7 +386,12 @@ fn status_json(instance: &str, pids: &[(&str, Option<i32>)], s: &LoopStatus) -> 
     })
 }
 
-fn status_text(instance: &str, pids: &[(&str, Option<i32>)], s: &LoopStatus) -> String {
+fn status_text(
+    instance: &str,
+    inst: &Instance,
+    pids: &[(&str, Option<i32>)],
+    s: &LoopStatus,
+) -> String {
     let us = |v: u64| format!("{:.1}", v as f64 / 1e3);
     let q = |h: &CoarseHistogram| {
         if h.count() == 0 {
@@ -370,8 +406,9 @@ fn status_text(instance: &str, pids: &[(&str, Option<i32>)], s: &LoopStatus) -> 
     };
     let of = planned(s).map_or_else(|| " (until stopped)".to_string(), |p| format!(" of {p}"));
     let mut out = format!(
-        "instance {instance} (n = {}): {}\n",
+        "instance {instance} (n = {}) in {}: {}\n",
         s.header.dof,
+        inst.domain().describe(),
         describe(pids)
     );
     out += &format!(
@@ -446,7 +483,8 @@ mod tests {
             s.response.record(us * 1000);
         }
         let pids = [("plant", Some(1)), ("controller", None), ("logger", None)];
-        let v = status_json("x", &pids, &s);
+        let inst = Instance::new("x").unwrap();
+        let v = status_json("x", &inst, &pids, &s);
         assert!(v["planned_ticks"].is_null(), "{v}");
         assert_eq!(v["response_ns"]["count"], 1000);
         assert_eq!(v["response_ns"]["max"], 1_000_000);
@@ -454,7 +492,8 @@ mod tests {
         assert!((990_000..=1_000_000).contains(&p99), "{v}");
         assert_eq!(v["wakeup_ns"]["count"], 0);
         assert!(v["quantiles"].as_str().unwrap().contains("upper edges"));
-        let t = status_text("x", &pids, &s);
+        let t = status_text("x", &inst, &pids, &s);
+        assert!(t.contains("in domain "), "{t}");
         assert!(t.contains("ticks 1000 (until stopped)"), "{t}");
         assert!(t.contains("wake-up   none yet"), "{t}");
         assert!(t.contains("p99.9 <= "), "{t}");

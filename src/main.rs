@@ -174,6 +174,10 @@ enum Command {
         /// List the instances running on this machine (iceoryx2 service discovery).
         #[arg(long, conflicts_with = "instance")]
         list: bool,
+        /// Look only into this iceoryx2 domain (root directory) [default: your own
+        /// ($FUZZYLOOP_IPC_ROOT or /tmp/fuzzyloop-<uid>) and the units' /run/fuzzyloop/ipc].
+        #[arg(long, value_name = "DIR")]
+        ipc_root: Option<PathBuf>,
     },
     /// The wire contract of an instance for third-party clients, as JSON (docs/interop.md):
     /// the iceoryx2 root path and prefix of its domain, each service's name, type name, size
@@ -617,8 +621,11 @@ fn real_main(command: Command) -> Result<()> {
             create_user: !no_user,
         }),
         Command::Status {
-            list: true, json, ..
-        } => deploy::list(json),
+            list: true,
+            json,
+            ipc_root,
+            ..
+        } => deploy::list(json, ipc_root.as_deref()),
         Command::Status {
             instance,
             json,
@@ -626,11 +633,13 @@ fn real_main(command: Command) -> Result<()> {
             watch,
             interval,
             list: false,
+            ipc_root,
         } => deploy::status(
             &instance,
             json,
             std::time::Duration::from_secs_f64(timeout),
             watch.then(|| std::time::Duration::from_secs_f64(interval)),
+            ipc_root.as_deref(),
         ),
         Command::Interop { instance, config } => {
             let cfg = load_config(config)?;

@@ -1708,9 +1708,9 @@ const RULE_FINITE: &str = "must be a finite number";
 /// The rule of a parameter outside its physical bounds (fuzzyloop_plant::lugre::bounds).
 fn physical_rule(min: f64, max: f64) -> String {
     if min > 0.0 {
-        format!("is outside its physical bounds: |value| must be in [{min:e}, {max:e}]")
+        format!("must be within its physical bounds: |value| in [{min:e}, {max:e}]")
     } else {
-        format!("is outside its physical bounds: |value| must be <= {max:e}")
+        format!("must be within its physical bounds: |value| <= {max:e}")
     }
 }
 

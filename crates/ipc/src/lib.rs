@@ -306,6 +306,20 @@ const NODE_COUNTER_LEN: u64 = 16;
 /// Environment variable naming the iceoryx2 root directory of the instances ([`Domain`]).
 pub const IPC_ROOT_ENV: &str = "FUZZYLOOP_IPC_ROOT";
 
+/// The systemd units' domain (`fuzzyloop-prepare.service` makes it for the service user).
+pub const UNITS_ROOT: &str = "/run/fuzzyloop/ipc";
+
+/// The login name of `uid` from /etc/passwd, if it has one.
+pub fn user_name(uid: u32) -> Option<String> {
+    let text = std::fs::read_to_string("/etc/passwd").ok()?;
+    text.lines().find_map(|l| {
+        let mut f = l.split(':');
+        let name = f.next()?;
+        let id = f.nth(1)?;
+        (id == uid.to_string()).then(|| name.to_string())
+    })
+}
+
 fn euid() -> u32 {
     // SAFETY: geteuid has no preconditions and cannot fail.
     unsafe { libc::geteuid() }
@@ -434,6 +448,73 @@ impl Domain {
     /// The root directory.
     pub fn root(&self) -> &std::path::Path {
         &self.root
+    }
+
+    /// The uid owning the root directory (whose loops this domain holds).
+    pub fn owner_uid(&self) -> Option<u32> {
+        use std::os::unix::fs::MetadataExt;
+        std::fs::symlink_metadata(&self.root).ok().map(|m| m.uid())
+    }
+
+    /// "domain /tmp/fuzzyloop-1000 (owner alice, uid 1000)": whose loops a line shows.
+    pub fn describe(&self) -> String {
+        match self.owner_uid() {
+            Some(uid) => format!(
+                "domain {} (owner {}, uid {uid})",
+                self.root.display(),
+                user_name(uid).unwrap_or_else(|| "?".into())
+            ),
+            None => format!("domain {} (owner unknown)", self.root.display()),
+        }
+    }
+
+    /// The domains a monitor (`status`, `status --list`) looks into: the one named
+    /// (`explicit`), else this user's own ([`Domain::from_env`]) and the units'
+    /// `/run/fuzzyloop/ipc`. No other user's domain unless named: root's `status` showed
+    /// another user's loop as the default instance (issue 24, item 3). A directory
+    /// `/tmp/fuzzyloop-<uid>` not owned by that uid is ignored; returns the warnings too.
+    pub fn visible(explicit: Option<&std::path::Path>) -> (Vec<Self>, Vec<String>) {
+        let mut out: Vec<Self> = Vec::new();
+        let mut warnings = Vec::new();
+        let mut add = |r: Result<Self, IpcError>, warnings: &mut Vec<String>| match r {
+            Ok(d) => {
+                if let Some(w) = d.misnamed() {
+                    warnings.push(w);
+                } else if !out.iter().any(|o| o.root == d.root) {
+                    out.push(d);
+                }
+            }
+            Err(e) => warnings.push(format!("{e}")),
+        };
+        match explicit {
+            Some(root) => add(Self::at(root), &mut warnings),
+            None => {
+                add(Self::from_env(), &mut warnings);
+                let units = std::path::Path::new(UNITS_ROOT);
+                if units.is_dir() {
+                    add(Self::at(units), &mut warnings);
+                }
+            }
+        }
+        (out, warnings)
+    }
+
+    /// Why this domain is not to be trusted as the user its name says: `/tmp/fuzzyloop-<uid>`
+    /// owned by another uid (or with a non-canonical uid, such as `fuzzyloop-00`).
+    fn misnamed(&self) -> Option<String> {
+        let name = self.root.file_name()?.to_str()?;
+        let uid = name.strip_prefix("fuzzyloop-")?;
+        if self.root.parent() != Some(std::path::Path::new("/tmp")) {
+            return None;
+        }
+        let owner = self.owner_uid()?;
+        (uid != owner.to_string()).then(|| {
+            format!(
+                "ignoring {}: its name says uid {uid}, but it belongs to uid {owner} ({}); name it with --ipc-root only if you trust that user",
+                self.root.display(),
+                user_name(owner).unwrap_or_else(|| "?".into())
+            )
+        })
     }
 
     /// The shared-memory file-name prefix of this domain.
@@ -597,14 +678,13 @@ impl Instance {
     /// processes all died may still be listed until a new node cleans up after it: check
     /// [`Instance::running`].
     pub fn discover() -> Vec<(Instance, Vec<String>)> {
+        Self::discover_in(&Domain::visible(None).0)
+    }
+
+    /// [`Instance::discover`] in the given domains.
+    pub fn discover_in(domains: &[Domain]) -> Vec<(Instance, Vec<String>)> {
         set_log_level(LogLevel::Error);
-        // This user's domain first, then every other one this user may read (root: all).
-        let mut domains = Domain::from_env().into_iter().collect::<Vec<_>>();
-        for d in Domain::candidates() {
-            if !domains.iter().any(|o| o.root == d.root) {
-                domains.push(d);
-            }
-        }
+        let domains = domains.to_vec();
         let mut out = Vec::new();
         for d in domains {
             let mut found: std::collections::BTreeMap<String, Vec<String>> = Default::default();
