@@ -234,20 +234,22 @@ fn unphysical_parameters_are_refused_and_plant_faults_fail_the_run() {
         ("[plant]\ninertia = 1e-30\n", "plant.inertia"),
         ("[plant]\nsigma0 = 1e300\n", "plant.sigma0"),
         ("[plant]\nstribeck_velocity = 1e-300\n", "plant.stribeck_velocity"),
+        ("arm:[plant.arm]\nmass = [1e-30, 1.0]\n", "plant.arm.mass[0]"),
+        ("arm:[plant.arm]\nlength = [1e9, 0.26]\n", "plant.arm.length[0]"),
         (
-            "[plant]\nmodel = \"two_link_arm\"\n[plant.arm]\nmass = [1e-30, 1.0]\n",
-            "plant.arm.mass[0]",
-        ),
-        (
-            "[plant]\nmodel = \"two_link_arm\"\n[plant.arm]\nlength = [1e9, 0.26]\n",
-            "plant.arm.length[0]",
-        ),
-        (
-            "[plant]\nmodel = \"serial_chain\"\n[plant.chain]\ninertia = [1e-30, 0.08, 0.06, 0.04, 0.03, 0.02]\n",
+            "chain:[plant.chain]\ninertia = [1e-30, 0.08, 0.06, 0.04, 0.03, 0.02]\n",
             "plant.chain.inertia[0]",
         ),
     ] {
-        let p = write(dir.path(), "c.toml", text);
+        // "arm:" / "chain:": appended to the shipped configs/arm.toml / chain.toml.
+        let text = match text.split_once(':') {
+            Some((model, table)) if !model.contains('[') => {
+                let base = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("configs/{model}.toml"));
+                std::fs::read_to_string(base).unwrap() + "\n" + table
+            }
+            _ => text.to_string(),
+        };
+        let p = write(dir.path(), "c.toml", &text);
         let o = run(Command::new(exe()).args(["config", "check"]).arg(&p), T);
         assert_eq!(o.status.code(), Some(2), "{text}: {}", stderr(&o));
         assert!(
