@@ -183,7 +183,10 @@ pub fn status(
         eprintln!("warning: {w}");
     }
     let Some(first) = domains.first().cloned() else {
-        bail!("no domain to look into ({}); name one with --ipc-root DIR", warnings.join("; "));
+        bail!(
+            "no domain to look into ({}); name one with --ipc-root DIR",
+            warnings.join("; ")
+        );
     };
     let inst = domains
         .into_iter()

@@ -101,7 +101,9 @@ impl RunEnd {
             .unwrap_or_default();
         match self.reason.as_str() {
             "planned" => format!("planned ({ticks} ticks)"),
-            "interrupted" => format!("interrupted by a signal to `run` after {ticks} of {planned} ticks"),
+            "interrupted" => {
+                format!("interrupted by a signal to `run` after {ticks} of {planned} ticks")
+            }
             _ => format!(
                 "TRUNCATED after {ticks} of {planned} planned ticks, not asked by `run`{by}"
             ),

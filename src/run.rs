@@ -252,7 +252,12 @@ fn count_rows(log: &Path) -> Result<(u64, u64)> {
             break;
         }
         lines += 1;
-        if lines > 1 && line.split(|&b| b == b',').nth(2).is_some_and(|f| !f.is_empty()) {
+        if lines > 1
+            && line
+                .split(|&b| b == b',')
+                .nth(2)
+                .is_some_and(|f| !f.is_empty())
+        {
             with_command += 1;
         }
     }

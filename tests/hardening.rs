@@ -101,7 +101,10 @@ fn an_event_service_created_with_a_deadline_is_refused_naming_it() {
         .deadline(Duration::from_secs(1))
         .create()
         .unwrap();
-    let o = run(&mut loop_run(&exe(), &inst, "1s", &dir.path().join("runs")), T);
+    let o = run(
+        &mut loop_run(&exe(), &inst, "1s", &dir.path().join("runs")),
+        T,
+    );
     assert!(!o.status.success(), "the run used a foreign event service");
     let e = stderr(&o);
     assert!(e.contains("state-event") && e.contains("deadline"), "{e}");
@@ -147,10 +150,16 @@ fn a_flood_of_wakeups_costs_a_bounded_number_of_waits_per_period() {
         sleeps_to: Vec::new(),
     };
     let period = 1_000_000;
-    let r = plant.period(0, 10_000, period, &mut link, &|| false).unwrap();
+    let r = plant
+        .period(0, 10_000, period, &mut link, &|| false)
+        .unwrap();
     assert!(r.wakeups_bounded, "{r:?}");
     assert_eq!(link.waits, MAX_WAKEUPS_PER_PERIOD, "{r:?}");
-    assert_eq!(link.sleeps_to.last(), Some(&(10_000 + period)), "slept to the deadline");
+    assert_eq!(
+        link.sleeps_to.last(),
+        Some(&(10_000 + period)),
+        "slept to the deadline"
+    );
 }
 
 // ---- item 2 -------------------------------------------------------------------------------
@@ -164,14 +173,25 @@ fn a_node_named_like_the_plant_neither_blocks_a_run_nor_hides_its_death() {
     let inst = instance("nodename");
     let i = Instance::new(&inst).unwrap();
     let _impostor = foreign_node(&i, &format!("fuzzyloop.{inst}.plant"));
-    assert_eq!(i.running(Role::Plant), None, "a name is not a running plant");
-    let o = run(&mut loop_run(&exe(), &inst, "1s", &dir.path().join("runs")), T);
+    assert_eq!(
+        i.running(Role::Plant),
+        None,
+        "a name is not a running plant"
+    );
+    let o = run(
+        &mut loop_run(&exe(), &inst, "1s", &dir.path().join("runs")),
+        T,
+    );
     assert!(o.status.success(), "{}", stderr(&o));
 
     let rd = dir.path().join("roles");
     std::fs::create_dir_all(&rd).unwrap();
     let start_role = |role: &str| {
-        Guarded::spawn(role_cmd(role).args(["--instance", &inst, "--run-dir"]).arg(&rd))
+        Guarded::spawn(
+            role_cmd(role)
+                .args(["--instance", &inst, "--run-dir"])
+                .arg(&rd),
+        )
     };
     let logger = start_role("logger");
     wait_for_file(&rd.join("logger.ready"), T);
@@ -183,7 +203,11 @@ fn a_node_named_like_the_plant_neither_blocks_a_run_nor_hides_its_death() {
             .arg(&rd),
     );
     wait_for_file(&rd.join("plant.ready"), T);
-    assert_eq!(i.running(Role::Plant), Some(plant.pid()), "the lock holder's pid");
+    assert_eq!(
+        i.running(Role::Plant),
+        Some(plant.pid()),
+        "the lock holder's pid"
+    );
     std::thread::sleep(Duration::from_millis(500));
     plant.signal(libc::SIGKILL);
     let c = ctrl.wait(Duration::from_secs(20));
@@ -213,7 +237,12 @@ fn a_plant_terminated_from_outside_fails_the_run_and_the_report_names_the_sender
         unsafe { libc::kill(pid, libc::SIGTERM) };
         let o = run.wait(T);
         let text = String::from_utf8_lossy(&o.stdout).into_owned();
-        assert_eq!(o.status.code(), Some(code), "{extra:?}: {text}\n{}", stderr(&o));
+        assert_eq!(
+            o.status.code(),
+            Some(code),
+            "{extra:?}: {text}\n{}",
+            stderr(&o)
+        );
         assert!(text.contains("TRUNCATED"), "{text}");
         assert!(text.contains(&format!("SIGTERM from pid {me}")), "{text}");
         let r = report_of(&out);
@@ -233,9 +262,18 @@ fn unphysical_parameters_are_refused_and_plant_faults_fail_the_run() {
     for (text, key) in [
         ("[plant]\ninertia = 1e-30\n", "plant.inertia"),
         ("[plant]\nsigma0 = 1e300\n", "plant.sigma0"),
-        ("[plant]\nstribeck_velocity = 1e-300\n", "plant.stribeck_velocity"),
-        ("arm:[plant.arm]\nmass = [1e-30, 1.0]\n", "plant.arm.mass[0]"),
-        ("arm:[plant.arm]\nlength = [1e9, 0.26]\n", "plant.arm.length[0]"),
+        (
+            "[plant]\nstribeck_velocity = 1e-300\n",
+            "plant.stribeck_velocity",
+        ),
+        (
+            "arm:[plant.arm]\nmass = [1e-30, 1.0]\n",
+            "plant.arm.mass[0]",
+        ),
+        (
+            "arm:[plant.arm]\nlength = [1e9, 0.26]\n",
+            "plant.arm.length[0]",
+        ),
         (
             "chain:[plant.chain]\ninertia = [1e-30, 0.08, 0.06, 0.04, 0.03, 0.02]\n",
             "plant.chain.inertia[0]",
@@ -244,7 +282,8 @@ fn unphysical_parameters_are_refused_and_plant_faults_fail_the_run() {
         // "arm:" / "chain:": appended to the shipped configs/arm.toml / chain.toml.
         let text = match text.split_once(':') {
             Some((model, table)) if !model.contains('[') => {
-                let base = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("configs/{model}.toml"));
+                let base =
+                    Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("configs/{model}.toml"));
                 std::fs::read_to_string(base).unwrap() + "\n" + table
             }
             _ => text.to_string(),
@@ -259,11 +298,24 @@ fn unphysical_parameters_are_refused_and_plant_faults_fail_the_run() {
         );
     }
     // Within the bounds, but the integrator cannot advance it at 1 kHz: every period faults.
-    let p = write(dir.path(), "f.toml", "[plant]\ninertia = 1e-8\nsigma1 = 1e5\n");
+    let p = write(
+        dir.path(),
+        "f.toml",
+        "[plant]\ninertia = 1e-8\nsigma1 = 1e5\n",
+    );
     let out = dir.path().join("runs");
-    let o = run(loop_run(&exe(), &instance("faults"), "1s", &out).arg("--config").arg(&p), T);
+    let o = run(
+        loop_run(&exe(), &instance("faults"), "1s", &out)
+            .arg("--config")
+            .arg(&p),
+        T,
+    );
     assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
-    assert!(stderr(&o).contains("--max-plant-faults 0"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("--max-plant-faults 0"),
+        "{}",
+        stderr(&o)
+    );
     let faults = report_of(&out)["limits"]["plant_faults"].as_u64().unwrap();
     assert!(faults > 0);
     let out2 = dir.path().join("runs2");
@@ -289,19 +341,32 @@ fn aliased_references_huge_gains_and_huge_initial_states_are_refused() {
         ("[trajectory]\nfrequency = 501.0\n", "trajectory.frequency"),
         ("[controller]\ngamma1 = 1e300\n", "controller.gamma1"),
         ("[controller]\ngamma2 = 1e300\n", "controller.gamma2"),
-        ("[plant]\ninitial_position = [1e308]\n", "plant.initial_position[0]"),
-        ("[plant]\ninitial_velocity = [1e308]\n", "plant.initial_velocity[0]"),
+        (
+            "[plant]\ninitial_position = [1e308]\n",
+            "plant.initial_position[0]",
+        ),
+        (
+            "[plant]\ninitial_velocity = [1e308]\n",
+            "plant.initial_velocity[0]",
+        ),
     ] {
         let p = write(dir.path(), "c.toml", text);
         let o = run(Command::new(exe()).args(["config", "check"]).arg(&p), T);
         assert_eq!(o.status.code(), Some(2), "{text}: {}", stderr(&o));
-        assert!(stderr(&o).contains(&format!("`{key}`")), "{text}: {}", stderr(&o));
+        assert!(
+            stderr(&o).contains(&format!("`{key}`")),
+            "{text}: {}",
+            stderr(&o)
+        );
     }
     let p = write(dir.path(), "w.toml", "[trajectory]\nfrequency = 100.0\n");
     let o = run(Command::new(exe()).args(["config", "check"]).arg(&p), T);
     assert!(o.status.success(), "{}", stderr(&o));
     let all = format!("{}{}", String::from_utf8_lossy(&o.stdout), stderr(&o));
-    assert!(all.contains("trajectory.frequency") && all.contains("20"), "{all}");
+    assert!(
+        all.contains("trajectory.frequency") && all.contains("20"),
+        "{all}"
+    );
 }
 
 /// A summary holding NaN and infinities (written by a run whose figures overflowed) is read
@@ -318,7 +383,10 @@ fn summaries_with_non_finite_values_are_written_and_read_back() {
     s.role = "plant".into();
     let p = summary::write(dir.path(), "plant", &s).unwrap();
     let text = std::fs::read_to_string(&p).unwrap();
-    assert!(text.contains("\"inf\"") && text.contains("\"NaN\""), "{text}");
+    assert!(
+        text.contains("\"inf\"") && text.contains("\"NaN\""),
+        "{text}"
+    );
     let back: PlantSummary = summary::read(&p).unwrap();
     assert_eq!(back.final_position, [f64::INFINITY]);
     assert!(back.final_velocity[0].is_nan() && back.wall_time_s.is_nan());
@@ -353,9 +421,18 @@ fn the_report_counts_the_commands_of_every_logger() {
         with_command += rows.iter().filter(|r| r.command.is_some()).count() as u64;
     }
     let r = report_of(&out);
-    assert!(r["logged"]["loggers"].as_u64().unwrap() >= 2, "{}", r["logged"]);
+    assert!(
+        r["logged"]["loggers"].as_u64().unwrap() >= 2,
+        "{}",
+        r["logged"]
+    );
     assert!(with_command > 2000, "{with_command}");
-    assert_eq!(r["logged"]["commands"].as_u64(), Some(with_command), "{}", r["logged"]);
+    assert_eq!(
+        r["logged"]["commands"].as_u64(),
+        Some(with_command),
+        "{}",
+        r["logged"]
+    );
 }
 
 // ---- item 8 -------------------------------------------------------------------------------
@@ -426,7 +503,10 @@ fn the_live_view_bounds_half_open_connections_and_clients() {
         .map(|_| TcpStream::connect(("127.0.0.1", port)).unwrap())
         .collect();
     std::thread::sleep(Duration::from_millis(300));
-    assert!(upgrade(port, "/", "").contains(" 503"), "a fifth client is refused");
+    assert!(
+        upgrade(port, "/", "").contains(" 503"),
+        "a fifth client is refused"
+    );
     // Each idle one is closed by the view within the handshake timeout (5 s).
     let start = Instant::now();
     for mut s in idle {
@@ -435,7 +515,11 @@ fn the_live_view_bounds_half_open_connections_and_clients() {
         let n = s.read(&mut b).unwrap_or(0);
         assert_eq!(n, 0, "closed without a reply");
     }
-    assert!(start.elapsed() < Duration::from_secs(15), "{:?}", start.elapsed());
+    assert!(
+        start.elapsed() < Duration::from_secs(15),
+        "{:?}",
+        start.elapsed()
+    );
     std::thread::sleep(Duration::from_millis(200));
     assert!(upgrade(port, "/", "").contains(" 101"), "served again");
     live.signal(libc::SIGTERM);
@@ -490,7 +574,11 @@ fn a_swapped_config_is_refused_by_the_roles() {
     let sha = fuzzyloop_services::common::sha256_hex(text.as_bytes());
     assert_eq!(r["config_sha256"].as_str(), Some(sha.as_str()));
     // The swap: another config under the same name, the role started with the run's hash.
-    let swapped = write(dir.path(), "config.toml", &text.replace("duration = 1.0", "duration = 2.0"));
+    let swapped = write(
+        dir.path(),
+        "config.toml",
+        &text.replace("duration = 1.0", "duration = 2.0"),
+    );
     let o = run(
         role_cmd("logger")
             .args(["--instance", &inst, "--config"])
@@ -531,7 +619,11 @@ fn the_repair_never_truncates_a_symlinks_target() {
     let dir = Scratch::new("repair");
     let inst = instance("repair");
     let out = dir.path().join("runs");
-    let victim = write(dir.path(), "victim.txt", "keep me whole, no newline at the end");
+    let victim = write(
+        dir.path(),
+        "victim.txt",
+        "keep me whole, no newline at the end",
+    );
     let before = std::fs::read(&victim).unwrap();
     let run = Guarded::spawn(&mut loop_run(&exe(), &inst, "3s", &out));
     let i = Instance::new(&inst).unwrap();
@@ -542,5 +634,102 @@ fn the_repair_never_truncates_a_symlinks_target() {
     unsafe { libc::kill(pid, libc::SIGKILL) };
     let o = run.wait(T);
     let _ = o;
-    assert_eq!(std::fs::read(&victim).unwrap(), before, "the link's target was changed");
+    assert_eq!(
+        std::fs::read(&victim).unwrap(),
+        before,
+        "the link's target was changed"
+    );
+}
+
+// ---- item 6: every key ----------------------------------------------------------------------
+
+/// Every numeric key of the effective config (`config print`), as (dotted key, TOML value).
+fn numeric_keys() -> Vec<(String, toml::Value)> {
+    let o = run_ok(Command::new(exe()).args(["config", "print"]), T);
+    let v: toml::Value = toml::from_str(&String::from_utf8_lossy(&o.stdout)).unwrap();
+    fn walk(prefix: &str, v: &toml::Value, out: &mut Vec<(String, toml::Value)>) {
+        match v {
+            toml::Value::Table(t) => {
+                for (k, v) in t {
+                    let key = if prefix.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{prefix}.{k}")
+                    };
+                    walk(&key, v, out);
+                }
+            }
+            toml::Value::Integer(_) | toml::Value::Float(_) => out.push((prefix.into(), v.clone())),
+            toml::Value::Array(a) if a.iter().all(|x| x.is_float() || x.is_integer()) => {
+                out.push((prefix.into(), v.clone()))
+            }
+            _ => {}
+        }
+    }
+    let mut out = Vec::new();
+    walk("", &v, &mut out);
+    out
+}
+
+/// The config with `key` set to `value` (written into the printed default config).
+fn with_key(key: &str, value: toml::Value) -> String {
+    let o = run_ok(Command::new(exe()).args(["config", "print"]), T);
+    let mut v: toml::Value = toml::from_str(&String::from_utf8_lossy(&o.stdout)).unwrap();
+    let mut t = &mut v;
+    let parts: Vec<&str> = key.split('.').collect();
+    for p in &parts[..parts.len() - 1] {
+        t = t.get_mut(*p).unwrap();
+    }
+    t.as_table_mut()
+        .unwrap()
+        .insert(parts[parts.len() - 1].into(), value);
+    toml::to_string(&v).unwrap()
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig { cases: 40, ..Default::default() })]
+    /// Random values on random numeric keys: each config is either refused naming the key, or
+    /// runs (a short run) and its report is written.
+    #[test]
+    fn every_key_is_refused_by_name_or_runs_with_a_report(
+        pick in 0usize..1000,
+        which in 0usize..12,
+        int_like in proptest::bool::ANY,
+    ) {
+        let keys = numeric_keys();
+        let (key, orig) = &keys[pick % keys.len()];
+        let nasty = [1e308, -1e308, 1e-308, 0.0, -1.0, 1e9, f64::NAN, f64::INFINITY, -0.5, 3.0, 1e300, 65536.0];
+        let x = nasty[which];
+        let scalar = |x: f64| match orig {
+            toml::Value::Integer(_) if int_like && x.is_finite() && x.abs() < 9e18 => toml::Value::Integer(x as i64),
+            toml::Value::Array(a) if a.first().is_some_and(|v| v.is_integer()) && x.is_finite() && x.abs() < 9e18 => toml::Value::Integer(x as i64),
+            _ => toml::Value::Float(x),
+        };
+        let value = match orig {
+            toml::Value::Array(a) => toml::Value::Array(vec![scalar(x); a.len().max(1)]),
+            _ => scalar(x),
+        };
+        let dir = Scratch::new("prop");
+        let p = write(dir.path(), "c.toml", &with_key(key, value.clone()));
+        let o = run(Command::new(exe()).args(["config", "check"]).arg(&p), T);
+        if o.status.success() {
+            let out = dir.path().join("runs");
+            let r = run(loop_run(&exe(), &instance("prop"), "200ms", &out).arg("--config").arg(&p), T);
+            let rd = run_dir_in(&out);
+            proptest::prop_assert!(
+                rd.join("report.json").exists(),
+                "{key} = {value}: accepted, but the run wrote no report (exit {:?}): {}",
+                r.status.code(),
+                stderr(&r)
+            );
+            let _: Value = read_json(&rd.join("report.json"));
+        } else {
+            proptest::prop_assert_eq!(o.status.code(), Some(2), "{} = {}: {}", key, value, stderr(&o));
+            proptest::prop_assert!(
+                stderr(&o).contains(&format!("`{key}")),
+                "{key} = {value}: refused without naming the key: {}",
+                stderr(&o)
+            );
+        }
+    }
 }

@@ -129,7 +129,9 @@ fn target_runs_supervises_and_stops_under_real_systemd() {
         || !have("unshare")
         || !have("nsenter")
     {
-        skip("needs root, /lib/systemd/systemd, unshare and nsenter to boot a systemd in namespaces");
+        skip(
+            "needs root, /lib/systemd/systemd, unshare and nsenter to boot a systemd in namespaces",
+        );
         return;
     }
     if !Path::new("/sys/fs/cgroup/unified").is_dir()

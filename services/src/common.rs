@@ -203,15 +203,13 @@ pub fn termination_origin() -> Option<crate::summary::EndedBy> {
             sender_uid: (pid > 0).then(|| END_UID.load(Ordering::Relaxed)),
             sender_command: (pid > 0)
                 .then(|| {
-                    std::fs::read(format!("/proc/{pid}/cmdline"))
-                        .ok()
-                        .map(|b| {
-                            String::from_utf8_lossy(&b)
-                                .split('\0')
-                                .filter(|s| !s.is_empty())
-                                .collect::<Vec<_>>()
-                                .join(" ")
-                        })
+                    std::fs::read(format!("/proc/{pid}/cmdline")).ok().map(|b| {
+                        String::from_utf8_lossy(&b)
+                            .split('\0')
+                            .filter(|s| !s.is_empty())
+                            .collect::<Vec<_>>()
+                            .join(" ")
+                    })
                 })
                 .flatten(),
         }

@@ -1623,6 +1623,8 @@ impl std::fmt::Display for ConfigWarning {
 
 /// The bounds of the keys that set time or work in the real-time path (one home; the values
 /// are generous for any real use and small enough that nothing can hang or overflow).
+mod toml_key;
+
 pub mod bounds {
     /// |controller.gamma1|, gamma2, sigma1, sigma2, rho0, eps0, rho_w, eps_n: adaptation
     /// gains and bound estimates of (4.21)-(4.22); larger ones overflow the estimates.
@@ -1868,7 +1870,7 @@ impl Config {
     pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
         let mut cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
             path: None,
-            message: e.to_string(),
+            message: toml_key::message(text, &e),
         })?;
         cfg.fill_model_defaults();
         cfg.validate()?;
@@ -1884,7 +1886,7 @@ impl Config {
         })?;
         let mut cfg: Config = toml::from_str(&text).map_err(|e| ConfigError::Parse {
             path: Some(p),
-            message: e.to_string(),
+            message: toml_key::message(&text, &e),
         })?;
         cfg.fill_model_defaults();
         let warnings = cfg.validate()?;
@@ -2174,12 +2176,19 @@ impl Config {
                 ));
             }
         }
-        for (key, v) in [("controller.delta1", c.delta1), ("controller.delta2", c.delta2)] {
+        for (key, v) in [
+            ("controller.delta1", c.delta1),
+            ("controller.delta2", c.delta2),
+        ] {
             if v.is_finite() && v > 0.0 && !(bounds::DELTA.0..=bounds::DELTA.1).contains(&v) {
                 return Err(invalid(
                     key,
                     v,
-                    format!("must be within [{:e}, {:e}]", bounds::DELTA.0, bounds::DELTA.1),
+                    format!(
+                        "must be within [{:e}, {:e}]",
+                        bounds::DELTA.0,
+                        bounds::DELTA.1
+                    ),
                 ));
             }
         }

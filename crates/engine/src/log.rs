@@ -304,7 +304,9 @@ pub fn read_log<const N: usize>(path: &std::path::Path) -> Result<Vec<LogRow<N>>
     // (crate::safe_file: a `log-9.csv -> /dev/zero` is refused, not read without end).
     let file = crate::safe_file::open_bounded(path)
         .map_err(|e| io(csv::Error::from(std::io::Error::from(e))))?;
-    let mut r = csv::ReaderBuilder::new().has_headers(true).from_reader(file);
+    let mut r = csv::ReaderBuilder::new()
+        .has_headers(true)
+        .from_reader(file);
     let header = r
         .headers()
         .map_err(io)?

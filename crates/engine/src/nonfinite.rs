@@ -163,7 +163,8 @@ mod tests {
         assert!(back.a.is_nan() && back.p.0.is_nan());
         assert_eq!(back.v[1], f64::INFINITY);
         assert_eq!(back.o, Some(f64::INFINITY));
-        let old: S = serde_json::from_str(r#"{"a":null,"v":[null,3],"p":[1,null],"o":null}"#).unwrap();
+        let old: S =
+            serde_json::from_str(r#"{"a":null,"v":[null,3],"p":[1,null],"o":null}"#).unwrap();
         assert!(old.a.is_nan() && old.v[0].is_nan() && old.p.1.is_nan());
         assert_eq!(old.o, None);
     }

@@ -1063,12 +1063,14 @@ impl Instance {
                 // Verified on open: a service with a deadline is refused (IncompatibleDeadline).
                 .disable_deadline()
         };
-        let foreign = |reason: String| IpcError::Service {
+        let foreign = |reason: String| {
+            IpcError::Service {
             what: "event",
             service: name.clone(),
             reason: format!(
                 "{reason}: it was created by another program; stop that program (or pick another --instance) and start again"
             ),
+        }
         };
         match builder().open_with_attributes(&verifier) {
             Ok(f) => {

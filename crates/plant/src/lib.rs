@@ -25,10 +25,10 @@ mod rk4;
 
 pub use arm::{ArmDynamics, ArmParams, JointFriction, TwoLinkArm};
 pub use chain::{ChainDynamics, ChainParams, SerialChain, CHAIN_DOF};
+pub use lugre::bounds;
 pub use lugre::{
     validate_drive_limit, DcMotorLuGre, LuGre, MotorParams, PlantError, DEFAULT_DRIVE_LIMIT,
 };
-pub use lugre::bounds;
 pub use rk4::rk4_step;
 
 use nalgebra::SVector;

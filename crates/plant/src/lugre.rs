@@ -222,7 +222,11 @@ impl core::fmt::Display for PlantError {
                 max,
                 joint,
             } => {
-                write!(f, "{} = {value} is outside its physical bounds: ", Named(name, joint))?;
+                write!(
+                    f,
+                    "{} = {value} is outside its physical bounds: ",
+                    Named(name, joint)
+                )?;
                 if min > 0.0 {
                     write!(f, "|value| must be in [{min:e}, {max:e}]")
                 } else {
