@@ -988,10 +988,11 @@ mod tests {
 
     #[test]
     fn extreme_velocity_hits_the_substep_budget() {
-        // q̇1 = 1e6 rad/s: h·σ0|q̇|/Fc ≤ 1 would need ~9.3e5 substeps in 1 ms; capped at
-        // 1000 and reported; the state stays finite (integrated, or refused and kept).
+        // q̇1 = 1e4 rad/s (the bound of bounds::VELOCITY): h·σ0|q̇|/Fc ≤ 1 would need ~9.3e3
+        // substeps in 1 ms; capped at 1000 and reported; the state stays finite (integrated,
+        // or refused and kept).
         let mut arm = TwoLinkArm::new(ArmParams {
-            initial: [0.0, 0.0, 1e6, 0.0, 0.0, 0.0],
+            initial: [0.0, 0.0, 1e4, 0.0, 0.0, 0.0],
             ..Default::default()
         })
         .unwrap();
@@ -1003,16 +1004,15 @@ mod tests {
             arm.state()
         );
         // The same without LuGre: the Coriolis rate alone drives the count.
-        let mut arm = frictionless(ArmDynamics::pelican(), [0.0, 0.5, 1e6, -1e6, 0.0, 0.0]);
+        // (States beyond the initial-state bounds are reached at run time, not configured.)
+        let mut arm = frictionless(ArmDynamics::pelican(), [0.0; 6]);
+        arm.state = [0.0, 0.5, 1e6, -1e6, 0.0, 0.0];
         let r = arm.step(&V2::zeros(), 1e-3, 10, 1000);
         assert!(r.substeps == 1000 && r.budget_hit, "{r:?}");
         assert!(arm.state().iter().all(|v| v.is_finite()));
         // Beyond f64 range for the estimate: refused without a loop count.
-        let mut arm = TwoLinkArm::new(ArmParams {
-            initial: [0.0, 0.0, f64::MAX, 0.0, 0.0, 0.0],
-            ..Default::default()
-        })
-        .unwrap();
+        let mut arm = TwoLinkArm::new(ArmParams::default()).unwrap();
+        arm.state = [0.0, 0.0, f64::MAX, 0.0, 0.0, 0.0];
         let before = arm.state();
         let r = arm.step(&V2::zeros(), 1e-3, 10, 1000);
         assert_eq!(
@@ -1157,10 +1157,12 @@ mod tests {
         let mut p = ArmParams::default();
         p.dynamics.mass = [1e300, 1e300];
         p.dynamics.length = [1e10, 1e10];
+        // Outside the physical bounds (before their inertia bounds could overflow).
         assert!(matches!(
             p.validate(),
-            Err(PlantError::NotPositive {
-                name: "inertia_lower_bound" | "inertia_upper_bound",
+            Err(PlantError::OutOfRange {
+                name: "mass",
+                joint: Some(0),
                 ..
             })
         ));

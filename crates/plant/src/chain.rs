@@ -452,7 +452,7 @@ mod tests {
         assert!(r.fault && r.substeps == 0);
         assert_eq!(c.state(), [0.0; S]);
         let mut p = ChainParams::default();
-        p.initial[N] = 1e6;
+        p.initial[N] = 1e4;
         let mut fast = SerialChain::new(p).unwrap();
         let r = fast.step(&V::zeros(), 1e-3, 10, 1000);
         assert!(r.budget_hit && r.substeps == 1000);

@@ -644,9 +644,10 @@ mod tests {
 
     #[test]
     fn huge_velocity_is_integrated_within_the_budget() {
-        // v = 1e6 rad/s: h·σ0|v|/Fc ≤ 1 would need ~9.3e5 substeps in one 1 ms period.
+        // v = 1e4 rad/s (bounds::VELOCITY): h·σ0|v|/Fc ≤ 1 would need ~9.3e3 substeps in one
+        // 1 ms period.
         let mut m = DcMotorLuGre::new(MotorParams {
-            initial: [0.0, 1e6, 0.0],
+            initial: [0.0, 1e4, 0.0],
             ..Default::default()
         })
         .unwrap();
@@ -655,11 +656,9 @@ mod tests {
         assert!(r.budget_hit, "{r:?}");
         assert!(m.state().iter().all(|v| v.is_finite()), "{:?}", m.state());
         // Far beyond f64 range for the stiffness estimate: refused without a loop count.
-        let mut m = DcMotorLuGre::new(MotorParams {
-            initial: [0.0, f64::MAX, 0.0],
-            ..Default::default()
-        })
-        .unwrap();
+        // (A state beyond the initial-state bounds, as reached at run time.)
+        let mut m = DcMotorLuGre::new(MotorParams::default()).unwrap();
+        m.state = [0.0, f64::MAX, 0.0];
         let before = m.state();
         let r = m.step(&SVector::from([0.0]), 1e-3, 10, 1000);
         assert_eq!(
