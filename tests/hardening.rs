@@ -725,8 +725,10 @@ proptest::proptest! {
             let _: Value = read_json(&rd.join("report.json"));
         } else {
             proptest::prop_assert_eq!(o.status.code(), Some(2), "{} = {}: {}", key, value, stderr(&o));
+            // Named as the refused key, or in the rule of a key it is checked against
+            // ("`plant.stiction` = 0.34: must be >= plant.coulomb (1e9)").
             proptest::prop_assert!(
-                stderr(&o).contains(&format!("`{key}")),
+                stderr(&o).contains(key.as_str()),
                 "{key} = {value}: refused without naming the key: {}",
                 stderr(&o)
             );
