@@ -142,6 +142,10 @@ enum Command {
         /// Fail (exit 3) when the logger lost more than N samples (states + commands).
         #[arg(long, value_name = "N")]
         max_lost_samples: Option<u64>,
+        /// Allow up to N plant faults (periods the model could not advance) [default: 0: a run
+        /// with a plant fault exits 3].
+        #[arg(long, value_name = "N")]
+        max_plant_faults: Option<u64>,
         /// Also serve the Foxglove live view on ws://127.0.0.1:PORT while the run lasts
         /// (`fuzzyloop live` as a separate, non-real-time process; default port 8765).
         #[arg(long, value_name = "PORT", num_args = 0..=1, default_missing_value = "8765")]
@@ -236,6 +240,10 @@ enum Command {
         /// List the instances running on this machine (iceoryx2 service discovery).
         #[arg(long, conflicts_with = "instance")]
         list: bool,
+        /// Look only into this iceoryx2 domain (root directory) [default: your own
+        /// ($FUZZYLOOP_IPC_ROOT or /tmp/fuzzyloop-<uid>) and the units' /run/fuzzyloop/ipc].
+        #[arg(long, value_name = "DIR")]
+        ipc_root: Option<PathBuf>,
     },
     /// The wire contract of an instance for third-party clients, as JSON (docs/interop.md):
     /// the iceoryx2 root path and prefix of its domain, each service's name, type name, size
@@ -259,9 +267,20 @@ enum Command {
         /// TCP port.
         #[arg(long, default_value_t = 8765)]
         port: u16,
-        /// Address to listen on (127.0.0.1: this machine only).
+        /// Address to listen on (127.0.0.1: this machine only; any other needs --token).
         #[arg(long, default_value = "127.0.0.1")]
         bind: String,
+        /// A secret every client must present (ws://HOST:PORT/?token=TOKEN or
+        /// `Authorization: Bearer TOKEN`); required for a non-loopback --bind.
+        #[arg(long, env = "FUZZYLOOP_LIVE_TOKEN", hide_env_values = true)]
+        token: Option<String>,
+        /// A browser origin allowed to connect besides pages served from the loopback
+        /// (e.g. https://app.foxglove.dev); repeatable. Non-browser clients send none.
+        #[arg(long, value_name = "ORIGIN")]
+        allow_origin: Vec<String>,
+        /// Connections served at once (more get HTTP 503).
+        #[arg(long, value_name = "N", default_value_t = live::DEFAULT_MAX_CLIENTS)]
+        max_clients: usize,
     },
     /// Shell completion script for SHELL on stdout (e.g. `fuzzyloop completions bash >
     /// /etc/bash_completion.d/fuzzyloop`).
@@ -435,8 +454,11 @@ enum ConfigAction {
 const EXIT_CODES: &str = "Exit status: 0 when the run completed and the report was printed \
 (and passed its --max-... thresholds); 2 for a bad configuration (file or override, the key \
 is named) or command line; 3 when the run completed but breached a --max-... threshold (the \
-message names it and the measured value); 130 / 143 when SIGINT / SIGTERM ended the run (the \
-report of what ran is printed and written first); 1 for anything else (a process failed).";
+message names it and the measured value), had plant faults beyond --max-plant-faults (0 by \
+default), or ended before its planned ticks while a threshold was set; 130 / 143 when SIGINT / \
+SIGTERM to `run` ended the run (the report of what ran is printed and written first); 1 for \
+anything else (a process failed, or the loop ended early without `run` being asked to stop: \
+the report says which signal and sender ended it).";
 
 const REPLAY_EXIT_CODES: &str = "Exit status of a replay without what-if options: 0 when every \
 period of the run is in the log and reproduced bit for bit; 3 when a period differs (the first \
@@ -583,6 +605,7 @@ fn real_main(command: Command) -> Result<()> {
             max_rms,
             max_response_p99,
             max_lost_samples,
+            max_plant_faults,
             live,
         } => {
             let law = controller.and_then(|c| match c {
@@ -625,6 +648,7 @@ fn real_main(command: Command) -> Result<()> {
                     max_rms,
                     max_response_p99,
                     max_lost_samples,
+                    max_plant_faults,
                 },
                 external,
                 peer_timeout,
@@ -757,8 +781,11 @@ fn real_main(command: Command) -> Result<()> {
             create_user: !no_user,
         }),
         Command::Status {
-            list: true, json, ..
-        } => deploy::list(json),
+            list: true,
+            json,
+            ipc_root,
+            ..
+        } => deploy::list(json, ipc_root.as_deref()),
         Command::Status {
             instance,
             json,
@@ -766,11 +793,13 @@ fn real_main(command: Command) -> Result<()> {
             watch,
             interval,
             list: false,
+            ipc_root,
         } => deploy::status(
             &instance,
             json,
             std::time::Duration::from_secs_f64(timeout),
             watch.then(|| std::time::Duration::from_secs_f64(interval)),
+            ipc_root.as_deref(),
         ),
         Command::Interop { instance, config } => {
             let cfg = load_config(config)?;
@@ -780,7 +809,14 @@ fn real_main(command: Command) -> Result<()> {
             );
             Ok(())
         }
-        Command::Live { config, port, bind } => {
+        Command::Live {
+            config,
+            port,
+            bind,
+            token,
+            allow_origin,
+            max_clients,
+        } => {
             let duration = config.duration.map(std::time::Duration::from_secs_f64);
             // --duration is how long the view runs, not the loop's length.
             let cfg = ConfigArgs {
@@ -793,6 +829,9 @@ fn real_main(command: Command) -> Result<()> {
                 port,
                 bind,
                 duration,
+                token,
+                allow_origins: allow_origin,
+                max_clients,
             })
         }
         Command::Completions { shell } => {

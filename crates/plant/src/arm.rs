@@ -6,6 +6,7 @@
 //! stable equilibrium), and with `g = 0` the arm moves in a horizontal plane.
 
 use crate::lugre::guarded_rk4;
+use crate::lugre::{bounds, in_range};
 use crate::{LuGre, Plant, PlantError, StepReport};
 use nalgebra::{SMatrix, SVector};
 
@@ -116,6 +117,17 @@ impl ArmDynamics {
                 joint: None,
             });
         }
+        for (name, values, range) in [
+            ("mass", self.mass, bounds::MASS),
+            ("length", self.length, bounds::LENGTH),
+            ("inertia", self.inertia, bounds::INERTIA),
+            ("com_distance", self.com_distance, (0.0, bounds::LENGTH.1)),
+        ] {
+            for (joint, &value) in values.iter().enumerate() {
+                in_range(name, value, range, Some(joint))?;
+            }
+        }
+        in_range("gravity", self.g, (0.0, bounds::GRAVITY), None)?;
         for (name, value) in [
             ("inertia_lower_bound", self.inertia_lower_bound()),
             ("inertia_upper_bound", self.inertia_upper_bound()),
@@ -359,7 +371,8 @@ impl JointFriction {
                         });
                     }
                 }
-                Ok(())
+                in_range("viscous", viscous, (0.0, bounds::DAMPING), None)?;
+                in_range("coulomb", coulomb, (0.0, bounds::TORQUE), None)
             }
         }
     }
@@ -436,7 +449,7 @@ impl ArmParams {
                 });
             }
         }
-        Ok(())
+        crate::lugre::initial_in_range(&self.initial, 2)
     }
 }
 
@@ -975,10 +988,11 @@ mod tests {
 
     #[test]
     fn extreme_velocity_hits_the_substep_budget() {
-        // q̇1 = 1e6 rad/s: h·σ0|q̇|/Fc ≤ 1 would need ~9.3e5 substeps in 1 ms; capped at
-        // 1000 and reported; the state stays finite (integrated, or refused and kept).
+        // q̇1 = 1e4 rad/s (the bound of bounds::VELOCITY): h·σ0|q̇|/Fc ≤ 1 would need ~9.3e3
+        // substeps in 1 ms; capped at 1000 and reported; the state stays finite (integrated,
+        // or refused and kept).
         let mut arm = TwoLinkArm::new(ArmParams {
-            initial: [0.0, 0.0, 1e6, 0.0, 0.0, 0.0],
+            initial: [0.0, 0.0, 1e4, 0.0, 0.0, 0.0],
             ..Default::default()
         })
         .unwrap();
@@ -990,16 +1004,15 @@ mod tests {
             arm.state()
         );
         // The same without LuGre: the Coriolis rate alone drives the count.
-        let mut arm = frictionless(ArmDynamics::pelican(), [0.0, 0.5, 1e6, -1e6, 0.0, 0.0]);
+        // (States beyond the initial-state bounds are reached at run time, not configured.)
+        let mut arm = frictionless(ArmDynamics::pelican(), [0.0; 6]);
+        arm.state = [0.0, 0.5, 1e6, -1e6, 0.0, 0.0];
         let r = arm.step(&V2::zeros(), 1e-3, 10, 1000);
         assert!(r.substeps == 1000 && r.budget_hit, "{r:?}");
         assert!(arm.state().iter().all(|v| v.is_finite()));
         // Beyond f64 range for the estimate: refused without a loop count.
-        let mut arm = TwoLinkArm::new(ArmParams {
-            initial: [0.0, 0.0, f64::MAX, 0.0, 0.0, 0.0],
-            ..Default::default()
-        })
-        .unwrap();
+        let mut arm = TwoLinkArm::new(ArmParams::default()).unwrap();
+        arm.state = [0.0, 0.0, f64::MAX, 0.0, 0.0, 0.0];
         let before = arm.state();
         let r = arm.step(&V2::zeros(), 1e-3, 10, 1000);
         assert_eq!(
@@ -1144,10 +1157,12 @@ mod tests {
         let mut p = ArmParams::default();
         p.dynamics.mass = [1e300, 1e300];
         p.dynamics.length = [1e10, 1e10];
+        // Outside the physical bounds (before their inertia bounds could overflow).
         assert!(matches!(
             p.validate(),
-            Err(PlantError::NotPositive {
-                name: "inertia_lower_bound" | "inertia_upper_bound",
+            Err(PlantError::OutOfRange {
+                name: "mass",
+                joint: Some(0),
                 ..
             })
         ));

@@ -90,6 +90,17 @@ impl ChainDynamics {
                 joint: None,
             });
         }
+        for (joint, &value) in self.inertia.iter().enumerate() {
+            crate::lugre::in_range("inertia", value, crate::lugre::bounds::INERTIA, Some(joint))?;
+        }
+        for (joint, &value) in self.gravity_torque.iter().enumerate() {
+            crate::lugre::in_range(
+                "gravity_torque",
+                value,
+                (0.0, crate::lugre::bounds::TORQUE),
+                Some(joint),
+            )?;
+        }
         Ok(())
     }
 
@@ -199,7 +210,7 @@ impl ChainParams {
                 });
             }
         }
-        Ok(())
+        crate::lugre::initial_in_range(&self.initial, N)
     }
 }
 
@@ -441,7 +452,7 @@ mod tests {
         assert!(r.fault && r.substeps == 0);
         assert_eq!(c.state(), [0.0; S]);
         let mut p = ChainParams::default();
-        p.initial[N] = 1e6;
+        p.initial[N] = 1e4;
         let mut fast = SerialChain::new(p).unwrap();
         let r = fast.step(&V::zeros(), 1e-3, 10, 1000);
         assert!(r.budget_hit && r.substeps == 1000);
