@@ -650,10 +650,7 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
     }
     std::fs::create_dir_all(&opts.out)
         .with_context(|| format!("cannot create {}", opts.out.display()))?;
-    let stamp = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs())
-        .unwrap_or(0);
+    let stamp = crate::outdir::utc_stamp(std::time::SystemTime::now());
     let tag = format!(
         "jitter-{}us-{:?}-{stamp}",
         (opts.period * 1e6).round() as u64,

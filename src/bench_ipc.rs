@@ -13,17 +13,40 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-/// The benchmark's sample: 96 bytes, the size of a `StateSample<1>` when the published IPC
-/// figures were taken (112 since the sensor model's truth fields; the difference is within one
-/// cache line pair and left alone so that the figures stay comparable).
+/// The outbound sample: as large as the loop's state sample (`StateSample<1>`, plant →
+/// controller), so the one-way figure is that of the loop's own hand-over.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
 pub struct Ping {
     seq: u64,
     t_send_ns: u64,
     t_peer_receive_ns: u64,
-    payload: [f64; 9],
+    payload: [u64; 11],
 }
+
+/// The echo: as large as the loop's command sample (`CommandSample<1>`, controller → plant),
+/// so the round trip is the loop's state-out, command-back exchange.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+pub struct Pong {
+    seq: u64,
+    t_send_ns: u64,
+    t_peer_receive_ns: u64,
+    payload: [u64; 16],
+}
+
+// The sizes follow the real samples (112 and 152 bytes for n = 1 today).
+const _: () = assert!(
+    std::mem::size_of::<Ping>() == std::mem::size_of::<fuzzyloop_samples::StateSample<1>>()
+);
+const _: () = assert!(
+    std::mem::size_of::<Pong>() == std::mem::size_of::<fuzzyloop_samples::CommandSample<1>>()
+);
+
+/// What the bench's ports carry.
+trait Sample: std::fmt::Debug + Copy + ZeroCopySend + 'static {}
+impl Sample for Ping {}
+impl Sample for Pong {}
 
 /// Wait mode of the receiving side.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -34,27 +57,37 @@ pub enum Mode {
     Event,
 }
 
-struct Ports {
-    publisher: iceoryx2::port::publisher::Publisher<Svc, Ping, ()>,
-    subscriber: iceoryx2::port::subscriber::Subscriber<Svc, Ping, ()>,
+struct Ports<O: Sample, I: Sample> {
+    publisher: iceoryx2::port::publisher::Publisher<Svc, O, ()>,
+    subscriber: iceoryx2::port::subscriber::Subscriber<Svc, I, ()>,
     notifier: iceoryx2::port::notifier::Notifier<Svc>,
     listener: iceoryx2::port::listener::Listener<Svc>,
-    out_service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, Ping, ()>,
+    out_service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, O, ()>,
 }
 
-fn ports(node: &Node<Svc>, instance: &str, outbound: &str, inbound: &str) -> Result<Ports> {
+fn pubsub<T: Sample>(
+    node: &Node<Svc>,
+    instance: &str,
+    name: &str,
+) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>> {
+    let n: ServiceName = format!("fuzzyloop-bench/{instance}/{name}")
+        .as_str()
+        .try_into()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    node.service_builder(&n)
+        .publish_subscribe::<T>()
+        .subscriber_max_buffer_size(4)
+        .open_or_create()
+        .map_err(|e| anyhow::anyhow!("service {name}: {e:?}"))
+}
+
+fn ports<O: Sample, I: Sample>(
+    node: &Node<Svc>,
+    instance: &str,
+    outbound: &str,
+    inbound: &str,
+) -> Result<Ports<O, I>> {
     set_log_level(LogLevel::Error);
-    let pubsub = |name: &str| -> Result<_> {
-        let n: ServiceName = format!("fuzzyloop-bench/{instance}/{name}")
-            .as_str()
-            .try_into()
-            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-        node.service_builder(&n)
-            .publish_subscribe::<Ping>()
-            .subscriber_max_buffer_size(4)
-            .open_or_create()
-            .map_err(|e| anyhow::anyhow!("service {name}: {e:?}"))
-    };
     let event = |name: &str| -> Result<_> {
         let n: ServiceName = format!("fuzzyloop-bench/{instance}/{name}-event")
             .as_str()
@@ -65,8 +98,8 @@ fn ports(node: &Node<Svc>, instance: &str, outbound: &str, inbound: &str) -> Res
             .open_or_create()
             .map_err(|e| anyhow::anyhow!("event {name}: {e:?}"))
     };
-    let out_service = pubsub(outbound)?;
-    let in_service = pubsub(inbound)?;
+    let out_service = pubsub::<O>(node, instance, outbound)?;
+    let in_service = pubsub::<I>(node, instance, inbound)?;
     Ok(Ports {
         publisher: out_service
             .publisher_builder()
@@ -89,8 +122,8 @@ fn ports(node: &Node<Svc>, instance: &str, outbound: &str, inbound: &str) -> Res
     })
 }
 
-impl Ports {
-    fn send(&self, p: Ping, mode: Mode) -> Result<()> {
+impl<O: Sample, I: Sample> Ports<O, I> {
+    fn send(&self, p: O, mode: Mode) -> Result<()> {
         self.publisher
             .loan_uninit()
             .map_err(|e| anyhow::anyhow!("{e:?}"))?
@@ -106,7 +139,7 @@ impl Ports {
     }
 
     /// Next sample, waiting per `mode`, up to `timeout`.
-    fn receive(&self, mode: Mode, timeout: Duration) -> Result<Option<Ping>> {
+    fn receive(&self, mode: Mode, timeout: Duration) -> Result<Option<I>> {
         let deadline = Instant::now() + timeout;
         loop {
             if let Some(s) = self
@@ -161,13 +194,21 @@ pub fn peer(instance: &str, mode: Mode, iterations: u64) -> Result<()> {
     let _ = rt(1);
     set_log_level(LogLevel::Error);
     let node = bench_node()?;
-    let p = ports(&node, instance, "pong", "ping")?;
+    let p = ports::<Pong, Ping>(&node, instance, "pong", "ping")?;
     for _ in 0..iterations {
-        let Some(mut s) = p.receive(mode, Duration::from_secs(10))? else {
+        let Some(s) = p.receive(mode, Duration::from_secs(10))? else {
             bail!("peer: no ping within 10 s")
         };
-        s.t_peer_receive_ns = now_ns();
-        p.send(s, mode)?;
+        let t_peer_receive_ns = now_ns();
+        p.send(
+            Pong {
+                seq: s.seq,
+                t_send_ns: s.t_send_ns,
+                t_peer_receive_ns,
+                payload: [0; 16],
+            },
+            mode,
+        )?;
     }
     Ok(())
 }
@@ -176,7 +217,7 @@ fn two_process(mode: Mode, iterations: u64) -> Result<(LatencyHistogram, Latency
     let instance = format!("ipc{}-{:?}", std::process::id(), mode).to_lowercase();
     set_log_level(LogLevel::Error);
     let node = bench_node()?;
-    let p = ports(&node, &instance, "ping", "pong")?;
+    let p = ports::<Ping, Pong>(&node, &instance, "ping", "pong")?;
     let exe = std::env::current_exe()?;
     let mut child = Command::new(exe)
         .args([
@@ -209,7 +250,7 @@ fn two_process(mode: Mode, iterations: u64) -> Result<(LatencyHistogram, Latency
                 seq,
                 t_send_ns: t0,
                 t_peer_receive_ns: 0,
-                payload: [0.0; 9],
+                payload: [0; 11],
             },
             mode,
         )?;
@@ -319,8 +360,9 @@ pub fn run(
     }
     let mut conditions = Vec::new();
     let mut md = format!(
-        "# IPC latency: {iterations} round trips of a {}-byte sample\n\n| PM QoS | case | one-way p50 | p99 | p99.9 | max | round-trip p50 | p99 | max |\n|---|---|---|---|---|---|---|---|---|\n",
-        std::mem::size_of::<Ping>()
+        "# IPC latency: {iterations} round trips, a {}-byte sample out and a {}-byte one back (the loop's state and command samples, n = 1)\n\n| PM QoS | case | one-way p50 | p99 | p99.9 | max | round-trip p50 | p99 | max |\n|---|---|---|---|---|---|---|---|---|\n",
+        std::mem::size_of::<Ping>(),
+        std::mem::size_of::<Pong>()
     );
     let names = [
         "threads_busy_wait_floor",
@@ -386,12 +428,9 @@ pub fn run(
         md += &format!("\niceoryx2's own benchmarks, same PM QoS hold (`--bench-ipc`, two threads of one process on CPUs 0 and 1, back to back, mean one-way = total time / 2 / iterations; not percentiles):\n\n| PM QoS | benchmark | mean one-way [µs] |\n|---|---|---|\n{reference_md}");
     }
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
-    let stamp = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs())
-        .unwrap_or(0);
+    let stamp = crate::outdir::utc_stamp(std::time::SystemTime::now());
     let path = out.join(format!("ipc-{stamp}.json"));
-    let report = json!({ "benchmark": "ipc", "iterations": iterations, "sample_bytes": std::mem::size_of::<Ping>(), "rt_warnings": warnings, "conditions": conditions });
+    let report = json!({ "benchmark": "ipc", "iterations": iterations, "sample_bytes": std::mem::size_of::<Ping>(), "echo_bytes": std::mem::size_of::<Pong>(), "rt_warnings": warnings, "conditions": conditions });
     std::fs::write(&path, serde_json::to_string_pretty(&report)?)?;
     std::fs::write(out.join(format!("ipc-{stamp}.md")), &md)?;
     print!("{md}");

@@ -83,6 +83,29 @@ fn symlink_atomic(target: &str, link: &Path) -> Result<()> {
     std::fs::rename(&tmp, link).with_context(|| format!("cannot install {}", link.display()))
 }
 
+/// The deploy guide the units' `Documentation=` points at (installed with them).
+const DEPLOY_DOC: &str = include_str!("../docs/deploy.md");
+
+/// Whether systemd's system manager loads units from `dir` (systemd.unit(5), "System Unit
+/// Search Path"; a unit elsewhere must be linked in).
+fn systemd_reads(dir: &Path) -> bool {
+    const SEARCH: &[&str] = &[
+        "/etc/systemd/system",
+        "/etc/systemd/system.control",
+        "/run/systemd/system",
+        "/run/systemd/system.control",
+        "/run/systemd/transient",
+        "/run/systemd/generator",
+        "/usr/local/lib/systemd/system",
+        "/usr/lib/systemd/system",
+        "/lib/systemd/system",
+    ];
+    let dir = dir.canonicalize().unwrap_or_else(|_| dir.to_path_buf());
+    SEARCH
+        .iter()
+        .any(|s| Path::new(s).canonicalize().unwrap_or_else(|_| PathBuf::from(s)) == dir)
+}
+
 /// Install the executable (+ role-name symlinks), units and a default config.
 pub fn install(o: &InstallOptions) -> Result<()> {
     // The running image itself (/proc/self/exe), so what is installed is the build that is
@@ -109,9 +132,17 @@ pub fn install(o: &InstallOptions) -> Result<()> {
         symlink_atomic(BINARY, &path)?;
         println!("installed {} -> {BINARY}", path.display());
     }
+    // The units' Documentation= names the deploy guide: install it where they say.
+    let doc_dir = o.prefix.join("share/doc/fuzzyloop");
+    std::fs::create_dir_all(&doc_dir)
+        .with_context(|| format!("cannot create {}", doc_dir.display()))?;
+    let doc = doc_dir.join("deploy.md");
+    std::fs::write(&doc, DEPLOY_DOC).with_context(|| format!("cannot write {}", doc.display()))?;
+    println!("installed {}", doc.display());
     let bin_str = bin_dir.display().to_string();
     for (name, text) in UNITS {
         let text = text
+            .replace("/usr/local/share/doc/fuzzyloop", &doc_dir.display().to_string())
             .replace("/usr/local/bin", &bin_str)
             .replace("/etc/fuzzyloop", &o.config_dir.display().to_string());
         let path = o.unit_dir.join(name);
@@ -164,7 +195,16 @@ pub fn install(o: &InstallOptions) -> Result<()> {
             println!("created system user fuzzyloop");
         }
     }
-    println!("next: systemctl daemon-reload && systemctl start fuzzyloop.target   (other instances: fuzzyloop@NAME.target with {}/NAME.toml)", o.config_dir.display());
+    if systemd_reads(&o.unit_dir) {
+        println!("next: systemctl daemon-reload && systemctl start fuzzyloop.target   (other instances: fuzzyloop@NAME.target with {}/NAME.toml)", o.config_dir.display());
+    } else {
+        println!(
+            "next: systemd does not read {} (it reads /etc/systemd/system, /run/systemd/system, /usr/lib/systemd/system ...): \
+             install again with --unit-dir /etc/systemd/system, or `systemctl link` each unit file of that folder, then \
+             systemctl daemon-reload && systemctl start fuzzyloop.target",
+            o.unit_dir.display()
+        );
+    }
     Ok(())
 }
 
@@ -232,6 +272,15 @@ pub fn status(
             std::thread::sleep(Duration::from_millis(20));
         };
         let pids = role_pids(&inst);
+        if watch.is_some() && pids[0].1.is_none() {
+            // A sample still queued when the plant ended is its past, not its state: printed
+            // beside "plant not running" it read as a live count that had stopped short.
+            eprintln!(
+                "instance {instance:?}: the plant has stopped (its last sample: tick {})",
+                status.ticks
+            );
+            return Ok(());
+        }
         match (json, watch.is_some()) {
             // One JSON object per line while watching (a stream a program can read line by line).
             (true, true) => println!(
@@ -375,18 +424,19 @@ fn status_text(instance: &str, pids: &[(&str, Option<i32>)], s: &LoopStatus) -> 
         describe(pids)
     );
     out += &format!(
-        "  ticks {}{of}  deadline misses {}  safe state {} (entered {}x)\n",
+        "  ticks {}{of}  deadline misses {}  safe state {} (entered {} {})\n",
         s.ticks,
         s.misses,
         if s.safe_state != 0 { "ON" } else { "off" },
-        s.safe_state_entries
+        s.safe_state_entries,
+        if s.safe_state_entries == 1 { "time" } else { "times" }
     );
     out += &format!(
         "  refused commands {}  drive-limited periods {}  over the substep budget {}\n",
         s.refused_commands, s.drive_limited_periods, s.substep_budget_periods
     );
-    out += &format!("  response  {}\n", q(&s.response));
-    out += &format!("  wake-up   {}\n", q(&s.wakeup));
+    out += &format!("  response latency  {}\n", q(&s.response));
+    out += &format!("  wake-up           {}\n", q(&s.wakeup));
     out += "  (quantiles: bucket upper edges, at most 12.5 % high; max exact)\n";
     out
 }

@@ -63,9 +63,10 @@ enum Command {
         /// Which law(s) to run.
         #[arg(long, value_enum, default_value = "both")]
         controller: ControllerChoice,
-        /// Output directory; must be empty or new unless --clean.
-        #[arg(long, default_value = "sim-out")]
-        out: PathBuf,
+        /// Output directory, used only if new or empty (unless --clean) [default: a new
+        /// folder sim-out/<UTC time>-<law>/ per invocation, linked as sim-out/latest].
+        #[arg(long)]
+        out: Option<PathBuf>,
         /// Skip the PNG plots.
         #[arg(long)]
         no_plots: bool,
@@ -115,7 +116,7 @@ enum Command {
         /// Fail (exit 3) when the tracking RMS error after 2 s exceeds RAD (or there is none).
         #[arg(long, value_name = "RAD", value_parser = parse_non_negative)]
         max_rms: Option<f64>,
-        /// Fail (exit 3) when the controller response p99 exceeds DUR (e.g. 500us).
+        /// Fail (exit 3) when the response latency p99 exceeds DUR (e.g. 500us).
         #[arg(long, value_name = "DUR", value_parser = parse_duration)]
         max_response_p99: Option<f64>,
         /// Fail (exit 3) when the logger lost more than N samples (states + commands).
@@ -282,10 +283,11 @@ enum BenchKind {
         /// rt.wait.
         #[arg(long, value_delimiter = ',', value_enum)]
         wait: Vec<WaitArg>,
-        /// Where the JSON, Markdown and PNG go (never into the checkout's docs/results unless
-        /// asked); must be empty or new unless --append.
-        #[arg(long, default_value = "bench-out")]
-        out: PathBuf,
+        /// Where the JSON, Markdown and PNG go, used only if new or empty (unless --append)
+        /// [default: a new folder bench-out/<UTC time>-jitter/ per invocation, linked as
+        /// bench-out/latest].
+        #[arg(long)]
+        out: Option<PathBuf>,
         /// Into a non-empty --out: add this bench's files (named by time stamp) beside the
         /// others, e.g. `--out docs/results --append`.
         #[arg(long)]
@@ -306,9 +308,11 @@ enum BenchKind {
         /// them under the same PM QoS and put their figures beside these.
         #[arg(long)]
         iceoryx2_bench_dir: Option<PathBuf>,
-        /// Where the JSON and Markdown go; must be empty or new unless --append.
-        #[arg(long, default_value = "bench-out")]
-        out: PathBuf,
+        /// Where the JSON and Markdown go, used only if new or empty (unless --append)
+        /// [default: a new folder bench-out/<UTC time>-ipc/ per invocation, linked as
+        /// bench-out/latest].
+        #[arg(long)]
+        out: Option<PathBuf>,
         /// Into a non-empty --out: add this bench's files (named by time stamp).
         #[arg(long)]
         append: bool,
@@ -350,7 +354,13 @@ report of what ran is printed and written first); 1 for anything else (a process
 /// `fuzzyloop man`: the page of the whole command on stdout, or one page per visible
 /// subcommand (`fuzzyloop-run.1`, `fuzzyloop-bench-jitter.1`, ...) into `out`.
 fn man(out: Option<PathBuf>) -> Result<()> {
-    let cmd = <Cli as clap::CommandFactory>::command();
+    // Without the `help` subcommands: clap_mangen would list a fuzzyloop-help(1) (and
+    // fuzzyloop-bench-help(1) ...) it never writes; `--help` is in every page.
+    fn without_help(cmd: clap::Command) -> clap::Command {
+        cmd.disable_help_subcommand(true)
+            .mut_subcommands(without_help)
+    }
+    let cmd = without_help(<Cli as clap::CommandFactory>::command());
     let Some(dir) = out else {
         let mut buf = Vec::new();
         clap_mangen::Man::new(cmd).render(&mut buf)?;
@@ -373,16 +383,44 @@ fn man(out: Option<PathBuf>) -> Result<()> {
     Ok(())
 }
 
-/// A bench's output folder: new or empty, or anything with --append.
-fn prepare_bench_out(out: &Path, command: &str, append: bool) -> Result<()> {
+/// A bench's output folder: without --out a new one under bench-out/; an explicit one new or
+/// empty, or anything with --append.
+fn prepare_bench_out(out: Option<PathBuf>, command: &str, append: bool) -> Result<PathBuf> {
+    let Some(out) = out else {
+        let kind = command.trim_start_matches("bench ");
+        let stamp = outdir::utc_stamp(std::time::SystemTime::now());
+        return outdir::new_in(Path::new("bench-out"), &format!("{stamp}-{kind}"));
+    };
     let policy = if append {
         outdir::NonEmpty::Append
     } else {
         outdir::NonEmpty::Refuse {
-            option: "--append (adds this bench's time-stamped files beside them)",
+            option: "--append (adds this bench's time-stamped files beside them), or leave out --out (a new folder under bench-out/)",
         }
     };
-    outdir::prepare(out, command, policy).map(|_| ())
+    outdir::prepare(&out, command, policy)?;
+    Ok(out)
+}
+
+/// What a valid config asks of this machine that it does not have: a CPU to pin to beyond
+/// the online ones (the run then stays unpinned, or fails with --require-rt).
+fn machine_warnings(cfg: &Config) -> Vec<String> {
+    let online = fuzzyloop_rt::online_cpus();
+    [
+        ("rt.plant_cpu", cfg.rt.plant_cpu),
+        ("rt.controller_cpu", cfg.rt.controller_cpu),
+    ]
+    .into_iter()
+    .filter(|(_, cpu)| usize::try_from(*cpu).is_ok_and(|c| c >= online))
+    .map(|(key, cpu)| {
+        format!(
+            "`{key}` = {cpu}: this machine has {online} CPU(s) online (0..{}); a run leaves \
+             that process unpinned (with --require-rt it fails): choose a CPU below {online} \
+             or -1 (unpinned)",
+            online - 1
+        )
+    })
+    .collect()
 }
 
 /// A threshold given as a plain number that must be >= 0.
@@ -458,16 +496,29 @@ fn real_main(command: Command) -> Result<()> {
                 ControllerChoice::Baseline => &[LawKind::Baseline],
                 ControllerChoice::Both => &[LawKind::Baseline, LawKind::Robust],
             };
-            let policy = if clean {
-                outdir::NonEmpty::Clean { owned: &sim::owns }
-            } else {
-                outdir::NonEmpty::Refuse {
-                    option: "--clean (removes only the files sim writes)",
+            let out = match out {
+                Some(out) => {
+                    let policy = if clean {
+                        outdir::NonEmpty::Clean { owned: &sim::owns }
+                    } else {
+                        outdir::NonEmpty::Refuse {
+                            option: "--clean (removes only the files sim writes), or leave out --out (a new folder under sim-out/)",
+                        }
+                    };
+                    for p in outdir::prepare(&out, "sim", policy)? {
+                        println!("removed {}", p.display());
+                    }
+                    out
+                }
+                None => {
+                    let law = controller
+                        .to_possible_value()
+                        .map(|v| v.get_name().to_string())
+                        .unwrap_or_default();
+                    let stamp = outdir::utc_stamp(std::time::SystemTime::now());
+                    outdir::new_in(Path::new("sim-out"), &format!("{stamp}-{law}"))?
                 }
             };
-            for p in outdir::prepare(&out, "sim", policy)? {
-                println!("removed {}", p.display());
-            }
             sim::run(&cfg, laws, &out, !no_plots).context("sim failed")
         }
         Command::Run {
@@ -540,7 +591,7 @@ fn real_main(command: Command) -> Result<()> {
             if rounds == 0 {
                 anyhow::bail!("--rounds must be >= 1");
             }
-            prepare_bench_out(&out, "bench jitter", append)?;
+            let out = prepare_bench_out(out, "bench jitter", append)?;
             bench::jitter(bench::JitterOptions {
                 config: cfg,
                 duration,
@@ -566,7 +617,7 @@ fn real_main(command: Command) -> Result<()> {
             if iterations == 0 {
                 anyhow::bail!("--iterations must be >= 1");
             }
-            prepare_bench_out(&out, "bench ipc", append)?;
+            let out = prepare_bench_out(out, "bench ipc", append)?;
             bench_ipc::run(
                 iterations,
                 &cpu_dma_latency,
@@ -651,8 +702,22 @@ fn real_main(command: Command) -> Result<()> {
         Command::Config {
             action: ConfigAction::Check { config },
         } => {
-            load_config(Some(config.clone()))?;
-            println!("{}: valid", config.display());
+            let cfg = load_config(Some(config.clone()))?;
+            // The file's rules hold anywhere; what depends on this machine is checked here
+            // (the run would say it only once started).
+            let machine = machine_warnings(&cfg);
+            for w in &machine {
+                eprintln!("warning: {w}");
+            }
+            if machine.is_empty() {
+                println!("{}: valid", config.display());
+            } else {
+                println!(
+                    "{}: valid, but {} warning(s) for this machine (above)",
+                    config.display(),
+                    machine.len()
+                );
+            }
             Ok(())
         }
         Command::Plant { .. } | Command::Controller { .. } | Command::Logger { .. } => {

@@ -290,7 +290,7 @@ pub struct Thresholds {
     pub max_safe_state_entries: Option<u64>,
     /// Largest tracking RMS error after 2 s [rad].
     pub max_rms: Option<f64>,
-    /// Largest controller response p99 [s].
+    /// Largest response latency p99 [s].
     pub max_response_p99: Option<f64>,
     /// Most samples (states + commands) the logger may lose.
     pub max_lost_samples: Option<u64>,
@@ -474,12 +474,12 @@ impl RunReport {
             let p99 = r.p99 as f64 * 1e-9;
             if r.count == 0 {
                 out.push(format!(
-                    "--max-response-p99 {}: no controller response was measured",
+                    "--max-response-p99 {}: no response latency was measured",
                     fmt_seconds(max)
                 ));
             } else if p99 > max {
                 out.push(format!(
-                    "--max-response-p99 {}: controller response p99 {:.1} us",
+                    "--max-response-p99 {}: response latency p99 {:.1} us",
                     fmt_seconds(max),
                     r.p99 as f64 / 1e3
                 ));
@@ -598,7 +598,7 @@ impl RunReport {
             &self.latency_ns.controller_compute,
         );
         line(
-            "controller response",
+            "response latency",
             format!(
                 "p50 {} us  p99 {} us  p99.9 {} us  max {} us  (state published -> command at plant)",
                 us(r, r.p50),

@@ -319,17 +319,14 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
         }
     }
     let exe = self_exe()?;
-    let stamp = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_millis())
-        .unwrap_or(0);
+    let stamp = crate::outdir::utc_stamp(std::time::SystemTime::now());
     let out = opts
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from(&cfg.logging.dir));
-    let run_dir = out.join(format!("{}-{stamp}", instance.name()));
-    std::fs::create_dir_all(&run_dir)
-        .with_context(|| format!("cannot create run directory {}", run_dir.display()))?;
+    // <out>/<instance>-<UTC time>/ (a suffix -2 should the second repeat), <out>/latest.
+    let run_dir = crate::outdir::new_in(&out, &format!("{}-{stamp}", instance.name()))
+        .context("cannot create the run directory")?;
     let cfg_path = run_dir.join("config.toml");
     std::fs::write(&cfg_path, cfg.to_toml_string())
         .with_context(|| format!("cannot write {}", cfg_path.display()))?;

@@ -303,7 +303,8 @@ fn run_dir_in(out: &Path) -> PathBuf {
         .unwrap()
         .flatten()
         .map(|e| e.path())
-        .filter(|p| p.is_dir())
+        // `latest` is a link to the same folder.
+        .filter(|p| p.is_dir() && !p.is_symlink())
         .collect();
     assert_eq!(dirs.len(), 1, "{dirs:?}");
     dirs[0].clone()

@@ -22,6 +22,16 @@ fn shared_run() -> &'static Run {
     static RUN: OnceLock<Run> = OnceLock::new();
     RUN.get_or_init(|| {
         let scratch = Scratch::new("hil");
+        // A static is never dropped, so its Scratch would stay in /tmp: removed at exit.
+        static DIR: OnceLock<PathBuf> = OnceLock::new();
+        extern "C" fn remove_shared_run() {
+            if let Some(d) = DIR.get() {
+                let _ = std::fs::remove_dir_all(d);
+            }
+        }
+        let _ = DIR.set(scratch.path().to_path_buf());
+        // SAFETY: registers a plain function with no arguments, run once at exit.
+        unsafe { libc::atexit(remove_shared_run) };
         let inst = instance("hil");
         run_ok(
             &mut loop_run(&bin("fuzzyloop"), &inst, "5s", scratch.path()),

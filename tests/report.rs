@@ -10,6 +10,7 @@ mod common;
 use common::*;
 use fuzzyloop_services::summary::{self, LoggerSummary, PlantSummary};
 use serde_json::Value;
+use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
@@ -81,9 +82,9 @@ fn report_json_holds_the_printed_figures_and_thresholds_pass_or_fail_with_the_re
     );
     let r = &j["latency_ns"]["response"];
     assert_eq!(
-        line(&text, "controller response"),
+        line(&text, "response latency"),
         format!(
-            "  controller response   p50 {} us  p99 {} us  p99.9 {} us  max {} us  (state published -> command at plant)",
+            "  response latency      p50 {} us  p99 {} us  p99.9 {} us  max {} us  (state published -> command at plant)",
             us(&r["p50"]), us(&r["p99"]), us(&r["p99_9"]), us(&r["max"])
         )
     );
@@ -130,7 +131,7 @@ fn report_json_holds_the_printed_figures_and_thresholds_pass_or_fail_with_the_re
     let err = stderr(&out);
     for want in [
         format!("--max-rms 1e-12: tracking RMS error {rms:.4e} rad after 2 s"),
-        format!("--max-response-p99 1ns: controller response p99 {p99} us"),
+        format!("--max-response-p99 1ns: response latency p99 {p99} us"),
     ] {
         assert!(err.contains(&want), "{want:?} not in {err}");
         assert!(
@@ -344,7 +345,67 @@ fn sim_and_bench_refuse_a_used_folder_and_sim_clean_removes_only_its_files() {
     // Their default folder is not the checkout's docs/results.
     let help = run_ok(fl().args(["bench", "jitter", "--help"]), T);
     let help = String::from_utf8_lossy(&help.stdout);
-    assert!(help.contains("[default: bench-out]"), "{help}");
+    assert!(help.contains("bench-out/<UTC time>-jitter/"), "{help}");
+}
+
+/// A readable UTC time stamp: 20261217T041500Z (optionally -N when the second repeats).
+fn is_stamped(name: &str, suffix: &str) -> bool {
+    let Some(rest) = name.strip_suffix(suffix) else {
+        return false;
+    };
+    let stamp = rest;
+    stamp.len() == 16
+        && stamp.as_bytes()[8] == b'T'
+        && stamp.ends_with('Z')
+        && stamp[..8].bytes().chain(stamp[9..15].bytes()).all(|b| b.is_ascii_digit())
+}
+
+#[test]
+fn without_out_every_invocation_gets_its_own_stamped_folder_and_latest_links_the_newest() {
+    let dir = Scratch::new("defaults");
+    let cwd = dir.path();
+    // Twice in a row, as a user would: no --clean, no refusal.
+    for _ in 0..2 {
+        let r = run_ok(fl().current_dir(cwd).args(["sim", "--no-plots", "--controller", "robust"]), T);
+        assert!(String::from_utf8_lossy(&r.stdout).contains("sim-out/"), "{}", String::from_utf8_lossy(&r.stdout));
+    }
+    let mut made: Vec<String> = std::fs::read_dir(cwd.join("sim-out"))
+        .unwrap()
+        .flatten()
+        .filter(|e| !e.path().is_symlink())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    made.sort();
+    assert_eq!(made.len(), 2, "{made:?}");
+    for m in &made {
+        let base = m.trim_end_matches("-2");
+        assert!(is_stamped(base, "-robust"), "{m}");
+        assert!(cwd.join("sim-out").join(m).join("robust.csv").exists(), "{m}");
+    }
+    // `latest` is the second one (a -2 suffix if both fell in the same second).
+    let latest = std::fs::read_link(cwd.join("sim-out/latest")).unwrap();
+    assert_eq!(latest, Path::new(made.last().unwrap()), "{made:?}");
+    // The benches likewise: jitter then ipc into the default parent, both succeed.
+    let r = run_ok(
+        fl().current_dir(cwd)
+            .args(["bench", "ipc", "--iterations", "10", "--cpu-dma-latency", "off"]),
+        Duration::from_secs(120),
+    );
+    assert!(String::from_utf8_lossy(&r.stdout).contains("bench-out/"), "{}", String::from_utf8_lossy(&r.stdout));
+    let r = run_ok(
+        fl().current_dir(cwd)
+            .args(["bench", "ipc", "--iterations", "10", "--cpu-dma-latency", "off"]),
+        Duration::from_secs(120),
+    );
+    assert!(r.status.success());
+    let benches: Vec<String> = std::fs::read_dir(cwd.join("bench-out"))
+        .unwrap()
+        .flatten()
+        .filter(|e| !e.path().is_symlink())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(benches.len(), 2, "{benches:?}");
+    assert!(benches.iter().all(|b| is_stamped(b.trim_end_matches("-2"), "-ipc")), "{benches:?}");
 }
 
 #[test]
@@ -374,6 +435,21 @@ fn completions_and_man_pages_generate() {
         assert!(listed.contains(&p.display().to_string()), "{listed}");
         let text = std::fs::read_to_string(&p).unwrap();
         assert!(text.contains(".TH"), "{name}");
+    }
+    // Every page the SEE ALSO sections name is written.
+    for entry in std::fs::read_dir(dir.path()).unwrap().flatten() {
+        let text = std::fs::read_to_string(entry.path()).unwrap();
+        for word in text.split(|c: char| c.is_whitespace() || c == ',') {
+            if let Some(name) = word.strip_suffix("(1)") {
+                let name = name.replace("\\-", "-").replace("\\fB", "").replace("\\fR", "");
+                let name = name.trim_matches(|c: char| !c.is_alphanumeric() && c != '-');
+                assert!(
+                    dir.path().join(format!("{name}.1")).exists(),
+                    "{} names {name}(1), which is not generated",
+                    entry.path().display()
+                );
+            }
+        }
     }
     let run_page = std::fs::read_to_string(dir.path().join("fuzzyloop-run.1")).unwrap();
     assert!(run_page.contains("max\\-misses"), "{run_page}");

@@ -21,6 +21,17 @@ fn install_to(dir: &Path) -> PathBuf {
         Duration::from_secs(30),
     );
     assert!(out.status.success(), "{}", stderr(&out));
+    // Documentation= names the guide install-units put under --prefix, which exists.
+    let unit = std::fs::read_to_string(units.join("fuzzyloop-plant@.service")).unwrap();
+    let doc = unit
+        .lines()
+        .find_map(|l| l.strip_prefix("Documentation=file://"))
+        .expect("Documentation= line");
+    assert_eq!(Path::new(doc), dir.join("prefix/share/doc/fuzzyloop/deploy.md"));
+    assert!(std::fs::read_to_string(doc).unwrap().contains("systemd"), "{doc}");
+    // A folder systemd does not read: the next step says so instead of `systemctl start`.
+    let said = String::from_utf8_lossy(&out.stdout);
+    assert!(said.contains("systemd does not read"), "{said}");
     units
 }
 

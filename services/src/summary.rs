@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 pub struct PlantLatency {
     /// Tick wake-up: actual wake − scheduled t_k.
     pub wakeup: Percentiles,
-    /// Controller response: state published → command accepted at the plant.
+    /// Response latency: state published → command accepted at the plant.
     pub response: Percentiles,
     /// Plant compute per period (arbitrate + integrate + build the sample).
     pub plant_compute: Percentiles,

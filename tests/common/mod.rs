@@ -318,6 +318,7 @@ pub fn run_dir_in(out: &Path) -> PathBuf {
         .expect("run output directory")
         .flatten()
         .map(|e| e.path())
-        .find(|p| p.is_dir())
+        // `latest` links to the same folder.
+        .find(|p| p.is_dir() && !p.is_symlink())
         .expect("run dir")
 }

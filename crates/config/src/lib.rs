@@ -63,7 +63,20 @@ pub enum ConfigError {
         /// The rule it breaks.
         rule: String,
     },
+    /// A value of a file breaks a rule: [`ConfigError::Invalid`] with the file and the line
+    /// of the key (none when the key is not in the file: its default breaks the rule).
+    #[error("invalid config {path}{}: {}", line.map(|l| format!(" line {l}")).unwrap_or_else(|| " (the key is not in the file: its default)".into()), invalid.to_string().trim_start_matches("invalid config: "))]
+    InFile {
+        /// The file.
+        path: String,
+        /// 1-based line of the key, table or array that holds the value.
+        line: Option<usize>,
+        /// The rule broken (an [`ConfigError::Invalid`]).
+        invalid: Box<ConfigError>,
+    },
 }
+
+mod locate;
 
 fn invalid(key: &str, value: impl std::fmt::Debug, rule: impl Into<String>) -> ConfigError {
     ConfigError::Invalid {
@@ -1144,6 +1157,9 @@ pub enum ReferenceKind {
     Step,
     /// offset.
     Constant,
+    /// A logarithmic sweep from `frequency` to `chirp_end_frequency` over `chirp_duration`
+    /// (then offset): the excitation of the frequency-response estimate.
+    Chirp,
 }
 
 /// Desired trajectory (paper.md §5).
@@ -1167,6 +1183,11 @@ pub struct TrajectoryConfig {
     pub phase: JointValues,
     /// Step time [s].
     pub step_time: f64,
+    /// Chirp: the frequency reached at the end of the sweep [Hz] (≥ `frequency`, the
+    /// start); only `reference = "chirp"` uses it.
+    pub chirp_end_frequency: f64,
+    /// Chirp: the sweep time [s] (> 0; r = offset after it); only `reference = "chirp"`.
+    pub chirp_duration: f64,
 }
 
 impl Default for TrajectoryConfig {
@@ -1218,6 +1239,14 @@ impl Default for TrajectoryConfig {
                 DEFAULT_PHASE,
                 DEFAULT_STEP_TIME,
             ),
+            Reference::Chirp(c) => (
+                ReferenceKind::Chirp,
+                c.amplitude,
+                c.start_frequency,
+                c.offset,
+                c.phase,
+                DEFAULT_STEP_TIME,
+            ),
         };
         Self {
             a: poles.a,
@@ -1228,6 +1257,8 @@ impl Default for TrajectoryConfig {
             offset: vec![offset],
             phase: JointValues::All(phase),
             step_time,
+            chirp_end_frequency: 0.0,
+            chirp_duration: 0.0,
         }
     }
 }
@@ -1257,6 +1288,8 @@ impl TrajectoryConfig {
                 "amplitude" => format!("trajectory.amplitude[{j}]"),
                 "offset" | "value" => format!("trajectory.offset[{j}]"),
                 "time" => "trajectory.step_time".to_string(),
+                "end_frequency" => "trajectory.chirp_end_frequency".to_string(),
+                "duration" => "trajectory.chirp_duration".to_string(),
                 name @ ("frequency" | "phase") => {
                     let v = if name == "frequency" {
                         &self.frequency
@@ -1281,6 +1314,11 @@ impl TrajectoryConfig {
             ] {
                 probe.validate().map_err(|e| trajectory_error(e, &key(e)))?;
             }
+            if self.reference == ReferenceKind::Chirp {
+                self.chirp(j, &frequency, &phase)
+                    .validate()
+                    .map_err(|e| trajectory_error(e, &key(e)))?;
+            }
         }
         Ok(core::array::from_fn(|j| match self.reference {
             ReferenceKind::Sine => Reference::Sine {
@@ -1302,7 +1340,25 @@ impl TrajectoryConfig {
             ReferenceKind::Constant => Reference::Constant {
                 value: self.offset[j],
             },
+            ReferenceKind::Chirp => Reference::Chirp(self.chirp(j, &frequency, &phase)),
         }))
+    }
+
+    /// Joint j's chirp (start at `frequency`, end at `chirp_end_frequency`).
+    fn chirp<const N: usize>(
+        &self,
+        j: usize,
+        frequency: &[f64; N],
+        phase: &[f64; N],
+    ) -> fuzzyloop_trajectory::Chirp {
+        fuzzyloop_trajectory::Chirp {
+            amplitude: self.amplitude[j],
+            start_frequency: frequency[j],
+            end_frequency: self.chirp_end_frequency,
+            duration: self.chirp_duration,
+            offset: self.offset[j],
+            phase: phase[j],
+        }
     }
 }
 
@@ -1831,6 +1887,11 @@ fn trajectory_error(e: TrajectoryError, key: &str) -> ConfigError {
         }
         TrajectoryError::NotFinite { .. } => RULE_FINITE,
         TrajectoryError::NegativeFrequency { .. } => RULE_NON_NEGATIVE,
+        TrajectoryError::BadChirp { name, .. } => match name {
+            "end_frequency" => "must be finite and >= trajectory.frequency (the chirp's start)",
+            "duration" => "must be finite and > 0 (the chirp's sweep time)",
+            _ => "must be finite and > 0 (the chirp's start frequency)",
+        },
     };
     invalid(key, e.value(), rule)
 }
@@ -1858,11 +1919,18 @@ impl Config {
             source,
         })?;
         let mut cfg: Config = toml::from_str(&text).map_err(|e| ConfigError::Parse {
-            path: Some(p),
+            path: Some(p.clone()),
             message: e.to_string(),
         })?;
         cfg.fill_model_defaults();
-        let warnings = cfg.validate()?;
+        let warnings = cfg.validate().map_err(|e| match e {
+            ConfigError::Invalid { ref key, .. } => ConfigError::InFile {
+                line: locate::key_line(&text, key),
+                path: p.clone(),
+                invalid: Box::new(e),
+            },
+            e => e,
+        })?;
         Ok((cfg, warnings))
     }
 
@@ -2342,8 +2410,15 @@ impl Config {
             let m1 = self.known_inertia_lower_bound();
             let limit = fuzzyloop_control::discrete_gain_limit(m1, self.timing.period);
             if gain > limit {
+                // Every key that enters the bound (any of them may be the one just changed).
+                let (rho_key, eps_key) = match c.bounds {
+                    BoundsKind::Adaptive => ("rho0", "eps0"),
+                    BoundsKind::Known => ("rho_w", "eps_n"),
+                };
                 w.push(ConfigWarning {
-                    key: "controller.delta1".into(),
+                    key: format!(
+                        "controller.k, controller.{rho_key}, controller.{eps_key}, controller.delta1, controller.delta2, timing.period"
+                    ),
                     message: format!(
                         "initial loop gain near s = 0, K + rho^2*max|xi|^2/delta1 + eps^2/delta2 = {gain:.3}, exceeds the discrete-time limit 2*m1/Ts = {limit:.3}: \
                          the loop will chatter and the bound estimates grow; raise delta1/delta2, lower rho0/eps0 (or rho_w/eps_n) or shorten timing.period"
@@ -2699,6 +2774,8 @@ frequency = 0.2
 offset = [0.0]
 phase = 0.0
 step_time = 0.0
+chirp_end_frequency = 0.0
+chirp_duration = 0.0
 
 [rt]
 plant_priority = 80

@@ -31,6 +31,7 @@
 mod controller;
 mod known;
 pub mod log;
+pub mod response;
 mod loopback;
 mod model;
 mod period;

@@ -20,7 +20,7 @@ pub use alloc::{
 };
 pub use histogram::{LatencyHistogram, Percentiles};
 pub use pm_qos::{CpuDmaLatencyHold, CPU_DMA_LATENCY};
-pub use setup::{apply_rt, RtError, RtReport, RtRequest};
+pub use setup::{apply_rt, online_cpus, RtError, RtReport, RtRequest};
 
 /// CLOCK_MONOTONIC now, in ns (vDSO: no system call).
 #[inline]

@@ -103,6 +103,13 @@ fn current_fifo_priority() -> i32 {
     }
 }
 
+/// The number of CPUs online (sysconf(_SC_NPROCESSORS_ONLN)): a pin to CPU `c` needs `c <
+/// online_cpus()` (the run's check and `config check`'s).
+pub fn online_cpus() -> usize {
+    // SAFETY: sysconf has no preconditions.
+    unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }.max(1) as usize
+}
+
 /// Apply a request to the calling thread. With `require = false` every failure becomes a
 /// warning in the report and the process runs best effort.
 pub fn apply_rt(req: &RtRequest) -> Result<RtReport, RtError> {
@@ -140,8 +147,7 @@ pub fn apply_rt(req: &RtRequest) -> Result<RtReport, RtError> {
     if let Some(cpu) = req.cpu {
         // Not core_affinity::get_core_ids(): it lists only the CPUs of the *current* mask, so a
         // thread or child born pinned elsewhere could never move.
-        // SAFETY: sysconf has no preconditions.
-        let online = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }.max(1) as usize;
+        let online = online_cpus();
         if cpu >= online {
             fail(
                 RtError::Affinity {

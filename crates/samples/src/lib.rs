@@ -570,7 +570,7 @@ pub struct LoopStatus {
     pub substep_budget_periods: u64,
     /// Periods of the run (0 = until stopped).
     pub planned_ticks: u64,
-    /// Controller response latency (state published → command at the plant).
+    /// Response latency (state published → command at the plant).
     pub response: CoarseHistogram,
     /// Tick wake-up latency.
     pub wakeup: CoarseHistogram,

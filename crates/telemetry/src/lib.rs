@@ -266,10 +266,10 @@ pub fn status_schema() -> String {
         ("substep_budget_periods", "periods over the substep budget"),
         (
             "response_p50_ns",
-            "controller response p50, state published -> command at plant [ns]",
+            "response latency p50, state published -> command at plant [ns]",
         ),
-        ("response_p99_ns", "controller response p99 [ns]"),
-        ("response_max_ns", "controller response max [ns]"),
+        ("response_p99_ns", "response latency p99 [ns]"),
+        ("response_max_ns", "response latency max [ns]"),
         ("wakeup_p50_ns", "tick wake-up p50 [ns]"),
         ("wakeup_p99_ns", "tick wake-up p99 [ns]"),
         ("wakeup_max_ns", "tick wake-up max [ns]"),

@@ -26,13 +26,19 @@ pub enum TrajectoryError {
     NotFinite { name: &'static str, value: f64 },
     /// A reference frequency was not finite and ≥ 0.
     NegativeFrequency { value: f64 },
+    /// A chirp's start frequency, end frequency or sweep time was not finite and > 0 (or
+    /// the end frequency below the start); `name` is `frequency`, `end_frequency` or
+    /// `duration`.
+    BadChirp { name: &'static str, value: f64 },
 }
 
 impl TrajectoryError {
     /// The parameter it concerns.
     pub fn parameter(&self) -> &'static str {
         match *self {
-            Self::NonPositivePole { name, .. } | Self::NotFinite { name, .. } => name,
+            Self::NonPositivePole { name, .. }
+            | Self::NotFinite { name, .. }
+            | Self::BadChirp { name, .. } => name,
             Self::NonPositivePeriod { .. } => "period",
             Self::NegativeFrequency { .. } => "frequency",
         }
@@ -44,7 +50,8 @@ impl TrajectoryError {
             Self::NonPositivePole { value, .. }
             | Self::NonPositivePeriod { value }
             | Self::NotFinite { value, .. }
-            | Self::NegativeFrequency { value } => value,
+            | Self::NegativeFrequency { value }
+            | Self::BadChirp { value, .. } => value,
         }
     }
 }
@@ -67,6 +74,17 @@ impl core::fmt::Display for TrajectoryError {
             Self::NegativeFrequency { value } => {
                 write!(f, "reference frequency {value} must be finite and >= 0")
             }
+            Self::BadChirp { name, value } => match *name {
+                "end_frequency" => write!(
+                    f,
+                    "chirp end frequency {value} must be finite and >= the start frequency"
+                ),
+                "duration" => write!(
+                    f,
+                    "chirp sweep time {value} must be finite and > 0 (at most {MAX_REFERENCE_MAGNITUDE} s)"
+                ),
+                _ => write!(f, "chirp start frequency {value} must be finite and > 0"),
+            },
         }
     }
 }
@@ -131,6 +149,106 @@ pub enum Reference {
     Step { amplitude: f64, time: f64 },
     /// r = value.
     Constant { value: f64 },
+    /// A logarithmic sweep (the frequency-response excitation): see [`Chirp`].
+    Chirp(Chirp),
+}
+
+/// r = amplitude·sin(φ(t)) + offset for 0 ≤ t < duration, then offset: a sine whose
+/// frequency rises exponentially from `start_frequency` to `end_frequency` [Hz] over
+/// `duration` [s], f(t) = f0·k^(t/T) with k = f1/f0, so that every decade gets the same time
+/// (as many periods of each frequency as a Bode plot's log axis shows). φ(t) = phase +
+/// 2π·f0·T/ln k·(k^(t/T) − 1), the integral of 2π·f(t) (2π·f0·t when k = 1).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Chirp {
+    /// Amplitude [rad].
+    pub amplitude: f64,
+    /// f0 [Hz], > 0.
+    pub start_frequency: f64,
+    /// f1 [Hz], ≥ f0.
+    pub end_frequency: f64,
+    /// Sweep time T [s], > 0.
+    pub duration: f64,
+    /// Offset [rad].
+    pub offset: f64,
+    /// Phase at t = 0 [rad].
+    pub phase: f64,
+}
+
+impl Chirp {
+    /// Check the parameters (see [`TrajectoryError::BadChirp`]).
+    pub fn validate(&self) -> Result<(), TrajectoryError> {
+        finite("amplitude", self.amplitude)?;
+        finite("offset", self.offset)?;
+        finite("phase", self.phase)?;
+        let f0 = self.start_frequency;
+        if !(f0.is_finite() && f0 > 0.0) {
+            return Err(TrajectoryError::BadChirp {
+                name: "frequency",
+                value: f0,
+            });
+        }
+        let f1 = self.end_frequency;
+        if !(f1.is_finite() && f1 >= f0) {
+            return Err(TrajectoryError::BadChirp {
+                name: "end_frequency",
+                value: f1,
+            });
+        }
+        let d = self.duration;
+        if !(d.is_finite() && d > 0.0 && d <= MAX_REFERENCE_MAGNITUDE) {
+            return Err(TrajectoryError::BadChirp {
+                name: "duration",
+                value: d,
+            });
+        }
+        Ok(())
+    }
+
+    /// ln(f1/f0), or 0 for a constant frequency (below 1e-12 the closed forms lose digits).
+    fn log_ratio(&self) -> f64 {
+        let l = libm::log(self.end_frequency / self.start_frequency);
+        if l.abs() < 1e-12 {
+            0.0
+        } else {
+            l
+        }
+    }
+
+    /// Instantaneous frequency f(t) [Hz] during the sweep (clamped to [0, T]).
+    pub fn frequency_at(&self, t: f64) -> f64 {
+        let t = t.clamp(0.0, self.duration);
+        self.start_frequency * libm::exp(self.log_ratio() * t / self.duration)
+    }
+
+    /// φ(t) [rad] during the sweep (clamped to [0, T]).
+    pub fn phase_at(&self, t: f64) -> f64 {
+        let t = t.clamp(0.0, self.duration);
+        let l = self.log_ratio();
+        let two_pi_f0 = 2.0 * core::f64::consts::PI * self.start_frequency;
+        if l == 0.0 {
+            self.phase + two_pi_f0 * t
+        } else {
+            self.phase + two_pi_f0 * self.duration / l * libm::expm1(l * t / self.duration)
+        }
+    }
+
+    /// The time at which the sweep passes `f` [Hz] (clamped to the sweep).
+    pub fn time_at(&self, f: f64) -> f64 {
+        let l = self.log_ratio();
+        if l == 0.0 || f.is_nan() || f <= 0.0 {
+            return 0.0;
+        }
+        (libm::log(f / self.start_frequency) / l * self.duration).clamp(0.0, self.duration)
+    }
+
+    /// r(t).
+    pub fn at(&self, t: f64) -> f64 {
+        if (0.0..self.duration).contains(&t) {
+            self.amplitude * libm::sin(self.phase_at(t)) + self.offset
+        } else {
+            self.offset
+        }
+    }
 }
 
 impl Default for Reference {
@@ -187,6 +305,7 @@ impl Reference {
                 finite("time", time)
             }
             Self::Constant { value } => finite("value", value),
+            Self::Chirp(c) => c.validate(),
         }
     }
 
@@ -223,6 +342,7 @@ impl Reference {
                 }
             }
             Self::Constant { value } => value,
+            Self::Chirp(c) => c.at(t),
         }
     }
 }
@@ -519,5 +639,47 @@ mod tests {
             }
         );
         assert_eq!(Reference::default().validate(), Ok(()));
+    }
+
+    #[test]
+    fn chirp_sweeps_logarithmically_and_its_phase_is_the_integral_of_its_frequency() {
+        let c = Chirp {
+            amplitude: 0.5,
+            start_frequency: 0.1,
+            end_frequency: 10.0,
+            duration: 20.0,
+            offset: 0.2,
+            phase: 0.0,
+        };
+        c.validate().unwrap();
+        // A decade per 10 s.
+        assert!((c.frequency_at(10.0) - 1.0).abs() < 1e-12);
+        assert!((c.frequency_at(20.0) - 10.0).abs() < 1e-12);
+        assert!((c.time_at(1.0) - 10.0).abs() < 1e-9);
+        // dφ/dt = 2π f(t), by central differences.
+        for t in [0.5, 5.0, 12.3, 19.0] {
+            let h = 1e-6;
+            let d = (c.phase_at(t + h) - c.phase_at(t - h)) / (2.0 * h);
+            let w = 2.0 * core::f64::consts::PI * c.frequency_at(t);
+            assert!((d - w).abs() < 1e-5 * w, "t {t}: {d} vs {w}");
+        }
+        assert_eq!(Reference::Chirp(c).at(0.0), 0.2);
+        assert_eq!(Reference::Chirp(c).at(25.0), 0.2);
+        let r = Reference::Chirp(c).at(3.0);
+        assert!((r - 0.2).abs() <= 0.5 && r != 0.2);
+        // A constant-frequency "chirp" is a sine.
+        let s = Chirp {
+            end_frequency: 0.1,
+            ..c
+        };
+        assert!((s.phase_at(2.5) - 2.0 * core::f64::consts::PI * 0.25).abs() < 1e-12);
+        for (bad, name) in [
+            (Chirp { start_frequency: 0.0, ..c }, "frequency"),
+            (Chirp { end_frequency: 0.05, ..c }, "end_frequency"),
+            (Chirp { duration: 0.0, ..c }, "duration"),
+            (Chirp { amplitude: f64::NAN, ..c }, "amplitude"),
+        ] {
+            assert_eq!(bad.validate().unwrap_err().parameter(), name);
+        }
     }
 }
