@@ -141,7 +141,7 @@ pub fn frequency_response<const N: usize>(
     let (f0, f1) = (chirp.start_frequency, chirp.end_frequency);
     let decades = (f1 / f0).log10();
     let n = (decades * POINTS_PER_DECADE as f64).floor() as usize;
-    let half_width = 10f64.powf(1.0 / 6.0); // ± a sixth of a decade
+    let half_width = 10f64.powf(1.0 / 12.0); // ± a twelfth of a decade
     let mut last_phase: Option<f64> = None;
     for i in 0..=n {
         let f = f0 * 10f64.powf(i as f64 / POINTS_PER_DECADE as f64);

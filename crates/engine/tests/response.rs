@@ -10,9 +10,12 @@ use fuzzyloop_engine::response::{
 use fuzzyloop_engine::{simulate_loop, MissSchedule};
 use fuzzyloop_trajectory::Reference;
 
-/// Tolerance of the estimate against the analytic response, over the estimated band.
-const TOL_DB: f64 = 0.25;
-const TOL_DEG: f64 = 2.5;
+/// Tolerance of the estimate against the continuous-time analytic response, at every point
+/// of the estimated band (0.4–40 Hz for this sweep; measured worst 0.11 dB and 0.84°: the
+/// input's −40 dB/decade roll-off weights each window towards its low end, and the 1 ms
+/// sampling the analytic form leaves out).
+const TOL_DB: f64 = 0.2;
+const TOL_DEG: f64 = 1.5;
 
 /// A motor without friction: LuGre with Fc = Fs = σ0 = 1e-9 (|F| ≤ 1e-9 Nm; the validation
 /// wants them > 0) and no viscous or bristle damping.
@@ -32,9 +35,9 @@ fn chirp_config(known_inertia: f64) -> Config {
     c.trajectory.reference = ReferenceKind::Chirp;
     c.trajectory.amplitude = vec![0.5];
     c.trajectory.frequency = fuzzyloop_config::JointValues::All(0.2);
-    c.trajectory.chirp_end_frequency = 20.0;
-    c.trajectory.chirp_duration = 30.0;
-    c.timing.duration = 30.0;
+    c.trajectory.chirp_end_frequency = 50.0;
+    c.trajectory.chirp_duration = 40.0;
+    c.timing.duration = 40.0;
     c
 }
 
@@ -55,7 +58,7 @@ fn chirp_estimate_matches_the_analytic_baseline_loop_on_a_frictionless_motor() {
     let points = estimate(&c);
     assert!(points.len() >= 15, "{} points", points.len());
     let (lo, hi) = (points[0].frequency_hz, points.last().unwrap().frequency_hz);
-    assert!(lo < 0.5 && hi > 10.0, "band {lo}..{hi} Hz");
+    assert!(lo < 0.5 && hi > 30.0, "band {lo}..{hi} Hz");
     let (lambda, k) = (c.controller.lambda[0], c.controller.k[0]);
     let mut worst = (0.0f64, 0.0f64);
     for p in &points {
