@@ -11,7 +11,7 @@ use fuzzyloop_engine::{read_run_log, with_dof, DofVisitor};
 use fuzzyloop_rt::Percentiles;
 use fuzzyloop_samples::STATE_FLAG_COMMAND_MISSED;
 use hdrhistogram::Histogram;
-use plotters::style::{RGBColor, BLUE, RED};
+use plotters::style::{RGBColor, BLACK, BLUE, MAGENTA, RED};
 use serde::Serialize;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -520,20 +520,57 @@ struct ResponseSeries<'a> {
     period_us: f64,
 }
 
-/// (t, command published − state published [us]) and (t, period) at each miss.
-type Series2 = (Vec<(f64, f64)>, Vec<(f64, f64)>);
+/// (t, command published − state published [us]), and the misses by cause (see
+/// [`MissMarks`]).
+type Series2 = (Vec<(f64, f64)>, MissMarks);
+
+/// Deadline misses of the time series by what the log shows of their cause.
+#[derive(Clone, Default)]
+struct MissMarks {
+    /// The plant woke half a period or more after its tick at the miss or the period after
+    /// (a stall of the plant: its own overrun, preemption or the hypervisor), drawn at that
+    /// lateness [us].
+    plant_late: Vec<(f64, f64)>,
+    /// The command came after the deadline, drawn at its response [us].
+    command_late: Vec<(f64, f64)>,
+    /// No command at all for that period, drawn at one period.
+    no_command: Vec<(f64, f64)>,
+}
+
+impl MissMarks {
+    fn len(&self) -> usize {
+        self.plant_late.len() + self.command_late.len() + self.no_command.len()
+    }
+}
 
 impl DofVisitor for ResponseSeries<'_> {
     type Output = Result<Series2>;
     fn visit<const N: usize>(self) -> Result<Series2> {
-        let (mut series, mut misses) = (Vec::new(), Vec::new());
-        for r in read_run_log::<N>(self.run_dir)? {
+        let (mut series, mut misses) = (Vec::new(), MissMarks::default());
+        let rows = read_run_log::<N>(self.run_dir)?;
+        let late_us = |i: usize| {
+            rows.get(i)
+                .and_then(|r| r.timing)
+                .map(|t| t.t_wake_ns.saturating_sub(t.t_tick_ns) as f64 / 1000.0)
+                .unwrap_or(0.0)
+        };
+        for (i, r) in rows.iter().enumerate() {
             let Some(t) = &r.timing else { continue };
-            if let Some(cp) = t.t_cmd_pub_ns {
-                series.push((r.t, cp.saturating_sub(t.t_state_pub_ns) as f64 / 1000.0));
+            let response = t
+                .t_cmd_pub_ns
+                .map(|cp| cp.saturating_sub(t.t_state_pub_ns) as f64 / 1000.0);
+            if let Some(v) = response {
+                series.push((r.t, v));
             }
             if t.plant_flags & STATE_FLAG_COMMAND_MISSED != 0 {
-                misses.push((r.t, self.period_us));
+                let late = late_us(i).max(late_us(i + 1));
+                if late >= self.period_us / 2.0 {
+                    misses.plant_late.push((r.t, late));
+                } else if let Some(v) = response {
+                    misses.command_late.push((r.t, v.max(self.period_us)));
+                } else {
+                    misses.no_command.push((r.t, self.period_us));
+                }
             }
         }
         Ok((series, misses))
@@ -880,9 +917,11 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
         let total = h.len().max(1) as f64;
         let mut above = h.len();
         let mut pts = Vec::new();
+        // P(latency >= x): the largest value keeps its own share (with "> x" it would be 0,
+        // which a log axis cannot show, and the curve stopped short of the maximum).
         for v in h.iter_recorded() {
-            above -= v.count_at_value();
             pts.push((v.value_iterated_to() as f64 / 1000.0, above as f64 / total));
+            above -= v.count_at_value();
         }
         pts
     };
@@ -901,14 +940,17 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
                 ));
             }
             series_dist.push(Series::new(
-                format!("response ({w} wait), QoS {qos}"),
+                format!("response latency ({w} wait), QoS {qos}"),
                 dist(&acc.h[1]),
                 *colors.next().unwrap_or(&BLUE),
             ));
             let (series, marks) = acc.series.clone();
             // Short enough for a 1000 px wide panel.
             panels.push((
-                format!("Round 1, PM QoS {qos}, {w} wait: cmd pub - state pub, misses at 1 period"),
+                format!(
+                    "Response latency (cmd pub - state pub), round 1, PM QoS {qos}, {w} wait: {} misses",
+                    acc.series.1.len()
+                ),
                 series,
                 marks,
             ));
@@ -934,11 +976,32 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
             title,
             x_label: "t [s]",
             y_label: "us",
-            series: vec![
-                Series::new("response", series, BLUE).thin(),
-                // Misses are events: one marker each, not a line joining the first to the last.
-                Series::markers(format!("deadline miss ({})", marks.len()), marks, RED),
-            ],
+            series: {
+                let mut v = vec![Series::new("response latency", series, BLUE).thin()];
+                // Misses are events: one marker each, by cause, at the value that shows it.
+                for (label, pts, color) in [
+                    (
+                        "miss: plant woke late (stall), at its lateness",
+                        marks.plant_late,
+                        MAGENTA,
+                    ),
+                    (
+                        "miss: command late, at its latency",
+                        marks.command_late,
+                        RED,
+                    ),
+                    ("miss: no command, at 1 period", marks.no_command, BLACK),
+                ] {
+                    if !pts.is_empty() {
+                        v.push(Series::markers(
+                            format!("{label} ({})", pts.len()),
+                            pts,
+                            color,
+                        ));
+                    }
+                }
+                v
+            },
             log_y: true,
         })
         .collect();

@@ -101,9 +101,12 @@ fn systemd_reads(dir: &Path) -> bool {
         "/lib/systemd/system",
     ];
     let dir = dir.canonicalize().unwrap_or_else(|_| dir.to_path_buf());
-    SEARCH
-        .iter()
-        .any(|s| Path::new(s).canonicalize().unwrap_or_else(|_| PathBuf::from(s)) == dir)
+    SEARCH.iter().any(|s| {
+        Path::new(s)
+            .canonicalize()
+            .unwrap_or_else(|_| PathBuf::from(s))
+            == dir
+    })
 }
 
 /// Install the executable (+ role-name symlinks), units and a default config.
@@ -142,7 +145,10 @@ pub fn install(o: &InstallOptions) -> Result<()> {
     let bin_str = bin_dir.display().to_string();
     for (name, text) in UNITS {
         let text = text
-            .replace("/usr/local/share/doc/fuzzyloop", &doc_dir.display().to_string())
+            .replace(
+                "/usr/local/share/doc/fuzzyloop",
+                &doc_dir.display().to_string(),
+            )
             .replace("/usr/local/bin", &bin_str)
             .replace("/etc/fuzzyloop", &o.config_dir.display().to_string());
         let path = o.unit_dir.join(name);
@@ -429,7 +435,11 @@ fn status_text(instance: &str, pids: &[(&str, Option<i32>)], s: &LoopStatus) -> 
         s.misses,
         if s.safe_state != 0 { "ON" } else { "off" },
         s.safe_state_entries,
-        if s.safe_state_entries == 1 { "time" } else { "times" }
+        if s.safe_state_entries == 1 {
+            "time"
+        } else {
+            "times"
+        }
     );
     out += &format!(
         "  refused commands {}  drive-limited periods {}  over the substep budget {}\n",

@@ -12,6 +12,7 @@ mod live;
 mod outdir;
 mod plot;
 mod report;
+mod response;
 mod run;
 mod sim;
 

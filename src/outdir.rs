@@ -165,7 +165,8 @@ mod tests {
     fn new_in_makes_a_new_stamped_folder_each_time_and_links_latest() {
         let parent = std::env::temp_dir().join(format!("fuzzyloop-newin-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&parent);
-        let stamp = utc_stamp(std::time::UNIX_EPOCH + std::time::Duration::from_secs(1_797_480_900));
+        let stamp =
+            utc_stamp(std::time::UNIX_EPOCH + std::time::Duration::from_secs(1_797_480_900));
         assert_eq!(stamp, "20261217T041500Z");
         let a = new_in(&parent, &format!("{stamp}-both")).unwrap();
         let b = new_in(&parent, &format!("{stamp}-both")).unwrap();
@@ -175,7 +176,11 @@ mod tests {
         let link = std::fs::read_link(parent.join(LATEST)).unwrap();
         assert_eq!(link, Path::new("20261217T041500Z-both-2"));
         // No temporary link is left behind.
-        let names: Vec<_> = std::fs::read_dir(&parent).unwrap().flatten().map(|e| e.file_name()).collect();
+        let names: Vec<_> = std::fs::read_dir(&parent)
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name())
+            .collect();
         assert_eq!(names.len(), 3, "{names:?}");
         let _ = std::fs::remove_dir_all(&parent);
     }

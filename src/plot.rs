@@ -115,6 +115,16 @@ fn tick_label(v: f64, step: f64) -> String {
     }
 }
 
+/// A tick label of a log axis: plain down to 0.01, then 1e-3, 1e-4 ... (a row of zeros
+/// cannot be read).
+fn log_tick_label(v: f64) -> String {
+    if v >= 0.01 || v <= 0.0 {
+        tick_label(v, v.abs().max(1e-12) / 10.0)
+    } else {
+        format!("{v:.0e}")
+    }
+}
+
 /// How a series is drawn.
 #[derive(Clone, Copy, PartialEq)]
 pub enum SeriesKind {
@@ -209,6 +219,10 @@ fn bounds(panel: &Panel) -> (f64, f64, f64, f64) {
     if x1 <= x0 {
         x1 = x0 + 1.0;
     }
+    // The x axis ends on a tick: a 10 s run logs t = 0 … 9.999 s, and an axis ending there
+    // labels 9 last, as if the run were 9 s long.
+    let step = nice_step((x1 - x0) / 10.0);
+    x1 = x0 + ((x1 - x0) / step - 1e-6).ceil().max(1.0) * step;
     // Head room above the data for the legend (upper right), so it does not cover curves.
     let legend_rows = panel.series.iter().filter(|s| !s.label.is_empty()).count() as f64;
     if panel.log_y {
@@ -224,6 +238,19 @@ fn bounds(panel: &Panel) -> (f64, f64, f64, f64) {
         let pad = span * 0.05;
         (x0, x1, y0 - pad, y1 + pad + span * 0.2 * legend_rows)
     }
+}
+
+/// 1, 2 or 5 times a power of ten, at least `raw`: a step of round tick labels.
+fn nice_step(raw: f64) -> f64 {
+    if !(raw.is_finite() && raw > 0.0) {
+        return 1.0;
+    }
+    let p = 10f64.powf(raw.log10().floor());
+    [1.0, 2.0, 5.0, 10.0]
+        .iter()
+        .map(|m| m * p)
+        .find(|&v| v >= raw * (1.0 - 1e-9))
+        .unwrap_or(10.0 * p)
 }
 
 /// Panels stacked vertically into one PNG.
@@ -276,7 +303,7 @@ pub fn write_png_titled(
                 panel.y_label,
                 &panel.series,
                 keep,
-                |v: &f64| tick_label(*v, v.abs().max(1e-12) / 10.0)
+                |v: &f64| log_tick_label(*v)
             );
         } else {
             draw_chart!(
@@ -331,10 +358,10 @@ pub fn write_ccdf_png(path: &Path, title: &str, series: &[Series]) -> Result<()>
             (y0 / 2.0..1.5).log_scale()
         ),
         "latency [us]",
-        "P(latency > x)",
+        "P(latency >= x)",
         series,
         |&(x, y): &(f64, f64)| x > 0.0 && y > 0.0,
-        |v: &f64| tick_label(*v, v.abs().max(1e-12) / 10.0)
+        |v: &f64| log_tick_label(*v)
     );
     root.present()
         .map_err(|e| anyhow!("{e}"))
@@ -384,6 +411,24 @@ impl<const N: usize> Columns<'_, N> {
     }
 }
 
+/// The name of a law in figure titles, with its equation.
+pub fn law_title(law: LawKind) -> &'static str {
+    match law {
+        LawKind::Robust => "robust fuzzy law (4.8)",
+        LawKind::Baseline => "baseline law (5.5)",
+    }
+}
+
+/// Where the paper-layout figures go and what they repeat.
+pub struct LogFigures<'a> {
+    /// Figure title: the law and where the rows come from (e.g. "baseline law (5.5), sim").
+    pub heading: &'a str,
+    /// In a run, `name_tracking.png` already has the tracking error and the bound estimates:
+    /// leave them out here (no `name_bounds.png`, `name_friction.png` instead of
+    /// `name_error_friction.png`).
+    pub in_run: bool,
+}
+
 /// Figures laid out like the paper's, from the rows of a simulation or of a run's log
 /// (`name_states.png`: positions, speeds, input, Figs 1–2; `name_error_friction.png`: tracking
 /// error, friction vs compensation, Fig. 3; for the robust law `name_bounds.png`: ρ̂ and ε̂,
@@ -393,6 +438,7 @@ pub fn write_log_plots<const N: usize>(
     name: &str,
     rows: &[LogRow<N>],
     law: LawKind,
+    fig: &LogFigures,
 ) -> Result<Vec<PathBuf>> {
     let col = Columns {
         rows,
@@ -448,12 +494,21 @@ pub fn write_log_plots<const N: usize>(
             )],
         ));
     }
-    write_png(&p1, &panels, 1000)?;
+    write_png_titled(
+        &p1,
+        Some(&format!("Position, speed, input: {}", fig.heading)),
+        &panels,
+        1000,
+    )?;
     out.push(p1);
 
-    let p2 = dir.join(format!("{name}_error_friction.png"));
+    let p2 = dir.join(if fig.in_run {
+        format!("{name}_friction.png")
+    } else {
+        format!("{name}_error_friction.png")
+    });
     let mut panels = Vec::new();
-    for j in 0..N {
+    for j in (0..N).filter(|_| !fig.in_run) {
         let e = joint_name::<N>("q", j);
         let d = joint_name::<N>("q_d", j);
         panels.push(panel(
@@ -479,21 +534,22 @@ pub fn write_log_plots<const N: usize>(
         if law == LawKind::Robust {
             friction.push(Series::new(
                 if N == 1 {
-                    "compensation W0 xi + u_W + u_eps".to_string()
+                    "robust terms W0 xi + u_W + u_eps".to_string()
                 } else {
-                    format!("compensation (W0 xi + u_W + u_eps)_{}", j + 1)
+                    format!("robust terms (W0 xi + u_W + u_eps)_{}", j + 1)
                 },
                 col.command(|_, c| c.compensation[j]),
                 RED,
             ));
         }
         panels.push(panel(
-            // The baseline (5.5) has no friction compensation: its panel shows F alone.
+            // The robust terms absorb all of f(x) the known part misses (friction and any
+            // model error), so the panel does not call them the friction's compensation.
             joint_title::<N>(
                 if law == LawKind::Robust {
-                    "Friction and its compensation"
+                    "Friction F and the law's robust terms (these absorb friction and model error)"
                 } else {
-                    "Friction (the baseline does not compensate it)"
+                    "Friction F (the baseline does not compensate it)"
                 },
                 j,
             ),
@@ -501,15 +557,29 @@ pub fn write_log_plots<const N: usize>(
             friction,
         ));
     }
-    write_png(&p2, &panels, 1000)?;
+    write_png_titled(
+        &p2,
+        Some(&format!(
+            "{}: {}",
+            if fig.in_run {
+                "Friction"
+            } else {
+                "Tracking error and friction"
+            },
+            fig.heading
+        )),
+        &panels,
+        1000,
+    )?;
     out.push(p2);
 
-    if law == LawKind::Robust {
+    if law == LawKind::Robust && !fig.in_run {
         let p3 = dir.join(format!("{name}_bounds.png"));
-        write_png(
+        write_png_titled(
             &p3,
+            Some(&format!("Bound estimates: {}", fig.heading)),
             &[panel(
-                "Bound estimates (4.21), (4.22)".into(),
+                "Bound estimates rho_hat, eps_hat, eqs. (4.21), (4.22)".into(),
                 "",
                 vec![
                     Series::new("rho_hat", col.command(|_, c| c.rho_hat), BLUE),
@@ -547,10 +617,7 @@ pub fn write_run_plots<const N: usize>(
         rows,
         every: (rows.len() / 2000).max(1),
     };
-    let law_name = match law {
-        LawKind::Robust => "robust fuzzy law (4.8)",
-        LawKind::Baseline => "baseline (5.5)",
-    };
+    let law_name = law_title(law);
     let heading = |what: &str| {
         format!(
             "{what}: {law_name}, instance {}, {}",
@@ -622,7 +689,7 @@ pub fn write_run_plots<const N: usize>(
     }
     if law == LawKind::Robust {
         panels.push(panel(
-            "Bound estimates (4.21), (4.22)".into(),
+            "Bound estimates rho_hat, eps_hat, eqs. (4.21), (4.22)".into(),
             "",
             vec![
                 Series::new("rho_hat", col.command(|_, c| c.rho_hat), BLUE),
@@ -738,7 +805,17 @@ pub fn write_run_plots<const N: usize>(
         1100,
     )?;
     out.push(p);
-    out.extend(write_log_plots(dir, name, rows, law)?);
+    let heading = format!("{law_name}, instance {}, {}", title.instance, title.started);
+    out.extend(write_log_plots(
+        dir,
+        name,
+        rows,
+        law,
+        &LogFigures {
+            heading: &heading,
+            in_run: true,
+        },
+    )?);
     Ok(out)
 }
 
@@ -792,6 +869,231 @@ fn bucket_max(points: impl Iterator<Item = (f64, f64)>, every: usize) -> Vec<(f6
     out
 }
 
+/// The step response of each stepped joint: r, q_d, q with the ±2 % band around the target,
+/// the figures in the panel title.
+pub fn write_step_png<const N: usize>(
+    path: &Path,
+    heading: &str,
+    rows: &[LogRow<N>],
+    steps: &[crate::response::StepJson],
+) -> Result<()> {
+    let col = Columns {
+        rows,
+        every: (rows.len() / 2000).max(1),
+    };
+    let (t0, t1) = (
+        rows.first().map(|r| r.t).unwrap_or(0.0),
+        rows.last().map(|r| r.t).unwrap_or(1.0),
+    );
+    let mut panels = Vec::new();
+    for s in steps {
+        let j = s.joint;
+        let band = 0.02 * (s.target_rad - s.initial_rad).abs();
+        let secs = |v: Option<f64>| v.map(|x| format!("{x:.3} s")).unwrap_or_else(|| "–".into());
+        panels.push(Panel {
+            title: format!(
+                "{}rise {} (10-90 %), overshoot {:.1} %, settling {} (2 %), steady-state error {:.1e} rad",
+                if N == 1 { String::new() } else { format!("Joint {}: ", j + 1) },
+                secs(s.rise_time_10_90_s),
+                s.overshoot_pct,
+                secs(s.settling_time_2pct_s),
+                s.steady_state_error_rad
+            ),
+            x_label: "t [s]",
+            y_label: "rad",
+            series: vec![
+                Series::new(
+                    joint_name::<N>("r", j),
+                    vec![
+                        (t0, s.initial_rad),
+                        (s.step_time_s, s.initial_rad),
+                        (s.step_time_s, s.target_rad),
+                        (t1, s.target_rad),
+                    ],
+                    BLACK,
+                )
+                .thin(),
+                Series::new(joint_name::<N>("q_d", j), col.command(|_, c| c.q_d[j]), BLUE),
+                Series::new(joint_name::<N>("q", j), col.state(|st| st.q[j]), RED),
+                Series::dashed(
+                    "target +/- 2 %",
+                    vec![(s.step_time_s, s.target_rad + band), (t1, s.target_rad + band)],
+                    GREEN,
+                ),
+                Series::dashed(
+                    "",
+                    vec![(s.step_time_s, s.target_rad - band), (t1, s.target_rad - band)],
+                    GREEN,
+                ),
+            ],
+            log_y: false,
+        });
+    }
+    write_png_titled(
+        path,
+        Some(&format!("Step response: {heading}")),
+        &panels,
+        1100,
+    )
+}
+
+/// A Bode plot: magnitude [dB] and phase [°] of each curve against frequency on a log axis.
+pub fn write_bode_png(
+    path: &Path,
+    heading: &str,
+    curves: &[(String, &[crate::response::FrequencyPointJson])],
+) -> Result<()> {
+    ensure_font()?;
+    let root = BitMapBackend::new(path, (1100, 700 + FIGURE_TITLE_HEIGHT)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+    let root = root
+        .titled(
+            &format!("Closed-loop frequency response q/q_d from the chirp: {heading}"),
+            ("sans-serif", 22),
+        )
+        .map_err(|e| anyhow!("{e}"))?;
+    let areas = root.split_evenly((2, 1));
+    let all = || curves.iter().flat_map(|(_, p)| p.iter());
+    let (f0, f1) = all().fold((f64::INFINITY, 0.0f64), |(a, b), p| {
+        (a.min(p.frequency_hz), b.max(p.frequency_hz))
+    });
+    let (f0, f1) = if f0.is_finite() && f1 > f0 {
+        (f0, f1)
+    } else {
+        (0.1, 10.0)
+    };
+    let palette = [BLUE, RED, GREEN, MAGENTA, CYAN, BLACK];
+    for (i, area) in areas.iter().enumerate() {
+        let value = |p: &crate::response::FrequencyPointJson| {
+            if i == 0 {
+                p.magnitude_db
+            } else {
+                p.phase_deg
+            }
+        };
+        let (lo, hi) = all()
+            .map(value)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                (a.min(v), b.max(v))
+            });
+        // At least ±3 dB / ±10° around the data, and the legend's head room.
+        let min_span = if i == 0 { 6.0 } else { 20.0 };
+        let (lo, hi) = if lo.is_finite() {
+            (lo, hi)
+        } else {
+            (-1.0, 1.0)
+        };
+        let mid = 0.5 * (lo + hi);
+        let half = (0.5 * (hi - lo)).max(0.5 * min_span);
+        let (lo, hi) = (
+            mid - half * 1.1,
+            mid + half * 1.1 + half * 0.25 * curves.len() as f64,
+        );
+        let series: Vec<Series> = curves
+            .iter()
+            .enumerate()
+            .map(|(k, (label, pts))| {
+                Series::new(
+                    label.clone(),
+                    pts.iter().map(|p| (p.frequency_hz, value(p))).collect(),
+                    palette[k % palette.len()],
+                )
+            })
+            .collect();
+        let mut builder = ChartBuilder::on(area);
+        builder
+            .caption(
+                if i == 0 {
+                    "Magnitude |q/q_d| (0 dB: q follows q_d)"
+                } else {
+                    "Phase of q/q_d (negative: q lags q_d)"
+                },
+                ("sans-serif", 20),
+            )
+            .margin(10)
+            .x_label_area_size(40)
+            .y_label_area_size(70);
+        let step = (hi - lo) / 10.0;
+        draw_chart!(
+            builder.build_cartesian_2d((f0 / 1.1..f1 * 1.1).log_scale(), lo..hi),
+            "f [Hz]",
+            if i == 0 { "dB" } else { "deg" },
+            &series,
+            |&(x, y): &(f64, f64)| x > 0.0 && y.is_finite(),
+            |v: &f64| tick_label(*v, step)
+        );
+    }
+    root.present()
+        .map_err(|e| anyhow!("{e}"))
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// `sim` with both laws: the tracking errors on one log axis (the headline ratio in the
+/// title) and the positions q_d, q of both laws.
+pub fn write_comparison_png<const N: usize>(
+    path: &Path,
+    baseline: &[LogRow<N>],
+    robust: &[LogRow<N>],
+    rms: (Option<f64>, Option<f64>),
+) -> Result<()> {
+    let every = (robust.len() / 2000).max(1);
+    let (b, r) = (
+        Columns {
+            rows: baseline,
+            every,
+        },
+        Columns {
+            rows: robust,
+            every,
+        },
+    );
+    let ratio = match rms {
+        (Some(b), Some(r)) if r > 0.0 => format!(
+            "RMS after 2 s: baseline {b:.3e} rad, robust {r:.3e} rad ({:.1}x smaller)",
+            b / r
+        ),
+        _ => "no RMS after 2 s (run shorter than 2 s)".into(),
+    };
+    let mut panels = Vec::new();
+    for j in 0..N {
+        // |e| on a log axis: two errors 50x apart are both readable.
+        // Floored at 1 µrad: the dips at each sign change would stretch the axis to nothing.
+        let abs_err =
+            |c: &Columns<N>| c.command(|row, cmd| (row.state.q[j] - cmd.q_d[j]).abs().max(1e-6));
+        panels.push(Panel {
+            title: joint_title::<N>(&format!("Tracking error |q - q_d|, {ratio}"), j),
+            x_label: "t [s]",
+            y_label: "rad",
+            series: vec![
+                Series::new("baseline (5.5)", abs_err(&b), RED).thin(),
+                Series::new("robust fuzzy (4.8)", abs_err(&r), BLUE).thin(),
+            ],
+            log_y: true,
+        });
+    }
+    for j in 0..N {
+        panels.push(Panel {
+            title: joint_title::<N>("Position", j),
+            x_label: "t [s]",
+            y_label: "rad",
+            // q_d last and dashed: the robust q lies on it.
+            series: vec![
+                Series::new("q baseline", b.state(|s| s.q[j]), RED),
+                Series::new("q robust", r.state(|s| s.q[j]), BLUE),
+                Series::dashed(joint_name::<N>("q_d", j), r.command(|_, c| c.q_d[j]), BLACK),
+            ],
+            log_y: false,
+        });
+    }
+    write_png_titled(
+        path,
+        Some("Baseline (5.5) against the robust fuzzy law (4.8): sim, same plant and reference"),
+        &panels,
+        1100,
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -843,13 +1145,30 @@ mod tests {
             assert_eq!(&b[..8], b"\x89PNG\r\n\x1a\n");
             u32::from_be_bytes([b[20], b[21], b[22], b[23]])
         };
-        let one = write_log_plots(&dir, "n1", &rows::<1>(), LawKind::Robust).unwrap();
-        let two = write_log_plots(&dir, "n2", &rows::<2>(), LawKind::Robust).unwrap();
-        let heights = |v: &[PathBuf]| v.iter().map(|p| height(p)).collect::<Vec<_>>();
+        let fig = LogFigures {
+            heading: "test",
+            in_run: false,
+        };
+        let one = write_log_plots(&dir, "n1", &rows::<1>(), LawKind::Robust, &fig).unwrap();
+        let two = write_log_plots(&dir, "n2", &rows::<2>(), LawKind::Robust, &fig).unwrap();
+        // Panels of 300 px under the figure's title.
+        let heights = |v: &[PathBuf]| {
+            v.iter()
+                .map(|p| height(p) - FIGURE_TITLE_HEIGHT)
+                .collect::<Vec<_>>()
+        };
         assert_eq!(heights(&one), [900, 600, 300]);
         assert_eq!(heights(&two), [1800, 1200, 300]);
-        let base = write_log_plots(&dir, "b2", &rows::<2>(), LawKind::Baseline).unwrap();
+        let base = write_log_plots(&dir, "b2", &rows::<2>(), LawKind::Baseline, &fig).unwrap();
         assert_eq!(heights(&base), [1800, 1200]);
+        // In a run: no repeated tracking-error panels, no bounds figure.
+        let run = LogFigures {
+            heading: "test",
+            in_run: true,
+        };
+        let r = write_log_plots(&dir, "r1", &rows::<1>(), LawKind::Robust, &run).unwrap();
+        assert_eq!(heights(&r), [900, 300]);
+        assert!(r[1].ends_with("r1_friction.png"));
         if std::env::var_os("FUZZYLOOP_KEEP_PLOTS").is_none() {
             let _ = std::fs::remove_dir_all(&dir);
         } else {

@@ -45,6 +45,10 @@ pub struct RunReport {
     pub tracking: Option<RunSummary>,
     /// Why the log could not be read.
     pub log_error: Option<String>,
+    /// Step figures (reference = "step") or the closed-loop frequency response (reference =
+    /// "chirp") from the log; absent for other references.
+    #[serde(default, skip_serializing_if = "crate::response::Response::is_empty")]
+    pub response: crate::response::Response,
     /// Deadline misses and the safe state.
     pub deadlines: Deadlines,
     /// Samples refused at the trust boundaries.
@@ -316,6 +320,7 @@ pub struct Inputs<'a> {
     /// What the supervisor did about loggers that died (restarts), in order.
     pub logger_events: &'a [String],
     pub tracking: Result<RunSummary, String>,
+    pub response: crate::response::Response,
     pub log_files: Vec<PathBuf>,
     pub plots: Option<Result<Vec<PathBuf>, String>>,
     pub thresholds: Thresholds,
@@ -368,6 +373,7 @@ impl RunReport {
             planned_ticks: p.planned_ticks,
             tracking,
             log_error,
+            response: i.response,
             deadlines: Deadlines {
                 misses: p.deadline_misses,
                 max_consecutive: p.max_consecutive_misses,
@@ -557,6 +563,9 @@ impl RunReport {
                 (None, None) => "unknown".into(),
             },
         );
+        for (label, text) in self.response.lines(self.dof) {
+            line(&label, text);
+        }
         let d = &self.deadlines;
         line(
             "deadline misses",

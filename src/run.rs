@@ -282,22 +282,38 @@ fn interrupted(sig: i32, what: &str) -> ExitStatusError {
 /// and, if asked, the plots, for the n of the run.
 struct LogReport<'a> {
     run_dir: &'a Path,
+    cfg: &'a Config,
     law: LawKind,
     plots: bool,
     title: PlotTitle,
 }
 
-/// The log's summary, and the plots written (or why not).
-type LogFigures = (RunSummary, Option<Result<Vec<PathBuf>>>);
+/// The log's summary, its step / frequency-response figures, and the plots written (or why
+/// not).
+type LogFigures = (
+    RunSummary,
+    crate::response::Response,
+    Option<Result<Vec<PathBuf>>>,
+);
 
 impl DofVisitor for LogReport<'_> {
     type Output = Result<LogFigures>;
     fn visit<const N: usize>(self) -> Result<LogFigures> {
         let rows = read_run_log::<N>(self.run_dir)?;
+        let response = crate::response::Response::of(self.cfg, &rows)?;
         let plots = self.plots.then(|| {
-            crate::plot::write_run_plots(self.run_dir, "run", &rows, self.law, &self.title)
+            let mut p =
+                crate::plot::write_run_plots(self.run_dir, "run", &rows, self.law, &self.title)?;
+            let heading = format!(
+                "{}, instance {}, {}",
+                crate::plot::law_title(self.law),
+                self.title.instance,
+                self.title.started
+            );
+            p.extend(response.plot(self.run_dir, "run", &rows, &heading)?);
+            Ok(p)
         });
-        Ok((RunSummary::from_rows(&rows), plots))
+        Ok((RunSummary::from_rows(&rows), response, plots))
     }
 }
 
@@ -545,6 +561,7 @@ fn report(
         cfg.dof(),
         LogReport {
             run_dir,
+            cfg,
             law: cfg.controller.law,
             plots: opts.plots,
             title: PlotTitle {
@@ -555,9 +572,9 @@ fn report(
     )
     .map_err(anyhow::Error::from)
     .and_then(|r| r);
-    let (tracking, plots) = match figures {
-        Ok((s, p)) => (Ok(s), p.map(|p| p.map_err(|e| format!("{e:#}")))),
-        Err(e) => (Err(format!("{e:#}")), None),
+    let (tracking, response, plots) = match figures {
+        Ok((s, r, p)) => (Ok(s), r, p.map(|p| p.map_err(|e| format!("{e:#}")))),
+        Err(e) => (Err(format!("{e:#}")), Default::default(), None),
     };
     let config_toml = std::fs::read_to_string(run_dir.join("config.toml"))
         .unwrap_or_else(|_| cfg.to_toml_string());
@@ -575,6 +592,7 @@ fn report(
         logger: &logger,
         logger_events,
         tracking,
+        response,
         log_files,
         plots,
         thresholds: opts.thresholds,

@@ -1,6 +1,7 @@
 //! `fuzzyloop sim`: the offline run of paper.md §5, CSV + PNG in the layout of Figs 1–4 + summary.
 
-use crate::plot::write_log_plots;
+use crate::plot::{law_title, write_comparison_png, write_log_plots, LogFigures};
+use crate::response::Response;
 use anyhow::{Context, Result};
 use fuzzyloop_config::{Config, LawKind};
 use fuzzyloop_engine::{
@@ -32,10 +33,11 @@ pub fn write_csv<const N: usize>(path: &Path, rows: &[LogRow<N>]) -> Result<()> 
 pub fn owns(name: &str) -> bool {
     let laws = ["robust", "baseline"];
     name == "summary.json"
+        || name == "comparison.png"
         || laws.iter().any(|l| {
             name == format!("{l}.csv")
                 || name == format!("{l}.csv.partial")
-                || ["states", "error_friction", "bounds"]
+                || ["states", "error_friction", "bounds", "step", "bode"]
                     .iter()
                     .any(|p| name == format!("{l}_{p}.png"))
         })
@@ -104,6 +106,7 @@ fn run_n<const N: usize>(cfg: &Config, laws: &[LawKind], out: &Path, plots: bool
         .with_context(|| format!("cannot create output directory {}", out.display()))?;
     let mut summaries = serde_json::Map::new();
     let mut rms = Vec::new();
+    let mut kept: Vec<(LawKind, Vec<LogRow<N>>)> = Vec::new();
     for &law in laws {
         let name = format!("{law:?}").to_lowercase();
         let started = std::time::Instant::now();
@@ -124,14 +127,38 @@ fn run_n<const N: usize>(cfg: &Config, laws: &[LawKind], out: &Path, plots: bool
         );
         let mut j = summary_json(law, s);
         j["sim_wall_time_s"] = serde_json::json!(elapsed.as_secs_f64());
+        // Step figures / frequency response when the reference is a step / a chirp.
+        let response = Response::of(cfg, &run.rows)?;
+        for (label, text) in response.lines(N) {
+            println!("          {label}: {text}");
+        }
+        if !response.is_empty() {
+            j["response"] = serde_json::to_value(&response)?;
+        }
         summaries.insert(name.clone(), j);
         rms.push((law, s.rms_error_after_2s));
         println!("          {}", csv.display());
         if plots {
-            for p in write_log_plots(out, &name, &run.rows, law)? {
+            let heading = format!("{}, sim", law_title(law));
+            let fig = LogFigures {
+                heading: &heading,
+                in_run: false,
+            };
+            for p in write_log_plots(out, &name, &run.rows, law, &fig)? {
                 println!("          {}", p.display());
             }
+            for p in response.plot(out, &name, &run.rows, &heading)? {
+                println!("          {}", p.display());
+            }
+            kept.push((law, run.rows));
         }
+    }
+    let rows_of = |law| kept.iter().find(|(l, _)| *l == law).map(|(_, r)| r);
+    if let (Some(b), Some(r)) = (rows_of(LawKind::Baseline), rows_of(LawKind::Robust)) {
+        let of = |law| rms.iter().find(|(l, _)| *l == law).and_then(|(_, r)| *r);
+        let p = out.join("comparison.png");
+        write_comparison_png(&p, b, r, (of(LawKind::Baseline), of(LawKind::Robust)))?;
+        println!("  comparison: {}", p.display());
     }
     let of = |law| rms.iter().find(|(l, _)| *l == law).and_then(|(_, r)| *r);
     if let (Some(b), Some(r)) = (of(LawKind::Baseline), of(LawKind::Robust)) {

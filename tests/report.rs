@@ -357,7 +357,10 @@ fn is_stamped(name: &str, suffix: &str) -> bool {
     stamp.len() == 16
         && stamp.as_bytes()[8] == b'T'
         && stamp.ends_with('Z')
-        && stamp[..8].bytes().chain(stamp[9..15].bytes()).all(|b| b.is_ascii_digit())
+        && stamp[..8]
+            .bytes()
+            .chain(stamp[9..15].bytes())
+            .all(|b| b.is_ascii_digit())
 }
 
 #[test]
@@ -366,8 +369,16 @@ fn without_out_every_invocation_gets_its_own_stamped_folder_and_latest_links_the
     let cwd = dir.path();
     // Twice in a row, as a user would: no --clean, no refusal.
     for _ in 0..2 {
-        let r = run_ok(fl().current_dir(cwd).args(["sim", "--no-plots", "--controller", "robust"]), T);
-        assert!(String::from_utf8_lossy(&r.stdout).contains("sim-out/"), "{}", String::from_utf8_lossy(&r.stdout));
+        let r = run_ok(
+            fl().current_dir(cwd)
+                .args(["sim", "--no-plots", "--controller", "robust"]),
+            T,
+        );
+        assert!(
+            String::from_utf8_lossy(&r.stdout).contains("sim-out/"),
+            "{}",
+            String::from_utf8_lossy(&r.stdout)
+        );
     }
     let mut made: Vec<String> = std::fs::read_dir(cwd.join("sim-out"))
         .unwrap()
@@ -380,21 +391,40 @@ fn without_out_every_invocation_gets_its_own_stamped_folder_and_latest_links_the
     for m in &made {
         let base = m.trim_end_matches("-2");
         assert!(is_stamped(base, "-robust"), "{m}");
-        assert!(cwd.join("sim-out").join(m).join("robust.csv").exists(), "{m}");
+        assert!(
+            cwd.join("sim-out").join(m).join("robust.csv").exists(),
+            "{m}"
+        );
     }
     // `latest` is the second one (a -2 suffix if both fell in the same second).
     let latest = std::fs::read_link(cwd.join("sim-out/latest")).unwrap();
     assert_eq!(latest, Path::new(made.last().unwrap()), "{made:?}");
     // The benches likewise: jitter then ipc into the default parent, both succeed.
     let r = run_ok(
-        fl().current_dir(cwd)
-            .args(["bench", "ipc", "--iterations", "10", "--cpu-dma-latency", "off"]),
+        fl().current_dir(cwd).args([
+            "bench",
+            "ipc",
+            "--iterations",
+            "10",
+            "--cpu-dma-latency",
+            "off",
+        ]),
         Duration::from_secs(120),
     );
-    assert!(String::from_utf8_lossy(&r.stdout).contains("bench-out/"), "{}", String::from_utf8_lossy(&r.stdout));
+    assert!(
+        String::from_utf8_lossy(&r.stdout).contains("bench-out/"),
+        "{}",
+        String::from_utf8_lossy(&r.stdout)
+    );
     let r = run_ok(
-        fl().current_dir(cwd)
-            .args(["bench", "ipc", "--iterations", "10", "--cpu-dma-latency", "off"]),
+        fl().current_dir(cwd).args([
+            "bench",
+            "ipc",
+            "--iterations",
+            "10",
+            "--cpu-dma-latency",
+            "off",
+        ]),
         Duration::from_secs(120),
     );
     assert!(r.status.success());
@@ -405,7 +435,12 @@ fn without_out_every_invocation_gets_its_own_stamped_folder_and_latest_links_the
         .map(|e| e.file_name().to_string_lossy().into_owned())
         .collect();
     assert_eq!(benches.len(), 2, "{benches:?}");
-    assert!(benches.iter().all(|b| is_stamped(b.trim_end_matches("-2"), "-ipc")), "{benches:?}");
+    assert!(
+        benches
+            .iter()
+            .all(|b| is_stamped(b.trim_end_matches("-2"), "-ipc")),
+        "{benches:?}"
+    );
 }
 
 #[test]
@@ -441,7 +476,10 @@ fn completions_and_man_pages_generate() {
         let text = std::fs::read_to_string(entry.path()).unwrap();
         for word in text.split(|c: char| c.is_whitespace() || c == ',') {
             if let Some(name) = word.strip_suffix("(1)") {
-                let name = name.replace("\\-", "-").replace("\\fB", "").replace("\\fR", "");
+                let name = name
+                    .replace("\\-", "-")
+                    .replace("\\fB", "")
+                    .replace("\\fR", "");
                 let name = name.trim_matches(|c: char| !c.is_alphanumeric() && c != '-');
                 assert!(
                     dir.path().join(format!("{name}.1")).exists(),

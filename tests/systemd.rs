@@ -27,8 +27,14 @@ fn install_to(dir: &Path) -> PathBuf {
         .lines()
         .find_map(|l| l.strip_prefix("Documentation=file://"))
         .expect("Documentation= line");
-    assert_eq!(Path::new(doc), dir.join("prefix/share/doc/fuzzyloop/deploy.md"));
-    assert!(std::fs::read_to_string(doc).unwrap().contains("systemd"), "{doc}");
+    assert_eq!(
+        Path::new(doc),
+        dir.join("prefix/share/doc/fuzzyloop/deploy.md")
+    );
+    assert!(
+        std::fs::read_to_string(doc).unwrap().contains("systemd"),
+        "{doc}"
+    );
     // A folder systemd does not read: the next step says so instead of `systemctl start`.
     let said = String::from_utf8_lossy(&out.stdout);
     assert!(said.contains("systemd does not read"), "{said}");

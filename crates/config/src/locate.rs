@@ -20,9 +20,10 @@ fn segments(key: &str) -> Vec<(String, Option<usize>)> {
 /// both have one agrees.
 fn leads_to(written: &[(String, Option<usize>)], target: &[(String, Option<usize>)]) -> bool {
     written.len() <= target.len()
-        && written.iter().zip(target).all(|((wn, wi), (tn, ti))| {
-            wn == tn && (wi.is_none() || ti.is_none() || wi == ti)
-        })
+        && written
+            .iter()
+            .zip(target)
+            .all(|((wn, wi), (tn, ti))| wn == tn && (wi.is_none() || ti.is_none() || wi == ti))
 }
 
 /// The 1-based line of `text` where `key` (e.g. `controller.delta1`,

@@ -31,11 +31,11 @@
 mod controller;
 mod known;
 pub mod log;
-pub mod response;
 mod loopback;
 mod model;
 mod period;
 mod plant;
+pub mod response;
 mod wait;
 
 pub use controller::{

@@ -56,7 +56,12 @@ pub fn step_metrics<const N: usize>(
     let (&(t_end, _), &(t_first, _)) = (after.last()?, after.first()?);
     // Progress along the step: 0 at `initial`, 1 at `target`, whatever the sign of the step.
     let progress = |q: f64| (q - initial) / step;
-    let first = |level: f64| after.iter().find(|(_, q)| progress(*q) >= level).map(|p| p.0);
+    let first = |level: f64| {
+        after
+            .iter()
+            .find(|(_, q)| progress(*q) >= level)
+            .map(|p| p.0)
+    };
     let rise_time_s = match (first(0.1), first(0.9)) {
         (Some(a), Some(b)) => Some(b - a),
         _ => None,

@@ -123,8 +123,14 @@ fn step_metrics_of_the_baseline_loop_follow_the_trajectory_filter() {
     };
     let rise = cross(0.9) - cross(0.1);
     let settle = cross(0.98);
-    assert!((m.rise_time_s.unwrap() - rise).abs() < 2e-3, "{m:?} vs {rise}");
-    assert!((m.settling_time_2pct_s.unwrap() - settle).abs() < 2e-3, "{m:?} vs {settle}");
+    assert!(
+        (m.rise_time_s.unwrap() - rise).abs() < 2e-3,
+        "{m:?} vs {rise}"
+    );
+    assert!(
+        (m.settling_time_2pct_s.unwrap() - settle).abs() < 2e-3,
+        "{m:?} vs {settle}"
+    );
     assert!(m.overshoot_pct < 0.01, "{m:?}");
     assert!(m.steady_state_error_rad.abs() < 1e-3, "{m:?}");
     // Not settled: a log that ends before the band is reached says so.

@@ -674,10 +674,28 @@ mod tests {
         };
         assert!((s.phase_at(2.5) - 2.0 * core::f64::consts::PI * 0.25).abs() < 1e-12);
         for (bad, name) in [
-            (Chirp { start_frequency: 0.0, ..c }, "frequency"),
-            (Chirp { end_frequency: 0.05, ..c }, "end_frequency"),
+            (
+                Chirp {
+                    start_frequency: 0.0,
+                    ..c
+                },
+                "frequency",
+            ),
+            (
+                Chirp {
+                    end_frequency: 0.05,
+                    ..c
+                },
+                "end_frequency",
+            ),
             (Chirp { duration: 0.0, ..c }, "duration"),
-            (Chirp { amplitude: f64::NAN, ..c }, "amplitude"),
+            (
+                Chirp {
+                    amplitude: f64::NAN,
+                    ..c
+                },
+                "amplitude",
+            ),
         ] {
             assert_eq!(bad.validate().unwrap_err().parameter(), name);
         }
