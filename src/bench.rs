@@ -689,11 +689,10 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
         .with_context(|| format!("cannot create {}", opts.out.display()))?;
     let stamp = crate::outdir::utc_stamp(std::time::SystemTime::now());
     let tag = format!(
-        "jitter-{}us-{:?}-{stamp}",
+        "jitter-{}us-{}-{stamp}",
         (opts.period * 1e6).round() as u64,
-        opts.load
-    )
-    .to_lowercase();
+        format!("{:?}", opts.load).to_lowercase()
+    );
     let work = std::env::temp_dir().join(format!("fuzzyloop-{tag}"));
     std::fs::create_dir_all(&work)?;
 
