@@ -259,6 +259,37 @@ fn a_bad_config_exits_2_like_the_processes_other_errors_1() {
             stderr(&out)
         );
     }
+    // The value error names the file and the line, as a parse error does.
+    let out = run(fl().args(["config", "check"]).arg(&bad), T);
+    assert!(
+        stderr(&out).contains(&format!("{} line 2: `controller.delta1`", bad.display())),
+        "{}",
+        stderr(&out)
+    );
+    // Comment lines count: the line is the one in the editor.
+    std::fs::write(
+        &bad,
+        "[controller]\n# a comment\nbounds = \"known\"\nrho_w = -1.0\n",
+    )
+    .unwrap();
+    let out = run(fl().args(["config", "check"]).arg(&bad), T);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("line 4"), "{}", stderr(&out));
+    std::fs::write(&bad, "[controller]\ndelta1 = 0.0\n").unwrap();
+    // config check knows this machine: a CPU beyond the online ones is valid but warned.
+    let many = dir.path().join("cpu.toml");
+    std::fs::write(&many, "[rt]\nplant_cpu = 4096\n").unwrap();
+    let out = run_ok(fl().args(["config", "check"]).arg(&many), T);
+    assert!(
+        String::from_utf8_lossy(&out.stdout).contains("valid, but 1 warning(s) for this machine"),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    assert!(
+        stderr(&out).contains("`rt.plant_cpu` = 4096: this machine has"),
+        "{}",
+        stderr(&out)
+    );
     // The plant says the same for the same file (one loader).
     let out = run(role_cmd("plant").arg("--config").arg(&bad), T);
     assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));

@@ -28,7 +28,9 @@ fn labels(report: &str) -> Vec<String> {
 fn sample(readme: &str) -> String {
     let start = "<!-- sample-report:start -->\n";
     let i = readme.find(start).expect("sample-report:start marker") + start.len();
-    let j = readme.find("<!-- sample-report:end -->").expect("end marker");
+    let j = readme
+        .find("<!-- sample-report:end -->")
+        .expect("end marker");
     readme[i..j]
         .lines()
         .map(|l| l.strip_prefix("    ").unwrap_or(l))
@@ -70,7 +72,10 @@ fn the_sample_report_has_the_lines_of_a_run_of_the_current_build() {
 fn the_readme_is_short_and_its_table_cells_are_small() {
     let text = readme();
     let words = text.split_whitespace().count();
-    assert!(words <= 1300, "README has {words} words (at most about 1,200)");
+    assert!(
+        words <= 1300,
+        "README has {words} words (at most about 1,200)"
+    );
     for line in text.lines().filter(|l| l.starts_with('|')) {
         for cell in line.replace("\\|", "/").split('|') {
             assert!(
