@@ -516,7 +516,9 @@ mod tests {
         assert!(v["quantiles"].as_str().unwrap().contains("upper edges"));
         let t = status_text("x", &pids, &s);
         assert!(t.contains("ticks 1000 (until stopped)"), "{t}");
-        assert!(t.contains("wake-up   none yet"), "{t}");
+        assert!(t.contains("wake-up           none yet"), "{t}");
+        assert!(t.contains("safe state off (entered 0 times)"), "{t}");
+        assert!(t.contains("response latency  p50 <= "), "{t}");
         assert!(t.contains("p99.9 <= "), "{t}");
     }
 }
