@@ -403,7 +403,7 @@ fn the_run_report_is_the_typed_summaries_and_the_log_and_status_reads_the_live_l
     );
     let text = String::from_utf8_lossy(&text.stdout);
     assert!(
-        text.contains("of 4000  deadline misses") && text.contains("response  p50 <= "),
+        text.contains("of 4000  deadline misses") && text.contains("response latency  p50 <= "),
         "{text}"
     );
 
@@ -474,7 +474,12 @@ fn the_run_report_is_the_typed_summaries_and_the_log_and_status_reads_the_live_l
             run_dir.join("log.csv").display()
         )
     );
-    for png in ["run_states.png", "run_error_friction.png", "run_bounds.png"] {
+    for png in [
+        "run_tracking.png",
+        "run_latency.png",
+        "run_states.png",
+        "run_friction.png",
+    ] {
         let p = run_dir.join(png);
         assert!(report.contains(&p.display().to_string()), "{report}");
         assert!(
