@@ -45,6 +45,10 @@ pub struct RunReport {
     pub tracking: Option<RunSummary>,
     /// Why the log could not be read.
     pub log_error: Option<String>,
+    /// Step figures (reference = "step") or the closed-loop frequency response (reference =
+    /// "chirp") from the log; absent for other references.
+    #[serde(default, skip_serializing_if = "crate::response::Response::is_empty")]
+    pub response: crate::response::Response,
     /// Deadline misses and the safe state.
     pub deadlines: Deadlines,
     /// Samples refused at the trust boundaries.
@@ -334,7 +338,7 @@ pub struct Thresholds {
     pub max_safe_state_entries: Option<u64>,
     /// Largest tracking RMS error after 2 s [rad].
     pub max_rms: Option<f64>,
-    /// Largest controller response p99 [s].
+    /// Largest response latency p99 [s].
     pub max_response_p99: Option<f64>,
     /// Most samples (states + commands) the logger may lose.
     pub max_lost_samples: Option<u64>,
@@ -363,6 +367,7 @@ pub struct Inputs<'a> {
     /// What the supervisor did about loggers that died (restarts), in order.
     pub logger_events: &'a [String],
     pub tracking: Result<RunSummary, String>,
+    pub response: crate::response::Response,
     pub log_files: Vec<PathBuf>,
     pub plots: Option<Result<Vec<PathBuf>, String>>,
     pub thresholds: Thresholds,
@@ -417,6 +422,7 @@ impl RunReport {
             planned_ticks: p.planned_ticks,
             tracking,
             log_error,
+            response: i.response,
             deadlines: Deadlines {
                 misses: p.deadline_misses,
                 max_consecutive: p.max_consecutive_misses,
@@ -535,12 +541,12 @@ impl RunReport {
             let p99 = r.p99 as f64 * 1e-9;
             if r.count == 0 {
                 out.push(format!(
-                    "--max-response-p99 {}: no controller response was measured",
+                    "--max-response-p99 {}: no response latency was measured",
                     fmt_seconds(max)
                 ));
             } else if p99 > max {
                 out.push(format!(
-                    "--max-response-p99 {}: controller response p99 {:.1} us",
+                    "--max-response-p99 {}: response latency p99 {:.1} us",
                     fmt_seconds(max),
                     r.p99 as f64 / 1e3
                 ));
@@ -647,6 +653,9 @@ impl RunReport {
                 (None, None) => "unknown".into(),
             },
         );
+        for (label, text) in self.response.lines(self.dof) {
+            line(&label, text);
+        }
         let d = &self.deadlines;
         line(
             "deadline misses",
@@ -688,7 +697,7 @@ impl RunReport {
             &self.latency_ns.controller_compute,
         );
         line(
-            "controller response",
+            "response latency",
             format!(
                 "p50 {} us  p99 {} us  p99.9 {} us  max {} us  (state published -> command at plant)",
                 us(r, r.p50),

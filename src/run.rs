@@ -343,22 +343,38 @@ fn interrupted(sig: i32, what: &str) -> ExitStatusError {
 /// and, if asked, the plots, for the n of the run.
 struct LogReport<'a> {
     run_dir: &'a Path,
+    cfg: &'a Config,
     law: LawKind,
     plots: bool,
     title: PlotTitle,
 }
 
-/// The log's summary, and the plots written (or why not).
-type LogFigures = (RunSummary, Option<Result<Vec<PathBuf>>>);
+/// The log's summary, its step / frequency-response figures, and the plots written (or why
+/// not).
+type LogFigures = (
+    RunSummary,
+    crate::response::Response,
+    Option<Result<Vec<PathBuf>>>,
+);
 
 impl DofVisitor for LogReport<'_> {
     type Output = Result<LogFigures>;
     fn visit<const N: usize>(self) -> Result<LogFigures> {
         let rows = read_run_log::<N>(self.run_dir)?;
+        let response = crate::response::Response::of(self.cfg, &rows)?;
         let plots = self.plots.then(|| {
-            crate::plot::write_run_plots(self.run_dir, "run", &rows, self.law, &self.title)
+            let mut p =
+                crate::plot::write_run_plots(self.run_dir, "run", &rows, self.law, &self.title)?;
+            let heading = format!(
+                "{}, instance {}, {}",
+                crate::plot::law_title(self.law),
+                self.title.instance,
+                self.title.started
+            );
+            p.extend(response.plot(self.run_dir, "run", &rows, &heading)?);
+            Ok(p)
         });
-        Ok((RunSummary::from_rows(&rows), plots))
+        Ok((RunSummary::from_rows(&rows), response, plots))
     }
 }
 
@@ -380,17 +396,14 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
         }
     }
     let exe = self_exe()?;
-    let stamp = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_millis())
-        .unwrap_or(0);
+    let stamp = crate::outdir::utc_stamp(std::time::SystemTime::now());
     let out = opts
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from(&cfg.logging.dir));
-    let run_dir = out.join(format!("{}-{stamp}", instance.name()));
-    std::fs::create_dir_all(&run_dir)
-        .with_context(|| format!("cannot create run directory {}", run_dir.display()))?;
+    // <out>/<instance>-<UTC time>/ (a suffix -2 should the second repeat), <out>/latest.
+    let run_dir = crate::outdir::new_in(&out, &format!("{}-{stamp}", instance.name()))
+        .context("cannot create the run directory")?;
     let cfg_path = run_dir.join("config.toml");
     // The roles get the config by its sha256 and refuse any other content; the report is of
     // this text, not of what the directory holds later (issue 24, item 9).
@@ -685,6 +698,7 @@ fn report(
         cfg.dof(),
         LogReport {
             run_dir,
+            cfg,
             law: cfg.controller.law,
             plots: opts.plots,
             title: PlotTitle {
@@ -696,9 +710,9 @@ fn report(
     )
     .map_err(anyhow::Error::from)
     .and_then(|r| r);
-    let (tracking, plots) = match figures {
-        Ok((s, p)) => (Ok(s), p.map(|p| p.map_err(|e| format!("{e:#}")))),
-        Err(e) => (Err(format!("{e:#}")), None),
+    let (tracking, response, plots) = match figures {
+        Ok((s, r, p)) => (Ok(s), r, p.map(|p| p.map_err(|e| format!("{e:#}")))),
+        Err(e) => (Err(format!("{e:#}")), Default::default(), None),
     };
     let report = RunReport::build(Inputs {
         run_dir,
@@ -716,6 +730,7 @@ fn report(
         logger: &logger,
         logger_events,
         tracking,
+        response,
         log_files,
         plots,
         thresholds: opts.thresholds,

@@ -36,6 +36,7 @@ mod model;
 pub mod nonfinite;
 mod period;
 mod plant;
+pub mod response;
 pub mod safe_file;
 mod wait;
 
