@@ -438,6 +438,12 @@ fn accept(
             let _ = stream.write_all(
                 b"HTTP/1.1 503 Service Unavailable\r\nConnection: close\r\nContent-Length: 0\r\n\r\n",
             );
+            // Lingering close: take what the client sent (one read, at most 100 ms) before
+            // closing, so that its unread request does not turn the close into a reset that
+            // discards the 503 before the client reads it.
+            let _ = stream.shutdown(std::net::Shutdown::Write);
+            let _ = stream.set_read_timeout(Some(Duration::from_millis(100)));
+            let _ = std::io::Read::read(&mut stream, &mut [0u8; 1024]);
             continue;
         }
         let peer = stream

@@ -440,7 +440,7 @@ COMMAND_FLAG_SAFE_ANSWER = COMMAND_FLAGS["SAFE_ANSWER"]
 #: matters to a peer.
 PEER_BUFFER = 8
 EVENT_MAX_LISTENERS = 8
-EVENT_MAX_NOTIFIERS = 4
+EVENT_MAX_NOTIFIERS = 1  # one notifier per event (docs/interop.md): the peer itself
 EVENT_MAX_NODES = 16
 
 

@@ -20,7 +20,8 @@ const TOL_DEG: f64 = 1.5;
 /// A motor without friction: LuGre with Fc = Fs = σ0 = 1e-9 (|F| ≤ 1e-9 Nm; the validation
 /// wants them > 0) and no viscous or bristle damping.
 fn frictionless(mut c: Config) -> Config {
-    c.plant.sigma0 = 1e-9;
+    // The smallest σ0 the plant's physical bounds allow; F = σ0 z stays below g(v) = 1e-9 Nm.
+    c.plant.sigma0 = fuzzyloop_plant::bounds::SIGMA0.0;
     c.plant.coulomb = 1e-9;
     c.plant.stiction = 1e-9;
     c.plant.sigma1 = 0.0;
