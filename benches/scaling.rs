@@ -12,7 +12,7 @@
 //! `cargo bench --bench scaling`; `cargo bench --bench scaling -- --test` runs each once.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use fuzzyloop_config::{Config, LawKind};
+use fuzzyloop_config::{LawKind, ValidConfig};
 use fuzzyloop_control::{
     BoundEstimation, ControlInput, DesiredJoints, EstimatorParams, FuzzyApproximator, Gains,
     GridFls, KnownInertia, PerJointFls, RobustFuzzyLaw,
@@ -28,12 +28,12 @@ use std::path::Path;
 
 const CAP: usize = 64;
 
-fn config(file: Option<&str>) -> Config {
+fn config(file: Option<&str>) -> ValidConfig {
     match file {
-        None => Config::default(),
+        None => ValidConfig::default(),
         Some(f) => {
             let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(f);
-            Config::load(&path).expect("shipped config").0
+            ValidConfig::load(&path).expect("shipped config").0
         }
     }
 }
@@ -47,11 +47,10 @@ const MODELS: [(&str, Option<&str>); 3] = [
 
 /// Controller and plant period of the model of `cfg` (n = N), after a 1.5 s warm-up of the
 /// closed loop into its tracking regime.
-fn nodes<const N: usize>(c: &mut Criterion, cfg: &Config) {
-    let cfg = &cfg.clone().validated().expect("valid config");
-    let pns = period_ns(&cfg.clone().validated().expect("valid config"));
-    let mut plant = PlantNode::<N>::from_config(&cfg.clone().validated().expect("valid config")).expect("plant");
-    let mut ctrl = ControllerNode::<N>::from_config(&cfg.clone().validated().expect("valid config")).expect("controller");
+fn nodes<const N: usize>(c: &mut Criterion, cfg: &ValidConfig) {
+    let pns = period_ns(cfg);
+    let mut plant = PlantNode::<N>::from_config(cfg).expect("plant");
+    let mut ctrl = ControllerNode::<N>::from_config(cfg).expect("controller");
     let t0 = 1_000_000_000u64;
     let state_at = |plant: &mut PlantNode<N>, k: u64| -> StateSample<N> {
         let applied = Applied {
@@ -97,14 +96,13 @@ fn nodes<const N: usize>(c: &mut Criterion, cfg: &Config) {
         });
 }
 
-fn sim<const N: usize>(c: &mut Criterion, name: &str, cfg: &Config) {
-    let cfg = &cfg.clone().validated().expect("valid config");
+fn sim<const N: usize>(c: &mut Criterion, name: &str, cfg: &ValidConfig) {
     let mut g = c.benchmark_group("sim_10s");
     g.sample_size(10);
     g.bench_function(name, |b| {
         b.iter(|| {
             black_box(
-                simulate_loop::<N>(&cfg.clone().validated().expect("valid config"), LawKind::Robust, &MissSchedule::none())
+                simulate_loop::<N>(cfg, LawKind::Robust, &MissSchedule::none())
                     .expect("sim")
                     .summary,
             )

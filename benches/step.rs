@@ -63,9 +63,13 @@ fn benches(c: &mut Criterion) {
     g.bench_function("sim_10s_robust", |b| {
         b.iter(|| {
             black_box(
-                simulate_loop::<1>(&cfg.clone().validated().unwrap(), LawKind::Robust, &MissSchedule::none())
-                    .unwrap()
-                    .summary,
+                simulate_loop::<1>(
+                    &cfg.clone().validated().unwrap(),
+                    LawKind::Robust,
+                    &MissSchedule::none(),
+                )
+                .unwrap()
+                .summary,
             )
         })
     });

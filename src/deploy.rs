@@ -83,6 +83,32 @@ fn symlink_atomic(target: &str, link: &Path) -> Result<()> {
     std::fs::rename(&tmp, link).with_context(|| format!("cannot install {}", link.display()))
 }
 
+/// The deploy guide the units' `Documentation=` points at (installed with them).
+const DEPLOY_DOC: &str = include_str!("../docs/deploy.md");
+
+/// Whether systemd's system manager loads units from `dir` (systemd.unit(5), "System Unit
+/// Search Path"; a unit elsewhere must be linked in).
+fn systemd_reads(dir: &Path) -> bool {
+    const SEARCH: &[&str] = &[
+        "/etc/systemd/system",
+        "/etc/systemd/system.control",
+        "/run/systemd/system",
+        "/run/systemd/system.control",
+        "/run/systemd/transient",
+        "/run/systemd/generator",
+        "/usr/local/lib/systemd/system",
+        "/usr/lib/systemd/system",
+        "/lib/systemd/system",
+    ];
+    let dir = dir.canonicalize().unwrap_or_else(|_| dir.to_path_buf());
+    SEARCH.iter().any(|s| {
+        Path::new(s)
+            .canonicalize()
+            .unwrap_or_else(|_| PathBuf::from(s))
+            == dir
+    })
+}
+
 /// Install the executable (+ role-name symlinks), units and a default config.
 pub fn install(o: &InstallOptions) -> Result<()> {
     // The running image itself (/proc/self/exe), so what is installed is the build that is
@@ -109,9 +135,20 @@ pub fn install(o: &InstallOptions) -> Result<()> {
         symlink_atomic(BINARY, &path)?;
         println!("installed {} -> {BINARY}", path.display());
     }
+    // The units' Documentation= names the deploy guide: install it where they say.
+    let doc_dir = o.prefix.join("share/doc/fuzzyloop");
+    std::fs::create_dir_all(&doc_dir)
+        .with_context(|| format!("cannot create {}", doc_dir.display()))?;
+    let doc = doc_dir.join("deploy.md");
+    std::fs::write(&doc, DEPLOY_DOC).with_context(|| format!("cannot write {}", doc.display()))?;
+    println!("installed {}", doc.display());
     let bin_str = bin_dir.display().to_string();
     for (name, text) in UNITS {
         let text = text
+            .replace(
+                "/usr/local/share/doc/fuzzyloop",
+                &doc_dir.display().to_string(),
+            )
             .replace("/usr/local/bin", &bin_str)
             .replace("/etc/fuzzyloop", &o.config_dir.display().to_string());
         let path = o.unit_dir.join(name);
@@ -164,7 +201,16 @@ pub fn install(o: &InstallOptions) -> Result<()> {
             println!("created system user fuzzyloop");
         }
     }
-    println!("next: systemctl daemon-reload && systemctl start fuzzyloop.target   (other instances: fuzzyloop@NAME.target with {}/NAME.toml)", o.config_dir.display());
+    if systemd_reads(&o.unit_dir) {
+        println!("next: systemctl daemon-reload && systemctl start fuzzyloop.target   (other instances: fuzzyloop@NAME.target with {}/NAME.toml)", o.config_dir.display());
+    } else {
+        println!(
+            "next: systemd does not read {} (it reads /etc/systemd/system, /run/systemd/system, /usr/lib/systemd/system ...): \
+             install again with --unit-dir /etc/systemd/system, or `systemctl link` each unit file of that folder, then \
+             systemctl daemon-reload && systemctl start fuzzyloop.target",
+            o.unit_dir.display()
+        );
+    }
     Ok(())
 }
 
@@ -174,23 +220,30 @@ pub fn status(
     json: bool,
     timeout: Duration,
     watch: Option<Duration>,
+    ipc_root: Option<&std::path::Path>,
 ) -> Result<()> {
-    // The instance may live in another user's domain (the units' /run/fuzzyloop/ipc, another
-    // user's /tmp/fuzzyloop-<uid> for root): the first domain with its plant running.
-    let own = Instance::new(instance)?;
-    let inst = if own.running(Role::Plant).is_some() {
-        own
-    } else {
-        fuzzyloop_ipc::Domain::candidates()
-            .into_iter()
-            .filter_map(|d| Instance::in_domain(instance, d).ok())
-            .find(|i| i.running(Role::Plant).is_some())
-            .unwrap_or(own)
+    // The caller's own domain and the units' (/run/fuzzyloop/ipc), or the one named: never
+    // another user's loop unasked (issue 24, item 3). The first with its plant running.
+    let (domains, warnings) = fuzzyloop_ipc::Domain::visible(ipc_root);
+    for w in &warnings {
+        eprintln!("warning: {w}");
+    }
+    let Some(first) = domains.first().cloned() else {
+        bail!(
+            "no domain to look into ({}); name one with --ipc-root DIR",
+            warnings.join("; ")
+        );
     };
+    let inst = domains
+        .into_iter()
+        .filter_map(|d| Instance::in_domain(instance, d).ok())
+        .find(|i| i.running(Role::Plant).is_some())
+        .map_or_else(|| Instance::in_domain(instance, first), Ok)?;
     let pids = role_pids(&inst);
     if pids[0].1.is_none() {
         bail!(
-            "instance {instance:?} has no running plant (processes: {}); `fuzzyloop status --list` shows the running instances",
+            "instance {instance:?} has no running plant in {} (processes: {}); `fuzzyloop status --list` shows the running instances",
+            inst.domain().describe(),
             describe(&pids)
         );
     }
@@ -232,17 +285,26 @@ pub fn status(
             std::thread::sleep(Duration::from_millis(20));
         };
         let pids = role_pids(&inst);
+        if watch.is_some() && pids[0].1.is_none() {
+            // A sample still queued when the plant ended is its past, not its state: printed
+            // beside "plant not running" it read as a live count that had stopped short.
+            eprintln!(
+                "instance {instance:?}: the plant has stopped (its last sample: tick {})",
+                status.ticks
+            );
+            return Ok(());
+        }
         match (json, watch.is_some()) {
             // One JSON object per line while watching (a stream a program can read line by line).
             (true, true) => println!(
                 "{}",
-                serde_json::to_string(&status_json(instance, &pids, &status))?
+                serde_json::to_string(&status_json(instance, &inst, &pids, &status))?
             ),
             (true, false) => println!(
                 "{}",
-                serde_json::to_string_pretty(&status_json(instance, &pids, &status))?
+                serde_json::to_string_pretty(&status_json(instance, &inst, &pids, &status))?
             ),
-            (false, _) => print!("{}", status_text(instance, &pids, &status)),
+            (false, _) => print!("{}", status_text(instance, &inst, &pids, &status)),
         }
         let Some(every) = watch else {
             return Ok(());
@@ -272,20 +334,33 @@ fn role_pids(inst: &Instance) -> Vec<(&'static str, Option<i32>)> {
 }
 
 /// `status --list`: the instances iceoryx2's service discovery finds, with their processes.
-pub fn list(json: bool) -> Result<()> {
-    let found = Instance::discover();
-    // (instance, role PIDs, number of services)
-    type Row<'a> = (String, Vec<(&'a str, Option<i32>)>, usize);
+pub fn list(json: bool, ipc_root: Option<&std::path::Path>) -> Result<()> {
+    let (domains, warnings) = fuzzyloop_ipc::Domain::visible(ipc_root);
+    for w in &warnings {
+        eprintln!("warning: {w}");
+    }
+    let found = Instance::discover_in(&domains);
+    // (instance, role PIDs, number of services, whose domain)
+    type Row<'a> = (String, Vec<(&'a str, Option<i32>)>, usize, String, String);
     let rows: Vec<Row> = found
         .iter()
-        .map(|(i, services)| (i.name().to_string(), role_pids(i), services.len()))
+        .map(|(i, services)| {
+            (
+                i.name().to_string(),
+                role_pids(i),
+                services.len(),
+                i.domain().describe(),
+                i.domain().root().display().to_string(),
+            )
+        })
         .collect();
     if json {
         let v: Vec<serde_json::Value> = rows
             .iter()
-            .map(|(name, pids, services)| {
+            .map(|(name, pids, services, _, root)| {
                 serde_json::json!({
                     "instance": name,
+                    "domain": root,
                     "running": pids.iter().any(|(_, p)| p.is_some()),
                     "pids": pids.iter().map(|(n, p)| (n.to_string(), serde_json::json!(p))).collect::<serde_json::Map<_, _>>(),
                     "services": services,
@@ -296,12 +371,19 @@ pub fn list(json: bool) -> Result<()> {
         return Ok(());
     }
     if rows.is_empty() {
-        println!("no fuzzyloop instance has services on this machine");
+        println!(
+            "no fuzzyloop instance has services in {}",
+            domains
+                .iter()
+                .map(|d| d.describe())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
     }
-    for (name, pids, services) in &rows {
+    for (name, pids, services, whose, _) in &rows {
         let running = pids.iter().any(|(_, p)| p.is_some());
         println!(
-            "{name}  {}  ({services} services){}",
+            "{name}  [{whose}]  {}  ({services} services){}",
             describe(pids),
             if running {
                 ""
@@ -327,7 +409,12 @@ fn planned(s: &LoopStatus) -> Option<u64> {
     (s.planned_ticks != 0 && s.planned_ticks != u64::MAX).then_some(s.planned_ticks)
 }
 
-fn status_json(instance: &str, pids: &[(&str, Option<i32>)], s: &LoopStatus) -> serde_json::Value {
+fn status_json(
+    instance: &str,
+    inst: &Instance,
+    pids: &[(&str, Option<i32>)],
+    s: &LoopStatus,
+) -> serde_json::Value {
     let q = |h: &CoarseHistogram| {
         let mut m = serde_json::Map::new();
         m.insert("count".into(), h.count().into());
@@ -339,6 +426,8 @@ fn status_json(instance: &str, pids: &[(&str, Option<i32>)], s: &LoopStatus) -> 
     };
     serde_json::json!({
         "instance": instance,
+        "domain": inst.domain().root().display().to_string(),
+        "domain_owner_uid": inst.domain().owner_uid(),
         "pids": pids.iter().map(|(n, p)| (n.to_string(), serde_json::json!(p))).collect::<serde_json::Map<_, _>>(),
         "dof": s.header.dof,
         "ticks": s.ticks,
@@ -355,7 +444,12 @@ fn status_json(instance: &str, pids: &[(&str, Option<i32>)], s: &LoopStatus) -> 
     })
 }
 
-fn status_text(instance: &str, pids: &[(&str, Option<i32>)], s: &LoopStatus) -> String {
+fn status_text(
+    instance: &str,
+    inst: &Instance,
+    pids: &[(&str, Option<i32>)],
+    s: &LoopStatus,
+) -> String {
     let us = |v: u64| format!("{:.1}", v as f64 / 1e3);
     let q = |h: &CoarseHistogram| {
         if h.count() == 0 {
@@ -370,23 +464,29 @@ fn status_text(instance: &str, pids: &[(&str, Option<i32>)], s: &LoopStatus) -> 
     };
     let of = planned(s).map_or_else(|| " (until stopped)".to_string(), |p| format!(" of {p}"));
     let mut out = format!(
-        "instance {instance} (n = {}): {}\n",
+        "instance {instance} (n = {}) in {}: {}\n",
         s.header.dof,
+        inst.domain().describe(),
         describe(pids)
     );
     out += &format!(
-        "  ticks {}{of}  deadline misses {}  safe state {} (entered {}x)\n",
+        "  ticks {}{of}  deadline misses {}  safe state {} (entered {} {})\n",
         s.ticks,
         s.misses,
         if s.safe_state != 0 { "ON" } else { "off" },
-        s.safe_state_entries
+        s.safe_state_entries,
+        if s.safe_state_entries == 1 {
+            "time"
+        } else {
+            "times"
+        }
     );
     out += &format!(
         "  refused commands {}  drive-limited periods {}  over the substep budget {}\n",
         s.refused_commands, s.drive_limited_periods, s.substep_budget_periods
     );
-    out += &format!("  response  {}\n", q(&s.response));
-    out += &format!("  wake-up   {}\n", q(&s.wakeup));
+    out += &format!("  response latency  {}\n", q(&s.response));
+    out += &format!("  wake-up           {}\n", q(&s.wakeup));
     out += "  (quantiles: bucket upper edges, at most 12.5 % high; max exact)\n";
     out
 }
@@ -446,7 +546,8 @@ mod tests {
             s.response.record(us * 1000);
         }
         let pids = [("plant", Some(1)), ("controller", None), ("logger", None)];
-        let v = status_json("x", &pids, &s);
+        let inst = Instance::new("x").unwrap();
+        let v = status_json("x", &inst, &pids, &s);
         assert!(v["planned_ticks"].is_null(), "{v}");
         assert_eq!(v["response_ns"]["count"], 1000);
         assert_eq!(v["response_ns"]["max"], 1_000_000);
@@ -454,9 +555,12 @@ mod tests {
         assert!((990_000..=1_000_000).contains(&p99), "{v}");
         assert_eq!(v["wakeup_ns"]["count"], 0);
         assert!(v["quantiles"].as_str().unwrap().contains("upper edges"));
-        let t = status_text("x", &pids, &s);
+        let t = status_text("x", &inst, &pids, &s);
+        assert!(t.contains("in domain "), "{t}");
         assert!(t.contains("ticks 1000 (until stopped)"), "{t}");
-        assert!(t.contains("wake-up   none yet"), "{t}");
+        assert!(t.contains("wake-up           none yet"), "{t}");
+        assert!(t.contains("safe state off (entered 0 times)"), "{t}");
+        assert!(t.contains("response latency  p50 <= "), "{t}");
         assert!(t.contains("p99.9 <= "), "{t}");
     }
 }

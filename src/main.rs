@@ -5,18 +5,23 @@
 //! `sim` runs the paper's simulation offline, `config print` shows the effective configuration.
 
 mod bench;
+mod bench_controllers;
 mod bench_ipc;
 mod deploy;
+mod external;
 mod interop;
 mod live;
 mod outdir;
 mod plot;
+mod replay;
+mod replay_plot;
 mod report;
+mod response;
 mod run;
 mod sim;
 
 use anyhow::{Context, Result};
-use clap::{Parser, Subcommand};
+use clap::{Parser, Subcommand, ValueEnum};
 use fuzzyloop_config::{LawKind, ValidConfig};
 use fuzzyloop_services::common::{self as service, parse_duration, ConfigArgs};
 use std::ffi::OsString;
@@ -39,30 +44,59 @@ struct Cli {
     command: Command,
 }
 
-/// `--controller` of `run`: a registered law (`controller.law` names, from the registry).
-fn law_parser() -> impl clap::builder::TypedValueParser<Value = LawKind> {
-    use clap::builder::TypedValueParser;
-    clap::builder::PossibleValuesParser::new(LawKind::ALL.iter().map(|l| l.name()))
-        .try_map(|s| LawKind::from_name(&s).ok_or("unknown law"))
-}
-
 /// `--controller` of `sim`: a registered law, `both` (the paper's comparison: baseline and
 /// robust) or `all` (every registered law).
 fn sim_laws_parser() -> impl clap::builder::TypedValueParser<Value = SimLaws> {
     use clap::builder::TypedValueParser;
     let names = LawKind::ALL.iter().map(|l| l.name()).chain(["both", "all"]);
+    clap::builder::PossibleValuesParser::new(names).try_map(|s| {
+        let laws = match s.as_str() {
+            "both" => vec![LawKind::Baseline, LawKind::Robust],
+            "all" => LawKind::ALL.to_vec(),
+            name => vec![LawKind::from_name(name).ok_or("unknown law")?],
+        };
+        Ok::<_, &str>(SimLaws { name: s, laws })
+    })
+}
+
+/// The controller of a supervised run: fuzzyloop's, with a registered law, or the user's own
+/// process.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum RunLaw {
+    /// fuzzyloop's controller with this law.
+    Law(LawKind),
+    /// Your own controller process (docs/interop.md "Writing a controller"): `run` starts
+    /// plant + logger and waits for it.
+    External,
+}
+
+/// `--controller` of `run`: a registered law (`controller.law` names, from the registry) or
+/// `external`.
+fn run_law_parser() -> impl clap::builder::TypedValueParser<Value = RunLaw> {
+    use clap::builder::TypedValueParser;
+    let names = LawKind::ALL.iter().map(|l| l.name()).chain(["external"]);
     clap::builder::PossibleValuesParser::new(names).try_map(|s| match s.as_str() {
-        "both" => Ok(SimLaws(vec![LawKind::Baseline, LawKind::Robust])),
-        "all" => Ok(SimLaws(LawKind::ALL.to_vec())),
+        "external" => Ok(RunLaw::External),
         name => LawKind::from_name(name)
-            .map(|l| SimLaws(vec![l]))
+            .map(RunLaw::Law)
             .ok_or("unknown law"),
     })
 }
 
-/// The laws `sim` runs (one value of `--controller`).
+/// The plant of a supervised run, when it is not fuzzyloop's emulator.
+#[derive(Clone, Copy, ValueEnum, PartialEq)]
+enum RunPlant {
+    /// Your own plant process (a real drive, your simulator; docs/interop.md "Writing a
+    /// plant"): `run` starts controller + logger and waits for it.
+    External,
+}
+
+/// The laws `sim` runs (one value of `--controller`, kept for the output folder's name).
 #[derive(Clone, Debug)]
-struct SimLaws(Vec<LawKind>);
+struct SimLaws {
+    name: String,
+    laws: Vec<LawKind>,
+}
 
 #[derive(Subcommand)]
 enum Command {
@@ -74,9 +108,10 @@ enum Command {
         /// Which law(s) to run: a law, both (baseline and robust) or all.
         #[arg(long, value_parser = sim_laws_parser(), default_value = "both")]
         controller: SimLaws,
-        /// Output directory; must be empty or new unless --clean.
-        #[arg(long, default_value = "sim-out")]
-        out: PathBuf,
+        /// Output directory, used only if new or empty (unless --clean) [default: a new
+        /// folder sim-out/<UTC time>-<law>/ per invocation, linked as sim-out/latest].
+        #[arg(long)]
+        out: Option<PathBuf>,
         /// Skip the PNG plots.
         #[arg(long)]
         no_plots: bool,
@@ -102,9 +137,15 @@ enum Command {
         /// Parent directory of run directories [default: logging.dir of the config, "runs"].
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Law (overrides controller.law).
-        #[arg(long, value_parser = law_parser())]
-        controller: Option<LawKind>,
+        /// Law (overrides controller.law), or `external`: your own controller process.
+        #[arg(long, value_parser = run_law_parser())]
+        controller: Option<RunLaw>,
+        /// `external`: your own plant process, driven by fuzzyloop's controller.
+        #[arg(long, value_enum, conflicts_with = "controller")]
+        plant: Option<RunPlant>,
+        /// With an external controller or plant: how long to wait for it (exit 1 after).
+        #[arg(long, value_name = "DUR", default_value = "30s", value_parser = parse_duration)]
+        peer_timeout: f64,
         /// Fail instead of running best effort when RT settings are refused.
         #[arg(long)]
         require_rt: bool,
@@ -126,16 +167,65 @@ enum Command {
         /// Fail (exit 3) when the tracking RMS error after 2 s exceeds RAD (or there is none).
         #[arg(long, value_name = "RAD", value_parser = parse_non_negative)]
         max_rms: Option<f64>,
-        /// Fail (exit 3) when the controller response p99 exceeds DUR (e.g. 500us).
+        /// Fail (exit 3) when the response latency p99 exceeds DUR (e.g. 500us).
         #[arg(long, value_name = "DUR", value_parser = parse_duration)]
         max_response_p99: Option<f64>,
         /// Fail (exit 3) when the logger lost more than N samples (states + commands).
         #[arg(long, value_name = "N")]
         max_lost_samples: Option<u64>,
+        /// Allow up to N plant faults (periods the model could not advance) [default: 0: a run
+        /// with a plant fault exits 3].
+        #[arg(long, value_name = "N")]
+        max_plant_faults: Option<u64>,
         /// Also serve the Foxglove live view on ws://127.0.0.1:PORT while the run lasts
         /// (`fuzzyloop live` as a separate, non-real-time process; default port 8765).
         #[arg(long, value_name = "PORT", num_args = 0..=1, default_missing_value = "8765")]
         live: Option<u16>,
+    },
+    /// Re-run a recorded run offline from its directory (config, the log's schedule of misses,
+    /// refusals and safe state, sensor seed, drive delay) and check it against the log period
+    /// by period; with --controller, --set or --no-misses a what-if, with --sweep a grid of
+    /// what-ifs (docs/replay.md).
+    #[command(after_help = REPLAY_EXIT_CODES)]
+    Replay {
+        /// The run directory (of `fuzzyloop run`: config.toml, log.csv, log-2.csv, ...).
+        run_dir: PathBuf,
+        /// What-if: another law (a `controller.law` value: robust, baseline, ...).
+        #[arg(long, value_name = "LAW")]
+        controller: Option<String>,
+        /// What-if: set any config key (dotted path, TOML value), e.g. controller.gamma=2;
+        /// repeatable.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// What-if: the same periods without a miss, a refusal or a late answer.
+        #[arg(long)]
+        no_misses: bool,
+        /// Replay once per point of a grid: KEY=START:STOP:COUNT (evenly spaced, ends
+        /// included); repeatable, the keys form a grid. Spread over the CPUs.
+        #[arg(long, value_name = "KEY=START:STOP:COUNT")]
+        sweep: Vec<String>,
+        /// The what-if's (or sweep's) directory [default: RUN_DIR/whatif-<options> or
+        /// RUN_DIR/sweep-<keys>]; its own files in it are replaced.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Skip the PNG figures.
+        #[arg(long)]
+        no_plots: bool,
+    },
+    /// Compare two recorded runs (or a run and its what-if): per-joint table (RMS, max error,
+    /// max |u|, safe-state periods) on stdout and as JSON, overlay figures.
+    Compare {
+        /// First run directory (drawn blue; its misses are marked).
+        run_a: PathBuf,
+        /// Second run directory (drawn red).
+        run_b: PathBuf,
+        /// Output directory for comparison.json and the figures [default:
+        /// compare-<A>-<B>]; its own files in it are replaced.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Skip the PNG figures.
+        #[arg(long)]
+        no_plots: bool,
     },
     /// Benchmarks: loop jitter vs cyclictest, IPC latency.
     Bench {
@@ -181,6 +271,10 @@ enum Command {
         /// List the instances running on this machine (iceoryx2 service discovery).
         #[arg(long, conflicts_with = "instance")]
         list: bool,
+        /// Look only into this iceoryx2 domain (root directory) [default: your own
+        /// ($FUZZYLOOP_IPC_ROOT or /tmp/fuzzyloop-<uid>) and the units' /run/fuzzyloop/ipc].
+        #[arg(long, value_name = "DIR")]
+        ipc_root: Option<PathBuf>,
     },
     /// The wire contract of an instance for third-party clients, as JSON (docs/interop.md):
     /// the iceoryx2 root path and prefix of its domain, each service's name, type name, size
@@ -204,9 +298,20 @@ enum Command {
         /// TCP port.
         #[arg(long, default_value_t = 8765)]
         port: u16,
-        /// Address to listen on (127.0.0.1: this machine only).
+        /// Address to listen on (127.0.0.1: this machine only; any other needs --token).
         #[arg(long, default_value = "127.0.0.1")]
         bind: String,
+        /// A secret every client must present (ws://HOST:PORT/?token=TOKEN or
+        /// `Authorization: Bearer TOKEN`); required for a non-loopback --bind.
+        #[arg(long, env = "FUZZYLOOP_LIVE_TOKEN", hide_env_values = true)]
+        token: Option<String>,
+        /// A browser origin allowed to connect besides pages served from the loopback
+        /// (e.g. https://app.foxglove.dev); repeatable. Non-browser clients send none.
+        #[arg(long, value_name = "ORIGIN")]
+        allow_origin: Vec<String>,
+        /// Connections served at once (more get HTTP 503).
+        #[arg(long, value_name = "N", default_value_t = live::DEFAULT_MAX_CLIENTS)]
+        max_clients: usize,
     },
     /// Shell completion script for SHELL on stdout (e.g. `fuzzyloop completions bash >
     /// /etc/bash_completion.d/fuzzyloop`).
@@ -293,10 +398,11 @@ enum BenchKind {
         /// rt.wait.
         #[arg(long, value_delimiter = ',', value_enum)]
         wait: Vec<WaitArg>,
-        /// Where the JSON, Markdown and PNG go (never into the checkout's docs/results unless
-        /// asked); must be empty or new unless --append.
-        #[arg(long, default_value = "bench-out")]
-        out: PathBuf,
+        /// Where the JSON, Markdown and PNG go, used only if new or empty (unless --append)
+        /// [default: a new folder bench-out/<UTC time>-jitter/ per invocation, linked as
+        /// bench-out/latest].
+        #[arg(long)]
+        out: Option<PathBuf>,
         /// Into a non-empty --out: add this bench's files (named by time stamp) beside the
         /// others, e.g. `--out docs/results --append`.
         #[arg(long)]
@@ -317,9 +423,37 @@ enum BenchKind {
         /// them under the same PM QoS and put their figures beside these.
         #[arg(long)]
         iceoryx2_bench_dir: Option<PathBuf>,
-        /// Where the JSON and Markdown go; must be empty or new unless --append.
-        #[arg(long, default_value = "bench-out")]
-        out: PathBuf,
+        /// Where the JSON and Markdown go, used only if new or empty (unless --append)
+        /// [default: a new folder bench-out/<UTC time>-ipc/ per invocation, linked as
+        /// bench-out/latest].
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Into a non-empty --out: add this bench's files (named by time stamp).
+        #[arg(long)]
+        append: bool,
+    },
+    /// fuzzyloop's controller beside external controllers (your processes), interleaved under
+    /// the same config: the plant's response p50/p99 and the misses of each (docs/interop.md
+    /// "Measuring an external controller").
+    Controllers {
+        /// Run configuration (TOML); built-in paper defaults when absent. The external
+        /// controllers get it as `--config F`.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Length of each run.
+        #[arg(long, default_value = "30s", value_parser = parse_duration)]
+        duration: f64,
+        /// Rounds (each runs every controller once, in the order given).
+        #[arg(long, default_value_t = 3)]
+        rounds: u32,
+        /// `builtin`, or `LABEL=COMMAND` (split at spaces; started with `--instance NAME
+        /// --config F` appended), e.g. `rust=target/release/examples/pd_controller`; repeat.
+        #[arg(long = "controller", value_name = "builtin|LABEL=COMMAND", value_parser = bench_controllers::parse_contender, required = true)]
+        controllers: Vec<bench_controllers::Contender>,
+        /// Where the JSON and Markdown go; must be empty or new unless --append [default: a
+        /// new folder bench-out/<UTC time>-controllers].
+        #[arg(long)]
+        out: Option<PathBuf>,
         /// Into a non-empty --out: add this bench's files (named by time stamp).
         #[arg(long)]
         append: bool,
@@ -355,13 +489,29 @@ enum ConfigAction {
 const EXIT_CODES: &str = "Exit status: 0 when the run completed and the report was printed \
 (and passed its --max-... thresholds); 2 for a bad configuration (file or override, the key \
 is named) or command line; 3 when the run completed but breached a --max-... threshold (the \
-message names it and the measured value); 130 / 143 when SIGINT / SIGTERM ended the run (the \
-report of what ran is printed and written first); 1 for anything else (a process failed).";
+message names it and the measured value), had plant faults beyond --max-plant-faults (0 by \
+default), or ended before its planned ticks while a threshold was set; 130 / 143 when SIGINT / \
+SIGTERM to `run` ended the run (the report of what ran is printed and written first); 1 for \
+anything else (a process failed, or the loop ended early without `run` being asked to stop: \
+the report says which signal and sender ended it).";
+
+const REPLAY_EXIT_CODES: &str = "Exit status of a replay without what-if options: 0 when every \
+period of the run is in the log and reproduced bit for bit; 3 when a period differs (the first \
+period and field are printed); 4 when the log lost rows or was truncated (reproduced up to the \
+first loss, which is printed). A what-if or sweep exits 0 when it ran. 2 for a bad --set, \
+--sweep or command line (the key is named); 1 for anything else (no run directory, an \
+unreadable log).";
 
 /// `fuzzyloop man`: the page of the whole command on stdout, or one page per visible
 /// subcommand (`fuzzyloop-run.1`, `fuzzyloop-bench-jitter.1`, ...) into `out`.
 fn man(out: Option<PathBuf>) -> Result<()> {
-    let cmd = <Cli as clap::CommandFactory>::command();
+    // Without the `help` subcommands: clap_mangen would list a fuzzyloop-help(1) (and
+    // fuzzyloop-bench-help(1) ...) it never writes; `--help` is in every page.
+    fn without_help(cmd: clap::Command) -> clap::Command {
+        cmd.disable_help_subcommand(true)
+            .mut_subcommands(without_help)
+    }
+    let cmd = without_help(<Cli as clap::CommandFactory>::command());
     let Some(dir) = out else {
         let mut buf = Vec::new();
         clap_mangen::Man::new(cmd).render(&mut buf)?;
@@ -384,16 +534,44 @@ fn man(out: Option<PathBuf>) -> Result<()> {
     Ok(())
 }
 
-/// A bench's output folder: new or empty, or anything with --append.
-fn prepare_bench_out(out: &Path, command: &str, append: bool) -> Result<()> {
+/// A bench's output folder: without --out a new one under bench-out/; an explicit one new or
+/// empty, or anything with --append.
+fn prepare_bench_out(out: Option<PathBuf>, command: &str, append: bool) -> Result<PathBuf> {
+    let Some(out) = out else {
+        let kind = command.trim_start_matches("bench ");
+        let stamp = outdir::utc_stamp(std::time::SystemTime::now());
+        return outdir::new_in(Path::new("bench-out"), &format!("{stamp}-{kind}"));
+    };
     let policy = if append {
         outdir::NonEmpty::Append
     } else {
         outdir::NonEmpty::Refuse {
-            option: "--append (adds this bench's time-stamped files beside them)",
+            option: "--append (adds this bench's time-stamped files beside them), or leave out --out (a new folder under bench-out/)",
         }
     };
-    outdir::prepare(out, command, policy).map(|_| ())
+    outdir::prepare(&out, command, policy)?;
+    Ok(out)
+}
+
+/// What a valid config asks of this machine that it does not have: a CPU to pin to beyond
+/// the online ones (the run then stays unpinned, or fails with --require-rt).
+fn machine_warnings(cfg: &ValidConfig) -> Vec<String> {
+    let online = fuzzyloop_rt::online_cpus();
+    [
+        ("rt.plant_cpu", cfg.rt.plant_cpu),
+        ("rt.controller_cpu", cfg.rt.controller_cpu),
+    ]
+    .into_iter()
+    .filter(|(_, cpu)| usize::try_from(*cpu).is_ok_and(|c| c >= online))
+    .map(|(key, cpu)| {
+        format!(
+            "`{key}` = {cpu}: this machine has {online} CPU(s) online (0..{}); a run leaves \
+             that process unpinned (with --require-rt it fails): choose a CPU below {online} \
+             or -1 (unpinned)",
+            online - 1
+        )
+    })
+    .collect()
 }
 
 /// A threshold given as a plain number that must be >= 0.
@@ -464,23 +642,37 @@ fn real_main(command: Command) -> Result<()> {
             clean,
         } => {
             let cfg = load_config(config)?;
-            let laws: &[LawKind] = &controller.0;
-            let policy = if clean {
-                outdir::NonEmpty::Clean { owned: &sim::owns }
-            } else {
-                outdir::NonEmpty::Refuse {
-                    option: "--clean (removes only the files sim writes)",
+            let laws: &[LawKind] = &controller.laws;
+            let out = match out {
+                Some(out) => {
+                    let policy = if clean {
+                        outdir::NonEmpty::Clean { owned: &sim::owns }
+                    } else {
+                        outdir::NonEmpty::Refuse {
+                            option: "--clean (removes only the files sim writes), or leave out --out (a new folder under sim-out/)",
+                        }
+                    };
+                    for p in outdir::prepare(&out, "sim", policy)? {
+                        println!("removed {}", p.display());
+                    }
+                    out
+                }
+                None => {
+                    let stamp = outdir::utc_stamp(std::time::SystemTime::now());
+                    outdir::new_in(
+                        Path::new("sim-out"),
+                        &format!("{stamp}-{}", controller.name),
+                    )?
                 }
             };
-            for p in outdir::prepare(&out, "sim", policy)? {
-                println!("removed {}", p.display());
-            }
             sim::run(&cfg, laws, &out, !no_plots).context("sim failed")
         }
         Command::Run {
             config,
             out,
             controller,
+            plant,
+            peer_timeout,
             require_rt,
             no_plots,
             quiet,
@@ -490,10 +682,24 @@ fn real_main(command: Command) -> Result<()> {
             max_rms,
             max_response_p99,
             max_lost_samples,
+            max_plant_faults,
             live,
         } => {
+            let law = controller.and_then(|c| match c {
+                RunLaw::Law(law) => Some(law),
+                RunLaw::External => None,
+            });
+            let external = match (controller, plant) {
+                (Some(RunLaw::External), _) => Some(external::External::Controller),
+                (_, Some(RunPlant::External)) => Some(external::External::Plant),
+                _ => None,
+            };
             let mut cfg = config.load()?;
-            if let Some(law) = controller.filter(|l| *l != cfg.controller.law) {
+            if external == Some(external::External::Controller) {
+                // The plant waits this long for its controller (rt.connect_timeout).
+                cfg = cfg.modified(|c| c.rt.connect_timeout = peer_timeout)?.0;
+            }
+            if let Some(law) = law.filter(|l| *l != cfg.controller.law) {
                 // The warnings depend on the law (the robust law's gain limit).
                 let (changed, warnings) = cfg.modified(|c| c.controller.law = law)?;
                 for w in warnings {
@@ -519,13 +725,39 @@ fn real_main(command: Command) -> Result<()> {
                     max_rms,
                     max_response_p99,
                     max_lost_samples,
+                    max_plant_faults,
                 },
+                external,
+                peer_timeout,
             });
             if let Some(v) = live_view {
                 v.stop();
             }
             result.map(|_| ())
         }
+        Command::Replay {
+            run_dir,
+            controller,
+            set,
+            no_misses,
+            sweep,
+            out,
+            no_plots,
+        } => replay::run(replay::ReplayOptions {
+            run_dir,
+            controller,
+            set,
+            no_misses,
+            sweep,
+            out,
+            plots: !no_plots,
+        }),
+        Command::Compare {
+            run_a,
+            run_b,
+            out,
+            no_plots,
+        } => replay::compare(&run_a, &run_b, out, !no_plots),
         Command::Bench {
             which:
                 BenchKind::Jitter {
@@ -544,7 +776,7 @@ fn real_main(command: Command) -> Result<()> {
             if rounds == 0 {
                 anyhow::bail!("--rounds must be >= 1");
             }
-            prepare_bench_out(&out, "bench jitter", append)?;
+            let out = prepare_bench_out(out, "bench jitter", append)?;
             bench::jitter(bench::JitterOptions {
                 config: cfg,
                 duration,
@@ -570,13 +802,38 @@ fn real_main(command: Command) -> Result<()> {
             if iterations == 0 {
                 anyhow::bail!("--iterations must be >= 1");
             }
-            prepare_bench_out(&out, "bench ipc", append)?;
+            let out = prepare_bench_out(out, "bench ipc", append)?;
             bench_ipc::run(
                 iterations,
                 &cpu_dma_latency,
                 iceoryx2_bench_dir.as_deref(),
                 out,
             )
+            .map(|_| ())
+        }
+        Command::Bench {
+            which:
+                BenchKind::Controllers {
+                    config,
+                    duration,
+                    rounds,
+                    controllers,
+                    out,
+                    append,
+                },
+        } => {
+            let cfg = load_config(config)?;
+            if rounds == 0 {
+                anyhow::bail!("--rounds must be >= 1");
+            }
+            let out = prepare_bench_out(out, "bench controllers", append)?;
+            bench_controllers::controllers(bench_controllers::ControllersOptions {
+                config: cfg,
+                duration,
+                rounds,
+                contenders: controllers,
+                out,
+            })
             .map(|_| ())
         }
         Command::Bench {
@@ -601,8 +858,11 @@ fn real_main(command: Command) -> Result<()> {
             create_user: !no_user,
         }),
         Command::Status {
-            list: true, json, ..
-        } => deploy::list(json),
+            list: true,
+            json,
+            ipc_root,
+            ..
+        } => deploy::list(json, ipc_root.as_deref()),
         Command::Status {
             instance,
             json,
@@ -610,11 +870,13 @@ fn real_main(command: Command) -> Result<()> {
             watch,
             interval,
             list: false,
+            ipc_root,
         } => deploy::status(
             &instance,
             json,
             std::time::Duration::from_secs_f64(timeout),
             watch.then(|| std::time::Duration::from_secs_f64(interval)),
+            ipc_root.as_deref(),
         ),
         Command::Interop { instance, config } => {
             let cfg = load_config(config)?;
@@ -624,7 +886,14 @@ fn real_main(command: Command) -> Result<()> {
             );
             Ok(())
         }
-        Command::Live { config, port, bind } => {
+        Command::Live {
+            config,
+            port,
+            bind,
+            token,
+            allow_origin,
+            max_clients,
+        } => {
             let duration = config.duration.map(std::time::Duration::from_secs_f64);
             // --duration is how long the view runs, not the loop's length.
             let cfg = ConfigArgs {
@@ -637,6 +906,9 @@ fn real_main(command: Command) -> Result<()> {
                 port,
                 bind,
                 duration,
+                token,
+                allow_origins: allow_origin,
+                max_clients,
             })
         }
         Command::Completions { shell } => {
@@ -655,8 +927,22 @@ fn real_main(command: Command) -> Result<()> {
         Command::Config {
             action: ConfigAction::Check { config },
         } => {
-            load_config(Some(config.clone()))?;
-            println!("{}: valid", config.display());
+            let cfg = load_config(Some(config.clone()))?;
+            // The file's rules hold anywhere; what depends on this machine is checked here
+            // (the run would say it only once started).
+            let machine = machine_warnings(&cfg);
+            for w in &machine {
+                eprintln!("warning: {w}");
+            }
+            if machine.is_empty() {
+                println!("{}: valid", config.display());
+            } else {
+                println!(
+                    "{}: valid, but {} warning(s) for this machine (above)",
+                    config.display(),
+                    machine.len()
+                );
+            }
             Ok(())
         }
         Command::Plant { .. } | Command::Controller { .. } | Command::Logger { .. } => {

@@ -45,6 +45,10 @@ pub struct RunReport {
     pub tracking: Option<RunSummary>,
     /// Why the log could not be read.
     pub log_error: Option<String>,
+    /// Step figures (reference = "step") or the closed-loop frequency response (reference =
+    /// "chirp") from the log; absent for other references.
+    #[serde(default, skip_serializing_if = "crate::response::Response::is_empty")]
+    pub response: crate::response::Response,
     /// Deadline misses and the safe state.
     pub deadlines: Deadlines,
     /// Samples refused at the trust boundaries.
@@ -72,6 +76,49 @@ pub struct RunReport {
     pub thresholds: Thresholds,
     /// Breached thresholds, each naming the limit and the measured value (empty: passed).
     pub breaches: Vec<String>,
+    /// The role the user's own process took (`run --controller external` → "controller",
+    /// `--plant external` → "plant"): that side's figures are derived from the log, and its
+    /// real-time settings, waits and allocations are not measured (`realtime.<role>` and
+    /// `loop_allocations.<role>` are then 0 and mean nothing).
+    #[serde(default)]
+    pub external: Option<String>,
+    /// How the run ended: planned, asked by `run`'s own SIGINT/SIGTERM, or cut short by
+    /// someone else (and by whom).
+    #[serde(default)]
+    pub end: RunEnd,
+}
+
+/// How a run ended (issue 24, item 4).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct RunEnd {
+    /// "planned" (all planned ticks), "interrupted" (SIGINT/SIGTERM to `run`), or
+    /// "truncated" (the loop ended before its planned ticks, not asked by `run`).
+    pub reason: String,
+    /// The termination signal the plant received and its sender (siginfo), if any.
+    pub plant_signal: Option<fuzzyloop_services::summary::EndedBy>,
+}
+
+impl RunEnd {
+    /// True when the loop ended early without `run` being asked to stop.
+    pub fn truncated(&self) -> bool {
+        self.reason == "truncated"
+    }
+    fn describe(&self, ticks: u64, planned: u64) -> String {
+        let by = self
+            .plant_signal
+            .as_ref()
+            .map(|e| format!(": the plant got {e}"))
+            .unwrap_or_default();
+        match self.reason.as_str() {
+            "planned" => format!("planned ({ticks} ticks)"),
+            "interrupted" => {
+                format!("interrupted by a signal to `run` after {ticks} of {planned} ticks")
+            }
+            _ => format!(
+                "TRUNCATED after {ticks} of {planned} planned ticks, not asked by `run`{by}"
+            ),
+        }
+    }
 }
 
 /// The executable.
@@ -201,7 +248,7 @@ pub struct Logged {
     pub states_published: u64,
     /// States published and in no segment: published − logged, exactly.
     pub states_lost: u64,
-    /// Command samples received.
+    /// Commands in the log (rows with a command), across every logger's segments.
     pub commands: u64,
     /// Command samples lost.
     pub commands_lost: u64,
@@ -238,6 +285,7 @@ pub struct RtInForce {
     /// Its wait strategy and what the spinning cost (filled by [`RtInForce::with_wait`]).
     pub wait: WaitSummary,
     /// CPU time / wall time of the process.
+    #[serde(with = "fuzzyloop_engine::nonfinite")]
     pub cpu_fraction: f64,
     /// Settings requested but not applied.
     pub warnings: Vec<String>,
@@ -290,10 +338,13 @@ pub struct Thresholds {
     pub max_safe_state_entries: Option<u64>,
     /// Largest tracking RMS error after 2 s [rad].
     pub max_rms: Option<f64>,
-    /// Largest controller response p99 [s].
+    /// Largest response latency p99 [s].
     pub max_response_p99: Option<f64>,
     /// Most samples (states + commands) the logger may lose.
     pub max_lost_samples: Option<u64>,
+    /// Most plant faults allowed (None: 0; plant faults are always checked).
+    #[serde(default)]
+    pub max_plant_faults: Option<u64>,
 }
 
 impl Thresholds {
@@ -316,9 +367,12 @@ pub struct Inputs<'a> {
     /// What the supervisor did about loggers that died (restarts), in order.
     pub logger_events: &'a [String],
     pub tracking: Result<RunSummary, String>,
+    pub response: crate::response::Response,
     pub log_files: Vec<PathBuf>,
     pub plots: Option<Result<Vec<PathBuf>, String>>,
     pub thresholds: Thresholds,
+    /// The role the user's own process took ("controller" | "plant"), if any.
+    pub external: Option<&'static str>,
 }
 
 /// sha256 of a text, hex.
@@ -368,6 +422,7 @@ impl RunReport {
             planned_ticks: p.planned_ticks,
             tracking,
             log_error,
+            response: i.response,
             deadlines: Deadlines {
                 misses: p.deadline_misses,
                 max_consecutive: p.max_consecutive_misses,
@@ -401,7 +456,7 @@ impl RunReport {
                 states: l.rows,
                 states_published: p.states_published,
                 states_lost: l.states_lost,
-                commands: l.commands_received,
+                commands: l.commands_logged,
                 commands_lost: l.commands_lost,
                 rows: l.rows,
                 loggers,
@@ -432,6 +487,18 @@ impl RunReport {
             plot_error,
             thresholds: i.thresholds,
             breaches: Vec::new(),
+            external: i.external.map(str::to_string),
+            end: RunEnd {
+                reason: if p.ticks >= p.planned_ticks {
+                    "planned"
+                } else if i.interrupted {
+                    "interrupted"
+                } else {
+                    "truncated"
+                }
+                .into(),
+                plant_signal: p.ended_by.clone(),
+            },
         };
         r.breaches = r.check();
         r
@@ -474,16 +541,30 @@ impl RunReport {
             let p99 = r.p99 as f64 * 1e-9;
             if r.count == 0 {
                 out.push(format!(
-                    "--max-response-p99 {}: no controller response was measured",
+                    "--max-response-p99 {}: no response latency was measured",
                     fmt_seconds(max)
                 ));
             } else if p99 > max {
                 out.push(format!(
-                    "--max-response-p99 {}: controller response p99 {:.1} us",
+                    "--max-response-p99 {}: response latency p99 {:.1} us",
                     fmt_seconds(max),
                     r.p99 as f64 / 1e3
                 ));
             }
+        }
+        // Always checked: a model that could not advance is not a run that passed.
+        let max_faults = t.max_plant_faults.unwrap_or(0);
+        if self.limits.plant_faults > max_faults {
+            out.push(format!(
+                "--max-plant-faults {max_faults}: {} plant faults (periods the model could not advance; check the plant parameters)",
+                self.limits.plant_faults
+            ));
+        }
+        if t.any() && self.end.truncated() {
+            out.push(format!(
+                "planned ticks: {}",
+                self.end.describe(self.ticks, self.planned_ticks)
+            ));
         }
         if let Some(max) = t.max_lost_samples {
             let lost = self.logged.states_lost + self.logged.commands_lost;
@@ -541,6 +622,21 @@ impl RunReport {
             "ticks",
             format!("{} of {} planned", self.ticks, self.planned_ticks),
         );
+        let ext = self.external.as_deref();
+        if let Some(role) = ext {
+            line(
+                "external",
+                format!("the {role} was your process: its figures below come from the log (what its samples carry); its real-time settings, waits and allocations are not measured"),
+            );
+        }
+        let side = |role: &str, text: String| {
+            if ext == Some(role) {
+                crate::external::NOT_MEASURED.to_string()
+            } else {
+                text
+            }
+        };
+        line("ended", self.end.describe(self.ticks, self.planned_ticks));
         line(
             "tracking RMS error",
             match (&self.tracking, &self.log_error) {
@@ -557,6 +653,9 @@ impl RunReport {
                 (None, None) => "unknown".into(),
             },
         );
+        for (label, text) in self.response.lines(self.dof) {
+            line(&label, text);
+        }
         let d = &self.deadlines;
         line(
             "deadline misses",
@@ -598,7 +697,7 @@ impl RunReport {
             &self.latency_ns.controller_compute,
         );
         line(
-            "controller response",
+            "response latency",
             format!(
                 "p50 {} us  p99 {} us  p99.9 {} us  max {} us  (state published -> command at plant)",
                 us(r, r.p50),
@@ -645,7 +744,8 @@ impl RunReport {
             "loop allocations",
             format!(
                 "plant {}, controller {} (system allocator calls in the loop body)",
-                self.loop_allocations.plant, self.loop_allocations.controller
+                side("plant", self.loop_allocations.plant.to_string()),
+                side("controller", self.loop_allocations.controller.to_string())
             ),
         );
         let rt = |r: &RtInForce| {
@@ -679,24 +779,24 @@ impl RunReport {
             "real-time",
             format!(
                 "plant {}, controller {}",
-                rt(&self.realtime.plant),
-                rt(&self.realtime.controller)
+                side("plant", rt(&self.realtime.plant)),
+                side("controller", rt(&self.realtime.controller))
             ),
         );
         line(
             "waits",
             format!(
                 "plant {}; controller {}",
-                waits(&self.realtime.plant),
-                waits(&self.realtime.controller)
+                side("plant", waits(&self.realtime.plant)),
+                side("controller", waits(&self.realtime.controller))
             ),
         );
         line(
             "cpu_dma_latency",
             format!(
                 "plant {}, controller {}",
-                qos(&self.realtime.plant),
-                qos(&self.realtime.controller)
+                side("plant", qos(&self.realtime.plant)),
+                side("controller", qos(&self.realtime.controller))
             ),
         );
         for (role, r) in [
@@ -731,7 +831,7 @@ impl RunReport {
             line("plot", format!("none: {e}"));
         }
         line("report", format!("{}/report.json", self.run_dir));
-        if self.thresholds.any() {
+        if self.thresholds.any() || !self.breaches.is_empty() {
             if self.breaches.is_empty() {
                 line("thresholds", "passed".into());
             } else {

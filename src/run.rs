@@ -4,7 +4,7 @@
 use crate::plot::PlotTitle;
 use crate::report::{Inputs, RunReport};
 use anyhow::{bail, Context, Result};
-use fuzzyloop_config::{Config, LawKind, ValidConfig};
+use fuzzyloop_config::{LawKind, ValidConfig};
 use fuzzyloop_engine::{log_segments, read_run_log, with_dof, DofVisitor, RunSummary};
 use fuzzyloop_ipc::{Instance, Role};
 use fuzzyloop_services::common::ExitStatusError;
@@ -13,6 +13,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
+
+pub use crate::external::External;
 
 /// Options of one supervised run.
 pub struct RunOptions {
@@ -27,6 +29,11 @@ pub struct RunOptions {
     pub json: bool,
     /// Pass/fail limits (exit 3 when one is breached).
     pub thresholds: crate::report::Thresholds,
+    /// The role the user's own process takes (`--controller external`, `--plant external`):
+    /// `run` does not start it and waits for it on the instance's streams.
+    pub external: Option<External>,
+    /// How long to wait for the external process [s].
+    pub peer_timeout: f64,
 }
 
 /// How often `run` restarts a logger that died while the loop ran.
@@ -182,6 +189,9 @@ pub struct LogAccount {
     pub rows: u64,
     /// States lost: published by the plant and in no segment (exact, across restarts).
     pub states_lost: u64,
+    /// Rows of all segments that hold a command: the commands logged, counted from the
+    /// segments like the states (a killed logger leaves no summary, but its rows).
+    pub commands_logged: u64,
     /// Commands received / lost (gaps) by the loggers that wrote a summary.
     pub commands_received: u64,
     pub commands_lost: u64,
@@ -201,11 +211,9 @@ impl LogAccount {
             bail!("{} has no log (log.csv)", run_dir.display());
         }
         for log in segments {
-            let text =
-                std::fs::read(&log).with_context(|| format!("cannot read {}", log.display()))?;
-            // Complete rows only: lines ended by a newline, after the header.
-            let rows = (text.iter().filter(|&&b| b == b'\n').count() as u64).saturating_sub(1);
+            let (rows, with_command) = count_rows(&log)?;
             a.rows += rows;
+            a.commands_logged += with_command;
             // Each logger's summary is named after its first segment.
             let sp = run_dir.join(format!(
                 "{}.json",
@@ -231,7 +239,64 @@ impl LogAccount {
     }
 }
 
+/// Complete data rows of a log segment and how many of them hold a command (a row without
+/// one has empty controller columns: its third field, `q_d`, is empty). Streamed, through
+/// `safe_file` (no symlink, a regular file, read to its size at open).
+fn count_rows(log: &Path) -> Result<(u64, u64)> {
+    use std::io::BufRead;
+    let f = fuzzyloop_engine::safe_file::open_bounded(log)
+        .with_context(|| format!("cannot read {}", log.display()))?;
+    let mut r = std::io::BufReader::new(f);
+    let mut line = Vec::new();
+    let (mut lines, mut with_command) = (0u64, 0u64);
+    loop {
+        line.clear();
+        let n = r
+            .read_until(b'\n', &mut line)
+            .with_context(|| format!("cannot read {}", log.display()))?;
+        // Complete rows only: lines ended by a newline.
+        if n == 0 || line.last() != Some(&b'\n') {
+            break;
+        }
+        lines += 1;
+        if lines > 1
+            && line
+                .split(|&b| b == b',')
+                .nth(2)
+                .is_some_and(|f| !f.is_empty())
+        {
+            with_command += 1;
+        }
+    }
+    Ok((lines.saturating_sub(1), with_command))
+}
+
 impl Summaries {
+    /// The summaries of a run whose `external` side is the user's process: that side's is
+    /// derived from the log (crate::external), the others are read.
+    pub fn read_with(
+        run_dir: &Path,
+        cfg: &ValidConfig,
+        external: Option<External>,
+    ) -> Result<Self> {
+        use crate::external::{derive, Derived};
+        let Some(ext) = external else {
+            return Self::read(run_dir);
+        };
+        let derived = derive(run_dir, cfg, ext)
+            .with_context(|| format!("cannot read the log of the external {}", ext.role()))?;
+        let (plant, controller) = match derived {
+            Derived::Plant(p) => (*p, summary::read(&run_dir.join("controller.json"))?),
+            Derived::Controller(c) => (summary::read(&run_dir.join("plant.json"))?, *c),
+        };
+        let logger = LogAccount::read(run_dir, plant.states_published)?;
+        Ok(Self {
+            plant,
+            controller,
+            logger,
+        })
+    }
+
     pub fn read(run_dir: &Path) -> Result<Self> {
         let plant: PlantSummary = summary::read(&run_dir.join("plant.json"))?;
         let logger = LogAccount::read(run_dir, plant.states_published)?;
@@ -282,22 +347,38 @@ fn interrupted(sig: i32, what: &str) -> ExitStatusError {
 /// and, if asked, the plots, for the n of the run.
 struct LogReport<'a> {
     run_dir: &'a Path,
+    cfg: &'a ValidConfig,
     law: LawKind,
     plots: bool,
     title: PlotTitle,
 }
 
-/// The log's summary, and the plots written (or why not).
-type LogFigures = (RunSummary, Option<Result<Vec<PathBuf>>>);
+/// The log's summary, its step / frequency-response figures, and the plots written (or why
+/// not).
+type LogFigures = (
+    RunSummary,
+    crate::response::Response,
+    Option<Result<Vec<PathBuf>>>,
+);
 
 impl DofVisitor for LogReport<'_> {
     type Output = Result<LogFigures>;
     fn visit<const N: usize>(self) -> Result<LogFigures> {
         let rows = read_run_log::<N>(self.run_dir)?;
+        let response = crate::response::Response::of(self.cfg, &rows)?;
         let plots = self.plots.then(|| {
-            crate::plot::write_run_plots(self.run_dir, "run", &rows, self.law, &self.title)
+            let mut p =
+                crate::plot::write_run_plots(self.run_dir, "run", &rows, self.law, &self.title)?;
+            let heading = format!(
+                "{}, instance {}, {}",
+                crate::plot::law_title(self.law),
+                self.title.instance,
+                self.title.started
+            );
+            p.extend(response.plot(self.run_dir, "run", &rows, &heading)?);
+            Ok(p)
         });
-        Ok((RunSummary::from_rows(&rows), plots))
+        Ok((RunSummary::from_rows(&rows), response, plots))
     }
 }
 
@@ -319,20 +400,21 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
         }
     }
     let exe = self_exe()?;
-    let stamp = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_millis())
-        .unwrap_or(0);
+    let stamp = crate::outdir::utc_stamp(std::time::SystemTime::now());
     let out = opts
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from(&cfg.logging.dir));
-    let run_dir = out.join(format!("{}-{stamp}", instance.name()));
-    std::fs::create_dir_all(&run_dir)
-        .with_context(|| format!("cannot create run directory {}", run_dir.display()))?;
+    // <out>/<instance>-<UTC time>/ (a suffix -2 should the second repeat), <out>/latest.
+    let run_dir = crate::outdir::new_in(&out, &format!("{}-{stamp}", instance.name()))
+        .context("cannot create the run directory")?;
     let cfg_path = run_dir.join("config.toml");
-    std::fs::write(&cfg_path, cfg.to_toml_string())
+    // The roles get the config by its sha256 and refuse any other content; the report is of
+    // this text, not of what the directory holds later (issue 24, item 9).
+    let config_toml = cfg.to_toml_string();
+    std::fs::write(&cfg_path, &config_toml)
         .with_context(|| format!("cannot write {}", cfg_path.display()))?;
+    let config_sha256 = fuzzyloop_services::common::sha256_hex(config_toml.as_bytes());
 
     // The signal number, so the exit status can say which (130 for SIGINT, 143 for SIGTERM).
     let term = std::sync::Arc::new(AtomicUsize::new(0));
@@ -345,23 +427,54 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
         cfg_path.display().to_string(),
         "--run-dir".into(),
         run_dir.display().to_string(),
+        "--config-sha256".into(),
+        config_sha256,
     ];
     if opts.require_rt {
         args.push("--require-rt".into());
     }
+    let external = opts.external;
+    // The process that ends the run: the plant, or with an external plant our controller
+    // (it exits after the plant's END_OF_RUN state).
+    let finisher = if external == Some(External::Plant) {
+        "controller"
+    } else {
+        "plant"
+    };
     let mut procs: Vec<Proc> = Vec::new();
     let mut logger_events: Vec<String> = Vec::new();
     let mut logger_given_up = false;
     let started = Instant::now();
     let result = (|| -> Result<()> {
         for role in ["logger", "controller", "plant"] {
-            let p = spawn(role, &exe, &args, &run_dir)?;
+            if external.is_some_and(|e| e.role() == role) {
+                continue;
+            }
+            let mut role_args = args.clone();
+            if role == "controller" && external == Some(External::Plant) {
+                role_args.push("--plant-timeout".into());
+                role_args.push(opts.peer_timeout.to_string());
+            }
+            let p = spawn(role, &exe, &role_args, &run_dir)?;
             procs.push(p);
             let last = procs.len() - 1;
             if role != "plant" {
                 wait_ready(&mut procs[last], &run_dir, Duration::from_secs(10), &term)?;
             }
         }
+        if let Some(e) = external {
+            let msg = format!(
+                "waiting up to {:.0} s for your {} on instance {:?} (docs/interop.md \"Writing a {}\")",
+                opts.peer_timeout,
+                e.role(),
+                instance.name(),
+                e.role()
+            );
+            if !opts.quiet {
+                eprintln!("{msg}");
+            }
+        }
+
         let planned = cfg.timing.duration;
         let bar = if opts.quiet {
             indicatif::ProgressBar::hidden()
@@ -393,9 +506,27 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
                         bar.finish_and_clear();
                         return Ok(());
                     }
-                    if p.role == "plant" && st.success() {
+                    if p.role == finisher && st.success() {
                         bar.finish_and_clear();
                         return Ok(());
+                    }
+                    if p.role == "logger" && st.success() && external == Some(External::Plant) {
+                        // The external plant ended: the logger drained its last states and
+                        // finished before our controller's grace period ran out.
+                        continue;
+                    }
+                    if let Some(e) = external.filter(|_| {
+                        st.code() == Some(fuzzyloop_services::common::EXIT_NO_PEER as i32)
+                    }) {
+                        bail!(
+                            "no external {} connected to instance {:?} within {:.0} s (--peer-timeout): start yours with --instance {} (docs/interop.md \"Writing a {}\"):\n{}",
+                            e.role(),
+                            instance.name(),
+                            opts.peer_timeout,
+                            instance.name(),
+                            e.role(),
+                            tail(&run_dir.join(format!("{}.log", p.role)), 5)
+                        );
                     }
                     if p.role == "logger" {
                         logger_died = Some((i, st));
@@ -478,7 +609,9 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
                     ));
                 }
             }
-            if started.elapsed().as_secs_f64() > planned + cfg.rt.connect_timeout + 30.0 {
+            if started.elapsed().as_secs_f64()
+                > planned + cfg.rt.connect_timeout.max(opts.peer_timeout) + 30.0
+            {
                 bail!(
                     "plant did not finish within {:.0} s of its planned {planned} s",
                     started.elapsed().as_secs_f64()
@@ -494,6 +627,7 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
         let report = report(
             &run_dir,
             cfg,
+            &config_toml,
             &opts,
             started_at,
             signal.is_some(),
@@ -521,6 +655,24 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
             }
             .into());
         }
+        if report.end.truncated() {
+            // No threshold set (with one, the truncation is a breach above): still a failure.
+            return Err(ExitStatusError {
+                code: 1,
+                message: format!(
+                    "the loop ended after {} of {} planned ticks without `run` being asked to stop{} (report above)",
+                    report.ticks,
+                    report.planned_ticks,
+                    report
+                        .end
+                        .plant_signal
+                        .as_ref()
+                        .map(|e| format!("; the plant got {e}"))
+                        .unwrap_or_default()
+                ),
+            }
+            .into());
+        }
     } else if let Some(sig) = signal {
         return Err(interrupted(sig, "(no report)").into());
     }
@@ -530,7 +682,8 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
 /// Build the report of a stopped run from its summaries and log, and write report.json.
 fn report(
     run_dir: &Path,
-    cfg: &Config,
+    cfg: &ValidConfig,
+    config_toml: &str,
     opts: &RunOptions,
     started: std::time::SystemTime,
     interrupted: bool,
@@ -540,7 +693,8 @@ fn report(
         plant,
         controller,
         logger,
-    } = Summaries::read(run_dir)?;
+    } = Summaries::read_with(run_dir, cfg, opts.external)?;
+    let external_law = opts.external == Some(External::Controller);
     let log_files = log_segments(run_dir).unwrap_or_default();
     // The log is read once, for its n, for the error and the plots; a log that cannot be read
     // is reported in the report, not as a failure of the run.
@@ -548,9 +702,11 @@ fn report(
         cfg.dof(),
         LogReport {
             run_dir,
+            cfg,
             law: cfg.controller.law,
             plots: opts.plots,
             title: PlotTitle {
+                law: external_law.then(|| "external controller".to_string()),
                 instance: cfg.ipc.instance.clone(),
                 started: humantime::format_rfc3339_seconds(started).to_string(),
             },
@@ -558,19 +714,19 @@ fn report(
     )
     .map_err(anyhow::Error::from)
     .and_then(|r| r);
-    let (tracking, plots) = match figures {
-        Ok((s, p)) => (Ok(s), p.map(|p| p.map_err(|e| format!("{e:#}")))),
-        Err(e) => (Err(format!("{e:#}")), None),
+    let (tracking, response, plots) = match figures {
+        Ok((s, r, p)) => (Ok(s), r, p.map(|p| p.map_err(|e| format!("{e:#}")))),
+        Err(e) => (Err(format!("{e:#}")), Default::default(), None),
     };
-    let config_toml = std::fs::read_to_string(run_dir.join("config.toml"))
-        .unwrap_or_else(|_| cfg.to_toml_string());
     let report = RunReport::build(Inputs {
         run_dir,
-        config_toml: &config_toml,
+        config_toml,
         law: match cfg.controller.law {
+            _ if external_law => "external",
             LawKind::Robust => "robust",
             LawKind::Baseline => "baseline",
         },
+        external: opts.external.map(External::role),
         started,
         interrupted,
         plant: &plant,
@@ -578,6 +734,7 @@ fn report(
         logger: &logger,
         logger_events,
         tracking,
+        response,
         log_files,
         plots,
         thresholds: opts.thresholds,

@@ -46,11 +46,18 @@ fn the_shipped_chain_config_has_six_joints_per_joint_rules_and_references() {
     let cfg = chain_config();
     assert_eq!(cfg.dof(), N);
     assert!(SUPPORTED_DOF.contains(&N));
-    assert_eq!(cfg.controller.robust.as_ref().expect("robust table").fls.structure, FlsStructure::PerJoint);
+    assert_eq!(
+        cfg.controller
+            .robust
+            .as_ref()
+            .expect("robust table")
+            .fls
+            .structure,
+        FlsStructure::PerJoint
+    );
     assert!(matches!(cfg.trajectory.frequency, JointValues::Each(ref f) if f.len() == N));
     assert!(matches!(cfg.trajectory.phase, JointValues::Each(ref p) if p.len() == N));
-    let g = chain_dynamics(&cfg)
-        .gravity_torque_bound();
+    let g = chain_dynamics(&cfg).gravity_torque_bound();
     for j in 0..N {
         assert!(cfg.plant.drive_limit[j] > g[j], "joint {j}: {g:?}");
     }
@@ -60,8 +67,18 @@ fn the_shipped_chain_config_has_six_joints_per_joint_rules_and_references() {
 #[test]
 fn robust_law_is_ten_times_better_than_baseline_on_each_of_six_joints() {
     let cfg = chain_config();
-    let baseline = simulate_loop::<N>(&cfg.clone().validated().unwrap(), LawKind::Baseline, &MissSchedule::none()).unwrap();
-    let robust = simulate_loop::<N>(&cfg.clone().validated().unwrap(), LawKind::Robust, &MissSchedule::none()).unwrap();
+    let baseline = simulate_loop::<N>(
+        &cfg.clone().validated().unwrap(),
+        LawKind::Baseline,
+        &MissSchedule::none(),
+    )
+    .unwrap();
+    let robust = simulate_loop::<N>(
+        &cfg.clone().validated().unwrap(),
+        LawKind::Robust,
+        &MissSchedule::none(),
+    )
+    .unwrap();
     let b = rms_per_joint(&baseline.rows);
     let r = rms_per_joint(&robust.rows);
     println!("RMS after 2 s per joint: baseline {b:?} rad, robust {r:?} rad");
@@ -82,8 +99,7 @@ fn robust_law_is_ten_times_better_than_baseline_on_each_of_six_joints() {
     let c = row.command.as_ref().unwrap();
     assert!((c.q_d[0] - c.q_d[1]).abs() > 1e-3, "{:?}", c.q_d);
     // Under the true chain's gain limit 2·m1/Ts (m1 = 0.01787 kg·m², 35.7 at 1 ms).
-    let m1 = chain_dynamics(&cfg)
-        .inertia_lower_bound();
+    let m1 = chain_dynamics(&cfg).inertia_lower_bound();
     assert!(robust.summary.max_effective_gain < 2.0 * m1 / cfg.timing.period);
     assert_eq!(robust.arbiter.misses, 0);
 }
@@ -105,7 +121,11 @@ fn three_process_chain_run_is_bit_identical_to_sim_until_a_counted_miss_and_repl
     assert_eq!(cfg.dof(), N);
     let log = read_log::<N>(&dir.join("log.csv")).expect("log.csv of a 6-DOF run");
     let plant: PlantSummary = summary::read(&dir.join("plant.json")).expect("plant.json");
-    assert_identical_until_first_miss::<N>(&cfg.clone().validated().unwrap(), &log, plant.rt.fifo_priority > 0);
+    assert_identical_until_first_miss::<N>(
+        &cfg.clone().validated().unwrap(),
+        &log,
+        plant.rt.fifo_priority > 0,
+    );
     // n = 6 samples and the per-joint FLS keep the loop bodies allocation-free.
     let ctrl: ControllerSummary =
         summary::read(&dir.join("controller.json")).expect("controller.json");

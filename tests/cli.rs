@@ -74,7 +74,10 @@ fn config_print_feeds_back_into_the_same_run() {
     let path = dir.path().join("printed.toml");
     std::fs::write(&path, &printed.stdout).unwrap();
     let parsed = fuzzyloop_config::Config::load(&path).unwrap().0;
-    assert_eq!(parsed, fuzzyloop_config::ValidConfig::default().into_inner());
+    assert_eq!(
+        parsed,
+        fuzzyloop_config::ValidConfig::default().into_inner()
+    );
     // Same run, same bytes.
     let a = dir.path().join("a");
     let b = dir.path().join("b");
@@ -259,6 +262,40 @@ fn a_bad_config_exits_2_like_the_processes_other_errors_1() {
             stderr(&out)
         );
     }
+    // The value error names the file and the line, as a parse error does.
+    let out = run(fl().args(["config", "check"]).arg(&bad), T);
+    assert!(
+        stderr(&out).contains(&format!(
+            "{} line 2: `controller.robust.delta1`",
+            bad.display()
+        )),
+        "{}",
+        stderr(&out)
+    );
+    // Comment lines count: the line is the one in the editor.
+    std::fs::write(
+        &bad,
+        "[controller.robust]\n# a comment\nbounds = \"known\"\nrho_w = -1.0\n",
+    )
+    .unwrap();
+    let out = run(fl().args(["config", "check"]).arg(&bad), T);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("line 4"), "{}", stderr(&out));
+    std::fs::write(&bad, "[controller.robust]\ndelta1 = 0.0\n").unwrap();
+    // config check knows this machine: a CPU beyond the online ones is valid but warned.
+    let many = dir.path().join("cpu.toml");
+    std::fs::write(&many, "[rt]\nplant_cpu = 4096\n").unwrap();
+    let out = run_ok(fl().args(["config", "check"]).arg(&many), T);
+    assert!(
+        String::from_utf8_lossy(&out.stdout).contains("valid, but 1 warning(s) for this machine"),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    assert!(
+        stderr(&out).contains("`rt.plant_cpu` = 4096: this machine has"),
+        "{}",
+        stderr(&out)
+    );
     // The plant says the same for the same file (one loader).
     let out = run(role_cmd("plant").arg("--config").arg(&bad), T);
     assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
@@ -303,7 +340,8 @@ fn run_dir_in(out: &Path) -> PathBuf {
         .unwrap()
         .flatten()
         .map(|e| e.path())
-        .filter(|p| p.is_dir())
+        // `latest` is a link to the same folder.
+        .filter(|p| p.is_dir() && !p.is_symlink())
         .collect();
     assert_eq!(dirs.len(), 1, "{dirs:?}");
     dirs[0].clone()
@@ -371,7 +409,7 @@ fn the_run_report_is_the_typed_summaries_and_the_log_and_status_reads_the_live_l
     );
     let text = String::from_utf8_lossy(&text.stdout);
     assert!(
-        text.contains("of 4000  deadline misses") && text.contains("response  p50 <= "),
+        text.contains("of 4000  deadline misses") && text.contains("response latency  p50 <= "),
         "{text}"
     );
 
@@ -442,7 +480,12 @@ fn the_run_report_is_the_typed_summaries_and_the_log_and_status_reads_the_live_l
             run_dir.join("log.csv").display()
         )
     );
-    for png in ["run_states.png", "run_error_friction.png", "run_bounds.png"] {
+    for png in [
+        "run_tracking.png",
+        "run_latency.png",
+        "run_states.png",
+        "run_friction.png",
+    ] {
         let p = run_dir.join(png);
         assert!(report.contains(&p.display().to_string()), "{report}");
         assert!(

@@ -22,6 +22,16 @@ fn shared_run() -> &'static Run {
     static RUN: OnceLock<Run> = OnceLock::new();
     RUN.get_or_init(|| {
         let scratch = Scratch::new("hil");
+        // A static is never dropped, so its Scratch would stay in /tmp: removed at exit.
+        static DIR: OnceLock<PathBuf> = OnceLock::new();
+        extern "C" fn remove_shared_run() {
+            if let Some(d) = DIR.get() {
+                let _ = std::fs::remove_dir_all(d);
+            }
+        }
+        let _ = DIR.set(scratch.path().to_path_buf());
+        // SAFETY: registers a plain function with no arguments, run once at exit.
+        unsafe { libc::atexit(remove_shared_run) };
         let inst = instance("hil");
         run_ok(
             &mut loop_run(&bin("fuzzyloop"), &inst, "5s", scratch.path()),
@@ -199,6 +209,9 @@ fn seeded_sensor_and_drive_effects_run_bit_identical_to_sim_until_a_miss() {
         assert_ne!(f & fuzzyloop_samples::STATE_FLAG_VELOCITY_NOT_SENT, 0);
     }
     assert_identical_until_first_miss::<1>(&cfg, &log, p.rt.fifo_priority > 0);
+    // With the drive's delay, slew and lag and the seeded noise, the whole log, misses
+    // included, is the replay of its schedule (`fuzzyloop replay`).
+    replay_hil_log::<1>(&cfg, &log);
     // The drive's torque is the command of two periods earlier, slewed and lagged: the
     // logged applied torque is not the command of the same period.
     let differs = log

@@ -8,7 +8,10 @@ use std::path::Path;
 
 /// 2·m1/Ts of the law the config builds.
 fn gain_limit<const N: usize>(cfg: &Config) -> f64 {
-    match ControllerCore::<N>::from_config(&cfg.clone().validated().expect("valid config")).unwrap().law() {
+    match ControllerCore::<N>::from_config(&cfg.clone().validated().expect("valid config"))
+        .unwrap()
+        .law()
+    {
         Law::Robust(l) => l.gain_limit(),
         Law::Baseline(_) => panic!("robust law expected"),
     }
@@ -25,12 +28,27 @@ fn without_model(mut cfg: Config) -> Config {
 fn motor_without_known_inertia_tracks_as_well_as_with_it() {
     // The motor's known part J q̈_r is small next to friction: measured (x86-64, release)
     // robust RMS after 2 s 2.545e-3 rad without it vs 2.543e-3 rad with it; the baseline
-    // −K s alone 1.341e-1 rad. m1 = plant.inertia = 0.0023 (absent key), limit 4.6.
+    // −K s alone 1.341e-1 rad. m1 = plant.motor.inertia = 0.0023 (absent key), limit 4.6.
     let nominal = Config::default();
     let none = without_model(Config::default());
-    let with = simulate_loop::<1>(&nominal.clone().validated().unwrap(), LawKind::Robust, &MissSchedule::none()).unwrap();
-    let without = simulate_loop::<1>(&none.clone().validated().unwrap(), LawKind::Robust, &MissSchedule::none()).unwrap();
-    let base = simulate_loop::<1>(&none.clone().validated().unwrap(), LawKind::Baseline, &MissSchedule::none()).unwrap();
+    let with = simulate_loop::<1>(
+        &nominal.clone().validated().unwrap(),
+        LawKind::Robust,
+        &MissSchedule::none(),
+    )
+    .unwrap();
+    let without = simulate_loop::<1>(
+        &none.clone().validated().unwrap(),
+        LawKind::Robust,
+        &MissSchedule::none(),
+    )
+    .unwrap();
+    let base = simulate_loop::<1>(
+        &none.clone().validated().unwrap(),
+        LawKind::Baseline,
+        &MissSchedule::none(),
+    )
+    .unwrap();
     let (w, wo, b) = (
         with.summary.rms_error_after_2s.unwrap(),
         without.summary.rms_error_after_2s.unwrap(),
@@ -59,8 +77,18 @@ fn arm_without_known_model_still_tracks_but_over_the_gain_limit() {
         std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/arm.toml"))
             .unwrap();
     let cfg = without_model(Config::from_toml_str(&text).unwrap());
-    let robust = simulate_loop::<2>(&cfg.clone().validated().unwrap(), LawKind::Robust, &MissSchedule::none()).unwrap();
-    let base = simulate_loop::<2>(&cfg.clone().validated().unwrap(), LawKind::Baseline, &MissSchedule::none()).unwrap();
+    let robust = simulate_loop::<2>(
+        &cfg.clone().validated().unwrap(),
+        LawKind::Robust,
+        &MissSchedule::none(),
+    )
+    .unwrap();
+    let base = simulate_loop::<2>(
+        &cfg.clone().validated().unwrap(),
+        LawKind::Baseline,
+        &MissSchedule::none(),
+    )
+    .unwrap();
     let rms = |rows: &[fuzzyloop_engine::LogRow<2>]| {
         let mut sq = [0.0; 2];
         let mut n = 0;

@@ -21,13 +21,30 @@ fn install_to(dir: &Path) -> PathBuf {
         Duration::from_secs(30),
     );
     assert!(out.status.success(), "{}", stderr(&out));
+    // Documentation= names the guide install-units put under --prefix, which exists.
+    let unit = std::fs::read_to_string(units.join("fuzzyloop-plant@.service")).unwrap();
+    let doc = unit
+        .lines()
+        .find_map(|l| l.strip_prefix("Documentation=file://"))
+        .expect("Documentation= line");
+    assert_eq!(
+        Path::new(doc),
+        dir.join("prefix/share/doc/fuzzyloop/deploy.md")
+    );
+    assert!(
+        std::fs::read_to_string(doc).unwrap().contains("systemd"),
+        "{doc}"
+    );
+    // A folder systemd does not read: the next step says so instead of `systemctl start`.
+    let said = String::from_utf8_lossy(&out.stdout);
+    assert!(said.contains("systemd does not read"), "{said}");
     units
 }
 
 #[test]
 fn units_pass_systemd_analyze_verify() {
     if !have("systemd-analyze") {
-        eprintln!("skipped: systemd-analyze not installed (apt-get install systemd)");
+        skip("systemd-analyze not installed (apt-get install systemd)");
         return;
     }
     let dir = Scratch::new("verify");
@@ -129,13 +146,15 @@ fn target_runs_supervises_and_stops_under_real_systemd() {
         || !have("unshare")
         || !have("nsenter")
     {
-        eprintln!("skipped: needs root, /lib/systemd/systemd, unshare and nsenter to boot a systemd in namespaces");
+        skip(
+            "needs root, /lib/systemd/systemd, unshare and nsenter to boot a systemd in namespaces",
+        );
         return;
     }
     if !Path::new("/sys/fs/cgroup/unified").is_dir()
         && !Path::new("/sys/fs/cgroup/cgroup.controllers").exists()
     {
-        eprintln!("skipped: no cgroup v2 hierarchy to give the guest systemd");
+        skip("no cgroup v2 hierarchy to give the guest systemd");
         return;
     }
     let x = Scratch::new("systemd");

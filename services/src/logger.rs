@@ -125,10 +125,8 @@ fn write_row<const N: usize>(
 /// of complete data rows. For the supervisor, after the logger's death. Its MCAP, if there
 /// is one, is cut back to its last whole record (`crate::mcap_log::repair_mcap`).
 pub fn repair_log(path: &std::path::Path) -> std::io::Result<u64> {
-    let f = std::fs::OpenOptions::new()
-        .read(true)
-        .write(true)
-        .open(path)?;
+    // Not through a symlink (the repair truncates: never a link's target), regular only.
+    let (f, _) = fuzzyloop_engine::safe_file::open_regular(path, true)?;
     let mcap = crate::mcap_log::mcap_path(path);
     if mcap.exists() {
         crate::mcap_log::repair_mcap(&mcap)?;
@@ -246,6 +244,11 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
                 refused_commands += 1;
                 continue;
             }
+            // No NaN into the log from a peer (an external law's diagnostics become 0).
+            let Ok(c) = c.for_log() else {
+                refused_commands += 1;
+                continue;
+            };
             pending_cmds.insert(c.header.seq, c);
             got = true;
         }

@@ -98,11 +98,15 @@ fn wait_for_controller<const N: usize>(
             bail!("terminated while waiting for the controller");
         }
         if wait_start.elapsed().as_secs_f64() > cfg.rt.connect_timeout {
-            bail!(
-                "no controller connected to instance {:?} within {} s (rt.connect_timeout); start fuzzyloop-controller with the same --instance",
-                instance.name(),
-                cfg.rt.connect_timeout
-            );
+            return Err(service::ExitStatusError {
+                code: service::EXIT_NO_PEER,
+                message: format!(
+                    "no controller connected to instance {:?} within {} s (rt.connect_timeout); start fuzzyloop-controller, or your own controller (docs/interop.md \"Writing a controller\"), with the same --instance",
+                    instance.name(),
+                    cfg.rt.connect_timeout
+                ),
+            }
+            .into());
         }
         std::thread::sleep(Duration::from_millis(5));
     }
@@ -120,6 +124,9 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
     let rt = service::apply_rt_logged(cfg.rt.plant_priority, cfg.rt.plant_cpu, &cfg.rt)?;
     tracing::info!("plant of instance {:?}: {}", instance.name(), rt.describe());
     wait_for_controller(&ports, &instance, cfg, &term)?;
+    // A controller that came after our ports (an external one) is connected here, not by the
+    // first send inside the loop.
+    ports.connect_peers();
     let notify = service::SdNotify::from_env();
     service::mark_ready(&run_dir, "plant", &notify)?;
     let mut sd_watchdog = service::WatchdogFeeder::new(&notify);
@@ -137,6 +144,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
     let mut last_wake = 0u64;
     let (mut spin_total, mut spin_hits, mut spin_fallbacks) = (0u64, 0u64, 0u64);
     let (mut overrun_periods, mut overrun_max, mut overrun_max_k) = (0u64, 0u64, 0u64);
+    let mut wakeup_flood_periods = 0u64;
     let wait = plant.wait_strategy();
     let cpu_start = service::process_cpu_seconds();
     let mut link = IpcLink { ports: &ports };
@@ -174,6 +182,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
                 }
             }
             compute.record(r.t_publish.saturating_sub(r.t_wake) as i64);
+            wakeup_flood_periods += r.wakeups_bounded as u64;
             spin_total += r.spin_ns;
             if r.spin_hit {
                 spin_hits += 1;
@@ -223,6 +232,8 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
         ticks,
         planned_ticks: periods,
         terminated_early: ticks < periods,
+        ended_by: service::termination_origin(),
+        wakeup_flood_periods,
         states_published: ticks,
         deadline_misses: a.misses,
         max_consecutive_misses: a.max_consecutive_misses,

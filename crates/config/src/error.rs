@@ -31,6 +31,17 @@ pub enum ConfigError {
         /// The rule it breaks.
         rule: String,
     },
+    /// A value of a file breaks a rule: [`ConfigError::Invalid`] with the file and the line
+    /// of the key (none when the key is not in the file: its default breaks the rule).
+    #[error("invalid config {path}{}: {}", line.map(|l| format!(" line {l}")).unwrap_or_else(|| " (the key is not in the file: its default)".into()), invalid.to_string().trim_start_matches("invalid config: "))]
+    InFile {
+        /// The file.
+        path: String,
+        /// 1-based line of the key, table or array that holds the value.
+        line: Option<usize>,
+        /// The rule broken (an [`ConfigError::Invalid`]).
+        invalid: Box<ConfigError>,
+    },
 }
 
 pub(crate) fn invalid(

@@ -20,10 +20,12 @@
 mod controller;
 mod duration;
 mod error;
-mod migrate;
+mod locate;
+pub mod migrate;
 mod plant;
 pub mod registry;
 mod runtime;
+mod toml_key;
 mod trajectory;
 
 pub use controller::{
@@ -117,7 +119,7 @@ impl Config {
         migrate::check_moved_keys(text, path)?;
         let mut cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
             path: path.map(str::to_string),
-            message: e.to_string(),
+            message: toml_key::message(text, &e),
         })?;
         cfg.fill_model_defaults();
         Ok(cfg)
@@ -294,6 +296,20 @@ impl Config {
                 t.duration,
                 "must be at least one period",
             ));
+        }
+        // A reference above the Nyquist frequency 1/(2·Ts) is aliased: a sine sampled at its
+        // zeros looks like perfect tracking (issue 24, item 6). Warned above 1/(20·Ts).
+        for (j, &f) in self.trajectory.frequency.values().iter().enumerate() {
+            let nyquist = 0.5 / t.period;
+            if f.is_finite() && f > nyquist {
+                return Err(invalid(
+                    &self.trajectory.frequency.key("trajectory.frequency", j),
+                    f,
+                    format!(
+                        "must be at most the Nyquist frequency 1/(2*timing.period) = {nyquist} Hz: above it the sampled reference is aliased (a sine sampled at its zeros looks perfectly tracked)"
+                    ),
+                ));
+            }
         }
 
         self.plant.check_model()?;
@@ -477,6 +493,21 @@ impl Config {
 
     fn warnings(&self) -> Vec<ConfigWarning> {
         let mut w = Vec::new();
+        let tenth_nyquist = 0.05 / self.timing.period;
+        if let Some(f) = self
+            .trajectory
+            .frequency
+            .values()
+            .into_iter()
+            .find(|&f| f > tenth_nyquist)
+        {
+            w.push(ConfigWarning {
+                key: "trajectory.frequency".into(),
+                message: format!(
+                    "{f} Hz is above 1/(20*timing.period) = {tenth_nyquist} Hz: fewer than 20 samples per cycle; the tracking figures describe a coarsely sampled reference"
+                ),
+            });
+        }
         let c = &self.controller;
         {
             struct Warn<'a>(&'a Config, usize, f64);
@@ -488,8 +519,12 @@ impl Config {
             }
             let m1 = self.known_inertia_lower_bound();
             for lw in c.visit_law(c.law, Warn(self, self.dof(), m1)) {
+                let table = format!("controller.{}", c.law.name());
+                let keys: Vec<String> = (lw.keys.iter().map(|k| format!("{table}.{k}")))
+                    .chain(lw.run_keys.iter().map(|k| k.to_string()))
+                    .collect();
                 w.push(ConfigWarning {
-                    key: format!("controller.{}.{}", c.law.name(), lw.key),
+                    key: keys.join(", "),
                     message: lw.message,
                 });
             }
@@ -544,8 +579,25 @@ impl ValidConfig {
             path: p.clone(),
             source,
         })?;
-        let cfg = Config::parse_toml(&text, Some(&p))?;
-        let warnings = cfg.validate()?;
+        Self::from_file_text(&text, &p)
+    }
+
+    /// Parse and validate the text of the file `path` (already read); a value error names
+    /// the file and the line of its key ([`ConfigError::InFile`]). Returns the config and its
+    /// warnings.
+    pub fn from_file_text(
+        text: &str,
+        path: &str,
+    ) -> Result<(Self, Vec<ConfigWarning>), ConfigError> {
+        let cfg = Config::parse_toml(text, Some(path))?;
+        let warnings = cfg.validate().map_err(|e| match e {
+            ConfigError::Invalid { ref key, .. } => ConfigError::InFile {
+                line: locate::key_line(text, key),
+                path: path.to_string(),
+                invalid: Box::new(e),
+            },
+            e => e,
+        })?;
         Ok((Self(cfg), warnings))
     }
 

@@ -43,6 +43,27 @@ const MOVED: &[(&str, &str)] = &[
     ("controller.fls", "controller.robust.fls"),
 ];
 
+/// The moved key that `key` (dotted, as `--set` takes it) is or lies under, and its new place:
+/// `controller.fls.centres` is under `controller.fls`.
+pub fn moved_key(key: &str) -> Option<(&'static str, &'static str)> {
+    MOVED
+        .iter()
+        .find(|(old, _)| {
+            key == *old
+                || key
+                    .strip_prefix(old)
+                    .is_some_and(|rest| rest.starts_with('.'))
+        })
+        .copied()
+}
+
+/// What a moved key's refusal says.
+pub fn moved_message(old: &str, new: &str) -> String {
+    format!(
+        "`{old}` has moved to `{new}` (each plant model and each law has its own table: docs/config.md)"
+    )
+}
+
 /// Refuse a file with a moved key, naming where it went. Text that is not TOML is left to the
 /// parser's own error.
 pub(crate) fn check_moved_keys(text: &str, path: Option<&str>) -> Result<(), ConfigError> {
@@ -58,9 +79,7 @@ pub(crate) fn check_moved_keys(text: &str, path: Option<&str>) -> Result<(), Con
         if found {
             return Err(ConfigError::Parse {
                 path: path.map(str::to_string),
-                message: format!(
-                    "`{old}` has moved to `{new}` (each plant model and each law has its own table: docs/config.md)"
-                ),
+                message: moved_message(old, new),
             });
         }
     }

@@ -268,6 +268,9 @@ impl Default for LoggingConfig {
 /// The bounds of the keys that set time or work in the real-time path (one home; the values
 /// are generous for any real use and small enough that nothing can hang or overflow).
 pub mod bounds {
+    /// The robust law's adaptation gains and bound estimates, and its δ
+    /// (`controller.robust.gamma1` …, `controller.robust.delta1`, `delta2`): the law's own.
+    pub use fuzzyloop_control::robust_bounds::{ADAPTATION, DELTA};
     /// timing.period [s]: 10 µs (below, no OS tick of this class is kept) … 1 s.
     pub const PERIOD_S: (f64, f64) = (10e-6, 1.0);
     /// timing.duration [s]: up to a year (`--forever` for unbounded runs).

@@ -410,6 +410,8 @@ frequency = 0.2
 offset = [0.0]
 phase = 0.0
 step_time = 0.0
+chirp_end_frequency = 0.0
+chirp_duration = 0.0
 
 [rt]
 plant_priority = 80

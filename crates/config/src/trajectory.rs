@@ -17,6 +17,9 @@ pub enum ReferenceKind {
     Step,
     /// offset.
     Constant,
+    /// A logarithmic sweep from `frequency` to `chirp_end_frequency` over `chirp_duration`
+    /// (then offset): the excitation of the frequency-response estimate.
+    Chirp,
 }
 
 /// Desired trajectory (paper.md §5).
@@ -40,6 +43,11 @@ pub struct TrajectoryConfig {
     pub phase: JointValues,
     /// Step time [s].
     pub step_time: f64,
+    /// Chirp: the frequency reached at the end of the sweep [Hz] (≥ `frequency`, the
+    /// start); only `reference = "chirp"` uses it.
+    pub chirp_end_frequency: f64,
+    /// Chirp: the sweep time [s] (> 0; r = offset after it); only `reference = "chirp"`.
+    pub chirp_duration: f64,
 }
 
 impl Default for TrajectoryConfig {
@@ -91,6 +99,14 @@ impl Default for TrajectoryConfig {
                 DEFAULT_PHASE,
                 DEFAULT_STEP_TIME,
             ),
+            Reference::Chirp(c) => (
+                ReferenceKind::Chirp,
+                c.amplitude,
+                c.start_frequency,
+                c.offset,
+                c.phase,
+                DEFAULT_STEP_TIME,
+            ),
         };
         Self {
             a: poles.a,
@@ -101,6 +117,8 @@ impl Default for TrajectoryConfig {
             offset: vec![offset],
             phase: JointValues::All(phase),
             step_time,
+            chirp_end_frequency: 0.0,
+            chirp_duration: 0.0,
         }
     }
 }
@@ -130,6 +148,8 @@ impl TrajectoryConfig {
                 "amplitude" => format!("trajectory.amplitude[{j}]"),
                 "offset" | "value" => format!("trajectory.offset[{j}]"),
                 "time" => "trajectory.step_time".to_string(),
+                "end_frequency" => "trajectory.chirp_end_frequency".to_string(),
+                "duration" => "trajectory.chirp_duration".to_string(),
                 name @ ("frequency" | "phase") => {
                     let v = if name == "frequency" {
                         &self.frequency
@@ -154,6 +174,11 @@ impl TrajectoryConfig {
             ] {
                 probe.validate().map_err(|e| trajectory_error(e, &key(e)))?;
             }
+            if self.reference == ReferenceKind::Chirp {
+                self.chirp(j, &frequency, &phase)
+                    .validate()
+                    .map_err(|e| trajectory_error(e, &key(e)))?;
+            }
         }
         Ok(core::array::from_fn(|j| match self.reference {
             ReferenceKind::Sine => Reference::Sine {
@@ -175,7 +200,25 @@ impl TrajectoryConfig {
             ReferenceKind::Constant => Reference::Constant {
                 value: self.offset[j],
             },
+            ReferenceKind::Chirp => Reference::Chirp(self.chirp(j, &frequency, &phase)),
         }))
+    }
+
+    /// Joint j's chirp (start at `frequency`, end at `chirp_end_frequency`).
+    fn chirp<const N: usize>(
+        &self,
+        j: usize,
+        frequency: &[f64; N],
+        phase: &[f64; N],
+    ) -> fuzzyloop_trajectory::Chirp {
+        fuzzyloop_trajectory::Chirp {
+            amplitude: self.amplitude[j],
+            start_frequency: frequency[j],
+            end_frequency: self.chirp_end_frequency,
+            duration: self.chirp_duration,
+            offset: self.offset[j],
+            phase: phase[j],
+        }
     }
 }
 
@@ -191,6 +234,14 @@ pub enum JointValues {
 }
 
 impl JointValues {
+    /// The values as written (one, or one per joint), without a joint count.
+    pub fn values(&self) -> Vec<f64> {
+        match self {
+            Self::All(v) => vec![*v],
+            Self::Each(v) => v.clone(),
+        }
+    }
+
     /// The value of each of N joints; a list must have exactly N entries.
     pub fn per_joint<const N: usize>(&self, key: &str) -> Result<[f64; N], ConfigError> {
         match self {
@@ -203,7 +254,7 @@ impl JointValues {
     }
 
     /// The key naming joint j's value: `key` for a scalar, `key[j]` for a list.
-    fn key(&self, key: &str, j: usize) -> String {
+    pub(crate) fn key(&self, key: &str, j: usize) -> String {
         match self {
             Self::All(_) => key.to_string(),
             Self::Each(_) => format!("{key}[{j}]"),
@@ -219,6 +270,11 @@ fn trajectory_error(e: TrajectoryError, key: &str) -> ConfigError {
         }
         TrajectoryError::NotFinite { .. } => RULE_FINITE,
         TrajectoryError::NegativeFrequency { .. } => RULE_NON_NEGATIVE,
+        TrajectoryError::BadChirp { name, .. } => match name {
+            "end_frequency" => "must be finite and >= trajectory.frequency (the chirp's start)",
+            "duration" => "must be finite and > 0 (the chirp's sweep time)",
+            _ => "must be finite and > 0 (the chirp's start frequency)",
+        },
     };
     invalid(key, e.value(), rule)
 }

@@ -62,12 +62,15 @@ pub trait ControlLaw<const N: usize>: Copy + core::fmt::Debug + Send {
     }
 }
 
-/// A configuration warning of a law's table: the key (relative to `[controller.<NAME>]`) and
-/// what is suspicious.
+/// A configuration warning of a law's table: the keys it concerns (relative to
+/// `[controller.<NAME>]`, and any run-level ones) and what is suspicious.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LawWarning {
-    /// The key, relative to the law's table (`delta1`).
-    pub key: String,
+    /// The keys, relative to the law's table (`delta1`): every key that enters the suspicious
+    /// quantity, since any of them may be the one just changed.
+    pub keys: Vec<String>,
+    /// Keys outside the law's table that enter it too, full (`timing.period`).
+    pub run_keys: Vec<&'static str>,
     /// What to do about it.
     pub message: String,
 }

@@ -42,6 +42,7 @@ pub mod velocity;
 pub use baseline::{Baseline, BaselineParams};
 pub use family::{ControlLaw, LawContext, LawFamily, LawWarning};
 pub use law::*;
+pub use robust::bounds as robust_bounds;
 pub use robust::{
     BoundsKind, Fls, FlsConfig, FlsInput, FlsStructure, Robust, RobustLaw, RobustParams, MAX_RULES,
 };

@@ -16,6 +16,16 @@ use fuzzyloop_fls::{FlsError, FuzzyBasis, PerJointBasis, Rule};
 use fuzzyloop_params::ParamError;
 use nalgebra::{SMatrix, SVector};
 
+/// The bounds of the robust law's adaptation keys (issue 24: every key that sets work in the
+/// real-time path is bounded; `gamma1 = 1e300` was accepted and overflowed the estimates).
+pub mod bounds {
+    /// |gamma1|, gamma2, sigma1, sigma2, rho0, eps0, rho_w, eps_n: adaptation gains and bound
+    /// estimates of (4.21)-(4.22); larger ones overflow the estimates.
+    pub const ADAPTATION: f64 = 1e6;
+    /// delta1, delta2 of (4.19): rho^2/delta1 must stay a finite gain.
+    pub const DELTA: (f64, f64) = (1e-9, 1e9);
+}
+
 /// Most rules an FLS may have (the compile-time capacity of the controller).
 pub const MAX_RULES: usize = 16;
 
@@ -98,6 +108,43 @@ impl Default for RobustParams {
 }
 
 impl RobustParams {
+    /// The adaptation gains, bound estimates and δ within [`bounds`] (finite values of the
+    /// wrong sign are left to [`EstimatorParams::validate`]'s rules).
+    pub fn check_bounds(&self) -> Result<(), ParamError> {
+        for (key, v) in [
+            ("gamma1", self.gamma1),
+            ("gamma2", self.gamma2),
+            ("sigma1", self.sigma1),
+            ("sigma2", self.sigma2),
+            ("rho0", self.rho0),
+            ("eps0", self.eps0),
+            ("rho_w", self.rho_w),
+            ("eps_n", self.eps_n),
+        ] {
+            if v.is_finite() && libm::fabs(v) > bounds::ADAPTATION {
+                return Err(ParamError::new(
+                    key,
+                    v,
+                    format!("must be at most {:e}", bounds::ADAPTATION),
+                ));
+            }
+        }
+        for (key, v) in [("delta1", self.delta1), ("delta2", self.delta2)] {
+            if v.is_finite() && v > 0.0 && !(bounds::DELTA.0..=bounds::DELTA.1).contains(&v) {
+                return Err(ParamError::new(
+                    key,
+                    v,
+                    format!(
+                        "must be within [{:e}, {:e}]",
+                        bounds::DELTA.0,
+                        bounds::DELTA.1
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// γ, σ, δ, ρ̂(0), ε̂(0), checked by [`EstimatorParams::validate`].
     pub fn estimator_params(&self) -> Result<EstimatorParams, ParamError> {
         let p = EstimatorParams {
@@ -342,7 +389,7 @@ impl FlsConfig {
         for (j, row) in self.nominal_weights.iter().enumerate() {
             if row.len() != rules {
                 return Err(ParamError::new(
-                    &format!("fls.nominal_weights[{j}]"),
+                    format!("fls.nominal_weights[{j}]"),
                     row,
                     format!(
                         "needs one weight per rule: {rules} rules, {} given",
@@ -503,6 +550,7 @@ impl LawFamily for Robust {
         RobustLaw<N, K>;
 
     fn validate<const N: usize>(p: &RobustParams) -> Result<(), ParamError> {
+        p.check_bounds()?;
         gains_from::<N>(&p.lambda, &p.k)?;
         p.bound_estimation()?;
         p.fls.check::<N>()
@@ -538,8 +586,16 @@ impl LawFamily for Robust {
         let gain = kmax + rho * rho * xi_sq_max / p.delta1 + eps * eps / p.delta2;
         let limit = crate::discrete_gain_limit(m1, period);
         if gain > limit {
+            // Every key that enters the bound (any of them may be the one just changed).
+            let (rho_key, eps_key) = match p.bounds {
+                BoundsKind::Adaptive => ("rho0", "eps0"),
+                BoundsKind::Known => ("rho_w", "eps_n"),
+            };
             alloc::vec![LawWarning {
-                key: "delta1".into(),
+                keys: ["k", rho_key, eps_key, "delta1", "delta2"]
+                    .map(alloc::string::String::from)
+                    .to_vec(),
+                run_keys: alloc::vec!["timing.period"],
                 message: format!(
                     "initial loop gain near s = 0, K + rho^2*max|xi|^2/delta1 + eps^2/delta2 = {gain:.3}, exceeds the discrete-time limit 2*m1/Ts = {limit:.3}: \
                      the loop will chatter and the bound estimates grow; raise delta1/delta2, lower rho0/eps0 (or rho_w/eps_n) or shorten timing.period"

@@ -179,7 +179,9 @@ mod tests {
         let k = KnownPart::<1>::from_config(&cfg.clone().validated().unwrap()).unwrap();
         assert_eq!(
             k,
-            KnownPart::DcMotorLugre(fuzzyloop_control::KnownInertia::new(SVector::from([0.0023])))
+            KnownPart::DcMotorLugre(fuzzyloop_control::KnownInertia::new(SVector::from([
+                0.0023
+            ])))
         );
         // And the arm's config is refused for n = 1, naming both sizes.
         let e = KnownPart::<1>::from_config(&arm_config(None).validated().unwrap()).unwrap_err();

@@ -198,7 +198,10 @@ mod tests {
     #[test]
     fn from_config() {
         let mut cfg = fuzzyloop_config::Config::default();
-        assert_eq!(WaitStrategy::from_config(&cfg.clone().validated().unwrap()), WaitStrategy::EVENT);
+        assert_eq!(
+            WaitStrategy::from_config(&cfg.clone().validated().unwrap()),
+            WaitStrategy::EVENT
+        );
         cfg.rt.wait = WaitMode::Spin;
         assert_eq!(
             WaitStrategy::from_config(&cfg.clone().validated().unwrap()),

@@ -21,7 +21,12 @@ fn short() -> Config {
 }
 
 fn sim(cfg: &Config) -> LoopRun<1> {
-    simulate_loop::<1>(&cfg.clone().validated().expect("valid config"), cfg.controller.law, &MissSchedule::none()).unwrap()
+    simulate_loop::<1>(
+        &cfg.clone().validated().expect("valid config"),
+        cfg.controller.law,
+        &MissSchedule::none(),
+    )
+    .unwrap()
 }
 
 fn rms(run: &LoopRun<1>) -> f64 {
@@ -30,7 +35,8 @@ fn rms(run: &LoopRun<1>) -> f64 {
 
 /// Commands u_k = f(k) offered to a plant node for periods 0..n; the torques it applied.
 fn applied(cfg: &Config, n: u64, f: impl Fn(u64) -> f64) -> Vec<(f64, u32)> {
-    let mut p = PlantNode::<1>::from_config(&cfg.clone().validated().expect("valid config")).unwrap();
+    let mut p =
+        PlantNode::<1>::from_config(&cfg.clone().validated().expect("valid config")).unwrap();
     (0..n)
         .map(|k| {
             let mut c = CommandSample::<1>::zeroed(k);
@@ -290,7 +296,12 @@ fn the_arm_runs_with_per_joint_sensor_and_drive_effects() {
     cfg.plant.drive.delay_periods = 1;
     cfg.plant.drive.current_lag = 5e-4;
     cfg.validate().unwrap();
-    let run = simulate_loop::<2>(&cfg.clone().validated().unwrap(), LawKind::Robust, &MissSchedule::none()).unwrap();
+    let run = simulate_loop::<2>(
+        &cfg.clone().validated().unwrap(),
+        LawKind::Robust,
+        &MissSchedule::none(),
+    )
+    .unwrap();
     assert_eq!(run.controller.answered, 3000);
     let step = std::f64::consts::TAU / 4096.0;
     for r in &run.rows {

@@ -225,8 +225,12 @@ fn controller_catch_up_is_bounded_per_state() {
 
 #[test]
 fn a_lossless_loop_has_no_misses_and_reproduces_the_paper_run() {
-    let run =
-        simulate_loop::<1>(&fuzzyloop_config::ValidConfig::default(), LawKind::Robust, &MissSchedule::none()).unwrap();
+    let run = simulate_loop::<1>(
+        &fuzzyloop_config::ValidConfig::default(),
+        LawKind::Robust,
+        &MissSchedule::none(),
+    )
+    .unwrap();
     assert_eq!(run.rows.len(), 10_000);
     assert!(run.rows.iter().all(|r| r.command.is_some()));
     assert_eq!(run.arbiter.misses, 0);

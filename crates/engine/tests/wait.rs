@@ -10,7 +10,8 @@ fn run(wait: WaitMode, schedule: &MissSchedule) -> fuzzyloop_engine::LoopRun<1> 
     let mut cfg = Config::default();
     cfg.timing.duration = 2.0;
     cfg.rt.wait = wait;
-    simulate_loop::<1>(&cfg.clone().validated().unwrap(), LawKind::Robust, schedule).expect("paper config builds")
+    simulate_loop::<1>(&cfg.clone().validated().unwrap(), LawKind::Robust, schedule)
+        .expect("paper config builds")
 }
 
 #[test]

@@ -31,6 +31,7 @@ pub use arm::{
     NominalArm, TwoLinkArm,
 };
 pub use chain::{ChainConfig, ChainDynamics, ChainParams, NominalChain, SerialChain, CHAIN_DOF};
+pub use lugre::bounds;
 pub use lugre::{
     validate_drive_limit, DcMotorLuGre, LuGre, MotorParams, PlantError, DEFAULT_DRIVE_LIMIT,
 };

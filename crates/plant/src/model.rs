@@ -164,8 +164,19 @@ pub fn plant_param_error(
             let coulomb = key_of("coulomb", j);
             format!("must be >= plant.{coulomb} ({fc})")
         }
+        PlantError::OutOfRange { min, max, .. } => physical_rule(min, max),
     };
     ParamError::new(key, e.value(), rule)
+}
+
+/// The rule of a parameter outside its physical bounds ([`crate::bounds`]).
+fn physical_rule(min: f64, max: f64) -> alloc::string::String {
+    use alloc::format;
+    if min > 0.0 {
+        format!("must be within its physical bounds: |value| in [{min:e}, {max:e}]")
+    } else {
+        format!("must be within its physical bounds: |value| <= {max:e}")
+    }
 }
 
 /// x(0) as the interleaved state array [q…, q̇…, z…] of an N-joint model with S = 3N.
