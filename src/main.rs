@@ -193,7 +193,7 @@ enum Command {
         /// What-if: another law (a `controller.law` value: robust, baseline, ...).
         #[arg(long, value_name = "LAW")]
         controller: Option<String>,
-        /// What-if: set any config key (dotted path, TOML value), e.g. controller.gamma=2;
+        /// What-if: set any config key (dotted path, TOML value), e.g. controller.robust.gamma1=2;
         /// repeatable.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,

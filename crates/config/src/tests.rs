@@ -963,7 +963,12 @@ fn warns_when_initial_gain_is_over_the_limit() {
     r.delta2 = 0.01;
     let w = c.validate().unwrap();
     assert_eq!(w.len(), 1);
-    assert_eq!(w[0].key, "controller.robust.delta1");
+    // Every key that enters the bound (any of them may be the one just changed).
+    assert_eq!(
+        w[0].key,
+        "controller.robust.k, controller.robust.rho0, controller.robust.eps0, \
+         controller.robust.delta1, controller.robust.delta2, timing.period"
+    );
     assert!(
         w[0].message.contains("exceeds the discrete-time limit"),
         "{}",
@@ -1058,4 +1063,77 @@ fn motor_friction_rule_names_both_keys() {
             && e.contains("plant.motor.friction.coulomb (0.5)"),
         "{e}"
     );
+}
+
+#[test]
+fn main_hardening_checks_hold_in_the_per_law_tables() {
+    // Issue 24, item 6: the robust law's adaptation gains and δ are bounded, under their
+    // table's keys.
+    for (text, key) in [
+        (
+            "[controller.robust]\ngamma1 = 1e300\n",
+            "controller.robust.gamma1",
+        ),
+        ("[controller.robust]\neps_n = -2e6\n", "controller.robust.eps_n"),
+        (
+            "[controller.robust]\ndelta2 = 1e-12\n",
+            "controller.robust.delta2",
+        ),
+        // Aliased: above 1/(2 Ts) = 500 Hz.
+        ("[trajectory]\nfrequency = 501.0\n", "trajectory.frequency"),
+        // Physical bounds of the plant, under the model's table.
+        ("[plant.motor]\ninertia = 1e-30\n", "plant.motor.inertia"),
+        (
+            "[plant.motor.friction]\nsigma0 = 1e300\n",
+            "plant.motor.friction.sigma0",
+        ),
+        (
+            "[plant]\ninitial_velocity = [1e308]\n",
+            "plant.initial_velocity[0]",
+        ),
+    ] {
+        let e = err_of(text);
+        assert!(e.contains(&format!("`{key}`")), "{text}: {e}");
+    }
+    assert!(err_of("[plant.motor]\ninertia = 1e-30\n").contains("physical bounds"));
+    // Above 1/(20 Ts) but below Nyquist: a warning naming the key.
+    let (_, w) = ValidConfig::new(
+        Config::parse_toml("[trajectory]\nfrequency = 60.0\n", None).unwrap(),
+    )
+    .unwrap();
+    assert!(w.iter().any(|w| w.key == "trajectory.frequency"), "{w:?}");
+}
+
+#[test]
+fn a_file_value_error_names_the_file_and_line() {
+    let text = "# c\n[controller.robust]\n# a comment\ndelta1 = 0.0\n";
+    let e = ValidConfig::from_file_text(text, "f.toml").unwrap_err();
+    assert!(
+        matches!(e, ConfigError::InFile { line: Some(4), .. }),
+        "{e:?}"
+    );
+    assert!(
+        e.to_string()
+            .starts_with("invalid config f.toml line 4: `controller.robust.delta1`"),
+        "{e}"
+    );
+    // A type error names the dotted key.
+    let e = err_of("[rt]\ncontroller_cpu = nan\n");
+    assert!(e.contains("`rt.controller_cpu`"), "{e}");
+}
+
+#[test]
+fn chirp_keys_are_checked_by_name() {
+    let ok = "[timing]\nduration = 30.0\n[trajectory]\nreference = \"chirp\"\n\
+              frequency = 0.2\nchirp_end_frequency = 20.0\nchirp_duration = 30.0\n";
+    let c = Config::from_toml_str(ok).unwrap();
+    assert_eq!(c.trajectory.reference, ReferenceKind::Chirp);
+    let bad = ok.replace("chirp_end_frequency = 20.0", "chirp_end_frequency = 0.1");
+    assert!(
+        err_of(&bad).contains("trajectory.chirp_end_frequency"),
+        "{}",
+        err_of(&bad)
+    );
+    let bad = ok.replace("chirp_duration = 30.0", "chirp_duration = 0.0");
+    assert!(err_of(&bad).contains("trajectory.chirp_duration"));
 }
