@@ -17,8 +17,9 @@
 //! ```
 //! use fuzzyloop_config::{LawKind, ValidConfig};
 //! use fuzzyloop_engine::{simulate_loop, MissSchedule};
-//! let mut cfg = Config::default();
-//! cfg.timing.duration = 1.0;
+//! let (cfg, _warnings) = ValidConfig::default()
+//!     .modified(|c| c.timing.duration = 1.0)
+//!     .unwrap();
 //! let run = simulate_loop::<1>(&cfg, LawKind::Robust, &MissSchedule::none()).unwrap();
 //! assert_eq!(run.rows.len(), 1000);
 //! assert!(run.summary.max_abs_command <= 5.0);
