@@ -1074,7 +1074,10 @@ fn main_hardening_checks_hold_in_the_per_law_tables() {
             "[controller.robust]\ngamma1 = 1e300\n",
             "controller.robust.gamma1",
         ),
-        ("[controller.robust]\neps_n = -2e6\n", "controller.robust.eps_n"),
+        (
+            "[controller.robust]\neps_n = -2e6\n",
+            "controller.robust.eps_n",
+        ),
         (
             "[controller.robust]\ndelta2 = 1e-12\n",
             "controller.robust.delta2",
@@ -1097,10 +1100,9 @@ fn main_hardening_checks_hold_in_the_per_law_tables() {
     }
     assert!(err_of("[plant.motor]\ninertia = 1e-30\n").contains("physical bounds"));
     // Above 1/(20 Ts) but below Nyquist: a warning naming the key.
-    let (_, w) = ValidConfig::new(
-        Config::parse_toml("[trajectory]\nfrequency = 60.0\n", None).unwrap(),
-    )
-    .unwrap();
+    let (_, w) =
+        ValidConfig::new(Config::parse_toml("[trajectory]\nfrequency = 60.0\n", None).unwrap())
+            .unwrap();
     assert!(w.iter().any(|w| w.key == "trajectory.frequency"), "{w:?}");
 }
 
