@@ -2,8 +2,10 @@
 //! "Writing a plant"): `fuzzyloop run --controller external` / `--plant external` with the
 //! shipped example peers as real processes over iceoryx2, each run in a private domain.
 //!
-//! - the Rust (`examples/pd_controller.rs`, crate fuzzyloop-client) and Python
-//!   (`clients/python/examples/pd_controller.py`) PD controllers close the loop on the motor
+//! - the Rust (`examples/pd_controller.rs`, crate fuzzyloop-client), C
+//!   (`clients/c/examples/pd_controller.c`, built here with the machine's compiler against the
+//!   peer helper fuzzyloop-client-c) and Python (`clients/python/examples/pd_controller.py`)
+//!   PD controllers close the loop on the motor
 //!   for 3 s and reach the baseline's RMS error over the same window (the PD is (5.5)
 //!   rearranged: within 10 % of fuzzyloop's own baseline law simulated offline for the same
 //!   3 s; the paper's ≈ 0.13 rad is the 10 s figure);
@@ -67,6 +69,65 @@ fn rust_example() -> PathBuf {
     );
     assert!(path.exists(), "{} missing after the build", path.display());
     path
+}
+
+/// The C example (`clients/c/examples/pd_controller.c`), built with the machine's C compiler
+/// (`$CC`, else `cc`) against the peer helper's static library, which `cargo test` builds
+/// (the root package's dev-dependency on fuzzyloop-client-c), as clients/c/README.md says.
+fn c_example() -> PathBuf {
+    let exe = bin("fuzzyloop");
+    let release = exe.parent().expect("target dir");
+    // The library as a dependency lands in deps/ with a hash; a direct `cargo build -p
+    // fuzzyloop-client-c` puts it beside the binaries. The newest of them is this build's.
+    let mut libs: Vec<PathBuf> = std::fs::read_dir(release.join("deps"))
+        .into_iter()
+        .flatten()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with("libfuzzyloop_client_c-") && n.ends_with(".a"))
+        })
+        .collect();
+    libs.push(release.join("libfuzzyloop_client_c.a"));
+    let lib = libs
+        .into_iter()
+        .filter_map(|p| Some((p.metadata().ok()?.modified().ok()?, p)))
+        .max()
+        .map(|(_, p)| p)
+        .unwrap_or_else(|| {
+            panic!(
+                "no libfuzzyloop_client_c.a under {}: `cargo build --release -p fuzzyloop-client-c`",
+                release.display()
+            )
+        });
+    let dir = release.join("examples");
+    std::fs::create_dir_all(&dir).expect("examples dir");
+    let out = dir.join("pd_controller_c");
+    let c_dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("clients/c");
+    let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
+    let o = Command::new(&cc)
+        .args([
+            "-std=c11",
+            "-O2",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            "-D_GNU_SOURCE",
+            "-I",
+        ])
+        .arg(&c_dir)
+        .arg(c_dir.join("examples/pd_controller.c"))
+        .arg(&lib)
+        .args(["-lpthread", "-ldl", "-lm", "-lrt", "-lgcc_s", "-o"])
+        .arg(&out)
+        .output()
+        .unwrap_or_else(|e| {
+            panic!("the C example needs a C compiler `{cc}` ({e}): `apt-get install gcc`")
+        });
+    ok(&o, &format!("{cc} clients/c/examples/pd_controller.c"));
+    out
 }
 
 struct Bench {
@@ -206,6 +267,26 @@ fn closes_the_loop(tag: &str, program: &Path, python: bool) {
 #[test]
 fn rust_pd_controller_closes_the_loop() {
     closes_the_loop("ext-rust", &rust_example(), false);
+}
+
+#[test]
+fn c_pd_controller_closes_the_loop() {
+    closes_the_loop("ext-c", &c_example(), false);
+}
+
+/// The C helper's failures reach the C program as a code and a message that says what to do.
+#[test]
+fn the_c_example_without_a_plant_says_so_and_exits_1() {
+    let b = Bench::new("ext-c-none");
+    let o = b
+        .peer(&c_example(), false, &["--timeout", "1", "--no-rt"])
+        .wait(Duration::from_secs(30));
+    assert_eq!(o.status.code(), Some(1), "{}", common::stderr(&o));
+    let err = common::stderr(&o);
+    assert!(
+        err.contains("no plant published a state") && err.contains(&b.inst),
+        "{err}"
+    );
 }
 
 #[test]
@@ -397,9 +478,10 @@ fn a_run_whose_external_plant_never_comes_says_so() {
 /// controller in one invocation and reports each one's response and misses (a smoke run: the
 /// figures are for a quiet machine, docs/interop.md "Measuring an external controller").
 #[test]
-fn bench_controllers_runs_builtin_rust_and_python() {
+fn bench_controllers_runs_builtin_rust_c_and_python() {
     require_bindings();
     let ex = rust_example();
+    let cex = c_example();
     let b = Bench::new("ext-bench");
     let out = b.scratch.path().join("bench");
     let py = client_dir().join("examples/pd_controller.py");
@@ -408,6 +490,8 @@ fn bench_controllers_runs_builtin_rust_and_python() {
         .args(["--controller", "builtin"])
         .arg("--controller")
         .arg(format!("rust={}", ex.display()))
+        .arg("--controller")
+        .arg(format!("c={}", cex.display()))
         .arg("--controller")
         .arg(format!("python=python3 {}", py.display()))
         .arg("--out")
@@ -424,14 +508,14 @@ fn bench_controllers_runs_builtin_rust_and_python() {
     let v = read_json(&json);
     let cs = v["controllers"].as_array().expect("controllers");
     let labels: Vec<&str> = cs.iter().filter_map(|c| c["label"].as_str()).collect();
-    assert_eq!(labels, ["builtin", "rust", "python"]);
+    assert_eq!(labels, ["builtin", "rust", "c", "python"]);
     for c in cs {
         assert_eq!(c["rounds"][0]["ticks"], 1000, "{c}");
         assert!(c["response_p50_ns"].as_u64() > Some(0), "{c}");
     }
     let table = String::from_utf8_lossy(&o.stdout);
     assert!(
-        table.contains("| rust |") && table.contains("| python |"),
+        table.contains("| rust |") && table.contains("| c |") && table.contains("| python |"),
         "{table}"
     );
     eprintln!("{table}");

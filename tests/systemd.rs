@@ -443,11 +443,128 @@ fn target_runs_supervises_and_stops_under_real_systemd() {
         .filter(|l| !l.ends_with(".global_mgmt"))
         .collect();
     assert!(left.is_empty(), "shared memory left behind:\n{shm}");
+    external_controller_under_the_units(&g, x.path(), &journal);
     println!(
         "systemd: boot {:.2} s, start target {:.2} s, controller restart after SIGKILL {:.2} s (RestartSec=200ms)",
         boot_time.as_secs_f64(),
         start_time.as_secs_f64(),
         restart_time.as_secs_f64()
+    );
+}
+
+/// docs/interop.md "Writing a controller": an instance whose controller unit is disabled runs
+/// plant and logger; the user's controller (the Rust example, as the service user, in a
+/// transient unit) takes the controller's place, the loop runs on its commands (no safe state,
+/// the log's rho_hat is the external law's 0), and the plant's end of run at `systemctl stop`
+/// ends it with exit 0.
+fn external_controller_under_the_units(g: &Guest, xdir: &Path, journal: &dyn Fn(&Guest) -> String) {
+    // `cargo test` builds the examples beside the binaries.
+    let example = bin("fuzzyloop")
+        .parent()
+        .expect("target dir")
+        .join("examples/pd_controller");
+    assert!(
+        example.exists(),
+        "{} missing: `cargo build --release --example pd_controller`",
+        example.display()
+    );
+    std::fs::copy(&example, xdir.join("bin/pd_controller")).expect("copy the example");
+    let peer = "/usr/local/bin/fuzzyloop-pd-controller";
+    assert!(g
+        .exec(&[
+            "install",
+            "-m",
+            "755",
+            "/srv/fuzzyloop-test/bin/pd_controller",
+            peer
+        ])
+        .status
+        .success());
+    let ctl = "fuzzyloop-controller@fuzzyloop.service";
+    assert!(g
+        .exec(&["systemctl", "mask", "--runtime", ctl])
+        .status
+        .success());
+    let start = g.exec(&["timeout", "40", "systemctl", "start", "fuzzyloop.target"]);
+    assert!(
+        start.status.success(),
+        "start with the controller unit masked: {}\n{}",
+        stderr(&start),
+        journal(g)
+    );
+    assert_ne!(g.sh(&format!("systemctl is-active {ctl}")).trim(), "active");
+    // The user's controller, as the service user in the services' domain, in a transient unit
+    // that keeps its exit status.
+    let run = g.exec(&[
+        "systemd-run",
+        "--unit=fuzzyloop-ext-peer",
+        "--uid=fuzzyloop",
+        "--gid=fuzzyloop",
+        "-p",
+        "RemainAfterExit=yes",
+        "-p",
+        "Environment=FUZZYLOOP_IPC_ROOT=/run/fuzzyloop/ipc",
+        peer,
+        "--instance",
+        "fuzzyloop",
+        "--config",
+        "/etc/fuzzyloop/fuzzyloop.toml",
+        "--no-rt",
+        "--timeout",
+        "30",
+    ]);
+    assert!(run.status.success(), "systemd-run: {}", stderr(&run));
+    let peer_journal =
+        |g: &Guest| g.sh("journalctl --no-pager -n 40 -u fuzzyloop-ext-peer.service 2>&1");
+    // The loop runs on the peer's commands: ticks advance out of the safe state.
+    wait_until(
+        "the loop to run on the external controller",
+        Duration::from_secs(20),
+        || {
+            status(g).is_some_and(|s| {
+                s["safe_state"] == false && s["ticks"].as_u64().unwrap_or(0) > 1000
+            })
+        },
+    );
+    let t0 = status(g).expect("status");
+    std::thread::sleep(Duration::from_secs(1));
+    let t1 = status(g).expect("status");
+    assert!(
+        t1["ticks"].as_u64() > t0["ticks"].as_u64() && t1["safe_state"] == false,
+        "{t0} -> {t1}\n{}\n{}",
+        journal(g),
+        peer_journal(g)
+    );
+    // The external law's rows: rho_hat is 0 (the built-in robust law's estimate is not).
+    let rho = g.sh(
+        "f=/var/lib/fuzzyloop/fuzzyloop/log.csv; c=$(head -1 $f | tr , '\\n' | grep -nx rho_hat | cut -d: -f1); tail -n 200 $f | cut -d, -f$c",
+    );
+    let rho: Vec<f64> = rho
+        .split_whitespace()
+        .map(|v| v.parse().unwrap_or(f64::NAN))
+        .collect();
+    assert!(
+        rho.len() > 100 && rho.iter().all(|&v| v == 0.0),
+        "rho_hat of the last rows (external law: 0): {rho:?}"
+    );
+    let stop = g.exec(&["timeout", "40", "systemctl", "stop", "fuzzyloop.target"]);
+    assert!(stop.status.success(), "{}", stderr(&stop));
+    // The plant's END_OF_RUN state at stop ends the peer with exit 0.
+    wait_until("the peer to exit", Duration::from_secs(15), || {
+        g.sh("systemctl show -p SubState --value fuzzyloop-ext-peer.service")
+            .trim()
+            == "exited"
+    });
+    let code = g.sh("systemctl show -p ExecMainStatus --value fuzzyloop-ext-peer.service");
+    assert_eq!(code.trim(), "0", "peer exit status\n{}", peer_journal(g));
+    let pj = peer_journal(g);
+    assert!(
+        pj.contains("pd_controller: ") && pj.contains(" commands"),
+        "{pj}"
+    );
+    println!(
+        "systemd: external controller under the units (controller unit masked): {} ticks, exit 0",
+        t1["ticks"]
     );
 }
 
