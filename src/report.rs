@@ -214,6 +214,11 @@ pub struct Refused {
     pub logger_commands: u64,
     /// Non-finite states answered with u = 0.
     pub non_finite_states: u64,
+    /// Periods whose wake-ups the plant bounded: more than `MAX_WAKEUPS_PER_PERIOD` event
+    /// wake-ups without a valid command (a flood of notifications), after which it slept to
+    /// the deadline. Absent in reports of builds before the field (read as 0).
+    #[serde(default)]
+    pub wakeup_flood_periods: u64,
 }
 
 /// Drive and integrator limits.
@@ -441,6 +446,7 @@ impl RunReport {
                 controller_foreign: c.refused_foreign,
                 logger_commands: l.refused_commands,
                 non_finite_states: c.non_finite_states,
+                wakeup_flood_periods: p.wakeup_flood_periods,
             },
             limits: Limits {
                 drive_limited_periods: p.drive_limited_periods,
@@ -668,7 +674,7 @@ impl RunReport {
         line(
             "refused samples",
             format!(
-                "plant: {} commands (header {}, non-finite {}, not its controller {}), controller: {} states (header {}, stale {}, off-clock {}, catching up {}, not its plant {}), logger: {} commands; non-finite states answered with u = 0: {}",
+                "plant: {} commands (header {}, non-finite {}, not its controller {}), controller: {} states (header {}, stale {}, off-clock {}, catching up {}, not its plant {}), logger: {} commands; non-finite states answered with u = 0: {}; wake-up floods (slept to the deadline): {} periods",
                 f.plant_header + f.plant_non_finite + f.plant_foreign,
                 f.plant_header,
                 f.plant_non_finite,
@@ -680,7 +686,8 @@ impl RunReport {
                 f.controller_catching_up,
                 f.controller_foreign,
                 f.logger_commands,
-                f.non_finite_states
+                f.non_finite_states,
+                f.wakeup_flood_periods
             ),
         );
         let lim = &self.limits;

@@ -162,6 +162,85 @@ fn a_flood_of_wakeups_costs_a_bounded_number_of_waits_per_period() {
     );
 }
 
+/// The report counts the periods whose wake-ups the plant bounded: an external "controller"
+/// that floods the plant with refused (non-finite) commands, each publish a notification,
+/// makes most periods floods, and `report.json` / the printed report say how many.
+#[test]
+fn the_report_counts_the_periods_of_a_wakeup_flood() {
+    use fuzzyloop_samples::CommandSample;
+    let dir = Scratch::new("flood");
+    let inst = instance("flood");
+    let out = dir.path().join("runs");
+    // Not --quiet: the printed report is checked too.
+    let run = Guarded::spawn(
+        Command::new(exe())
+            .args([
+                "run",
+                "--no-plots",
+                "--duration",
+                "2s",
+                "--controller",
+                "external",
+            ])
+            .args(["--instance", &inst, "--out"])
+            .arg(&out),
+    );
+    let i = Instance::new(&inst).unwrap();
+    let started = Instant::now();
+    let want = ["state", "command"].map(|w| format!("fuzzyloop/{inst}/{w}"));
+    while !want.iter().all(|w| i.services().contains(w)) {
+        assert!(started.elapsed() < T, "the run made no services");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let node = i.node(Role::Controller).unwrap();
+    let ports = i
+        .controller_ports::<1>(&node, fuzzyloop_config::Config::default().ipc.logger_buffer)
+        .unwrap();
+    let mut c = CommandSample::<1>::zeroed(0);
+    c.command = [f64::NAN];
+    let mut sent = 0u64;
+    // Until the run is over (its plant gone) or 20 s: as fast as the publisher allows.
+    let mut seen_plant = false;
+    while started.elapsed() < Duration::from_secs(20) {
+        for _ in 0..1000 {
+            let _ = ports.publish_command(c);
+            sent += 1;
+        }
+        match i.running(Role::Plant) {
+            Some(_) => seen_plant = true,
+            None if seen_plant => break,
+            None => {}
+        }
+    }
+    drop(ports);
+    drop(node);
+    let o = run.wait(T);
+    let r = report_of(&out);
+    let floods = r["refused"]["wakeup_flood_periods"]
+        .as_u64()
+        .unwrap_or_else(|| panic!("no refused.wakeup_flood_periods in {r}"));
+    let ticks = r["ticks"].as_u64().unwrap_or(0);
+    eprintln!("{sent} refused commands sent; {floods} of {ticks} periods were floods");
+    assert!(ticks >= 1000, "{ticks} ticks: {}", stderr(&o));
+    // Each period the flood lasted is counted; it lasted the whole run but for its start.
+    assert!(
+        floods * 2 > ticks,
+        "{floods} flood periods of {ticks} ({sent} commands sent)"
+    );
+    assert!(
+        r["refused"]["plant_non_finite"].as_u64() > Some(0),
+        "{}",
+        r["refused"]
+    );
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains(&format!(
+            "wake-up floods (slept to the deadline): {floods} periods"
+        )),
+        "{text}"
+    );
+}
+
 // ---- item 2 -------------------------------------------------------------------------------
 
 /// A process that makes an iceoryx2 node named like the instance's plant blocks no run, and
