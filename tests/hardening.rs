@@ -549,11 +549,25 @@ fn start_live(inst: &str, port: u16, extra: &[&str]) -> Guarded {
             .args(["--port", &port.to_string()])
             .args(extra),
     );
+    // Ready when its accept thread serves: a request that is not an upgrade is closed by the
+    // view. A probe that only connected (as this did before) waits in the listen backlog while
+    // the view still opens its iceoryx2 ports, and is then taken as a client ahead of the
+    // test's own connections, holding one of --max-clients' slots for a moment: the
+    // client-limit test then saw its fourth idle connection refused and its fifth admitted.
     let start = Instant::now();
-    while TcpStream::connect(("127.0.0.1", port)).is_err() {
-        assert!(start.elapsed() < T, "live view not listening");
+    loop {
+        assert!(start.elapsed() < T, "live view not serving");
+        if let Ok(mut s) = TcpStream::connect(("127.0.0.1", port)) {
+            s.set_read_timeout(Some(T)).unwrap();
+            let _ = s.write_all(b"GET / HTTP/1.1\r\nHost: localhost\r\n\r\n");
+            if s.read_to_end(&mut Vec::new()).is_ok() {
+                break;
+            }
+        }
         std::thread::sleep(Duration::from_millis(20));
     }
+    // The probe's slot is given back just after the view closes it.
+    std::thread::sleep(Duration::from_millis(200));
     g
 }
 
@@ -575,7 +589,6 @@ fn the_live_view_refuses_foreign_origins() {
 /// Half-open connections are closed after the handshake timeout, connections beyond
 /// --max-clients get 503 at once, and the view serves again once they are gone.
 #[test]
-#[ignore = "flaky after the merge of 2026-12-17 (a fifth client was admitted with 101 in about 1 run of 3, run alone): the cause is not found; issue 24 stays open for it"]
 fn the_live_view_bounds_half_open_connections_and_clients() {
     let inst = instance("halfopen");
     let port = free_port();
