@@ -72,36 +72,32 @@ fn rust_example() -> PathBuf {
 }
 
 /// The C example (`clients/c/examples/pd_controller.c`), built with the machine's C compiler
-/// (`$CC`, else `cc`) against the peer helper's static library, which `cargo test` builds
-/// (the root package's dev-dependency on fuzzyloop-client-c), as clients/c/README.md says.
+/// (`$CC`, else `cc`) against the peer helper's static library, the way clients/c/README.md
+/// says: `cargo build --release -p fuzzyloop-client-c`, then `cc`. (A dependency's build
+/// makes only its rlib, so the static library is built here; the same build id as the loop's
+/// processes, which the peer's join checks.)
 fn c_example() -> PathBuf {
+    // Built once per test process: tests run in parallel, and a second `cc -o` over the
+    // binary while another test runs it fails with ETXTBSY.
+    static BUILT: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    BUILT.get_or_init(build_c_example).clone()
+}
+
+fn build_c_example() -> PathBuf {
     let exe = bin("fuzzyloop");
     let release = exe.parent().expect("target dir");
-    // The library as a dependency lands in deps/ with a hash; a direct `cargo build -p
-    // fuzzyloop-client-c` puts it beside the binaries. The newest of them is this build's.
-    let mut libs: Vec<PathBuf> = std::fs::read_dir(release.join("deps"))
-        .into_iter()
-        .flatten()
-        .flatten()
-        .map(|e| e.path())
-        .filter(|p| {
-            p.file_name()
-                .and_then(|n| n.to_str())
-                .is_some_and(|n| n.starts_with("libfuzzyloop_client_c-") && n.ends_with(".a"))
-        })
-        .collect();
-    libs.push(release.join("libfuzzyloop_client_c.a"));
-    let lib = libs
-        .into_iter()
-        .filter_map(|p| Some((p.metadata().ok()?.modified().ok()?, p)))
-        .max()
-        .map(|(_, p)| p)
-        .unwrap_or_else(|| {
-            panic!(
-                "no libfuzzyloop_client_c.a under {}: `cargo build --release -p fuzzyloop-client-c`",
-                release.display()
-            )
-        });
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let st = Command::new(cargo)
+        .args(["build", "--release", "-p", "fuzzyloop-client-c"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .status()
+        .expect("cargo build -p fuzzyloop-client-c");
+    assert!(
+        st.success(),
+        "cargo build --release -p fuzzyloop-client-c failed"
+    );
+    let lib = release.join("libfuzzyloop_client_c.a");
+    assert!(lib.exists(), "{} missing after the build", lib.display());
     let dir = release.join("examples");
     std::fs::create_dir_all(&dir).expect("examples dir");
     let out = dir.join("pd_controller_c");

@@ -535,9 +535,10 @@ fn external_controller_under_the_units(g: &Guest, xdir: &Path, journal: &dyn Fn(
         journal(g),
         peer_journal(g)
     );
-    // The external law's rows: rho_hat is 0 (the built-in robust law's estimate is not).
+    // The external law's rows: rho_hat is 0 (the built-in robust law's estimate is not), in
+    // this start's segment (a logger's start opens a new one).
     let rho = g.sh(
-        "f=/var/lib/fuzzyloop/fuzzyloop/log.csv; c=$(head -1 $f | tr , '\\n' | grep -nx rho_hat | cut -d: -f1); tail -n 200 $f | cut -d, -f$c",
+        "f=$(ls -t /var/lib/fuzzyloop/fuzzyloop/log*.csv | head -1); c=$(head -1 $f | tr , '\\n' | grep -nx rho_hat | cut -d: -f1); tail -n 200 $f | cut -d, -f$c",
     );
     let rho: Vec<f64> = rho
         .split_whitespace()
