@@ -162,6 +162,85 @@ fn a_flood_of_wakeups_costs_a_bounded_number_of_waits_per_period() {
     );
 }
 
+/// The report counts the periods whose wake-ups the plant bounded: an external "controller"
+/// that floods the plant with refused (non-finite) commands, each publish a notification,
+/// makes most periods floods, and `report.json` / the printed report say how many.
+#[test]
+fn the_report_counts_the_periods_of_a_wakeup_flood() {
+    use fuzzyloop_samples::CommandSample;
+    let dir = Scratch::new("flood");
+    let inst = instance("flood");
+    let out = dir.path().join("runs");
+    // Not --quiet: the printed report is checked too.
+    let run = Guarded::spawn(
+        Command::new(exe())
+            .args([
+                "run",
+                "--no-plots",
+                "--duration",
+                "2s",
+                "--controller",
+                "external",
+            ])
+            .args(["--instance", &inst, "--out"])
+            .arg(&out),
+    );
+    let i = Instance::new(&inst).unwrap();
+    let started = Instant::now();
+    let want = ["state", "command"].map(|w| format!("fuzzyloop/{inst}/{w}"));
+    while !want.iter().all(|w| i.services().contains(w)) {
+        assert!(started.elapsed() < T, "the run made no services");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let node = i.node(Role::Controller).unwrap();
+    let ports = i
+        .controller_ports::<1>(&node, fuzzyloop_config::Config::default().ipc.logger_buffer)
+        .unwrap();
+    let mut c = CommandSample::<1>::zeroed(0);
+    c.command = [f64::NAN];
+    let mut sent = 0u64;
+    // Until the run is over (its plant gone) or 20 s: as fast as the publisher allows.
+    let mut seen_plant = false;
+    while started.elapsed() < Duration::from_secs(20) {
+        for _ in 0..1000 {
+            let _ = ports.publish_command(c);
+            sent += 1;
+        }
+        match i.running(Role::Plant) {
+            Some(_) => seen_plant = true,
+            None if seen_plant => break,
+            None => {}
+        }
+    }
+    drop(ports);
+    drop(node);
+    let o = run.wait(T);
+    let r = report_of(&out);
+    let floods = r["refused"]["wakeup_flood_periods"]
+        .as_u64()
+        .unwrap_or_else(|| panic!("no refused.wakeup_flood_periods in {r}"));
+    let ticks = r["ticks"].as_u64().unwrap_or(0);
+    eprintln!("{sent} refused commands sent; {floods} of {ticks} periods were floods");
+    assert!(ticks >= 1000, "{ticks} ticks: {}", stderr(&o));
+    // Each period the flood lasted is counted; it lasted the whole run but for its start.
+    assert!(
+        floods * 2 > ticks,
+        "{floods} flood periods of {ticks} ({sent} commands sent)"
+    );
+    assert!(
+        r["refused"]["plant_non_finite"].as_u64() > Some(0),
+        "{}",
+        r["refused"]
+    );
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains(&format!(
+            "wake-up floods (slept to the deadline): {floods} periods"
+        )),
+        "{text}"
+    );
+}
+
 // ---- item 2 -------------------------------------------------------------------------------
 
 /// A process that makes an iceoryx2 node named like the instance's plant blocks no run, and
@@ -479,11 +558,25 @@ fn start_live(inst: &str, port: u16, extra: &[&str]) -> Guarded {
             .args(["--port", &port.to_string()])
             .args(extra),
     );
+    // Ready when its accept thread serves: a request that is not an upgrade is closed by the
+    // view. A probe that only connected (as this did before) waits in the listen backlog while
+    // the view still opens its iceoryx2 ports, and is then taken as a client ahead of the
+    // test's own connections, holding one of --max-clients' slots for a moment: the
+    // client-limit test then saw its fourth idle connection refused and its fifth admitted.
     let start = Instant::now();
-    while TcpStream::connect(("127.0.0.1", port)).is_err() {
-        assert!(start.elapsed() < T, "live view not listening");
+    loop {
+        assert!(start.elapsed() < T, "live view not serving");
+        if let Ok(mut s) = TcpStream::connect(("127.0.0.1", port)) {
+            s.set_read_timeout(Some(T)).unwrap();
+            let _ = s.write_all(b"GET / HTTP/1.1\r\nHost: localhost\r\n\r\n");
+            if s.read_to_end(&mut Vec::new()).is_ok() {
+                break;
+            }
+        }
         std::thread::sleep(Duration::from_millis(20));
     }
+    // The probe's slot is given back just after the view closes it.
+    std::thread::sleep(Duration::from_millis(200));
     g
 }
 
@@ -505,7 +598,6 @@ fn the_live_view_refuses_foreign_origins() {
 /// Half-open connections are closed after the handshake timeout, connections beyond
 /// --max-clients get 503 at once, and the view serves again once they are gone.
 #[test]
-#[ignore = "flaky after the merge of 2026-12-17 (a fifth client was admitted with 101 in about 1 run of 3, run alone): the cause is not found; issue 24 stays open for it"]
 fn the_live_view_bounds_half_open_connections_and_clients() {
     let inst = instance("halfopen");
     let port = free_port();
