@@ -15,8 +15,8 @@
 //! a return code and [`fuzzyloop_peer_last_error`].
 
 use fuzzyloop_client::{
-    apply_realtime, Client, ClientError, Command, Config, Controller, Options, Reference, State,
-    Stats,
+    apply_realtime, Client, ClientError, Command, Controller, Options, Reference, State, Stats,
+    ValidConfig,
 };
 use std::cell::RefCell;
 use std::ffi::{c_char, c_int, c_void, CStr, CString};
@@ -191,16 +191,16 @@ unsafe fn opt_str<'a>(p: *const c_char, what: &str) -> Result<Option<&'a str>, F
         .map_err(|_| Failure(FUZZYLOOP_PEER_ERR_ARGUMENT, format!("{what} is not UTF-8")))
 }
 
-fn load_config(path: Option<&str>) -> Result<Config, Failure> {
+fn load_config(path: Option<&str>) -> Result<ValidConfig, Failure> {
     match path {
-        None => Ok(Config::default()),
-        Some(p) => Config::load(Path::new(p))
+        None => Ok(ValidConfig::default()),
+        Some(p) => ValidConfig::load(Path::new(p))
             .map(|(c, _warnings)| c)
             .map_err(|e| Failure(FUZZYLOOP_PEER_ERR_CONFIG, format!("{p}: {e}"))),
     }
 }
 
-fn dof(requested: u32, cfg: &Config) -> Result<usize, Failure> {
+fn dof(requested: u32, cfg: &ValidConfig) -> Result<usize, Failure> {
     match if requested == 0 {
         cfg.dof()
     } else {
