@@ -439,13 +439,14 @@ fn the_run_report_is_the_typed_summaries_and_the_log_and_status_reads_the_live_l
     assert_eq!(
         report_line(&report, "refused samples"),
         format!(
-            "  refused samples       plant: 0 commands (header 0, non-finite 0, not its controller 0), controller: {} states (header {}, stale {}, off-clock {}, catching up {}, not its plant 0), logger: {} commands; non-finite states answered with u = 0: 0",
+            "  refused samples       plant: 0 commands (header 0, non-finite 0, not its controller 0), controller: {} states (header {}, stale {}, off-clock {}, catching up {}, not its plant 0), logger: {} commands; non-finite states answered with u = 0: 0; wake-up floods (slept to the deadline): {} periods",
             ctrl.refused_header + ctrl.refused_stale + ctrl.refused_off_clock + ctrl.catching_up,
             ctrl.refused_header,
             ctrl.refused_stale,
             ctrl.refused_off_clock,
             ctrl.catching_up,
-            logger.refused_commands
+            logger.refused_commands,
+            plant.wakeup_flood_periods
         )
     );
     assert_eq!(

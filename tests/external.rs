@@ -290,6 +290,50 @@ fn the_c_example_without_a_plant_says_so_and_exits_1() {
     );
 }
 
+/// `fuzzyloop logger` and `fuzzyloop plant` started by hand serve the user's controller as
+/// `run --controller external` does: the plant binds to it once, the loop runs its planned
+/// periods on its commands, and the peer and both roles exit 0 at the plant's end of run.
+#[test]
+fn hand_started_logger_and_plant_serve_an_external_controller() {
+    let b = Bench::new("ext-hand");
+    let rd = b.scratch.path().join("roles");
+    std::fs::create_dir_all(&rd).expect("run dir");
+    let cfg = b.scratch.path().join("hand.toml");
+    std::fs::write(&cfg, "[timing]\nduration = 3.0\n").expect("config");
+    let role = |r: &str| {
+        let mut c = common::role_cmd(r);
+        c.args(["--instance", &b.inst, "--config"])
+            .arg(&cfg)
+            .arg("--run-dir")
+            .arg(&rd)
+            .env("FUZZYLOOP_IPC_ROOT", &b.root);
+        Guarded::spawn(&mut c)
+    };
+    let logger = role("logger");
+    common::wait_for_file(&rd.join("logger.ready"), Duration::from_secs(60));
+    let plant = role("plant");
+    let cfg_arg = cfg.display().to_string();
+    let peer = b.peer(
+        &rust_example(),
+        false,
+        &["--timeout", "60", "--config", &cfg_arg],
+    );
+    let plant_out = plant.wait(Duration::from_secs(120));
+    let peer_out = peer.wait(Duration::from_secs(60));
+    let logger_out = logger.wait(Duration::from_secs(60));
+    ok(&plant_out, "fuzzyloop plant");
+    ok(&peer_out, "pd_controller");
+    ok(&logger_out, "fuzzyloop logger");
+    let p: fuzzyloop_services::summary::PlantSummary =
+        fuzzyloop_services::summary::read(&rd.join("plant.json")).expect("plant.json");
+    assert_eq!(p.ticks, 3000, "{p:?}");
+    assert_eq!(p.controller_binds, 1, "bound once, to the peer: {p:?}");
+    assert_eq!(p.refused_sender_commands, 0, "{p:?}");
+    // Misses only from the machine's load (the peer answers every state).
+    assert!(p.deadline_misses < 300, "{} misses", p.deadline_misses);
+    log_is_clean(&rd, true);
+}
+
 #[test]
 fn python_pd_controller_closes_the_loop() {
     require_bindings();

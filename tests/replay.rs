@@ -422,11 +422,27 @@ fn a_restarted_logger_is_reproduced_up_to_its_gap_and_matches_after_it() {
         )),
         "{text}"
     );
-    assert_eq!(o.status.code(), Some(4), "{text}");
-    // The run had no miss in the gap (a healthy loop), so the rest matches too.
+    // After the gap the rest matches, unless the plant missed deadlines inside the gap (a
+    // loaded machine): the log cannot say so, and the replay must say that it differs (exit 3)
+    // and why. The misses in the gap are the plant's count less the log's.
     let p: PlantSummary = summary::read(&dir.join("plant.json")).unwrap();
-    if p.deadline_misses == 0 {
+    let logged_misses: u64 = text
+        .split(" recorded misses")
+        .next()
+        .and_then(|t| t.rsplit(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no recorded misses count in {text}"));
+    if p.deadline_misses == logged_misses {
         assert!(text.contains("logged periods after it match too"), "{text}");
+        assert_eq!(o.status.code(), Some(4), "{text}");
+    } else {
+        assert!(
+            p.deadline_misses > logged_misses
+                && text.contains("(the log does not say what happened in the gap)"),
+            "plant misses {} vs {logged_misses} in the log: {text}",
+            p.deadline_misses
+        );
+        assert_eq!(o.status.code(), Some(3), "{text}");
     }
 }
 
