@@ -309,6 +309,9 @@ pub unsafe extern "C" fn fuzzyloop_peer_run_controller(
     })
 }
 
+// One per reference, in the Box of `FuzzyloopPeerReference`: the variants' size difference
+// costs nothing, and boxing each would add an indirection to every call of the callback.
+#[allow(clippy::large_enum_variant)]
 enum AnyReference {
     N1(Reference<1>),
     N2(Reference<2>),
