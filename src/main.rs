@@ -477,6 +477,18 @@ enum ConfigAction {
         /// Run configuration (TOML); built-in paper defaults when absent.
         #[arg(long)]
         config: Option<PathBuf>,
+        /// Write each table's and key's meaning, unit and bound above it as a TOML comment.
+        #[arg(long)]
+        explain: bool,
+    },
+    /// The key reference: every key with its type, default, unit, bound and the paper's
+    /// symbol and equation, from the parameter structs' doc comments (docs/config.md).
+    Keys {
+        /// Only the keys at or under this table or key (`controller.robust`, `plant.motor`).
+        prefix: Option<String>,
+        /// As the Markdown table of docs/config.md.
+        #[arg(long)]
+        markdown: bool,
     },
     /// Validate a configuration file and print its warnings.
     Check {
@@ -918,10 +930,44 @@ fn real_main(command: Command) -> Result<()> {
         }
         Command::Man { out } => man(out),
         Command::Config {
-            action: ConfigAction::Print { config },
+            action: ConfigAction::Print { config, explain },
         } => {
             let cfg = load_config(config)?;
-            print!("{}", cfg.to_toml_string());
+            let text = cfg.to_toml_string();
+            if explain {
+                print!("{}", fuzzyloop_config::reference::explain(&text));
+            } else {
+                print!("{text}");
+            }
+            Ok(())
+        }
+        Command::Config {
+            action: ConfigAction::Keys { prefix, markdown },
+        } => {
+            use fuzzyloop_config::reference;
+            let keys = reference::keys_under(prefix.as_deref().unwrap_or(""));
+            if keys.is_empty() {
+                // A usage error (exit 2), naming what exists.
+                let tables: Vec<String> = reference::keys()
+                    .into_iter()
+                    .filter(|k| k.is_table() && !k.key.contains('.'))
+                    .map(|k| k.key)
+                    .collect();
+                return Err(fuzzyloop_services::common::ExitStatusError {
+                    code: 2,
+                    message: format!(
+                        "no key is called or starts with `{}`; the tables are {}",
+                        prefix.unwrap_or_default(),
+                        tables.join(", ")
+                    ),
+                }
+                .into());
+            }
+            if markdown {
+                print!("{}", reference::markdown(&keys));
+            } else {
+                print!("{}", reference::text(&keys));
+            }
             Ok(())
         }
         Command::Config {

@@ -105,6 +105,89 @@ fn config_print_feeds_back_into_the_same_run() {
     );
 }
 
+/// `config keys` is the reference of every key (meaning, unit, default, bound); `config print
+/// --explain` is the same config with those as comments, and still the same config.
+#[test]
+fn config_keys_and_print_explain_document_every_key() {
+    let dir = Scratch::new("cfgkeys");
+    let all = run(Command::new(bin("fuzzyloop")).args(["config", "keys"]), T);
+    assert!(all.status.success(), "{}", stderr(&all));
+    let text = String::from_utf8_lossy(&all.stdout);
+    for (key, shown) in [
+        (
+            "controller.robust.rho_w",
+            "(number, default 0.5, 0 ..= 1e6)",
+        ),
+        (
+            "controller.robust.freeze_adaptation_on_miss",
+            "(boolean, default true)",
+        ),
+        (
+            "plant.motor.friction.sigma1",
+            "(number, default 0.6, 0 ..= 1e6)",
+        ),
+        (
+            "plant.arm.friction[].kind",
+            "(one of lugre | viscous_coulomb, default \"lugre\")",
+        ),
+    ] {
+        assert!(
+            text.contains(&format!("{key}  {shown}")),
+            "{key} {shown} not in:\n{text}"
+        );
+    }
+    // sigma1 is two things, and says which.
+    assert!(text.contains("Not the controller's σ1") && text.contains("Not the plant's LuGre σ1"));
+    // A prefix narrows it to whole segments; an unknown one is a usage error.
+    let robust = run(
+        Command::new(bin("fuzzyloop")).args(["config", "keys", "controller.robust"]),
+        T,
+    );
+    let r = String::from_utf8_lossy(&robust.stdout);
+    assert!(
+        r.contains("controller.robust.delta1") && !r.lines().any(|l| l.starts_with("plant.")),
+        "{r}"
+    );
+    let none = run(
+        Command::new(bin("fuzzyloop")).args(["config", "keys", "plant.motorx"]),
+        T,
+    );
+    assert_eq!(none.status.code(), Some(2));
+    assert!(stderr(&none)
+        .contains("no key is called or starts with `plant.motorx`; the tables are timing, plant"));
+
+    let explained = run(
+        Command::new(bin("fuzzyloop")).args([
+            "config",
+            "print",
+            "--explain",
+            "--config",
+            "configs/arm.toml",
+        ]),
+        T,
+    );
+    assert!(explained.status.success(), "{}", stderr(&explained));
+    let e = String::from_utf8_lossy(&explained.stdout);
+    assert!(
+        e.contains("# Link masses mᵢ [kg].\nmass = [6.5225, 2.0458]\n"),
+        "{e}"
+    );
+    assert_eq!(
+        e.matches("# One friction table per joint.").count(),
+        1,
+        "{e}"
+    );
+    let path = dir.path().join("explained.toml");
+    std::fs::write(&path, explained.stdout.as_slice()).unwrap();
+    assert_eq!(
+        fuzzyloop_config::Config::load(&path).unwrap().0,
+        fuzzyloop_config::Config::load(Path::new("configs/arm.toml"))
+            .unwrap()
+            .0,
+        "the explained config is the same config"
+    );
+}
+
 #[test]
 fn roles_run_from_the_one_executable_with_their_own_options() {
     // As a human types it: `fuzzyloop plant --help` is the plant's own help.

@@ -10,7 +10,9 @@ use nalgebra::SVector;
 use serde::{Deserialize, Serialize};
 
 /// The controller's known part of f(x) (4.4).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum KnownModelKind {
     /// The plant model's structure with the controller's parameters (motor:
@@ -22,7 +24,7 @@ pub enum KnownModelKind {
     None,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum VelocityEstimatorKind {
     /// The q̇ the plant sends (its tachometer, or the exact q̇ without a sensor model).
@@ -34,7 +36,7 @@ pub enum VelocityEstimatorKind {
 }
 
 /// The controller's velocity source (`fuzzyloop_control::velocity`; default: measured).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct VelocityConfig {
     /// measured | finite_difference | alpha_beta.
@@ -115,14 +117,15 @@ macro_rules! config_laws {
 
         /// The controller (paper.md §5 defaults).
         #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+        #[derive(schemars::JsonSchema)]
         #[serde(deny_unknown_fields, default)]
         pub struct ControllerConfig {
             /// The law (`robust`, `baseline`, …: `fuzzyloop config keys controller`).
             pub law: LawKind,
             /// Symmetric output limit per joint [Nm].
             pub u_limit: Vec<f64>,
-            /// The inertia the controller believes (known part J q̈_r); empty = the plant's.
-            /// Motor only.
+            /// The inertia the controller believes (known part J q̈_r) [kg·m²]; empty = the
+            /// plant's. Motor only.
             pub known_inertia: Vec<f64>,
             /// nominal | none: whether the law adds a known part of f(x) (4.4) — the motor's
             /// M q̈_r, the arm's M̂ q̈_r + Ĉ q̇_r + ĝ — or none at all (0; the FLS and the
@@ -133,7 +136,7 @@ macro_rules! config_laws {
             /// model's own m1. Not printed when absent.
             #[serde(skip_serializing_if = "Option::is_none")]
             pub inertia_lower_bound: Option<f64>,
-            /// Models other than the motor: the fraction e by which the controller's nominal
+            /// Models other than the motor: the fraction e [1] by which the controller's nominal
             /// model is off — the plant's with every mass and inertia times (1 + e); absent =
             /// 0 (exact model). Finite and > −1.
             #[serde(skip_serializing_if = "Option::is_none")]
@@ -193,6 +196,15 @@ macro_rules! config_laws {
                 }
             }
 
+            /// Every law's table, its defaults where absent (the key reference lists them all).
+            pub(crate) fn fill_every_table(&mut self) {
+                $(
+                    if self.$table.is_none() {
+                        self.$table = Some(Default::default());
+                    }
+                )*
+            }
+
             /// The laws whose tables are to be checked: the selected one and every one given.
             pub(crate) fn laws_to_check(&self) -> Vec<LawKind> {
                 let mut v = vec![self.law];
@@ -208,6 +220,16 @@ macro_rules! config_laws {
 }
 
 crate::control_laws!(config_laws);
+
+impl schemars::JsonSchema for LawKind {
+    fn schema_name() -> std::borrow::Cow<'static, str> {
+        "LawKind".into()
+    }
+    fn json_schema(_: &mut schemars::SchemaGenerator) -> schemars::Schema {
+        let names: Vec<_> = Self::ALL.iter().map(|l| l.name()).collect();
+        schemars::json_schema!({ "type": "string", "enum": names })
+    }
+}
 
 impl Serialize for LawKind {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {

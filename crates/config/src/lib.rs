@@ -23,6 +23,7 @@ mod error;
 mod locate;
 pub mod migrate;
 mod plant;
+pub mod reference;
 pub mod registry;
 mod runtime;
 mod toml_key;
@@ -53,7 +54,7 @@ use fuzzyloop_plant::NominalSpec;
 use serde::{Deserialize, Serialize};
 
 /// A whole run.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Config {
     /// Loop period, duration, integrator.
@@ -73,7 +74,7 @@ pub struct Config {
 }
 
 /// Timing of the loop (paper.md §5: Ts = 1 ms, 10 s run).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Timing {
     /// Ts [s] (a number of seconds or a string such as "1ms").

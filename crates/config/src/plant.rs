@@ -10,7 +10,7 @@ use fuzzyloop_plant::{validate_drive_limit, InitialState, PlantError, DEFAULT_DR
 use serde::{Deserialize, Serialize};
 
 /// What the sensor sends as q̇ (`plant.sensor.velocity`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum VelocitySensorKind {
     /// A tachometer: q̇ with noise of σ = `velocity_noise` (0: exact).
@@ -22,7 +22,7 @@ pub enum VelocitySensorKind {
 /// The plant emulator's sensor model (`[plant.sensor]`, docs/architecture.md "HIL realism";
 /// `fuzzyloop_plant::hil::SensorParams`). Everything off by default: the exact q and q̇.
 /// One setting for every joint.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct SensorConfig {
     /// Encoder counts per revolution [1/rev]; 0 = no quantisation. q is measured in steps of
@@ -56,7 +56,7 @@ impl Default for SensorConfig {
 
 /// The drive's dynamics beyond `plant.drive_limit` (`[plant.drive]`,
 /// `fuzzyloop_plant::hil::DriveParams`). Everything off by default. One setting for every joint.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct DriveConfig {
     /// Slew-rate limit of the torque [Nm/s] (≥ 0; 0 = none).
@@ -188,6 +188,7 @@ macro_rules! config_plants {
 
         /// The plant (paper.md §5 table for the default motor).
         #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+        #[derive(schemars::JsonSchema)]
         #[serde(deny_unknown_fields, default)]
         pub struct PlantConfig {
             /// The model (`dc_motor_lugre`, `two_link_arm`, … : `fuzzyloop config keys plant`).
@@ -254,6 +255,16 @@ macro_rules! config_plants {
                 }
             }
 
+            /// Every model's table, its defaults where absent (the key reference lists them
+            /// all).
+            pub(crate) fn fill_every_table(&mut self) {
+                $(
+                    if self.$table.is_none() {
+                        self.$table = Some(Default::default());
+                    }
+                )*
+            }
+
             /// Only the selected model's table may be given: another model's table is a
             /// mistake (it would be silently ignored).
             pub(crate) fn check_tables(&self) -> Result<(), ConfigError> {
@@ -277,6 +288,16 @@ macro_rules! config_plants {
 }
 
 crate::plant_models!(config_plants);
+
+impl schemars::JsonSchema for PlantModel {
+    fn schema_name() -> std::borrow::Cow<'static, str> {
+        "PlantModel".into()
+    }
+    fn json_schema(_: &mut schemars::SchemaGenerator) -> schemars::Schema {
+        let names: Vec<_> = Self::ALL.iter().map(|m| m.name()).collect();
+        schemars::json_schema!({ "type": "string", "enum": names })
+    }
+}
 
 impl Serialize for PlantModel {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {

@@ -6,7 +6,7 @@ use crate::error::{invalid, ConfigError};
 use serde::{Deserialize, Serialize};
 
 /// Real-time setup (architecture.md "Timing and real-time setup").
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct RtConfig {
     /// SCHED_FIFO priority of the plant (1..=99); 0 = normal scheduling.
@@ -42,6 +42,7 @@ pub struct RtConfig {
     /// Retired (an unbounded spin at SCHED_FIFO starves the CPU's kernel threads): refused
     /// with a pointer to `wait = "spin"`. Read only to say so.
     #[serde(default, skip_serializing)]
+    #[schemars(skip)]
     pub busy_wait: Option<bool>,
 }
 
@@ -92,6 +93,15 @@ impl std::str::FromStr for CpuDmaLatency {
     }
 }
 
+impl schemars::JsonSchema for CpuDmaLatency {
+    fn schema_name() -> std::borrow::Cow<'static, str> {
+        "CpuDmaLatency".into()
+    }
+    fn json_schema(_: &mut schemars::SchemaGenerator) -> schemars::Schema {
+        schemars::json_schema!({ "anyOf": [{ "type": "string", "enum": ["off"] }, { "type": "integer", "minimum": 0 }] })
+    }
+}
+
 impl Serialize for CpuDmaLatency {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         match self {
@@ -121,7 +131,9 @@ impl<'de> Deserialize<'de> for CpuDmaLatency {
 }
 
 /// `rt.wait`: the wait strategy of both sides of the loop.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum WaitMode {
     /// Sleep on the iceoryx2 event (no CPU while waiting; each hand-over pays an OS wake-up).
@@ -156,7 +168,7 @@ impl Default for RtConfig {
 }
 
 /// Shared-memory transport.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct IpcConfig {
     /// Instance name: services are `<instance>/state`, `<instance>/command`, ...
@@ -173,7 +185,7 @@ pub struct IpcConfig {
 /// What the controller does once its plant is gone. (The logger always finishes its file and
 /// exits — 1 if the plant died or another plant took over —, so that each plant run has its own
 /// log; under systemd it is restarted into a new file.)
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum PlantLoss {
     /// Finish cleanly (summary, flushed log) and exit: 0 when the plant finished its run,
@@ -196,7 +208,7 @@ impl Default for IpcConfig {
 }
 
 /// Logger output.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct LoggingConfig {
     /// Parent directory of run directories.

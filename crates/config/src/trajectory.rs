@@ -6,7 +6,7 @@ use fuzzyloop_trajectory::{
 };
 use serde::{Deserialize, Serialize};
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum ReferenceKind {
     /// amplitude·sin(2π f t) + offset.
@@ -23,7 +23,7 @@ pub enum ReferenceKind {
 }
 
 /// Desired trajectory (paper.md §5).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct TrajectoryConfig {
     /// Filter pole a [rad/s].
@@ -224,7 +224,7 @@ impl TrajectoryConfig {
 
 /// A per-joint setting written as one number for every joint (`frequency = 0.2`, so files
 /// written before it was per joint stay valid) or one per joint (`frequency = [0.2, 0.3]`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(untagged)]
 pub enum JointValues {
     /// The same value on every joint.

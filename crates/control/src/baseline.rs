@@ -10,6 +10,7 @@ use fuzzyloop_params::ParamError;
 /// The baseline's table `[controller.baseline]`: the same Λ and K as the robust law's defaults
 /// (paper.md §5), so that `sim --controller both` compares like with like.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields, default)]
 pub struct BaselineParams {
     /// Λ per joint [1/s]: s = q̃̇ + Λ q̃ (4.1).

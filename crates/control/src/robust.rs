@@ -31,6 +31,7 @@ pub const MAX_RULES: usize = 16;
 
 /// How ρ_W and ε_N are obtained.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum BoundsKind {
     /// Estimated on line, (4.21)–(4.24).
@@ -41,33 +42,48 @@ pub enum BoundsKind {
 
 /// The robust law's table `[controller.robust]` (paper.md §5 defaults).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields, default)]
 pub struct RobustParams {
     /// Λ per joint [1/s]: s = q̃̇ + Λ q̃ (4.1).
     pub lambda: Vec<f64>,
     /// K per joint [Nm·s/rad]: the −K s term of (4.8).
     pub k: Vec<f64>,
-    /// adaptive | known.
+    /// adaptive: ρ̂, ε̂ estimated on line (4.21)–(4.24); known: fixed ρ_W, ε_N in (4.9)–(4.10).
     pub bounds: BoundsKind,
-    /// γ1, adaptation gain of ρ̂ (4.21).
+    /// γ1, adaptation gain of ρ̂ in dρ̂/dt = γ1 (‖ξ‖ ‖s‖ − σ1 ρ̂) (4.21) [Nm/rad]; > 0.
+    #[cfg_attr(feature = "schema", schemars(range(max = bounds::ADAPTATION)))]
     pub gamma1: f64,
-    /// γ2, adaptation gain of ε̂ (4.22).
+    /// γ2, adaptation gain of ε̂ in dε̂/dt = γ2 (‖s‖ − σ2 ε̂) (4.22) [Nm/rad]; > 0.
+    #[cfg_attr(feature = "schema", schemars(range(max = bounds::ADAPTATION)))]
     pub gamma2: f64,
-    /// σ1, leakage of ρ̂ (4.21).
+    /// σ1, leakage of ρ̂ (4.21) [rad/(Nm·s)]; > 0. Not the plant's LuGre σ1
+    /// (`plant.motor.friction.sigma1`).
+    #[cfg_attr(feature = "schema", schemars(range(max = bounds::ADAPTATION)))]
     pub sigma1: f64,
-    /// σ2, leakage of ε̂ (4.22).
+    /// σ2, leakage of ε̂ (4.22) [rad/(Nm·s)]; > 0. Not the plant's LuGre σ2.
+    #[cfg_attr(feature = "schema", schemars(range(max = bounds::ADAPTATION)))]
     pub sigma2: f64,
-    /// δ1 of u_W (4.9)/(4.23).
+    /// δ1, the boundary layer of u_W = −ρ̂² ‖ξ‖² s / (ρ̂ ‖ξ‖ ‖s‖ + δ1) (4.9)/(4.23)
+    /// [Nm·rad/s]. Enters the discrete-time gain bound (`config check` warns).
+    #[cfg_attr(feature = "schema", schemars(range(min = bounds::DELTA.0, max = bounds::DELTA.1)))]
     pub delta1: f64,
-    /// δ2 of u_ε (4.10)/(4.24).
+    /// δ2, the boundary layer of u_ε = −ε̂² s / (ε̂ ‖s‖ + δ2) (4.10)/(4.24) [Nm·rad/s].
+    /// Enters the discrete-time gain bound.
+    #[cfg_attr(feature = "schema", schemars(range(min = bounds::DELTA.0, max = bounds::DELTA.1)))]
     pub delta2: f64,
-    /// ρ̂(0).
+    /// ρ̂(0), the initial estimate of the FLS approximation bound ρ_W (4.7) [Nm].
+    #[cfg_attr(feature = "schema", schemars(range(min = 0.0, max = bounds::ADAPTATION)))]
     pub rho0: f64,
-    /// ε̂(0).
+    /// ε̂(0), the initial estimate of the residual bound ε_N (4.6) [Nm].
+    #[cfg_attr(feature = "schema", schemars(range(min = 0.0, max = bounds::ADAPTATION)))]
     pub eps0: f64,
-    /// ρ_W for `bounds = "known"` (4.9).
+    /// ρ_W, the known FLS approximation bound (4.7), used by (4.9) when `bounds = "known"`
+    /// [Nm].
+    #[cfg_attr(feature = "schema", schemars(range(min = 0.0, max = bounds::ADAPTATION)))]
     pub rho_w: f64,
-    /// ε_N for `bounds = "known"` (4.10).
+    /// ε_N, the known residual bound (4.6), used by (4.10) when `bounds = "known"` [Nm].
+    #[cfg_attr(feature = "schema", schemars(range(min = 0.0, max = bounds::ADAPTATION)))]
     pub eps_n: f64,
     /// Freeze the bound estimators (4.21)–(4.22) while the plant reports that it did not apply
     /// the previous command (deadline miss, safe state): anti-windup for HIL use. No effect
@@ -181,6 +197,7 @@ impl RobustParams {
 
 /// How the FLS's rules cover the joints (docs/arm.md, "FLS structure").
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, Default)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum FlsStructure {
     /// Every rule is over the whole input vector (3.1–3.5 as written): rule l has one centre
@@ -196,6 +213,7 @@ pub enum FlsStructure {
 
 /// What the FLS reads.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, Default)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum FlsInput {
     /// x = q̇ (n inputs; the Sec. V example).
@@ -210,15 +228,18 @@ pub enum FlsInput {
 /// The fuzzy logic system (5.6)–(5.8): one Gaussian set per rule and input, the rules over
 /// the whole input vector (`structure = "grid"`) or one rule base per joint (`"per_joint"`).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields, default)]
 pub struct FlsConfig {
     /// grid | per_joint.
     pub structure: FlsStructure,
     /// velocity | position_velocity.
     pub input: FlsInput,
-    /// Centres x̄ˡ, one list (per input) per rule [rad/s; rad for the q inputs].
+    /// Centres x̄ˡ of the Gaussian memberships (3.2), one list (per input) per rule [rad/s]
+    /// (rad for the q inputs of `position_velocity`).
     pub centres: Vec<Vec<f64>>,
-    /// Widths σˡ, same shape as `centres` [rad/s; rad for the q inputs].
+    /// Widths σˡ of the Gaussian memberships (3.2), same shape as `centres` [rad/s] (rad for
+    /// the q inputs); > 0.
     pub widths: Vec<Vec<f64>>,
     /// W0, one row per joint, one column per rule [Nm].
     pub nominal_weights: Vec<Vec<f64>>,

@@ -1262,6 +1262,7 @@ mod tests {
 
 /// Friction kind of one joint's table (`kind` of `[[plant.arm.friction]]`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum FrictionKind {
     /// LuGre (5.2)–(5.4): `sigma0`, `sigma1`, `sigma2`, `coulomb`, `stiction`,
@@ -1275,6 +1276,7 @@ pub enum FrictionKind {
 /// kind does not use are ignored; defaults are the motor's LuGre ([`JointFriction::default`])
 /// and viscous = 0.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields, default)]
 pub struct JointFrictionConfig {
     /// lugre | viscous_coulomb.
@@ -1369,6 +1371,7 @@ pub(crate) fn joint_frictions<const N: usize>(
 /// The 2-link arm's table `[plant.arm]` (`plant.model = "two_link_arm"`). Defaults:
 /// [`ArmParams::default`] (the Pelican arm, LuGre at both joints).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields, default)]
 pub struct ArmConfig {
     /// Link masses mᵢ [kg].

@@ -484,11 +484,12 @@ mod tests {
 /// The chain's table `[plant.chain]` (`plant.model = "serial_chain"`). Defaults:
 /// [`ChainParams::default`].
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields, default)]
 pub struct ChainConfig {
     /// Diagonal inertias Dᵢ [kg·m²], one per joint.
     pub inertia: Vec<f64>,
-    /// ρ of the coupling K_ij = ρ^|i−j| (0 ≤ ρ < 1).
+    /// ρ of the coupling K_ij = ρ^|i−j| [1] (0 ≤ ρ < 1).
     pub coupling: f64,
     /// Gravity torque amplitudes Gᵢ [Nm], one per joint.
     pub gravity_torque: Vec<f64>,

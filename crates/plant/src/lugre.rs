@@ -262,19 +262,27 @@ pub fn validate_drive_limit(limit: &[f64]) -> Result<(), PlantError> {
 /// LuGre friction model, eqs. (5.2)–(5.4). As a table (`[plant.motor.friction]`, a joint of
 /// `[[plant.arm.friction]]`): absent keys take the Sec. V motor's values.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields, default)]
 pub struct LuGre {
-    /// σ0, bristle stiffness [Nm/rad].
+    /// σ0, bristle stiffness of (5.2), (5.4) [Nm/rad]; > 0.
+    #[cfg_attr(feature = "schema", schemars(range(min = bounds::SIGMA0.0, max = bounds::SIGMA0.1)))]
     pub sigma0: f64,
-    /// σ1, bristle damping [Nm·s/rad].
+    /// σ1, bristle damping of (5.4) [Nm·s/rad]; ≥ 0. Not the controller's σ1
+    /// (`controller.robust.sigma1`).
+    #[cfg_attr(feature = "schema", schemars(range(min = 0.0, max = bounds::DAMPING)))]
     pub sigma1: f64,
-    /// σ2, viscous friction [Nm·s/rad].
+    /// σ2, viscous friction of (5.4) [Nm·s/rad]; ≥ 0.
+    #[cfg_attr(feature = "schema", schemars(range(min = 0.0, max = bounds::DAMPING)))]
     pub sigma2: f64,
-    /// Fc, Coulomb level [Nm].
+    /// Fc, Coulomb level of g(v) (5.3) [Nm]; > 0.
+    #[cfg_attr(feature = "schema", schemars(range(min = 0.0, max = bounds::TORQUE)))]
     pub coulomb: f64,
-    /// Fs, stiction level [Nm].
+    /// Fs, stiction level of g(v) (5.3) [Nm]; ≥ Fc.
+    #[cfg_attr(feature = "schema", schemars(range(min = 0.0, max = bounds::TORQUE)))]
     pub stiction: f64,
-    /// vs, Stribeck velocity [rad/s].
+    /// vs, Stribeck velocity of g(v) (5.3) [rad/s]; > 0.
+    #[cfg_attr(feature = "schema", schemars(range(min = bounds::STRIBECK_VELOCITY.0, max = bounds::STRIBECK_VELOCITY.1)))]
     pub stribeck_velocity: f64,
 }
 
@@ -375,11 +383,13 @@ impl LuGre {
 /// Parameters of the Sec. V DC servo (paper.md §5 table); as the table `[plant.motor]`
 /// (`inertia`, `[plant.motor.friction]`), absent keys the paper's values.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields, default)]
 pub struct MotorParams {
-    /// J, inertia [kg·m²].
+    /// J of (5.1), the motor's and the gearbox's inertia [kg·m²]; > 0.
+    #[cfg_attr(feature = "schema", schemars(range(min = bounds::INERTIA.0, max = bounds::INERTIA.1)))]
     pub inertia: f64,
-    /// The LuGre friction.
+    /// The LuGre friction F of (5.2)–(5.4).
     pub friction: LuGre,
     /// q(0) [rad], q̇(0) [rad/s], z(0) [rad]: not part of the table (the run's x(0) is
     /// `plant.initial_*`, common to every model).
