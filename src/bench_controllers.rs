@@ -88,6 +88,9 @@ struct Peer(Child);
 
 impl Drop for Peer {
     fn drop(&mut self) {
+        if matches!(self.0.try_wait(), Ok(Some(_))) {
+            return; // Reaped already: its pid may be another process's by now.
+        }
         // SAFETY: kill(2) on our own child, not yet reaped.
         unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
         for _ in 0..100 {
@@ -111,10 +114,10 @@ fn one_run(
     let (rcfg, _) = cfg.modified(|rcfg| {
         rcfg.ipc.instance = format!("benchc{}-{}-{round}", std::process::id(), c.label);
     })?;
-    let peer = match &c.command {
+    let log = work.join(format!("{}-{round}.log", c.label));
+    let mut peer = match &c.command {
         None => None,
         Some(words) => {
-            let log = work.join(format!("{}-{round}.log", c.label));
             let f = std::fs::File::create(&log)
                 .with_context(|| format!("cannot create {}", log.display()))?;
             let child = Command::new(&words[0])
@@ -129,7 +132,7 @@ fn one_run(
             Some(Peer(child))
         }
     };
-    let run_dir = run::run(RunOptions {
+    let result = run::run(RunOptions {
         config: rcfg,
         out: Some(work.to_path_buf()),
         require_rt: false,
@@ -140,8 +143,30 @@ fn one_run(
         thresholds: Default::default(),
         external: c.command.as_ref().map(|_| External::Controller),
         peer_timeout: 30.0,
-    })
-    .with_context(|| format!("round {round}, {}", c.label))?;
+    });
+    let run_dir = match result {
+        Ok(d) => d,
+        Err(e) => {
+            // The peer's own words say why it never joined (a wrong build, a bad option…).
+            let mut why = format!("round {round}, {}", c.label);
+            if let Some(p) = peer.as_mut() {
+                if let Ok(Some(status)) = p.0.try_wait() {
+                    let text = std::fs::read_to_string(&log).unwrap_or_default();
+                    let tail: Vec<&str> = text
+                        .lines()
+                        .filter(|l| !l.trim().is_empty())
+                        .take(3)
+                        .collect();
+                    why = format!(
+                        "{why}: the controller exited ({status}) before it joined; its output ({}) begins:\n  {}",
+                        log.display(),
+                        tail.join("\n  ")
+                    );
+                }
+            }
+            return Err(e.context(why));
+        }
+    };
     drop(peer);
     summary::read(&run_dir.join("plant.json"))
 }

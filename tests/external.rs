@@ -588,3 +588,30 @@ fn bench_controllers_runs_builtin_rust_c_and_python() {
     );
     eprintln!("{table}");
 }
+
+/// A contender that exits before it joins (a wrong build, a bad option) is named with its exit
+/// status and the first lines of its output, not only "no external controller connected".
+#[test]
+fn bench_controllers_says_why_a_controller_never_joined() {
+    let b = Bench::new("ext-bench-dead");
+    let out = b.scratch.path().join("bench");
+    let script = b.scratch.path().join("dead.sh");
+    std::fs::write(&script, "#!/bin/sh\necho refused by design >&2\nexit 7\n").expect("script");
+    std::fs::set_permissions(&script, std::os::unix::fs::PermissionsExt::from_mode(0o755))
+        .expect("chmod");
+    let mut c = Command::new(bin("fuzzyloop"));
+    c.args(["bench", "controllers", "--duration", "1s", "--rounds", "1"])
+        .arg("--controller")
+        .arg(format!("dead={}", script.display()))
+        .arg("--out")
+        .arg(&out)
+        .env("FUZZYLOOP_IPC_ROOT", &b.root);
+    let o = common::run(&mut c, Duration::from_secs(120));
+    assert_eq!(o.status.code(), Some(1), "{}", common::stderr(&o));
+    let err = common::stderr(&o);
+    assert!(
+        err.contains("round 1, dead: the controller exited (exit status: 7) before it joined")
+            && err.contains("refused by design"),
+        "{err}"
+    );
+}
