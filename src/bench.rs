@@ -83,16 +83,16 @@ pub fn percentiles(h: &Histogram<u64>) -> Percentiles {
 
 /// The machine a benchmark ran on.
 #[derive(Serialize)]
-struct Machine {
-    kernel: String,
+pub(crate) struct Machine {
+    pub(crate) kernel: String,
     kernel_version: String,
-    preemption: &'static str,
-    cpu: String,
-    cpus: usize,
+    pub(crate) preemption: &'static str,
+    pub(crate) cpu: String,
+    pub(crate) cpus: usize,
     root: bool,
 }
 
-fn machine() -> Machine {
+pub(crate) fn machine() -> Machine {
     let read = |p: &str| {
         std::fs::read_to_string(p)
             .unwrap_or_default()

@@ -226,8 +226,13 @@ pub fn controllers(opts: ControllersOptions) -> Result<PathBuf> {
             .filter(|b| *b > 0)
             .map(|b| r.response_p50_ns as f64 / b as f64);
     }
+    let m = crate::bench::machine();
+    let machine = format!(
+        "{} ({}, {} CPUs, kernel {})",
+        m.cpu, m.preemption, m.cpus, m.kernel
+    );
     let mut md = format!(
-        "controllers: {} round(s) of {} s each, interleaved; period {} s, plant SCHED_FIFO {} on CPU {}, controller settings rt.controller_priority {} / rt.controller_cpu {} (the external ones apply them themselves), rt.wait {:?}, cpu_dma_latency {:?}\n\n",
+        "machine: {machine}\n\ncontrollers: {} round(s) of {} s each, interleaved; period {} s, plant SCHED_FIFO {} on CPU {}, controller settings rt.controller_priority {} / rt.controller_cpu {} (the external ones apply them themselves), rt.wait {:?}, cpu_dma_latency {:?}\n\n",
         opts.rounds,
         opts.duration,
         cfg.timing.period,
@@ -263,13 +268,74 @@ pub fn controllers(opts: ControllersOptions) -> Result<PathBuf> {
         serde_json::to_string_pretty(&serde_json::json!({
             "duration_s": opts.duration,
             "rounds": opts.rounds,
+            "machine": m,
             "config": cfg.to_toml_string(),
             "controllers": results,
         }))?,
     )
     .with_context(|| format!("cannot write {}", json_path.display()))?;
+    let png_path = opts.out.join(format!("controllers-{stamp}.png"));
+    write_plot(&png_path, &results, &machine, opts.rounds, opts.duration)?;
     let md_path = opts.out.join(format!("controllers-{stamp}.md"));
     std::fs::write(&md_path, &md).with_context(|| format!("cannot write {}", md_path.display()))?;
-    println!("{}\n{}", json_path.display(), md_path.display());
+    println!(
+        "{}\n{}\n{}",
+        json_path.display(),
+        md_path.display(),
+        png_path.display()
+    );
     Ok(json_path)
+}
+
+/// The response latency of each contender by percentile (median over the rounds), on a log
+/// scale: x is the number of nines (p50 at 0.3, p90 at 1, p99 at 2, p99.9 at 3).
+fn write_plot(
+    path: &Path,
+    results: &[ContenderResult],
+    machine: &str,
+    rounds: u32,
+    duration: f64,
+) -> Result<()> {
+    use crate::plot::{write_png_titled, Panel, Series};
+    use plotters::style::RGBColor;
+    const COLORS: [RGBColor; 6] = [
+        RGBColor(0, 0, 0),
+        RGBColor(31, 119, 180),
+        RGBColor(214, 39, 40),
+        RGBColor(44, 160, 44),
+        RGBColor(148, 103, 189),
+        RGBColor(255, 127, 14),
+    ];
+    let nines = |q: f64| -(1.0 - q).log10();
+    let series = results
+        .iter()
+        .enumerate()
+        .map(|(i, r)| {
+            let pick = |f: fn(&Percentiles) -> u64| {
+                median(r.rounds.iter().map(|x| f(&x.response_ns)).collect()) as f64 / 1e3
+            };
+            let points = vec![
+                (nines(0.5), pick(|p| p.p50)),
+                (nines(0.9), pick(|p| p.p90)),
+                (nines(0.99), pick(|p| p.p99)),
+                (nines(0.999), pick(|p| p.p99_9)),
+            ];
+            Series::new(r.label.clone(), points, COLORS[i % COLORS.len()])
+        })
+        .collect();
+    let panel = Panel {
+        title: format!(
+            "Response latency (state published -> command at plant), median of {rounds} x {duration} s"
+        ),
+        x_label: "percentile, in nines: 0.3 = p50, 1 = p90, 2 = p99, 3 = p99.9",
+        y_label: "response latency [us]",
+        series,
+        log_y: true,
+    };
+    write_png_titled(
+        path,
+        Some(&format!("bench controllers on {machine}")),
+        &[panel],
+        1100,
+    )
 }

@@ -615,3 +615,25 @@ fn bench_controllers_says_why_a_controller_never_joined() {
         "{err}"
     );
 }
+
+/// A peer is bound by the wire contract (n, sample version, sample types), not by fuzzyloop's
+/// commit: the Rust example of another build closes the loop (docs/interop.md: "the loop's own
+/// processes require it, a client need not"). FUZZYLOOP_BUILD_ID gives the peer another build
+/// id without building twice.
+#[test]
+fn a_peer_of_another_fuzzyloop_build_joins() {
+    let b = Bench::new("ext-otherbuild");
+    let run = b.run(&["--controller", "external"], "2s", &[]);
+    let mut c = Command::new(rust_example());
+    c.args(["--instance", &b.inst, "--timeout", "60"])
+        .env("FUZZYLOOP_IPC_ROOT", &b.root)
+        .env("FUZZYLOOP_BUILD_ID", "0.0.1+a-users-own-checkout");
+    let peer = Guarded::spawn(&mut c);
+    let run_out = run.wait(Duration::from_secs(120));
+    let peer_out = peer.wait(Duration::from_secs(60));
+    ok(&run_out, "fuzzyloop run --controller external");
+    ok(&peer_out, "pd_controller of another build");
+    let r = b.report();
+    assert_eq!(r["ticks"], 2000);
+    assert_eq!(r["external"], "controller");
+}

@@ -228,7 +228,8 @@ impl<const N: usize> Client<N> {
     /// Join `opts.instance` as its controller: fails when another controller holds the role,
     /// or the instance's streams are of another n or sample version (the error names both).
     pub fn connect(opts: &Options) -> Result<Self, ClientError> {
-        let instance = Instance::new(&opts.instance)?;
+        // Any build of the loop: a peer is bound by the wire contract, not by our commit.
+        let instance = Instance::new(&opts.instance)?.any_build();
         // A peer never creates the loop's services (they carry the loop's n and version):
         // wait until `fuzzyloop run` (its logger and plant) has made them, then open them.
         let started = Instant::now();

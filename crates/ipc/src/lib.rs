@@ -615,6 +615,8 @@ pub enum Peer {
 pub struct Instance {
     name: String,
     domain: Domain,
+    /// Open the loop's services whatever fuzzyloop build created them ([`Instance::any_build`]).
+    any_build: bool,
 }
 
 fn service_err(what: &'static str, service: &str, e: impl Debug) -> IpcError {
@@ -652,7 +654,18 @@ impl Instance {
         Ok(Self {
             name: name.to_string(),
             domain,
+            any_build: false,
         })
+    }
+
+    /// For an external peer (the client crate, the C helper): open the loop's services
+    /// whichever fuzzyloop build created them. What binds a peer to the loop is the wire
+    /// contract: n and the sample version (checked here) and the sample types' names, sizes
+    /// and alignments (checked by iceoryx2); the build id binds only the loop's own three
+    /// processes to each other (docs/interop.md, "Services").
+    pub fn any_build(mut self) -> Self {
+        self.any_build = true;
+        self
     }
 
     /// The instance name.
@@ -878,7 +891,7 @@ impl Instance {
         }
     }
 
-    fn attributes<const N: usize>() -> (AttributeSpecifier, AttributeVerifier) {
+    fn attributes<const N: usize>(&self) -> (AttributeSpecifier, AttributeVerifier) {
         let dof = N.to_string();
         let ver = SAMPLE_VERSION.to_string();
         let kv = |k: &str, v: &str| -> Result<_, ()> {
@@ -899,7 +912,13 @@ impl Instance {
         let ver = AttributeVerifier::new()
             .require(&dk, &dv)
             .and_then(|v| v.require(&vk, &vv))
-            .and_then(|v| v.require(&bk, &bv))
+            .and_then(|v| {
+                if self.any_build {
+                    Ok(v)
+                } else {
+                    v.require(&bk, &bv)
+                }
+            })
             .unwrap_or_default();
         (spec, ver)
     }
@@ -974,7 +993,7 @@ impl Instance {
             .as_str()
             .try_into()
             .map_err(|e| service_err("service name", &name, e))?;
-        let (spec, verifier) = Self::attributes::<N>();
+        let (spec, verifier) = self.attributes::<N>();
         // One QoS for every opener and creator, so any process may be first.
         let builder = || {
             node.service_builder(&sname)
@@ -1053,7 +1072,7 @@ impl Instance {
             .as_str()
             .try_into()
             .map_err(|e| service_err("event name", &name, e))?;
-        let (spec, verifier) = Self::attributes::<0>();
+        let (spec, verifier) = self.attributes::<0>();
         let builder = || {
             node.service_builder(&sname)
                 .event()
