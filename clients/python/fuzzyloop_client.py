@@ -614,7 +614,9 @@ class Peer:
     def wait(self, timeout_s: float):
         """Sleep until the peer's event (a state for a controller, a command for a plant) or
         ``timeout_s``."""
-        self.listener.timed_wait(self.iox2.Duration.from_secs_f64(max(timeout_s, 0.0)))
+        # At least 1 µs: iceoryx2 waits with SO_RCVTIMEO in whole µs, and 0 µs means "no
+        # timeout" to the kernel (the wait would block until the next event).
+        self.listener.timed_wait(self.iox2.Duration.from_secs_f64(max(timeout_s, 1e-6)))
 
     def drain_events(self):
         self.listener.try_wait()
