@@ -233,7 +233,11 @@ impl<const N: usize> Client<N> {
         // A peer never creates the loop's services (they carry the loop's n and version):
         // wait until `fuzzyloop run` (its logger and plant) has made them, then open them.
         let started = Instant::now();
-        let want = ["state", "command"].map(|w| format!("fuzzyloop/{}/{w}", opts.instance));
+        // The events too: the plant makes them, and a peer of another build that made one
+        // first would be refused by the plant (it requires its own build of its services).
+        use fuzzyloop_ipc::service::{COMMAND, COMMAND_EVENT, STATE, STATE_EVENT};
+        let want = [STATE, COMMAND, STATE_EVENT, COMMAND_EVENT]
+            .map(|w| format!("fuzzyloop/{}/{w}", opts.instance));
         while !want.iter().all(|w| instance.services().contains(w)) {
             if started.elapsed() > opts.plant_timeout {
                 return Err(ClientError::NoPlant {
