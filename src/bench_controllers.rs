@@ -152,7 +152,7 @@ fn one_run(
             if let Some(p) = peer.as_mut() {
                 if let Ok(Some(status)) = p.0.try_wait() {
                     let text = std::fs::read_to_string(&log).unwrap_or_default();
-                    let tail: Vec<&str> = text
+                    let head: Vec<&str> = text
                         .lines()
                         .filter(|l| !l.trim().is_empty())
                         .take(3)
@@ -160,7 +160,7 @@ fn one_run(
                     why = format!(
                         "{why}: the controller exited ({status}) before it joined; its output ({}) begins:\n  {}",
                         log.display(),
-                        tail.join("\n  ")
+                        head.join("\n  ")
                     );
                 }
             }

@@ -28,8 +28,6 @@ pub struct Key {
     /// The default as TOML (the first joint's where joints differ); None where the key is
     /// absent by default (its doc says what absent means) and for tables.
     pub default: Option<String>,
-    /// The unit from the doc comment's first bracket (`[rad]`), if it names one.
-    pub unit: Option<String>,
     /// The range the code refuses to leave (`1e-9 ..= 1e9`), where the parameter struct
     /// states it with the checks' own constants; other rules are in `doc`.
     pub bound: Option<String>,
@@ -41,6 +39,20 @@ impl Key {
     /// A table or an array of tables (its keys follow it).
     pub fn is_table(&self) -> bool {
         self.kind == "table" || self.kind == "array of tables"
+    }
+
+    /// The unit its doc names ([`unit_of`]).
+    pub fn unit(&self) -> Option<String> {
+        unit_of(&self.doc)
+    }
+
+    /// A table's header as TOML writes it: `[a.b]`, `[[a.b]]` for an array of tables.
+    fn header(&self) -> String {
+        if self.kind == "array of tables" {
+            format!("[[{}]]", self.key.trim_end_matches("[]"))
+        } else {
+            format!("[{}]", self.key)
+        }
     }
 }
 
@@ -81,18 +93,18 @@ pub fn keys() -> Vec<Key> {
     for k in out.iter_mut().filter(|k| !k.is_table()) {
         k.default = printed
             .iter()
-            .find(|(name, _, _)| *name == k.key)
-            .map(|(_, _, v)| v.clone());
+            .find(|(name, _)| *name == k.key)
+            .map(|(_, v)| v.clone());
     }
     // The printed order; a key absent by default goes after the last printed key of its table.
     let pos = |k: &Key| -> (usize, usize) {
-        if let Some(i) = printed.iter().position(|(n, _, _)| *n == k.key) {
+        if let Some(i) = printed.iter().position(|(n, _)| *n == k.key) {
             return (i, 0);
         }
         let table = parent(&k.key);
         let last = printed
             .iter()
-            .rposition(|(n, _, _)| parent(n) == table || *n == table)
+            .rposition(|(n, _)| parent(n) == table || *n == table)
             .unwrap_or(0);
         (last, 1)
     };
@@ -146,10 +158,8 @@ pub fn unit_of(doc: &str) -> Option<String> {
 pub fn markdown(keys: &[Key]) -> String {
     let mut s = String::from("| key | type | default | bound | meaning |\n|---|---|---|---|---|\n");
     for k in keys {
-        let name = if k.kind == "array of tables" {
-            format!("**`[[{}]]`**", k.key.trim_end_matches("[]"))
-        } else if k.is_table() {
-            format!("**`[{}]`**", k.key)
+        let name = if k.is_table() {
+            format!("**`{}`**", k.header())
         } else {
             format!("`{}`", k.key)
         };
@@ -174,12 +184,7 @@ pub fn text(keys: &[Key]) -> String {
     let mut s = String::new();
     for k in keys {
         if k.is_table() {
-            let bracket = if k.kind == "table" {
-                format!("[{}]", k.key)
-            } else {
-                format!("[[{}]]", k.key.trim_end_matches("[]"))
-            };
-            s.push_str(&format!("\n{bracket}\n"));
+            s.push_str(&format!("\n{}\n", k.header()));
         } else {
             let mut head = format!("{}  ({}", k.key, k.kind);
             if let Some(d) = &k.default {
@@ -260,28 +265,28 @@ fn parent(key: &str) -> &str {
     key.rsplit_once('.').map(|(p, _)| p).unwrap_or("")
 }
 
-/// (key, line, value) of every table header and `key = value` line of printed TOML, first
+/// (key, value) of every table header and `key = value` line of printed TOML, first
 /// occurrence only (an array of tables repeats its keys per element).
-fn printed_keys(text: &str) -> Vec<(String, usize, String)> {
-    let mut out: Vec<(String, usize, String)> = Vec::new();
+fn printed_keys(text: &str) -> Vec<(String, String)> {
+    let mut out: Vec<(String, String)> = Vec::new();
     let mut table = String::new();
-    for (i, line) in text.lines().enumerate() {
+    for line in text.lines() {
         let t = line.trim();
         if let Some(h) = table_header(t) {
             table = h.clone();
-            if !out.iter().any(|(n, _, _)| *n == h) {
-                out.push((h, i, String::new()));
+            if !out.iter().any(|(n, _)| *n == h) {
+                out.push((h, String::new()));
             }
         } else if let Some((k, v)) = t.split_once(" = ") {
             let name = join(&table, k.trim().trim_matches('"'));
-            match out.iter_mut().find(|(n, _, _)| *n == name) {
+            match out.iter_mut().find(|(n, _)| *n == name) {
                 // A later element of an array of tables with another value: both are shown.
-                Some((_, _, old)) if !old.split(" | ").any(|o| o == v.trim()) => {
+                Some((_, old)) if !old.split(" | ").any(|o| o == v.trim()) => {
                     old.push_str(" | ");
                     old.push_str(v.trim());
                 }
                 Some(_) => {}
-                None => out.push((name, i, v.trim().to_string())),
+                None => out.push((name, v.trim().to_string())),
             }
         }
     }
@@ -435,7 +440,6 @@ fn walk(root: &Value, schema: &Value, prefix: &str, out: &mut Vec<Key>) {
         if is_object(r) {
             out.push(Key {
                 bound: None,
-                unit: None,
                 kind: "table".into(),
                 default: None,
                 doc,
@@ -446,7 +450,6 @@ fn walk(root: &Value, schema: &Value, prefix: &str, out: &mut Vec<Key>) {
             let key = format!("{key}[]");
             out.push(Key {
                 bound: None,
-                unit: None,
                 kind: "array of tables".into(),
                 default: None,
                 doc,
@@ -459,7 +462,6 @@ fn walk(root: &Value, schema: &Value, prefix: &str, out: &mut Vec<Key>) {
                 // Real numbers only: an integer's schema range is its Rust type's (u8: 0..=255),
                 // not a rule of ours.
                 bound: (kind == "number").then(|| bound_of(r)).flatten(),
-                unit: unit_of(&doc),
                 kind,
                 default: None,
                 doc,
@@ -583,7 +585,7 @@ mod tests {
         );
         let no_unit: Vec<&str> = keys
             .iter()
-            .filter(|k| k.kind.contains("number") && k.unit.is_none())
+            .filter(|k| k.kind.contains("number") && k.unit().is_none())
             .map(|k| k.key.as_str())
             .collect();
         assert!(
