@@ -8,7 +8,7 @@ mod common;
 use common::*;
 use fuzzyloop_config::Config;
 use fuzzyloop_engine::{read_log, LogRow};
-use fuzzyloop_ipc::{Instance, IpcError, Role};
+use fuzzyloop_ipc::{Instance, PortsError, Role};
 use fuzzyloop_samples::CommandSample;
 use fuzzyloop_services::summary::{self, ControllerSummary, LoggerSummary, PlantSummary};
 use std::path::Path;
@@ -54,18 +54,20 @@ fn a_foreign_process_cannot_publish_on_a_running_loops_streams() {
     let i = Instance::new(&inst).unwrap();
     let node = i.node(Role::Monitor).unwrap();
     match i.controller_ports::<1>(&node, Config::default().ipc.logger_buffer) {
-        Err(IpcError::StreamTaken { service }) => {
+        Err(PortsError::StreamTaken { service }) => {
             assert!(service.ends_with("/command"), "{service}")
         }
         Err(e) => panic!("expected StreamTaken for the command stream, got {e}"),
         Ok(_) => panic!("a second command publisher was admitted"),
     }
     match i.plant_ports::<1>(&node, Config::default().ipc.logger_buffer) {
-        Err(IpcError::StreamTaken { service }) => assert!(service.ends_with("/state"), "{service}"),
+        Err(PortsError::StreamTaken { service }) => {
+            assert!(service.ends_with("/state"), "{service}")
+        }
         Err(e) => panic!("expected StreamTaken for the state stream, got {e}"),
         Ok(_) => panic!("a second state publisher was admitted"),
     }
-    let message = IpcError::StreamTaken {
+    let message = PortsError::StreamTaken {
         service: "x/command".into(),
     }
     .to_string();

@@ -9,13 +9,12 @@ use anyhow::{bail, Context, Result};
 use clap::Parser;
 use fuzzyloop_config::ValidConfig;
 use fuzzyloop_engine::{PeriodReport, PlantLink, PlantNode};
-use fuzzyloop_ipc::{Instance, IpcError, PlantPorts, Role};
+use fuzzyloop_ipc::{Instance, LoopIoError, PlantPorts, Role};
 use fuzzyloop_rt::{
     allocation_count, arm_pool, disarm_pool, now_ns, pool_allocation_count, sleep_until_ns,
     LatencyHistogram,
 };
 use fuzzyloop_samples::{CommandSample, LoopStatus, SampleHeader, SenderId, StateSample};
-use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 #[derive(Parser)]
@@ -50,7 +49,7 @@ struct IpcLink<'a, const N: usize> {
 }
 
 impl<const N: usize> PlantLink<N> for IpcLink<'_, N> {
-    type Error = IpcError;
+    type Error = LoopIoError;
     #[inline]
     fn now_ns(&mut self) -> u64 {
         now_ns()
@@ -60,20 +59,20 @@ impl<const N: usize> PlantLink<N> for IpcLink<'_, N> {
         sleep_until_ns(t_ns)
     }
     #[inline]
-    fn publish_state(&mut self, s: &StateSample<N>, wake: bool) -> Result<(), IpcError> {
-        if wake {
+    fn publish_state(&mut self, s: &StateSample<N>, wake: bool) -> Result<(), LoopIoError> {
+        Ok(if wake {
             self.ports.publish_state(*s)
         } else {
             self.ports.publish_state_quietly(*s)
-        }
+        }?)
     }
     #[inline]
-    fn wake_controller(&mut self) -> Result<(), IpcError> {
-        self.ports.notify_state()
+    fn wake_controller(&mut self) -> Result<(), LoopIoError> {
+        Ok(self.ports.notify_state()?)
     }
     #[inline]
-    fn try_receive_command(&mut self) -> Result<Option<(CommandSample<N>, SenderId)>, IpcError> {
-        self.ports.try_receive_command()
+    fn try_receive_command(&mut self) -> Result<Option<(CommandSample<N>, SenderId)>, LoopIoError> {
+        Ok(self.ports.try_receive_command()?)
     }
     #[inline]
     fn wait_command(&mut self, timeout_ns: u64) {
@@ -90,11 +89,11 @@ fn wait_for_controller<const N: usize>(
     ports: &PlantPorts<N>,
     instance: &Instance,
     cfg: &ValidConfig,
-    term: &AtomicBool,
+    term: &fuzzyloop_rt::Termination,
 ) -> Result<()> {
     let wait_start = std::time::Instant::now();
     while ports.command_publishers() == 0 {
-        if service::terminated(term) {
+        if term.requested() {
             bail!("terminated while waiting for the controller");
         }
         if wait_start.elapsed().as_secs_f64() > cfg.rt.connect_timeout {
@@ -148,7 +147,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
     let wait = plant.wait_strategy();
     let cpu_start = service::process_cpu_seconds();
     let mut link = IpcLink { ports: &ports };
-    let stop = || service::terminated(&term);
+    let stop = || term.requested();
 
     arm_pool();
     let allocations_before = allocation_count();
@@ -232,7 +231,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
         ticks,
         planned_ticks: periods,
         terminated_early: ticks < periods,
-        ended_by: service::termination_origin(),
+        ended_by: service::termination_origin(&term),
         wakeup_flood_periods,
         states_published: ticks,
         deadline_misses: a.misses,

@@ -247,7 +247,11 @@ impl<const N: usize> Controller<N> for Callback {
 
 fn serve<const N: usize>(opts: &Options, cb: &mut Callback) -> Result<Stats, Failure> {
     let code = |e: &ClientError| match e {
-        ClientError::Ipc(_) => FUZZYLOOP_PEER_ERR_IPC,
+        ClientError::Instance(_)
+        | ClientError::Node(_)
+        | ClientError::Ports(_)
+        | ClientError::Send(_)
+        | ClientError::Receive(_) => FUZZYLOOP_PEER_ERR_IPC,
         ClientError::NoPlant { .. } => FUZZYLOOP_PEER_ERR_NO_PLANT,
         ClientError::PlantLost { .. } => FUZZYLOOP_PEER_ERR_PLANT_LOST,
     };

@@ -22,7 +22,9 @@
 //! println!("{} commands", stats.commands);
 //! ```
 
-use fuzzyloop_ipc::{ControllerPorts, Instance, IpcError, Role};
+use fuzzyloop_ipc::{
+    ControllerPorts, Instance, InstanceError, NodeError, PortsError, ReceiveError, Role, SendError,
+};
 use fuzzyloop_samples::{
     CommandSample, HeaderMismatch, SenderId, StateSample, COMMAND_FLAG_EXTERNAL_LAW,
     COMMAND_FLAG_SAFE_ANSWER, STATE_FLAG_END_OF_RUN,
@@ -129,9 +131,21 @@ pub fn apply_realtime(cfg: &ValidConfig) -> Result<fuzzyloop_rt::RtReport, fuzzy
 /// What went wrong; each says what to do.
 #[derive(Debug, thiserror::Error)]
 pub enum ClientError {
-    /// Joining the instance failed (another controller runs, another n, another version...).
-    #[error("{0}")]
-    Ipc(#[from] IpcError),
+    /// The instance name or this user's domain is unusable.
+    #[error(transparent)]
+    Instance(#[from] InstanceError),
+    /// Joining the instance failed: another controller runs, or the node cannot be made.
+    #[error(transparent)]
+    Node(#[from] NodeError),
+    /// The instance's services refuse this peer (another n, another sample version...).
+    #[error(transparent)]
+    Ports(#[from] PortsError),
+    /// A send on the loop's path failed.
+    #[error(transparent)]
+    Send(#[from] SendError),
+    /// A receive on the loop's path failed.
+    #[error(transparent)]
+    Receive(#[from] ReceiveError),
     /// No plant published within [`Options::plant_timeout`].
     #[error("no plant published a state on instance {instance:?} within {secs:.1} s: start the plant (`fuzzyloop run --controller external --instance {instance}`) or check --instance")]
     NoPlant {

@@ -1,0 +1,199 @@
+//! The ports of each role and the loop's send and receive calls: the real-time path. Its
+//! errors ([`SendError`], [`ReceiveError`]) are `Copy` and carry iceoryx2's own `Copy` causes,
+//! so a failed send formats nothing and allocates nothing in the loop; the text is made only
+//! when someone displays it, outside the loop.
+
+use crate::error::{ReceiveError, SendError};
+use crate::{event_wait_timeout, SenderId, Svc};
+use fuzzyloop_samples::{CommandSample, LoopStatus, StateSample};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+use std::fmt::Debug;
+
+fn publish<T: Debug + ZeroCopySend + Copy>(
+    p: &Publisher<Svc, T, ()>,
+    value: T,
+    service: &'static str,
+) -> Result<usize, SendError> {
+    let sample = p
+        .loan_uninit()
+        .map_err(|cause| SendError::Loan { service, cause })?;
+    sample
+        .write_payload(value)
+        .send()
+        .map_err(|cause| SendError::Send { service, cause })
+}
+
+fn notify(n: &Notifier<Svc>, service: &'static str) -> Result<(), SendError> {
+    n.notify()
+        .map(|_| ())
+        .map_err(|cause| SendError::Notify { service, cause })
+}
+
+fn receive<T: Debug + ZeroCopySend + Copy>(
+    s: &Subscriber<Svc, T, ()>,
+    service: &'static str,
+) -> Result<Option<(T, SenderId)>, ReceiveError> {
+    match s.receive() {
+        Ok(Some(sample)) => Ok(Some((*sample, SenderId(sample.origin().value())))),
+        Ok(None) => Ok(None),
+        Err(cause) => Err(ReceiveError { service, cause }),
+    }
+}
+
+/// Ports of the plant emulator.
+pub struct PlantPorts<const N: usize> {
+    pub(crate) state_publisher: Publisher<Svc, StateSample<N>, ()>,
+    pub(crate) state_notifier: Notifier<Svc>,
+    pub(crate) command_subscriber: Subscriber<Svc, CommandSample<N>, ()>,
+    pub(crate) command_listener: Listener<Svc>,
+    pub(crate) status_publisher: Publisher<Svc, LoopStatus, ()>,
+    pub(crate) command_service: PubSubFactory<Svc, CommandSample<N>, ()>,
+}
+
+impl<const N: usize> PlantPorts<N> {
+    /// Publish x_k and wake the controller.
+    #[inline]
+    pub fn publish_state(&self, s: StateSample<N>) -> Result<(), SendError> {
+        self.publish_state_quietly(s)?;
+        self.notify_state()
+    }
+
+    /// Publish x_k without waking anyone (the spin strategy: the controller is polling).
+    #[inline]
+    pub fn publish_state_quietly(&self, s: StateSample<N>) -> Result<(), SendError> {
+        publish(&self.state_publisher, s, "state").map(|_| ())
+    }
+
+    /// Wake the controller's event wait.
+    #[inline]
+    pub fn notify_state(&self) -> Result<(), SendError> {
+        notify(&self.state_notifier, "state-event")
+    }
+
+    /// Next queued command, if any.
+    #[inline]
+    pub fn try_receive_command(
+        &self,
+    ) -> Result<Option<(CommandSample<N>, SenderId)>, ReceiveError> {
+        receive(&self.command_subscriber, "command")
+    }
+
+    /// Block until a command event or `timeout`; true if woken by an event.
+    #[inline]
+    pub fn wait_command_event(&self, timeout: core::time::Duration) -> bool {
+        let mut woke = false;
+        let _ = self
+            .command_listener
+            .timed_wait(|_| woke = true, event_wait_timeout(timeout));
+        woke
+    }
+
+    /// Consume the command events already signalled (without blocking): after a command was
+    /// taken by polling, so that the next event wait does not wake for it again.
+    #[inline]
+    pub fn drain_command_events(&self) {
+        let _ = self.command_listener.try_wait(|_| {});
+    }
+
+    /// Connect the state publisher and notifier to the subscribers and listeners that exist
+    /// now (iceoryx2 otherwise connects, and allocates, at the next send): for a controller
+    /// that joined after these ports were made, e.g. an external one. Outside the loop.
+    pub fn connect_peers(&self) {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        let _ = self.state_publisher.update_connections();
+        let _ = self.state_notifier.update_connections();
+    }
+
+    /// Number of command publishers (a controller is connected when ≥ 1).
+    pub fn command_publishers(&self) -> usize {
+        self.command_service.dynamic_config().number_of_publishers()
+    }
+
+    /// Publish live counters.
+    pub fn publish_status(&self, s: LoopStatus) -> Result<(), SendError> {
+        publish(&self.status_publisher, s, "status").map(|_| ())
+    }
+}
+
+/// Ports of the controller.
+pub struct ControllerPorts<const N: usize> {
+    pub(crate) state_subscriber: Subscriber<Svc, StateSample<N>, ()>,
+    pub(crate) state_listener: Listener<Svc>,
+    pub(crate) command_publisher: Publisher<Svc, CommandSample<N>, ()>,
+    pub(crate) command_notifier: Notifier<Svc>,
+    pub(crate) state_service: PubSubFactory<Svc, StateSample<N>, ()>,
+}
+
+impl<const N: usize> ControllerPorts<N> {
+    /// Block until a state event or `timeout`; true if woken by an event.
+    #[inline]
+    pub fn wait_state_event(&self, timeout: core::time::Duration) -> bool {
+        let mut woke = false;
+        let _ = self
+            .state_listener
+            .timed_wait(|_| woke = true, event_wait_timeout(timeout));
+        woke
+    }
+
+    /// Next queued state and its sender, if any.
+    #[inline]
+    pub fn try_receive_state(&self) -> Result<Option<(StateSample<N>, SenderId)>, ReceiveError> {
+        receive(&self.state_subscriber, "state")
+    }
+
+    /// A state is queued (not taken): the spin strategy's poll.
+    #[inline]
+    pub fn has_state(&self) -> bool {
+        self.state_subscriber.has_samples().unwrap_or(false)
+    }
+
+    /// Consume the state events already signalled (without blocking), after a state was
+    /// found by polling.
+    #[inline]
+    pub fn drain_state_events(&self) {
+        let _ = self.state_listener.try_wait(|_| {});
+    }
+
+    /// Publish u_k and wake the plant.
+    #[inline]
+    pub fn publish_command(&self, c: CommandSample<N>) -> Result<(), SendError> {
+        publish(&self.command_publisher, c, "command")?;
+        notify(&self.command_notifier, "command-event")
+    }
+
+    /// Number of state publishers (the plant is there when ≥ 1).
+    pub fn state_publishers(&self) -> usize {
+        self.state_service.dynamic_config().number_of_publishers()
+    }
+}
+
+/// Ports of the logger.
+pub struct LoggerPorts<const N: usize> {
+    pub(crate) state_subscriber: Subscriber<Svc, StateSample<N>, ()>,
+    pub(crate) command_subscriber: Subscriber<Svc, CommandSample<N>, ()>,
+    pub(crate) state_service: PubSubFactory<Svc, StateSample<N>, ()>,
+}
+
+impl<const N: usize> LoggerPorts<N> {
+    /// Next queued state and its sender, if any.
+    pub fn try_receive_state(&self) -> Result<Option<(StateSample<N>, SenderId)>, ReceiveError> {
+        receive(&self.state_subscriber, "state")
+    }
+
+    /// Next queued command and its sender, if any.
+    pub fn try_receive_command(
+        &self,
+    ) -> Result<Option<(CommandSample<N>, SenderId)>, ReceiveError> {
+        receive(&self.command_subscriber, "command")
+    }
+
+    /// Number of state publishers (the plant is there when ≥ 1).
+    pub fn state_publishers(&self) -> usize {
+        self.state_service.dynamic_config().number_of_publishers()
+    }
+}
