@@ -99,21 +99,8 @@ pub(crate) fn machine() -> Machine {
             .trim()
             .to_string()
     };
-    let cpu = read("/proc/cpuinfo")
-        .lines()
-        .find(|l| l.starts_with("model name"))
-        .and_then(|l| l.split(':').nth(1))
-        .unwrap_or("")
-        .trim()
-        .to_string();
-    let uname = |flag: &str| {
-        Command::new("uname")
-            .arg(flag)
-            .output()
-            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-            .unwrap_or_default()
-    };
-    let version = uname("-v");
+    let u = crate::machine::uname();
+    let version = u.version;
     let preemption = if read("/sys/kernel/realtime") == "1" || version.contains("PREEMPT_RT") {
         "PREEMPT_RT"
     } else if version.contains("PREEMPT_DYNAMIC") {
@@ -124,13 +111,11 @@ pub(crate) fn machine() -> Machine {
         "none"
     };
     Machine {
-        kernel: uname("-r"),
+        kernel: u.release,
         kernel_version: version,
         preemption,
-        cpu,
-        cpus: std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(0),
+        cpu: crate::machine::cpu_model(),
+        cpus: crate::machine::cpus(),
         // SAFETY: geteuid has no preconditions.
         root: unsafe { libc::geteuid() } == 0,
     }

@@ -256,12 +256,10 @@ pub fn status(
     let node = inst.node(Role::Monitor)?;
     let sub = inst.status_subscriber(&node)?;
     // --watch ends on Ctrl-C (exit 0) or when the plant is gone.
-    let term = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    if watch.is_some() {
-        for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-            signal_hook::flag::register(sig, std::sync::Arc::clone(&term))?;
-        }
-    }
+    let term = match watch {
+        Some(_) => Some(fuzzyloop_rt::Termination::install()?),
+        None => None,
+    };
     loop {
         let start = Instant::now();
         let status = loop {
@@ -272,7 +270,7 @@ pub fn status(
             if let Some(s) = latest {
                 break s;
             }
-            if term.load(std::sync::atomic::Ordering::Relaxed) {
+            if term.is_some_and(|t| t.requested()) {
                 return Ok(());
             }
             if start.elapsed() > timeout {
@@ -313,7 +311,7 @@ pub fn status(
         std::io::stdout().flush()?;
         let until = Instant::now() + every;
         while Instant::now() < until {
-            if term.load(std::sync::atomic::Ordering::Relaxed) {
+            if term.is_some_and(|t| t.requested()) {
                 return Ok(());
             }
             std::thread::sleep(Duration::from_millis(20).min(every));

@@ -234,10 +234,7 @@ fn serve<const N: usize>(opts: LiveOptions) -> Result<()> {
     let listener = TcpListener::bind((opts.bind.as_str(), opts.port))
         .with_context(|| format!("cannot listen on {}:{}", opts.bind, opts.port))?;
     let addr = listener.local_addr()?;
-    let term = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, Arc::clone(&term))?;
-    }
+    let term = fuzzyloop_rt::Termination::install()?;
     // A monitor node: no role lock, any number of them beside the loop.
     let node = instance.node(Role::Monitor)?;
     // The logger's QoS and buffer (the services are created with ipc.logger_buffer).
@@ -262,7 +259,6 @@ fn serve<const N: usize>(opts: LiveOptions) -> Result<()> {
     ));
     {
         let clients = Arc::clone(&clients);
-        let term = Arc::clone(&term);
         let admission = Arc::new(Admission {
             token: opts.token.clone(),
             allow_origins: opts.allow_origins.clone(),
@@ -280,7 +276,7 @@ fn serve<const N: usize>(opts: LiveOptions) -> Result<()> {
     let start = Instant::now();
     let mut last_report = Instant::now();
     let mut buf = Vec::with_capacity(1024);
-    while !term.load(Ordering::Relaxed) && opts.duration.is_none_or(|d| start.elapsed() < d) {
+    while !term.requested() && opts.duration.is_none_or(|d| start.elapsed() < d) {
         let mut got = false;
         while let Some((s, _)) = ports.try_receive_state()? {
             if s.header.check::<N>().is_err() {
@@ -408,7 +404,7 @@ fn accept(
     listener: TcpListener,
     clients: Clients,
     hello: Arc<(String, String)>,
-    term: Arc<AtomicBool>,
+    term: fuzzyloop_rt::Termination,
     admission: Arc<Admission>,
     max_clients: usize,
 ) {
@@ -416,7 +412,7 @@ fn accept(
     let active = Arc::new(std::sync::atomic::AtomicUsize::new(0));
     let mut accept_errors = 0u64;
     for stream in listener.incoming() {
-        if term.load(Ordering::Relaxed) {
+        if term.requested() {
             break;
         }
         let mut stream = match stream {

@@ -11,6 +11,7 @@ mod deploy;
 mod external;
 mod interop;
 mod live;
+mod machine;
 mod outdir;
 mod plot;
 mod replay;

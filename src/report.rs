@@ -146,32 +146,12 @@ pub struct Machine {
 impl Machine {
     /// This machine (uname(2), available_parallelism).
     pub fn this() -> Self {
-        // SAFETY: uname fills a caller-owned struct of fixed-size NUL-terminated strings.
-        let mut u: libc::utsname = unsafe { std::mem::zeroed() };
-        let ok = unsafe { libc::uname(&mut u) } == 0;
-        let field = |f: &[libc::c_char]| -> String {
-            if !ok {
-                return "unknown".into();
-            }
-            let bytes: Vec<u8> = f
-                .iter()
-                .take_while(|&&c| c != 0)
-                .map(|&c| c as u8)
-                .collect();
-            String::from_utf8_lossy(&bytes).into_owned()
-        };
+        let u = crate::machine::uname();
         Self {
-            hostname: field(&u.nodename),
-            kernel: format!(
-                "{} {} {}",
-                field(&u.sysname),
-                field(&u.release),
-                field(&u.version)
-            ),
-            arch: field(&u.machine),
-            cpus: std::thread::available_parallelism()
-                .map(|n| n.get())
-                .unwrap_or(1),
+            kernel: format!("{} {} {}", u.sysname, u.release, u.version),
+            hostname: u.nodename,
+            arch: u.machine,
+            cpus: crate::machine::cpus(),
         }
     }
 }

@@ -7,11 +7,11 @@ use anyhow::{bail, Context, Result};
 use fuzzyloop_config::{LawKind, ValidConfig};
 use fuzzyloop_engine::{log_segments, read_run_log, with_dof, DofVisitor, RunSummary};
 use fuzzyloop_ipc::{Instance, Role};
+use fuzzyloop_rt::Termination;
 use fuzzyloop_services::common::ExitStatusError;
 use fuzzyloop_services::summary::{self, ControllerSummary, LoggerSummary, PlantSummary};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 pub use crate::external::External;
@@ -133,7 +133,7 @@ fn spawn_as(
     Ok(Proc { role, child })
 }
 
-fn wait_ready(p: &mut Proc, run_dir: &Path, timeout: Duration, term: &AtomicUsize) -> Result<()> {
+fn wait_ready(p: &mut Proc, run_dir: &Path, timeout: Duration, term: &Termination) -> Result<()> {
     wait_marker(p, &format!("{}.log", p.role), run_dir, timeout, term)
 }
 
@@ -142,7 +142,7 @@ fn wait_marker(
     log_name: &str,
     run_dir: &Path,
     timeout: Duration,
-    term: &AtomicUsize,
+    term: &Termination,
 ) -> Result<()> {
     let marker = run_dir.join(format!("{}.ready", p.role));
     let start = Instant::now();
@@ -323,20 +323,13 @@ pub fn read_json(path: &Path) -> Result<serde_json::Value> {
 }
 
 /// The signal that ended the run, if one did.
-fn received(term: &AtomicUsize) -> Option<i32> {
-    match term.load(Ordering::Relaxed) {
-        0 => None,
-        sig => Some(sig as i32),
-    }
+fn received(term: &Termination) -> Option<i32> {
+    term.signal()
 }
 
 /// The error of an interrupted run: exit 128 + signal, as a shell reports a signal.
 fn interrupted(sig: i32, what: &str) -> ExitStatusError {
-    let name = if sig == libc::SIGINT {
-        "SIGINT"
-    } else {
-        "SIGTERM"
-    };
+    let name = fuzzyloop_rt::signal_name(sig);
     ExitStatusError {
         code: 128 + sig as u8,
         message: format!("interrupted by {name} {what}"),
@@ -417,10 +410,7 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
     let config_sha256 = fuzzyloop_services::common::sha256_hex(config_toml.as_bytes());
 
     // The signal number, so the exit status can say which (130 for SIGINT, 143 for SIGTERM).
-    let term = std::sync::Arc::new(AtomicUsize::new(0));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register_usize(sig, std::sync::Arc::clone(&term), sig as usize)?;
-    }
+    let term = Termination::install()?;
     let started_at = std::time::SystemTime::now();
     let mut args = vec![
         "--config".to_string(),

@@ -4,9 +4,8 @@
 use anyhow::{Context, Result};
 use clap::Args;
 use fuzzyloop_config::ValidConfig;
+use fuzzyloop_rt::Termination;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 
 /// The configuration options of every front end — the three processes and the CLI's `run`,
 /// `sim`, `config`, `bench` — and the one implementation of loading them: the file (or the
@@ -150,70 +149,29 @@ impl ServiceArgs {
     }
 }
 
-/// Set by SIGTERM / SIGINT; the loops poll it (an atomic load: no system call).
-pub fn termination_flag() -> Result<Arc<AtomicBool>> {
-    let flag = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
-        signal_hook::flag::register(sig, Arc::clone(&flag))
-            .context("cannot install signal handler")?;
-        // Who asked (issue 24, item 4): the first termination signal's number and the sender's
-        // pid and uid as the kernel gives them in siginfo. Atomic stores only: async-signal-safe.
-        // SAFETY: the action only stores to atomics.
-        unsafe {
-            signal_hook_registry::register_sigaction(sig, |info: &libc::siginfo_t| {
-                if END_SIGNAL
-                    .compare_exchange(0, info.si_signo, Ordering::Relaxed, Ordering::Relaxed)
-                    .is_ok()
-                {
-                    END_PID.store(info.si_pid(), Ordering::Relaxed);
-                    END_UID.store(info.si_uid(), Ordering::Relaxed);
-                }
-            })
-        }
-        .context("cannot install signal handler")?;
-    }
-    Ok(flag)
+/// The process's SIGTERM / SIGINT flag ([`fuzzyloop_rt::Termination`]); the loops poll it.
+pub fn termination_flag() -> Result<Termination> {
+    Termination::install().context("cannot install signal handler")
 }
-
-static END_SIGNAL: std::sync::atomic::AtomicI32 = std::sync::atomic::AtomicI32::new(0);
-static END_PID: std::sync::atomic::AtomicI32 = std::sync::atomic::AtomicI32::new(0);
-static END_UID: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
 
 /// The termination signal this process received first, and who sent it (None: none came).
-pub fn termination_origin() -> Option<crate::summary::EndedBy> {
-    let sig = END_SIGNAL.load(Ordering::Relaxed);
-    (sig != 0).then(|| {
-        let pid = END_PID.load(Ordering::Relaxed);
-        crate::summary::EndedBy {
-            signal: sig,
-            signal_name: match sig {
-                libc::SIGTERM => "SIGTERM",
-                libc::SIGINT => "SIGINT",
-                _ => "signal",
-            }
-            .into(),
-            // pid 0: from the kernel (e.g. a terminal's Ctrl-C).
-            sender_pid: (pid > 0).then_some(pid),
-            sender_uid: (pid > 0).then(|| END_UID.load(Ordering::Relaxed)),
-            sender_command: (pid > 0)
-                .then(|| {
-                    std::fs::read(format!("/proc/{pid}/cmdline")).ok().map(|b| {
-                        String::from_utf8_lossy(&b)
-                            .split('\0')
-                            .filter(|s| !s.is_empty())
-                            .collect::<Vec<_>>()
-                            .join(" ")
-                    })
-                })
-                .flatten(),
-        }
+pub fn termination_origin(term: &Termination) -> Option<crate::summary::EndedBy> {
+    term.origin().map(|o| crate::summary::EndedBy {
+        signal: o.signal,
+        signal_name: fuzzyloop_rt::signal_name(o.signal).into(),
+        sender_pid: o.sender_pid,
+        sender_uid: o.sender_uid,
+        sender_command: o
+            .sender_pid
+            .and_then(|pid| std::fs::read(format!("/proc/{pid}/cmdline")).ok())
+            .map(|b| {
+                String::from_utf8_lossy(&b)
+                    .split('\0')
+                    .filter(|s| !s.is_empty())
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            }),
     })
-}
-
-/// True once termination was requested.
-#[inline]
-pub fn terminated(flag: &AtomicBool) -> bool {
-    flag.load(Ordering::Relaxed)
 }
 
 /// Mark this role as ready (ports set up) for a supervisor: `<run_dir>/<role>.ready` for

@@ -120,7 +120,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
     let mut pool_before = pool_allocation_count();
     let mut counting = false;
 
-    while !service::terminated(&term) {
+    while !term.requested() {
         watchdog.feed(now_ns());
         // read: newest state (older ones are stale: their deadline has passed).
         let w = wait.wait_for_state(&mut link, next_tick, 50_000_000);

@@ -285,7 +285,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
                 ));
             }
         }
-        let finish = service::terminated(&term)
+        let finish = term.requested()
             || plant_lost.is_some()
             || (seen_plant && !got && plant_ended && silent > cli.peer_grace);
         while let Some((&k, _)) = pending_states.iter().next() {

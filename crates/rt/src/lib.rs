@@ -14,6 +14,7 @@ mod alloc;
 mod histogram;
 pub mod pm_qos;
 mod setup;
+mod signal;
 
 pub use alloc::{
     allocation_count, arm_pool, disarm_pool, pool_allocation_count, CountingAllocator,
@@ -21,6 +22,7 @@ pub use alloc::{
 pub use histogram::{LatencyHistogram, Percentiles};
 pub use pm_qos::{CpuDmaLatencyHold, CPU_DMA_LATENCY};
 pub use setup::{apply_rt, online_cpus, RtError, RtReport, RtRequest};
+pub use signal::{signal_name, SignalError, SignalOrigin, Termination};
 
 /// CLOCK_MONOTONIC now, in ns (vDSO: no system call).
 #[inline]
