@@ -411,12 +411,9 @@ impl<const N: usize> Columns<'_, N> {
     }
 }
 
-/// The name of a law in figure titles, with its equation.
+/// The name of a law in figure titles, with its equation (the law's `TITLE`).
 pub fn law_title(law: LawKind) -> &'static str {
-    match law {
-        LawKind::Robust => "robust fuzzy law (4.8)",
-        LawKind::Baseline => "baseline law (5.5)",
-    }
+    law.title()
 }
 
 /// Where the paper-layout figures go and what they repeat.

@@ -721,10 +721,10 @@ fn report(
     let report = RunReport::build(Inputs {
         run_dir,
         config_toml,
-        law: match cfg.controller.law {
-            _ if external_law => "external",
-            LawKind::Robust => "robust",
-            LawKind::Baseline => "baseline",
+        law: if external_law {
+            "external"
+        } else {
+            cfg.controller.law.name()
         },
         external: opts.external.map(External::role),
         started,

@@ -102,6 +102,13 @@ macro_rules! config_laws {
                 }
             }
 
+            /// Its name in figure titles (the law's `TITLE`).
+            pub fn title(self) -> &'static str {
+                match self {
+                    $(Self::$var => <$fam as LawFamily>::TITLE,)*
+                }
+            }
+
             /// Whether it adds the known part of f(x) (4.4).
             pub fn uses_known_model(self) -> bool {
                 match self {

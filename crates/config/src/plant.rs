@@ -116,6 +116,45 @@ pub trait DofVisitor {
     fn visit<const N: usize>(self) -> Self::Output;
 }
 
+/// How many distinct values `v` holds (for [`SUPPORTED_DOF`], at compile time).
+const fn distinct_count(v: &[usize]) -> usize {
+    let mut count = 0;
+    let mut i = 0;
+    while i < v.len() {
+        if first_at(v, i) {
+            count += 1;
+        }
+        i += 1;
+    }
+    count
+}
+
+/// Whether `v[i]` does not occur before `i`.
+const fn first_at(v: &[usize], i: usize) -> bool {
+    let mut j = 0;
+    while j < i {
+        if v[j] == v[i] {
+            return false;
+        }
+        j += 1;
+    }
+    true
+}
+
+/// The distinct values of `v` in order of first occurrence (`D` = [`distinct_count`]).
+const fn distinct<const D: usize>(v: &[usize]) -> [usize; D] {
+    let mut out = [0; D];
+    let (mut i, mut k) = (0, 0);
+    while i < v.len() {
+        if first_at(v, i) {
+            out[k] = v[i];
+            k += 1;
+        }
+        i += 1;
+    }
+    out
+}
+
 macro_rules! config_plants {
     ($($table:ident : $var:ident => $ty:ty, $n:literal;)*) => {
         $(
@@ -172,9 +211,15 @@ macro_rules! config_plants {
             }
         }
 
+        /// The n of every registry line, in registry order, repeats included.
+        const LINE_DOF: &[usize] = &[$($n),*];
+        const DISTINCT_DOF: usize = distinct_count(LINE_DOF);
+        const DISTINCT: [usize; DISTINCT_DOF] = distinct::<DISTINCT_DOF>(LINE_DOF);
+
         /// The numbers of degrees of freedom the registry's models have (the n the engine,
-        /// the samples and the services are instantiated for).
-        pub const SUPPORTED_DOF: &[usize] = &[$($n),*];
+        /// the samples and the services are instantiated for), each once, in registry order:
+        /// two models may share an n (the motor and the pendulum, n = 1).
+        pub const SUPPORTED_DOF: &[usize] = &DISTINCT;
 
         /// Call `v.visit::<n>()`; None for an n no registered model has.
         pub fn with_dof<V: DofVisitor>(n: usize, v: V) -> Option<V::Output> {
@@ -433,5 +478,23 @@ impl PlantConfig {
         };
         p.validate().map_err(|e| hil_error(e, "plant.drive"))?;
         Ok(p)
+    }
+}
+
+#[cfg(test)]
+mod dof_tests {
+    use super::*;
+
+    #[test]
+    fn supported_dof_lists_each_n_once_in_registry_order() {
+        const V: &[usize] = &[1, 2, 6, 1, 2];
+        assert_eq!(distinct_count(V), 3);
+        assert_eq!(distinct::<3>(V), [1, 2, 6]);
+        for (i, n) in SUPPORTED_DOF.iter().enumerate() {
+            assert!(!SUPPORTED_DOF[..i].contains(n), "{SUPPORTED_DOF:?}");
+        }
+        for m in PlantModel::ALL {
+            assert!(SUPPORTED_DOF.contains(&m.dof()));
+        }
     }
 }

@@ -46,6 +46,7 @@ impl LawFamily for Baseline {
     const NAME: &'static str = "baseline";
     const DESCRIPTION: &'static str =
         "the paper's baseline (5.5): known part - K s, no friction compensation";
+    const TITLE: &'static str = "baseline law (5.5)";
     const LOGS: &'static [&'static str] = &["s"];
     const USES_KNOWN_MODEL: bool = true;
     type Params = BaselineParams;

@@ -81,6 +81,9 @@ pub trait LawFamily: 'static {
     const NAME: &'static str;
     /// One line for docs and messages.
     const DESCRIPTION: &'static str;
+    /// Its name in figure titles (`robust fuzzy law (4.8)`); absent: `NAME`. A constant of
+    /// the law, so that no code outside the registry has to match on the list of laws.
+    const TITLE: &'static str = Self::NAME;
     /// The [`Diagnostics`](crate::Diagnostics) it fills, by log column (`s`, `rho_hat`,
     /// `eps_hat`, …); the others are 0 in its rows.
     const LOGS: &'static [&'static str];

@@ -564,6 +564,7 @@ impl LawFamily for Robust {
     const NAME: &'static str = "robust";
     const DESCRIPTION: &'static str =
         "the paper's robust fuzzy law (4.8) with adaptive (4.21)-(4.24) or known (4.9)-(4.10) bounds";
+    const TITLE: &'static str = "robust fuzzy law (4.8)";
     const LOGS: &'static [&'static str] = &["s", "rho_hat", "eps_hat", "u_w", "u_eps"];
     const USES_KNOWN_MODEL: bool = true;
     type Params = RobustParams;
