@@ -13,7 +13,8 @@ fn gain_limit<const N: usize>(cfg: &Config) -> f64 {
         .law()
     {
         Law::Robust(l) => l.gain_limit(),
-        Law::Baseline(_) => panic!("robust law expected"),
+        // Any other registered law (a wildcard, so that a new law needs no line here).
+        _ => panic!("robust law expected"),
     }
 }
 

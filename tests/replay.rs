@@ -105,6 +105,7 @@ const MATRIX: &[(&str, Option<&str>, &str)] = &[
     ("arm-baseline", Some("arm.toml"), "baseline"),
     ("chain-robust", Some("chain.toml"), "robust"),
     ("chain-baseline", Some("chain.toml"), "baseline"),
+    ("motor-pid", Some("pid.toml"), "pid"),
 ];
 
 fn assert_reproduced(dir: &Path, periods: u64) {

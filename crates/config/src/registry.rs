@@ -30,6 +30,7 @@ macro_rules! control_laws {
         $m! {
             robust: Robust => ::fuzzyloop_control::Robust;
             baseline: Baseline => ::fuzzyloop_control::Baseline;
+            pid: Pid => ::fuzzyloop_control::pid::Pid;
         }
     };
 }

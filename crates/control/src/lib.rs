@@ -36,6 +36,7 @@ extern crate alloc;
 mod baseline;
 pub mod family;
 mod law;
+pub mod pid;
 mod robust;
 pub mod velocity;
 
