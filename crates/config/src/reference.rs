@@ -559,7 +559,15 @@ mod tests {
             .collect();
             assert!(!outside.is_empty(), "{}: bound {b} not checkable", k.key);
             for v in outside {
-                let text = format!("[{table}]\n{name} = {v:e}\n");
+                // A model's table is only accepted with that model selected.
+                let model = crate::PlantModel::ALL
+                    .iter()
+                    .find(|m| {
+                        table.split('.').nth(1) == Some(m.table()) && table.starts_with("plant.")
+                    })
+                    .map(|m| format!("[plant]\nmodel = \"{}\"\n", m.name()))
+                    .unwrap_or_default();
+                let text = format!("{model}[{table}]\n{name} = {v:e}\n");
                 match Config::from_toml_str(&text) {
                     Ok(_) => panic!("{} = {v:e} is outside {b} but accepted", k.key),
                     Err(e) => assert!(e.to_string().contains(name), "{}: {e}", k.key),
