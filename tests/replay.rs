@@ -106,6 +106,8 @@ const MATRIX: &[(&str, Option<&str>, &str)] = &[
     ("chain-robust", Some("chain.toml"), "robust"),
     ("chain-baseline", Some("chain.toml"), "baseline"),
     ("motor-pid", Some("pid.toml"), "pid"),
+    ("pendulum-robust", Some("pendulum.toml"), "robust"),
+    ("pendulum-pid", Some("pendulum.toml"), "pid"),
 ];
 
 fn assert_reproduced(dir: &Path, periods: u64) {

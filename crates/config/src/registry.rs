@@ -19,6 +19,7 @@ macro_rules! plant_models {
             motor: DcMotorLugre => ::fuzzyloop_plant::DcMotorLuGre, 1;
             arm: TwoLinkArm => ::fuzzyloop_plant::TwoLinkArm, 2;
             chain: SerialChain => ::fuzzyloop_plant::SerialChain, 6;
+            pendulum: Pendulum => ::fuzzyloop_plant::pendulum::Pendulum, 1;
         }
     };
 }

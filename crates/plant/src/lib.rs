@@ -24,6 +24,7 @@ mod chain;
 pub mod hil;
 mod lugre;
 pub mod model;
+pub mod pendulum;
 mod rk4;
 
 pub use arm::{
