@@ -141,14 +141,8 @@ impl<const N: usize> LogRow<N> {
     }
 }
 
-/// Column names of one per-joint quantity: `q` for n = 1, `q_1 … q_n` otherwise.
-fn joint_names<const N: usize>(base: &str) -> Vec<String> {
-    if N == 1 {
-        vec![base.to_string()]
-    } else {
-        (1..=N).map(|j| format!("{base}_{j}")).collect()
-    }
-}
+pub mod schema;
+use schema::{Access, Empty};
 
 /// The CSV header: the simulator's columns, then the timing columns when `timing`.
 pub fn log_header<const N: usize>(timing: bool) -> String {
@@ -158,88 +152,57 @@ pub fn log_header<const N: usize>(timing: bool) -> String {
 /// The CSV header: the simulator's columns, the measured columns (`q_meas`, `qdot_meas`)
 /// when `measured` (the sensor model is on), then the timing columns when `timing`. Without
 /// a sensor model the columns are those of [`log_header`], so the paper run's CSV is unchanged.
+/// The columns are [`LogRow::COLUMNS`].
 pub fn log_header_with<const N: usize>(timing: bool, measured: bool) -> String {
-    let mut cols = vec!["k".to_string(), "t".to_string()];
-    for base in [
-        "q_d",
-        "qdot_d",
-        "q",
-        "qdot",
-        "u",
-        "friction",
-        "compensation",
-        "s",
-    ] {
-        cols.extend(joint_names::<N>(base));
-    }
-    cols.extend(["rho_hat", "eps_hat", "effective_gain"].map(String::from));
-    if measured {
-        cols.extend(joint_names::<N>("q_meas"));
-        cols.extend(joint_names::<N>("qdot_meas"));
-    }
-    if timing {
-        cols.extend(
-            [
-                "t_tick_ns",
-                "t_wake_ns",
-                "t_state_pub_ns",
-                "t_ctrl_recv_ns",
-                "t_cmd_pub_ns",
-                "ctrl_compute_ns",
-                "plant_flags",
-            ]
-            .map(String::from),
-        );
-        cols.extend(joint_names::<N>("applied_u"));
+    let mut cols = Vec::new();
+    for c in LogRow::<N>::columns(timing, measured) {
+        cols.extend((0..c.width()).map(|j| c.field_name(j)));
     }
     cols.join(",")
 }
 
-fn joints<const N: usize>(w: &mut impl Write, v: Option<&[f64; N]>) -> std::io::Result<()> {
-    for j in 0..N {
-        match v {
-            Some(v) => write!(w, ",{}", v[j])?,
-            None => write!(w, ",")?,
-        }
-    }
-    Ok(())
-}
-
-fn opt(w: &mut impl Write, v: Option<impl std::fmt::Display>) -> std::io::Result<()> {
-    match v {
-        Some(v) => write!(w, ",{v}"),
-        None => write!(w, ","),
-    }
-}
-
 /// Write one row and its newline (the columns of [`log_header_with`] with
-/// `row.timing.is_some()`, `row.measured.is_some()`).
+/// `row.timing.is_some()`, `row.measured.is_some()`). Allocation-free: `write!` of numbers
+/// into `w` (the logger's is a pre-sized buffer).
 pub fn write_log_row<const N: usize>(w: &mut impl Write, row: &LogRow<N>) -> std::io::Result<()> {
-    write!(w, "{},{}", row.k, row.t)?;
-    let c = row.command.as_ref();
-    let s = &row.state;
-    joints(w, c.map(|c| &c.q_d))?;
-    joints(w, c.map(|c| &c.qdot_d))?;
-    joints(w, Some(&s.q))?;
-    joints(w, Some(&s.qdot))?;
-    joints(w, c.map(|c| &c.u))?;
-    joints(w, Some(&s.friction))?;
-    joints(w, c.map(|c| &c.compensation))?;
-    joints(w, c.map(|c| &c.s))?;
-    opt(w, c.map(|c| c.rho_hat))?;
-    opt(w, c.map(|c| c.eps_hat))?;
-    opt(w, c.map(|c| c.effective_gain))?;
-    if let Some(m) = &row.measured {
-        joints(w, Some(&m.q))?;
-        joints(w, m.qdot.as_ref())?;
-    }
-    if let Some(t) = &row.timing {
-        write!(w, ",{},{},{}", t.t_tick_ns, t.t_wake_ns, t.t_state_pub_ns)?;
-        opt(w, t.t_ctrl_recv_ns)?;
-        opt(w, t.t_cmd_pub_ns)?;
-        opt(w, t.ctrl_compute_ns)?;
-        write!(w, ",{}", t.plant_flags)?;
-        joints(w, Some(&t.applied_u))?;
+    let mut first = true;
+    // Each field after the first is preceded by its comma; an absent value is an empty field.
+    let mut sep = |w: &mut dyn Write| -> std::io::Result<()> {
+        if !std::mem::take(&mut first) {
+            w.write_all(b",")?;
+        }
+        Ok(())
+    };
+    for c in LogRow::<N>::columns(row.timing.is_some(), row.measured.is_some()) {
+        match c.access {
+            Access::Joints { get, .. } => {
+                let v = get(row);
+                for j in 0..N {
+                    sep(w)?;
+                    if let Some(v) = v {
+                        write!(w, "{}", v[j])?;
+                    }
+                }
+            }
+            Access::Float { get, .. } => {
+                sep(w)?;
+                if let Some(v) = get(row) {
+                    write!(w, "{v}")?;
+                }
+            }
+            Access::Count { get, .. } => {
+                sep(w)?;
+                if let Some(v) = get(row) {
+                    write!(w, "{v}")?;
+                }
+            }
+            Access::Flags { get, .. } => {
+                sep(w)?;
+                if let Some(v) = get(row) {
+                    write!(w, "{v}")?;
+                }
+            }
+        }
     }
     writeln!(w)
 }
@@ -323,138 +286,78 @@ pub fn read_log<const N: usize>(path: &std::path::Path) -> Result<Vec<LogRow<N>>
             expected: log_header::<N>(true),
         });
     };
-    let names: Vec<String> = log_header_with::<N>(timing, measured)
-        .split(',')
-        .map(String::from)
-        .collect();
+    let columns: Vec<_> = LogRow::<N>::columns(timing, measured).collect();
     let mut rows = Vec::new();
     for (i, rec) in r.records().enumerate() {
         let rec = rec.map_err(io)?;
-        let mut col = 0usize;
-        let mut next = || -> Result<(&str, usize), LogReadError> {
-            let c = col;
-            col += 1;
-            Ok((rec.get(c).unwrap_or(""), c))
-        };
-        let field_err = |c: usize, v: &str| LogReadError::Field {
-            path: p.clone(),
+        let mut f = Fields {
+            fields: rec.iter(),
+            path: &p,
             row: i as u64 + 1,
-            column: names.get(c).cloned().unwrap_or_default(),
-            value: v.to_string(),
+            has_command: true,
         };
-        macro_rules! num {
-            ($t:ty) => {{
-                let (v, c) = next()?;
-                v.parse::<$t>().map_err(|_| field_err(c, v))?
-            }};
-        }
-        macro_rules! opt_num {
-            ($t:ty) => {{
-                let (v, c) = next()?;
-                if v.is_empty() {
-                    None
-                } else {
-                    Some(v.parse::<$t>().map_err(|_| field_err(c, v))?)
-                }
-            }};
-        }
-        macro_rules! opt_joints {
-            () => {{
-                let mut out = [0.0; N];
-                let mut present = true;
-                for o in out.iter_mut() {
-                    match opt_num!(f64) {
-                        Some(v) => *o = v,
-                        None => present = false,
+        let mut row = LogRow::<N>::blank(timing, measured);
+        for c in &columns {
+            match c.access {
+                Access::Joints { set, .. } => {
+                    let mut out = [0.0; N];
+                    let mut present = true;
+                    for (j, o) in out.iter_mut().enumerate() {
+                        match f.next(c, j)? {
+                            Some(v) => *o = v,
+                            None => present = false,
+                        }
                     }
+                    set(&mut row, present.then_some(out));
                 }
-                present.then_some(out)
-            }};
+                Access::Float { set, .. } => set(&mut row, f.next(c, 0)?),
+                Access::Count { set, .. } => set(&mut row, f.next(c, 0)?),
+                Access::Flags { set, .. } => set(&mut row, f.next(c, 0)?),
+            }
         }
-        let k = num!(u64);
-        let t = num!(f64);
-        let q_d = opt_joints!();
-        let qdot_d = opt_joints!();
-        let q = opt_joints!();
-        let qdot = opt_joints!();
-        let u = opt_joints!();
-        let friction = opt_joints!();
-        let compensation = opt_joints!();
-        let s = opt_joints!();
-        let rho_hat = opt_num!(f64);
-        let eps_hat = opt_num!(f64);
-        let effective_gain = opt_num!(f64);
-        let measured = if measured {
-            let q = opt_joints!();
-            let qdot = opt_joints!();
-            Some(MeasuredColumns {
-                q: q.ok_or_else(|| field_err(0, "row without q_meas"))?,
-                qdot,
-            })
-        } else {
-            None
-        };
-        let missing = |what: &str| field_err(0, &format!("row without {what}"));
-        let state = StateColumns {
-            q: q.ok_or_else(|| missing("q"))?,
-            qdot: qdot.ok_or_else(|| missing("qdot"))?,
-            friction: friction.ok_or_else(|| missing("friction"))?,
-        };
-        let command = match (
-            q_d,
-            qdot_d,
-            u,
-            compensation,
-            s,
-            rho_hat,
-            eps_hat,
-            effective_gain,
-        ) {
-            (
-                Some(q_d),
-                Some(qdot_d),
-                Some(u),
-                Some(compensation),
-                Some(s),
-                Some(rho_hat),
-                Some(eps_hat),
-                Some(effective_gain),
-            ) => Some(CommandColumns {
-                q_d,
-                qdot_d,
-                u,
-                compensation,
-                s,
-                rho_hat,
-                eps_hat,
-                effective_gain,
-            }),
-            _ => None,
-        };
-        let timing = if timing {
-            Some(TimingColumns {
-                t_tick_ns: num!(u64),
-                t_wake_ns: num!(u64),
-                t_state_pub_ns: num!(u64),
-                t_ctrl_recv_ns: opt_num!(u64),
-                t_cmd_pub_ns: opt_num!(u64),
-                ctrl_compute_ns: opt_num!(u64),
-                plant_flags: num!(u32),
-                applied_u: opt_joints!().ok_or_else(|| missing("applied_u"))?,
-            })
-        } else {
-            None
-        };
-        rows.push(LogRow {
-            k,
-            t,
-            state,
-            measured,
-            command,
-            timing,
-        });
+        if !f.has_command {
+            row.command = None;
+        }
+        rows.push(row);
     }
     Ok(rows)
+}
+
+/// The reader's cursor over the fields of one CSV record.
+struct Fields<'a, I> {
+    fields: I,
+    path: &'a str,
+    /// 1-based data row.
+    row: u64,
+    /// False once a field that is empty exactly without a command was empty.
+    has_command: bool,
+}
+
+impl<'a, I: Iterator<Item = &'a str>> Fields<'a, I> {
+    /// Field `j` of column `c`: None when empty (an error where `c` allows no empty field),
+    /// else its value (an error when it does not parse).
+    fn next<const N: usize, T: std::str::FromStr>(
+        &mut self,
+        c: &schema::Column<N>,
+        j: usize,
+    ) -> Result<Option<T>, LogReadError> {
+        let v = self.fields.next().unwrap_or("");
+        let err = || LogReadError::Field {
+            path: self.path.to_string(),
+            row: self.row,
+            column: c.field_name(j),
+            value: v.to_string(),
+        };
+        if v.is_empty() {
+            match c.empty {
+                Empty::Never => return Err(err()),
+                Empty::WithoutCommand => self.has_command = false,
+                Empty::Allowed => {}
+            }
+            return Ok(None);
+        }
+        v.parse().map(Some).map_err(|_| err())
+    }
 }
 
 /// Figures of merit of a run (paper.md §6), over the rows that have a command.
