@@ -5,12 +5,15 @@
 //!
 //! Messages are built from [`LogRow`] — the CSV's row — so a message's values are the CSV
 //! row's values (the same `f64`s: serde_json prints the shortest round-trip form, as the CSV
-//! does). Per-joint quantities are arrays of n numbers for every n, so one schema fits the
-//! motor and the arm (`q[0]`, `q[1]` in a plot).
+//! does). Their fields and the schemas' properties are the log's column table
+//! ([`LogRow::COLUMNS`]: names, units, meanings, which message) plus the few fields derived
+//! here for plotting ([`DERIVED`]). Per-joint quantities are arrays of n numbers for every n,
+//! so one schema fits the motor and the arm (`q[0]`, `q[1]` in a plot).
 
+use fuzzyloop_engine::log::schema::{Access, Column};
 use fuzzyloop_engine::LogRow;
 use fuzzyloop_samples::LoopStatus;
-use serde::Serialize;
+use serde::ser::{SerializeMap, Serializer};
 use serde_json::{json, Value};
 
 /// Schema name of the state message (one per period, from the plant's state sample x_k).
@@ -30,113 +33,110 @@ pub fn topic(instance: &str, what: &str) -> String {
     format!("/fuzzyloop/{instance}/{what}")
 }
 
-/// The state message of a row (docs/log-format.md, "MCAP": field = CSV column).
-#[derive(Serialize)]
-struct StateMsg<'a> {
-    k: u64,
-    t: f64,
-    q: &'a [f64],
-    qdot: &'a [f64],
-    friction: &'a [f64],
-    #[serde(skip_serializing_if = "Option::is_none")]
-    q_meas: Option<&'a [f64]>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    qdot_meas: Option<&'a [f64]>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    applied_u: Option<&'a [f64]>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    plant_flags: Option<u32>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    t_tick_ns: Option<u64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    t_wake_ns: Option<u64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    t_state_pub_ns: Option<u64>,
-    /// Wake-up latency t_wake − t_tick [ns], derived for plotting.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    wakeup_ns: Option<u64>,
+/// The two messages of a row.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Message {
+    State,
+    Command,
 }
 
-/// The command message of a row.
-#[derive(Serialize)]
-struct CommandMsg<'a> {
-    k: u64,
-    t: f64,
-    q_d: &'a [f64],
-    qdot_d: &'a [f64],
-    u: &'a [f64],
-    compensation: &'a [f64],
-    s: &'a [f64],
-    /// q − q_d per joint (derived: the tracking error a user plots first).
-    error: &'a [f64],
-    rho_hat: f64,
-    eps_hat: f64,
-    effective_gain: f64,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    t_state_pub_ns: Option<u64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    t_ctrl_recv_ns: Option<u64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    t_cmd_pub_ns: Option<u64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    ctrl_compute_ns: Option<u64>,
-    /// t_cmd_pub − t_state_pub [ns]: the controller's response as seen from the samples.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    response_ns: Option<u64>,
+impl Message {
+    fn has<const N: usize>(self, c: &Column<N>) -> bool {
+        match self {
+            Message::State => c.topics.state,
+            Message::Command => c.topics.command,
+        }
+    }
+}
+
+/// A field the messages add to the log's columns, derived from them for plotting.
+struct Derived {
+    message: Message,
+    name: &'static str,
+    unit: &'static str,
+    doc: &'static str,
+    per_joint: bool,
+    /// In every message of its kind.
+    required: bool,
+}
+
+/// The derived fields ([`write_state`], [`write_command`] compute them).
+const DERIVED: &[Derived] = &[
+    Derived {
+        message: Message::State,
+        name: "wakeup_ns",
+        unit: "ns",
+        doc: "wake-up latency t_wake_ns - t_tick_ns",
+        per_joint: false,
+        required: false,
+    },
+    Derived {
+        message: Message::Command,
+        name: "error",
+        unit: "rad",
+        doc: "tracking error q - q_d",
+        per_joint: true,
+        required: true,
+    },
+    Derived {
+        message: Message::Command,
+        name: "response_ns",
+        unit: "ns",
+        doc: "t_cmd_pub_ns - t_state_pub_ns: the controller's response as seen from the samples",
+        per_joint: false,
+        required: false,
+    },
+];
+
+/// The fields of `row`'s columns that are in message `m` and have a value, in table order.
+fn columns<const N: usize, M: SerializeMap>(
+    map: &mut M,
+    row: &LogRow<N>,
+    m: Message,
+) -> Result<(), M::Error> {
+    for c in LogRow::<N>::COLUMNS.iter().filter(|c| m.has(c)) {
+        match c.access {
+            Access::Joints { get, .. } => get(row).map(|v| map.serialize_entry(c.name, &v[..])),
+            Access::Float { get, .. } => get(row).map(|v| map.serialize_entry(c.name, &v)),
+            Access::Count { get, .. } => get(row).map(|v| map.serialize_entry(c.name, &v)),
+            Access::Flags { get, .. } => get(row).map(|v| map.serialize_entry(c.name, &v)),
+        }
+        .transpose()?;
+    }
+    Ok(())
 }
 
 /// Append the state message of `row` (JSON) to `out`; its log time is
 /// [`state_log_time`].
 pub fn write_state<const N: usize>(out: &mut Vec<u8>, row: &LogRow<N>) {
-    let t = row.timing.as_ref();
-    let m = StateMsg {
-        k: row.k,
-        t: row.t,
-        q: &row.state.q,
-        qdot: &row.state.qdot,
-        friction: &row.state.friction,
-        q_meas: row.measured.as_ref().map(|m| &m.q[..]),
-        qdot_meas: row
-            .measured
-            .as_ref()
-            .and_then(|m| m.qdot.as_ref().map(|v| &v[..])),
-        applied_u: t.map(|t| &t.applied_u[..]),
-        plant_flags: t.map(|t| t.plant_flags),
-        t_tick_ns: t.map(|t| t.t_tick_ns),
-        t_wake_ns: t.map(|t| t.t_wake_ns),
-        t_state_pub_ns: t.map(|t| t.t_state_pub_ns),
-        wakeup_ns: t.map(|t| t.t_wake_ns.saturating_sub(t.t_tick_ns)),
-    };
+    let mut ser = serde_json::Serializer::new(out);
     // Serializing plain numbers and slices into a Vec cannot fail.
-    let _ = serde_json::to_writer(out, &m);
+    let _ = ser.serialize_map(None).and_then(|mut map| {
+        columns(&mut map, row, Message::State)?;
+        if let Some(t) = row.timing.as_ref() {
+            map.serialize_entry("wakeup_ns", &t.t_wake_ns.saturating_sub(t.t_tick_ns))?;
+        }
+        map.end()
+    });
 }
 
 /// Append the command message of `row` to `out`; false (nothing written) when the row has
 /// no command (missed or lost: the CSV's command columns are empty then).
 pub fn write_command<const N: usize>(out: &mut Vec<u8>, row: &LogRow<N>) -> bool {
-    let (Some(c), Some(e)) = (row.command.as_ref(), row.error()) else {
+    let Some(e) = row.error() else {
         return false;
     };
-    let t = row.timing.as_ref();
-    let m = CommandMsg {
-        k: row.k,
-        t: row.t,
-        q_d: &c.q_d,
-        qdot_d: &c.qdot_d,
-        u: &c.u,
-        compensation: &c.compensation,
-        s: &c.s,
-        error: &e,
-        rho_hat: c.rho_hat,
-        eps_hat: c.eps_hat,
-        effective_gain: c.effective_gain,
-        t_state_pub_ns: t.map(|t| t.t_state_pub_ns),
-        t_ctrl_recv_ns: t.and_then(|t| t.t_ctrl_recv_ns),
-        t_cmd_pub_ns: t.and_then(|t| t.t_cmd_pub_ns),
-        ctrl_compute_ns: t.and_then(|t| t.ctrl_compute_ns),
-        response_ns: t.and_then(|t| Some(t.t_cmd_pub_ns?.saturating_sub(t.t_state_pub_ns))),
-    };
-    let _ = serde_json::to_writer(out, &m);
+    let mut ser = serde_json::Serializer::new(out);
+    let _ = ser.serialize_map(None).and_then(|mut map| {
+        columns(&mut map, row, Message::Command)?;
+        map.serialize_entry("error", &e[..])?;
+        if let Some(t) = row.timing.as_ref() {
+            if let Some(p) = t.t_cmd_pub_ns {
+                map.serialize_entry("response_ns", &p.saturating_sub(t.t_state_pub_ns))?;
+            }
+        }
+        map.end()
+    });
     true
 }
 
@@ -177,13 +177,13 @@ pub fn write_status(out: &mut Vec<u8>, s: &LoopStatus) {
     let _ = serde_json::to_writer(out, &m);
 }
 
-fn joints(n: usize, unit: &str, what: &str) -> Value {
+fn joints(n: usize, what: &str) -> Value {
     json!({
         "type": "array",
         "items": {"type": "number"},
         "minItems": n,
         "maxItems": n,
-        "description": format!("{what} [{unit}], one per joint"),
+        "description": format!("{what}, one per joint"),
     })
 }
 
@@ -195,61 +195,74 @@ fn number(what: &str) -> Value {
     json!({"type": "number", "description": what})
 }
 
-/// JSON Schema of the state message for n joints.
-pub fn state_schema(n: usize) -> String {
+/// A schema description: the meaning and, when it has one, the unit.
+fn described(doc: &str, unit: &str) -> String {
+    if unit.is_empty() {
+        doc.to_string()
+    } else {
+        format!("{doc} [{unit}]")
+    }
+}
+
+/// JSON Schema of message `m` for n joints: a property per column of the table in `m` and
+/// per derived field; required are those every message of its kind has.
+fn schema(m: Message, n: usize, title: &str, description: &str) -> String {
+    let mut props = serde_json::Map::new();
+    let mut required = Vec::new();
+    // The table's names, units and meanings do not depend on n: n = 1's serves every n.
+    for c in LogRow::<1>::COLUMNS.iter().filter(|c| m.has(c)) {
+        let what = described(c.doc, c.unit);
+        let p = match c.access {
+            Access::Joints { .. } => joints(n, &what),
+            Access::Float { .. } => number(&what),
+            Access::Count { .. } | Access::Flags { .. } => uint(&what),
+        };
+        props.insert(c.name.into(), p);
+        if c.always_present(m == Message::Command) {
+            required.push(c.name);
+        }
+    }
+    for d in DERIVED.iter().filter(|d| d.message == m) {
+        let what = described(d.doc, d.unit);
+        let p = if d.per_joint {
+            joints(n, &what)
+        } else {
+            uint(&what)
+        };
+        props.insert(d.name.into(), p);
+        if d.required {
+            required.push(d.name);
+        }
+    }
     json!({
         "$schema": "https://json-schema.org/draft/2020-12/schema",
-        "title": STATE_SCHEMA,
-        "description": "State sample x_k of period k (docs/log-format.md: the CSV's state and timing columns)",
+        "title": title,
+        "description": description,
         "type": "object",
-        "properties": {
-            "k": uint("period number (the plant's sequence number)"),
-            "t": number("t_k = k*Ts [s], nominal"),
-            "q": joints(n, "rad", "position q_k (the emulator's truth)"),
-            "qdot": joints(n, "rad/s", "velocity"),
-            "friction": joints(n, "N m", "LuGre friction F(x_k), eq. (5.4)"),
-            "q_meas": joints(n, "rad", "measured position (sensor model on only)"),
-            "qdot_meas": joints(n, "rad/s", "measured velocity (sensor model with tachometer only)"),
-            "applied_u": joints(n, "N m", "u applied over [t_{k-1}, t_k)"),
-            "plant_flags": uint("STATE_FLAG_* bits (docs/log-format.md)"),
-            "t_tick_ns": uint("scheduled tick, CLOCK_MONOTONIC [ns]"),
-            "t_wake_ns": uint("plant wake-up, CLOCK_MONOTONIC [ns]"),
-            "t_state_pub_ns": uint("state published, CLOCK_MONOTONIC [ns]"),
-            "wakeup_ns": uint("wake-up latency t_wake_ns - t_tick_ns [ns]"),
-        },
-        "required": ["k", "t", "q", "qdot", "friction"],
+        "properties": props,
+        "required": required,
     })
     .to_string()
 }
 
+/// JSON Schema of the state message for n joints.
+pub fn state_schema(n: usize) -> String {
+    schema(
+        Message::State,
+        n,
+        STATE_SCHEMA,
+        "State sample x_k of period k (docs/log-format.md: the CSV's state and timing columns)",
+    )
+}
+
 /// JSON Schema of the command message for n joints.
 pub fn command_schema(n: usize) -> String {
-    json!({
-        "$schema": "https://json-schema.org/draft/2020-12/schema",
-        "title": COMMAND_SCHEMA,
-        "description": "Command answering x_k (docs/log-format.md: the CSV's command columns)",
-        "type": "object",
-        "properties": {
-            "k": uint("period number of the state it answers"),
-            "t": number("t_k [s]"),
-            "q_d": joints(n, "rad", "desired position q_d(t_k)"),
-            "qdot_d": joints(n, "rad/s", "desired velocity"),
-            "u": joints(n, "N m", "the law's output after its limit"),
-            "compensation": joints(n, "N m", "W0 xi + u_W + u_eps of the robust law"),
-            "s": joints(n, "rad/s", "filtered error s, eq. (4.1)"),
-            "error": joints(n, "rad", "tracking error q - q_d"),
-            "rho_hat": number("rho_hat_k, eq. (4.21)"),
-            "eps_hat": number("eps_hat_k, eq. (4.22)"),
-            "effective_gain": number("linearised loop gain at s = 0"),
-            "t_state_pub_ns": uint("state published, CLOCK_MONOTONIC [ns]"),
-            "t_ctrl_recv_ns": uint("controller had the state [ns]"),
-            "t_cmd_pub_ns": uint("command published [ns]"),
-            "ctrl_compute_ns": uint("law compute time [ns]"),
-            "response_ns": uint("t_cmd_pub_ns - t_state_pub_ns [ns]"),
-        },
-        "required": ["k", "t", "q_d", "qdot_d", "u", "compensation", "s", "error", "rho_hat", "eps_hat", "effective_gain"],
-    })
-    .to_string()
+    schema(
+        Message::Command,
+        n,
+        COMMAND_SCHEMA,
+        "Command answering x_k (docs/log-format.md: the CSV's command columns)",
+    )
 }
 
 /// JSON Schema of the live status message.
@@ -352,6 +365,87 @@ mod tests {
         b.clear();
         assert!(!write_command(&mut b, &no_cmd));
         assert!(b.is_empty());
+    }
+
+    /// A row with every part (command, timing, measured with a tachometer) for n = N.
+    fn full_row<const N: usize>() -> LogRow<N> {
+        let mut s = StateSample::<N>::zeroed(3);
+        s.flags = fuzzyloop_samples::STATE_FLAG_SENSOR_MODEL;
+        s.t_wake_ns = 10;
+        let mut c = CommandSample::<N>::zeroed(3);
+        c.header.t_publish_ns = 20;
+        c.desired_position = core::array::from_fn(|j| j as f64 + 0.5);
+        LogRow::from_samples(0.001, &s, Some(&c)).with_timing(&s, Some(&c))
+    }
+
+    /// Every schema property is a column of the table in that message or a derived field, and
+    /// vice versa; a message of a row with every part has every property, of its type and
+    /// length, with the row's value; the required ones are in a row without optional parts.
+    fn schemas_follow_the_table<const N: usize>() {
+        let full = full_row::<N>();
+        let mut bare = full;
+        (bare.timing, bare.measured) = (None, None);
+        for (m, schema) in [
+            (Message::State, state_schema(N)),
+            (Message::Command, command_schema(N)),
+        ] {
+            let schema: Value = serde_json::from_str(&schema).unwrap();
+            let props = schema["properties"].as_object().unwrap();
+            let mut expected: Vec<&str> = LogRow::<N>::COLUMNS
+                .iter()
+                .filter(|c| m.has(c))
+                .map(|c| c.name)
+                .chain(DERIVED.iter().filter(|d| d.message == m).map(|d| d.name))
+                .collect();
+            expected.sort();
+            let mut names: Vec<&str> = props.keys().map(String::as_str).collect();
+            names.sort();
+            assert_eq!(names, expected, "{m:?}, n = {N}");
+            let message = |row: &LogRow<N>| {
+                let mut b = Vec::new();
+                match m {
+                    Message::State => write_state(&mut b, row),
+                    Message::Command => assert!(write_command(&mut b, row)),
+                }
+                serde_json::from_slice::<Value>(&b).unwrap()
+            };
+            let v = message(&full);
+            let mut keys: Vec<&str> = v.as_object().unwrap().keys().map(String::as_str).collect();
+            keys.sort();
+            assert_eq!(keys, expected, "{m:?} message of a full row, n = {N}");
+            for (k, p) in props {
+                let x = &v[k];
+                match p["type"].as_str().unwrap() {
+                    "array" => {
+                        assert_eq!(x.as_array().map(Vec::len), Some(N), "{k}");
+                        assert!(x.as_array().unwrap().iter().all(Value::is_number), "{k}");
+                    }
+                    "integer" => assert!(x.is_u64(), "{k}: {x}"),
+                    "number" => assert!(x.is_number(), "{k}: {x}"),
+                    t => panic!("{k}: type {t}"),
+                }
+            }
+            for c in LogRow::<N>::COLUMNS.iter().filter(|c| m.has(c)) {
+                let want = match c.access {
+                    Access::Joints { get, .. } => json!(get(&full).unwrap()[..]),
+                    Access::Float { get, .. } => json!(get(&full).unwrap()),
+                    Access::Count { get, .. } => json!(get(&full).unwrap()),
+                    Access::Flags { get, .. } => json!(get(&full).unwrap()),
+                };
+                assert_eq!(v[c.name], want, "{}", c.name);
+            }
+            let v = message(&bare);
+            for k in schema["required"].as_array().unwrap() {
+                assert!(v.get(k.as_str().unwrap()).is_some(), "required {k} missing");
+            }
+        }
+    }
+
+    #[test]
+    fn schemas_are_the_table_for_1_2_6_joints() {
+        schemas_follow_the_table::<1>();
+        schemas_follow_the_table::<2>();
+        schemas_follow_the_table::<6>();
     }
 
     #[test]
