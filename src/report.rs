@@ -659,6 +659,9 @@ impl RunReport {
                 (None, None) => "unknown".into(),
             },
         );
+        if let Some(per) = self.tracking.as_ref().and_then(crate::sim::rms_per_joint) {
+            line("RMS per joint", per);
+        }
         for (label, text) in self.response.lines(self.dof) {
             line(&label, text);
         }

@@ -43,9 +43,10 @@ pub fn owns(name: &str) -> bool {
         })
 }
 
-/// The summary as JSON (`rms_error_after_2s_rad` is null when the run has no period after 2 s).
+/// The summary as JSON (`rms_error_after_2s_rad` is null when the run has no period after 2 s;
+/// for n > 1 `rms_error_after_2s_per_joint_rad` gives it per joint).
 pub fn summary_json(law: LawKind, s: &RunSummary) -> serde_json::Value {
-    serde_json::json!({
+    let mut j = serde_json::json!({
         "controller": format!("{law:?}").to_lowercase(),
         "periods": s.periods,
         "periods_after_2s": s.periods_after_2s,
@@ -56,7 +57,11 @@ pub fn summary_json(law: LawKind, s: &RunSummary) -> serde_json::Value {
         "final_rho_hat": s.final_rho_hat,
         "final_eps_hat": s.final_eps_hat,
         "max_effective_gain": s.max_effective_gain,
-    })
+    });
+    if !s.rms_error_after_2s_per_joint.is_empty() {
+        j["rms_error_after_2s_per_joint_rad"] = serde_json::json!(s.rms_error_after_2s_per_joint);
+    }
+    j
 }
 
 /// The tracking-error part of a summary line: RMS and max after 2 s, or that there is no
@@ -72,6 +77,20 @@ pub fn error_after_2s(s: &RunSummary) -> String {
             s.periods
         ),
     }
+}
+
+/// For n > 1, the RMS error after 2 s of each joint (`joint 1 2.8200e-3, joint 2 6.5900e-4
+/// rad`); None for n = 1 (the overall figure is the joint's) or without a period after 2 s.
+pub fn rms_per_joint(s: &RunSummary) -> Option<String> {
+    let per = &s.rms_error_after_2s_per_joint;
+    (!per.is_empty()).then(|| {
+        let joints: Vec<String> = per
+            .iter()
+            .enumerate()
+            .map(|(j, r)| format!("joint {} {r:.4e}", j + 1))
+            .collect();
+        format!("{} rad", joints.join(", "))
+    })
 }
 
 /// Run `sim` for each law and write everything to `out`, for the configured n.
@@ -130,6 +149,9 @@ fn run_n<const N: usize>(
             s.periods,
             elapsed.as_secs_f64() * 1e3
         );
+        if let Some(per) = rms_per_joint(s) {
+            println!("          RMS error after 2 s per joint: {per}");
+        }
         let mut j = summary_json(law, s);
         j["sim_wall_time_s"] = serde_json::json!(elapsed.as_secs_f64());
         // Step figures / frequency response when the reference is a step / a chirp.

@@ -83,6 +83,17 @@ fn robust_law_is_ten_times_better_than_baseline_on_each_joint_with_20_percent_mo
     let b = rms_per_joint(&baseline.rows);
     let r = rms_per_joint(&robust.rows);
     println!("RMS after 2 s per joint: baseline {b:?} rad, robust {r:?} rad");
+    // The summary's per-joint figures are these (its rows start at t >= 2 s − 1e-9).
+    for (run, mine) in [(&baseline, b), (&robust, r)] {
+        let per = &run.summary.rms_error_after_2s_per_joint;
+        assert_eq!(per.len(), 2, "{per:?}");
+        for j in 0..2 {
+            assert!(
+                (per[j] - mine[j]).abs() <= 1e-3 * mine[j],
+                "{per:?} vs {mine:?}"
+            );
+        }
+    }
     // Measured (x86-64, release; per-joint FLS, δ1 = 0.2): baseline [5.37e-2, 1.297e-1],
     // robust [2.82e-3, 6.59e-4] rad, i.e. 19× and 197×. Asserted: 10× on each joint (the figure), and the
     // robust RMS below 5e-3 rad on each joint.
@@ -163,7 +174,7 @@ fn a_per_joint_grid_over_position_and_velocity_also_beats_the_baseline_tenfold()
 fn three_process_arm_run_is_bit_identical_to_sim_until_a_counted_miss_and_replays_exactly() {
     let scratch = Scratch::new("arm");
     let inst = instance("arm");
-    run_ok(
+    let out = run_ok(
         loop_run(&bin("fuzzyloop"), &inst, "3s", scratch.path())
             .arg("--config")
             .arg(arm_toml()),
@@ -182,6 +193,23 @@ fn three_process_arm_run_is_bit_identical_to_sim_until_a_counted_miss_and_replay
         plant.rt.fifo_priority > 0,
     );
     assert_eq!(services_of(&inst), Vec::<String>::new());
+    // The report gives the tracking RMS per joint, in report.json and printed.
+    let report = read_json(&dir.join("report.json"));
+    let t = &report["tracking"];
+    let per = assert_rms_per_joint(
+        &t["rms_error_after_2s_per_joint"],
+        t["rms_error_after_2s"].as_f64().expect("RMS after 2 s"),
+        2,
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let printed = format!(
+        "  RMS per joint         joint 1 {:.4e}, joint 2 {:.4e} rad",
+        per[0], per[1]
+    );
+    assert!(
+        text.lines().any(|l| l == printed),
+        "{printed:?} not in:\n{text}"
+    );
     // The whole log, misses included, replayed through the engine's own nodes for n = 2.
     replay_hil_log::<2>(&cfg.clone().validated().unwrap(), &log);
 }

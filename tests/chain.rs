@@ -153,6 +153,29 @@ fn sim_and_config_print_of_the_chain_from_the_cli() {
     assert!(csv.lines().next().unwrap().contains("q_6"));
     let rows = read_log::<N>(&dir.path().join("robust.csv")).unwrap();
     assert_eq!(rows.len(), 10_000);
+    // summary.json and the printout give the RMS per joint besides the overall figure.
+    let j = read_json(&dir.path().join("summary.json"));
+    let r = &j["robust"];
+    let rms = r["rms_error_after_2s_rad"].as_f64().expect("overall RMS");
+    let per = assert_rms_per_joint(&r["rms_error_after_2s_per_joint_rad"], rms, N);
+    let printed: Vec<String> = per
+        .iter()
+        .enumerate()
+        .map(|(j, r)| format!("joint {} {r:.4e}", j + 1))
+        .collect();
+    let printed = format!(
+        "          RMS error after 2 s per joint: {} rad",
+        printed.join(", ")
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.lines().any(|l| l == printed),
+        "{printed:?} not in:\n{text}"
+    );
+    // And they are the summary of the rows (the CSV's log read back).
+    let s = fuzzyloop_engine::RunSummary::from_rows(&rows);
+    assert_eq!(s.rms_error_after_2s_per_joint, per);
+    assert_eq!(s.rms_error_after_2s, Some(rms));
     let png = std::fs::read(dir.path().join("robust_states.png")).unwrap();
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
     // config print shows the filled-in [plant.chain] and the per-joint lists, and feeds back.

@@ -65,6 +65,9 @@ fn report_json_holds_the_printed_figures_and_thresholds_pass_or_fail_with_the_re
         format!("  ticks                 {} of 2500 planned", j["ticks"])
     );
     let rms = j["tracking"]["rms_error_after_2s"].as_f64().unwrap();
+    // n = 1: the overall figure is the joint's, no per-joint key or line.
+    assert!(j["tracking"].get("rms_error_after_2s_per_joint").is_none());
+    assert!(!text.contains("RMS per joint"), "{text}");
     assert_eq!(
         line(&text, "tracking RMS error"),
         format!(

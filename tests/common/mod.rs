@@ -289,3 +289,23 @@ pub fn skip(prerequisite: &str) {
     }
     eprintln!("skipped: {prerequisite}");
 }
+
+/// The per-joint RMS figures of a summary (`rms_error_after_2s_per_joint` of report.json's
+/// `tracking`, `rms_error_after_2s_per_joint_rad` of summary.json) for n joints: n finite,
+/// positive values whose root mean square is the overall `rms` (the same rows per joint).
+pub fn assert_rms_per_joint(per: &serde_json::Value, rms: f64, n: usize) -> Vec<f64> {
+    let per: Vec<f64> = per
+        .as_array()
+        .unwrap_or_else(|| panic!("per-joint RMS: {per}"))
+        .iter()
+        .map(|v| v.as_f64().unwrap_or_else(|| panic!("per-joint RMS {v}")))
+        .collect();
+    assert_eq!(per.len(), n, "{per:?}");
+    assert!(per.iter().all(|r| r.is_finite() && *r > 0.0), "{per:?}");
+    let combined = (per.iter().map(|r| r * r).sum::<f64>() / n as f64).sqrt();
+    assert!(
+        (combined - rms).abs() <= 1e-12,
+        "{per:?}: {combined} vs {rms}"
+    );
+    per
+}

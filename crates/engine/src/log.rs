@@ -361,7 +361,7 @@ impl<'a, I: Iterator<Item = &'a str>> Fields<'a, I> {
 }
 
 /// Figures of merit of a run (paper.md §6), over the rows that have a command.
-#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct RunSummary {
     /// Periods in the run.
     pub periods: u64,
@@ -370,6 +370,15 @@ pub struct RunSummary {
     /// RMS over joints and t_k ≥ 2 s of q_k − q_d(t_k) [rad]; None when the run has none.
     #[serde(with = "crate::nonfinite::option", default)]
     pub rms_error_after_2s: Option<f64>,
+    /// For n > 1: the same RMS per joint [rad] (over the same rows, so
+    /// `rms_error_after_2s`² is their mean square); empty for n = 1 and when the run has
+    /// no row after 2 s.
+    #[serde(
+        with = "crate::nonfinite::vec",
+        default,
+        skip_serializing_if = "Vec::is_empty"
+    )]
+    pub rms_error_after_2s_per_joint: Vec<f64>,
     /// max |q_k − q_d(t_k)| over t_k ≥ 2 s [rad].
     #[serde(with = "crate::nonfinite")]
     pub max_error_after_2s: f64,
@@ -398,13 +407,15 @@ impl RunSummary {
             ..Default::default()
         };
         let mut sq = 0.0;
+        let mut sq_joint = [0.0; N];
         let mut n = 0usize;
         for r in rows {
             let Some(c) = &r.command else { continue };
-            for j in 0..N {
+            for (j, sq_j) in sq_joint.iter_mut().enumerate() {
                 let e = r.state.q[j] - c.q_d[j];
                 if r.t >= 2.0 - 1e-9 {
                     sq += e * e;
+                    *sq_j += e * e;
                     n += 1;
                     s.max_error_after_2s = s.max_error_after_2s.max(e.abs());
                 }
@@ -421,6 +432,13 @@ impl RunSummary {
             s.final_eps_hat = c.eps_hat;
         }
         s.rms_error_after_2s = (n > 0).then(|| (sq / n as f64).sqrt());
+        if N > 1 && n > 0 {
+            let rows_after_2s = s.periods_after_2s as f64;
+            s.rms_error_after_2s_per_joint = sq_joint
+                .iter()
+                .map(|q| (q / rows_after_2s).sqrt())
+                .collect();
+        }
         s
     }
 }
