@@ -511,27 +511,24 @@ impl<const N: usize> LogRow<N> {
     }
 }
 
-/// docs/log-format.md's table of the columns of `group`: `| column | unit | from | meaning |`
-/// (without "from" for the timing columns, all of one row).
+/// docs/log-format.md's table of the columns of `group`:
+/// `| column | unit | from | MCAP | meaning |`, MCAP being the message(s) with the field.
 pub fn markdown_table<const N: usize>(group: Group) -> String {
-    let from = group != Group::Timing;
-    let mut out = String::from(if from {
-        "| column | unit | from | meaning |\n|---|---|---|---|\n"
-    } else {
-        "| column | unit | meaning |\n|---|---|---|\n"
-    });
+    let mut out =
+        String::from("| column | unit | from | MCAP | meaning |\n|---|---|---|---|---|\n");
     for c in LogRow::<N>::COLUMNS.iter().filter(|c| c.group == group) {
         let unit = if c.unit.is_empty() { "–" } else { c.unit };
-        let source = match c.source {
-            Source::State => "state | ",
-            Source::Command => "command | ",
+        let from = match c.source {
+            Source::State => "state",
+            Source::Command => "command",
         };
-        out += &format!(
-            "| `{}` | {unit} | {}{} |\n",
-            c.name,
-            if from { source } else { "" },
-            c.doc
-        );
+        let mcap = match (c.topics.state, c.topics.command) {
+            (true, true) => "both",
+            (true, false) => "state",
+            (false, true) => "command",
+            (false, false) => "–",
+        };
+        out += &format!("| `{}` | {unit} | {from} | {mcap} | {} |\n", c.name, c.doc);
     }
     out
 }
