@@ -1,7 +1,8 @@
 //! The log of a run, one row per period: the state sample x_k joined with command k by seq
 //! (paper.md §5 step 4). One writer (the simulator and the logger) and one reader (`run`'s
 //! report, plots, tests). Floats are written in Rust's shortest round-trip form, so reading
-//! back is exact and a HIL log can be compared with the simulator's as text.
+//! back is exact and a HIL log can be compared with the simulator's as text. The columns are
+//! [`schema`]'s table.
 
 use fuzzyloop_samples::{
     CommandSample, StateSample, STATE_FLAG_SENSOR_MODEL, STATE_FLAG_VELOCITY_NOT_SENT,

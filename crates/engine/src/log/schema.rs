@@ -243,8 +243,8 @@ macro_rules! command_float {
     };
 }
 
-/// A CLOCK_MONOTONIC time or duration of the timing columns; `$opt`: an `Option` field
-/// (empty without a command).
+/// A CLOCK_MONOTONIC time or duration of the timing columns; with `optional`, of an `Option`
+/// field (empty without a command).
 macro_rules! timing_ns {
     ($name:literal, $doc:literal, $field:ident, $topics:expr, $source:expr) => {
         Column {
