@@ -228,40 +228,7 @@ macro_rules! config_laws {
 
 crate::control_laws!(config_laws);
 
-impl schemars::JsonSchema for LawKind {
-    fn schema_name() -> std::borrow::Cow<'static, str> {
-        "LawKind".into()
-    }
-    fn json_schema(_: &mut schemars::SchemaGenerator) -> schemars::Schema {
-        let names: Vec<_> = Self::ALL.iter().map(|l| l.name()).collect();
-        schemars::json_schema!({ "type": "string", "enum": names })
-    }
-}
-
-impl Serialize for LawKind {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        s.serialize_str(self.name())
-    }
-}
-
-impl<'de> Deserialize<'de> for LawKind {
-    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        let name = String::deserialize(d)?;
-        Self::from_name(&name).ok_or_else(|| {
-            let names: Vec<_> = Self::ALL.iter().map(|l| l.name()).collect();
-            serde::de::Error::custom(format!(
-                "unknown law `{name}`, expected one of {}",
-                names.join(", ")
-            ))
-        })
-    }
-}
-
-impl std::fmt::Display for LawKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
+crate::by_name!(LawKind, "law");
 
 impl ControllerConfig {
     /// Check `law`'s table for a plant with N joints; an error names the key under

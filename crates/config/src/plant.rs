@@ -334,40 +334,7 @@ macro_rules! config_plants {
 
 crate::plant_models!(config_plants);
 
-impl schemars::JsonSchema for PlantModel {
-    fn schema_name() -> std::borrow::Cow<'static, str> {
-        "PlantModel".into()
-    }
-    fn json_schema(_: &mut schemars::SchemaGenerator) -> schemars::Schema {
-        let names: Vec<_> = Self::ALL.iter().map(|m| m.name()).collect();
-        schemars::json_schema!({ "type": "string", "enum": names })
-    }
-}
-
-impl Serialize for PlantModel {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        s.serialize_str(self.name())
-    }
-}
-
-impl<'de> Deserialize<'de> for PlantModel {
-    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        let name = String::deserialize(d)?;
-        Self::from_name(&name).ok_or_else(|| {
-            let names: Vec<_> = Self::ALL.iter().map(|m| m.name()).collect();
-            serde::de::Error::custom(format!(
-                "unknown plant model `{name}`, expected one of {}",
-                names.join(", ")
-            ))
-        })
-    }
-}
-
-impl std::fmt::Display for PlantModel {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
+crate::by_name!(PlantModel, "plant model");
 
 impl PlantConfig {
     /// x(0) for n = N from `initial_position`, `initial_velocity`, `initial_bristle` (one

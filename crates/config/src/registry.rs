@@ -36,6 +36,50 @@ macro_rules! control_laws {
     };
 }
 
+/// `Serialize`, `Deserialize`, `JsonSchema` and `Display` of a registry enum by its names:
+/// `$ty` has `ALL`, `name()` and `from_name()`; `$what` names it in the error of an unknown
+/// name ("unknown plant model `x`, expected one of motor, arm, …").
+#[macro_export]
+macro_rules! by_name {
+    ($ty:ty, $what:literal) => {
+        impl schemars::JsonSchema for $ty {
+            fn schema_name() -> std::borrow::Cow<'static, str> {
+                stringify!($ty).into()
+            }
+            fn json_schema(_: &mut schemars::SchemaGenerator) -> schemars::Schema {
+                let names: Vec<_> = Self::ALL.iter().map(|m| m.name()).collect();
+                schemars::json_schema!({ "type": "string", "enum": names })
+            }
+        }
+
+        impl serde::Serialize for $ty {
+            fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+                s.serialize_str(self.name())
+            }
+        }
+
+        impl<'de> serde::Deserialize<'de> for $ty {
+            fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+                let name = <String as serde::Deserialize>::deserialize(d)?;
+                Self::from_name(&name).ok_or_else(|| {
+                    let names: Vec<_> = Self::ALL.iter().map(|m| m.name()).collect();
+                    serde::de::Error::custom(format!(
+                        concat!("unknown ", $what, " `{}`, expected one of {}"),
+                        name,
+                        names.join(", ")
+                    ))
+                })
+            }
+        }
+
+        impl std::fmt::Display for $ty {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str(self.name())
+            }
+        }
+    };
+}
+
 /// `a == b` at compile time (for the registry's checks).
 pub const fn same_str(a: &str, b: &str) -> bool {
     let (a, b) = (a.as_bytes(), b.as_bytes());
