@@ -52,8 +52,15 @@ fn require_bindings() {
 }
 
 /// The Rust example, built beside the fuzzyloop executable (`cargo test` builds examples; a
-/// run of this file alone builds it here).
+/// run of this file alone builds it here). Once per test process, and before a test starts
+/// the loop it joins: a build that has to recompile (cargo's feature set for one example
+/// differs from the workspace's) took longer than the plant waits for its controller.
 fn rust_example() -> PathBuf {
+    static BUILT: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    BUILT.get_or_init(build_rust_example).clone()
+}
+
+fn build_rust_example() -> PathBuf {
     let exe = bin("fuzzyloop");
     let dir = exe.parent().expect("target dir").join("examples");
     let path = dir.join("pd_controller");
@@ -316,15 +323,12 @@ fn hand_started_logger_and_plant_serve_an_external_controller() {
             .env("FUZZYLOOP_IPC_ROOT", &b.root);
         Guarded::spawn(&mut c)
     };
+    let example = rust_example();
     let logger = role("logger");
     common::wait_for_file(&rd.join("logger.ready"), Duration::from_secs(60));
     let plant = role("plant");
     let cfg_arg = cfg.display().to_string();
-    let peer = b.peer(
-        &rust_example(),
-        false,
-        &["--timeout", "60", "--config", &cfg_arg],
-    );
+    let peer = b.peer(&example, false, &["--timeout", "60", "--config", &cfg_arg]);
     let plant_out = plant.wait(Duration::from_secs(120));
     let peer_out = peer.wait(Duration::from_secs(60));
     let logger_out = logger.wait(Duration::from_secs(60));
@@ -623,8 +627,9 @@ fn bench_controllers_says_why_a_controller_never_joined() {
 #[test]
 fn a_peer_of_another_fuzzyloop_build_joins() {
     let b = Bench::new("ext-otherbuild");
+    let example = rust_example();
     let run = b.run(&["--controller", "external"], "2s", &[]);
-    let mut c = Command::new(rust_example());
+    let mut c = Command::new(example);
     c.args(["--instance", &b.inst, "--timeout", "60"])
         .env("FUZZYLOOP_IPC_ROOT", &b.root)
         .env("FUZZYLOOP_BUILD_ID", "0.0.1+a-users-own-checkout");
