@@ -1,0 +1,154 @@
+//! The loop's side of a round: its figures accumulated over the rounds, and round 1's response
+//! time series with the deadline misses by cause, read from the run's log.
+
+use super::hist::{new_hist, percentiles, ratio};
+use super::results::{LoopLatency, LoopTotals, LoopVariant, RoundLoop, Sides};
+use anyhow::Result;
+use fuzzyloop_config::WaitMode;
+use fuzzyloop_engine::{read_run_log, DofVisitor};
+use fuzzyloop_samples::STATE_FLAG_COMMAND_MISSED;
+use hdrhistogram::Histogram;
+use std::path::Path;
+
+/// Round 1's response time series and deadline misses from the run's log, for its n.
+pub(super) struct ResponseSeries<'a> {
+    /// The run directory (all its log segments).
+    pub(super) run_dir: &'a Path,
+    /// Where the misses are marked [us].
+    pub(super) period_us: f64,
+}
+
+/// (t, command published − state published [us]), and the misses by cause (see
+/// [`MissMarks`]).
+pub(super) type Series2 = (Vec<(f64, f64)>, MissMarks);
+
+/// Deadline misses of the time series by what the log shows of their cause.
+#[derive(Clone, Default)]
+pub(super) struct MissMarks {
+    /// The plant woke half a period or more after its tick at the miss or the period after
+    /// (a stall of the plant: its own overrun, preemption or the hypervisor), drawn at that
+    /// lateness [us].
+    pub(super) plant_late: Vec<(f64, f64)>,
+    /// The command came after the deadline, drawn at its response [us].
+    pub(super) command_late: Vec<(f64, f64)>,
+    /// No command at all for that period, drawn at one period.
+    pub(super) no_command: Vec<(f64, f64)>,
+}
+
+impl MissMarks {
+    pub(super) fn len(&self) -> usize {
+        self.plant_late.len() + self.command_late.len() + self.no_command.len()
+    }
+}
+
+impl DofVisitor for ResponseSeries<'_> {
+    type Output = Result<Series2>;
+    fn visit<const N: usize>(self) -> Result<Series2> {
+        let (mut series, mut misses) = (Vec::new(), MissMarks::default());
+        let rows = read_run_log::<N>(self.run_dir)?;
+        let late_us = |i: usize| {
+            rows.get(i)
+                .and_then(|r| r.timing)
+                .map(|t| t.t_wake_ns.saturating_sub(t.t_tick_ns) as f64 / 1000.0)
+                .unwrap_or(0.0)
+        };
+        for (i, r) in rows.iter().enumerate() {
+            let Some(t) = &r.timing else { continue };
+            let response = t
+                .t_cmd_pub_ns
+                .map(|cp| cp.saturating_sub(t.t_state_pub_ns) as f64 / 1000.0);
+            if let Some(v) = response {
+                series.push((r.t, v));
+            }
+            if t.plant_flags & STATE_FLAG_COMMAND_MISSED != 0 {
+                let late = late_us(i).max(late_us(i + 1));
+                if late >= self.period_us / 2.0 {
+                    misses.plant_late.push((r.t, late));
+                } else if let Some(v) = response {
+                    misses.command_late.push((r.t, v.max(self.period_us)));
+                } else {
+                    misses.no_command.push((r.t, self.period_us));
+                }
+            }
+        }
+        Ok((series, misses))
+    }
+}
+
+/// One loop variant's accumulators over the rounds.
+pub(super) struct LoopAcc {
+    pub(super) wait: WaitMode,
+    pub(super) h: Vec<Histogram<u64>>,
+    pub(super) ctrl_compute: Histogram<u64>,
+    pub(super) timer_wakeup: Histogram<u64>,
+    pub(super) ticks: u64,
+    pub(super) misses: u64,
+    pub(super) safe_entries: u64,
+    pub(super) states_pub: u64,
+    pub(super) states_logged: u64,
+    pub(super) states_lost: u64,
+    pub(super) cpu: Sides,
+    pub(super) spin: Sides,
+    pub(super) qos_not_held: bool,
+    pub(super) rounds: Vec<RoundLoop>,
+    /// Round 1's response series and miss markers.
+    pub(super) series: Series2,
+}
+
+pub(super) const LOOP_HISTOGRAMS: [&str; 4] =
+    ["wakeup", "response", "plant_compute", "period_interval"];
+
+impl LoopAcc {
+    pub(super) fn new(wait: WaitMode) -> Self {
+        Self {
+            wait,
+            h: LOOP_HISTOGRAMS.iter().map(|_| new_hist()).collect(),
+            ctrl_compute: new_hist(),
+            timer_wakeup: new_hist(),
+            ticks: 0,
+            misses: 0,
+            safe_entries: 0,
+            states_pub: 0,
+            states_logged: 0,
+            states_lost: 0,
+            cpu: Sides::default(),
+            spin: Sides::default(),
+            qos_not_held: false,
+            rounds: Vec::new(),
+            series: Default::default(),
+        }
+    }
+
+    pub(super) fn variant(&self, rounds: u32) -> LoopVariant {
+        let n = rounds.max(1) as f64;
+        let mean = |s: Sides| Sides {
+            plant: s.plant / n,
+            controller: s.controller / n,
+        };
+        LoopVariant {
+            wait: self.wait,
+            qos_not_held: self.qos_not_held,
+            totals: LoopTotals {
+                ticks: self.ticks,
+                deadline_misses: self.misses,
+                comparable_misses: self.misses,
+                miss_ratio: ratio(self.misses, self.ticks).unwrap_or(0.0),
+                safe_state_entries: self.safe_entries,
+                states_published: self.states_pub,
+                states_logged: self.states_logged,
+                states_lost: self.states_lost,
+                cpu_fraction: mean(self.cpu),
+                spin_cpu_fraction: mean(self.spin),
+                latency_ns: LoopLatency {
+                    wakeup: percentiles(&self.h[0]),
+                    response: percentiles(&self.h[1]),
+                    plant_compute: percentiles(&self.h[2]),
+                    period_interval: percentiles(&self.h[3]),
+                    controller_compute: percentiles(&self.ctrl_compute),
+                    controller_timer_wakeup: percentiles(&self.timer_wakeup),
+                },
+            },
+            per_round: Vec::new(),
+        }
+    }
+}
