@@ -176,3 +176,123 @@ pub(super) fn wakeups(
     }
     (wakeup, over + overflows, overflows)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::{new_hist, wakeups, CtResult};
+
+    /// `cyclictest -m -q -t 1 --laptop -p80 -i1000 -D1 -h20000 --json=… --histfile=…`
+    /// (rt-tests 2.40) on a 2-vCPU VM: its `--json` file, trimmed of nothing that is read.
+    const JSON: &str = r##"{
+  "file_version": 1,
+  "rt_test_version:": "2.40",
+  "return_code": 0,
+  "sysinfo": {"sysname": "Linux", "release": "6.18.44-fc-v2836",
+              "version": "#1 SMP PREEMPT_DYNAMIC @0", "machine": "x86_64", "realtime": 0},
+  "num_threads": 1,
+  "resolution_in_ns": 0,
+  "thread": {
+    "0": {
+      "histogram": {
+        "7": 2, "8": 15, "9": 106, "10": 127, "11": 103, "12": 67, "13": 76, "14": 101,
+        "15": 89, "16": 94, "17": 137, "18": 57, "19": 15, "20": 3, "21": 3, "22": 3,
+        "24": 1, "27": 1
+      },
+      "cycles": 1000, "min": 7, "max": 27, "avg": 13.42, "cpu": 0, "node": 0
+    }
+  }
+}"##;
+
+    /// The tail of the same run's `--histfile` (the 20000 bucket lines above it omitted).
+    const HIST: &str = "19999 000000\n# Histogram\n# Total: 000001000\n# Min Latencies: 00007\n\
+        # Avg Latencies: 00013\n# Max Latencies: 00027\n# Histogram Overflows: 00000\n\
+        # Histogram Overflow at cycle number:\n# Thread 0:\n";
+
+    fn json() -> serde_json::Value {
+        serde_json::from_str(JSON).unwrap()
+    }
+
+    #[test]
+    fn a_real_cyclictest_run_reads_as_its_histogram_in_ns() {
+        let (h, over, overflows) = wakeups(&json(), HIST, 1000, 20_000);
+        assert_eq!(h.len(), 1000);
+        assert_eq!(h.min(), 7000);
+        // hdrhistogram reports the top of the max's bucket (3 significant digits).
+        assert!(h.equivalent(h.max(), 27_000), "max {}", h.max());
+        assert_eq!(h.count_at(17_000), 137);
+        assert!((h.mean() - 13_420.0).abs() < 10.0, "mean {}", h.mean());
+        // Nothing near the 1 ms period.
+        assert_eq!((over, overflows), (0, 0));
+    }
+
+    #[test]
+    fn wake_ups_of_one_period_or_more_are_over_period() {
+        // With a 20 us period: the buckets 20, 21, 22, 24 and 27 us (3 + 3 + 3 + 1 + 1).
+        let (_, over, _) = wakeups(&json(), HIST, 20, 20_000);
+        assert_eq!(over, 11);
+    }
+
+    #[test]
+    fn overflows_are_over_period_and_recorded_at_the_threads_max() {
+        let hist = HIST.replace("Overflows: 00000", "Overflows: 00003");
+        let (h, over, overflows) = wakeups(&json(), &hist, 1000, 20_000);
+        assert_eq!(overflows, 3);
+        assert_eq!(over, 3);
+        assert_eq!(h.len(), 1003);
+        assert_eq!(h.count_at(27_000), 1 + 3);
+        // Without a max in the JSON, at the histogram's limit.
+        let mut v = json();
+        v["thread"]["0"].as_object_mut().unwrap().remove("max");
+        let (h, _, _) = wakeups(&v, &hist, 1000, 20_000);
+        assert_eq!(h.count_at(20_000_000), 3);
+    }
+
+    #[test]
+    fn no_output_is_no_wake_ups() {
+        let (h, over, overflows) = wakeups(&serde_json::json!({}), "", 1000, 20_000);
+        assert_eq!((h.len(), over, overflows), (0, 0, 0));
+    }
+
+    fn thread(planned: u64, cycles: u64, over_period: u64) -> CtResult {
+        let mut wakeup = new_hist();
+        wakeup.record_n(10_000, cycles).unwrap();
+        CtResult {
+            role: "plant",
+            cpu: 1,
+            priority: 80,
+            wakeup,
+            planned,
+            over_period,
+            overflows: 0,
+        }
+    }
+
+    #[test]
+    fn skipped_cycles_count_as_misses_with_the_late_wake_ups() {
+        let t = thread(1000, 990, 5);
+        assert_eq!(t.cycles(), 990);
+        assert_eq!(t.skipped(), 10);
+        assert_eq!(t.comparable_misses(), 15);
+        // More cycles than planned (the run ended late) skip none.
+        assert_eq!(thread(1000, 1001, 0).skipped(), 0);
+        let j = t.thread();
+        assert_eq!(
+            (
+                j.planned_cycles,
+                j.cycles,
+                j.skipped_cycles,
+                j.over_period_wakeups
+            ),
+            (1000, 990, 10, 5)
+        );
+        assert!(t.wakeup.equivalent(j.wakeup_ns.p50, 10_000));
+    }
+
+    #[test]
+    fn rounds_add_up_per_thread() {
+        let mut t = thread(1000, 990, 5);
+        t.add(&thread(1000, 1000, 2));
+        assert_eq!((t.planned, t.cycles(), t.over_period), (2000, 1990, 7));
+        assert_eq!(t.comparable_misses(), 17);
+    }
+}

@@ -7,11 +7,11 @@ use serde::Serialize;
 #[derive(Serialize)]
 pub(crate) struct Machine {
     pub(crate) kernel: String,
-    kernel_version: String,
+    pub(super) kernel_version: String,
     pub(crate) preemption: &'static str,
     pub(crate) cpu: String,
     pub(crate) cpus: usize,
-    root: bool,
+    pub(super) root: bool,
 }
 
 pub(crate) fn machine() -> Machine {
@@ -64,4 +64,40 @@ pub(super) fn steal_of(proc_stat: &str) -> u64 {
         .and_then(|l| l.split_whitespace().nth(8))
         .and_then(|v| v.parse().ok())
         .unwrap_or(0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{preemption, steal_of};
+
+    #[test]
+    fn preemption_model_is_read_from_the_uname_version_string() {
+        // As `uname -v` prints them on Debian/Ubuntu kernels and this machine's.
+        assert_eq!(
+            preemption("", "#1 SMP PREEMPT_RT Debian 6.1.69-1 (2023-12-30)"),
+            "PREEMPT_RT"
+        );
+        assert_eq!(
+            preemption("0", "#1 SMP PREEMPT_DYNAMIC @0"),
+            "PREEMPT_DYNAMIC"
+        );
+        assert_eq!(preemption("", "#1 SMP PREEMPT Thu Jan 1 2024"), "PREEMPT");
+        assert_eq!(preemption("", "#1 SMP Debian 6.1.69-1"), "none");
+    }
+
+    #[test]
+    fn sys_kernel_realtime_wins_over_the_version_string() {
+        assert_eq!(preemption("1", "#1 SMP PREEMPT_DYNAMIC @0"), "PREEMPT_RT");
+        assert_eq!(preemption("1", ""), "PREEMPT_RT");
+    }
+
+    #[test]
+    fn steal_is_the_eighth_figure_of_the_cpu_line() {
+        let stat = "cpu  10132153 290696 3084719 46828483 16683 0 25195 175628 0 0\n\
+                    cpu0 5066076 145348 1542359 23414241 8341 0 12597 87814 0 0\n";
+        assert_eq!(steal_of(stat), 175628);
+        // Old kernels without the steal column, and no /proc/stat at all.
+        assert_eq!(steal_of("cpu  1 2 3 4 5 6 7\n"), 0);
+        assert_eq!(steal_of(""), 0);
+    }
 }

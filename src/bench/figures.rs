@@ -124,3 +124,25 @@ pub(super) fn ccdf(h: &Histogram<u64>) -> Vec<(f64, f64)> {
     }
     pts
 }
+
+#[cfg(test)]
+mod tests {
+    use super::ccdf;
+    use crate::bench::hist::new_hist;
+
+    #[test]
+    fn the_ccdf_is_the_share_at_or_above_each_value_in_us() {
+        let mut h = new_hist();
+        h.record_n(1000, 1).unwrap();
+        h.record_n(10_000, 3).unwrap();
+        let pts = ccdf(&h);
+        assert_eq!(pts.len(), 2);
+        // x is the top of each 3-significant-digit bucket.
+        assert!((pts[0].0 - 1.0).abs() < 1e-3 && pts[0].1 == 1.0, "{pts:?}");
+        assert!(
+            (pts[1].0 - 10.0).abs() < 1e-2 && pts[1].1 == 0.75,
+            "{pts:?}"
+        );
+        assert!(ccdf(&new_hist()).is_empty());
+    }
+}

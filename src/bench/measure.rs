@@ -152,3 +152,45 @@ impl LoopAcc {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::{LoopAcc, MissMarks};
+    use fuzzyloop_config::WaitMode;
+
+    #[test]
+    fn a_variant_sums_counts_and_averages_cpu_over_the_rounds() {
+        let mut acc = LoopAcc::new(WaitMode::Spin);
+        acc.ticks = 4000;
+        acc.misses = 10;
+        acc.cpu.plant = 0.5 + 0.7;
+        acc.spin.controller = 0.2 + 0.4;
+        acc.h[0].record_n(20_000, 4000).unwrap();
+        let v = acc.variant(2);
+        assert_eq!(v.wait, WaitMode::Spin);
+        assert_eq!(v.totals.deadline_misses, 10);
+        assert_eq!(v.totals.comparable_misses, 10);
+        assert_eq!(v.totals.miss_ratio, 10.0 / 4000.0);
+        assert!((v.totals.cpu_fraction.plant - 0.6).abs() < 1e-12);
+        assert!((v.totals.spin_cpu_fraction.controller - 0.3).abs() < 1e-12);
+        assert_eq!(v.totals.latency_ns.wakeup.count, 4000);
+        assert_eq!(v.totals.latency_ns.response.count, 0);
+        assert!(v.per_round.is_empty());
+        // No ticks: a ratio of 0, not NaN.
+        assert_eq!(
+            LoopAcc::new(WaitMode::Event).variant(0).totals.miss_ratio,
+            0.0
+        );
+    }
+
+    #[test]
+    fn misses_count_over_all_causes() {
+        let m = MissMarks {
+            plant_late: vec![(0.1, 900.0)],
+            command_late: vec![(0.2, 1000.0), (0.3, 1200.0)],
+            no_command: vec![(0.4, 1000.0)],
+        };
+        assert_eq!(m.len(), 4);
+        assert_eq!(MissMarks::default().len(), 0);
+    }
+}

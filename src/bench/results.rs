@@ -323,3 +323,197 @@ pub(super) fn markdown(r: &JitterReport) -> String {
     }
     s
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use fuzzyloop_services::summary::Overrun;
+
+    fn p(p50_ns: u64, p99_ns: u64, max_ns: u64) -> Percentiles {
+        Percentiles {
+            count: 1000,
+            min: 1000,
+            mean: p50_ns as f64,
+            p50: p50_ns,
+            p90: p50_ns,
+            p99: p99_ns,
+            p99_9: p99_ns,
+            p99_99: max_ns,
+            max: max_ns,
+            clamped: 0,
+        }
+    }
+
+    fn loop_variant() -> LoopVariant {
+        let w = p(12_340, 45_670, 1_234_000);
+        LoopVariant {
+            wait: WaitMode::Event,
+            qos_not_held: false,
+            totals: LoopTotals {
+                ticks: 1000,
+                deadline_misses: 3,
+                comparable_misses: 3,
+                miss_ratio: 0.003,
+                safe_state_entries: 0,
+                states_published: 1000,
+                states_logged: 1000,
+                states_lost: 0,
+                cpu_fraction: Sides {
+                    plant: 0.125,
+                    controller: 0.5,
+                },
+                spin_cpu_fraction: Sides::default(),
+                latency_ns: LoopLatency {
+                    wakeup: w,
+                    response: p(30_000, 80_000, 900_000),
+                    plant_compute: p(2_000, 3_000, 4_000),
+                    period_interval: p(1_000_000, 1_010_000, 2_000_000),
+                    controller_compute: p(5_000, 6_000, 7_000),
+                    controller_timer_wakeup: Percentiles::default(),
+                },
+            },
+            per_round: vec![RoundLoop {
+                round: 1,
+                ticks: 1000,
+                deadline_misses: 3,
+                steal_ticks: 7,
+                plant_self_overrun: Overrun {
+                    periods: 2,
+                    max_ns: 1500,
+                    max_at_period: 17,
+                },
+                wakeup_ns: w,
+                response_ns: p(30_000, 80_000, 900_000),
+            }],
+        }
+    }
+
+    fn report(cyclictest: CyclictestTotals, ratios: Vec<Ratios>) -> JitterReport {
+        JitterReport {
+            benchmark: "jitter",
+            machine: Machine {
+                kernel: "6.18.44".into(),
+                kernel_version: "#1 SMP PREEMPT_DYNAMIC @0".into(),
+                preemption: "PREEMPT_DYNAMIC",
+                cpu: "Test CPU".into(),
+                cpus: 2,
+                root: true,
+            },
+            period_s: 0.001,
+            duration_s: 2.0,
+            rounds: 1,
+            load: "none".into(),
+            priorities: Prios {
+                plant: 80,
+                controller: 79,
+            },
+            cpus: Cpus {
+                plant: 1,
+                controller: 0,
+            },
+            counting: COUNTING,
+            conditions: vec![Condition {
+                cpu_dma_latency_us: CpuDmaLatency::Us(0),
+                loops: vec![loop_variant()],
+                cyclictest,
+                ratios,
+            }],
+        }
+    }
+
+    fn unavailable() -> CyclictestTotals {
+        CyclictestTotals::Unavailable {
+            available: false,
+            reason: "cyclictest not found: apt-get install rt-tests".into(),
+        }
+    }
+
+    #[test]
+    fn a_latency_shows_in_us_with_one_decimal_or_a_dash() {
+        assert_eq!(us(Some(&p(12_345, 0, 0)), |p| p.p50), "12.3");
+        assert_eq!(us(Some(&p(0, 0, 1_234_000)), |p| p.max), "1234.0");
+        assert_eq!(us(Some(&Percentiles::default()), |p| p.p50), "–");
+        assert_eq!(us(None, |p| p.p50), "–");
+    }
+
+    #[test]
+    fn markdown_without_cyclictest_has_the_loops_figures_and_dashes() {
+        let md = markdown(&report(unavailable(), Vec::new()));
+        assert!(md.starts_with(
+            "# Jitter benchmark: period 1000 us, 1 x 2 s, load none\n\nMachine: Test CPU (PREEMPT_DYNAMIC), kernel 6.18.44, 2 CPUs. SCHED_FIFO plant 80 on CPU 1, controller 79 on CPU 0;"
+        ));
+        assert!(md.contains(
+            "\n| 0 us | event | 12.3 / 45.7 | – / – | – / – | 30.0 / 80.0 | 3 / – | – | 12.5 / 50.0 | 0.0 / 0.0 |\n"
+        ));
+        assert!(md.contains("\n| 0 us | loop, event wait | 1 | 3 | 1234.0 | 7 | 2 (1.5) |\n"));
+        assert!(md.contains(
+            "\n| QoS 0 us, event: loop tick wake-up | 12.3 | 12.3 | 45.7 | 45.7 | 1234.0 | 1234.0 |\n"
+        ));
+        // No spin: no controller timer wake-up row.
+        assert!(!md.contains("controller timer wake-up"));
+    }
+
+    #[test]
+    fn markdown_with_cyclictest_has_its_figures_and_the_ratios() {
+        let t = || CtThread {
+            role: "plant",
+            cpu: 1,
+            priority: 80,
+            planned_cycles: 2000,
+            cycles: 1999,
+            over_period_wakeups: 1,
+            skipped_cycles: 1,
+            histogram_overflows: 0,
+            wakeup_ns: p(6_170, 22_835, 300_000),
+        };
+        let ct = CyclictestTotals::Measured {
+            threads: vec![t()],
+            comparable_misses: 2,
+            per_round: vec![RoundCt {
+                round: 1,
+                comparable_misses: 2,
+                steal_ticks: 4,
+                threads: vec![t()],
+            }],
+        };
+        let ratios = vec![Ratios {
+            wait: WaitMode::Event,
+            wakeup_p50: Some(2.0),
+            wakeup_p99: Some(2.0),
+            wakeup_max: Some(4.113),
+            misses: Some(1.5),
+        }];
+        let md = markdown(&report(ct, ratios));
+        assert!(md.contains(
+            "\n| 0 us | event | 12.3 / 45.7 | 6.2 / 22.8 | 2.00 / 2.00 | 30.0 / 80.0 | 3 / 2 | 1.50 | 12.5 / 50.0 | 0.0 / 0.0 |\n"
+        ));
+        assert!(md.contains(
+            "\n| 0 us | cyclictest (plant: 1 over + 1 skipped) | 1 | 2 | 300.0 | 4 | – |\n"
+        ));
+        assert!(md.contains(
+            "\n| QoS 0 us: cyclictest wake-up, plant CPU 1 prio 80 | 6.2 | 6.2 | 22.8 | 22.8 | 300.0 | 300.0 |\n"
+        ));
+    }
+
+    #[test]
+    fn json_names_every_figure_and_marks_a_missing_cyclictest() {
+        let v = serde_json::to_value(report(unavailable(), Vec::new())).unwrap();
+        assert_eq!(v["benchmark"], "jitter");
+        assert_eq!(v["machine"]["preemption"], "PREEMPT_DYNAMIC");
+        assert_eq!(v["machine"]["root"], true);
+        assert_eq!(v["priorities"]["controller"], 79);
+        let c = &v["conditions"][0];
+        assert_eq!(c["cpu_dma_latency_us"], 0);
+        // Untagged: only the fields of the variant.
+        assert_eq!(
+            c["cyclictest"],
+            serde_json::json!({"available": false, "reason": "cyclictest not found: apt-get install rt-tests"})
+        );
+        let l = &c["loops"][0];
+        assert_eq!(l["wait"], "event");
+        assert_eq!(l["totals"]["comparable_misses"], 3);
+        assert_eq!(l["totals"]["latency_ns"]["wakeup"]["p99"], 45_670);
+        assert_eq!(l["per_round"][0]["plant_self_overrun"]["max_ns"], 1500);
+        assert_eq!(l["per_round"][0]["steal_ticks"], 7);
+    }
+}
