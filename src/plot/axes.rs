@@ -26,13 +26,39 @@ pub(super) fn tick_label(v: f64, step: f64) -> String {
 }
 
 /// A tick label of a log axis: plain down to 0.01, then 1e-3, 1e-4 ... (a row of zeros
-/// cannot be read).
+/// cannot be read); only at 1, 2 and 5 times a power of ten (see [`on_log_label`]).
 pub(super) fn log_tick_label(v: f64) -> String {
-    if v >= 0.01 || v <= 0.0 {
+    if !on_log_label(v) {
+        String::new()
+    } else if v >= 0.01 || v <= 0.0 {
         tick_label(v, v.abs().max(1e-12) / 10.0)
     } else {
         format!("{v:.0e}")
     }
+}
+
+/// A tick label of a log x axis (latency [us], frequency [Hz]): as on a linear one, only at
+/// 1, 2 and 5 times a power of ten.
+pub(super) fn log_x_tick_label(v: f64) -> String {
+    if on_log_label(v) {
+        tick_label(v, 0.0)
+    } else {
+        String::new()
+    }
+}
+
+/// Whether a log axis labels its tick at `v`: on an axis of less than two decades plotters
+/// puts a tick at every 1 … 9 times the power of ten, whose labels run into each other at the
+/// top of the decade (100, 200 … 900, 1000); 1, 2 and 5 of them are readable. Ticks of a wider
+/// axis are at powers of ten only, all labelled.
+pub(super) fn on_log_label(v: f64) -> bool {
+    if !(v.is_finite() && v > 0.0) {
+        return true;
+    }
+    let mantissa = v / 10f64.powf(v.log10().floor());
+    [1.0, 2.0, 5.0, 10.0]
+        .iter()
+        .any(|m| (mantissa - m).abs() < 1e-6 * m)
 }
 
 pub(super) fn bounds(panel: &Panel) -> (f64, f64, f64, f64) {
@@ -96,4 +122,42 @@ pub(super) fn nice_step(raw: f64) -> f64 {
         .map(|m| m * p)
         .find(|&v| v >= raw * (1.0 - 1e-9))
         .unwrap_or(10.0 * p)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{log_tick_label, log_x_tick_label, nice_step, tick_label};
+
+    #[test]
+    fn a_log_axis_labels_only_one_two_and_five_times_a_power_of_ten() {
+        let labels: Vec<String> = (1..=10).map(|m| log_tick_label(100.0 * m as f64)).collect();
+        assert_eq!(
+            labels,
+            ["100", "200", "", "", "500", "", "", "", "", "1000"].map(String::from)
+        );
+        // plotters' light ticks are products, not exact decimals: still 1, 2, 5.
+        assert_eq!(log_tick_label(0.1 * 3.0 * (2.0 / 3.0)), "0.20");
+        assert_eq!(log_tick_label(1e-3), "1e-3");
+        assert_eq!(log_tick_label(3e-4), "");
+        assert_eq!(log_x_tick_label(2000.0), "2000");
+        assert_eq!(log_x_tick_label(5.0), "5.0");
+        assert_eq!(log_x_tick_label(700.0), "");
+    }
+
+    #[test]
+    fn tick_labels_have_the_steps_decimals_and_no_negative_zero() {
+        assert_eq!(tick_label(0.25, 0.05), "0.25");
+        assert_eq!(tick_label(-0.0001, 0.1), "0");
+        assert_eq!(tick_label(12.0, 0.0), "12");
+        assert_eq!(tick_label(2.5, 0.0), "2.5");
+    }
+
+    #[test]
+    fn nice_steps_are_one_two_or_five_times_a_power_of_ten() {
+        assert_eq!(nice_step(0.13), 0.2);
+        assert_eq!(nice_step(3.0), 5.0);
+        assert_eq!(nice_step(7.0), 10.0);
+        assert_eq!(nice_step(100.0), 100.0);
+        assert_eq!(nice_step(0.0), 1.0);
+    }
 }

@@ -1,7 +1,7 @@
 //! What every figure is drawn with: series, panels, the chart macro shared by every kind of
 //! axis, and the PNG writers.
 
-use super::axes::{bounds, log_tick_label, tick_label};
+use super::axes::{bounds, log_tick_label, log_x_tick_label, tick_label};
 use super::font::ensure_font;
 use anyhow::{anyhow, Context, Result};
 use plotters::prelude::*;
@@ -13,14 +13,25 @@ pub(super) const GREEN: RGBColor = RGBColor(0, 140, 0);
 /// right (the panel's range leaves head room for it, [`bounds`]): shared by every chart kind,
 /// whatever its coordinate types (linear or log axes).
 macro_rules! draw_chart {
-    ($chart:expr, $x_label:expr, $y_label:expr, $series:expr, $keep:expr, $y_fmt:expr) => {{
+    ($chart:expr, $x_label:expr, $y_label:expr, $series:expr, $keep:expr, $y_fmt:expr) => {
+        draw_chart!(
+            $chart,
+            $x_label,
+            $y_label,
+            $series,
+            $keep,
+            $y_fmt,
+            |v: &f64| tick_label(*v, 0.0)
+        )
+    };
+    ($chart:expr, $x_label:expr, $y_label:expr, $series:expr, $keep:expr, $y_fmt:expr, $x_fmt:expr) => {{
         let mut chart = $chart.map_err(|e| anyhow!("{e}"))?;
         chart
             .configure_mesh()
             .x_desc($x_label)
             .y_desc($y_label)
             .label_style(("sans-serif", 14))
-            .x_label_formatter(&|v: &f64| tick_label(*v, 0.0))
+            .x_label_formatter(&$x_fmt)
             .y_label_formatter(&$y_fmt)
             .draw()
             .map_err(|e| anyhow!("{e}"))?;
@@ -234,7 +245,8 @@ pub fn write_ccdf_png(path: &Path, title: &str, series: &[Series]) -> Result<()>
         "P(latency >= x)",
         series,
         |&(x, y): &(f64, f64)| x > 0.0 && y > 0.0,
-        |v: &f64| log_tick_label(*v)
+        |v: &f64| log_tick_label(*v),
+        |v: &f64| log_x_tick_label(*v)
     );
     root.present()
         .map_err(|e| anyhow!("{e}"))

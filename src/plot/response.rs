@@ -1,6 +1,6 @@
 //! The response figures: step response and Bode plot.
 
-use super::axes::tick_label;
+use super::axes::{log_x_tick_label, tick_label};
 use super::chart::{write_png_titled, Panel, Series, SeriesKind, FIGURE_TITLE_HEIGHT, GREEN};
 use super::columns::{joint_name, Columns};
 use super::font::ensure_font;
@@ -160,7 +160,8 @@ pub fn write_bode_png(
             if i == 0 { "dB" } else { "deg" },
             &series,
             |&(x, y): &(f64, f64)| x > 0.0 && y.is_finite(),
-            |v: &f64| tick_label(*v, step)
+            |v: &f64| tick_label(*v, step),
+            |v: &f64| log_x_tick_label(*v)
         );
     }
     root.present()
