@@ -5,7 +5,7 @@
 //!
 //! ```no_run
 //! let report = fuzzyloop::report::RunReport::read(std::path::Path::new("runs/x/report.json"))?;
-//! println!("{} deadline misses", report.deadlines.missed);
+//! println!("{} deadline misses", report.deadlines.misses);
 //! # Ok::<(), anyhow::Error>(())
 //! ```
 

@@ -21,7 +21,8 @@
 
 mod common;
 
-use common::{bin, read_json, run_dir_in, Guarded, Scratch};
+use common::{bin, read_json, read_report, run_dir_in, Guarded, Scratch};
+use fuzzyloop::report::RunReport;
 use fuzzyloop_config::{Config, LawKind};
 use fuzzyloop_engine::{simulate_loop, MissSchedule};
 use std::path::{Path, PathBuf};
@@ -172,8 +173,8 @@ impl Bench {
         Guarded::spawn(&mut c)
     }
 
-    fn report(&self) -> serde_json::Value {
-        read_json(&run_dir_in(&self.out).join("report.json"))
+    fn report(&self) -> RunReport {
+        read_report(&run_dir_in(&self.out).join("report.json"))
     }
 }
 
@@ -246,18 +247,20 @@ fn closes_the_loop(tag: &str, program: &Path, python: bool) {
     ok(&run_out, "fuzzyloop run --controller external");
     ok(&peer_out, &format!("{}", program.display()));
     let r = b.report();
-    assert_eq!(r["law"], "external");
-    assert_eq!(r["external"], "controller");
-    assert_eq!(r["ticks"], 3000);
-    let rms = r["tracking"]["rms_error_after_2s"]
-        .as_f64()
+    assert_eq!(r.law, "external");
+    assert_eq!(r.external.as_deref(), Some("controller"));
+    assert_eq!(r.ticks, 3000);
+    let rms = r
+        .tracking
+        .as_ref()
+        .and_then(|t| t.rms_error_after_2s)
         .expect("an RMS error after 2 s");
     let base = baseline_rms(3.0);
     // Tolerance: 10 % of the offline baseline over the same window when the loop ran with
     // fewer than 1 % misses (the PD is the same law; a miss holds the last command, which the
     // offline run never does). A machine loaded by the whole suite can cost a few % of the
     // periods: then 25 %, and the misses are named.
-    let misses = r["deadlines"]["misses"].as_u64().expect("misses");
+    let misses = r.deadlines.misses;
     let tol = if misses < 30 { 0.10 } else { 0.25 };
     assert!(
         (rms - base).abs() <= tol * base,
@@ -267,7 +270,7 @@ fn closes_the_loop(tag: &str, program: &Path, python: bool) {
     log_is_clean(&run_dir_in(&b.out), true);
     eprintln!(
         "{tag}: RMS after 2 s {rms:.4} rad (baseline offline {base:.4}), misses {}, response p50 {} ns",
-        r["deadlines"]["misses"], r["latency_ns"]["response"]["p50"]
+        r.deadlines.misses, r.latency_ns.response.p50
     );
     drop(b.scratch);
 }
@@ -382,13 +385,17 @@ fn python_pendulum_plant_is_driven_by_the_robust_law() {
     ok(&plant_out, "pendulum_plant.py");
     ok(&run_out, "fuzzyloop run --plant external");
     let r = b.report();
-    assert_eq!(r["law"], "robust");
-    assert_eq!(r["external"], "plant");
-    assert_eq!(r["ticks"], 3000, "states of the Python plant in the log");
-    let rms = r["tracking"]["rms_error_after_2s"].as_f64().expect("RMS");
+    assert_eq!(r.law, "robust");
+    assert_eq!(r.external.as_deref(), Some("plant"));
+    assert_eq!(r.ticks, 3000, "states of the Python plant in the log");
+    let rms = r
+        .tracking
+        .as_ref()
+        .and_then(|t| t.rms_error_after_2s)
+        .expect("RMS");
     eprintln!(
         "pendulum: RMS after 2 s {rms:.4} rad, misses {}, response p50 {} ns",
-        r["deadlines"]["misses"], r["latency_ns"]["response"]["p50"]
+        r.deadlines.misses, r.latency_ns.response.p50
     );
     // The robust law on a plant it does not know (gravity, damping): it tracks the 1 rad sine
     // to well within a tenth of its amplitude.
@@ -435,16 +442,16 @@ fn a_killed_external_controller_means_safe_state_and_a_restarted_one_binds() {
     ok(&second_out, "the restarted pd_controller");
     let r = b.report();
     assert!(
-        r["deadlines"]["safe_state_entries"].as_u64() >= Some(1),
-        "no safe state after the kill: {}",
-        r["deadlines"]
+        r.deadlines.safe_state_entries >= 1,
+        "no safe state after the kill: {:?}",
+        r.deadlines
     );
     let plant = read_json(&run_dir_in(&b.out).join("plant.json"));
     assert_eq!(
         plant["controller_binds"], 2,
         "the restarted controller bound: {plant}"
     );
-    assert_eq!(r["ticks"], 8000);
+    assert_eq!(r.ticks, 8000);
 }
 
 #[test]
@@ -477,7 +484,7 @@ fn a_second_external_controller_is_refused() {
     ok(&run_out, "fuzzyloop run");
     ok(&first.wait(Duration::from_secs(30)), "the first controller");
     let r = b.report();
-    assert_eq!(r["ticks"], 4000);
+    assert_eq!(r.ticks, 4000);
     let plant = read_json(&run_dir_in(&b.out).join("plant.json"));
     assert_eq!(plant["controller_binds"], 1, "{plant}");
 }
@@ -634,6 +641,6 @@ fn a_peer_of_another_fuzzyloop_build_joins() {
     ok(&run_out, "fuzzyloop run --controller external");
     ok(&peer_out, "pd_controller of another build");
     let r = b.report();
-    assert_eq!(r["ticks"], 2000);
-    assert_eq!(r["external"], "controller");
+    assert_eq!(r.ticks, 2000);
+    assert_eq!(r.external.as_deref(), Some("controller"));
 }

@@ -6,10 +6,10 @@
 mod common;
 
 use common::*;
+use fuzzyloop::report::RunReport;
 use fuzzyloop_ipc::{Instance, Role, Svc};
 use fuzzyloop_services::summary::{self, PlantSummary};
 use iceoryx2::prelude::*;
-use serde_json::Value;
 use std::io::{Read, Write};
 use std::net::TcpStream;
 use std::path::Path;
@@ -49,8 +49,8 @@ fn wait_running(i: &Instance, role: Role) -> i32 {
     }
 }
 
-fn report_of(out: &Path) -> Value {
-    read_json(&run_dir_in(out).join("report.json"))
+fn report_of(out: &Path) -> RunReport {
+    read_report(&run_dir_in(out).join("report.json"))
 }
 
 // ---- item 1 -------------------------------------------------------------------------------
@@ -216,10 +216,8 @@ fn the_report_counts_the_periods_of_a_wakeup_flood() {
     drop(node);
     let o = run.wait(T);
     let r = report_of(&out);
-    let floods = r["refused"]["wakeup_flood_periods"]
-        .as_u64()
-        .unwrap_or_else(|| panic!("no refused.wakeup_flood_periods in {r}"));
-    let ticks = r["ticks"].as_u64().unwrap_or(0);
+    let floods = r.refused.wakeup_flood_periods;
+    let ticks = r.ticks;
     eprintln!("{sent} refused commands sent; {floods} of {ticks} periods were floods");
     assert!(ticks >= 1000, "{ticks} ticks: {}", stderr(&o));
     // Each period the flood lasted is counted; it lasted the whole run but for its start.
@@ -227,11 +225,7 @@ fn the_report_counts_the_periods_of_a_wakeup_flood() {
         floods * 2 > ticks,
         "{floods} flood periods of {ticks} ({sent} commands sent)"
     );
-    assert!(
-        r["refused"]["plant_non_finite"].as_u64() > Some(0),
-        "{}",
-        r["refused"]
-    );
+    assert!(r.refused.plant_non_finite > 0, "{:?}", r.refused);
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(
         text.contains(&format!(
@@ -325,9 +319,14 @@ fn a_plant_terminated_from_outside_fails_the_run_and_the_report_names_the_sender
         assert!(text.contains("TRUNCATED"), "{text}");
         assert!(text.contains(&format!("SIGTERM from pid {me}")), "{text}");
         let r = report_of(&out);
-        assert_eq!(r["end"]["reason"], "truncated", "{}", r["end"]);
-        assert_eq!(r["end"]["plant_signal"]["sender_pid"], me, "{}", r["end"]);
-        assert!(r["ticks"].as_u64().unwrap() < r["planned_ticks"].as_u64().unwrap());
+        assert_eq!(r.end.reason, "truncated", "{:?}", r.end);
+        assert_eq!(
+            r.end.plant_signal.as_ref().and_then(|s| s.sender_pid),
+            Some(me),
+            "{:?}",
+            r.end
+        );
+        assert!(r.ticks < r.planned_ticks);
     }
 }
 
@@ -398,7 +397,7 @@ fn unphysical_parameters_are_refused_and_plant_faults_fail_the_run() {
         "{}",
         stderr(&o)
     );
-    let faults = report_of(&out)["limits"]["plant_faults"].as_u64().unwrap();
+    let faults = report_of(&out).limits.plant_faults;
     assert!(faults > 0);
     let out2 = dir.path().join("runs2");
     let o = run(
@@ -509,18 +508,9 @@ fn the_report_counts_the_commands_of_every_logger() {
         with_command += rows.iter().filter(|r| r.command.is_some()).count() as u64;
     }
     let r = report_of(&out);
-    assert!(
-        r["logged"]["loggers"].as_u64().unwrap() >= 2,
-        "{}",
-        r["logged"]
-    );
+    assert!(r.logged.loggers >= 2, "{:?}", r.logged);
     assert!(with_command > 2000, "{with_command}");
-    assert_eq!(
-        r["logged"]["commands"].as_u64(),
-        Some(with_command),
-        "{}",
-        r["logged"]
-    );
+    assert_eq!(r.logged.commands, with_command, "{:?}", r.logged);
 }
 
 // ---- item 8 -------------------------------------------------------------------------------
@@ -676,7 +666,7 @@ fn a_swapped_config_is_refused_by_the_roles() {
     let text = std::fs::read_to_string(rd.join("config.toml")).unwrap();
     let r = report_of(&out);
     let sha = fuzzyloop_services::common::sha256_hex(text.as_bytes());
-    assert_eq!(r["config_sha256"].as_str(), Some(sha.as_str()));
+    assert_eq!(r.config_sha256, sha);
     // The swap: another config under the same name, the role started with the run's hash.
     let swapped = write(
         dir.path(),
@@ -826,7 +816,7 @@ proptest::proptest! {
                 r.status.code(),
                 stderr(&r)
             );
-            let _: Value = read_json(&rd.join("report.json"));
+            let _: RunReport = read_report(&rd.join("report.json"));
         } else {
             proptest::prop_assert_eq!(o.status.code(), Some(2), "{} = {}: {}", key, value, stderr(&o));
             // Named as the refused key, or in the rule of a key it is checked against

@@ -30,12 +30,12 @@ fn spin_strategy_and_pm_qos_are_applied_and_reported() {
     );
     let text = String::from_utf8_lossy(&out.stdout).into_owned();
     let run_dir = run_dir_in(&dir.path().join("r"));
-    let j = read_json(&run_dir.join("report.json"));
+    let j = read_report(&run_dir.join("report.json"));
     let p: PlantSummary = summary::read(&run_dir.join("plant.json")).unwrap();
     let c: ControllerSummary = summary::read(&run_dir.join("controller.json")).unwrap();
     for (side, w, rt) in [
-        ("plant", &p.wait, &j["realtime"]["plant"]),
-        ("controller", &c.wait, &j["realtime"]["controller"]),
+        ("plant", &p.wait, &j.realtime.plant),
+        ("controller", &c.wait, &j.realtime.controller),
     ] {
         assert_eq!(w.strategy, "spin", "{side}");
         assert_eq!(w.spin_window_ns, 150_000, "{side}");
@@ -50,22 +50,18 @@ fn spin_strategy_and_pm_qos_are_applied_and_reported() {
             w.spin_ns_total as f64 <= 2000.0 * 150_000.0 + 150_000.0,
             "{side}: {w:?}"
         );
-        assert_eq!(rt["wait"]["strategy"], "spin", "{side}");
-        assert_eq!(
-            rt["wait"]["spin_hits"].as_u64(),
-            Some(w.spin_hits),
-            "{side}"
-        );
+        assert_eq!(rt.wait.strategy, "spin", "{side}");
+        assert_eq!(rt.wait.spin_hits, w.spin_hits, "{side}");
         if is_root() {
-            assert_eq!(rt["cpu_dma_latency_us"].as_u64(), Some(0), "{side}");
+            assert_eq!(rt.cpu_dma_latency_us, Some(0), "{side}");
         } else {
             // Not granted: said, and the run went on best effort.
-            assert!(rt["cpu_dma_latency_us"].is_null(), "{side}");
+            assert_eq!(rt.cpu_dma_latency_us, None, "{side}");
             assert!(
-                rt["warnings"].as_array().unwrap().iter().any(|w| w
-                    .as_str()
-                    .is_some_and(|w| w.contains("/dev/cpu_dma_latency"))),
-                "{side}: {rt}"
+                rt.warnings
+                    .iter()
+                    .any(|w| w.contains("/dev/cpu_dma_latency")),
+                "{side}: {rt:?}"
             );
         }
     }

@@ -8,6 +8,7 @@
 mod common;
 
 use common::*;
+use fuzzyloop::report::RunReport;
 use fuzzyloop_services::summary::{self, LoggerSummary, PlantSummary};
 use serde_json::Value;
 use std::path::Path;
@@ -28,8 +29,8 @@ fn line<'a>(report: &'a str, label: &str) -> &'a str {
         .unwrap_or_else(|| panic!("no line {label:?} in\n{report}"))
 }
 
-fn us(v: &Value) -> String {
-    format!("{:.1}", v.as_u64().unwrap() as f64 / 1000.0)
+fn us(v: u64) -> String {
+    format!("{:.1}", v as f64 / 1000.0)
 }
 
 #[test]
@@ -51,65 +52,69 @@ fn report_json_holds_the_printed_figures_and_thresholds_pass_or_fail_with_the_re
     );
     let text = String::from_utf8_lossy(&out.stdout).into_owned();
     let run_dir = run_dir_in(&dir.path().join("a"));
-    let j = read_json(&run_dir.join("report.json"));
-    assert_eq!(j["schema"], 1);
-    assert_eq!(j["instance"], inst.as_str());
-    assert_eq!(j["law"], "robust");
-    assert_eq!(j["config_sha256"].as_str().unwrap().len(), 64);
-    assert!(j["machine"]["cpus"].as_u64().unwrap() >= 1);
-    assert!(!j["machine"]["kernel"].as_str().unwrap().is_empty());
-    assert!(j["build"]["build_id"].as_str().unwrap().starts_with("0."));
-    assert_eq!(j["interrupted"], false);
+    let j = read_report(&run_dir.join("report.json"));
+    assert_eq!(j.schema, 1);
+    assert_eq!(j.instance, inst);
+    assert_eq!(j.law, "robust");
+    assert_eq!(j.config_sha256.len(), 64);
+    assert!(j.machine.cpus >= 1);
+    assert!(!j.machine.kernel.is_empty());
+    assert!(j.build.build_id.starts_with("0."));
+    assert!(!j.interrupted);
     assert_eq!(
         line(&text, "ticks"),
-        format!("  ticks                 {} of 2500 planned", j["ticks"])
+        format!("  ticks                 {} of 2500 planned", j.ticks)
     );
-    let rms = j["tracking"]["rms_error_after_2s"].as_f64().unwrap();
-    // n = 1: the overall figure is the joint's, no per-joint key or line.
-    assert!(j["tracking"].get("rms_error_after_2s_per_joint").is_none());
+    let tracking = j.tracking.as_ref().expect("tracking");
+    let rms = tracking.rms_error_after_2s.unwrap();
+    // n = 1: the overall figure is the joint's, no per-joint key (the file's shape, read raw)
+    // or line.
+    assert!(read_json(&run_dir.join("report.json"))["tracking"]
+        .get("rms_error_after_2s_per_joint")
+        .is_none());
     assert!(!text.contains("RMS per joint"), "{text}");
     assert_eq!(
         line(&text, "tracking RMS error"),
         format!(
             "  tracking RMS error    {rms:.4e} rad after 2 s ({} periods)",
-            j["tracking"]["periods_after_2s"]
+            tracking.periods_after_2s
         )
     );
-    let d = &j["deadlines"];
+    let d = &j.deadlines;
     assert_eq!(
         line(&text, "deadline misses"),
         format!(
             "  deadline misses       {} (max consecutive {}, safe-state entries {})",
-            d["misses"], d["max_consecutive"], d["safe_state_entries"]
+            d.misses, d.max_consecutive, d.safe_state_entries
         )
     );
-    let r = &j["latency_ns"]["response"];
+    let r = &j.latency_ns.response;
     assert_eq!(
         line(&text, "response latency"),
         format!(
             "  response latency      p50 {} us  p99 {} us  p99.9 {} us  max {} us  (state published -> command at plant)",
-            us(&r["p50"]), us(&r["p99"]), us(&r["p99_9"]), us(&r["max"])
+            us(r.p50), us(r.p99), us(r.p99_9), us(r.max)
         )
     );
-    let g = &j["logged"];
+    let g = &j.logged;
     assert_eq!(
         line(&text, "samples logged"),
         format!(
             "  samples logged        states {} of {} published (lost {}), commands {} (lost {}), rows {}",
-            g["states"], g["states_published"], g["states_lost"], g["commands"], g["commands_lost"], g["rows"]
+            g.states, g.states_published, g.states_lost, g.commands, g.commands_lost, g.rows
         )
     );
     // The file's figures are the summaries' (one source).
     let plant: PlantSummary = summary::read(&run_dir.join("plant.json")).unwrap();
-    assert_eq!(j["ticks"].as_u64(), Some(plant.ticks));
-    assert_eq!(d["misses"].as_u64(), Some(plant.deadline_misses));
-    assert_eq!(r["p99"].as_u64(), Some(plant.latency_ns.response.p99));
+    assert_eq!(j.ticks, plant.ticks);
+    assert_eq!(d.misses, plant.deadline_misses);
+    assert_eq!(r.p99, plant.latency_ns.response.p99);
     assert_eq!(
-        j["log_files"][0].as_str().unwrap(),
+        j.log_files[0],
         run_dir.join("log.csv").display().to_string()
     );
     assert_eq!(line(&text, "thresholds"), "  thresholds            passed");
-    assert_eq!(j["breaches"].as_array().unwrap().len(), 0);
+    assert!(j.breaches.is_empty(), "{:?}", j.breaches);
 
     // A failing run printed as JSON: exit 3, the reasons name the limit and the measured
     // value, and stdout is the file.
@@ -128,9 +133,9 @@ fn report_json_holds_the_printed_figures_and_thresholds_pass_or_fail_with_the_re
     let run_dir = run_dir_in(&dir.path().join("b"));
     let file = std::fs::read_to_string(run_dir.join("report.json")).unwrap();
     assert_eq!(String::from_utf8_lossy(&out.stdout), file);
-    let j: Value = serde_json::from_str(&file).unwrap();
-    let rms = j["tracking"]["rms_error_after_2s"].as_f64().unwrap();
-    let p99 = us(&j["latency_ns"]["response"]["p99"]);
+    let j: RunReport = serde_json::from_str(&file).unwrap();
+    let rms = j.tracking.as_ref().unwrap().rms_error_after_2s.unwrap();
+    let p99 = us(j.latency_ns.response.p99);
     let err = stderr(&out);
     for want in [
         format!("--max-rms 1e-12: tracking RMS error {rms:.4e} rad after 2 s"),
@@ -138,13 +143,9 @@ fn report_json_holds_the_printed_figures_and_thresholds_pass_or_fail_with_the_re
     ] {
         assert!(err.contains(&want), "{want:?} not in {err}");
         assert!(
-            j["breaches"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .any(|b| b.as_str() == Some(want.as_str())),
-            "{want:?} not in {}",
-            j["breaches"]
+            j.breaches.contains(&want),
+            "{want:?} not in {:?}",
+            j.breaches
         );
     }
 }
@@ -174,11 +175,11 @@ fn sigint_ends_a_run_with_the_report_of_what_ran() {
         text.contains("(interrupted: figures of what ran)"),
         "{text}"
     );
-    let j = read_json(&run_dir_in(dir.path()).join("report.json"));
-    assert_eq!(j["interrupted"], true);
-    let ticks = j["ticks"].as_u64().unwrap();
+    let j = read_report(&run_dir_in(dir.path()).join("report.json"));
+    assert!(j.interrupted);
+    let ticks = j.ticks;
     assert!(ticks > 500 && ticks < 30_000, "{ticks}");
-    assert_eq!(j["planned_ticks"].as_u64(), Some(30_000));
+    assert_eq!(j.planned_ticks, 30_000);
     assert_eq!(
         line(&text, "ticks"),
         format!("  ticks                 {ticks} of 30000 planned")
@@ -229,8 +230,8 @@ fn rotated_segments_hold_every_row_once_and_role_logs_have_no_colour_codes() {
     assert!(rows.iter().enumerate().all(|(i, r)| r.k == i as u64));
     let listed: Vec<String> = segments.iter().map(|p| p.display().to_string()).collect();
     assert_eq!(logger.segments, listed);
-    let report = read_json(&run_dir.join("report.json"));
-    assert_eq!(report["log_files"], serde_json::json!(listed));
+    let report = read_report(&run_dir.join("report.json"));
+    assert_eq!(report.log_files, listed);
     let text = String::from_utf8_lossy(&out.stdout);
     assert_eq!(
         text.lines().filter(|l| l.starts_with("  log   ")).count(),

@@ -159,6 +159,12 @@ pub fn read_json(path: &Path) -> serde_json::Value {
     .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
+/// A run's `report.json` as the typed report: the file must match `RunReport`, and a test
+/// reading a renamed field fails to compile.
+pub fn read_report(path: &Path) -> fuzzyloop::report::RunReport {
+    fuzzyloop::report::RunReport::read(path).unwrap_or_else(|e| panic!("{e:#}"))
+}
+
 /// True when running as root (tests that mount or boot namespaces need it).
 pub fn is_root() -> bool {
     // SAFETY: geteuid has no preconditions.
