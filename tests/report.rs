@@ -508,11 +508,14 @@ fn durations_need_a_unit_on_the_command_line_and_read_the_same_in_the_config_fil
     );
     let r = run(fl().args(["run", "--controller", "both"]), T);
     assert_eq!(r.status.code(), Some(2), "{}", stderr(&r));
-    assert!(
-        stderr(&r).contains("[possible values: robust, baseline, external]"),
-        "{}",
-        stderr(&r)
-    );
+    // The registry's laws, then "external": the command line lists what the registry has.
+    let mut laws: Vec<&str> = fuzzyloop_config::LawKind::ALL
+        .iter()
+        .map(|l| l.name())
+        .collect();
+    laws.push("external");
+    let values = format!("[possible values: {}]", laws.join(", "));
+    assert!(stderr(&r).contains(&values), "{values}: {}", stderr(&r));
     let dir = Scratch::new("dur");
     let f = dir.path().join("d.toml");
     std::fs::write(&f, "[timing]\nperiod = \"1ms\"\nduration = \"2.5s\"\n").unwrap();
