@@ -118,9 +118,9 @@ pub fn write_log_plots<const N: usize>(
     for j in 0..N {
         let mut friction = vec![Series::new(
             if N == 1 {
-                "LuGre friction F".to_string()
+                "friction F".to_string()
             } else {
-                format!("LuGre friction F_{}", j + 1)
+                format!("friction F_{}", j + 1)
             },
             col.state(|s| s.friction[j]),
             BLUE,
@@ -140,10 +140,14 @@ pub fn write_log_plots<const N: usize>(
             // The robust terms absorb all of f(x) the known part misses (friction and any
             // model error), so the panel does not call them the friction's compensation.
             joint_title::<N>(
-                if law == LawKind::Robust {
-                    "Friction F and the law's robust terms (these absorb friction and model error)"
-                } else {
-                    "Friction F (the baseline does not compensate it)"
+                // The plant's own friction model (LuGre for the paper's motor; viscous and
+                // Coulomb for the pendulum), so the label names no model.
+                match law {
+                    LawKind::Robust => {
+                        "Friction F and the law's robust terms (these absorb friction and model error)"
+                    }
+                    LawKind::Baseline => "Friction F (the baseline does not compensate it)",
+                    _ => "Friction F",
                 },
                 j,
             ),

@@ -334,7 +334,7 @@ impl<const N: usize> LogRow<N> {
         state_joints!(
             "friction",
             "N·m",
-            "the emulator's LuGre friction F(x_k), eq. (5.4)",
+            "the emulator's friction F(x_k) (the paper's motor: LuGre, eq. (5.4))",
             friction
         ),
         command_joints!(
