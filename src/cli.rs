@@ -38,6 +38,23 @@ fn sim_laws_parser() -> impl clap::builder::TypedValueParser<Value = SimLaws> {
     })
 }
 
+/// `sim` without `--controller`: the paper's pair (baseline and robust), and the config's own
+/// law beside them when it is another one (a PID config is simulated with its PID).
+fn default_sim_laws(configured: LawKind) -> SimLaws {
+    let mut laws = vec![LawKind::Baseline, LawKind::Robust];
+    if laws.contains(&configured) {
+        return SimLaws {
+            name: "both".into(),
+            laws,
+        };
+    }
+    laws.push(configured);
+    SimLaws {
+        name: format!("both-{}", configured.name()),
+        laws,
+    }
+}
+
 /// The controller of a supervised run: fuzzyloop's, with a registered law, or the user's own
 /// process.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -84,9 +101,10 @@ enum Command {
         /// Run configuration (TOML); built-in paper defaults when absent.
         #[arg(long)]
         config: Option<PathBuf>,
-        /// Which law(s) to run: a law, both (baseline and robust) or all.
-        #[arg(long, value_parser = sim_laws_parser(), default_value = "both")]
-        controller: SimLaws,
+        /// Which law(s) to run: a law, both (baseline and robust) or all [default: both,
+        /// and the config's controller.law when it is another one].
+        #[arg(long, value_parser = sim_laws_parser())]
+        controller: Option<SimLaws>,
         /// Output directory, used only if new or empty (unless --clean) [default: a new
         /// folder sim-out/<UTC time>-<law>/ per invocation, linked as sim-out/latest].
         #[arg(long)]
@@ -636,6 +654,7 @@ fn real_main(command: Command) -> Result<()> {
             clean,
         } => {
             let cfg = load_config(config)?;
+            let controller = controller.unwrap_or_else(|| default_sim_laws(cfg.controller.law));
             let laws: &[LawKind] = &controller.laws;
             let out = match out {
                 Some(out) => {

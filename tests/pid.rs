@@ -246,8 +246,7 @@ fn three_process_pid_run_is_bit_identical_to_sim_and_replays_exactly_and_sim_cli
     assert_eq!(read_json(&dir.join("report.json"))["law"], "pid");
 
     // `fuzzyloop sim --controller pid --config configs/pid.toml` writes pid.csv and its
-    // figures (sim's default `--controller both` is the paper's pair, whatever
-    // controller.law says).
+    // figures.
     let out = scratch.path().join("sim");
     run_ok(
         std::process::Command::new(bin("fuzzyloop"))
@@ -262,6 +261,29 @@ fn three_process_pid_run_is_bit_identical_to_sim_and_replays_exactly_and_sim_cli
     assert!(rms(&rows) < 1e-2);
     let png = std::fs::read(out.join("pid_states.png")).expect("pid_states.png");
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+
+    // Without --controller, sim runs the paper's pair and the config's own law beside them.
+    let out = scratch.path().join("sim-default");
+    run_ok(
+        std::process::Command::new(bin("fuzzyloop"))
+            .args(["sim", "--no-plots", "--config"])
+            .arg(pid_toml())
+            .arg("--out")
+            .arg(&out),
+        T,
+    );
+    for law in ["baseline", "robust", "pid"] {
+        let rows = read_log::<1>(&out.join(format!("{law}.csv")))
+            .unwrap_or_else(|e| panic!("{law}.csv: {e}"));
+        assert_eq!(rows.len(), 10_000, "{law}");
+    }
+    let summary = read_json(&out.join("summary.json"));
+    assert!(
+        summary["pid"]["rms_error_after_2s_rad"]
+            .as_f64()
+            .is_some_and(|r| r < 1e-2),
+        "{summary}"
+    );
 }
 
 /// `bench controllers` runs fuzzyloop's controller with the PID config (a smoke run, no
