@@ -154,7 +154,7 @@ fn wait_marker(
                 tail(&run_dir.join(log_name), 10)
             );
         }
-        if let Some(sig) = received(term) {
+        if let Some(sig) = term.signal() {
             return Err(interrupted(sig, "during start-up, before the loop ran").into());
         }
         if start.elapsed() > timeout {
@@ -322,11 +322,6 @@ pub fn read_json(path: &Path) -> Result<serde_json::Value> {
     serde_json::from_str(&text).with_context(|| format!("{} is not valid JSON", path.display()))
 }
 
-/// The signal that ended the run, if one did.
-fn received(term: &Termination) -> Option<i32> {
-    term.signal()
-}
-
 /// The error of an interrupted run: exit 128 + signal, as a shell reports a signal.
 fn interrupted(sig: i32, what: &str) -> ExitStatusError {
     let name = fuzzyloop_rt::signal_name(sig);
@@ -482,7 +477,7 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
             .as_ref()
             .and_then(|n| instance.status_subscriber(n).ok());
         loop {
-            if received(&term).is_some() {
+            if term.signal().is_some() {
                 // Stopped below like a finished run; the services write their summaries.
                 bar.finish_and_clear();
                 return Ok(());
@@ -492,7 +487,7 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
                 if let Some(st) = p.child.try_wait()? {
                     // Ctrl-C in a terminal reaches the children too: their exit is the
                     // interruption's, not a failure.
-                    if received(&term).is_some() {
+                    if term.signal().is_some() {
                         bar.finish_and_clear();
                         return Ok(());
                     }
@@ -612,7 +607,7 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
     })();
     stop_all(&mut procs);
     result?;
-    let signal = received(&term);
+    let signal = term.signal();
     if opts.report {
         let report = report(
             &run_dir,

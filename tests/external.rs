@@ -578,13 +578,7 @@ fn bench_controllers_runs_builtin_rust_c_and_python() {
         .env("FUZZYLOOP_IPC_ROOT", &b.root);
     let o = common::run(&mut c, Duration::from_secs(180));
     ok(&o, "fuzzyloop bench controllers");
-    let json = std::fs::read_dir(&out)
-        .expect("bench out")
-        .flatten()
-        .map(|e| e.path())
-        .find(|p| p.extension().is_some_and(|e| e == "json"))
-        .expect("controllers-*.json");
-    let v = read_json(&json);
+    let v = common::read_bench_controllers_json(&out);
     let cs = v["controllers"].as_array().expect("controllers");
     let labels: Vec<&str> = cs.iter().filter_map(|c| c["label"].as_str()).collect();
     assert_eq!(labels, ["builtin", "rust", "c", "python"]);

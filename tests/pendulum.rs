@@ -257,12 +257,6 @@ fn bench_controllers_runs_the_pendulum_config() {
         Duration::from_secs(180),
     );
     assert!(o.status.success(), "{}", stderr(&o));
-    let json = std::fs::read_dir(&out)
-        .expect("bench out")
-        .flatten()
-        .map(|e| e.path())
-        .find(|p| p.extension().is_some_and(|e| e == "json"))
-        .expect("controllers-*.json");
-    let v = read_json(&json);
+    let v = read_bench_controllers_json(&out);
     assert_eq!(v["controllers"][0]["rounds"][0]["ticks"], 1000);
 }

@@ -303,13 +303,7 @@ fn bench_controllers_runs_the_pid_config() {
         Duration::from_secs(180),
     );
     assert!(o.status.success(), "{}", stderr(&o));
-    let json = std::fs::read_dir(&out)
-        .expect("bench out")
-        .flatten()
-        .map(|e| e.path())
-        .find(|p| p.extension().is_some_and(|e| e == "json"))
-        .expect("controllers-*.json");
-    let v = read_json(&json);
+    let v = read_bench_controllers_json(&out);
     let c = &v["controllers"][0];
     assert_eq!(c["label"], "builtin");
     assert_eq!(c["rounds"][0]["ticks"], 1000, "{c}");

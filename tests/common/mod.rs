@@ -159,6 +159,17 @@ pub fn read_json(path: &Path) -> serde_json::Value {
     .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
+/// The JSON report `fuzzyloop bench controllers --out DIR` wrote (`controllers-<stamp>.json`).
+pub fn read_bench_controllers_json(out: &Path) -> serde_json::Value {
+    let json = std::fs::read_dir(out)
+        .unwrap_or_else(|e| panic!("{}: {e}", out.display()))
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| p.extension().is_some_and(|e| e == "json"))
+        .unwrap_or_else(|| panic!("no controllers-*.json in {}", out.display()));
+    read_json(&json)
+}
+
 /// A run's `report.json` as the typed report: the file must match `RunReport`, and a test
 /// reading a renamed field fails to compile.
 pub fn read_report(path: &Path) -> fuzzyloop::report::RunReport {
