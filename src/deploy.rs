@@ -214,6 +214,22 @@ pub fn install(o: &InstallOptions) -> Result<()> {
     Ok(())
 }
 
+/// The domains `status` and `status --list` look into ([`fuzzyloop_ipc::Domain::visible`]),
+/// never none: its warnings go to stderr, and with no domain left the error names why.
+fn visible_domains(ipc_root: Option<&std::path::Path>) -> Result<Vec<fuzzyloop_ipc::Domain>> {
+    let (domains, warnings) = fuzzyloop_ipc::Domain::visible(ipc_root);
+    for w in &warnings {
+        eprintln!("warning: {w}");
+    }
+    if domains.is_empty() {
+        bail!(
+            "no domain to look into ({}); name one with --ipc-root DIR",
+            warnings.join("; ")
+        );
+    }
+    Ok(domains)
+}
+
 /// Print the live counters of a running instance, read over iceoryx2.
 pub fn status(
     instance: &str,
@@ -224,16 +240,8 @@ pub fn status(
 ) -> Result<()> {
     // The caller's own domain and the units' (/run/fuzzyloop/ipc), or the one named: never
     // another user's loop unasked (issue 24, item 3). The first with its plant running.
-    let (domains, warnings) = fuzzyloop_ipc::Domain::visible(ipc_root);
-    for w in &warnings {
-        eprintln!("warning: {w}");
-    }
-    let Some(first) = domains.first().cloned() else {
-        bail!(
-            "no domain to look into ({}); name one with --ipc-root DIR",
-            warnings.join("; ")
-        );
-    };
+    let domains = visible_domains(ipc_root)?;
+    let first = domains[0].clone();
     let inst = domains
         .into_iter()
         .filter_map(|d| Instance::in_domain(instance, d).ok())
@@ -333,10 +341,7 @@ fn role_pids(inst: &Instance) -> Vec<(&'static str, Option<i32>)> {
 
 /// `status --list`: the instances iceoryx2's service discovery finds, with their processes.
 pub fn list(json: bool, ipc_root: Option<&std::path::Path>) -> Result<()> {
-    let (domains, warnings) = fuzzyloop_ipc::Domain::visible(ipc_root);
-    for w in &warnings {
-        eprintln!("warning: {w}");
-    }
+    let domains = visible_domains(ipc_root)?;
     let found = Instance::discover_in(&domains);
     // (instance, role PIDs, number of services, whose domain)
     type Row<'a> = (String, Vec<(&'a str, Option<i32>)>, usize, String, String);

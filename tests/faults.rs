@@ -581,6 +581,125 @@ fn an_unprivileged_run_after_a_root_run_works() {
     assert!(stderr(&o).contains("/tmp/fuzzyloop-0"), "{}", stderr(&o));
 }
 
+/// Issue 24 item 3: the user nobody runs a loop in a domain whose name claims another uid
+/// (`/tmp/fuzzyloop-0<pid>`, as the probe's `/tmp/fuzzyloop-00`). Root's `status` and
+/// `status --list` look only into root's own domain and the units': they neither show nor list
+/// nobody's loop, and `FUZZYLOOP_IPC_ROOT` naming it is refused. Named with `--ipc-root`, it is
+/// shown, and the lines say whose domain it is.
+#[test]
+fn root_sees_another_users_loop_only_in_a_domain_it_names() {
+    if !is_root() || !have("setpriv") {
+        skip("needs root and setpriv to act as another user");
+        return;
+    }
+    let dir = Scratch::new("otherdomain");
+    let inst = instance("otherdomain");
+    let domain = std::path::PathBuf::from(format!("/tmp/fuzzyloop-0{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&domain);
+    let bin_copy = dir.path().join("fuzzyloop");
+    std::fs::copy(exe(), &bin_copy).unwrap();
+    std::fs::create_dir_all(dir.path().join("out")).unwrap();
+    run_ok(
+        Command::new("chmod").args(["-R", "a+rwX"]).arg(dir.path()),
+        T,
+    );
+    let mut c = Command::new("setpriv");
+    c.args(["--reuid=65534", "--regid=65534", "--clear-groups", "--"])
+        .arg(&bin_copy)
+        .args(["run", "--quiet", "--no-plots", "--duration", "6s"])
+        .args(["--instance", &inst, "--out"])
+        .arg(dir.path().join("out"))
+        .env("HOME", dir.path())
+        .env("FUZZYLOOP_IPC_ROOT", &domain);
+    let mut nobody = Guarded::spawn(&mut c);
+    let status = |args: &[&str], env_root: Option<&Path>| {
+        let mut c = Command::new(exe());
+        c.arg("status").args(args).env_remove("FUZZYLOOP_IPC_ROOT");
+        if let Some(r) = env_root {
+            c.env("FUZZYLOOP_IPC_ROOT", r);
+        }
+        let o = run(&mut c, T);
+        let out = String::from_utf8_lossy(&o.stdout).into_owned();
+        (o.status.success(), format!("{out}{}", stderr(&o)), out)
+    };
+    let named = ["--ipc-root", domain.to_str().unwrap()];
+    // Named: the instance is listed with its owner, once its plant runs.
+    let start = Instant::now();
+    let listed = loop {
+        let (ok, text, out) = status(&[&["--list", "--json"][..], &named[..]].concat(), None);
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap_or_default();
+        let plant = v.as_array().and_then(|a| {
+            a.iter()
+                .find(|e| e["instance"] == inst.as_str())
+                .and_then(|e| e["pids"]["plant"].as_i64())
+        });
+        if let (true, Some(pid)) = (ok, plant) {
+            break (pid, text);
+        }
+        let ended = nobody.0.as_mut().and_then(|c| c.try_wait().ok().flatten());
+        if ended.is_some() || start.elapsed() > Duration::from_secs(20) {
+            let o = nobody.wait(T);
+            panic!(
+                "nobody's loop never showed in its named domain: {text}\nnobody's run ({}): {}{}",
+                o.status,
+                String::from_utf8_lossy(&o.stdout),
+                stderr(&o)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let (plant_pid, text) = listed;
+    assert!(
+        text.contains("belongs to uid 65534") && text.contains("shown because you named it"),
+        "the name's claim is flagged: {text}"
+    );
+    let (ok, text, _) = status(&[&["--list"][..], &named[..]].concat(), None);
+    assert!(ok, "{text}");
+    let line = text.lines().find(|l| l.starts_with(inst.as_str())).unwrap_or("");
+    assert!(
+        line.contains(&format!("domain {} (owner nobody, uid 65534)", domain.display())),
+        "the line names whose domain: {text}"
+    );
+    let (ok, text, _) = status(&[&["--instance", &inst][..], &named[..]].concat(), None);
+    assert!(ok, "named, its status is shown: {text}");
+    assert!(
+        text.contains("(owner nobody, uid 65534)"),
+        "and says whose: {text}"
+    );
+    // Not named: root's own domain (and the units') only.
+    for (args, env_root) in [
+        (&["--list"][..], None),
+        (&["--list", "--json"][..], None),
+        (&["--instance", &inst][..], None),
+        (&["--list"][..], Some(domain.as_path())),
+        (&["--instance", &inst][..], Some(domain.as_path())),
+    ] {
+        let (ok, text, _) = status(args, env_root);
+        assert!(
+            !text.contains(&inst) || !ok,
+            "status {args:?} (FUZZYLOOP_IPC_ROOT {env_root:?}) listed nobody's instance: {text}"
+        );
+        assert!(
+            !text.contains(&format!("pid {plant_pid}"))
+                && !text.contains(&format!("\"plant\": {plant_pid}"))
+                && !text.contains("uid 65534)"),
+            "status {args:?} (FUZZYLOOP_IPC_ROOT {env_root:?}) showed nobody's loop: {text}"
+        );
+        if args[0] == "--instance" {
+            assert!(!ok, "no such instance in root's domains: {text}");
+        }
+        if env_root.is_some() {
+            assert!(
+                text.contains(domain.to_str().unwrap()),
+                "the refused root is named: {text}"
+            );
+        }
+    }
+    let o = nobody.wait(T);
+    assert!(o.status.success(), "nobody's run: {}", stderr(&o));
+    let _ = std::fs::remove_dir_all(&domain);
+}
+
 /// The probe "iceoryx2's …global_mgmt is -rw-rw-rw-: an unprivileged user overwrote it and every
 /// later start failed": a corrupted node counter of the domain is replaced and the loop starts;
 /// one planted by another user is refused, naming the file and its owner. Each in a private

@@ -137,40 +137,6 @@ impl Domain {
         })
     }
 
-    /// Domains a monitor may look into for an instance: `$FUZZYLOOP_IPC_ROOT`, the units'
-    /// `/run/fuzzyloop/ipc`, every `/tmp/fuzzyloop-<uid>` (only root can read the others').
-    pub fn candidates() -> Vec<Self> {
-        let mut roots: Vec<std::path::PathBuf> = Vec::new();
-        if let Some(r) = std::env::var_os(IPC_ROOT_ENV).filter(|v| !v.is_empty()) {
-            roots.push(r.into());
-        }
-        roots.push(format!("/tmp/fuzzyloop-{}", euid()).into());
-        roots.push("/run/fuzzyloop/ipc".into());
-        if let Ok(rd) = std::fs::read_dir("/tmp") {
-            let mut more: Vec<_> = rd
-                .flatten()
-                .map(|e| e.path())
-                .filter(|p| {
-                    p.file_name()
-                        .and_then(|n| n.to_str())
-                        .and_then(|n| n.strip_prefix("fuzzyloop-"))
-                        .is_some_and(|u| !u.is_empty() && u.bytes().all(|b| b.is_ascii_digit()))
-                })
-                .collect();
-            more.sort();
-            roots.extend(more);
-        }
-        let mut out: Vec<Self> = Vec::new();
-        for r in roots {
-            if r.is_dir() && !out.iter().any(|d| d.root == r) {
-                if let Ok(d) = Self::at(&r) {
-                    out.push(d);
-                }
-            }
-        }
-        out
-    }
-
     /// The root directory.
     pub fn root(&self) -> &std::path::Path {
         &self.root
@@ -198,27 +164,42 @@ impl Domain {
     /// (`explicit`), else this user's own ([`Domain::from_env`]) and the units'
     /// `/run/fuzzyloop/ipc`. No other user's domain unless named: root's `status` showed
     /// another user's loop as the default instance (issue 24, item 3). A directory
-    /// `/tmp/fuzzyloop-<uid>` not owned by that uid is ignored; returns the warnings too.
+    /// `/tmp/fuzzyloop-<uid>` not owned by that uid is ignored unless named (then shown, with
+    /// a warning); returns the warnings too.
     pub fn visible(explicit: Option<&std::path::Path>) -> (Vec<Self>, Vec<String>) {
         let mut out: Vec<Self> = Vec::new();
         let mut warnings = Vec::new();
-        let mut add = |r: Result<Self, DomainError>, warnings: &mut Vec<String>| match r {
-            Ok(d) => {
-                if let Some(w) = d.misnamed() {
-                    warnings.push(w);
-                } else if !out.iter().any(|o| o.root == d.root) {
-                    out.push(d);
+        // `named`: the caller named this root (--ipc-root), so a misnamed one is shown, with
+        // the warning; found by default, it is ignored.
+        let mut add = |r: Result<Self, DomainError>, named: bool, warnings: &mut Vec<String>| {
+            match r {
+                Ok(d) => {
+                    let misnamed = d.misnamed();
+                    let trusted = misnamed.is_none() || named;
+                    if let Some(w) = misnamed {
+                        warnings.push(if named {
+                            format!("{}: {w}; shown because you named it", d.root.display())
+                        } else {
+                            format!(
+                                "ignoring {}: {w}; name it with --ipc-root only if you trust that user",
+                                d.root.display()
+                            )
+                        });
+                    }
+                    if trusted && !out.iter().any(|o| o.root == d.root) {
+                        out.push(d);
+                    }
                 }
+                Err(e) => warnings.push(format!("{e}")),
             }
-            Err(e) => warnings.push(format!("{e}")),
         };
         match explicit {
-            Some(root) => add(Self::at(root), &mut warnings),
+            Some(root) => add(Self::at(root), true, &mut warnings),
             None => {
-                add(Self::from_env(), &mut warnings);
+                add(Self::from_env(), false, &mut warnings);
                 let units = std::path::Path::new(UNITS_ROOT);
                 if units.is_dir() {
-                    add(Self::at(units), &mut warnings);
+                    add(Self::at(units), false, &mut warnings);
                 }
             }
         }
@@ -236,8 +217,7 @@ impl Domain {
         let owner = self.owner_uid()?;
         (uid != owner.to_string()).then(|| {
             format!(
-                "ignoring {}: its name says uid {uid}, but it belongs to uid {owner} ({}); name it with --ipc-root only if you trust that user",
-                self.root.display(),
+                "its name says uid {uid}, but it belongs to uid {owner} ({})",
                 user_name(owner).unwrap_or_else(|| "?".into())
             )
         })
