@@ -183,7 +183,8 @@ fn jitter_benchmark_report_is_complete_and_consistent() {
         assert_eq!(ratios.len(), 2);
         assert!(ratios[0]["wakeup_p50"].as_f64().is_some());
     } else {
-        eprintln!("cyclictest not installed: loop-only report checked");
+        // Under CI=true this fails, naming what is missing (.ci/run installs rt-tests).
+        skip("cyclictest (apt-get install rt-tests): loop-only report checked");
     }
 }
 

@@ -95,13 +95,16 @@ fn a_foreign_process_cannot_publish_on_a_running_loops_streams() {
 /// dropped and controller B takes the command stream while the plant still holds A's last
 /// command. The plant refuses B (counted, flagged) until its watchdog puts it in the safe
 /// state, then binds to B (a restarted controller) — and the logger joins no foreign row.
-// Out of the default suite for now: under the full suite's parallel load, 3 of ~9 runs saw
-// controller B (a second set of ports in this test process's node) stop receiving states
-// mid-run (e.g. after period 1040) while the plant said nothing; alone it passes every time.
-// The binding itself is covered deterministically by the engine's two-sender tests
-// (crates/engine/tests/trust.rs). Run with `cargo test --release --test faults -- --ignored`.
+// Back in the default suite (issue 24 item 10). It was ignored because under the full suite's
+// load 3 of ~9 runs saw controller B stop receiving states mid-run (after period ~1040) while
+// the plant said nothing. Root cause: iceoryx2 0.10 sets SO_RCVTIMEO in whole µs, so the
+// plant's event wait for a command, when woken within 1 µs of its deadline, had no timeout;
+// the plant slept until a command event, and B (which answers only states) waited for a state.
+// Fixed by `fuzzyloop_ipc::event_wait_timeout` (≥ 1 µs; crates/ipc/tests/event_wait.rs).
+// Checked on 2026-12-18 at load average 8–10: with the floor reverted, 1 of 8 runs failed
+// with "no states after 1083"; with it, 16 of 16 alone and 4 of 4 full `faults` binaries
+// (every test in parallel) passed.
 #[test]
-#[ignore = "flaky under parallel load: second port set of one node stops receiving; see comment"]
 fn the_plant_takes_commands_only_from_its_bound_controller() {
     let dir = Scratch::new("bind");
     let inst = instance("bind");
