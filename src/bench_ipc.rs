@@ -168,9 +168,30 @@ impl<O: Sample, I: Sample> Ports<O, I> {
     }
 }
 
-fn rt(cpu: usize) -> Vec<String> {
+/// Where the two sides of a hand-over run: the main side (the plant's part: it sends and
+/// waits for the echo) and the echo peer (the controller's part), each a CPU and a SCHED_FIFO
+/// priority (where permitted).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Placement {
+    pub main_cpu: usize,
+    pub main_priority: u8,
+    pub peer_cpu: usize,
+    pub peer_priority: u8,
+}
+
+impl Placement {
+    /// `bench ipc`'s own: CPUs 0 and 1, both at FIFO 80.
+    pub const BENCH_IPC: Placement = Placement {
+        main_cpu: 0,
+        main_priority: 80,
+        peer_cpu: 1,
+        peer_priority: 80,
+    };
+}
+
+fn rt(cpu: usize, priority: u8) -> Vec<String> {
     apply_rt(&RtRequest {
-        priority: 80,
+        priority,
         cpu: Some(cpu),
         lock_memory: true,
         // The bench holds the PM QoS itself, for exactly the conditions it measures.
@@ -193,8 +214,8 @@ fn bench_node() -> Result<Node<Svc>> {
 }
 
 /// The echo peer: receive, stamp, send back, `iterations` times (hidden subcommand).
-pub fn peer(instance: &str, mode: Mode, iterations: u64) -> Result<()> {
-    let _ = rt(1);
+pub fn peer(instance: &str, mode: Mode, iterations: u64, cpu: usize, priority: u8) -> Result<()> {
+    let _ = rt(cpu, priority);
     set_log_level(LogLevel::Error);
     let node = bench_node()?;
     let p = ports::<Pong, Ping>(&node, instance, "pong", "ping")?;
@@ -216,7 +237,31 @@ pub fn peer(instance: &str, mode: Mode, iterations: u64) -> Result<()> {
     Ok(())
 }
 
-fn two_process(mode: Mode, iterations: u64) -> Result<(LatencyHistogram, LatencyHistogram)> {
+/// The hand-over of one wait kind between two processes placed as the loop's plant and
+/// controller, measured in a thread of its own (pinned and prioritised as the plant, so the
+/// caller's thread keeps its own scheduling): (one-way, round trip, warnings of the RT setup).
+/// The floor of the loop's response in `bench jitter` (issue 25 item 1); PM QoS is the
+/// caller's to hold.
+pub(crate) fn hand_over(
+    mode: Mode,
+    iterations: u64,
+    placement: Placement,
+) -> Result<(LatencyHistogram, LatencyHistogram, Vec<String>)> {
+    std::thread::scope(|s| {
+        s.spawn(|| {
+            let warnings = rt(placement.main_cpu, placement.main_priority);
+            two_process(mode, iterations, placement).map(|(ow, rtt)| (ow, rtt, warnings))
+        })
+        .join()
+        .unwrap_or_else(|_| Err(anyhow::anyhow!("the hand-over measurement panicked")))
+    })
+}
+
+fn two_process(
+    mode: Mode,
+    iterations: u64,
+    placement: Placement,
+) -> Result<(LatencyHistogram, LatencyHistogram)> {
     let instance = format!("ipc{}-{:?}", std::process::id(), mode).to_lowercase();
     set_log_level(LogLevel::Error);
     let node = bench_node()?;
@@ -232,6 +277,10 @@ fn two_process(mode: Mode, iterations: u64) -> Result<(LatencyHistogram, Latency
             &format!("{mode:?}").to_lowercase(),
             "--iterations",
             &iterations.to_string(),
+            "--cpu",
+            &placement.peer_cpu.to_string(),
+            "--priority",
+            &placement.peer_priority.to_string(),
         ])
         .stdin(Stdio::null())
         .spawn()
@@ -284,7 +333,10 @@ fn threads_floor(iterations: u64) -> (LatencyHistogram, LatencyHistogram) {
     let (pi, po, st, rd) = (ping.clone(), pong.clone(), stamp.clone(), ready.clone());
     let echo = std::thread::spawn(move || {
         // Born with the caller's CPU and FIFO priority: move to CPU 1 first.
-        let _ = rt(1);
+        let _ = rt(
+            Placement::BENCH_IPC.peer_cpu,
+            Placement::BENCH_IPC.peer_priority,
+        );
         rd.store(true, Ordering::Release);
         for seq in 1..=iterations {
             while pi.load(Ordering::Acquire) != seq {
@@ -357,7 +409,8 @@ pub fn run(
     iceoryx2_bench_dir: Option<&std::path::Path>,
     out: PathBuf,
 ) -> Result<PathBuf> {
-    let warnings = rt(0);
+    let placement = Placement::BENCH_IPC;
+    let warnings = rt(placement.main_cpu, placement.main_priority);
     for w in &warnings {
         eprintln!("warning: {w}");
     }
@@ -394,8 +447,8 @@ pub fn run(
         for name in names {
             let (ow, rt) = match name {
                 "threads_busy_wait_floor" => threads_floor(iterations),
-                "iceoryx2_two_process_busy_wait" => two_process(Mode::Busy, iterations)?,
-                _ => two_process(Mode::Event, iterations)?,
+                "iceoryx2_two_process_busy_wait" => two_process(Mode::Busy, iterations, placement)?,
+                _ => two_process(Mode::Event, iterations, placement)?,
             };
             let us = |v: u64| format!("{:.2}", v as f64 / 1000.0);
             md += &format!(

@@ -464,6 +464,12 @@ enum BenchKind {
         mode: bench_ipc::Mode,
         #[arg(long)]
         iterations: u64,
+        /// CPU of the echo peer.
+        #[arg(long, default_value_t = 1)]
+        cpu: usize,
+        /// SCHED_FIFO priority of the echo peer (where permitted).
+        #[arg(long, default_value_t = 80)]
+        priority: u8,
     },
 }
 
@@ -855,8 +861,10 @@ fn real_main(command: Command) -> Result<()> {
                     instance,
                     mode,
                     iterations,
+                    cpu,
+                    priority,
                 },
-        } => bench_ipc::peer(&instance, mode, iterations),
+        } => bench_ipc::peer(&instance, mode, iterations, cpu, priority),
         Command::InstallUnits {
             prefix,
             unit_dir,

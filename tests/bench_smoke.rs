@@ -149,6 +149,47 @@ fn jitter_benchmark_report_is_complete_and_consistent() {
             "round max vs merged buckets"
         );
     }
+    // The response's floors, measured in the same invocation (issue 25 item 1): both
+    // hand-over kinds, one round of round trips each; each variant's ratio is against the round
+    // trip of its own wait kind plus its own controller compute.
+    let floors = &c["floors"];
+    let per_round = floors["iterations_per_round"].as_u64().expect("iterations");
+    for kind in ["busy", "event"] {
+        for h in ["one_way_ns", "round_trip_ns"] {
+            let p = assert_ordered(&format!("floors.{kind}.{h}"), &floors[kind][h]);
+            assert_eq!(p.count, per_round, "{kind} {h}");
+        }
+    }
+    let ratios = c["ratios"].as_array().expect("ratios");
+    assert_eq!(
+        ratios.len(),
+        2,
+        "one per variant, with or without cyclictest"
+    );
+    for ((q, v), kind) in ratios.iter().zip(loops).zip(["event", "busy"]) {
+        assert_eq!(q["wait"], v["wait"]);
+        let rtt = percentiles("rtt", &floors[kind]["round_trip_ns"]);
+        let l = &v["totals"]["latency_ns"];
+        let compute = percentiles("compute", &l["controller_compute"]);
+        let response = percentiles("response", &l["response"]);
+        let f = &q["response_floor"];
+        assert_eq!(
+            f["floor_p50_ns"].as_u64(),
+            Some(rtt.p50 + compute.p50),
+            "{f}"
+        );
+        assert_eq!(
+            f["floor_p99_ns"].as_u64(),
+            Some(rtt.p99 + compute.p99),
+            "{f}"
+        );
+        let r50 = f["p50"].as_f64().expect("p50 ratio");
+        assert!(
+            (r50 - response.p50 as f64 / (rtt.p50 + compute.p50) as f64).abs() < 1e-9,
+            "{f}"
+        );
+        assert!(f["p99"].as_f64().is_some_and(|r| r > 0.0), "{f}");
+    }
     let ct = &c["cyclictest"];
     if ct["available"].as_bool() != Some(false) {
         // One cyclictest thread per loop thread: the plant's CPU and priority, then the
@@ -179,8 +220,6 @@ fn jitter_benchmark_report_is_complete_and_consistent() {
             (Some(80), Some(79))
         );
         assert_eq!(ct["comparable_misses"].as_u64(), Some(comparable));
-        let ratios = c["ratios"].as_array().expect("ratios");
-        assert_eq!(ratios.len(), 2);
         assert!(ratios[0]["wakeup_p50"].as_f64().is_some());
     } else {
         // Under CI=true this fails, naming what is missing (.ci/run installs rt-tests).

@@ -658,9 +658,15 @@ fn root_sees_another_users_loop_only_in_a_domain_it_names() {
     );
     let (ok, text, _) = status(&[&["--list"][..], &named[..]].concat(), None);
     assert!(ok, "{text}");
-    let line = text.lines().find(|l| l.starts_with(inst.as_str())).unwrap_or("");
+    let line = text
+        .lines()
+        .find(|l| l.starts_with(inst.as_str()))
+        .unwrap_or("");
     assert!(
-        line.contains(&format!("domain {} (owner nobody, uid 65534)", domain.display())),
+        line.contains(&format!(
+            "domain {} (owner nobody, uid 65534)",
+            domain.display()
+        )),
         "the line names whose domain: {text}"
     );
     let (ok, text, _) = status(&[&["--instance", &inst][..], &named[..]].concat(), None);

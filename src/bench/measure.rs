@@ -2,9 +2,11 @@
 //! time series with the deadline misses by cause, read from the run's log.
 
 use super::hist::{new_hist, percentiles, ratio};
-use super::results::{LoopLatency, LoopTotals, LoopVariant, RoundLoop, Sides};
-use anyhow::Result;
-use fuzzyloop_config::WaitMode;
+use super::load::{start_load, Load};
+use super::results::{Floors, HandOver, LoopLatency, LoopTotals, LoopVariant, RoundLoop, Sides};
+use crate::bench_ipc::{hand_over, Mode, Placement};
+use anyhow::{Context, Result};
+use fuzzyloop_config::{CpuDmaLatency, WaitMode};
 use fuzzyloop_engine::{read_run_log, DofVisitor};
 use fuzzyloop_samples::STATE_FLAG_COMMAND_MISSED;
 use hdrhistogram::Histogram;
@@ -72,6 +74,84 @@ impl DofVisitor for ResponseSeries<'_> {
             }
         }
         Ok((series, misses))
+    }
+}
+
+/// Round trips per hand-over kind and round: about 0.5 s of event round trips (each followed
+/// by 200 µs of sleep), enough for a p99 of 20 samples.
+pub(super) const FLOOR_ITERATIONS: u64 = 2000;
+
+/// The hand-over floors of one condition over the rounds (busy, event).
+pub(super) struct FloorAcc {
+    one_way: [Histogram<u64>; 2],
+    round_trip: [Histogram<u64>; 2],
+    qos_not_held: bool,
+    warnings: Vec<String>,
+}
+
+impl FloorAcc {
+    pub(super) fn new() -> Self {
+        Self {
+            one_way: [new_hist(), new_hist()],
+            round_trip: [new_hist(), new_hist()],
+            qos_not_held: false,
+            warnings: Vec::new(),
+        }
+    }
+
+    /// One round: both kinds under the condition's PM QoS (held here, as the loop's processes
+    /// hold it) and load, placed as the loop's plant and controller.
+    pub(super) fn measure(
+        &mut self,
+        qos: CpuDmaLatency,
+        load: Load,
+        placement: Placement,
+    ) -> Result<()> {
+        let _load = start_load(load, 5.0)?;
+        let _hold = match qos.us().map(fuzzyloop_rt::CpuDmaLatencyHold::new) {
+            Some(Err(e)) => {
+                self.qos_not_held = true;
+                self.note(format!(
+                    "cannot hold cpu_dma_latency {qos} for the floors: {e}"
+                ));
+                None
+            }
+            hold => hold.and_then(Result::ok),
+        };
+        for (i, mode) in [Mode::Busy, Mode::Event].into_iter().enumerate() {
+            let (ow, rtt, warnings) = hand_over(mode, FLOOR_ITERATIONS, placement)?;
+            self.one_way[i]
+                .add(ow.inner())
+                .context("merging the one-way hand-over")?;
+            self.round_trip[i]
+                .add(rtt.inner())
+                .context("merging the round trip")?;
+            for w in warnings {
+                self.note(w);
+            }
+        }
+        Ok(())
+    }
+
+    fn note(&mut self, w: String) {
+        if !self.warnings.contains(&w) {
+            eprintln!("warning: {w}");
+            self.warnings.push(w);
+        }
+    }
+
+    pub(super) fn floors(&self) -> Floors {
+        let h = |i: usize| HandOver {
+            one_way_ns: percentiles(&self.one_way[i]),
+            round_trip_ns: percentiles(&self.round_trip[i]),
+        };
+        Floors {
+            iterations_per_round: FLOOR_ITERATIONS,
+            busy: h(0),
+            event: h(1),
+            qos_not_held: self.qos_not_held,
+            warnings: self.warnings.clone(),
+        }
     }
 }
 

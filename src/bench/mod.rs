@@ -29,10 +29,11 @@ use fuzzyloop_config::{CpuDmaLatency, ValidConfig, WaitMode};
 use fuzzyloop_engine::with_dof;
 use hist::{add_buckets, percentiles, ratio};
 use load::{have, start_load};
+use measure::FloorAcc;
 use measure::{LoopAcc, ResponseSeries, LOOP_HISTOGRAMS};
 use results::{
     markdown, wait_name, Condition, Cpus, CyclictestTotals, JitterReport, LoopVariant, Prios,
-    Ratios, RoundCt, RoundLoop, COUNTING,
+    Ratios, ResponseFloor, RoundCt, RoundLoop, COUNTING,
 };
 use std::path::PathBuf;
 
@@ -99,6 +100,13 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
         .collect();
     let mut cts: Vec<Vec<CtResult>> = qos_list.iter().map(|_| Vec::new()).collect();
     let mut ct_rounds: Vec<Vec<RoundCt>> = qos_list.iter().map(|_| Vec::new()).collect();
+    let mut floors: Vec<FloorAcc> = qos_list.iter().map(|_| FloorAcc::new()).collect();
+    let placement = crate::bench_ipc::Placement {
+        main_cpu: cfg.rt.plant_cpu.max(0) as usize,
+        main_priority: cfg.rt.plant_priority,
+        peer_cpu: cfg.rt.controller_cpu.max(0) as usize,
+        peer_priority: cfg.rt.controller_priority,
+    };
     let halves = opts.rounds as u64 * qos_list.len() as u64 * (wait_list.len() as u64 + 1);
     let bar = indicatif::ProgressBar::new(halves);
     bar.set_style(
@@ -189,6 +197,10 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
                 });
                 let _ = std::fs::remove_dir_all(&run_dir);
             }
+            bar.set_message(format!(
+                "round {round}: hand-over floors, cpu_dma_latency {qos}"
+            ));
+            floors[qi].measure(qos, opts.load, placement)?;
             if ct_available {
                 bar.set_message(format!("round {round}: cyclictest, cpu_dma_latency {qos}"));
                 let _load = start_load(opts.load, opts.duration)?;
@@ -244,43 +256,47 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
                 v
             })
             .collect();
-        let (cyclictest, ratios) = if ct_available && !cts[qi].is_empty() {
-            let plant_ct = percentiles(&cts[qi][0].wakeup);
-            let ct_misses: u64 = cts[qi].iter().map(CtResult::comparable_misses).sum();
-            let ratios = variants
-                .iter()
-                .map(|v| {
-                    let w = &v.totals.latency_ns.wakeup;
-                    Ratios {
-                        wait: v.wait,
-                        wakeup_p50: ratio(w.p50, plant_ct.p50),
-                        wakeup_p99: ratio(w.p99, plant_ct.p99),
-                        wakeup_max: ratio(w.max, plant_ct.max),
-                        misses: ratio(v.totals.comparable_misses, ct_misses),
-                    }
-                })
-                .collect();
-            (
-                CyclictestTotals::Measured {
-                    threads: cts[qi].iter().map(CtResult::thread).collect(),
-                    comparable_misses: ct_misses,
-                    per_round: std::mem::take(&mut ct_rounds[qi]),
-                },
-                ratios,
-            )
+        let floors = floors[qi].floors();
+        let measured = ct_available && !cts[qi].is_empty();
+        let plant_ct = measured.then(|| percentiles(&cts[qi][0].wakeup));
+        let ct_misses: Option<u64> =
+            measured.then(|| cts[qi].iter().map(CtResult::comparable_misses).sum());
+        let ratios = variants
+            .iter()
+            .map(|v| {
+                let l = &v.totals.latency_ns;
+                let w = &l.wakeup;
+                Ratios {
+                    wait: v.wait,
+                    wakeup_p50: plant_ct.and_then(|c| ratio(w.p50, c.p50)),
+                    wakeup_p99: plant_ct.and_then(|c| ratio(w.p99, c.p99)),
+                    wakeup_max: plant_ct.and_then(|c| ratio(w.max, c.max)),
+                    misses: ct_misses.and_then(|m| ratio(v.totals.comparable_misses, m)),
+                    response_floor: ResponseFloor::new(
+                        &l.response,
+                        &floors.of(v.wait).round_trip_ns,
+                        &l.controller_compute,
+                    ),
+                }
+            })
+            .collect();
+        let cyclictest = if let Some(comparable_misses) = ct_misses {
+            CyclictestTotals::Measured {
+                threads: cts[qi].iter().map(CtResult::thread).collect(),
+                comparable_misses,
+                per_round: std::mem::take(&mut ct_rounds[qi]),
+            }
         } else {
-            (
-                CyclictestTotals::Unavailable {
-                    available: false,
-                    reason: ct_reason.clone(),
-                },
-                Vec::new(),
-            )
+            CyclictestTotals::Unavailable {
+                available: false,
+                reason: ct_reason.clone(),
+            }
         };
         conditions.push(Condition {
             cpu_dma_latency_us: qos,
             loops: variants,
             cyclictest,
+            floors,
             ratios,
         });
     }

@@ -42,8 +42,80 @@ pub(super) struct Condition {
     pub(super) cpu_dma_latency_us: CpuDmaLatency,
     pub(super) loops: Vec<LoopVariant>,
     pub(super) cyclictest: CyclictestTotals,
-    /// Loop / cyclictest, per wait strategy (None where cyclictest did not run).
+    /// The iceoryx2 hand-overs between the loop's two CPUs under this condition, the floor of
+    /// the response.
+    pub(super) floors: Floors,
+    /// Per wait strategy: loop / cyclictest (None where cyclictest did not run), and the
+    /// response / its floor.
     pub(super) ratios: Vec<Ratios>,
+}
+
+/// The hand-overs `bench jitter` measures beside the loop (issue 25 item 1): two processes
+/// over iceoryx2, the sender pinned and prioritised as the plant, the echo as the controller,
+/// samples of the loop's sizes, under the condition's PM QoS and load, after each round's loop
+/// runs. Event mode sleeps 200 µs between round trips, so every wake-up is from idle as in
+/// the loop.
+#[derive(Serialize)]
+pub(super) struct Floors {
+    /// Round trips per kind and round.
+    pub(super) iterations_per_round: u64,
+    /// Busy-wait on both sides (the spin strategy's hand-over).
+    pub(super) busy: HandOver,
+    /// Sleeping on iceoryx2 events (the event strategy's).
+    pub(super) event: HandOver,
+    /// The PM QoS could not be held for some round's floor (see warnings).
+    pub(super) qos_not_held: bool,
+    /// What the real-time setup of the measurement could not get (no root: no FIFO).
+    pub(super) warnings: Vec<String>,
+}
+
+#[derive(Serialize)]
+pub(super) struct HandOver {
+    pub(super) one_way_ns: Percentiles,
+    pub(super) round_trip_ns: Percentiles,
+}
+
+impl Floors {
+    /// The hand-over a wait strategy uses.
+    pub(super) fn of(&self, wait: WaitMode) -> &HandOver {
+        match wait {
+            WaitMode::Spin => &self.busy,
+            WaitMode::Event => &self.event,
+        }
+    }
+}
+
+/// The response of a variant against its floor: the round trip of its wait kind plus the
+/// controller's compute in the loop's own runs, quantile by quantile.
+#[derive(Serialize, Debug, PartialEq)]
+pub(super) struct ResponseFloor {
+    pub(super) floor_p50_ns: u64,
+    pub(super) floor_p99_ns: u64,
+    /// Response p50 / floor p50.
+    pub(super) p50: Option<f64>,
+    /// Response p99 / floor p99.
+    pub(super) p99: Option<f64>,
+}
+
+impl ResponseFloor {
+    pub(super) fn new(
+        response: &Percentiles,
+        round_trip: &Percentiles,
+        compute: &Percentiles,
+    ) -> Self {
+        let some = |p: &Percentiles, v: u64| (p.count > 0).then_some(v);
+        let sum = |a: Option<u64>, b: Option<u64>| a.zip(b).map(|(a, b)| a + b);
+        let f50 = sum(some(round_trip, round_trip.p50), some(compute, compute.p50));
+        let f99 = sum(some(round_trip, round_trip.p99), some(compute, compute.p99));
+        let r =
+            |x: Option<u64>, f: Option<u64>| f.zip(x).and_then(|(f, x)| super::hist::ratio(x, f));
+        Self {
+            floor_p50_ns: f50.unwrap_or(0),
+            floor_p99_ns: f99.unwrap_or(0),
+            p50: r(some(response, response.p50), f50),
+            p99: r(some(response, response.p99), f99),
+        }
+    }
 }
 
 #[derive(Serialize)]
@@ -154,6 +226,8 @@ pub(super) struct Ratios {
     pub(super) wakeup_max: Option<f64>,
     /// Comparable misses, loop / cyclictest.
     pub(super) misses: Option<f64>,
+    /// Response / (round trip of this wait kind + controller compute).
+    pub(super) response_floor: ResponseFloor,
 }
 
 /// A latency in us with one decimal, "–" when there is none.
@@ -226,6 +300,55 @@ pub(super) fn markdown(r: &JitterReport) -> String {
                 pct(v.totals.cpu_fraction.controller),
                 pct(v.totals.spin_cpu_fraction.plant),
                 pct(v.totals.spin_cpu_fraction.controller),
+            );
+        }
+    }
+    s += "\nResponse against its floor, measured in this invocation: the iceoryx2 round trip of the variant's wait kind between two processes on the loop's CPUs and priorities, under the row's PM QoS and load, plus the controller's compute in the loop's own runs (quantile by quantile):\n\n| PM QoS | wait | response p50 / p99 [us] | round trip p50 / p99 [us] | compute p50 / p99 [us] | floor p50 / p99 [us] | ratio p50 / p99 |\n|---|---|---|---|---|---|---|\n";
+    for c in &r.conditions {
+        for (v, q) in c.loops.iter().zip(&c.ratios) {
+            let l = &v.totals.latency_ns;
+            let rt = &c.floors.of(v.wait).round_trip_ns;
+            let f = &q.response_floor;
+            let ns = |v: u64| {
+                if v == 0 {
+                    "–".to_string()
+                } else {
+                    format!("{:.1}", v as f64 / 1000.0)
+                }
+            };
+            s += &format!(
+                "| {}{} | {} | {} / {} | {} / {} | {} / {} | {} / {} | {} / {} |\n",
+                c.cpu_dma_latency_us,
+                if c.floors.qos_not_held {
+                    " (not held)"
+                } else {
+                    ""
+                },
+                wait_name(v.wait),
+                us(Some(&l.response), |p| p.p50),
+                us(Some(&l.response), |p| p.p99),
+                us(Some(rt), |p| p.p50),
+                us(Some(rt), |p| p.p99),
+                us(Some(&l.controller_compute), |p| p.p50),
+                us(Some(&l.controller_compute), |p| p.p99),
+                ns(f.floor_p50_ns),
+                ns(f.floor_p99_ns),
+                f2(f.p50),
+                f2(f.p99),
+            );
+        }
+    }
+    s += "\n| PM QoS | hand-over (two processes) | one-way p50 / p99 [us] | round trip p50 / p99 [us] | round trips |\n|---|---|---|---|---|\n";
+    for c in &r.conditions {
+        for (name, h) in [("busy wait", &c.floors.busy), ("event", &c.floors.event)] {
+            s += &format!(
+                "| {} | {name} | {} / {} | {} / {} | {} |\n",
+                c.cpu_dma_latency_us,
+                us(Some(&h.one_way_ns), |p| p.p50),
+                us(Some(&h.one_way_ns), |p| p.p99),
+                us(Some(&h.round_trip_ns), |p| p.p50),
+                us(Some(&h.round_trip_ns), |p| p.p99),
+                h.round_trip_ns.count,
             );
         }
     }
@@ -416,6 +539,19 @@ mod tests {
                 cpu_dma_latency_us: CpuDmaLatency::Us(0),
                 loops: vec![loop_variant()],
                 cyclictest,
+                floors: Floors {
+                    iterations_per_round: 2000,
+                    busy: HandOver {
+                        one_way_ns: p(1_500, 3_000, 9_000),
+                        round_trip_ns: p(3_100, 6_000, 20_000),
+                    },
+                    event: HandOver {
+                        one_way_ns: p(25_000, 40_000, 90_000),
+                        round_trip_ns: p(45_000, 70_000, 150_000),
+                    },
+                    qos_not_held: false,
+                    warnings: Vec::new(),
+                },
                 ratios,
             }],
         }
@@ -482,6 +618,12 @@ mod tests {
             wakeup_p99: Some(2.0),
             wakeup_max: Some(4.113),
             misses: Some(1.5),
+            response_floor: ResponseFloor {
+                floor_p50_ns: 50_000,
+                floor_p99_ns: 76_000,
+                p50: Some(30.0 / 50.0),
+                p99: Some(80.0 / 76.0),
+            },
         }];
         let md = markdown(&report(ct, ratios));
         assert!(md.contains(
@@ -490,9 +632,40 @@ mod tests {
         assert!(md.contains(
             "\n| 0 us | cyclictest (plant: 1 over + 1 skipped) | 1 | 2 | 300.0 | 4 | – |\n"
         ));
+        // The response against its floor: event round trip + controller compute.
+        assert!(
+            md.contains("\n| 0 us | event | 30.0 / 80.0 | 45.0 / 70.0 | 5.0 / 6.0 | 50.0 / 76.0 | 0.60 / 1.05 |\n"),
+            "{md}"
+        );
+        assert!(md.contains("\n| 0 us | busy wait | 1.5 / 3.0 | 3.1 / 6.0 | 1000 |\n"));
         assert!(md.contains(
             "\n| QoS 0 us: cyclictest wake-up, plant CPU 1 prio 80 | 6.2 | 6.2 | 22.8 | 22.8 | 300.0 | 300.0 |\n"
         ));
+    }
+
+    #[test]
+    fn the_floor_is_the_round_trip_plus_the_compute_quantile_by_quantile() {
+        let f = ResponseFloor::new(
+            &p(94_000, 148_000, 400_000),
+            &p(45_000, 70_000, 150_000),
+            &p(2_000, 4_000, 9_000),
+        );
+        assert_eq!((f.floor_p50_ns, f.floor_p99_ns), (47_000, 74_000));
+        assert_eq!(f.p50, Some(2.0));
+        assert_eq!(f.p99, Some(2.0));
+        // No floor measured (or no response): no ratio, not a division by zero.
+        let none = ResponseFloor::new(
+            &p(94_000, 148_000, 400_000),
+            &Percentiles::default(),
+            &p(2_000, 4_000, 9_000),
+        );
+        assert_eq!((none.floor_p50_ns, none.p50, none.p99), (0, None, None));
+        let no_response = ResponseFloor::new(
+            &Percentiles::default(),
+            &p(45_000, 70_000, 150_000),
+            &p(2_000, 4_000, 9_000),
+        );
+        assert_eq!((no_response.p50, no_response.p99), (None, None));
     }
 
     #[test]
