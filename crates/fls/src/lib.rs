@@ -185,7 +185,13 @@ impl<const I: usize, const CAP: usize> FuzzyBasis<I, CAP> {
         }
         let mut sum = 0.0;
         for l in 0..self.len {
-            let w = libm::exp(xi[l] - max);
+            // The largest term is e⁰ = 1 exactly: no exp for it (the same bits, one exp less
+            // per period for the paper's two rules).
+            let w = if xi[l] == max {
+                1.0
+            } else {
+                libm::exp(xi[l] - max)
+            };
             xi[l] = w;
             sum += w;
         }

@@ -35,6 +35,7 @@ pub use chain::{ChainConfig, ChainDynamics, ChainParams, NominalChain, SerialCha
 pub use lugre::bounds;
 pub use lugre::{
     validate_drive_limit, DcMotorLuGre, LuGre, MotorParams, PlantError, DEFAULT_DRIVE_LIMIT,
+    STRIBECK_ZERO_RATIO,
 };
 pub use model::{InitialState, NominalSpec, PlantModel};
 pub use rk4::rk4_step;

@@ -300,10 +300,24 @@ impl Default for LuGre {
     }
 }
 
+/// |v|/vs beyond which e^{−(v/vs)²} of (5.3) is exactly +0 in f64: `libm::exp` returns 0
+/// below −745.1332…, and 27.3² = 745.29 (the margin, 2·10⁻⁴ relative, is far above the few
+/// ulps of rounding in v/vs and r²). Above it g(v) = Fc + (Fs − Fc)·0 = Fc exactly.
+pub const STRIBECK_ZERO_RATIO: f64 = 27.3;
+
 impl LuGre {
     /// g(v) = Fc + (Fs − Fc) e^{−(v/vs)²}, eq. (5.3).
+    ///
+    /// Sliding faster than [`STRIBECK_ZERO_RATIO`]·vs (0.273 rad/s for the paper's motor, 85 %
+    /// of the paper run's periods) the exponential is exactly 0, so g = Fc is returned without
+    /// the division and the exp: the same bits, and the plant period's dependency chain (four
+    /// g(v) per RK4 substep) loses its two longest links (issue 25 item 6). Infinite v gives
+    /// Fc either way; NaN takes the formula.
     #[inline]
     pub fn stribeck(&self, v: f64) -> f64 {
+        if libm::fabs(v) > STRIBECK_ZERO_RATIO * self.stribeck_velocity {
+            return self.coulomb;
+        }
         let r = v / self.stribeck_velocity;
         self.coulomb + (self.stiction - self.coulomb) * libm::exp(-r * r)
     }
@@ -838,6 +852,64 @@ mod tests {
             vmax = vmax.max(x[1].abs());
         }
         assert!(vmax > 0.1, "the motor should have slid: max |v| = {vmax}");
+    }
+
+    #[test]
+    fn stribeck_shortcut_is_bit_identical_to_the_formula() {
+        // The formula of (5.3) as written, without the shortcut.
+        fn formula(f: &LuGre, v: f64) -> f64 {
+            let r = v / f.stribeck_velocity;
+            f.coulomb + (f.stiction - f.coulomb) * libm::exp(-r * r)
+        }
+        // libm::exp is exactly 0 where the shortcut starts, and not yet just before -745.13.
+        assert_eq!(libm::exp(-STRIBECK_ZERO_RATIO * STRIBECK_ZERO_RATIO), 0.0);
+        assert!(libm::exp(-745.0) > 0.0);
+        let mut rng = crate::hil::SplitMix64::new(7);
+        let mut unit = || (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+        let mut shortcut = 0;
+        for case in 0..200 {
+            let f = if case == 0 {
+                LuGre::default()
+            } else {
+                // Stribeck velocities over their whole bound, log-uniform.
+                let (lo, hi) = bounds::STRIBECK_VELOCITY;
+                let vs = lo * libm::pow(hi / lo, unit());
+                LuGre {
+                    stribeck_velocity: vs,
+                    coulomb: 0.01 + unit(),
+                    stiction: 1.1 + unit(),
+                    ..LuGre::default()
+                }
+            };
+            let edge = STRIBECK_ZERO_RATIO * f.stribeck_velocity;
+            let mut check = |v: f64| {
+                shortcut += usize::from(libm::fabs(v) > edge);
+                for v in [v, -v] {
+                    assert_eq!(
+                        f.stribeck(v).to_bits(),
+                        formula(&f, v).to_bits(),
+                        "v = {v:e}, {f:?}"
+                    );
+                }
+            };
+            // Around the edge, ulp by ulp, then log-uniform over 12 decades of |v|/vs.
+            let mut v = edge;
+            for _ in 0..64 {
+                v = f64::from_bits(v.to_bits() - 1);
+            }
+            for _ in 0..128 {
+                check(v);
+                v = f64::from_bits(v.to_bits() + 1);
+            }
+            for _ in 0..500 {
+                check(f.stribeck_velocity * libm::pow(10.0, 12.0 * unit() - 6.0));
+            }
+            for v in [0.0, f64::INFINITY, f64::MAX, f64::MIN_POSITIVE] {
+                check(v);
+            }
+        }
+        assert!(shortcut > 10_000, "the shortcut was taken {shortcut} times");
+        assert!(LuGre::default().stribeck(f64::NAN).is_nan());
     }
 
     #[test]
