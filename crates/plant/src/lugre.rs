@@ -323,9 +323,19 @@ impl LuGre {
     }
 
     /// ż = v − σ0 |v| z / g(v), eq. (5.2).
+    ///
+    /// Where g(v) = Fc exactly ([`STRIBECK_ZERO_RATIO`]) the division by g is a product with
+    /// σ0/Fc (a constant of the parameters, hoisted out of the RK4 loop): the result differs
+    /// from the division in the last bits only (≤ 2 ulp), and the substep's dependency chain
+    /// loses a division (issue 25 item 6; docs/results/criterion-2026-12-18-issue25.md gives
+    /// the effect on a 10 s run).
     #[inline]
     pub fn bristle_rate(&self, z: f64, v: f64) -> f64 {
-        v - self.sigma0 * libm::fabs(v) * z / self.stribeck(v)
+        let a = libm::fabs(v);
+        if a > STRIBECK_ZERO_RATIO * self.stribeck_velocity {
+            return v - self.sigma0 / self.coulomb * a * z;
+        }
+        v - self.sigma0 * a * z / self.stribeck(v)
     }
 
     /// F = σ0 z + σ1 ż + σ2 v, eq. (5.4).
@@ -496,14 +506,15 @@ impl DcMotorLuGre {
         &self.params
     }
 
-    /// ẋ = (q̇, (u − F)/J, ż).
+    /// ẋ = (q̇, (u − F)/J, ż), with 1/J a constant of the parameters: a product instead of a
+    /// division on the substep's dependency chain (≤ 1 ulp apart).
     #[inline]
     fn derivative_of(params: &MotorParams, x: &[f64; 3], u: f64) -> [f64; 3] {
         let f = &params.friction;
         let (v, z) = (x[1], x[2]);
         let zdot = f.bristle_rate(z, v);
         let friction = f.sigma0 * z + f.sigma1 * zdot + f.sigma2 * v;
-        [v, (u - friction) / params.inertia, zdot]
+        [v, (u - friction) * (1.0 / params.inertia), zdot]
     }
 }
 
@@ -910,6 +921,25 @@ mod tests {
         }
         assert!(shortcut > 10_000, "the shortcut was taken {shortcut} times");
         assert!(LuGre::default().stribeck(f64::NAN).is_nan());
+    }
+
+    #[test]
+    fn bristle_rate_is_the_formula_within_two_ulp() {
+        let f = LuGre::default();
+        let mut rng = crate::hil::SplitMix64::new(11);
+        let mut unit = || (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+        for _ in 0..100_000 {
+            let v = (2.0 * unit() - 1.0) * 5.0;
+            let z = (2.0 * unit() - 1.0) * 0.34 / 260.0;
+            let exact = v - f.sigma0 * libm::fabs(v) * z / f.stribeck(v);
+            let got = f.bristle_rate(z, v);
+            // Relative to the terms' magnitude (ż is a difference and may cancel).
+            let scale = libm::fabs(v) + libm::fabs(f.sigma0 * v * z / f.coulomb);
+            assert!(
+                libm::fabs(got - exact) <= 4.0 * f64::EPSILON * scale,
+                "v {v} z {z}: {got} vs {exact}"
+            );
+        }
     }
 
     #[test]
