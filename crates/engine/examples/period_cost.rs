@@ -23,30 +23,37 @@ use fuzzyloop_samples::{CommandSample, StateSample};
 use std::hint::black_box;
 use std::path::Path;
 
-fn config(model: &str) -> ValidConfig {
+type Error = Box<dyn std::error::Error>;
+
+const USAGE: &str = "usage: period_cost plant|controller|sim motor|arm|chain COUNT [U]";
+
+fn config(model: &str) -> Result<ValidConfig, Error> {
     let file = match model {
-        "motor" => return ValidConfig::default(),
+        "motor" => return Ok(ValidConfig::default()),
         "arm" => "configs/arm.toml",
         "chain" => "configs/chain.toml",
-        other => panic!("unknown model {other}: motor, arm or chain"),
+        other => return Err(format!("unknown model {other}: {USAGE}").into()),
     };
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../..")
         .join(file);
-    ValidConfig::load(&path).expect("shipped config").0
+    Ok(ValidConfig::load(&path)?.0)
 }
 
-fn nodes<const N: usize>(cfg: &ValidConfig, what: &str, count: u64, u: f64) {
+fn nodes<const N: usize>(cfg: &ValidConfig, what: &str, count: u64, u: f64) -> Result<(), Error> {
     if what == "sim" {
         for _ in 0..count {
-            let run = simulate_loop::<N>(cfg, LawKind::Robust, &MissSchedule::none());
-            black_box(run.expect("sim").summary);
+            let run = simulate_loop::<N>(cfg, LawKind::Robust, &MissSchedule::none())?;
+            black_box(run.summary);
         }
-        return;
+        return Ok(());
+    }
+    if what != "plant" && what != "controller" {
+        return Err(format!("unknown WHAT {what}: {USAGE}").into());
     }
     let pns = period_ns(cfg);
-    let mut plant = PlantNode::<N>::from_config(cfg).expect("plant");
-    let mut ctrl = ControllerNode::<N>::from_config(cfg).expect("controller");
+    let mut plant = PlantNode::<N>::from_config(cfg)?;
+    let mut ctrl = ControllerNode::<N>::from_config(cfg)?;
     let t0 = 1_000_000_000u64;
     let state_at = |plant: &mut PlantNode<N>, k: u64| -> StateSample<N> {
         let applied = Applied {
@@ -77,7 +84,8 @@ fn nodes<const N: usize>(cfg: &ValidConfig, what: &str, count: u64, u: f64) {
                 black_box(ctrl.on_state(black_box(&s), s.t_tick_ns, 0));
             }
         }
-        "plant" => {
+        _ => {
+            // "plant" (checked above).
             let mut cmd = CommandSample::<N>::zeroed(0);
             cmd.command = [u; N];
             for j in 0..count {
@@ -86,26 +94,26 @@ fn nodes<const N: usize>(cfg: &ValidConfig, what: &str, count: u64, u: f64) {
                 black_box(plant.advance());
             }
         }
-        other => panic!("unknown WHAT {other}: plant, controller or sim"),
     }
+    Ok(())
 }
 
-fn main() {
+fn main() -> Result<(), Error> {
     let args: Vec<String> = std::env::args().collect();
     let (what, model, count, u) = match &args[..] {
         [_, w, m, c] => (w, m, c, None),
         [_, w, m, c, u] => (w, m, c, Some(u)),
-        _ => panic!("usage: period_cost plant|controller|sim motor|arm|chain COUNT [U]"),
+        _ => return Err(USAGE.into()),
     };
-    let count: u64 = count.parse().expect("COUNT");
+    let count: u64 = count.parse()?;
     // The benches' plant command: 0.3 Nm in benches/step.rs (the motor slides, above its
     // Coulomb level 0.28 Nm), 0.05 Nm in benches/scaling.rs (it sticks).
-    let u: f64 = u.map_or(Ok(0.3), |u| u.parse()).expect("U");
-    let cfg = config(model);
+    let u: f64 = u.map_or(Ok(0.3), |u| u.parse())?;
+    let cfg = config(model)?;
     match cfg.dof() {
         1 => nodes::<1>(&cfg, what, count, u),
         2 => nodes::<2>(&cfg, what, count, u),
         6 => nodes::<6>(&cfg, what, count, u),
-        n => panic!("no nodes for n = {n}"),
+        n => Err(format!("no nodes for n = {n}").into()),
     }
 }
