@@ -211,6 +211,17 @@ fn replay_n<const N: usize>(opts: &ReplayOptions, cfg: ValidConfig) -> Result<()
     if !opts.what_if() {
         let v = verify(&rec.rows, &recorded, &run);
         println!("{}", v.line());
+        // Bit for bit holds against the recording build; say so when this is another one, so
+        // that a rounding difference from a changed build is not read as a damaged log.
+        let recorded_by = crate::report::RunReport::read(&opts.run_dir.join("report.json"))
+            .ok()
+            .map(|r| r.build.build_id);
+        if let Some(b) = recorded_by.filter(|b| b != fuzzyloop_ipc::build_id()) {
+            println!(
+                "  note: recorded by build {b}, replayed by build {}; a build that changed the plant's or the law's arithmetic reproduces a run only up to its first rounding difference (docs/replay.md)",
+                fuzzyloop_ipc::build_id()
+            );
+        }
         println!(
             "  [{} periods replayed in {:.1} ms]",
             run.rows.len(),
