@@ -15,8 +15,11 @@ import argparse
 import os
 import sys
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-import fuzzyloop_client as fl  # noqa: E402
+try:
+    import fuzzyloop_client as fl
+except ImportError:  # run from the repository without `pip install ./clients/python`
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+    import fuzzyloop_client as fl  # noqa: E402
 
 
 def main() -> int:

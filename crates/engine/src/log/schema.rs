@@ -642,6 +642,62 @@ mod tests {
         agree::<6>();
     }
 
+    /// The table as JSON: clients/python ships it (`fuzzyloop_client/columns.json`, the
+    /// units and meanings of `fuzzyloop_client.read_run`), so it must be this table.
+    fn columns_json() -> String {
+        let cols: Vec<serde_json::Value> = LogRow::<1>::COLUMNS
+            .iter()
+            .map(|c| {
+                let kind = match c.access {
+                    Access::Joints { .. } | Access::Float { .. } => "float",
+                    Access::Count { .. } => "count",
+                    Access::Flags { .. } => "flags",
+                };
+                let group = match c.group {
+                    Group::Core => "core",
+                    Group::Measured => "measured",
+                    Group::Timing => "timing",
+                };
+                let empty = match c.empty {
+                    Empty::Never => "never",
+                    Empty::WithoutCommand => "without_command",
+                    Empty::Allowed => "allowed",
+                };
+                serde_json::json!({
+                    "name": c.name,
+                    "unit": c.unit,
+                    "per_joint": matches!(c.access, Access::Joints { .. }),
+                    "type": kind,
+                    "group": group,
+                    "empty": empty,
+                    "doc": c.doc,
+                })
+            })
+            .collect();
+        let doc = serde_json::json!({
+            "generated_from": "crates/engine/src/log/schema.rs LogRow::COLUMNS",
+            "columns": cols,
+        });
+        serde_json::to_string_pretty(&doc).unwrap() + "\n"
+    }
+
+    #[test]
+    fn the_python_clients_columns_are_the_table() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../clients/python/fuzzyloop_client/columns.json");
+        let want = columns_json();
+        if std::env::var_os("FUZZYLOOP_BLESS").is_some() {
+            std::fs::write(&path, &want).unwrap();
+        }
+        let got = std::fs::read_to_string(&path).unwrap_or_default();
+        assert!(
+            got == want,
+            "{} is not LogRow::COLUMNS; regenerate it: FUZZYLOOP_BLESS=1 cargo test --release \
+             -p fuzzyloop-engine the_python_clients_columns",
+            path.display()
+        );
+    }
+
     #[test]
     fn names_are_unique_and_the_docs_tables_are_the_table() {
         let names: Vec<String> = LogRow::<2>::columns(true, true)

@@ -11,6 +11,9 @@ loop and compares what it received with the loop's own log.
         for kind, sample in c.samples(timeout=5.0):
             print(kind, sample.header.seq)
 
+A finished run's log: ``fl.read_run("runs/latest")`` (numpy arrays, or a pandas DataFrame when
+pandas is installed; units in ``.units`` / ``.attrs["units"]``).
+
 Only subscribers: a client never publishes, so it cannot disturb the loop (one subscriber
 more of the ``max_subscribers`` = 8 each stream allows).
 """
@@ -25,6 +28,10 @@ import subprocess
 import time
 from dataclasses import dataclass
 from typing import Dict, Iterator, Optional, Tuple, Type
+
+# A run's log file as numpy arrays / a pandas DataFrame (numpy is imported on first use, so
+# the live client needs nothing but iceoryx2).
+from .run import RunLog, columns, read_run, segments  # noqa: F401
 
 #: docs/interop.md "Samples": bumped with every layout change; part of each type name.
 SAMPLE_VERSION = 2
