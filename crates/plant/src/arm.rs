@@ -616,23 +616,14 @@ impl Plant<2> for TwoLinkArm {
 mod tests {
     extern crate std;
     use super::*;
+    use proptest::prelude::*;
 
     type V2 = SVector<f64, 2>;
     type M2 = SMatrix<f64, 2, 2>;
 
-    /// xorshift64*: deterministic pseudo-random numbers for the property tests.
-    struct Rng(u64);
-    impl Rng {
-        fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-            self.0 ^= self.0 >> 12;
-            self.0 ^= self.0 << 25;
-            self.0 ^= self.0 >> 27;
-            let bits = self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11;
-            lo + (hi - lo) * (bits as f64 / (1u64 << 53) as f64)
-        }
-        fn v2(&mut self, lo: f64, hi: f64) -> V2 {
-            V2::from([self.uniform(lo, hi), self.uniform(lo, hi)])
-        }
+    /// A random q, q̇, … in [lo, hi)² for the property tests.
+    fn v2(lo: f64, hi: f64) -> impl Strategy<Value = V2> {
+        [lo..hi, lo..hi].prop_map(V2::from)
     }
 
     /// Parameter sets the model properties are checked on: the default, gravity off, a
@@ -751,36 +742,35 @@ mod tests {
         assert!(at(&sets[3], pi) < at(&sets[3], 0.0));
     }
 
-    #[test]
-    fn mass_matrix_derivative_matches_a_central_difference() {
-        // Ṁ(q, q̇) vs (M(q + ε q̇) − M(q − ε q̇)) / 2ε with ε = 1e-6: agree to 1e-8 × (1 + |q̇|)
-        // × max|M| (difference truncation ~ε², rounding ~1e-16/ε).
-        let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
-        for d in parameter_sets() {
-            let scale = d.inertia_upper_bound();
-            for _ in 0..500 {
-                let (q, qd) = (rng.v2(-4.0, 4.0), rng.v2(-10.0, 10.0));
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(500))]
+
+        #[test]
+        fn mass_matrix_derivative_matches_a_central_difference(
+            q in v2(-4.0, 4.0),
+            qd in v2(-10.0, 10.0),
+        ) {
+            // Ṁ(q, q̇) vs (M(q + ε q̇) − M(q − ε q̇)) / 2ε with ε = 1e-6: agree to 1e-8 ×
+            // (1 + |q̇|) × max|M| (difference truncation ~ε², rounding ~1e-16/ε).
+            for d in parameter_sets() {
+                let scale = d.inertia_upper_bound();
                 let eps = 1e-6;
                 let fd =
                     (d.mass_matrix(&(q + qd * eps)) - d.mass_matrix(&(q - qd * eps))) / (2.0 * eps);
                 let err = (fd - d.mass_matrix_derivative(&q, &qd)).abs().max();
-                assert!(
+                prop_assert!(
                     err <= 1e-8 * (1.0 + qd.norm()) * scale,
                     "{err} at {q:?} {qd:?}"
                 );
             }
         }
-    }
 
-    #[test]
-    fn coriolis_is_the_christoffel_form() {
-        // (C q̇)_k = Σ_ij (∂M_kj/∂q_i − ½ ∂M_ij/∂q_k) q̇_i q̇_j, with ∂M/∂q_i by central
-        // differences (ε = 1e-6): agree to 1e-7 × (1 + |q̇|²) × max|M|.
-        let mut rng = Rng(42);
-        for d in parameter_sets() {
-            let scale = d.inertia_upper_bound();
-            for _ in 0..500 {
-                let (q, qd) = (rng.v2(-4.0, 4.0), rng.v2(-10.0, 10.0));
+        #[test]
+        fn coriolis_is_the_christoffel_form(q in v2(-4.0, 4.0), qd in v2(-10.0, 10.0)) {
+            // (C q̇)_k = Σ_ij (∂M_kj/∂q_i − ½ ∂M_ij/∂q_k) q̇_i q̇_j, with ∂M/∂q_i by central
+            // differences (ε = 1e-6): agree to 1e-7 × (1 + |q̇|²) × max|M|.
+            for d in parameter_sets() {
+                let scale = d.inertia_upper_bound();
                 let eps = 1e-6;
                 let dm: [M2; 2] = core::array::from_fn(|i| {
                     let mut e = V2::zeros();
@@ -797,53 +787,15 @@ mod tests {
                 }
                 let got = d.coriolis(&q, &qd) * qd;
                 let err = (got - want).abs().max();
-                assert!(err <= 1e-7 * (1.0 + qd.norm_squared()) * scale, "{err}");
+                prop_assert!(err <= 1e-7 * (1.0 + qd.norm_squared()) * scale, "{err}");
             }
         }
-    }
 
-    #[test]
-    fn mdot_minus_two_c_is_skew_symmetric() {
-        // Property 2: xᵀ(Ṁ − 2C)x = 0 for random q, q̇, x, to rounding: |xᵀ(Ṁ − 2C)x| ≤
-        // 1e-14 × |x|² × (max|Ṁ| + 2 max|C|), and Ṁ − 2C + (Ṁ − 2C)ᵀ = 0 to the same
-        // tolerance. Also with Ṁ from a central difference of M along q̇ (ε = 1e-6), to its
-        // accuracy: |x|² (1e-9 m2 + 1e-10 |b| |q̇|³) (rounding ~2e-16 m2/ε per entry,
-        // truncation ~ε² |b| |q̇|³/3).
-        let mut rng = Rng(7);
-        let mut worst: f64 = 0.0;
-        for d in parameter_sets() {
-            for _ in 0..2000 {
-                let (q, qd, x) = (rng.v2(-4.0, 4.0), rng.v2(-20.0, 20.0), rng.v2(-5.0, 5.0));
-                let mdot = d.mass_matrix_derivative(&q, &qd);
-                let c = d.coriolis(&q, &qd);
-                let n = mdot - 2.0 * c;
-                let scale = x.norm_squared() * (mdot.abs().max() + 2.0 * c.abs().max());
-                let form = x.dot(&(n * x));
-                assert!(form.abs() <= 1e-14 * scale, "{form} vs scale {scale}");
-                worst = worst.max(form.abs() / scale.max(f64::MIN_POSITIVE));
-                let sym = n + n.transpose();
-                assert!(sym.abs().max() <= 1e-14 * (mdot.abs().max() + 2.0 * c.abs().max()));
-                let eps = 1e-6;
-                let mdot_fd =
-                    (d.mass_matrix(&(q + qd * eps)) - d.mass_matrix(&(q - qd * eps))) / (2.0 * eps);
-                let form_fd = x.dot(&((mdot_fd - 2.0 * c) * x));
-                let b = (d.mass[1] * d.length[0] * d.com_distance[1]).abs();
-                let tol_fd = x.norm_squared()
-                    * (1e-9 * d.inertia_upper_bound() + 1e-10 * b * qd.norm().powi(3));
-                assert!(form_fd.abs() <= tol_fd, "{form_fd} vs {tol_fd}");
-            }
-        }
-        assert!(worst <= 1e-14, "{worst}");
-    }
-
-    #[test]
-    fn gravity_is_the_gradient_of_the_potential() {
-        // g(q) vs the central difference of P (ε = 1e-6): agree to 1e-7 × (1 + max|g|).
-        let mut rng = Rng(99);
-        for d in parameter_sets() {
-            let gmax = d.gravity_torque_bound()[0];
-            for _ in 0..500 {
-                let q = rng.v2(-4.0, 4.0);
+        #[test]
+        fn gravity_is_the_gradient_of_the_potential(q in v2(-4.0, 4.0)) {
+            // g(q) vs the central difference of P (ε = 1e-6): agree to 1e-7 × (1 + max|g|).
+            for d in parameter_sets() {
+                let gmax = d.gravity_torque_bound()[0];
                 let eps = 1e-6;
                 let fd = V2::from_fn(|i, _| {
                     let mut e = V2::zeros();
@@ -851,28 +803,65 @@ mod tests {
                     (d.potential_energy(&(q + e)) - d.potential_energy(&(q - e))) / (2.0 * eps)
                 });
                 let err = (fd - d.gravity(&q)).abs().max();
-                assert!(err <= 1e-7 * (1.0 + gmax), "{err}");
-                assert!(d.gravity(&q).abs().max() <= gmax * (1.0 + 1e-12));
+                prop_assert!(err <= 1e-7 * (1.0 + gmax), "{err}");
+                prop_assert!(d.gravity(&q).abs().max() <= gmax * (1.0 + 1e-12));
             }
         }
-    }
 
-    #[test]
-    fn forward_dynamics_inverts_the_model_torque() {
-        // forward(q, q̇, M q̈ + C q̇ + g) = q̈ to 1e-9 relative to (1 + |q̈|); and the scaled
-        // model's torque is exactly factor × the torque (to 1e-14 relative).
-        let mut rng = Rng(2024);
-        for d in parameter_sets() {
-            for _ in 0..500 {
-                let (q, qd, qdd) = (rng.v2(-4.0, 4.0), rng.v2(-10.0, 10.0), rng.v2(-50.0, 50.0));
+        #[test]
+        fn forward_dynamics_inverts_the_model_torque(
+            q in v2(-4.0, 4.0),
+            qd in v2(-10.0, 10.0),
+            qdd in v2(-50.0, 50.0),
+        ) {
+            // forward(q, q̇, M q̈ + C q̇ + g) = q̈ to 1e-9 relative to (1 + |q̈|); and the scaled
+            // model's torque is exactly factor × the torque (to 1e-14 relative).
+            for d in parameter_sets() {
                 let tau = d.model_torque(&q, &qd, &qd, &qdd);
                 let back = d.forward_dynamics(&q, &qd, &tau).unwrap();
-                assert!(
+                prop_assert!(
                     (back - qdd).abs().max() <= 1e-9 * (1.0 + qdd.norm()),
                     "{back} {qdd}"
                 );
                 let scaled = d.scaled(1.2).model_torque(&q, &qd, &qd, &qdd);
-                assert!((scaled - 1.2 * tau).abs().max() <= 1e-14 * (1.0 + tau.abs().max() * 1.2));
+                prop_assert!(
+                    (scaled - 1.2 * tau).abs().max() <= 1e-14 * (1.0 + tau.abs().max() * 1.2)
+                );
+            }
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(2000))]
+
+        #[test]
+        fn mdot_minus_two_c_is_skew_symmetric(
+            q in v2(-4.0, 4.0),
+            qd in v2(-20.0, 20.0),
+            x in v2(-5.0, 5.0),
+        ) {
+            // Property 2: xᵀ(Ṁ − 2C)x = 0 for random q, q̇, x, to rounding: |xᵀ(Ṁ − 2C)x| ≤
+            // 1e-14 × |x|² × (max|Ṁ| + 2 max|C|), and Ṁ − 2C + (Ṁ − 2C)ᵀ = 0 to the same
+            // tolerance. Also with Ṁ from a central difference of M along q̇ (ε = 1e-6), to its
+            // accuracy: |x|² (1e-9 m2 + 1e-10 |b| |q̇|³) (rounding ~2e-16 m2/ε per entry,
+            // truncation ~ε² |b| |q̇|³/3).
+            for d in parameter_sets() {
+                let mdot = d.mass_matrix_derivative(&q, &qd);
+                let c = d.coriolis(&q, &qd);
+                let n = mdot - 2.0 * c;
+                let scale = x.norm_squared() * (mdot.abs().max() + 2.0 * c.abs().max());
+                let form = x.dot(&(n * x));
+                prop_assert!(form.abs() <= 1e-14 * scale, "{form} vs scale {scale}");
+                let sym = n + n.transpose();
+                prop_assert!(sym.abs().max() <= 1e-14 * (mdot.abs().max() + 2.0 * c.abs().max()));
+                let eps = 1e-6;
+                let mdot_fd =
+                    (d.mass_matrix(&(q + qd * eps)) - d.mass_matrix(&(q - qd * eps))) / (2.0 * eps);
+                let form_fd = x.dot(&((mdot_fd - 2.0 * c) * x));
+                let b = (d.mass[1] * d.length[0] * d.com_distance[1]).abs();
+                let tol_fd = x.norm_squared()
+                    * (1e-9 * d.inertia_upper_bound() + 1e-10 * b * qd.norm().powi(3));
+                prop_assert!(form_fd.abs() <= tol_fd, "{form_fd} vs {tol_fd}");
             }
         }
     }

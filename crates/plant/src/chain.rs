@@ -359,24 +359,18 @@ impl Plant<N> for SerialChain {
 mod tests {
     extern crate std;
     use super::*;
+    use proptest::prelude::*;
 
-    /// xorshift64*: deterministic pseudo-random numbers.
-    struct Rng(u64);
-    impl Rng {
-        fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-            self.0 ^= self.0 >> 12;
-            self.0 ^= self.0 << 25;
-            self.0 ^= self.0 >> 27;
-            let r = (self.0.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 / (1u64 << 53) as f64;
-            lo + (hi - lo) * r
-        }
+    /// A random vector in [lo, hi)ᴺ for the property tests.
+    fn vector(lo: f64, hi: f64) -> impl Strategy<Value = V> {
+        proptest::array::uniform::<_, N>(lo..hi).prop_map(V::from)
     }
 
     #[test]
     fn mass_matrix_is_spd_and_coupled_with_exact_bounds() {
         // Property 1 (M constant, so one q suffices): symmetric, Cholesky succeeds, every
-        // eigenvalue in [m1, m2], every off-diagonal entry non-zero (all joints coupled), and
-        // xᵀMx ≥ m1|x|² for random x (1e-12 relative).
+        // eigenvalue in [m1, m2], every off-diagonal entry non-zero (all joints coupled);
+        // xᵀMx between m1|x|² and m2|x|² for random x: the next test.
         let d = ChainDynamics::default();
         let m = d.mass_matrix();
         assert_eq!(m, m.transpose());
@@ -386,25 +380,33 @@ mod tests {
         assert!(m1 > 0.0 && m1 < m2);
         // The default's m1 (documented in ChainDynamics::default and docs/arm.md).
         assert!((m1 - 0.017865).abs() < 1e-6, "m1 = {m1}");
-        let mut rng = Rng(7);
-        for _ in 0..1000 {
-            let x = V::from_fn(|_, _| rng.uniform(-1.0, 1.0));
-            let e = x.dot(&(m * x));
-            let n2 = x.norm_squared();
-            assert!(e >= m1 * n2 * (1.0 - 1e-12) && e <= m2 * n2 * (1.0 + 1e-12));
-        }
         // ρ → 1 would be singular; refused.
         let bad = ChainDynamics { coupling: 1.0, ..d };
         assert_eq!(bad.validate().unwrap_err().parameter(), "coupling");
     }
 
-    #[test]
-    fn gravity_is_the_gradient_of_the_potential() {
-        // g = ∂P/∂q by central differences (ε = 1e-6, tolerance 1e-8 · ΣG).
-        let d = ChainDynamics::default();
-        let mut rng = Rng(11);
-        for _ in 0..100 {
-            let q = V::from_fn(|_, _| rng.uniform(-3.0, 3.0));
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(1000))]
+
+        #[test]
+        fn the_quadratic_form_of_m_is_within_its_bounds(x in vector(-1.0, 1.0)) {
+            // m1|x|² ≤ xᵀMx ≤ m2|x|² (1e-12 relative).
+            let d = ChainDynamics::default();
+            let m = d.mass_matrix();
+            let (m1, m2) = (d.inertia_lower_bound(), d.inertia_upper_bound());
+            let e = x.dot(&(m * x));
+            let n2 = x.norm_squared();
+            prop_assert!(e >= m1 * n2 * (1.0 - 1e-12) && e <= m2 * n2 * (1.0 + 1e-12));
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(100))]
+
+        #[test]
+        fn gravity_is_the_gradient_of_the_potential(q in vector(-3.0, 3.0)) {
+            // g = ∂P/∂q by central differences (ε = 1e-6, tolerance 1e-8 · ΣG).
+            let d = ChainDynamics::default();
             let g = d.gravity(&q);
             for j in 0..N {
                 let mut qp = q;
@@ -412,7 +414,7 @@ mod tests {
                 qp[j] += 1e-6;
                 qm[j] -= 1e-6;
                 let fd = (d.energy(&qp, &V::zeros()) - d.energy(&qm, &V::zeros())) / 2e-6;
-                assert!((fd - g[j]).abs() < 1e-8 * 7.6, "j={j}: {fd} vs {}", g[j]);
+                prop_assert!((fd - g[j]).abs() < 1e-8 * 7.6, "j={j}: {fd} vs {}", g[j]);
             }
         }
     }

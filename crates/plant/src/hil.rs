@@ -498,6 +498,26 @@ mod tests {
     }
 
     #[test]
+    fn gaussian_stream_of_a_seed_is_pinned() {
+        // The sensor noise's exact stream is part of the sim = HIL contract and of seeded
+        // runs' documented numbers (docs/architecture.md "Reproducible noise"): these are the first
+        // six N(0, 1) draws of seed 42, bit for bit. An independent Python version (math.log,
+        // math.sqrt, math.cos, math.sin of glibc) gives the same bits. A change here changes
+        // every seeded run: it needs a new seed scheme, not a new expected value.
+        let mut g = Gaussian::new(42);
+        let got: std::vec::Vec<u64> = (0..6).map(|_| g.sample().to_bits()).collect();
+        let want: [u64; 6] = [
+            0x3fda_8ac4_b546_f4ff, // 0.41471975043153003
+            0x3fe4_e2c3_bafb_6395, // 0.652681222151943
+            0xbfec_8a54_f4e9_1a85, // -0.8918862136277573
+            0x3ff5_3ab5_d478_5911, // 1.3268335628141055
+            0x3ffb_ac69_cd41_42c2, // 1.729593087937403
+            0xbffe_2279_a491_32e3, // -1.8834167889028144
+        ];
+        assert_eq!(got, want, "{:?}", got.iter().map(|b| f64::from_bits(*b)));
+    }
+
+    #[test]
     fn delay_shifts_the_command_by_exactly_d_periods() {
         for d in [1u32, 2, 7, MAX_DELAY_PERIODS as u32] {
             let mut dr = drive(DriveParams {
