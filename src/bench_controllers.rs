@@ -91,8 +91,9 @@ impl Drop for Peer {
         if matches!(self.0.try_wait(), Ok(Some(_))) {
             return; // Reaped already: its pid may be another process's by now.
         }
-        // SAFETY: kill(2) on our own child, not yet reaped.
-        unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
+        // Our own child, not yet reaped (so its pid is still its own).
+        let pid = rustix::process::Pid::from_child(&self.0);
+        let _ = rustix::process::kill_process(pid, rustix::process::Signal::TERM);
         for _ in 0..100 {
             if matches!(self.0.try_wait(), Ok(Some(_))) {
                 return;

@@ -628,6 +628,9 @@ pub fn main() -> std::process::ExitCode {
             command => {
                 // `fuzzyloop … | head` ends quietly as other tools do, instead of a panic on
                 // the closed pipe. The roles keep ignoring SIGPIPE (they write files).
+                // Stays libc (issue 26): no crate sets a disposition safely (rustix's
+                // runtime::sigaction and nix's signal are unsafe too; std's
+                // `unix_sigpipe` attribute is unstable).
                 // SAFETY: setting a signal's disposition to its default at start-up.
                 unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
                 // Config warnings are logged as the processes log them (stderr).

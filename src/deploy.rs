@@ -490,8 +490,7 @@ fn status_text(
 }
 
 fn adopt_owner_of(pid: i32) -> Result<()> {
-    // SAFETY: plain id queries and changes of this process.
-    if unsafe { libc::geteuid() } != 0 {
+    if !rustix::process::geteuid().is_root() {
         return Ok(());
     }
     let text = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
@@ -509,6 +508,9 @@ fn adopt_owner_of(pid: i32) -> Result<()> {
     if uid == 0 {
         return Ok(());
     }
+    // Stays libc (issue 26): rustix offers only the per-thread system calls
+    // (`set_thread_uid`), while POSIX setuid/setgid change every thread of the process, which
+    // glibc's wrappers do.
     // SAFETY: setgid before setuid, both checked.
     if unsafe { libc::setgid(gid) } != 0 || unsafe { libc::setuid(uid) } != 0 {
         bail!(

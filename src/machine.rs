@@ -18,26 +18,14 @@ pub struct Uname {
 
 /// This machine's uname(2).
 pub fn uname() -> Uname {
-    // SAFETY: uname fills a caller-owned struct of fixed-size NUL-terminated strings.
-    let mut u: libc::utsname = unsafe { std::mem::zeroed() };
-    let ok = unsafe { libc::uname(&mut u) } == 0;
-    let field = |f: &[libc::c_char]| -> String {
-        if !ok {
-            return "unknown".into();
-        }
-        let bytes: Vec<u8> = f
-            .iter()
-            .take_while(|&&c| c != 0)
-            .map(|&c| c as u8)
-            .collect();
-        String::from_utf8_lossy(&bytes).into_owned()
-    };
+    let u = rustix::system::uname();
+    let field = |f: &std::ffi::CStr| f.to_string_lossy().into_owned();
     Uname {
-        sysname: field(&u.sysname),
-        nodename: field(&u.nodename),
-        release: field(&u.release),
-        version: field(&u.version),
-        machine: field(&u.machine),
+        sysname: field(u.sysname()),
+        nodename: field(u.nodename()),
+        release: field(u.release()),
+        version: field(u.version()),
+        machine: field(u.machine()),
     }
 }
 

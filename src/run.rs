@@ -65,15 +65,17 @@ fn tail(path: &Path, lines: usize) -> String {
     v[v.len().saturating_sub(lines)..].join("\n")
 }
 
-fn signal(child: &Child, sig: i32) {
-    // SAFETY: kill(2) on a PID we spawned and have not reaped yet.
-    unsafe { libc::kill(child.id() as i32, sig) };
+/// Send `sig` to a child that has not been reaped (callers check with `try_wait` first: a
+/// reaped child's pid may be another process's by now).
+fn signal(child: &Child, sig: rustix::process::Signal) {
+    let _ = rustix::process::kill_process(rustix::process::Pid::from_child(child), sig);
 }
 
 fn stop_all(procs: &mut [Proc]) {
-    for p in procs.iter() {
-        if matches!(p.child.try_wait_ref(), Ok(None)) {
-            signal(&p.child, libc::SIGTERM);
+    for p in procs.iter_mut() {
+        // Ok(None): alive and not reaped (std keeps the status of one it reaped).
+        if matches!(p.child.try_wait(), Ok(None)) {
+            signal(&p.child, rustix::process::Signal::TERM);
         }
     }
     let deadline = Instant::now() + Duration::from_secs(5);
@@ -86,21 +88,6 @@ fn stop_all(procs: &mut [Proc]) {
             }
             std::thread::sleep(Duration::from_millis(10));
         }
-    }
-}
-
-trait TryWaitRef {
-    fn try_wait_ref(&self) -> std::io::Result<Option<()>>;
-}
-
-impl TryWaitRef for Child {
-    fn try_wait_ref(&self) -> std::io::Result<Option<()>> {
-        // A child is alive while /proc/<pid> exists and is not a zombie we already reaped.
-        let stat = std::fs::read_to_string(format!("/proc/{}/stat", self.id()));
-        Ok(match stat {
-            Ok(s) if !s.contains(") Z ") => None,
-            _ => Some(()),
-        })
     }
 }
 

@@ -273,8 +273,10 @@ pub fn set_process_name(name: &str) {
     let mut buf = [0u8; 16];
     let n = name.len().min(15);
     buf[..n].copy_from_slice(&name.as_bytes()[..n]);
-    // SAFETY: PR_SET_NAME reads a NUL-terminated string of at most 16 bytes from `buf`.
-    unsafe { libc::prctl(libc::PR_SET_NAME, buf.as_ptr() as libc::c_ulong, 0, 0, 0) };
+    // prctl(PR_SET_NAME); a name with a NUL is cut there (CStr stops at the first).
+    if let Ok(name) = std::ffi::CStr::from_bytes_until_nul(&buf) {
+        let _ = rustix::thread::set_name(name);
+    }
 }
 
 /// tracing to stderr, level from RUST_LOG (default info).
@@ -290,13 +292,11 @@ pub fn init_tracing() {
         .try_init();
 }
 
-/// CPU time (user + system) of this process so far, in seconds.
+/// CPU time (user + system, all threads) of this process so far, in seconds:
+/// CLOCK_PROCESS_CPUTIME_ID, what getrusage(RUSAGE_SELF) sums, in ns instead of µs.
 pub fn process_cpu_seconds() -> f64 {
-    // SAFETY: getrusage with a valid out-pointer.
-    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
-    unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) };
-    let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
-    tv(ru.ru_utime) + tv(ru.ru_stime)
+    let t = rustix::time::clock_gettime(rustix::time::ClockId::ProcessCPUTime);
+    t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
 }
 
 /// An outcome with an exit status of its own (README, "Exit status"): 3 for a run that breached

@@ -30,8 +30,7 @@ pub(crate) fn machine() -> Machine {
         preemption,
         cpu: crate::machine::cpu_model(),
         cpus: crate::machine::cpus(),
-        // SAFETY: geteuid has no preconditions.
-        root: unsafe { libc::geteuid() } == 0,
+        root: rustix::process::geteuid().is_root(),
     }
 }
 

@@ -47,8 +47,7 @@ pub fn user_name(uid: u32) -> Option<String> {
 }
 
 pub(crate) fn euid() -> u32 {
-    // SAFETY: geteuid has no preconditions and cannot fail.
-    unsafe { libc::geteuid() }
+    rustix::process::geteuid().as_raw()
 }
 
 impl Domain {

@@ -224,7 +224,6 @@ impl Instance {
     /// Take the exclusive lock `<root>/<instance>.<what>.lock` without waiting; `role` names
     /// the holder in the error.
     pub fn lock(&self, what: &str, role: &'static str) -> Result<InstanceLock, LockError> {
-        use std::os::fd::AsRawFd;
         use std::os::unix::fs::OpenOptionsExt;
         let path = self.domain.root.join(format!("{}.{what}.lock", self.name));
         let file = std::fs::OpenOptions::new()
@@ -239,10 +238,9 @@ impl Instance {
                 path: path.display().to_string(),
                 reason: format!("cannot open the instance lock: {e}"),
             })?;
-        // SAFETY: flock on a file descriptor we own; no memory is passed.
-        if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
-            let e = std::io::Error::last_os_error();
-            if e.raw_os_error() != Some(libc::EWOULDBLOCK) {
+        // flock(LOCK_EX | LOCK_NB) on Linux.
+        if let Err(e) = file.try_lock() {
+            if let std::fs::TryLockError::Error(e) = e {
                 return Err(DomainError {
                     path: path.display().to_string(),
                     reason: format!("cannot lock the instance lock: {e}"),

@@ -6,6 +6,9 @@
 //! lock-free free list (O(1), no system call, no lock) and returned to it on free; only a
 //! request the pool cannot serve reaches the system allocator, and that is counted in
 //! [`allocation_count`] — the number a loop must keep at zero.
+//!
+//! The unsafe here stays (issue 26): `GlobalAlloc` is an unsafe trait whose methods hand out
+//! raw memory; no crate offers a counting pool allocator with this no-syscall guarantee.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::UnsafeCell;

@@ -27,12 +27,7 @@ pub use signal::{signal_name, SignalError, SignalOrigin, Termination};
 /// CLOCK_MONOTONIC now, in ns (vDSO: no system call).
 #[inline]
 pub fn now_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: ts is a valid out-pointer; CLOCK_MONOTONIC always exists on Linux.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    let ts = rustix::time::clock_gettime(rustix::time::ClockId::Monotonic);
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
@@ -41,24 +36,12 @@ pub fn now_ns() -> u64 {
 /// so that a signal (whose handler only sets a flag) does not shorten the period.
 #[inline]
 pub fn sleep_until_ns(t_ns: u64) {
-    let ts = libc::timespec {
-        tv_sec: (t_ns / 1_000_000_000) as libc::time_t,
-        tv_nsec: (t_ns % 1_000_000_000) as libc::c_long,
+    let ts = rustix::time::Timespec {
+        tv_sec: (t_ns / 1_000_000_000) as i64,
+        tv_nsec: (t_ns % 1_000_000_000) as i64,
     };
-    loop {
-        // SAFETY: valid timespec; null remainder is allowed with TIMER_ABSTIME.
-        let rc = unsafe {
-            libc::clock_nanosleep(
-                libc::CLOCK_MONOTONIC,
-                libc::TIMER_ABSTIME,
-                &ts,
-                core::ptr::null_mut(),
-            )
-        };
-        if rc != libc::EINTR {
-            return;
-        }
-    }
+    let clock = rustix::time::ClockId::Monotonic;
+    while rustix::thread::clock_nanosleep_absolute(clock, &ts) == Err(rustix::io::Errno::INTR) {}
 }
 
 /// Touch `bytes` of stack now so that the loop never page-faults on it (with mlockall the
@@ -67,9 +50,10 @@ pub fn sleep_until_ns(t_ns: u64) {
 pub fn prefault_stack(bytes: usize) {
     const CHUNK: usize = 64 * 1024;
     fn touch(n: usize) {
+        // black_box: the compiler must assume the whole buffer is read, so it is written
+        // (every page of it touched) and stays on the stack across the recursion.
         let mut buf = [0u8; CHUNK];
-        // SAFETY: volatile write into a local buffer, only to force the page in.
-        unsafe { core::ptr::write_volatile(buf.as_mut_ptr(), 1) };
+        core::hint::black_box(&mut buf);
         if n > CHUNK {
             touch(n - CHUNK);
         }

@@ -92,20 +92,21 @@ impl RtReport {
 }
 
 fn current_fifo_priority() -> i32 {
-    // SAFETY: plain queries of the calling thread (pid 0).
-    unsafe {
-        if libc::sched_getscheduler(0) != libc::SCHED_FIFO {
-            return 0;
-        }
-        let mut p = libc::sched_param { sched_priority: 0 };
-        libc::sched_getparam(0, &mut p);
-        p.sched_priority
+    use thread_priority::unix::{
+        thread_native_id, thread_schedule_policy_param, RealtimeThreadSchedulePolicy as Rt,
+        ThreadSchedulePolicy,
+    };
+    match thread_schedule_policy_param(thread_native_id()) {
+        Ok((ThreadSchedulePolicy::Realtime(Rt::Fifo), p)) => p.sched_priority,
+        _ => 0,
     }
 }
 
 /// The number of CPUs online (sysconf(_SC_NPROCESSORS_ONLN)): a pin to CPU `c` needs `c <
 /// online_cpus()` (the run's check and `config check`'s).
 pub fn online_cpus() -> usize {
+    // Stays libc (issue 26): rustix has no sysconf, and std's available_parallelism counts
+    // the affinity mask and cgroup quota, not the CPUs online that a pin may name.
     // SAFETY: sysconf has no preconditions.
     unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }.max(1) as usize
 }
@@ -124,16 +125,13 @@ pub fn apply_rt(req: &RtRequest) -> Result<RtReport, RtError> {
     };
 
     if req.lock_memory {
-        // SAFETY: mlockall has no memory-safety preconditions.
-        let rc = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
-        if rc == 0 {
-            report.memory_locked = true;
-            crate::prefault_stack(512 * 1024);
-        } else {
-            fail(
-                RtError::LockMemory(std::io::Error::last_os_error()),
-                &mut report,
-            )?;
+        use rustix::mm::{mlockall, MlockAllFlags};
+        match mlockall(MlockAllFlags::CURRENT | MlockAllFlags::FUTURE) {
+            Ok(()) => {
+                report.memory_locked = true;
+                crate::prefault_stack(512 * 1024);
+            }
+            Err(e) => fail(RtError::LockMemory(e.into()), &mut report)?,
         }
     }
 

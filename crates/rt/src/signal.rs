@@ -40,6 +40,9 @@ impl Termination {
         INSTALLED
             .get_or_init(|| {
                 for sig in [libc::SIGINT, libc::SIGTERM] {
+                    // Stays unsafe (issue 26): a handler that reads the siginfo (the sender's
+                    // pid and uid) has no safe registration in any crate; signal-hook's safe
+                    // flag API drops the siginfo.
                     // SAFETY: the action only touches atomics, which is async-signal-safe.
                     unsafe {
                         signal_hook_registry::register_sigaction(sig, |info: &libc::siginfo_t| {
@@ -110,8 +113,8 @@ mod tests {
     fn a_real_sigterm_sets_the_flag_and_names_its_sender() {
         let t = Termination::install().expect("install");
         assert!(!t.requested());
-        // SAFETY: raising a signal whose handler is installed above.
-        unsafe { libc::kill(libc::getpid(), libc::SIGTERM) };
+        rustix::process::kill_process(rustix::process::getpid(), rustix::process::Signal::TERM)
+            .expect("kill");
         let until = std::time::Instant::now() + std::time::Duration::from_secs(5);
         while !t.requested() && std::time::Instant::now() < until {
             std::thread::sleep(std::time::Duration::from_millis(1));
@@ -120,8 +123,7 @@ mod tests {
         assert_eq!(o.signal, libc::SIGTERM);
         assert_eq!(signal_name(o.signal), "SIGTERM");
         assert_eq!(o.sender_pid, Some(std::process::id() as i32));
-        // SAFETY: getuid cannot fail.
-        assert_eq!(o.sender_uid, Some(unsafe { libc::getuid() }));
+        assert_eq!(o.sender_uid, Some(rustix::process::getuid().as_raw()));
         // A second install returns a handle to the same flag.
         assert!(Termination::install().expect("again").requested());
     }

@@ -408,7 +408,8 @@ impl LoopStatus {
 // other does not compile.
 const _: () = assert!(str_eq(LoopStatus::TYPE_NAME, "fuzzyloop/LoopStatus/v2"));
 
-// By hand rather than derived: the derive names a generic type by a literal or by its Rust
+// Unsafe by iceoryx2's design (issue 26: it stays): `ZeroCopySend` is the promise that a type
+// may live in shared memory. By hand rather than derived: the derive names a generic type by a literal or by its Rust
 // path (`fuzzyloop_samples::StateSample<1>`), and the wire name must carry N (see
 // `wire_name`).
 // SAFETY: #[repr(C)], only u32/u64/f64 fields and arrays of them (no pointers, no handles);
