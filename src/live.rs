@@ -198,22 +198,22 @@ impl DofVisitor for Live {
 }
 
 fn advertise(instance: &str, n: usize) -> String {
-    let ch = |id: u32, what: &str, name: &str, schema: String| {
+    let ch = |id: u32, what: &str, schema: tm::MessageSchema| {
         serde_json::json!({
             "id": id,
             "topic": tm::topic(instance, what),
             "encoding": tm::MESSAGE_ENCODING,
-            "schemaName": name,
-            "schema": schema,
+            "schemaName": schema.name,
+            "schema": schema.data,
             "schemaEncoding": tm::SCHEMA_ENCODING,
         })
     };
     serde_json::json!({
         "op": "advertise",
         "channels": [
-            ch(STATE, "state", tm::STATE_SCHEMA, tm::state_schema(n)),
-            ch(COMMAND, "command", tm::COMMAND_SCHEMA, tm::command_schema(n)),
-            ch(STATUS, "status", tm::STATUS_SCHEMA, tm::status_schema()),
+            ch(STATE, "state", tm::state_schema(n)),
+            ch(COMMAND, "command", tm::command_schema(n)),
+            ch(STATUS, "status", tm::status_schema()),
         ],
     })
     .to_string()

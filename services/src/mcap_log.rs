@@ -70,15 +70,14 @@ fn io_err(e: mcap::McapError) -> std::io::Error {
     }
 }
 
-/// A JSON channel of `topic` with schema `name`.
+/// A JSON channel of `topic` with `schema`.
 fn channel(
     w: &mut mcap::Writer<NoSeek<Sink>>,
     topic: &str,
-    name: &str,
-    schema: &str,
+    schema: &tm::MessageSchema,
 ) -> std::io::Result<u16> {
     let sid = w
-        .add_schema(name, tm::SCHEMA_ENCODING, schema.as_bytes())
+        .add_schema(&schema.name, tm::SCHEMA_ENCODING, schema.data.as_bytes())
         .map_err(io_err)?;
     w.add_channel(sid, topic, tm::MESSAGE_ENCODING, &BTreeMap::new())
         .map_err(io_err)
@@ -118,13 +117,11 @@ impl McapSegment {
         let state_channel = channel(
             &mut writer,
             &tm::topic(instance, "state"),
-            tm::STATE_SCHEMA,
             &tm::state_schema(dof),
         )?;
         let command_channel = channel(
             &mut writer,
             &tm::topic(instance, "command"),
-            tm::COMMAND_SCHEMA,
             &tm::command_schema(dof),
         )?;
         let mut s = Self {

@@ -7,21 +7,23 @@
 //! row's values (the same `f64`s: serde_json prints the shortest round-trip form, as the CSV
 //! does). Their fields and the schemas' properties are the log's column table
 //! ([`LogRow::COLUMNS`]: names, units, meanings, which message) plus the few fields derived
-//! here for plotting ([`DERIVED`]). Per-joint quantities are arrays of n numbers for every n,
-//! so one schema fits the motor and the arm (`q[0]`, `q[1]` in a plot).
+//! here for plotting. Per-joint quantities are arrays of n numbers for every n, so one schema
+//! fits the motor and the arm (`q[0]`, `q[1]` in a plot).
+//!
+//! The schemas are made with `schemars`: the derived fields, the status message and each
+//! message's name and description are `#[derive(JsonSchema)]` structs (their doc comments are
+//! the descriptions); the log's columns are added from the table (its one home, which the CSV
+//! and docs/log-format.md also read), each typed by schemars' schema of its Rust type.
 
 use fuzzyloop_engine::log::schema::{Access, Column};
 use fuzzyloop_engine::LogRow;
 use fuzzyloop_samples::LoopStatus;
+use schemars::generate::SchemaSettings;
+use schemars::{JsonSchema, SchemaGenerator};
 use serde::ser::{SerializeMap, Serializer};
-use serde_json::{json, Value};
+use serde::Serialize;
+use serde_json::Value;
 
-/// Schema name of the state message (one per period, from the plant's state sample x_k).
-pub const STATE_SCHEMA: &str = "fuzzyloop.State";
-/// Schema name of the command message (one per period with a command).
-pub const COMMAND_SCHEMA: &str = "fuzzyloop.Command";
-/// Schema name of the live status message (`fuzzyloop live` only).
-pub const STATUS_SCHEMA: &str = "fuzzyloop.Status";
 /// MCAP / Foxglove message encoding.
 pub const MESSAGE_ENCODING: &str = "json";
 /// MCAP / Foxglove schema encoding.
@@ -31,6 +33,15 @@ pub const SCHEMA_ENCODING: &str = "jsonschema";
 /// `/fuzzyloop/<instance>/<what>`.
 pub fn topic(instance: &str, what: &str) -> String {
     format!("/fuzzyloop/{instance}/{what}")
+}
+
+/// A message's JSON Schema: its name (the schema's title, `fuzzyloop.State` …) and text.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct MessageSchema {
+    /// Schema name of the MCAP schema record / the Foxglove channel.
+    pub name: String,
+    /// The JSON Schema (draft 2020-12).
+    pub data: String,
 }
 
 /// The two messages of a row.
@@ -49,75 +60,78 @@ impl Message {
     }
 }
 
-/// A field the messages add to the log's columns, derived from them for plotting.
-struct Derived {
-    message: Message,
-    name: &'static str,
-    unit: &'static str,
-    doc: &'static str,
-    per_joint: bool,
-    /// In every message of its kind.
-    required: bool,
+/// State sample x_k of period k (docs/log-format.md: the CSV's state and timing columns).
+// The fields here are those derived for plotting; the table's columns are the rest.
+#[derive(Serialize, JsonSchema)]
+#[schemars(rename = "fuzzyloop.State")]
+struct StateDerived {
+    /// wake-up latency t_wake_ns - t_tick_ns [ns]
+    // Left out when the row has no timing (never null): not required.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schemars(with = "u64")]
+    wakeup_ns: Option<u64>,
 }
 
-/// The derived fields ([`write_state`], [`write_command`] compute them).
-const DERIVED: &[Derived] = &[
-    Derived {
-        message: Message::State,
-        name: "wakeup_ns",
-        unit: "ns",
-        doc: "wake-up latency t_wake_ns - t_tick_ns",
-        per_joint: false,
-        required: false,
-    },
-    Derived {
-        message: Message::Command,
-        name: "error",
-        unit: "rad",
-        doc: "tracking error q - q_d",
-        per_joint: true,
-        required: true,
-    },
-    Derived {
-        message: Message::Command,
-        name: "response_ns",
-        unit: "ns",
-        doc: "t_cmd_pub_ns - t_state_pub_ns: the controller's response as seen from the samples",
-        per_joint: false,
-        required: false,
-    },
-];
+/// Command answering x_k (docs/log-format.md: the CSV's command columns).
+#[derive(Serialize, JsonSchema)]
+#[schemars(rename = "fuzzyloop.Command")]
+struct CommandDerived<'a> {
+    /// tracking error q - q_d [rad], one per joint
+    error: &'a [f64],
+    /// t_cmd_pub_ns - t_state_pub_ns: the controller's response as seen from the samples [ns]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schemars(with = "u64")]
+    response_ns: Option<u64>,
+}
 
-/// The fields of `row`'s columns that are in message `m` and have a value, in table order.
-fn columns<const N: usize, M: SerializeMap>(
-    map: &mut M,
-    row: &LogRow<N>,
-    m: Message,
-) -> Result<(), M::Error> {
-    for c in LogRow::<N>::COLUMNS.iter().filter(|c| m.has(c)) {
-        match c.access {
-            Access::Joints { get, .. } => get(row).map(|v| map.serialize_entry(c.name, &v[..])),
-            Access::Float { get, .. } => get(row).map(|v| map.serialize_entry(c.name, &v)),
-            Access::Count { get, .. } => get(row).map(|v| map.serialize_entry(c.name, &v)),
-            Access::Flags { get, .. } => get(row).map(|v| map.serialize_entry(c.name, &v)),
+/// The fields of a row's columns that are in a message and have a value, in table order.
+struct Columns<'a, const N: usize>(&'a LogRow<N>, Message);
+
+impl<const N: usize> Serialize for Columns<'_, N> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let (row, m) = (self.0, self.1);
+        let mut map = s.serialize_map(None)?;
+        for c in LogRow::<N>::COLUMNS.iter().filter(|c| m.has(c)) {
+            match c.access {
+                Access::Joints { get, .. } => {
+                    get(row).map(|v| map.serialize_entry(c.name, &v[..]))
+                }
+                Access::Float { get, .. } => get(row).map(|v| map.serialize_entry(c.name, &v)),
+                Access::Count { get, .. } => get(row).map(|v| map.serialize_entry(c.name, &v)),
+                Access::Flags { get, .. } => get(row).map(|v| map.serialize_entry(c.name, &v)),
+            }
+            .transpose()?;
         }
-        .transpose()?;
+        map.end()
     }
-    Ok(())
+}
+
+/// A message: the table's columns, then the derived fields.
+#[derive(Serialize)]
+struct Full<'a, const N: usize, D> {
+    #[serde(flatten)]
+    columns: Columns<'a, N>,
+    #[serde(flatten)]
+    derived: D,
 }
 
 /// Append the state message of `row` (JSON) to `out`; its log time is
 /// [`state_log_time`].
 pub fn write_state<const N: usize>(out: &mut Vec<u8>, row: &LogRow<N>) {
-    let mut ser = serde_json::Serializer::new(out);
+    let derived = StateDerived {
+        wakeup_ns: row
+            .timing
+            .as_ref()
+            .map(|t| t.t_wake_ns.saturating_sub(t.t_tick_ns)),
+    };
     // Serializing plain numbers and slices into a Vec cannot fail.
-    let _ = ser.serialize_map(None).and_then(|mut map| {
-        columns(&mut map, row, Message::State)?;
-        if let Some(t) = row.timing.as_ref() {
-            map.serialize_entry("wakeup_ns", &t.t_wake_ns.saturating_sub(t.t_tick_ns))?;
-        }
-        map.end()
-    });
+    let _ = serde_json::to_writer(
+        out,
+        &Full {
+            columns: Columns(row, Message::State),
+            derived,
+        },
+    );
 }
 
 /// Append the command message of `row` to `out`; false (nothing written) when the row has
@@ -126,17 +140,20 @@ pub fn write_command<const N: usize>(out: &mut Vec<u8>, row: &LogRow<N>) -> bool
     let Some(e) = row.error() else {
         return false;
     };
-    let mut ser = serde_json::Serializer::new(out);
-    let _ = ser.serialize_map(None).and_then(|mut map| {
-        columns(&mut map, row, Message::Command)?;
-        map.serialize_entry("error", &e[..])?;
-        if let Some(t) = row.timing.as_ref() {
-            if let Some(p) = t.t_cmd_pub_ns {
-                map.serialize_entry("response_ns", &p.saturating_sub(t.t_state_pub_ns))?;
-            }
-        }
-        map.end()
-    });
+    let derived = CommandDerived {
+        error: &e[..],
+        response_ns: row.timing.as_ref().and_then(|t| {
+            t.t_cmd_pub_ns
+                .map(|p| p.saturating_sub(t.t_state_pub_ns))
+        }),
+    };
+    let _ = serde_json::to_writer(
+        out,
+        &Full {
+            columns: Columns(row, Message::Command),
+            derived,
+        },
+    );
     true
 }
 
@@ -154,159 +171,157 @@ pub fn command_log_time<const N: usize>(row: &LogRow<N>) -> u64 {
         .unwrap_or_else(|| state_log_time(row))
 }
 
-/// The live status message (`fuzzyloop live`): the plant's counters and latency quantiles
-/// (upper bucket edges, [`fuzzyloop_samples::CoarseHistogram::quantile`]) [ns].
+/// Live counters of the plant (the status service of fuzzyloop status).
+// Latency quantiles are upper bucket edges (fuzzyloop_samples::CoarseHistogram::quantile).
+#[derive(Serialize, JsonSchema)]
+#[schemars(rename = "fuzzyloop.Status")]
+struct Status {
+    /// status sample number
+    seq: u64,
+    /// periods so far
+    ticks: u64,
+    /// periods of the run (0 = until stopped)
+    planned_ticks: u64,
+    /// deadline misses so far
+    misses: u64,
+    /// in the safe state (u = 0)
+    safe_state: bool,
+    /// times the safe state was entered
+    safe_state_entries: u64,
+    /// command samples the plant refused
+    refused_commands: u64,
+    /// periods at the drive limit
+    drive_limited_periods: u64,
+    /// periods over the substep budget
+    substep_budget_periods: u64,
+    /// response latency p50, state published -> command at plant [ns]
+    response_p50_ns: u64,
+    /// response latency p99 [ns]
+    response_p99_ns: u64,
+    /// response latency max [ns]
+    response_max_ns: u64,
+    /// tick wake-up p50 [ns]
+    wakeup_p50_ns: u64,
+    /// tick wake-up p99 [ns]
+    wakeup_p99_ns: u64,
+    /// tick wake-up max [ns]
+    wakeup_max_ns: u64,
+}
+
+impl From<&LoopStatus> for Status {
+    fn from(s: &LoopStatus) -> Self {
+        Self {
+            seq: s.header.seq,
+            ticks: s.ticks,
+            planned_ticks: s.planned_ticks,
+            misses: s.misses,
+            safe_state: s.safe_state != 0,
+            safe_state_entries: s.safe_state_entries,
+            refused_commands: s.refused_commands,
+            drive_limited_periods: s.drive_limited_periods,
+            substep_budget_periods: s.substep_budget_periods,
+            response_p50_ns: s.response.quantile(0.5),
+            response_p99_ns: s.response.quantile(0.99),
+            response_max_ns: s.response.max_ns,
+            wakeup_p50_ns: s.wakeup.quantile(0.5),
+            wakeup_p99_ns: s.wakeup.quantile(0.99),
+            wakeup_max_ns: s.wakeup.max_ns,
+        }
+    }
+}
+
+/// The live status message (`fuzzyloop live`): the plant's counters and latency quantiles.
 pub fn write_status(out: &mut Vec<u8>, s: &LoopStatus) {
-    let m = json!({
-        "seq": s.header.seq,
-        "ticks": s.ticks,
-        "planned_ticks": s.planned_ticks,
-        "misses": s.misses,
-        "safe_state": s.safe_state != 0,
-        "safe_state_entries": s.safe_state_entries,
-        "refused_commands": s.refused_commands,
-        "drive_limited_periods": s.drive_limited_periods,
-        "substep_budget_periods": s.substep_budget_periods,
-        "response_p50_ns": s.response.quantile(0.5),
-        "response_p99_ns": s.response.quantile(0.99),
-        "response_max_ns": s.response.max_ns,
-        "wakeup_p50_ns": s.wakeup.quantile(0.5),
-        "wakeup_p99_ns": s.wakeup.quantile(0.99),
-        "wakeup_max_ns": s.wakeup.max_ns,
-    });
-    let _ = serde_json::to_writer(out, &m);
+    let _ = serde_json::to_writer(out, &Status::from(s));
 }
 
-fn joints(n: usize, what: &str) -> Value {
-    json!({
-        "type": "array",
-        "items": {"type": "number"},
-        "minItems": n,
-        "maxItems": n,
-        "description": format!("{what}, one per joint"),
-    })
+/// The generator of every schema here: draft 2020-12, describing what is serialized (an
+/// optional field left out is not required).
+fn generator() -> SchemaGenerator {
+    SchemaSettings::draft2020_12().for_serialize().into_generator()
 }
 
-fn uint(what: &str) -> Value {
-    json!({"type": "integer", "minimum": 0, "description": what})
-}
-
-fn number(what: &str) -> Value {
-    json!({"type": "number", "description": what})
-}
-
-/// A schema description: the meaning and, when it has one, the unit.
-fn described(doc: &str, unit: &str) -> String {
-    if unit.is_empty() {
-        doc.to_string()
-    } else {
-        format!("{doc} [{unit}]")
-    }
-}
-
-/// JSON Schema of message `m` for n joints: a property per column of the table in `m` and
-/// per derived field; required are those every message of its kind has.
-fn schema(m: Message, n: usize, title: &str, description: &str) -> String {
-    let mut props = serde_json::Map::new();
-    let mut required = Vec::new();
-    // The table's names, units and meanings do not depend on n: n = 1's serves every n.
-    for c in LogRow::<1>::COLUMNS.iter().filter(|c| m.has(c)) {
-        let what = described(c.doc, c.unit);
-        let p = match c.access {
-            Access::Joints { .. } => joints(n, &what),
-            Access::Float { .. } => number(&what),
-            Access::Count { .. } | Access::Flags { .. } => uint(&what),
+/// The schema of a message whose derived fields are `D`: `D`'s derived schema (its name,
+/// doc and fields) plus, when `m` is given, a property per column of the table in `m` (the
+/// table's names, units and meanings do not depend on n: n = 1's serves every n), and every
+/// per-joint array bounded to n items.
+fn schema<D: JsonSchema>(m: Option<Message>, n: usize) -> MessageSchema {
+    let mut g = generator();
+    let mut columns = Vec::new();
+    for c in LogRow::<1>::COLUMNS
+        .iter()
+        .filter(|c| m.is_some_and(|m| m.has(c)))
+    {
+        let mut p = match c.access {
+            Access::Joints { .. } => g.subschema_for::<[f64]>(),
+            Access::Float { .. } => g.subschema_for::<f64>(),
+            Access::Count { .. } => g.subschema_for::<u64>(),
+            Access::Flags { .. } => g.subschema_for::<u32>(),
         };
-        props.insert(c.name.into(), p);
-        if c.always_present(m == Message::Command) {
-            required.push(c.name);
-        }
-    }
-    for d in DERIVED.iter().filter(|d| d.message == m) {
-        let what = described(d.doc, d.unit);
-        let p = if d.per_joint {
-            joints(n, &what)
+        let what = if c.unit.is_empty() {
+            c.doc.to_string()
         } else {
-            uint(&what)
+            format!("{} [{}]", c.doc, c.unit)
         };
-        props.insert(d.name.into(), p);
-        if d.required {
-            required.push(d.name);
+        p.insert("description".into(), what.into());
+        columns.push((c.name, p, c.always_present(m == Some(Message::Command))));
+    }
+    let mut root = g.into_root_schema_for::<D>();
+    let name = D::schema_name().into_owned();
+    let obj = root.ensure_object();
+    if let Some(Value::Object(props)) = obj.get_mut("properties") {
+        // The table's columns first (its order), then the derived fields.
+        let derived = std::mem::take(props);
+        for (k, p, _) in &columns {
+            props.insert((*k).into(), p.clone().into());
+        }
+        props.extend(derived);
+        for p in props.values_mut() {
+            if p["type"] == "array" {
+                p["minItems"] = n.into();
+                p["maxItems"] = n.into();
+            }
         }
     }
-    json!({
-        "$schema": "https://json-schema.org/draft/2020-12/schema",
-        "title": title,
-        "description": description,
-        "type": "object",
-        "properties": props,
-        "required": required,
-    })
-    .to_string()
+    let required = obj
+        .entry("required")
+        .or_insert_with(|| Value::Array(Vec::new()));
+    if let Value::Array(r) = required {
+        let derived = std::mem::take(r);
+        r.extend(
+            columns
+                .iter()
+                .filter(|(_, _, req)| *req)
+                .map(|(k, _, _)| Value::from(*k)),
+        );
+        r.extend(derived);
+    }
+    MessageSchema {
+        name,
+        data: serde_json::to_string(&root).unwrap_or_default(),
+    }
 }
 
 /// JSON Schema of the state message for n joints.
-pub fn state_schema(n: usize) -> String {
-    schema(
-        Message::State,
-        n,
-        STATE_SCHEMA,
-        "State sample x_k of period k (docs/log-format.md: the CSV's state and timing columns)",
-    )
+pub fn state_schema(n: usize) -> MessageSchema {
+    schema::<StateDerived>(Some(Message::State), n)
 }
 
 /// JSON Schema of the command message for n joints.
-pub fn command_schema(n: usize) -> String {
-    schema(
-        Message::Command,
-        n,
-        COMMAND_SCHEMA,
-        "Command answering x_k (docs/log-format.md: the CSV's command columns)",
-    )
+pub fn command_schema(n: usize) -> MessageSchema {
+    schema::<CommandDerived>(Some(Message::Command), n)
 }
 
 /// JSON Schema of the live status message.
-pub fn status_schema() -> String {
-    let mut props = serde_json::Map::new();
-    for (k, what) in [
-        ("seq", "status sample number"),
-        ("ticks", "periods so far"),
-        ("planned_ticks", "periods of the run (0 = until stopped)"),
-        ("misses", "deadline misses so far"),
-        ("safe_state_entries", "times the safe state was entered"),
-        ("refused_commands", "command samples the plant refused"),
-        ("drive_limited_periods", "periods at the drive limit"),
-        ("substep_budget_periods", "periods over the substep budget"),
-        (
-            "response_p50_ns",
-            "response latency p50, state published -> command at plant [ns]",
-        ),
-        ("response_p99_ns", "response latency p99 [ns]"),
-        ("response_max_ns", "response latency max [ns]"),
-        ("wakeup_p50_ns", "tick wake-up p50 [ns]"),
-        ("wakeup_p99_ns", "tick wake-up p99 [ns]"),
-        ("wakeup_max_ns", "tick wake-up max [ns]"),
-    ] {
-        props.insert(k.into(), uint(what));
-    }
-    props.insert(
-        "safe_state".into(),
-        json!({"type": "boolean", "description": "in the safe state (u = 0)"}),
-    );
-    json!({
-        "$schema": "https://json-schema.org/draft/2020-12/schema",
-        "title": STATUS_SCHEMA,
-        "description": "Live counters of the plant (the status service of fuzzyloop status)",
-        "type": "object",
-        "properties": props,
-    })
-    .to_string()
+pub fn status_schema() -> MessageSchema {
+    schema::<Status>(None, 0)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use fuzzyloop_samples::{CommandSample, StateSample};
+    use serde_json::json;
 
     fn row() -> LogRow<2> {
         let mut s = StateSample::<2>::zeroed(7);
@@ -329,7 +344,7 @@ mod tests {
         let mut b = Vec::new();
         write_state(&mut b, &r);
         let v: Value = serde_json::from_slice(&b).unwrap();
-        let schema: Value = serde_json::from_str(&state_schema(2)).unwrap();
+        let schema: Value = serde_json::from_str(&state_schema(2).data).unwrap();
         for (k, _) in v.as_object().unwrap() {
             assert!(
                 schema["properties"].get(k).is_some(),
@@ -345,7 +360,7 @@ mod tests {
         b.clear();
         assert!(write_command(&mut b, &r));
         let v: Value = serde_json::from_slice(&b).unwrap();
-        let schema: Value = serde_json::from_str(&command_schema(2)).unwrap();
+        let schema: Value = serde_json::from_str(&command_schema(2).data).unwrap();
         for (k, _) in v.as_object().unwrap() {
             assert!(
                 schema["properties"].get(k).is_some(),
@@ -389,13 +404,30 @@ mod tests {
             (Message::State, state_schema(N)),
             (Message::Command, command_schema(N)),
         ] {
-            let schema: Value = serde_json::from_str(&schema).unwrap();
+            let derived = match m {
+                Message::State => schemars::schema_for!(StateDerived),
+                Message::Command => schemars::schema_for!(CommandDerived),
+            };
+            let derived: Vec<String> = derived.as_value()["properties"]
+                .as_object()
+                .unwrap()
+                .keys()
+                .cloned()
+                .collect();
+            assert!(!derived.is_empty());
+            assert_eq!(schema.name, format!("fuzzyloop.{m:?}"));
+            let schema: Value = serde_json::from_str(&schema.data).unwrap();
+            assert_eq!(schema["title"], format!("fuzzyloop.{m:?}"));
+            assert_eq!(
+                schema["$schema"],
+                "https://json-schema.org/draft/2020-12/schema"
+            );
             let props = schema["properties"].as_object().unwrap();
             let mut expected: Vec<&str> = LogRow::<N>::COLUMNS
                 .iter()
                 .filter(|c| m.has(c))
                 .map(|c| c.name)
-                .chain(DERIVED.iter().filter(|d| d.message == m).map(|d| d.name))
+                .chain(derived.iter().map(String::as_str))
                 .collect();
             expected.sort();
             let mut names: Vec<&str> = props.keys().map(String::as_str).collect();
@@ -455,13 +487,27 @@ mod tests {
         let mut b = Vec::new();
         write_status(&mut b, &s);
         let v: Value = serde_json::from_slice(&b).unwrap();
-        let schema: Value = serde_json::from_str(&status_schema()).unwrap();
+        let schema: Value = serde_json::from_str(&status_schema().data).unwrap();
         for (k, _) in v.as_object().unwrap() {
             assert!(
                 schema["properties"].get(k).is_some(),
                 "status.{k} not in schema"
             );
         }
+        let mut required: Vec<&str> = schema["required"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|k| k.as_str().unwrap())
+            .collect();
+        required.sort();
+        let mut keys: Vec<&str> = v.as_object().unwrap().keys().map(String::as_str).collect();
+        keys.sort();
+        assert_eq!(keys, required, "every field, always");
+        assert_eq!(schema["title"], "fuzzyloop.Status");
+        assert_eq!(status_schema().name, "fuzzyloop.Status");
+        assert_eq!(schema["properties"]["safe_state"]["type"], "boolean");
+        assert_eq!(v["safe_state"], false);
         assert_eq!(v["misses"], 4);
         assert_eq!(v["planned_ticks"], 100);
     }
