@@ -354,12 +354,12 @@ fn full_disk(tag: &str, size: &str, config: &str) -> Option<(Scratch, std::path:
 #[test]
 fn a_full_disk_stops_the_logger_cleanly_and_leaves_whole_rows() {
     let _nodes = shared();
-    let Some((_dir, out)) = full_disk("full", "200k", "") else {
+    let Some((_dir, out)) = full_disk("full", "200k", "[logging]\nformat = \"csv\"\n") else {
         return;
     };
     assert!(
         !out.join("log.mcap").exists(),
-        "MCAP without logging.format"
+        "MCAP with logging.format = \"csv\""
     );
 }
 

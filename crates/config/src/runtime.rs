@@ -219,9 +219,10 @@ pub struct LoggingConfig {
     /// Start a new log segment after this long [s] (0 = never; number or "1h").
     #[serde(deserialize_with = "seconds")]
     pub rotate_interval: f64,
-    /// What the logger writes: `"csv"` (the log the report, plots and tools read) or
-    /// `"both"` (the CSV and, segment by segment, an MCAP file of the same rows for Foxglove /
-    /// PlotJuggler). docs/log-format.md, "MCAP". Read it with [`LoggingConfig::log_format`].
+    /// What the logger writes: `"both"` (the CSV, which the report, plots and tools read, and,
+    /// segment by segment, an MCAP file of the same rows for Foxglove / PlotJuggler) or
+    /// `"csv"` (the CSV only). docs/log-format.md, "MCAP". Read it with
+    /// [`LoggingConfig::log_format`].
     pub format: String,
 }
 
@@ -269,10 +270,11 @@ impl Default for LoggingConfig {
             // ~15 min of the motor's log at 1 kHz per segment: bounded files under --forever.
             rotate_size: 256 << 20,
             rotate_interval: 0.0,
-            // CSV only by default: the report, plots and tools read the CSV, and an MCAP
-            // (JSON, zstd) next to it is extra disk and CPU a user asks for
-            // (docs/log-format.md, "MCAP").
-            format: "csv".into(),
+            // CSV + MCAP by default: a viewer (Foxglove, PlotJuggler) is what users open
+            // first, and the MCAP costs the logger 1.3-1.6 % of a CPU at 1 kHz (n = 1 and
+            // n = 2) and 70 % of the CSV's bytes (docs/results/log-format-cost/). The report,
+            // plots and tools read the CSV, which both formats write.
+            format: "both".into(),
         }
     }
 }

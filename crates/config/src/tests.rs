@@ -437,7 +437,7 @@ on_plant_loss = "exit"
 dir = "runs"
 rotate_size = 268435456
 rotate_interval = 0.0
-format = "csv"
+format = "both"
 "#;
     assert_eq!(ValidConfig::default().to_toml_string(), expected);
     // The same text as an empty file's, and it reads back to the same config.
@@ -515,11 +515,11 @@ fn durations_and_rotation_keys() {
     assert!(bare.contains("give a unit"), "{bare}");
     let e = Config::from_toml_str("[timing]\nperiod = \"fast\"\n").unwrap_err();
     assert!(e.to_string().contains("period"), "{e}");
-    let c = Config::from_toml_str("[logging]\nformat = \"both\"\n").unwrap();
-    assert_eq!(c.logging.log_format().unwrap(), LogFormat::Both);
+    let c = Config::from_toml_str("[logging]\nformat = \"csv\"\n").unwrap();
+    assert_eq!(c.logging.log_format().unwrap(), LogFormat::Csv);
     assert_eq!(
         Config::default().logging.log_format().unwrap(),
-        LogFormat::Csv
+        LogFormat::Both
     );
     let e = Config::from_toml_str("[logging]\nformat = \"parquet\"\n")
         .unwrap_err()
