@@ -2,13 +2,26 @@
 //!
 //! A non-real-time process with plain iceoryx2 subscribers — the logger's QoS (safe overflow:
 //! the plant and controller overwrite what this process has not read, they never wait for it)
-//! — that serves the subset of the Foxglove WebSocket protocol v1 (subprotocol
-//! `foxglove.websocket.v1`) a viewer needs: `serverInfo`, `advertise`, `subscribe`,
-//! `unsubscribe` and binary `messageData`. The messages are the MCAP log's
-//! (`fuzzyloop_telemetry`: one encoding for both) plus the plant's live status.
+//! — that logs the MCAP log's messages (`fuzzyloop_telemetry`: one encoding for both) and the
+//! plant's live status to three channels of Foxglove's SDK (the `foxglove` crate), whose
+//! WebSocket server speaks the protocol: `serverInfo`, `advertise`, subscriptions, binary
+//! `messageData`, and the loop's parameters (the effective config, read-only).
 //!
-//! Every client has its own thread and a bounded queue: a slow client loses messages (counted,
-//! reported) and never holds back the subscriber loop or the other clients.
+//! Every client has the SDK's bounded queue ([`CLIENT_QUEUE`] messages, the oldest dropped when
+//! full): a slow client loses messages and never holds back the subscriber loop (logging is a
+//! `try_send` per client) or the other clients.
+//!
+//! The SDK has no hook into its accept loop or handshake, so the hardening of issue 24 item 8
+//! is a gate in front of it: the port the user names is this process's own listener, which
+//! reads each client's HTTP upgrade request (within [`HANDSHAKE_TIMEOUT`], at most
+//! `--max-clients` at once, backing off when accept fails), checks its Origin and token, and
+//! only then connects it to the SDK's server, which listens on a random loopback address
+//! (127.a.b.c, a random port: not guessable by a web page, which is what the Origin check is
+//! against). The gate also names the subprotocol: the SDK 0.30 accepts only
+//! `foxglove.sdk.v1`, the protocol's new name, while Foxglove's own client library
+//! (`@foxglove/ws-protocol`), Lichtblick and older apps offer `foxglove.websocket.v1` — the same
+//! protocol v1 — so the gate asks the SDK for `foxglove.sdk.v1` and answers the client with
+//! the name it offered. After the handshake it copies bytes both ways.
 
 use anyhow::{bail, Context, Result};
 use fuzzyloop_config::ValidConfig;
@@ -17,29 +30,26 @@ use fuzzyloop_ipc::{Instance, Role};
 use fuzzyloop_samples::StateSample;
 use fuzzyloop_telemetry as tm;
 use std::collections::VecDeque;
-use std::net::{TcpListener, TcpStream};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc::{self, Receiver, SyncSender, TrySendError};
-use std::sync::{Arc, Mutex};
+use std::io::{Read, Write};
+use std::net::{Ipv4Addr, SocketAddr, TcpListener, TcpStream};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
-use tungstenite::handshake::server::{Request, Response};
-use tungstenite::protocol::WebSocketConfig;
-use tungstenite::{Message, WebSocket};
 
 /// A line on stderr; a closed stderr (`run --live` stops reading it) is not an error of the view.
 macro_rules! say {
     ($($t:tt)*) => {{
-        use std::io::Write as _;
         let _ = writeln!(std::io::stderr(), $($t)*);
     }};
 }
 
-/// The Foxglove WebSocket subprotocol served.
+/// The Foxglove WebSocket subprotocol served (protocol v1 under its original name).
 pub const SUBPROTOCOL: &str = "foxglove.websocket.v1";
-/// Messages queued per client before new ones are dropped (≈ 0.3 s of all channels at 1 kHz).
+/// The same protocol under the name the SDK's server accepts.
+const SDK_SUBPROTOCOL: &str = "foxglove.sdk.v1";
+/// Messages queued per client before the oldest are dropped (≈ 0.3 s of all channels at
+/// 1 kHz): the SDK's `message_backlog_size`.
 const CLIENT_QUEUE: usize = 1024;
-/// Bytes tungstenite may hold for a client whose socket does not drain.
-const CLIENT_WRITE_BUFFER: usize = 4 << 20;
 /// States kept to join the commands that answer them (the loop is one period deep).
 const STATE_RING: usize = 64;
 /// A connection that has not completed its WebSocket handshake within this is closed (338
@@ -48,15 +58,12 @@ pub const HANDSHAKE_TIMEOUT: Duration = Duration::from_secs(5);
 /// Connections served at once (in handshake or connected) by default; more are answered
 /// with HTTP 503 and closed.
 pub const DEFAULT_MAX_CLIENTS: usize = 16;
-/// Stack of a client's thread (it holds a WebSocket and a few buffers, not 8 MiB).
-const CLIENT_STACK: usize = 256 << 10;
+/// Stack of a gate thread (it copies one direction of one connection).
+const GATE_STACK: usize = 128 << 10;
 /// After a failed accept (EMFILE, ENFILE, ENOBUFS …) the accept loop waits this long.
 const ACCEPT_BACKOFF: Duration = Duration::from_millis(200);
-
-/// Channel ids advertised (fixed: one set of channels per process).
-const STATE: u32 = 1;
-const COMMAND: u32 = 2;
-const STATUS: u32 = 3;
+/// Largest HTTP request or response head the gate reads.
+const HEAD_MAX: usize = 16 << 10;
 
 /// `fuzzyloop live` options.
 pub struct LiveOptions {
@@ -75,19 +82,43 @@ pub struct LiveOptions {
     pub max_clients: usize,
 }
 
-/// Who may connect: checked in the handshake, before any telemetry is sent.
+/// Who may connect: checked on the upgrade request, before the SDK sees the connection.
 struct Admission {
     token: Option<String>,
     allow_origins: Vec<String>,
 }
 
+/// The parts of a client's upgrade request the gate reads.
+struct Upgrade<'a> {
+    path: &'a str,
+    headers: &'a [httparse::Header<'a>],
+}
+
+impl Upgrade<'_> {
+    fn header(&self, name: &str) -> Option<&str> {
+        self.headers
+            .iter()
+            .find(|h| h.name.eq_ignore_ascii_case(name))
+            .and_then(|h| std::str::from_utf8(h.value).ok())
+    }
+
+    /// The subprotocols the client offered.
+    fn offered(&self) -> impl Iterator<Item = &str> {
+        self.headers
+            .iter()
+            .filter(|h| h.name.eq_ignore_ascii_case("Sec-WebSocket-Protocol"))
+            .filter_map(|h| std::str::from_utf8(h.value).ok())
+            .flat_map(|v| v.split(',').map(str::trim))
+    }
+}
+
 impl Admission {
     /// None if `req` may connect, else the HTTP status and why.
-    fn refuse(&self, req: &Request) -> Option<(u16, String)> {
+    fn refuse(&self, req: &Upgrade) -> Option<(u16, String)> {
         // A web page in the user's browser can open ws://127.0.0.1; the browser then sends
         // its Origin, which we check (issue 24, item 8). Tools that are not browsers send none.
-        if let Some(origin) = req.headers().get("Origin") {
-            let o = origin.to_str().unwrap_or("").trim().to_ascii_lowercase();
+        if let Some(origin) = req.header("Origin") {
+            let o = origin.trim().to_ascii_lowercase();
             if !origin_allowed(&o, &self.allow_origins) {
                 return Some((
                     403,
@@ -98,15 +129,13 @@ impl Admission {
             }
         }
         if let Some(want) = &self.token {
-            let from_query = req.uri().query().and_then(|q| {
+            let from_query = req.path.split_once('?').and_then(|(_, q)| {
                 q.split('&')
                     .find_map(|kv| kv.strip_prefix("token="))
                     .map(str::to_string)
             });
             let from_header = req
-                .headers()
-                .get("Authorization")
-                .and_then(|v| v.to_str().ok())
+                .header("Authorization")
                 .and_then(|v| v.strip_prefix("Bearer "))
                 .map(|v| v.trim().to_string());
             let ok = [from_query, from_header]
@@ -161,30 +190,11 @@ pub fn is_loopback_bind(bind: &str) -> bool {
             .is_ok_and(|ip| ip.is_loopback())
 }
 
-/// One message for the clients: channel, log time [ns], JSON payload.
-struct Frame {
-    channel: u32,
-    time_ns: u64,
-    payload: Vec<u8>,
-}
-
-/// What the subscriber loop sees of a client.
-struct Client {
-    tx: SyncSender<Arc<Frame>>,
-    /// Subscribed channels (index = channel id).
-    wants: Arc<[AtomicBool; 4]>,
-    dropped: Arc<AtomicU64>,
-    gone: Arc<AtomicBool>,
-    peer: String,
-}
-
-type Clients = Arc<Mutex<Vec<Client>>>;
-
-/// Messages dropped for clients that have since disconnected (the report keeps them).
-static DROPPED_BY_GONE: AtomicU64 = AtomicU64::new(0);
-
 /// Run the live view until SIGINT/SIGTERM (or `duration`).
 pub fn live(opts: LiveOptions) -> Result<()> {
+    // The SDK says what it does with clients (connected, refused, "outbox … full": the only
+    // word of its drops) through tracing.
+    fuzzyloop_services::common::init_tracing();
     fuzzyloop_engine::with_dof(opts.config.dof(), Live(opts))?
 }
 
@@ -197,26 +207,89 @@ impl DofVisitor for Live {
     }
 }
 
-fn advertise(instance: &str, n: usize) -> String {
-    let ch = |id: u32, what: &str, schema: tm::MessageSchema| {
-        serde_json::json!({
-            "id": id,
-            "topic": tm::topic(instance, what),
-            "encoding": tm::MESSAGE_ENCODING,
-            "schemaName": schema.name,
-            "schema": schema.data,
-            "schemaEncoding": tm::SCHEMA_ENCODING,
-        })
-    };
-    serde_json::json!({
-        "op": "advertise",
-        "channels": [
-            ch(STATE, "state", tm::state_schema(n)),
-            ch(COMMAND, "command", tm::command_schema(n)),
-            ch(STATUS, "status", tm::status_schema()),
-        ],
-    })
-    .to_string()
+/// The loop's parameters as Foxglove parameters: every key of the effective config
+/// (`timing.period`, `controller.law`, …), read-only.
+fn parameters(config: &ValidConfig) -> Result<Vec<foxglove::websocket::Parameter>> {
+    use foxglove::websocket::Parameter;
+    fn walk(prefix: &str, v: &toml::Value, out: &mut Vec<Parameter>) {
+        let name = prefix.to_string();
+        match v {
+            toml::Value::Table(t) => {
+                for (k, v) in t {
+                    let key = if prefix.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{prefix}.{k}")
+                    };
+                    walk(&key, v, out);
+                }
+            }
+            toml::Value::Integer(i) => out.push(Parameter::integer(name, *i)),
+            toml::Value::Float(f) => out.push(Parameter::float64(name, *f)),
+            toml::Value::Boolean(b) => out.push(Parameter::bool(name, *b)),
+            toml::Value::String(s) => out.push(Parameter::string(name, s.clone())),
+            toml::Value::Array(a) if a.iter().all(|x| x.is_float() || x.is_integer()) => {
+                let xs = a
+                    .iter()
+                    .filter_map(|x| x.as_float().or_else(|| x.as_integer().map(|i| i as f64)));
+                out.push(Parameter::float64_array(name, xs));
+            }
+            other => out.push(Parameter::string(name, other.to_string())),
+        }
+    }
+    let v: toml::Value = toml::from_str(&config.to_toml_string())?;
+    let mut out = Vec::new();
+    walk("", &v, &mut out);
+    Ok(out)
+}
+
+/// The parameter handler: answers gets, refuses sets (the loop's parameters are its config).
+struct ReadOnly(Vec<foxglove::websocket::Parameter>);
+
+impl foxglove::websocket::ParameterHandler for ReadOnly {
+    fn get(
+        &self,
+        _client: foxglove::websocket::AnyClient,
+        names: Vec<String>,
+        _request_id: Option<String>,
+        responder: foxglove::websocket::GetParametersResponder,
+    ) {
+        responder.respond(
+            self.0
+                .iter()
+                .filter(|p| names.is_empty() || names.contains(&p.name))
+                .cloned()
+                .collect(),
+        );
+    }
+
+    fn set(
+        &self,
+        client: foxglove::websocket::AnyClient,
+        parameters: Vec<foxglove::websocket::Parameter>,
+        _request_id: Option<String>,
+        responder: foxglove::websocket::SetParametersResponder,
+    ) {
+        client.send_error(
+            "the loop's parameters are read-only here: set them in the config and start a new run",
+        );
+        // The values in force, unchanged.
+        responder.respond(
+            self.0
+                .iter()
+                .filter(|p| parameters.iter().any(|q| q.name == p.name))
+                .cloned()
+                .collect(),
+        );
+    }
+}
+
+/// A loopback address no web page can guess: 127.a.b.c, a, b, c random (1..=254).
+fn private_loopback() -> Ipv4Addr {
+    use std::hash::BuildHasher;
+    let r = std::collections::hash_map::RandomState::new().hash_one(fuzzyloop_rt::now_ns());
+    let octet = |shift: u32| ((r >> shift) % 254 + 1) as u8;
+    Ipv4Addr::new(127, octet(0), octet(8), octet(16))
 }
 
 fn serve<const N: usize>(opts: LiveOptions) -> Result<()> {
@@ -240,33 +313,66 @@ fn serve<const N: usize>(opts: LiveOptions) -> Result<()> {
     // The logger's QoS and buffer (the services are created with ipc.logger_buffer).
     let ports = instance.logger_ports::<N>(&node, cfg.ipc.logger_buffer)?;
     let status = instance.status_subscriber(&node)?;
+
+    // The SDK's server, on a private loopback address, with channels of its own context.
+    let ctx = foxglove::Context::new();
+    let channel = |what: &str, schema: tm::MessageSchema| {
+        foxglove::ChannelBuilder::new(tm::topic(instance.name(), what))
+            .context(&ctx)
+            .message_encoding(tm::MESSAGE_ENCODING)
+            .schema(foxglove::Schema::new(
+                schema.name,
+                tm::SCHEMA_ENCODING,
+                schema.data.into_bytes(),
+            ))
+            .build_raw()
+            .with_context(|| format!("cannot create the {what} channel"))
+    };
+    let state_ch = channel("state", tm::state_schema(N))?;
+    let command_ch = channel("command", tm::command_schema(N))?;
+    let status_ch = channel("status", tm::status_schema())?;
+    let sdk_ip = private_loopback();
+    let server = foxglove::WebSocketServer::new()
+        .name(format!(
+            "fuzzyloop live {} ({})",
+            instance.name(),
+            fuzzyloop_ipc::build_id()
+        ))
+        .bind(sdk_ip.to_string(), 0)
+        .context(&ctx)
+        .message_backlog_size(CLIENT_QUEUE)
+        .server_info(
+            [
+                ("instance".to_string(), instance.name().to_string()),
+                ("dof".to_string(), N.to_string()),
+            ]
+            .into(),
+        )
+        .session_id(format!("{}-{}", std::process::id(), fuzzyloop_rt::now_ns()))
+        .parameter_handler(Arc::new(ReadOnly(parameters(cfg)?)))
+        .start_blocking()
+        .context("cannot start the Foxglove WebSocket server")?;
+    let sdk = SocketAddr::new(sdk_ip.into(), server.port());
     say!(
         "fuzzyloop live: instance {:?} on ws://{addr} (Foxglove: Open connection -> Foxglove WebSocket)",
         instance.name()
     );
 
-    let clients: Clients = Arc::new(Mutex::new(Vec::new()));
-    let hello = Arc::new((
-        serde_json::json!({
-            "op": "serverInfo",
-            "name": format!("fuzzyloop live {} ({})", instance.name(), fuzzyloop_ipc::build_id()),
-            "capabilities": [],
-            "metadata": {"instance": instance.name(), "dof": N.to_string()},
-            "sessionId": format!("{}-{}", std::process::id(), fuzzyloop_rt::now_ns()),
-        })
-        .to_string(),
-        advertise(instance.name(), N),
-    ));
-    {
-        let clients = Arc::clone(&clients);
-        let admission = Arc::new(Admission {
+    let gate = Arc::new(Gate {
+        admission: Admission {
             token: opts.token.clone(),
             allow_origins: opts.allow_origins.clone(),
-        });
-        let max = opts.max_clients;
+        },
+        sdk,
+        active: AtomicUsize::new(0),
+        max_clients: opts.max_clients,
+        forwarded: AtomicU64::new(0),
+    });
+    {
+        let gate = Arc::clone(&gate);
         std::thread::Builder::new()
             .name("live-accept".into())
-            .spawn(move || accept(listener, clients, hello, term, admission, max))?;
+            .spawn(move || gate.accept(listener, term))?;
     }
 
     let period = cfg.timing.period;
@@ -276,6 +382,9 @@ fn serve<const N: usize>(opts: LiveOptions) -> Result<()> {
     let start = Instant::now();
     let mut last_report = Instant::now();
     let mut buf = Vec::with_capacity(1024);
+    let log = |ch: &foxglove::RawChannel, t: u64, buf: &[u8]| {
+        ch.log_with_meta(buf, foxglove::PartialMetadata::with_log_time(t));
+    };
     while !term.requested() && opts.duration.is_none_or(|d| start.elapsed() < d) {
         let mut got = false;
         while let Some((s, _)) = ports.try_receive_state()? {
@@ -299,7 +408,7 @@ fn serve<const N: usize>(opts: LiveOptions) -> Result<()> {
             let row = row_of(period, &s, None);
             buf.clear();
             tm::write_state(&mut buf, &row);
-            broadcast(&clients, STATE, tm::state_log_time(&row), &buf);
+            log(&state_ch, tm::state_log_time(&row), &buf);
         }
         while let Some((c, _)) = ports.try_receive_command()? {
             if c.header.check::<N>().is_err() {
@@ -317,23 +426,24 @@ fn serve<const N: usize>(opts: LiveOptions) -> Result<()> {
             let row = row_of(period, s, Some(&c));
             buf.clear();
             if tm::write_command(&mut buf, &row) {
-                broadcast(&clients, COMMAND, tm::command_log_time(&row), &buf);
+                log(&command_ch, tm::command_log_time(&row), &buf);
             }
         }
         while let Ok(Some(st)) = status.receive() {
             buf.clear();
             tm::write_status(&mut buf, &st);
-            broadcast(&clients, STATUS, fuzzyloop_rt::now_ns(), &buf);
+            log(&status_ch, fuzzyloop_rt::now_ns(), &buf);
         }
         if last_report.elapsed() > Duration::from_secs(5) {
             last_report = Instant::now();
-            report(&clients, states, states_lost, commands, unjoined);
+            report(&server, &gate, states, states_lost, commands, unjoined);
         }
         if !got {
             std::thread::sleep(Duration::from_millis(2));
         }
     }
-    report(&clients, states, states_lost, commands, unjoined);
+    report(&server, &gate, states, states_lost, commands, unjoined);
+    server.stop().wait_blocking();
     Ok(())
 }
 
@@ -347,277 +457,227 @@ fn row_of<const N: usize>(
     LogRow::from_samples(period, s, c).with_timing(s, c)
 }
 
-fn report(clients: &Clients, states: u64, lost: u64, commands: u64, unjoined: u64) {
-    let list = clients.lock().map(|c| {
-        c.iter()
-            .map(|c| format!("{} dropped {}", c.peer, c.dropped.load(Ordering::Relaxed)))
-            .collect::<Vec<_>>()
-    });
+fn report(
+    server: &foxglove::WebSocketServerHandle,
+    gate: &Gate,
+    states: u64,
+    lost: u64,
+    commands: u64,
+    unjoined: u64,
+) {
+    // The SDK drops a slow client's oldest messages without counting them: what is known
+    // per client is the bytes the gate forwarded to all clients.
     say!(
-        "fuzzyloop live: states {states} (not read in time {lost}), commands {commands} (without their state {unjoined}); dropped for clients gone {}; clients: {}",
-        DROPPED_BY_GONE.load(Ordering::Relaxed),
-        match list {
-            Ok(l) if l.is_empty() => "none".to_string(),
-            Ok(l) => l.join(", "),
-            Err(_) => "?".into(),
-        }
+        "fuzzyloop live: states {states} (not read in time {lost}), commands {commands} (without their state {unjoined}); clients: {} connected, {} kB sent",
+        server.client_count(),
+        gate.forwarded.load(Ordering::Relaxed) / 1000
     );
 }
 
-/// Hand a message to every client subscribed to `channel`; a full queue drops it (counted).
-fn broadcast(clients: &Clients, channel: u32, time_ns: u64, payload: &[u8]) {
-    let Ok(mut list) = clients.lock() else {
-        return;
-    };
-    list.retain(|c| {
-        let gone = c.gone.load(Ordering::Relaxed);
-        if gone {
-            DROPPED_BY_GONE.fetch_add(c.dropped.load(Ordering::Relaxed), Ordering::Relaxed);
-        }
-        !gone
-    });
-    let mut frame: Option<Arc<Frame>> = None;
-    for c in list.iter() {
-        if !c.wants[channel as usize].load(Ordering::Relaxed) {
-            continue;
-        }
-        let f = frame
-            .get_or_insert_with(|| {
-                Arc::new(Frame {
-                    channel,
-                    time_ns,
-                    payload: payload.to_vec(),
-                })
-            })
-            .clone();
-        match c.tx.try_send(f) {
-            Ok(()) => {}
-            Err(TrySendError::Full(_)) => {
-                c.dropped.fetch_add(1, Ordering::Relaxed);
-            }
-            Err(TrySendError::Disconnected(_)) => c.gone.store(true, Ordering::Relaxed),
-        }
-    }
-}
-
-fn accept(
-    listener: TcpListener,
-    clients: Clients,
-    hello: Arc<(String, String)>,
-    term: fuzzyloop_rt::Termination,
-    admission: Arc<Admission>,
+/// The gate in front of the SDK's server (see the module's doc).
+struct Gate {
+    admission: Admission,
+    /// The SDK's server.
+    sdk: SocketAddr,
+    /// Connections with a thread (in handshake or connected): at most max_clients.
+    active: AtomicUsize,
     max_clients: usize,
-) {
-    // Connections with a thread (in handshake or connected): at most max_clients.
-    let active = Arc::new(std::sync::atomic::AtomicUsize::new(0));
-    let mut accept_errors = 0u64;
-    for stream in listener.incoming() {
-        if term.requested() {
-            break;
-        }
-        let mut stream = match stream {
-            Ok(s) => s,
-            Err(e) => {
-                // EMFILE and the like persist while the condition lasts: back off instead of
-                // spinning on accept(2), and say so (once per 100).
-                if accept_errors.is_multiple_of(100) {
-                    say!("fuzzyloop live: accept failed ({e}); retrying every {ACCEPT_BACKOFF:?}");
-                }
-                accept_errors += 1;
-                std::thread::sleep(ACCEPT_BACKOFF);
-                continue;
-            }
-        };
-        if active.load(Ordering::Relaxed) >= max_clients {
-            use std::io::Write as _;
-            let _ = stream.set_write_timeout(Some(Duration::from_millis(100)));
-            let _ = stream.write_all(
-                b"HTTP/1.1 503 Service Unavailable\r\nConnection: close\r\nContent-Length: 0\r\n\r\n",
-            );
-            // Lingering close: take what the client sent (one read, at most 100 ms) before
-            // closing, so that its unread request does not turn the close into a reset that
-            // discards the 503 before the client reads it.
-            let _ = stream.shutdown(std::net::Shutdown::Write);
-            let _ = stream.set_read_timeout(Some(Duration::from_millis(100)));
-            let _ = std::io::Read::read(&mut stream, &mut [0u8; 1024]);
-            continue;
-        }
-        let peer = stream
-            .peer_addr()
-            .map(|a| a.to_string())
-            .unwrap_or_else(|_| "?".into());
-        let (tx, rx) = mpsc::sync_channel(CLIENT_QUEUE);
-        let wants: Arc<[AtomicBool; 4]> = Arc::new(Default::default());
-        let dropped = Arc::new(AtomicU64::new(0));
-        let gone = Arc::new(AtomicBool::new(false));
-        if let Ok(mut l) = clients.lock() {
-            l.push(Client {
-                tx,
-                wants: Arc::clone(&wants),
-                dropped: Arc::clone(&dropped),
-                gone: Arc::clone(&gone),
-                peer: peer.clone(),
-            });
-        }
-        let hello = Arc::clone(&hello);
-        let admission = Arc::clone(&admission);
-        let slot = Arc::clone(&active);
-        slot.fetch_add(1, Ordering::Relaxed);
-        let spawned = std::thread::Builder::new()
-            .name("live-client".into())
-            .stack_size(CLIENT_STACK)
-            .spawn(move || {
-                if let Err(e) = client(stream, &hello, &admission, rx, &wants, &dropped) {
-                    say!("fuzzyloop live: client {peer}: {e:#}");
-                }
-                gone.store(true, Ordering::Relaxed);
-                slot.fetch_sub(1, Ordering::Relaxed);
-            });
-        if let Err(e) = spawned {
-            active.fetch_sub(1, Ordering::Relaxed);
-            say!("fuzzyloop live: cannot start a client thread: {e}");
-        }
-    }
+    /// Bytes sent to clients (all of them, since the start).
+    forwarded: AtomicU64,
 }
 
-/// One client: handshake, serverInfo + advertise, then its subscriptions and messages.
-fn client(
-    stream: TcpStream,
-    hello: &(String, String),
-    admission: &Admission,
-    rx: Receiver<Arc<Frame>>,
-    wants: &[AtomicBool; 4],
-    dropped: &AtomicU64,
-) -> Result<()> {
-    stream.set_nodelay(true)?;
-    // The handshake is bounded before it reads anything: a peer that connects and sends
-    // nothing (or a byte a minute) is dropped after HANDSHAKE_TIMEOUT.
-    stream.set_read_timeout(Some(HANDSHAKE_TIMEOUT))?;
-    stream.set_write_timeout(Some(HANDSHAKE_TIMEOUT))?;
-    let select = |req: &Request, mut resp: Response| {
-        if let Some((code, why)) = admission.refuse(req) {
-            let mut r = tungstenite::handshake::server::ErrorResponse::new(Some(why));
-            *r.status_mut() = tungstenite::http::StatusCode::from_u16(code)
-                .unwrap_or(tungstenite::http::StatusCode::FORBIDDEN);
-            return Err(r);
-        }
-        let offered = req
-            .headers()
-            .get_all("Sec-WebSocket-Protocol")
-            .iter()
-            .filter_map(|v| v.to_str().ok())
-            .flat_map(|v| v.split(',').map(str::trim))
-            .any(|p| p == SUBPROTOCOL);
-        // The server must select the subprotocol (Foxglove closes otherwise); a client that
-        // offers none still gets the data.
-        if offered {
-            resp.headers_mut().insert(
-                "Sec-WebSocket-Protocol",
-                tungstenite::http::HeaderValue::from_static(SUBPROTOCOL),
-            );
-        }
-        Ok(resp)
+/// An HTTP answer that refuses a connection, then a lingering close: take what the client
+/// sent (one read, at most 100 ms) before closing, so that its unread request does not turn
+/// the close into a reset that discards the answer before the client reads it.
+fn refuse(mut s: TcpStream, code: u16, why: &str) {
+    let reason = match code {
+        401 => "Unauthorized",
+        403 => "Forbidden",
+        503 => "Service Unavailable",
+        _ => "Bad Request",
     };
-    let config = WebSocketConfig::default().max_write_buffer_size(CLIENT_WRITE_BUFFER);
-    let mut ws = tungstenite::accept_hdr_with_config(stream, select, Some(config))
-        .map_err(|e| anyhow::anyhow!("handshake failed: {e}"))?;
-    ws.get_ref()
-        .set_read_timeout(Some(Duration::from_millis(5)))?;
-    ws.get_ref()
-        .set_write_timeout(Some(Duration::from_secs(1)))?;
-    ws.send(Message::text(hello.0.clone()))?;
-    ws.send(Message::text(hello.1.clone()))?;
-    // subscription id per channel id
-    let mut subs: [Option<u32>; 4] = [None; 4];
+    let _ = s.set_write_timeout(Some(Duration::from_millis(100)));
+    // One write: a client that reads once gets the whole status line.
+    let answer = format!(
+        "HTTP/1.1 {code} {reason}\r\nConnection: close\r\nContent-Type: text/plain\r\nContent-Length: {}\r\n\r\n{why}",
+        why.len()
+    );
+    let _ = s.write_all(answer.as_bytes());
+    let _ = s.shutdown(std::net::Shutdown::Write);
+    let _ = s.set_read_timeout(Some(Duration::from_millis(100)));
+    let _ = s.read(&mut [0u8; 1024]);
+}
+
+/// Read an HTTP head (through the blank line) from `s` by `deadline`: the head's length and
+/// the bytes read (the head and whatever followed it).
+fn read_head(s: &mut TcpStream, deadline: Instant) -> Result<(usize, Vec<u8>)> {
+    let mut buf = Vec::with_capacity(1024);
+    let mut chunk = [0u8; 2048];
     loop {
-        match ws.read() {
-            Ok(Message::Text(t)) => on_text(&mut ws, t.as_str(), &mut subs, wants)?,
-            Ok(Message::Close(_)) => return Ok(()),
-            Ok(_) => {}
-            Err(e) => match ws_outcome(e)? {
-                WsOutcome::Retry => {}
-                WsOutcome::Closed => return Ok(()),
-            },
+        if let Some(i) = buf.windows(4).position(|w| w == b"\r\n\r\n") {
+            return Ok((i + 4, buf));
         }
-        let mut wrote = false;
-        while let Ok(f) = rx.try_recv() {
-            let Some(sub) = subs[f.channel as usize] else {
-                continue;
-            };
-            let mut b = Vec::with_capacity(13 + f.payload.len());
-            b.push(0x01); // messageData
-            b.extend_from_slice(&sub.to_le_bytes());
-            b.extend_from_slice(&f.time_ns.to_le_bytes());
-            b.extend_from_slice(&f.payload);
-            match ws.write(Message::binary(b)) {
-                Ok(()) => wrote = true,
-                // The socket does not drain: this message is lost for this client (counted).
-                Err(tungstenite::Error::WriteBufferFull(_)) => {
-                    dropped.fetch_add(1, Ordering::Relaxed);
-                }
-                Err(e) => match ws_outcome(e)? {
-                    // Queued in tungstenite's buffer: flushed below.
-                    WsOutcome::Retry => wrote = true,
-                    WsOutcome::Closed => return Ok(()),
-                },
-            }
+        if buf.len() > HEAD_MAX {
+            bail!("HTTP head over {HEAD_MAX} bytes");
         }
-        if wrote {
-            if let Err(e) = ws.flush() {
-                if ws_outcome(e)? == WsOutcome::Closed {
-                    return Ok(());
-                }
-            }
+        let left = deadline.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            bail!("no complete handshake within {HANDSHAKE_TIMEOUT:?}");
         }
+        s.set_read_timeout(Some(left))?;
+        let n = s.read(&mut chunk)?;
+        if n == 0 {
+            bail!("closed during the handshake");
+        }
+        buf.extend_from_slice(&chunk[..n]);
     }
 }
 
-/// A client's JSON message: subscribe / unsubscribe (anything else is answered with a status).
-fn on_text(
-    ws: &mut WebSocket<TcpStream>,
-    text: &str,
-    subs: &mut [Option<u32>; 4],
-    wants: &[AtomicBool; 4],
-) -> Result<()> {
-    let v: serde_json::Value = match serde_json::from_str(text) {
-        Ok(v) => v,
-        Err(e) => return status(ws, 2, &format!("not JSON: {e}")),
-    };
-    match v["op"].as_str() {
-        Some("subscribe") => {
-            for s in v["subscriptions"].as_array().into_iter().flatten() {
-                let (Some(id), Some(ch)) = (s["id"].as_u64(), s["channelId"].as_u64()) else {
+impl Gate {
+    fn accept(self: Arc<Self>, listener: TcpListener, term: fuzzyloop_rt::Termination) {
+        let mut accept_errors = 0u64;
+        for stream in listener.incoming() {
+            if term.requested() {
+                break;
+            }
+            let stream = match stream {
+                Ok(s) => s,
+                Err(e) => {
+                    // EMFILE and the like persist while the condition lasts: back off instead
+                    // of spinning on accept(2), and say so (once per 100).
+                    if accept_errors.is_multiple_of(100) {
+                        say!("fuzzyloop live: accept failed ({e}); retrying every {ACCEPT_BACKOFF:?}");
+                    }
+                    accept_errors += 1;
+                    std::thread::sleep(ACCEPT_BACKOFF);
                     continue;
-                };
-                match usize::try_from(ch).ok().filter(|&c| (1..4).contains(&c)) {
-                    Some(c) => {
-                        subs[c] = Some(id as u32);
-                        wants[c].store(true, Ordering::Relaxed);
-                    }
-                    None => status(ws, 1, &format!("no channel {ch}"))?,
                 }
+            };
+            if self.active.load(Ordering::Relaxed) >= self.max_clients {
+                refuse(stream, 503, "");
+                continue;
+            }
+            self.active.fetch_add(1, Ordering::Relaxed);
+            let gate = Arc::clone(&self);
+            let spawned = std::thread::Builder::new()
+                .name("live-gate".into())
+                .stack_size(GATE_STACK)
+                .spawn(move || {
+                    let peer = stream
+                        .peer_addr()
+                        .map(|a| a.to_string())
+                        .unwrap_or_else(|_| "?".into());
+                    if let Err(e) = gate.connection(stream) {
+                        say!("fuzzyloop live: client {peer}: {e:#}");
+                    }
+                    gate.active.fetch_sub(1, Ordering::Relaxed);
+                });
+            if let Err(e) = spawned {
+                self.active.fetch_sub(1, Ordering::Relaxed);
+                say!("fuzzyloop live: cannot start a client thread: {e}");
             }
         }
-        Some("unsubscribe") => {
-            for id in v["subscriptionIds"].as_array().into_iter().flatten() {
-                for c in 1..4 {
-                    if subs[c].is_some() && subs[c].map(u64::from) == id.as_u64() {
-                        subs[c] = None;
-                        wants[c].store(false, Ordering::Relaxed);
-                    }
-                }
-            }
-        }
-        other => status(ws, 1, &format!("unsupported op {other:?}"))?,
     }
-    Ok(())
+
+    /// One client: admission, the handshake through to the SDK, then bytes both ways.
+    fn connection(&self, mut client: TcpStream) -> Result<()> {
+        client.set_nodelay(true)?;
+        // The handshake is bounded before it reads anything: a peer that connects and sends
+        // nothing (or a byte a minute) is dropped after HANDSHAKE_TIMEOUT.
+        let deadline = Instant::now() + HANDSHAKE_TIMEOUT;
+        client.set_write_timeout(Some(HANDSHAKE_TIMEOUT))?;
+        let (len, buf) = read_head(&mut client, deadline)?;
+        let mut headers = [httparse::EMPTY_HEADER; 64];
+        let mut req = httparse::Request::new(&mut headers);
+        if !matches!(req.parse(&buf[..len]), Ok(httparse::Status::Complete(_))) {
+            refuse(client, 400, "not an HTTP request");
+            return Ok(());
+        }
+        let path = req.path.unwrap_or("/");
+        let up = Upgrade {
+            path,
+            headers: req.headers,
+        };
+        if let Some((code, why)) = self.admission.refuse(&up) {
+            refuse(client, code, &why);
+            return Ok(());
+        }
+        // The subprotocol the client gets back: the SDK's own names pass through; protocol v1
+        // under its original name is asked of the SDK under the new one; a client that offers
+        // neither (or none at all) still gets the data, without a subprotocol.
+        let offered: Vec<&str> = up.offered().collect();
+        let passthrough = offered.iter().any(|p| p.starts_with("foxglove.sdk."));
+        let answer = (!passthrough && offered.contains(&SUBPROTOCOL)).then_some(SUBPROTOCOL);
+        let mut head = format!("GET {path} HTTP/1.1\r\n");
+        for h in up.headers {
+            let keep = passthrough || !h.name.eq_ignore_ascii_case("Sec-WebSocket-Protocol");
+            if keep {
+                head.push_str(h.name);
+                head.push_str(": ");
+                head.push_str(&String::from_utf8_lossy(h.value));
+                head.push_str("\r\n");
+            }
+        }
+        if !passthrough {
+            head.push_str(&format!("Sec-WebSocket-Protocol: {SDK_SUBPROTOCOL}\r\n"));
+        }
+        head.push_str("\r\n");
+        let mut sdk = TcpStream::connect_timeout(&self.sdk, HANDSHAKE_TIMEOUT)
+            .context("cannot reach the Foxglove WebSocket server")?;
+        sdk.set_nodelay(true)?;
+        sdk.set_write_timeout(Some(HANDSHAKE_TIMEOUT))?;
+        sdk.write_all(head.as_bytes())?;
+        sdk.write_all(&buf[len..])?;
+        let (rlen, rbuf) = read_head(&mut sdk, deadline)?;
+        let mut response = String::new();
+        for line in String::from_utf8_lossy(&rbuf[..rlen]).split("\r\n") {
+            let is_proto = line
+                .split_once(':')
+                .is_some_and(|(k, _)| k.trim().eq_ignore_ascii_case("Sec-WebSocket-Protocol"));
+            if !is_proto || passthrough {
+                response.push_str(line);
+                response.push_str("\r\n");
+            } else if let Some(a) = answer {
+                response.push_str(&format!("Sec-WebSocket-Protocol: {a}\r\n"));
+            }
+        }
+        // `split` gave the head's two final empty lines one "\r\n" each; drop one pair.
+        response.truncate(response.len() - 2);
+        client.write_all(response.as_bytes())?;
+        client.write_all(&rbuf[rlen..])?;
+        // Connected: no more timeouts (an idle viewer is fine); each direction has a thread.
+        for s in [&client, &sdk] {
+            s.set_read_timeout(None)?;
+            s.set_write_timeout(None)?;
+        }
+        let (mut c2, mut s2) = (client.try_clone()?, sdk.try_clone()?);
+        let upstream = std::thread::Builder::new()
+            .name("live-gate-up".into())
+            .stack_size(GATE_STACK)
+            .spawn(move || {
+                let _ = std::io::copy(&mut c2, &mut s2);
+                let _ = s2.shutdown(std::net::Shutdown::Both);
+            })?;
+        let mut counted = Counted(&mut client, &self.forwarded);
+        let _ = std::io::copy(&mut sdk, &mut counted);
+        let _ = client.shutdown(std::net::Shutdown::Both);
+        let _ = upstream.join();
+        Ok(())
+    }
 }
 
-fn status(ws: &mut WebSocket<TcpStream>, level: u8, message: &str) -> Result<()> {
-    ws.send(Message::text(
-        serde_json::json!({"op": "status", "level": level, "message": message}).to_string(),
-    ))?;
-    Ok(())
+/// A writer that counts the bytes written into `.1`.
+struct Counted<'a>(&'a mut TcpStream, &'a AtomicU64);
+
+impl Write for Counted<'_> {
+    fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+        let n = self.0.write(b)?;
+        self.1.fetch_add(n as u64, Ordering::Relaxed);
+        Ok(n)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.0.flush()
+    }
 }
 
 /// The live view a `fuzzyloop run --live` started beside its loop.
@@ -682,33 +742,5 @@ impl Beside {
             let _ = self.0.kill();
         }
         let _ = self.0.wait();
-    }
-}
-
-/// What a WebSocket error means for a client's thread.
-#[derive(Debug, PartialEq, Eq)]
-enum WsOutcome {
-    /// The non-blocking socket is not ready (read timeout, full send buffer): go on.
-    Retry,
-    /// The client went away.
-    Closed,
-}
-
-/// Classify an error of `read`, `write` or `flush` once for all three; anything else ends the
-/// client's thread with the error.
-fn ws_outcome(e: tungstenite::Error) -> Result<WsOutcome> {
-    match e {
-        tungstenite::Error::Io(e)
-            if matches!(
-                e.kind(),
-                std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-            ) =>
-        {
-            Ok(WsOutcome::Retry)
-        }
-        tungstenite::Error::ConnectionClosed | tungstenite::Error::AlreadyClosed => {
-            Ok(WsOutcome::Closed)
-        }
-        e => bail!("{e}"),
     }
 }

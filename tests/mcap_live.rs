@@ -2,8 +2,9 @@
 //! processes over iceoryx2: the MCAP log read back by an independent reader (the `mcap`
 //! package from PyPI) holds every period, its schemas, and the CSV's values; `fuzzyloop live`
 //! serves the Foxglove WebSocket protocol to a client speaking it (the `websockets` package)
-//! during a run. `.ci/run` installs both packages; without them these tests fail, naming the
-//! pip command.
+//! during a run, and so does Foxglove's own client library (`@foxglove/ws-protocol` from npm,
+//! tests/js). `.ci/run` installs the packages; without them these tests fail, naming the
+//! command that installs them.
 
 mod common;
 
@@ -278,8 +279,19 @@ fn live_view_serves_the_foxglove_protocol_with_increasing_periods_during_a_run()
     assert!(states.len() >= 300, "{} states", states.len());
     assert!(commands.len() >= 300, "{} commands", commands.len());
     assert!(!got["status"].as_array().unwrap().is_empty(), "no status");
-    // messageData (opcode 1) of the client's subscription, periods strictly increasing.
-    for (list, sub) in [(states, 101), (commands, 102)] {
+    // messageData (opcode 1) of the client's subscription (the client's id: 100 + channel
+    // id), periods strictly increasing.
+    let sub_of = |what: &str| {
+        adv["channels"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|c| c["topic"] == format!("/fuzzyloop/{inst}/{what}"))
+            .and_then(|c| c["id"].as_u64())
+            .map(|id| 100 + id)
+            .unwrap()
+    };
+    for (list, sub) in [(states, sub_of("state")), (commands, sub_of("command"))] {
         let ks: Vec<u64> = list
             .iter()
             .map(|m| {
@@ -320,6 +332,125 @@ fn live_view_serves_the_foxglove_protocol_with_increasing_periods_during_a_run()
         "{}",
         stderr(&o)
     );
+}
+
+/// Foxglove's own client library (`@foxglove/ws-protocol` from npm, its `FoxgloveClient`,
+/// installed into tests/js by `.ci/run`) connects to `fuzzyloop live` during a run: it takes
+/// the serverInfo, the three channels with their JSON Schemas, the loop's parameters
+/// (read-only), and messageData at the loop's rate with k increasing, the values the logger
+/// logged.
+#[test]
+fn foxglove_s_own_client_reads_the_live_view_during_a_run() {
+    let js = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/js");
+    if !have("node") {
+        return skip("node (Node.js 20, for @foxglove/ws-protocol)");
+    }
+    if !js.join("node_modules/@foxglove/ws-protocol").is_dir() {
+        return skip("the npm package @foxglove/ws-protocol: run `npm install --prefix tests/js`");
+    }
+    let dir = Scratch::new("livejs");
+    let inst = instance("livejs");
+    let port = free_port();
+    let out = dir.path().join("out");
+    let live = Guarded::spawn(
+        Command::new(bin("fuzzyloop"))
+            .args(["live", "--instance", &inst, "--duration", "30s"])
+            .args(["--port", &port.to_string()]),
+    );
+    let run = Guarded::spawn(&mut loop_run(&bin("fuzzyloop"), &inst, "5s", &out));
+    let got = dir.path().join("client.json");
+    run_ok(
+        Command::new("node")
+            .arg(js.join("foxglove_client.js"))
+            .arg(&got)
+            .args([format!("ws://127.0.0.1:{port}"), "1000".into(), "20".into()]),
+        T,
+    );
+    let v: Value = serde_json::from_slice(&std::fs::read(&got).unwrap()).unwrap();
+    assert_eq!(v["subprotocol"], "foxglove.websocket.v1", "{v}");
+    assert!(
+        v["serverInfo"]["name"]
+            .as_str()
+            .is_some_and(|n| n.contains(&inst)),
+        "{}",
+        v["serverInfo"]
+    );
+    let channels = v["channels"].as_array().unwrap();
+    for what in ["state", "command", "status"] {
+        let c = channels
+            .iter()
+            .find(|c| c["topic"] == format!("/fuzzyloop/{inst}/{what}"))
+            .unwrap_or_else(|| panic!("no {what} channel: {channels:?}"));
+        assert_eq!(c["encoding"], "json");
+        assert_eq!(c["schemaEncoding"], "jsonschema");
+        let s: Value = serde_json::from_str(c["schema"].as_str().unwrap()).unwrap();
+        assert_eq!(s["type"], "object");
+        assert_eq!(s["title"], c["schemaName"]);
+        assert!(!s["properties"].as_object().unwrap().is_empty());
+    }
+    // The loop's parameters (its effective config), read-only: a set is refused with an
+    // error status and the value stays.
+    let param = |list: &Value, name: &str| {
+        list.as_array()
+            .unwrap_or_else(|| panic!("no parameters: {v}"))
+            .iter()
+            .find(|p| p["name"] == name)
+            .map(|p| p["value"].clone())
+    };
+    assert_eq!(param(&v["parameters"], "timing.period"), Some(0.001.into()));
+    assert_eq!(
+        param(&v["parameters"], "controller.law"),
+        Some("robust".into())
+    );
+    assert_eq!(param(&v["afterSet"], "timing.period"), Some(0.001.into()));
+    assert!(
+        v["statuses"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|s| s["message"]
+                .as_str()
+                .is_some_and(|m| m.contains("read-only"))),
+        "{}",
+        v["statuses"]
+    );
+    let got = &v["got"];
+    let states = got["state"].as_array().unwrap();
+    let commands = got["command"].as_array().unwrap();
+    // At the loop's rate: 1000 periods within the client's 20 s, one message per period
+    // (consecutive k below).
+    assert!(states.len() >= 1000, "{} states", states.len());
+    assert!(commands.len() >= 1000, "{} commands", commands.len());
+    assert!(!got["status"].as_array().unwrap().is_empty(), "no status");
+    for list in [states, commands] {
+        let ks: Vec<u64> = list
+            .iter()
+            .map(|m| m["payload"]["k"].as_u64().unwrap())
+            .collect();
+        assert!(ks.windows(2).all(|w| w[0] < w[1]), "not increasing: {ks:?}");
+        // One message per period: gaps only where the view itself fell behind (loaded CI).
+        let gaps = ks.windows(2).filter(|w| w[1] != w[0] + 1).count();
+        assert!(gaps * 10 <= ks.len(), "{gaps} gaps in {} periods", ks.len());
+    }
+    let o = run.wait(T);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rows = fuzzyloop_engine::read_run_log::<1>(&run_dir_in(&out)).unwrap();
+    let row = |m: &Value| {
+        let k = m["payload"]["k"].as_u64().unwrap();
+        rows.iter()
+            .find(|r| r.k == k)
+            .unwrap_or_else(|| panic!("k = {k} not logged"))
+    };
+    let time = |m: &Value| m["time"].as_str().unwrap().parse::<u64>().unwrap();
+    for m in states {
+        assert_state_is_row(&m["payload"], time(m), row(m));
+    }
+    for m in commands {
+        assert_command_is_row(&m["payload"], time(m), row(m));
+    }
+    live.signal(libc::SIGTERM);
+    let o = live.wait(T);
+    assert!(o.status.success(), "{}", stderr(&o));
 }
 
 /// `run --live PORT` serves the same view for the length of the run and stops it with the run.
