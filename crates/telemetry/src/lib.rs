@@ -93,9 +93,7 @@ impl<const N: usize> Serialize for Columns<'_, N> {
         let mut map = s.serialize_map(None)?;
         for c in LogRow::<N>::COLUMNS.iter().filter(|c| m.has(c)) {
             match c.access {
-                Access::Joints { get, .. } => {
-                    get(row).map(|v| map.serialize_entry(c.name, &v[..]))
-                }
+                Access::Joints { get, .. } => get(row).map(|v| map.serialize_entry(c.name, &v[..])),
                 Access::Float { get, .. } => get(row).map(|v| map.serialize_entry(c.name, &v)),
                 Access::Count { get, .. } => get(row).map(|v| map.serialize_entry(c.name, &v)),
                 Access::Flags { get, .. } => get(row).map(|v| map.serialize_entry(c.name, &v)),
@@ -142,10 +140,10 @@ pub fn write_command<const N: usize>(out: &mut Vec<u8>, row: &LogRow<N>) -> bool
     };
     let derived = CommandDerived {
         error: &e[..],
-        response_ns: row.timing.as_ref().and_then(|t| {
-            t.t_cmd_pub_ns
-                .map(|p| p.saturating_sub(t.t_state_pub_ns))
-        }),
+        response_ns: row
+            .timing
+            .as_ref()
+            .and_then(|t| t.t_cmd_pub_ns.map(|p| p.saturating_sub(t.t_state_pub_ns))),
     };
     let _ = serde_json::to_writer(
         out,
@@ -238,7 +236,9 @@ pub fn write_status(out: &mut Vec<u8>, s: &LoopStatus) {
 /// The generator of every schema here: draft 2020-12, describing what is serialized (an
 /// optional field left out is not required).
 fn generator() -> SchemaGenerator {
-    SchemaSettings::draft2020_12().for_serialize().into_generator()
+    SchemaSettings::draft2020_12()
+        .for_serialize()
+        .into_generator()
 }
 
 /// The schema of a message whose derived fields are `D`: `D`'s derived schema (its name,
