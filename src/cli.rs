@@ -349,6 +349,32 @@ enum Command {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<OsString>,
     },
+    /// Plant and controller on two hosts over Zenoh: runs `fuzzyloop-bridge` (a separate
+    /// executable, beside this one or on PATH: `cargo build --release -p fuzzyloop-bridge`);
+    /// `fuzzyloop bridge --help`, docs/multihost.md.
+    #[command(disable_help_flag = true)]
+    Bridge {
+        /// The bridge's own options (--side, --instance, --listen, --connect, ...).
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<OsString>,
+    },
+}
+
+/// `fuzzyloop bridge`: exec the bridge, which lives in its own executable so that this one
+/// never compiles Zenoh.
+fn exec_bridge(args: Vec<OsString>) -> Result<()> {
+    use std::os::unix::process::CommandExt;
+    const BRIDGE: &str = "fuzzyloop-bridge";
+    let beside = std::env::current_exe()
+        .ok()
+        .and_then(|e| e.parent().map(|d| d.join(BRIDGE)))
+        .filter(|p| p.is_file());
+    let program = beside.unwrap_or_else(|| PathBuf::from(BRIDGE));
+    let e = std::process::Command::new(&program).args(args).exec();
+    anyhow::bail!(
+        "cannot run {}: {e} (build it: cargo build --release -p fuzzyloop-bridge; install it beside fuzzyloop)",
+        program.display()
+    )
 }
 
 /// `--wait` of `bench jitter` (rt.wait).
@@ -992,6 +1018,7 @@ fn real_main(command: Command) -> Result<()> {
             }
             Ok(())
         }
+        Command::Bridge { args } => exec_bridge(args),
         Command::Plant { .. } | Command::Controller { .. } | Command::Logger { .. } => {
             unreachable!("roles are dispatched in main")
         }

@@ -23,6 +23,10 @@ pub const UNITS: &[(&str, &str)] = &[
         include_str!("../services/systemd/fuzzyloop-logger@.service"),
     ),
     (
+        "fuzzyloop-bridge@.service",
+        include_str!("../services/systemd/fuzzyloop-bridge@.service"),
+    ),
+    (
         "fuzzyloop-prepare.service",
         include_str!("../services/systemd/fuzzyloop-prepare.service"),
     ),
@@ -39,6 +43,9 @@ pub const UNITS: &[(&str, &str)] = &[
 /// The one executable; the units start it under the role names (`ExecStart=@…/fuzzyloop
 /// fuzzyloop-plant …`).
 const BINARY: &str = "fuzzyloop";
+
+/// The bridge's executable (crates/bridge), installed beside [`BINARY`] when built.
+const BRIDGE: &str = "fuzzyloop-bridge";
 
 /// Symlinks to it in PREFIX/bin, for people who type the role names (`fuzzyloop-plant
 /// --help`). They also replace separate role binaries of an earlier install, which would
@@ -122,7 +129,7 @@ pub fn install(o: &InstallOptions) -> Result<()> {
     let from = if Path::new("/proc/self/exe").exists() {
         PathBuf::from("/proc/self/exe")
     } else {
-        here
+        here.clone()
     };
     copy_atomic(&from, &installed, 0o755)?;
     println!(
@@ -130,6 +137,17 @@ pub fn install(o: &InstallOptions) -> Result<()> {
         installed.display(),
         fuzzyloop_ipc::BUILD_ID
     );
+    // The bridge (docs/multihost.md) is its own executable: installed when it was built
+    // beside this one (`cargo build --release -p fuzzyloop-bridge`).
+    if let Some(b) = here
+        .parent()
+        .map(|d| d.join(BRIDGE))
+        .filter(|b| b.is_file())
+    {
+        let to = bin_dir.join(BRIDGE);
+        copy_atomic(&b, &to, 0o755)?;
+        println!("installed {}", to.display());
+    }
     for link in ROLE_LINKS {
         let path = bin_dir.join(link);
         symlink_atomic(BINARY, &path)?;

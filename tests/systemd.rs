@@ -55,6 +55,7 @@ fn units_pass_systemd_analyze_verify() {
         "fuzzyloop-plant@",
         "fuzzyloop-controller@",
         "fuzzyloop-logger@",
+        "fuzzyloop-bridge@",
     ] {
         args.push(units.join(format!("{t}fuzzyloop.service")));
     }

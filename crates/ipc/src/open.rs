@@ -3,7 +3,7 @@
 //! differs, of a service someone else created.
 
 use crate::error::PortsError;
-use crate::ports::{ControllerPorts, LoggerPorts, PlantPorts};
+use crate::ports::{ControllerPorts, LoggerPorts, PlantPorts, Tap};
 use crate::{build_id, qos, service, Instance, Svc};
 use fuzzyloop_samples::{CommandSample, LoopStatus, StateSample, SAMPLE_VERSION};
 use iceoryx2::port::listener::Listener;
@@ -365,6 +365,36 @@ impl Instance {
             state_subscriber: subscriber(&state, buf, "state")?,
             command_subscriber: subscriber(&command, buf, "command")?,
             state_service: state,
+        })
+    }
+
+    /// A [`Tap`] of the `state` stream (subscriber + `state-event` listener), for a bridge.
+    pub fn state_tap<const N: usize>(
+        &self,
+        node: &Node<Svc>,
+        logger_buffer: usize,
+    ) -> Result<Tap<StateSample<N>>, PortsError> {
+        let buf = qos::stream_buffer(logger_buffer);
+        let state = self.pubsub::<StateSample<N>, N>(node, service::STATE, buf)?;
+        Ok(Tap {
+            subscriber: subscriber(&state, qos::PEER_BUFFER, "state")?,
+            listener: self.listener(node, service::STATE_EVENT)?,
+            what: "state",
+        })
+    }
+
+    /// A [`Tap`] of the `command` stream (subscriber + `command-event` listener), for a bridge.
+    pub fn command_tap<const N: usize>(
+        &self,
+        node: &Node<Svc>,
+        logger_buffer: usize,
+    ) -> Result<Tap<CommandSample<N>>, PortsError> {
+        let buf = qos::stream_buffer(logger_buffer);
+        let command = self.pubsub::<CommandSample<N>, N>(node, service::COMMAND, buf)?;
+        Ok(Tap {
+            subscriber: subscriber(&command, qos::PEER_BUFFER, "command")?,
+            listener: self.listener(node, service::COMMAND_EVENT)?,
+            what: "command",
         })
     }
 

@@ -197,3 +197,29 @@ impl<const N: usize> LoggerPorts<N> {
         self.state_service.dynamic_config().number_of_publishers()
     }
 }
+
+/// One direction of a bridge (crates/bridge): a subscriber to `state` or `command` and the
+/// listener of its event, without the publishers of a role, so that a process can receive
+/// one stream on one thread while another thread holds the role's ports. iceoryx2's `ipc`
+/// ports are not `Send`: each thread makes its own.
+pub struct Tap<T: Debug + ZeroCopySend + Copy + 'static> {
+    pub(crate) subscriber: Subscriber<Svc, T, ()>,
+    pub(crate) listener: Listener<Svc>,
+    pub(crate) what: &'static str,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Tap<T> {
+    /// Block until the stream's event or `timeout`; true if woken by an event.
+    pub fn wait(&self, timeout: core::time::Duration) -> bool {
+        let mut woke = false;
+        let _ = self
+            .listener
+            .timed_wait(|_| woke = true, event_wait_timeout(timeout));
+        woke
+    }
+
+    /// Next queued sample and its sender, if any.
+    pub fn try_receive(&self) -> Result<Option<(T, SenderId)>, ReceiveError> {
+        receive(&self.subscriber, self.what)
+    }
+}

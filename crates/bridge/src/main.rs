@@ -1,0 +1,916 @@
+//! `fuzzyloop-bridge`: plant and controller on two hosts (docs/multihost.md). One bridge per
+//! host forwards the loop's `state`, `command` and `status` between the local iceoryx2
+//! services and Zenoh key expressions `fuzzyloop/<instance>/{state,command,status}`:
+//!
+//! - `--side plant` runs beside the plant (`fuzzyloop run --controller external`): it is the
+//!   plant's external controller (it holds the controller role and the `command` publisher),
+//!   forwards states and status to the link and the link's commands to the plant;
+//! - `--side controller` runs beside the controller (`fuzzyloop run --plant external`): it is
+//!   the controller's external plant (the plant role and the `state` publisher).
+//!
+//! The bridge is never inside a real-time process, and it leaves timing to the plant: a
+//! command that crosses the link late is the plant's deadline miss, judged by its unchanged
+//! logic. Every payload from the link is checked (sender, size, header, seq, finiteness)
+//! before it is published into iceoryx2, and each refusal is counted.
+
+mod wire;
+
+use anyhow::{anyhow, bail, Context, Result};
+use clap::{Parser, ValueEnum};
+use fuzzyloop_config::{with_dof, DofVisitor, ValidConfig};
+use fuzzyloop_ipc::{service, Instance, Role};
+use fuzzyloop_rt::now_ns;
+use fuzzyloop_samples::{CommandSample, LoopStatus, StateSample, STATE_FLAG_END_OF_RUN};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{mpsc, Arc};
+use std::time::{Duration, Instant};
+use wire::{Binding, Refusal, Refused};
+use zenoh::qos::{CongestionControl, Priority};
+use zenoh::sample::Locality;
+use zenoh::Wait;
+
+/// Which host this bridge serves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Side {
+    /// Beside the plant: the plant's external controller.
+    Plant,
+    /// Beside the controller: the controller's external plant.
+    Controller,
+    /// Zenoh's own round trip on the same crate and link, for the benchmark: sends --count
+    /// payloads of the state's size at the loop's period and waits for each echo.
+    Ping,
+    /// The echo of `ping`: answers each payload with one of the command's size.
+    Pong,
+}
+
+/// How the two hosts' CLOCK_MONOTONIC relate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Clock {
+    /// One clock (two network namespaces of one machine): timestamps cross unchanged and
+    /// one-way delays are measured.
+    Shared,
+    /// Two clocks: the controller side shifts the states' times onto its clock by the offset
+    /// of the first state (less one period, so that no tick lands in its future) and shifts
+    /// the commands' times back; only round trips are measured.
+    Offset,
+}
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "fuzzyloop-bridge",
+    version,
+    about = "Forward a fuzzyloop instance's state, command and status between iceoryx2 and Zenoh (docs/multihost.md)"
+)]
+struct Cli {
+    /// Which host this is: beside the plant or beside the controller.
+    #[arg(long, value_enum)]
+    side: Side,
+    /// Instance name (overrides ipc.instance of --config).
+    #[arg(long)]
+    instance: Option<String>,
+    /// The run's configuration (n, period, watchdog, buffers); the built-in defaults when absent.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Zenoh endpoint to listen on, e.g. tcp/10.0.0.1:7447 (repeatable).
+    #[arg(long)]
+    listen: Vec<String>,
+    /// Zenoh endpoint to connect to, e.g. tcp/10.0.0.1:7447 (repeatable; retried until it answers).
+    #[arg(long)]
+    connect: Vec<String>,
+    /// A Zenoh JSON5 config file read first (TLS/mTLS, access control, ...); --listen,
+    /// --connect and the bridge's own settings are applied over it.
+    #[arg(long)]
+    zenoh_config: Option<PathBuf>,
+    /// Accept samples only from these Zenoh session ids (hex, repeatable; the peer bridge
+    /// prints its id at start). Without it the first sender is bound.
+    #[arg(long = "allow-peer")]
+    allow_peer: Vec<String>,
+    /// The two hosts' clocks.
+    #[arg(long, value_enum, default_value = "offset")]
+    clock: Clock,
+    /// Seconds to wait for the peer bridge and the local loop.
+    #[arg(long, default_value_t = 30.0)]
+    peer_timeout: f64,
+    /// Zenoh link lease [ms]: a dead link is noticed within it.
+    #[arg(long, default_value_t = 1000)]
+    lease_ms: u64,
+    /// Write the bridge's counters and delays as JSON here at exit.
+    #[arg(long)]
+    stats: Option<PathBuf>,
+    /// `ping`: round trips to measure.
+    #[arg(long, default_value_t = 2000)]
+    count: u64,
+}
+
+fn z<T>(r: zenoh::Result<T>, what: &str) -> Result<T> {
+    r.map_err(|e| anyhow!("{what}: {e}"))
+}
+
+fn zenoh_config(cli: &Cli) -> Result<zenoh::Config> {
+    let mut c = match &cli.zenoh_config {
+        Some(p) => z(
+            zenoh::Config::from_file(p),
+            &format!("cannot read the Zenoh config {}", p.display()),
+        )?,
+        None => zenoh::Config::default(),
+    };
+    let json = |v: &[String]| serde_json::to_string(v).unwrap_or_else(|_| "[]".into());
+    let mut set = |k: &str, v: String| z(c.insert_json5(k, &v), &format!("Zenoh config {k}"));
+    set("mode", "\"peer\"".into())?;
+    if !cli.listen.is_empty() {
+        set("listen/endpoints", json(&cli.listen))?;
+    }
+    if !cli.connect.is_empty() {
+        set("connect/endpoints", json(&cli.connect))?;
+    }
+    // Only the endpoints given: no multicast discovery, no gossip of other peers.
+    set("scouting/multicast/enabled", "false".into())?;
+    set("scouting/gossip/enabled", "false".into())?;
+    set("transport/link/tx/lease", cli.lease_ms.to_string())?;
+    set("transport/link/tx/keep_alive", "4".into())?;
+    // Reconnect soon after the link is back.
+    set(
+        "connect/retry",
+        "{period_init_ms: 100, period_max_ms: 500, period_increase_factor: 2}".into(),
+    )?;
+    Ok(c)
+}
+
+/// Percentiles of a sample of delays [ns].
+fn percentiles(mut v: Vec<u64>) -> serde_json::Value {
+    if v.is_empty() {
+        return serde_json::Value::Null;
+    }
+    v.sort_unstable();
+    let q = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize] as f64 / 1e3;
+    serde_json::json!({"count": v.len(), "p50_us": q(0.5), "p99_us": q(0.99), "max_us": q(1.0)})
+}
+
+/// Delays kept for the stats; bounded so a bridge that runs for days does not grow.
+#[derive(Default)]
+struct Delays(Vec<u64>);
+
+impl Delays {
+    const CAP: usize = 1 << 20;
+    fn push(&mut self, ns: u64) {
+        if self.0.len() < Self::CAP {
+            self.0.push(ns);
+        }
+    }
+}
+
+/// What the threads share.
+struct Shared {
+    /// seq of the newest state forwarded (u64::MAX: none yet).
+    newest_state: AtomicU64,
+    /// When it was forwarded (plant side: put to the link).
+    newest_state_at: AtomicU64,
+    /// seq of the END_OF_RUN state (u64::MAX: not seen).
+    end_seq: AtomicU64,
+    /// Everything is done: the threads return.
+    stop: AtomicBool,
+    /// Controller side, --clock offset: plant clock + offset = this host's clock (i64 as u64).
+    offset: AtomicU64,
+    offset_known: AtomicBool,
+    /// Controller side: the local controller's command publisher exists.
+    local_ready: AtomicBool,
+}
+
+const NONE: u64 = u64::MAX;
+
+impl Shared {
+    fn new() -> Self {
+        Self {
+            newest_state: AtomicU64::new(NONE),
+            newest_state_at: AtomicU64::new(0),
+            end_seq: AtomicU64::new(NONE),
+            stop: AtomicBool::new(false),
+            offset: AtomicU64::new(0),
+            offset_known: AtomicBool::new(false),
+            local_ready: AtomicBool::new(false),
+        }
+    }
+    fn newest(&self) -> Option<u64> {
+        Some(self.newest_state.load(Ordering::Acquire)).filter(|&s| s != NONE)
+    }
+    fn end(&self) -> Option<u64> {
+        Some(self.end_seq.load(Ordering::Acquire)).filter(|&s| s != NONE)
+    }
+}
+
+struct Ctx {
+    cli: Cli,
+    cfg: ValidConfig,
+    instance: String,
+    session: zenoh::Session,
+    zid: [u8; 16],
+    allow: Vec<[u8; 16]>,
+    shared: Arc<Shared>,
+}
+
+impl Ctx {
+    fn key(&self, what: &str) -> String {
+        format!("fuzzyloop/{}/{what}", self.instance)
+    }
+    fn rebind_after_ns(&self) -> u64 {
+        (self.cfg.timing.period * self.cfg.rt.watchdog_periods.max(1) as f64 * 1e9) as u64
+    }
+    fn period_ns(&self) -> u64 {
+        (self.cfg.timing.period * 1e9) as u64
+    }
+    fn timeout(&self) -> Duration {
+        Duration::from_secs_f64(self.cli.peer_timeout.max(0.0))
+    }
+}
+
+/// Counters of one direction.
+#[derive(Default)]
+struct Flow {
+    forwarded: u64,
+    refused: Refused,
+    /// Local samples refused for their header (a local peer of another n or version).
+    refused_local: u64,
+    put_errors: u64,
+    binds: u64,
+    /// One-way delays (one clock only): sent by the far side → here.
+    one_way: Delays,
+    /// Round trips at the plant's bridge: state put to the link → its command back.
+    round_trip: Delays,
+}
+
+impl Flow {
+    fn to_json(&mut self) -> serde_json::Value {
+        serde_json::json!({
+            "forwarded": self.forwarded,
+            "refused": self.refused.to_json(),
+            "refused_local": self.refused_local,
+            "put_errors": self.put_errors,
+            "binds": self.binds,
+            "one_way": percentiles(std::mem::take(&mut self.one_way.0)),
+            "round_trip": percentiles(std::mem::take(&mut self.round_trip.0)),
+        })
+    }
+}
+
+fn main() -> std::process::ExitCode {
+    match real_main() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("fuzzyloop-bridge: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn real_main() -> Result<()> {
+    let cli = Cli::parse();
+    let cfg = match &cli.config {
+        Some(p) => ValidConfig::load(p).map(|(c, _)| c)?,
+        None => ValidConfig::default(),
+    };
+    let instance = cli
+        .instance
+        .clone()
+        .unwrap_or_else(|| cfg.ipc.instance.clone());
+    let allow = cli
+        .allow_peer
+        .iter()
+        .map(|s| {
+            s.parse::<zenoh::session::ZenohId>()
+                .map(|id| id.to_le_bytes())
+                .map_err(|e| anyhow!("--allow-peer {s}: not a Zenoh session id: {e}"))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    if cli.listen.is_empty() && cli.connect.is_empty() && cli.zenoh_config.is_none() {
+        bail!("give --listen or --connect (or --zenoh-config): the bridge uses only the endpoints it is told");
+    }
+    let session = z(
+        zenoh::open(zenoh_config(&cli)?).wait(),
+        "cannot open the Zenoh session",
+    )?;
+    let zid = session.zid();
+    eprintln!(
+        "fuzzyloop-bridge: {} side of instance {instance:?}, Zenoh session {zid}",
+        format!("{:?}", cli.side).to_lowercase()
+    );
+    let ctx = Ctx {
+        zid: zid.to_le_bytes(),
+        cli,
+        cfg,
+        instance,
+        session,
+        allow,
+        shared: Arc::new(Shared::new()),
+    };
+    let n = ctx.cfg.dof();
+    let stats = with_dof(n, Run(&ctx)).ok_or_else(|| anyhow!("no model has n = {n}"))??;
+    if let Some(p) = &ctx.cli.stats {
+        std::fs::write(p, serde_json::to_string_pretty(&stats)?)
+            .with_context(|| format!("cannot write {}", p.display()))?;
+    }
+    eprintln!("fuzzyloop-bridge: done: {stats}");
+    let _ = ctx.session.close().wait();
+    Ok(())
+}
+
+struct Run<'a>(&'a Ctx);
+
+impl DofVisitor for Run<'_> {
+    type Output = Result<serde_json::Value>;
+    fn visit<const N: usize>(self) -> Result<serde_json::Value> {
+        match self.0.cli.side {
+            Side::Plant => plant_side::<N>(self.0),
+            Side::Controller => controller_side::<N>(self.0),
+            Side::Ping => ping::<N>(self.0),
+            Side::Pong => pong::<N>(self.0),
+        }
+    }
+}
+
+/// Wait until the loop's services of this instance exist (the local processes make them: a
+/// bridge, like any peer, never creates them).
+fn wait_services(ctx: &Ctx, inst: &Instance) -> Result<()> {
+    let want = [
+        service::STATE,
+        service::COMMAND,
+        service::STATE_EVENT,
+        service::COMMAND_EVENT,
+    ]
+    .map(|w| ctx.key(w));
+    let started = Instant::now();
+    while !want.iter().all(|w| inst.services().contains(w)) {
+        if started.elapsed() > ctx.timeout() {
+            bail!(
+                "the local loop of instance {:?} did not appear within {:.0} s",
+                ctx.instance,
+                ctx.timeout().as_secs_f64()
+            );
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    Ok(())
+}
+
+/// Wait until the remote bridge's liveliness token is there; afterwards `alive` follows it.
+fn watch_peer(ctx: &Ctx, token: &str, alive: Arc<AtomicBool>) -> Result<impl Sized> {
+    let a = alive.clone();
+    let instance = ctx.instance.clone();
+    let sub = z(
+        ctx.session
+            .liveliness()
+            .declare_subscriber(token)
+            .history(true)
+            .callback(move |s| {
+                let up = s.kind() == zenoh::sample::SampleKind::Put;
+                let was = a.swap(up, Ordering::AcqRel);
+                if was != up {
+                    eprintln!(
+                        "fuzzyloop-bridge: peer bridge of {instance:?} {}",
+                        if up { "joined" } else { "gone (link down?)" }
+                    );
+                }
+            })
+            .wait(),
+        "cannot watch the peer bridge",
+    )?;
+    let started = Instant::now();
+    while !alive.load(Ordering::Acquire) {
+        if started.elapsed() > ctx.timeout() {
+            bail!(
+                "no peer bridge for instance {:?} within {:.0} s: start `fuzzyloop-bridge --side {}` on the other host and check the endpoints",
+                ctx.instance,
+                ctx.timeout().as_secs_f64(),
+                if ctx.cli.side == Side::Plant {
+                    "controller"
+                } else {
+                    "plant"
+                }
+            );
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    Ok(sub)
+}
+
+fn publisher<'a>(
+    ctx: &'a Ctx,
+    key: String,
+    realtime: bool,
+) -> Result<zenoh::pubsub::Publisher<'a>> {
+    z(
+        ctx.session
+            .declare_publisher(key)
+            .congestion_control(CongestionControl::Drop)
+            .priority(if realtime {
+                Priority::RealTime
+            } else {
+                Priority::Data
+            })
+            // Not batched: each sample leaves at once.
+            .express(realtime)
+            .allowed_destination(Locality::Remote)
+            .wait(),
+        "cannot declare a Zenoh publisher",
+    )
+}
+
+fn thread_result<T>(h: std::thread::ScopedJoinHandle<'_, Result<T>>, what: &str) -> Result<T> {
+    h.join()
+        .map_err(|_| anyhow!("the {what} thread panicked"))?
+}
+
+/// The sender of a Zenoh sample and its bytes, or why not.
+fn received(
+    sample: &zenoh::sample::Sample,
+    key: &str,
+    binding: &Binding,
+    now: u64,
+) -> Result<([u8; 16], Vec<u8>), Refusal> {
+    if sample.key_expr().as_str() != key || sample.kind() != zenoh::sample::SampleKind::Put {
+        return Err(Refusal::Key);
+    }
+    let a = sample.attachment().map(|a| a.to_bytes());
+    let from = wire::sender(a.as_deref()).ok_or(Refusal::Attachment)?;
+    binding.admit(from, now)?;
+    Ok((from, sample.payload().to_bytes().into_owned()))
+}
+
+// ---- beside the plant ----------------------------------------------------------------------
+
+fn plant_side<const N: usize>(ctx: &Ctx) -> Result<serde_json::Value> {
+    let inst = Instance::new(&ctx.instance)?.any_build();
+    // Our own token first, so that the peer sees us while we wait for it.
+    let _token = z(
+        ctx.session
+            .liveliness()
+            .declare_token(ctx.key("bridge/plant"))
+            .wait(),
+        "cannot declare the bridge's liveliness token",
+    )?;
+    // Take the controller role only once the remote controller is there: the plant starts its
+    // clock when a command publisher appears, and every period before the first command would
+    // be a miss.
+    // Subscribed before the peer can see us ready: its bridge waits until its command
+    // publisher matches this subscriber, so that no command of the run is sent to nobody.
+    let commands = z(
+        ctx.session
+            .declare_subscriber(ctx.key(service::COMMAND))
+            .allowed_origin(Locality::Remote)
+            .wait(),
+        "cannot subscribe to the link's commands",
+    )?;
+    let peer = Arc::new(AtomicBool::new(false));
+    let _watch = watch_peer(ctx, &ctx.key("bridge/controller"), peer.clone())?;
+    wait_services(ctx, &inst)?;
+    let (ready_tx, ready_rx) = mpsc::channel::<()>();
+    std::thread::scope(|s| {
+        let up = std::thread::Builder::new()
+            .name("state-up".into())
+            .spawn_scoped(s, || plant_up::<N>(ctx, &inst, ready_tx))?;
+        // The state tap exists before the plant can start (it starts on our publisher).
+        let down = match ready_rx.recv() {
+            Ok(()) => Some(
+                std::thread::Builder::new()
+                    .name("command-down".into())
+                    .spawn_scoped(s, || plant_down::<N>(ctx, &inst, commands))?,
+            ),
+            Err(_) => None,
+        };
+        let mut up = thread_result(up, "state")?;
+        let mut down = match down {
+            Some(d) => thread_result(d, "command")?,
+            None => bail!("the state thread ended before it was ready"),
+        };
+        Ok(serde_json::json!({
+            "side": "plant",
+            "instance": ctx.instance,
+            "clock": format!("{:?}", ctx.cli.clock).to_lowercase(),
+            "states": up.0.to_json(),
+            "status": up.1.to_json(),
+            "commands": down.to_json(),
+        }))
+    })
+}
+
+/// Local states and status → the link.
+fn plant_up<const N: usize>(
+    ctx: &Ctx,
+    inst: &Instance,
+    ready: mpsc::Sender<()>,
+) -> Result<(Flow, Flow)> {
+    let node = inst.node(Role::Monitor)?;
+    let tap = inst.state_tap::<N>(&node, ctx.cfg.ipc.logger_buffer)?;
+    let status = inst.status_subscriber(&node)?;
+    let pub_state = publisher(ctx, ctx.key(service::STATE), true)?;
+    let pub_status = publisher(ctx, ctx.key(service::STATUS), false)?;
+    let att = wire::attachment(ctx.zid);
+    let _ = ready.send(());
+    let (mut states, mut st) = (Flow::default(), Flow::default());
+    let sh = &ctx.shared;
+    let mut last_state = Instant::now();
+    while !sh.stop.load(Ordering::Acquire) {
+        tap.wait(Duration::from_millis(20));
+        while let Some((s, _)) = tap.try_receive()? {
+            if s.header.check::<N>().is_err() {
+                states.refused_local += 1;
+                continue;
+            }
+            last_state = Instant::now();
+            let now = now_ns();
+            sh.newest_state_at.store(now, Ordering::Release);
+            sh.newest_state.store(s.header.seq, Ordering::Release);
+            if s.flags & STATE_FLAG_END_OF_RUN != 0 {
+                sh.end_seq.store(s.header.seq, Ordering::Release);
+            }
+            match pub_state
+                .put(wire::bytes_of(&s))
+                .attachment(&att[..])
+                .wait()
+            {
+                Ok(()) => states.forwarded += 1,
+                Err(_) => states.put_errors += 1,
+            }
+        }
+        while let Ok(Some(s)) = status.receive() {
+            let s: LoopStatus = *s;
+            match pub_status
+                .put(wire::bytes_of(&s))
+                .attachment(&att[..])
+                .wait()
+            {
+                Ok(()) => st.forwarded += 1,
+                Err(_) => st.put_errors += 1,
+            }
+        }
+        if sh.end().is_some() && last_state.elapsed() > Duration::from_secs(1) {
+            // The last state's answer never came (the link is down): the run is over anyway.
+            sh.stop.store(true, Ordering::Release);
+        }
+        if sh.end().is_none() && last_state.elapsed() > ctx.timeout() {
+            sh.stop.store(true, Ordering::Release);
+            bail!(
+                "the plant of instance {:?} went silent for {:.0} s without its end-of-run state",
+                ctx.instance,
+                ctx.timeout().as_secs_f64()
+            );
+        }
+    }
+    Ok((states, st))
+}
+
+/// The link's commands → the plant.
+fn plant_down<const N: usize>(
+    ctx: &Ctx,
+    inst: &Instance,
+    sub: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+) -> Result<Flow> {
+    let sh = &ctx.shared;
+    let node = match inst.node(Role::Controller) {
+        Ok(n) => n,
+        Err(e) => {
+            sh.stop.store(true, Ordering::Release);
+            return Err(e.into());
+        }
+    };
+    let ports = inst.controller_ports::<N>(&node, ctx.cfg.ipc.logger_buffer);
+    let ports = match ports {
+        Ok(p) => p,
+        Err(e) => {
+            sh.stop.store(true, Ordering::Release);
+            return Err(e.into());
+        }
+    };
+    let key = ctx.key(service::COMMAND);
+    let mut flow = Flow::default();
+    let mut binding = Binding::new(ctx.allow.clone(), ctx.rebind_after_ns());
+    let mut last: Option<u64> = None;
+    while !sh.stop.load(Ordering::Acquire) {
+        // The controller ports' own state subscriber is unused: empty it (it overflows
+        // safely anyway, but a full buffer is work for nothing).
+        while let Ok(Some(_)) = ports.try_receive_state() {}
+        let Ok(got) = sub.recv_timeout(Duration::from_millis(20)) else {
+            break;
+        };
+        let Some(sample) = got else { continue };
+        let now = now_ns();
+        let checked = received(&sample, &key, &binding, now).and_then(|(from, b)| {
+            let c = wire::from_bytes::<CommandSample<N>>(&b).ok_or(Refusal::Size)?;
+            wire::check_command(&c, sh.newest(), last)?;
+            Ok((from, c))
+        });
+        let (from, c) = match checked {
+            Ok(v) => v,
+            Err(r) => {
+                flow.refused.count(r);
+                continue;
+            }
+        };
+        if binding.take(from, now) {
+            flow.binds += 1;
+        }
+        ports.publish_command(c)?;
+        flow.forwarded += 1;
+        last = Some(c.header.seq);
+        if ctx.cli.clock == Clock::Shared {
+            // One clock: controller published → here, over the link and both bridges' hops.
+            flow.one_way.push(now.saturating_sub(c.header.t_publish_ns));
+        }
+        if sh.newest() == Some(c.header.seq) {
+            let sent = sh.newest_state_at.load(Ordering::Acquire);
+            flow.round_trip.push(now.saturating_sub(sent));
+        }
+        if sh.end() == Some(c.header.seq) {
+            sh.stop.store(true, Ordering::Release);
+        }
+    }
+    Ok(flow)
+}
+
+// ---- beside the controller -----------------------------------------------------------------
+
+fn controller_side<const N: usize>(ctx: &Ctx) -> Result<serde_json::Value> {
+    let inst = Instance::new(&ctx.instance)?.any_build();
+    wait_services(ctx, &inst)?;
+    let (ready_tx, ready_rx) = mpsc::channel::<()>();
+    std::thread::scope(|s| {
+        let up = std::thread::Builder::new()
+            .name("command-up".into())
+            .spawn_scoped(s, || controller_up::<N>(ctx, &inst, ready_tx))?;
+        let down = match ready_rx.recv() {
+            Ok(()) => Some(
+                std::thread::Builder::new()
+                    .name("state-down".into())
+                    .spawn_scoped(s, || controller_down::<N>(ctx, &inst))?,
+            ),
+            Err(_) => None,
+        };
+        let mut up = thread_result(up, "command")?;
+        let mut down = match down {
+            Some(d) => thread_result(d, "state")?,
+            None => bail!("the command thread ended before it was ready"),
+        };
+        Ok(serde_json::json!({
+            "side": "controller",
+            "instance": ctx.instance,
+            "clock": format!("{:?}", ctx.cli.clock).to_lowercase(),
+            "states": down.0.to_json(),
+            "status": down.1.to_json(),
+            "commands": up.to_json(),
+        }))
+    })
+}
+
+/// Local commands → the link.
+fn controller_up<const N: usize>(
+    ctx: &Ctx,
+    inst: &Instance,
+    ready: mpsc::Sender<()>,
+) -> Result<Flow> {
+    let node = inst.node(Role::Monitor)?;
+    let tap = inst.command_tap::<N>(&node, ctx.cfg.ipc.logger_buffer)?;
+    let pub_command = publisher(ctx, ctx.key(service::COMMAND), true)?;
+    let att = wire::attachment(ctx.zid);
+    let _ = ready.send(());
+    let sh = &ctx.shared;
+    let mut flow = Flow::default();
+    let mut end_since: Option<Instant> = None;
+    let mut token = None;
+    while !sh.stop.load(Ordering::Acquire) {
+        // Tell the plant's bridge once the controller is there (its command publisher) and
+        // our command publisher reaches the plant's bridge: it then takes the controller role
+        // and the plant starts.
+        if token.is_none()
+            && sh.local_ready.load(Ordering::Acquire)
+            && pub_command
+                .matching_status()
+                .wait()
+                .is_ok_and(|m| m.matching())
+        {
+            token = Some(z(
+                ctx.session
+                    .liveliness()
+                    .declare_token(ctx.key("bridge/controller"))
+                    .wait(),
+                "cannot declare the bridge's liveliness token",
+            )?);
+        }
+        tap.wait(Duration::from_millis(if token.is_none() { 5 } else { 20 }));
+        while let Some((mut c, _)) = tap.try_receive()? {
+            if c.header.check::<N>().is_err() {
+                flow.refused_local += 1;
+                continue;
+            }
+            if sh.offset_known.load(Ordering::Acquire) {
+                // Back onto the plant's clock: the quoted state time exactly, ours roughly.
+                let off = sh.offset.load(Ordering::Acquire);
+                c.t_state_publish_ns = c.t_state_publish_ns.wrapping_sub(off);
+                c.t_receive_ns = c.t_receive_ns.wrapping_sub(off);
+                c.header.t_publish_ns = c.header.t_publish_ns.wrapping_sub(off);
+            }
+            match pub_command
+                .put(wire::bytes_of(&c))
+                .attachment(&att[..])
+                .wait()
+            {
+                Ok(()) => flow.forwarded += 1,
+                Err(_) => flow.put_errors += 1,
+            }
+            if sh.end() == Some(c.header.seq) {
+                sh.stop.store(true, Ordering::Release);
+            }
+        }
+        // The answer to END_OF_RUN never came: the run is over anyway.
+        if sh.end().is_some() {
+            let t = *end_since.get_or_insert_with(Instant::now);
+            if t.elapsed() > Duration::from_secs(1) {
+                sh.stop.store(true, Ordering::Release);
+            }
+        }
+    }
+    Ok(flow)
+}
+
+/// The link's states and status → the controller.
+fn controller_down<const N: usize>(ctx: &Ctx, inst: &Instance) -> Result<(Flow, Flow)> {
+    let sh = &ctx.shared;
+    let fail = |e: anyhow::Error| {
+        sh.stop.store(true, Ordering::Release);
+        e
+    };
+    let node = inst.node(Role::Plant).map_err(|e| fail(e.into()))?;
+    let ports = inst
+        .plant_ports::<N>(&node, ctx.cfg.ipc.logger_buffer)
+        .map_err(|e| fail(e.into()))?;
+    let (key_state, key_status) = (ctx.key(service::STATE), ctx.key(service::STATUS));
+    // One subscriber for both: one blocking receive serves the two streams.
+    let sub = z(
+        ctx.session
+            .declare_subscriber(ctx.key("*"))
+            .allowed_origin(Locality::Remote)
+            .wait(),
+        "cannot subscribe to the link's states",
+    )
+    .map_err(fail)?;
+    let peer = Arc::new(AtomicBool::new(false));
+    let _watch = watch_peer(ctx, &ctx.key("bridge/plant"), peer.clone()).map_err(fail)?;
+    let (mut states, mut status) = (Flow::default(), Flow::default());
+    let mut binding = Binding::new(ctx.allow.clone(), ctx.rebind_after_ns());
+    let (mut last, mut last_status) = (None::<u64>, None::<u64>);
+    let period = ctx.period_ns();
+    let started = Instant::now();
+    while !sh.stop.load(Ordering::Acquire) {
+        if !sh.local_ready.load(Ordering::Acquire) {
+            if ports.command_publishers() >= 1 {
+                sh.local_ready.store(true, Ordering::Release);
+            } else if started.elapsed() > ctx.timeout() {
+                sh.stop.store(true, Ordering::Release);
+                bail!(
+                    "no local controller on instance {:?} within {:.0} s",
+                    ctx.instance,
+                    ctx.timeout().as_secs_f64()
+                );
+            }
+        }
+        while let Ok(Some(_)) = ports.try_receive_command() {}
+        let Ok(got) = sub.recv_timeout(Duration::from_millis(20)) else {
+            break;
+        };
+        let Some(sample) = got else { continue };
+        let now = now_ns();
+        if sample.key_expr().as_str() == key_status {
+            let r = received(&sample, &key_status, &binding, now).and_then(|(_, b)| {
+                let s = wire::from_bytes::<LoopStatus>(&b).ok_or(Refusal::Size)?;
+                wire::check_status::<N>(&s, last_status)?;
+                Ok(s)
+            });
+            match r {
+                Ok(s) => {
+                    last_status = Some(s.header.seq);
+                    if ports.publish_status(s).is_ok() {
+                        status.forwarded += 1;
+                    }
+                }
+                Err(r) => status.refused.count(r),
+            }
+            continue;
+        }
+        let checked = received(&sample, &key_state, &binding, now).and_then(|(from, b)| {
+            let s = wire::from_bytes::<StateSample<N>>(&b).ok_or(Refusal::Size)?;
+            wire::check_state(&s, last)?;
+            Ok((from, s))
+        });
+        let (from, mut s) = match checked {
+            Ok(v) => v,
+            Err(r) => {
+                states.refused.count(r);
+                continue;
+            }
+        };
+        if binding.take(from, now) {
+            states.binds += 1;
+        }
+        match ctx.cli.clock {
+            Clock::Shared => states
+                .one_way
+                .push(now.saturating_sub(s.header.t_publish_ns)),
+            Clock::Offset => {
+                // Fixed at the first state (or a restarted plant's): the controller requires
+                // t_tick = t0 + k·Ts on one origin, not in its future.
+                if !sh.offset_known.load(Ordering::Acquire) || s.header.seq == 0 {
+                    let off = now.wrapping_sub(s.header.t_publish_ns).wrapping_sub(period);
+                    sh.offset.store(off, Ordering::Release);
+                    sh.offset_known.store(true, Ordering::Release);
+                }
+                let off = sh.offset.load(Ordering::Acquire);
+                s.header.t_publish_ns = s.header.t_publish_ns.wrapping_add(off);
+                s.t_tick_ns = s.t_tick_ns.wrapping_add(off);
+                s.t_wake_ns = s.t_wake_ns.wrapping_add(off);
+            }
+        }
+        sh.newest_state.store(s.header.seq, Ordering::Release);
+        if s.flags & STATE_FLAG_END_OF_RUN != 0 {
+            sh.end_seq.store(s.header.seq, Ordering::Release);
+        }
+        last = Some(s.header.seq);
+        ports.publish_state(s)?;
+        states.forwarded += 1;
+    }
+    let _ = peer;
+    Ok((states, status))
+}
+
+// ---- Zenoh's own round trip -----------------------------------------------------------------
+
+/// The loop's round trip without the loop: a state-sized payload out, a command-sized one
+/// back, on the same crate, QoS (express, real-time priority) and link, paced at the period.
+fn ping<const N: usize>(ctx: &Ctx) -> Result<serde_json::Value> {
+    let out = vec![0u8; size_of::<StateSample<N>>()];
+    let publ = publisher(ctx, ctx.key("ping/out"), true)?;
+    let sub = z(
+        ctx.session
+            .declare_subscriber(ctx.key("ping/back"))
+            .allowed_origin(Locality::Remote)
+            .wait(),
+        "cannot subscribe to the echoes",
+    )?;
+    let peer = Arc::new(AtomicBool::new(false));
+    let _watch = watch_peer(ctx, &ctx.key("bridge/pong"), peer)?;
+    let period = Duration::from_nanos(ctx.period_ns());
+    let mut rtt = Delays::default();
+    let mut lost = 0u64;
+    let start = Instant::now();
+    // A few unmeasured round trips first: the first ones set up routes.
+    for k in 0..ctx.cli.count + 10 {
+        let due = start + period * (k as u32);
+        if let Some(d) = due.checked_duration_since(Instant::now()) {
+            std::thread::sleep(d);
+        }
+        let t0 = now_ns();
+        z(publ.put(&out[..]).wait(), "ping put")?;
+        match sub.recv_timeout(Duration::from_millis(100)) {
+            Ok(Some(_)) if k >= 10 => rtt.push(now_ns() - t0),
+            Ok(Some(_)) => {}
+            _ => lost += 1,
+        }
+        // An echo that came after its timeout must not count for the next one.
+        while let Ok(Some(_)) = sub.try_recv() {}
+    }
+    Ok(serde_json::json!({
+        "side": "ping",
+        "bytes_out": size_of::<StateSample<N>>(),
+        "bytes_back": size_of::<CommandSample<N>>(),
+        "lost": lost,
+        "round_trip": percentiles(rtt.0),
+    }))
+}
+
+fn pong<const N: usize>(ctx: &Ctx) -> Result<serde_json::Value> {
+    let back = vec![0u8; size_of::<CommandSample<N>>()];
+    let publ = publisher(ctx, ctx.key("ping/back"), true)?;
+    let sub = z(
+        ctx.session
+            .declare_subscriber(ctx.key("ping/out"))
+            .allowed_origin(Locality::Remote)
+            .wait(),
+        "cannot subscribe to the pings",
+    )?;
+    let _token = z(
+        ctx.session
+            .liveliness()
+            .declare_token(ctx.key("bridge/pong"))
+            .wait(),
+        "cannot declare the liveliness token",
+    )?;
+    let mut answered = 0u64;
+    let mut idle = Instant::now();
+    // Until the pinger has been silent for the timeout.
+    while idle.elapsed() < ctx.timeout() {
+        if let Ok(Some(_)) = sub.recv_timeout(Duration::from_millis(100)) {
+            z(publ.put(&back[..]).wait(), "pong put")?;
+            answered += 1;
+            idle = Instant::now();
+        }
+    }
+    Ok(serde_json::json!({"side": "pong", "answered": answered}))
+}
