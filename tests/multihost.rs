@@ -114,26 +114,34 @@ fn loop_across_two_namespaces_answers_every_state() {
     assert_eq!(r.logged.states, r.logged.states_published, "{said}");
     assert_eq!(r.logged.states_lost + r.logged.commands_lost, 0, "{said}");
 
-    // Every state crossed the link and came back answered; nothing was refused.
+    // Every state crossed the link, every command the controller published came back, and
+    // nothing was refused or lost on the way. A state the controller did not answer (it
+    // answers the newest when it fell behind, docs/interop.md "Timing contract") is a counted
+    // miss of the plant.
     let bp = json(&out.join("bridge-plant.json"));
     let bc = json(&out.join("bridge-controller.json"));
-    let states_out = bp["states"]["forwarded"].as_u64().expect("states");
-    assert_eq!(states_out, 5000, "{bp}");
-    assert_eq!(bc["states"]["forwarded"].as_u64(), Some(states_out), "{bc}");
-    assert_eq!(
-        bc["commands"]["forwarded"].as_u64(),
-        Some(states_out),
-        "{bc}"
+    let n = |b: &serde_json::Value, s: &str, k: &str| {
+        b[s][k].as_u64().unwrap_or_else(|| panic!("{s}.{k} in {b}"))
+    };
+    assert_eq!(n(&bp, "states", "forwarded"), 5000, "{bp}");
+    assert_eq!(n(&bc, "states", "forwarded"), 5000, "{bc}");
+    let answered = n(&bc, "commands", "forwarded");
+    assert_eq!(n(&bp, "commands", "forwarded"), answered, "{bp}\n{bc}");
+    assert_eq!(r.logged.commands, answered, "{said}");
+    assert!(
+        answered + r.deadlines.misses >= 5000,
+        "{answered} answers and {} misses of 5000 states\n{said}",
+        r.deadlines.misses
     );
-    assert_eq!(
-        bp["commands"]["forwarded"].as_u64(),
-        Some(states_out),
-        "{bp}"
-    );
-    for (b, stream) in [(&bp, "commands"), (&bc, "states"), (&bc, "status")] {
+    for (b, stream) in [
+        (&bp, "commands"),
+        (&bp, "states"),
+        (&bc, "states"),
+        (&bc, "commands"),
+    ] {
         assert_eq!(b[stream]["refused"]["total"].as_u64(), Some(0), "{b}");
+        assert_eq!(b[stream]["gaps"].as_u64(), Some(0), "{b}");
     }
-    assert_eq!(r.logged.commands, 5000, "{said}");
 
     // The response across the link is the local response plus the link's round trip (Zenoh's
     // own ping/pong over the same veth, same payload sizes) and the bridges' extra iceoryx2

@@ -232,6 +232,9 @@ struct Flow {
     /// Local samples refused for their header (a local peer of another n or version).
     refused_local: u64,
     put_errors: u64,
+    /// Samples missing in the sequence received (seq of states, publish_index of commands):
+    /// lost before this bridge got them (locally: a full buffer; from the link: the link).
+    gaps: u64,
     binds: u64,
     /// One-way delays (one clock only): sent by the far side → here.
     one_way: Delays,
@@ -240,12 +243,23 @@ struct Flow {
 }
 
 impl Flow {
+    /// Count the gap before `index` after `last` (a restart, index below last, is none).
+    fn gap(&mut self, last: &mut Option<u64>, index: u64) {
+        if let Some(l) = *last {
+            if index > l + 1 {
+                self.gaps += index - l - 1;
+            }
+        }
+        *last = Some(index);
+    }
+
     fn to_json(&mut self) -> serde_json::Value {
         serde_json::json!({
             "forwarded": self.forwarded,
             "refused": self.refused.to_json(),
             "refused_local": self.refused_local,
             "put_errors": self.put_errors,
+            "gaps": self.gaps,
             "binds": self.binds,
             "one_way": percentiles(std::mem::take(&mut self.one_way.0)),
             "round_trip": percentiles(std::mem::take(&mut self.round_trip.0)),
@@ -509,6 +523,7 @@ fn plant_up<const N: usize>(
     let (mut states, mut st) = (Flow::default(), Flow::default());
     let sh = &ctx.shared;
     let mut last_state = Instant::now();
+    let mut last_seq = None;
     while !sh.stop.load(Ordering::Acquire) {
         tap.wait(Duration::from_millis(20));
         while let Some((s, _)) = tap.try_receive()? {
@@ -516,6 +531,7 @@ fn plant_up<const N: usize>(
                 states.refused_local += 1;
                 continue;
             }
+            states.gap(&mut last_seq, s.header.seq);
             last_state = Instant::now();
             let now = now_ns();
             sh.newest_state_at.store(now, Ordering::Release);
@@ -585,6 +601,7 @@ fn plant_down<const N: usize>(
     let mut flow = Flow::default();
     let mut binding = Binding::new(ctx.allow.clone(), ctx.rebind_after_ns());
     let mut last: Option<u64> = None;
+    let mut last_index = None;
     while !sh.stop.load(Ordering::Acquire) {
         // The controller ports' own state subscriber is unused: empty it (it overflows
         // safely anyway, but a full buffer is work for nothing).
@@ -609,6 +626,7 @@ fn plant_down<const N: usize>(
         if binding.take(from, now) {
             flow.binds += 1;
         }
+        flow.gap(&mut last_index, c.publish_index);
         ports.publish_command(c)?;
         flow.forwarded += 1;
         last = Some(c.header.seq);
@@ -676,6 +694,7 @@ fn controller_up<const N: usize>(
     let mut flow = Flow::default();
     let mut end_since: Option<Instant> = None;
     let mut token = None;
+    let mut last_index = None;
     while !sh.stop.load(Ordering::Acquire) {
         // Tell the plant's bridge once the controller is there (its command publisher) and
         // our command publisher reaches the plant's bridge: it then takes the controller role
@@ -701,6 +720,7 @@ fn controller_up<const N: usize>(
                 flow.refused_local += 1;
                 continue;
             }
+            flow.gap(&mut last_index, c.publish_index);
             if sh.offset_known.load(Ordering::Acquire) {
                 // Back onto the plant's clock: the quoted state time exactly, ours roughly.
                 let off = sh.offset.load(Ordering::Acquire);
@@ -810,6 +830,8 @@ fn controller_down<const N: usize>(ctx: &Ctx, inst: &Instance) -> Result<(Flow, 
         if binding.take(from, now) {
             states.binds += 1;
         }
+        let mut prev = last;
+        states.gap(&mut prev, s.header.seq);
         match ctx.cli.clock {
             Clock::Shared => states
                 .one_way

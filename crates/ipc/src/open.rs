@@ -376,8 +376,9 @@ impl Instance {
     ) -> Result<Tap<StateSample<N>>, PortsError> {
         let buf = qos::stream_buffer(logger_buffer);
         let state = self.pubsub::<StateSample<N>, N>(node, service::STATE, buf)?;
+        // The stream's whole bound, as the logger: a bridge is not real time and may be late.
         Ok(Tap {
-            subscriber: subscriber(&state, qos::PEER_BUFFER, "state")?,
+            subscriber: subscriber(&state, buf, "state")?,
             listener: self.listener(node, service::STATE_EVENT)?,
             what: "state",
         })
@@ -392,7 +393,7 @@ impl Instance {
         let buf = qos::stream_buffer(logger_buffer);
         let command = self.pubsub::<CommandSample<N>, N>(node, service::COMMAND, buf)?;
         Ok(Tap {
-            subscriber: subscriber(&command, qos::PEER_BUFFER, "command")?,
+            subscriber: subscriber(&command, buf, "command")?,
             listener: self.listener(node, service::COMMAND_EVENT)?,
             what: "command",
         })
