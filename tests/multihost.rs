@@ -127,7 +127,9 @@ fn loop_across_two_namespaces_answers_every_state() {
     assert_eq!(n(&bc, "states", "forwarded"), 5000, "{bc}");
     let answered = n(&bc, "commands", "forwarded");
     assert_eq!(n(&bp, "commands", "forwarded"), answered, "{bp}\n{bc}");
-    assert_eq!(r.logged.commands, answered, "{said}");
+    // The logger's count is of commands it could pair with their state's row (a command
+    // that arrives after the plant moved on is a late one, counted as a miss).
+    assert!(r.logged.commands <= answered, "{answered} answered\n{said}");
     assert!(
         answered + r.deadlines.misses >= 5000,
         "{answered} answers and {} misses of 5000 states\n{said}",

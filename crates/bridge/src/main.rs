@@ -415,7 +415,10 @@ fn publisher<'a>(
     z(
         ctx.session
             .declare_publisher(key)
-            .congestion_control(CongestionControl::Drop)
+            // Block, not drop: Zenoh's "drop" discards a sample that waits over 1 ms for the
+            // link (a stall of this loaded bridge, a retransmission), silently. Blocking
+            // stalls only this thread, never the plant: a late sample is a counted miss.
+            .congestion_control(CongestionControl::Block)
             .priority(if realtime {
                 Priority::RealTime
             } else {
