@@ -253,7 +253,7 @@ impl Flow {
         *last = Some(index);
     }
 
-    fn to_json(&mut self) -> serde_json::Value {
+    fn take_json(&mut self) -> serde_json::Value {
         serde_json::json!({
             "forwarded": self.forwarded,
             "refused": self.refused.to_json(),
@@ -503,9 +503,9 @@ fn plant_side<const N: usize>(ctx: &Ctx) -> Result<serde_json::Value> {
             "side": "plant",
             "instance": ctx.instance,
             "clock": format!("{:?}", ctx.cli.clock).to_lowercase(),
-            "states": up.0.to_json(),
-            "status": up.1.to_json(),
-            "commands": down.to_json(),
+            "states": up.0.take_json(),
+            "status": up.1.take_json(),
+            "commands": down.take_json(),
         }))
     })
 }
@@ -675,9 +675,9 @@ fn controller_side<const N: usize>(ctx: &Ctx) -> Result<serde_json::Value> {
             "side": "controller",
             "instance": ctx.instance,
             "clock": format!("{:?}", ctx.cli.clock).to_lowercase(),
-            "states": down.0.to_json(),
-            "status": down.1.to_json(),
-            "commands": up.to_json(),
+            "states": down.0.take_json(),
+            "status": down.1.take_json(),
+            "commands": up.take_json(),
         }))
     })
 }
