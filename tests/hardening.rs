@@ -202,6 +202,12 @@ fn the_report_counts_the_periods_of_a_wakeup_flood() {
     // Until the run is over (its plant gone) or 20 s: as fast as the publisher allows.
     let mut seen_plant = false;
     while started.elapsed() < Duration::from_secs(20) {
+        // Each for the newest state's period: a command for a period already over is stale and
+        // ignored, so a flood of period 0's alone would count no non-finite command if this
+        // thread was descheduled past period 0 (seen under CI load: 1989 floods, 0 counted).
+        while let Ok(Some((s, _))) = ports.try_receive_state() {
+            c.header.seq = s.header.seq;
+        }
         for _ in 0..1000 {
             let _ = ports.publish_command(c);
             sent += 1;
