@@ -1,8 +1,8 @@
 //! Plant and controller on two "hosts" over Zenoh (docs/multihost.md): `scripts/netns-pair`
 //! makes two network namespaces joined by a veth pair, each with its own iceoryx2 domain, and
 //! runs the loop across them with the two bridges (crates/bridge) for 5 s. Needs root (it
-//! makes namespaces) and the bridge executable beside fuzzyloop (`cargo test --workspace`
-//! builds it; alone: `cargo build --release -p fuzzyloop-bridge` first).
+//! makes namespaces); the test builds the bridge executable beside fuzzyloop
+//! (`cargo build --release -p fuzzyloop-bridge`).
 
 mod common;
 
@@ -11,16 +11,25 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
 
+/// The bridge executable beside fuzzyloop, built here: `cargo test --workspace` builds only the
+/// bridge's own test harness, not its executable (another package's binary), so CI had none.
+/// Its dependencies are already built by then; this links it.
 fn bridge() -> PathBuf {
     let b = bin("fuzzyloop")
         .parent()
         .expect("target dir")
         .join("fuzzyloop-bridge");
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let st = Command::new(cargo)
+        .args(["build", "--release", "-p", "fuzzyloop-bridge"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .status()
+        .expect("cargo build --release -p fuzzyloop-bridge");
     assert!(
-        b.is_file(),
-        "{} missing: cargo build --release -p fuzzyloop-bridge (cargo test --workspace builds it)",
-        b.display()
+        st.success(),
+        "cargo build --release -p fuzzyloop-bridge failed"
     );
+    assert!(b.is_file(), "{} missing after the build", b.display());
     b
 }
 
