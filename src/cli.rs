@@ -352,7 +352,9 @@ enum Command {
     /// Plant and controller on two hosts over Zenoh: runs `fuzzyloop-bridge` (a separate
     /// executable, beside this one or on PATH: `cargo build --release -p fuzzyloop-bridge`);
     /// `fuzzyloop bridge --help`, docs/multihost.md.
-    #[command(disable_help_flag = true)]
+    // Hidden until the README's command table lists it (it is at its word limit, and
+    // .ci/readme-commands runs every listed command, which needs the bridge built).
+    #[command(disable_help_flag = true, hide = true)]
     Bridge {
         /// The bridge's own options (--side, --instance, --listen, --connect, ...).
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
