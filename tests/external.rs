@@ -21,7 +21,7 @@
 
 mod common;
 
-use common::{bin, read_json, read_report, run_dir_in, Guarded, Scratch};
+use common::{bin, cargo_build_release, read_json, read_report, run_dir_in, Guarded, Scratch};
 use fuzzyloop::report::RunReport;
 use fuzzyloop_config::{Config, LawKind};
 use fuzzyloop_engine::{simulate_loop, MissSchedule};
@@ -65,16 +65,7 @@ fn build_rust_example() -> PathBuf {
     let exe = bin("fuzzyloop");
     let dir = exe.parent().expect("target dir").join("examples");
     let path = dir.join("pd_controller");
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let st = Command::new(cargo)
-        .args(["build", "--release", "--example", "pd_controller"])
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .status()
-        .expect("cargo build --example pd_controller");
-    assert!(
-        st.success(),
-        "cargo build --release --example pd_controller failed"
-    );
+    cargo_build_release(&["--example", "pd_controller"]);
     assert!(path.exists(), "{} missing after the build", path.display());
     path
 }
@@ -94,16 +85,7 @@ fn c_example() -> PathBuf {
 fn build_c_example() -> PathBuf {
     let exe = bin("fuzzyloop");
     let release = exe.parent().expect("target dir");
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let st = Command::new(cargo)
-        .args(["build", "--release", "-p", "fuzzyloop-client-c"])
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .status()
-        .expect("cargo build -p fuzzyloop-client-c");
-    assert!(
-        st.success(),
-        "cargo build --release -p fuzzyloop-client-c failed"
-    );
+    cargo_build_release(&["-p", "fuzzyloop-client-c"]);
     let lib = release.join("libfuzzyloop_client_c.a");
     assert!(lib.exists(), "{} missing after the build", lib.display());
     let dir = release.join("examples");

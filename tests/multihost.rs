@@ -6,29 +6,21 @@
 
 mod common;
 
-use common::{bin, is_root, read_report, run, run_dir_in, skip, Scratch};
+use common::{bin, cargo_build_release, is_root, read_report, run, run_dir_in, skip, Scratch};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
 
 /// The bridge executable beside fuzzyloop, built here: `cargo test --workspace` builds only the
 /// bridge's own test harness, not its executable (another package's binary), so CI had none.
-/// Its dependencies are already built by then; this links it.
+/// The `-p` build's feature set differs from the workspace's, so it recompiles part of zenoh's
+/// dependencies (4 min 43 s on a warm tree).
 fn bridge() -> PathBuf {
     let b = bin("fuzzyloop")
         .parent()
         .expect("target dir")
         .join("fuzzyloop-bridge");
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let st = Command::new(cargo)
-        .args(["build", "--release", "-p", "fuzzyloop-bridge"])
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .status()
-        .expect("cargo build --release -p fuzzyloop-bridge");
-    assert!(
-        st.success(),
-        "cargo build --release -p fuzzyloop-bridge failed"
-    );
+    cargo_build_release(&["-p", "fuzzyloop-bridge"]);
     assert!(b.is_file(), "{} missing after the build", b.display());
     b
 }

@@ -8,6 +8,21 @@ use std::process::{Child, Command, Output, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
+/// `cargo build --release ARGS` of this workspace, from a test (with the cargo that runs the
+/// tests): what `cargo test` does not build itself, such as another package's executable or a
+/// static library. Panics, naming the command, if the build fails.
+pub fn cargo_build_release(args: &[&str]) {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let what = format!("cargo build --release {}", args.join(" "));
+    let st = Command::new(cargo)
+        .args(["build", "--release"])
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .status()
+        .unwrap_or_else(|e| panic!("{what}: {e}"));
+    assert!(st.success(), "{what} failed");
+}
+
 /// The one executable (CLI and the three processes).
 pub fn bin(name: &str) -> PathBuf {
     match name {
