@@ -21,7 +21,7 @@
 
 mod common;
 
-use common::{bin, cargo_build_release, read_json, read_report, run_dir_in, Guarded, Scratch};
+use common::{bin, read_json, read_report, run_dir_in, workspace_built, Guarded, Scratch};
 use fuzzyloop::report::RunReport;
 use fuzzyloop_config::{Config, LawKind};
 use fuzzyloop_engine::{simulate_loop, MissSchedule};
@@ -53,9 +53,9 @@ fn require_bindings() {
 }
 
 /// The Rust example, built beside the fuzzyloop executable (`cargo test` builds examples; a
-/// run of this file alone builds it here). Once per test process, and before a test starts
-/// the loop it joins: a build that has to recompile (cargo's feature set for one example
-/// differs from the workspace's) took longer than the plant waits for its controller.
+/// run of this file alone builds the workspace). Once per test process, and before a test
+/// starts the loop it joins: a build that has to recompile took longer than the plant waits
+/// for its controller.
 fn rust_example() -> PathBuf {
     static BUILT: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
     BUILT.get_or_init(build_rust_example).clone()
@@ -65,16 +65,15 @@ fn build_rust_example() -> PathBuf {
     let exe = bin("fuzzyloop");
     let dir = exe.parent().expect("target dir").join("examples");
     let path = dir.join("pd_controller");
-    cargo_build_release(&["--example", "pd_controller"]);
-    assert!(path.exists(), "{} missing after the build", path.display());
+    workspace_built(&path);
     path
 }
 
 /// The C example (`clients/c/examples/pd_controller.c`), built with the machine's C compiler
 /// (`$CC`, else `cc`) against the peer helper's static library, the way clients/c/README.md
-/// says: `cargo build --release -p fuzzyloop-client-c`, then `cc`. (A dependency's build
-/// makes only its rlib, so the static library is built here; the same build id as the loop's
-/// processes, which the peer's join checks.)
+/// says: `cargo build --release -p fuzzyloop-client-c`, then `cc`. (The library is the one
+/// `cargo test --workspace` builds for clients/c's own test, with the same build id as the
+/// loop's processes, which the peer's join checks.)
 fn c_example() -> PathBuf {
     // Built once per test process: tests run in parallel, and a second `cc -o` over the
     // binary while another test runs it fails with ETXTBSY.
@@ -85,9 +84,9 @@ fn c_example() -> PathBuf {
 fn build_c_example() -> PathBuf {
     let exe = bin("fuzzyloop");
     let release = exe.parent().expect("target dir");
-    cargo_build_release(&["-p", "fuzzyloop-client-c"]);
-    let lib = release.join("libfuzzyloop_client_c.a");
-    assert!(lib.exists(), "{} missing after the build", lib.display());
+    // Where `cargo test` leaves a dependency's libraries (clients/c/tests/exports.rs).
+    let lib = release.join("deps").join("libfuzzyloop_client_c.a");
+    workspace_built(&lib);
     let dir = release.join("examples");
     std::fs::create_dir_all(&dir).expect("examples dir");
     let out = dir.join("pd_controller_c");

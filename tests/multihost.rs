@@ -1,27 +1,25 @@
 //! Plant and controller on two "hosts" over Zenoh (docs/multihost.md): `scripts/netns-pair`
 //! makes two network namespaces joined by a veth pair, each with its own iceoryx2 domain, and
 //! runs the loop across them with the two bridges (crates/bridge) for 5 s. Needs root (it
-//! makes namespaces); the test builds the bridge executable beside fuzzyloop
-//! (`cargo build --release -p fuzzyloop-bridge`).
+//! makes namespaces); the bridge executable is the one `cargo test --workspace` builds
+//! beside fuzzyloop (see `bridge()`).
 
 mod common;
 
-use common::{bin, cargo_build_release, is_root, read_report, run, run_dir_in, skip, Scratch};
+use common::{bin, is_root, read_report, run, run_dir_in, skip, workspace_built, Scratch};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
 
-/// The bridge executable beside fuzzyloop, built here: `cargo test --workspace` builds only the
-/// bridge's own test harness, not its executable (another package's binary), so CI had none.
-/// The `-p` build's feature set differs from the workspace's, so it recompiles part of zenoh's
-/// dependencies (4 min 43 s on a warm tree).
+/// The bridge executable beside fuzzyloop. `cargo test --workspace` builds it (the bridge
+/// package has integration tests, so cargo builds its executable, with the workspace's
+/// features); run alone (`cargo test --test multihost`), it is built here when stale.
 fn bridge() -> PathBuf {
     let b = bin("fuzzyloop")
         .parent()
         .expect("target dir")
         .join("fuzzyloop-bridge");
-    cargo_build_release(&["-p", "fuzzyloop-bridge"]);
-    assert!(b.is_file(), "{} missing after the build", b.display());
+    workspace_built(&b);
     b
 }
 

@@ -8,19 +8,38 @@ use std::process::{Child, Command, Output, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
-/// `cargo build --release ARGS` of this workspace, from a test (with the cargo that runs the
-/// tests): what `cargo test` does not build itself, such as another package's executable or a
-/// static library. Panics, naming the command, if the build fails.
-pub fn cargo_build_release(args: &[&str]) {
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let what = format!("cargo build --release {}", args.join(" "));
-    let st = Command::new(cargo)
-        .args(["build", "--release"])
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .status()
-        .unwrap_or_else(|e| panic!("{what}: {e}"));
-    assert!(st.success(), "{what} failed");
+/// `artifact` (an executable or library in the target directory), made sure of by
+/// `cargo test --workspace --no-run` in this test's profile: the README's test command, which
+/// builds the workspace's executables, examples and C libraries (each such package has an
+/// integration test). Under that command everything is already built, so this is cargo's
+/// up-to-date check (a second or two). A test file run alone builds only its package, and a
+/// `cargo build -p …` has its own feature set, which recompiles part of the dependencies
+/// (4 min 43 s for the bridge on a warm tree): the workspace's feature set is the one that is
+/// already built. Once per test process; panics, naming the artifact, if it is still missing.
+pub fn workspace_built(artifact: &Path) {
+    static BUILT: std::sync::OnceLock<()> = std::sync::OnceLock::new();
+    BUILT.get_or_init(|| {
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let mut args = vec!["test", "--workspace", "--no-run", "--quiet"];
+        let release = bin("fuzzyloop")
+            .parent()
+            .is_some_and(|d| d.ends_with("release"));
+        if release {
+            args.push("--release");
+        }
+        let what = format!("cargo {}", args.join(" "));
+        let st = Command::new(cargo)
+            .args(&args)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .status()
+            .unwrap_or_else(|e| panic!("{what}: {e}"));
+        assert!(st.success(), "{what} failed");
+    });
+    assert!(
+        artifact.exists(),
+        "{} missing after `cargo test --workspace --no-run`",
+        artifact.display()
+    );
 }
 
 /// The one executable (CLI and the three processes).
