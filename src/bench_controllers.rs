@@ -51,7 +51,7 @@ pub fn parse_contender(s: &str) -> Result<Contender, String> {
 /// Options of `bench controllers`.
 pub struct ControllersOptions {
     pub config: ValidConfig,
-    pub duration: f64,
+    pub duration: std::time::Duration,
     pub rounds: u32,
     pub contenders: Vec<Contender>,
     pub out: PathBuf,
@@ -179,7 +179,7 @@ pub fn controllers(opts: ControllersOptions) -> Result<PathBuf> {
     }
     let (cfg, _) = opts.config.modified(|cfg| {
         cfg.timing.duration = opts.duration;
-        cfg.rt.connect_timeout = 30.0;
+        cfg.rt.connect_timeout = std::time::Duration::from_secs(30);
     })?;
     let work = opts.out.join("controllers-runs");
     std::fs::create_dir_all(&work).with_context(|| format!("cannot create {}", work.display()))?;
@@ -235,8 +235,8 @@ pub fn controllers(opts: ControllersOptions) -> Result<PathBuf> {
     let mut md = format!(
         "machine: {machine}\n\ncontrollers: {} round(s) of {} s each, interleaved; period {} s, plant SCHED_FIFO {} on CPU {}, controller settings rt.controller_priority {} / rt.controller_cpu {} (the external ones apply them themselves), rt.wait {:?}, cpu_dma_latency {:?}\n\n",
         opts.rounds,
-        opts.duration,
-        cfg.timing.period,
+        fuzzyloop_config::to_seconds(opts.duration),
+        fuzzyloop_config::to_seconds(cfg.timing.period),
         cfg.rt.plant_priority,
         cfg.rt.plant_cpu,
         cfg.rt.controller_priority,
@@ -267,7 +267,7 @@ pub fn controllers(opts: ControllersOptions) -> Result<PathBuf> {
     std::fs::write(
         &json_path,
         serde_json::to_string_pretty(&serde_json::json!({
-            "duration_s": opts.duration,
+            "duration_s": fuzzyloop_config::to_seconds(opts.duration),
             "rounds": opts.rounds,
             "machine": m,
             "config": cfg.to_toml_string(),
@@ -276,7 +276,13 @@ pub fn controllers(opts: ControllersOptions) -> Result<PathBuf> {
     )
     .with_context(|| format!("cannot write {}", json_path.display()))?;
     let png_path = opts.out.join(format!("controllers-{stamp}.png"));
-    write_plot(&png_path, &results, &machine, opts.rounds, opts.duration)?;
+    write_plot(
+        &png_path,
+        &results,
+        &machine,
+        opts.rounds,
+        fuzzyloop_config::to_seconds(opts.duration),
+    )?;
     let md_path = opts.out.join(format!("controllers-{stamp}.md"));
     std::fs::write(&md_path, &md).with_context(|| format!("cannot write {}", md_path.display()))?;
     println!(

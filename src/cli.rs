@@ -142,7 +142,7 @@ enum Command {
         plant: Option<RunPlant>,
         /// With an external controller or plant: how long to wait for it (exit 1 after).
         #[arg(long, value_name = "DUR", default_value = "30s", value_parser = parse_duration)]
-        peer_timeout: f64,
+        peer_timeout: std::time::Duration,
         /// Fail instead of running best effort when RT settings are refused.
         #[arg(long)]
         require_rt: bool,
@@ -166,7 +166,7 @@ enum Command {
         max_rms: Option<f64>,
         /// Fail (exit 3) when the response latency p99 exceeds DUR (e.g. 500us).
         #[arg(long, value_name = "DUR", value_parser = parse_duration)]
-        max_response_p99: Option<f64>,
+        max_response_p99: Option<std::time::Duration>,
         /// Fail (exit 3) when the logger lost more than N samples (states + commands).
         #[arg(long, value_name = "N")]
         max_lost_samples: Option<u64>,
@@ -258,13 +258,13 @@ enum Command {
         json: bool,
         /// How long to wait for a status sample.
         #[arg(long, default_value = "2s", value_parser = parse_duration)]
-        timeout: f64,
+        timeout: std::time::Duration,
         /// Print the status again every --interval until Ctrl-C or the plant stops.
         #[arg(long, conflicts_with = "list")]
         watch: bool,
         /// Time between two statuses of --watch.
         #[arg(long, default_value = "1s", value_parser = parse_duration, requires = "watch")]
-        interval: f64,
+        interval: std::time::Duration,
         /// List the instances running on this machine (iceoryx2 service discovery).
         #[arg(long, conflicts_with = "instance")]
         list: bool,
@@ -404,10 +404,10 @@ enum BenchKind {
         config: Option<PathBuf>,
         /// Length of each half of a round.
         #[arg(long, default_value = "60s", value_parser = parse_duration)]
-        duration: f64,
+        duration: std::time::Duration,
         /// Loop period (1ms, 100us, ...).
         #[arg(long, default_value = "1ms", value_parser = parse_duration)]
-        period: f64,
+        period: std::time::Duration,
         /// Rounds of (loop, cyclictest).
         #[arg(long, default_value_t = 3)]
         rounds: u32,
@@ -467,7 +467,7 @@ enum BenchKind {
         config: Option<PathBuf>,
         /// Length of each run.
         #[arg(long, default_value = "30s", value_parser = parse_duration)]
-        duration: f64,
+        duration: std::time::Duration,
         /// Rounds (each runs every controller once, in the order given).
         #[arg(long, default_value_t = 3)]
         rounds: u32,
@@ -773,7 +773,8 @@ fn real_main(command: Command) -> Result<()> {
                     max_misses,
                     max_safe_state_entries,
                     max_rms,
-                    max_response_p99,
+                    // The report's thresholds are in seconds (report.json).
+                    max_response_p99: max_response_p99.map(fuzzyloop_config::to_seconds),
                     max_lost_samples,
                     max_plant_faults,
                 },
@@ -926,8 +927,8 @@ fn real_main(command: Command) -> Result<()> {
         } => deploy::status(
             &instance,
             json,
-            std::time::Duration::from_secs_f64(timeout),
-            watch.then(|| std::time::Duration::from_secs_f64(interval)),
+            timeout,
+            watch.then_some(interval),
             ipc_root.as_deref(),
         ),
         Command::Interop { instance, config } => {
@@ -946,7 +947,7 @@ fn real_main(command: Command) -> Result<()> {
             allow_origin,
             max_clients,
         } => {
-            let duration = config.duration.map(std::time::Duration::from_secs_f64);
+            let duration = config.duration;
             // --duration is how long the view runs, not the loop's length.
             let cfg = ConfigArgs {
                 duration: None,

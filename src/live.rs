@@ -375,7 +375,8 @@ fn serve<const N: usize>(opts: LiveOptions) -> Result<()> {
             .spawn(move || gate.accept(listener, term))?;
     }
 
-    let period = cfg.timing.period;
+    // The rows' t = k·Ts in f64 seconds, as the logger computes it.
+    let period = cfg.timing.period.as_secs_f64();
     let mut ring: VecDeque<StateSample<N>> = VecDeque::with_capacity(STATE_RING);
     let mut next_seq: Option<u64> = None;
     let (mut states, mut states_lost, mut commands, mut unjoined) = (0u64, 0u64, 0u64, 0u64);

@@ -32,8 +32,8 @@ pub struct RunOptions {
     /// The role the user's own process takes (`--controller external`, `--plant external`):
     /// `run` does not start it and waits for it on the instance's streams.
     pub external: Option<External>,
-    /// How long to wait for the external process [s].
-    pub peer_timeout: f64,
+    /// How long to wait for the external process.
+    pub peer_timeout: Duration,
 }
 
 /// How often `run` restarts a logger that died while the loop ran.
@@ -425,7 +425,8 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
             let mut role_args = args.clone();
             if role == "controller" && external == Some(External::Plant) {
                 role_args.push("--plant-timeout".into());
-                role_args.push(opts.peer_timeout.to_string());
+                // The role's --plant-timeout is in seconds.
+                role_args.push(fuzzyloop_config::to_seconds(opts.peer_timeout).to_string());
             }
             let p = spawn(role, &exe, &role_args, &run_dir)?;
             procs.push(p);
@@ -437,7 +438,7 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
         if let Some(e) = external {
             let msg = format!(
                 "waiting up to {:.0} s for your {} on instance {:?} (docs/interop.md \"Writing a {}\")",
-                opts.peer_timeout,
+                opts.peer_timeout.as_secs_f64(),
                 e.role(),
                 instance.name(),
                 e.role()
@@ -494,7 +495,7 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
                             "no external {} connected to instance {:?} within {:.0} s (--peer-timeout): start yours with --instance {} (docs/interop.md \"Writing a {}\"):\n{}",
                             e.role(),
                             instance.name(),
-                            opts.peer_timeout,
+                            opts.peer_timeout.as_secs_f64(),
                             instance.name(),
                             e.role(),
                             tail(&run_dir.join(format!("{}.log", p.role)), 5)
@@ -581,12 +582,13 @@ pub fn run(opts: RunOptions) -> Result<PathBuf> {
                     ));
                 }
             }
-            if started.elapsed().as_secs_f64()
-                > planned + cfg.rt.connect_timeout.max(opts.peer_timeout) + 30.0
+            if started.elapsed()
+                > planned + cfg.rt.connect_timeout.max(opts.peer_timeout) + Duration::from_secs(30)
             {
                 bail!(
-                    "plant did not finish within {:.0} s of its planned {planned} s",
-                    started.elapsed().as_secs_f64()
+                    "plant did not finish within {:.0} s of its planned {} s",
+                    started.elapsed().as_secs_f64(),
+                    fuzzyloop_config::to_seconds(planned)
                 );
             }
             std::thread::sleep(Duration::from_millis(50));

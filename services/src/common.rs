@@ -21,7 +21,7 @@ pub struct ConfigArgs {
     /// Run length, e.g. 10s, 500ms (overrides timing.duration; of the three processes, the
     /// plant decides it).
     #[arg(long, value_parser = parse_duration)]
-    pub duration: Option<f64>,
+    pub duration: Option<std::time::Duration>,
 }
 
 impl ConfigArgs {
@@ -112,11 +112,11 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
         })
 }
 
-/// A command-line duration → seconds: `fuzzyloop_config::parse_duration` (the parser of the
-/// config file's strings), which requires a unit, and > 0.
-pub fn parse_duration(s: &str) -> Result<f64, String> {
+/// A command-line duration: `fuzzyloop_config::parse_duration` (humantime), which requires a
+/// unit, and > 0.
+pub fn parse_duration(s: &str) -> Result<std::time::Duration, String> {
     let v = fuzzyloop_config::parse_duration(s)?;
-    if v > 0.0 {
+    if v > std::time::Duration::ZERO {
         Ok(v)
     } else {
         Err(format!("invalid duration {s:?}: must be > 0"))

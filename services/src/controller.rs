@@ -171,8 +171,8 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
             // registered). Off the loop's path: no state is due while the plant is silent.
             if seen_plant
                 && !plant_ended
-                && silent > cfg.ipc.peer_timeout
-                && last_liveness_check.elapsed().as_secs_f64() > cfg.ipc.peer_timeout
+                && last_state_at.elapsed() > cfg.ipc.peer_timeout
+                && last_liveness_check.elapsed() > cfg.ipc.peer_timeout
             {
                 last_liveness_check = std::time::Instant::now();
                 // Dead, or already cleaned up by a peer (gone without its END_OF_RUN state).

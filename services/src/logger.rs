@@ -176,7 +176,8 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
         log_path.display()
     );
 
-    let period = cfg.timing.period;
+    // The rows' t = k·Ts in f64 seconds.
+    let period = cfg.timing.period.as_secs_f64();
     let mut states = Stream::default();
     let mut commands = Stream::default();
     let mut pending_states: BTreeMap<u64, StateSample<N>> = BTreeMap::new();
@@ -265,8 +266,8 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
         if seen_plant
             && !got
             && !plant_ended
-            && silent > cfg.ipc.peer_timeout
-            && last_liveness_check.elapsed().as_secs_f64() > cfg.ipc.peer_timeout
+            && idle_since.elapsed() > cfg.ipc.peer_timeout
+            && last_liveness_check.elapsed() > cfg.ipc.peer_timeout
         {
             // Silence: did the plant die? (A SIGKILL leaves its ports registered, so the
             // publisher count alone never drops.)

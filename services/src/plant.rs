@@ -96,13 +96,13 @@ fn wait_for_controller<const N: usize>(
         if term.requested() {
             bail!("terminated while waiting for the controller");
         }
-        if wait_start.elapsed().as_secs_f64() > cfg.rt.connect_timeout {
+        if wait_start.elapsed() > cfg.rt.connect_timeout {
             return Err(service::ExitStatusError {
                 code: service::EXIT_NO_PEER,
                 message: format!(
                     "no controller connected to instance {:?} within {} s (rt.connect_timeout); start fuzzyloop-controller, or your own controller (docs/interop.md \"Writing a controller\"), with the same --instance",
                     instance.name(),
-                    cfg.rt.connect_timeout
+                    fuzzyloop_config::to_seconds(cfg.rt.connect_timeout)
                 ),
             }
             .into());
@@ -132,7 +132,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
 
     let periods = cli.common.periods(cfg);
     let period_ns = fuzzyloop_engine::period_ns(cfg);
-    let status_every = (0.25 / cfg.timing.period).max(1.0) as u64;
+    let status_every = (0.25 / cfg.timing.period.as_secs_f64()).max(1.0) as u64;
 
     let mut wakeup = LatencyHistogram::new();
     let mut response = LatencyHistogram::new();

@@ -44,7 +44,7 @@ impl Rotation {
     pub fn from_config(l: &fuzzyloop_config::LoggingConfig) -> Self {
         Self {
             size: l.rotate_size,
-            interval_ns: (l.rotate_interval * 1e9) as u64,
+            interval_ns: fuzzyloop_engine::span_ns(l.rotate_interval),
         }
     }
 }

@@ -40,8 +40,8 @@ use std::path::PathBuf;
 /// Options of `bench jitter`.
 pub struct JitterOptions {
     pub config: ValidConfig,
-    pub duration: f64,
-    pub period: f64,
+    pub duration: std::time::Duration,
+    pub period: std::time::Duration,
     pub rounds: u32,
     pub load: Load,
     pub out: PathBuf,
@@ -87,7 +87,7 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
     let stamp = crate::outdir::utc_stamp(std::time::SystemTime::now());
     let tag = format!(
         "jitter-{}us-{}-{stamp}",
-        (opts.period * 1e6).round() as u64,
+        opts.period.as_micros(),
         format!("{:?}", opts.load).to_lowercase()
     );
     let work = std::env::temp_dir().join(format!("fuzzyloop-{tag}"));
@@ -122,7 +122,7 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
                     "round {round}: loop, cpu_dma_latency {qos}, {} wait",
                     wait_name(acc.wait)
                 ));
-                let _load = start_load(opts.load, opts.duration)?;
+                let _load = start_load(opts.load, opts.duration.as_secs_f64())?;
                 let steal0 = steal_ticks();
                 let (rcfg, _) = cfg.modified(|rcfg| {
                     rcfg.rt.cpu_dma_latency_us = qos;
@@ -182,7 +182,7 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
                         cfg.dof(),
                         ResponseSeries {
                             run_dir: &run_dir,
-                            period_us: opts.period * 1e6,
+                            period_us: opts.period.as_secs_f64() * 1e6,
                         },
                     )??;
                 }
@@ -203,9 +203,15 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
             floors[qi].measure(qos, opts.load, placement)?;
             if ct_available {
                 bar.set_message(format!("round {round}: cyclictest, cpu_dma_latency {qos}"));
-                let _load = start_load(opts.load, opts.duration)?;
+                let _load = start_load(opts.load, opts.duration.as_secs_f64())?;
                 let steal0 = steal_ticks();
-                let ct = cyclictest(&cfg, qos, opts.duration, opts.period, &work);
+                let ct = cyclictest(
+                    &cfg,
+                    qos,
+                    opts.duration.as_secs_f64(),
+                    opts.period.as_secs_f64(),
+                    &work,
+                );
                 let steal = steal_ticks().saturating_sub(steal0);
                 drop(_load);
                 bar.inc(1);
@@ -303,8 +309,8 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
     let report = JitterReport {
         benchmark: "jitter",
         machine: machine(),
-        period_s: opts.period,
-        duration_s: opts.duration,
+        period_s: fuzzyloop_config::to_seconds(opts.period),
+        duration_s: fuzzyloop_config::to_seconds(opts.duration),
         rounds: opts.rounds,
         load: format!("{:?}", opts.load).to_lowercase(),
         priorities: Prios {

@@ -214,10 +214,12 @@ impl Ctx {
         format!("fuzzyloop/{}/{what}", self.instance)
     }
     fn rebind_after_ns(&self) -> u64 {
-        (self.cfg.timing.period * self.cfg.rt.watchdog_periods.max(1) as f64 * 1e9) as u64
+        let p = self.cfg.timing.period.as_nanos();
+        u64::try_from(p.saturating_mul(u128::from(self.cfg.rt.watchdog_periods.max(1))))
+            .unwrap_or(u64::MAX)
     }
     fn period_ns(&self) -> u64 {
-        (self.cfg.timing.period * 1e9) as u64
+        u64::try_from(self.cfg.timing.period.as_nanos()).unwrap_or(u64::MAX)
     }
     fn timeout(&self) -> Duration {
         Duration::from_secs_f64(self.cli.peer_timeout.max(0.0))

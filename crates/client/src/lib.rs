@@ -108,8 +108,11 @@ impl Options {
     /// With the buffer and the rebind silence (`rt.watchdog_periods` periods) of `cfg`.
     pub fn with_config(mut self, cfg: &ValidConfig) -> Self {
         self.logger_buffer = cfg.ipc.logger_buffer;
-        self.rebind_after =
-            Duration::from_secs_f64(cfg.timing.period * cfg.rt.watchdog_periods.max(1) as f64);
+        self.rebind_after = cfg
+            .timing
+            .period
+            .checked_mul(cfg.rt.watchdog_periods.max(1))
+            .unwrap_or(Duration::MAX);
         self
     }
 }

@@ -42,7 +42,9 @@ impl<const N: usize> Reference<N> {
         let e = |e: &dyn core::fmt::Display| ReferenceError(e.to_string());
         let poles = cfg.trajectory.poles().map_err(|x| e(&x))?;
         let signals = cfg.trajectory.references::<N>().map_err(|x| e(&x))?;
-        let f = TrajectoryFilter::new(poles.a, poles.b, cfg.timing.period).map_err(|x| e(&x))?;
+        // The trajectory's filter and t = k·Ts take Ts in f64 seconds, derived once here.
+        let ts = cfg.timing.period.as_secs_f64();
+        let f = TrajectoryFilter::new(poles.a, poles.b, ts).map_err(|x| e(&x))?;
         let mut filters = [f; N];
         for (j, f) in filters.iter_mut().enumerate() {
             let q0 = cfg.plant.initial_position.get(j).copied().unwrap_or(0.0);
@@ -52,7 +54,7 @@ impl<const N: usize> Reference<N> {
             signals,
             fresh: filters,
             filters,
-            period: cfg.timing.period,
+            period: ts,
             next_k: 0,
         })
     }

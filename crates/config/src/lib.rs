@@ -12,7 +12,7 @@
 //! ```
 //! let cfg = fuzzyloop_config::Config::from_toml_str("[controller.robust]\nk = [0.2]\n").unwrap();
 //! assert_eq!(cfg.controller.robust.as_ref().unwrap().k, vec![0.2]);
-//! assert_eq!(cfg.timing.period, 1e-3);
+//! assert_eq!(cfg.timing.period, std::time::Duration::from_millis(1));
 //! let err = fuzzyloop_config::Config::from_toml_str("[controller.robust]\ndelta1 = 0.0\n").unwrap_err();
 //! assert!(err.to_string().contains("controller.robust.delta1"));
 //! ```
@@ -32,7 +32,7 @@ mod trajectory;
 pub use controller::{
     ControllerConfig, KnownModelKind, LawKind, LawVisitor, VelocityConfig, VelocityEstimatorKind,
 };
-pub use duration::parse_duration;
+pub use duration::{from_seconds, parse_duration, to_seconds};
 pub use error::{ConfigError, ConfigWarning};
 pub use fuzzyloop_control::{BoundsKind, FlsConfig, FlsInput, FlsStructure, MAX_RULES};
 pub use fuzzyloop_plant::{ArmConfig, ChainConfig, FrictionKind, JointFrictionConfig};
@@ -46,12 +46,12 @@ pub use runtime::{
 };
 pub use trajectory::{JointValues, ReferenceKind, TrajectoryConfig};
 
-use duration::seconds;
 use error::{invalid, param_error, positive, within};
 use fuzzyloop_control::{defaults as law_defaults, KnownModel};
 use fuzzyloop_plant::hil::VelocitySensor;
 use fuzzyloop_plant::NominalSpec;
 use serde::{Deserialize, Serialize};
+use std::time::Duration;
 
 /// A whole run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default, schemars::JsonSchema)]
@@ -78,11 +78,13 @@ pub struct Config {
 #[serde(deny_unknown_fields, default)]
 pub struct Timing {
     /// Ts [s] (a number of seconds or a string such as "1ms").
-    #[serde(deserialize_with = "seconds")]
-    pub period: f64,
+    #[serde(with = "duration::secs")]
+    #[schemars(schema_with = "duration::schema")]
+    pub period: Duration,
     /// Length of a run [s] (a number of seconds or a string such as "10s").
-    #[serde(deserialize_with = "seconds")]
-    pub duration: f64,
+    #[serde(with = "duration::secs")]
+    #[schemars(schema_with = "duration::schema")]
+    pub duration: Duration,
     /// RK4 substeps of the plant per period (≥ 1; default 10).
     pub substeps: u32,
     /// Most RK4 substeps the plant may take in one period when its dynamics demand more than
@@ -94,9 +96,11 @@ pub struct Timing {
 impl Default for Timing {
     fn default() -> Self {
         Self {
-            period: law_defaults::PERIOD,
+            // The law's Ts through the file's own conversion (a constant: a test checks it).
+            period: duration::from_seconds(law_defaults::PERIOD)
+                .expect("fuzzyloop_control::defaults::PERIOD is a valid duration"),
             // The length of the paper's run (Figs 1–4): a property of the run, not of a model.
-            duration: 10.0,
+            duration: Duration::from_secs(10),
             substeps: fuzzyloop_plant::DEFAULT_SUBSTEPS,
             max_substeps: fuzzyloop_plant::DEFAULT_MAX_SUBSTEPS,
         }
@@ -151,9 +155,13 @@ impl Config {
         self.plant.model.dof()
     }
 
-    /// Number of periods of a run: round(duration / period).
+    /// Number of periods of a run: round(duration / period), in whole nanoseconds.
     pub fn periods(&self) -> u64 {
-        (self.timing.duration / self.timing.period).round() as u64
+        let (d, p) = (
+            self.timing.duration.as_nanos(),
+            self.timing.period.as_nanos().max(1),
+        );
+        u64::try_from((d + p / 2) / p).unwrap_or(u64::MAX)
     }
 
     /// What the controller's nominal model is built from (`controller.model_error`,
@@ -255,12 +263,15 @@ impl Config {
     /// the file and run-level settings are checked.
     pub fn validate(&self) -> Result<Vec<ConfigWarning>, ConfigError> {
         let t = &self.timing;
-        positive("timing.period", t.period)?;
-        positive("timing.duration", t.duration)?;
+        // The rules and their messages are in seconds, as the file writes them.
+        let period = to_seconds(t.period);
+        let run_length = to_seconds(t.duration);
+        positive("timing.period", period)?;
+        positive("timing.duration", run_length)?;
         // Every key that sets time or work in the real-time path is bounded, so that no value
         // can hang a SCHED_FIFO process or overflow a count (bounds module).
-        within("timing.period", t.period, bounds::PERIOD_S)?;
-        within("timing.duration", t.duration, bounds::DURATION_S)?;
+        within("timing.period", period, bounds::PERIOD_S)?;
+        within("timing.duration", run_length, bounds::DURATION_S)?;
         if t.substeps == 0 {
             return Err(invalid("timing.substeps", t.substeps, "must be >= 1"));
         }
@@ -271,7 +282,7 @@ impl Config {
                 format!("must be <= {}", bounds::MAX_SUBSTEPS),
             ));
         }
-        if t.max_substeps as f64 > bounds::SUBSTEP_RATE * t.period {
+        if t.max_substeps as f64 > bounds::SUBSTEP_RATE * period {
             return Err(invalid(
                 "timing.max_substeps",
                 t.max_substeps,
@@ -279,8 +290,8 @@ impl Config {
                     "at most {:.0} substeps per second of period ({:.0} at timing.period = {} s): \
                      more could not finish within the period on any machine",
                     bounds::SUBSTEP_RATE,
-                    (bounds::SUBSTEP_RATE * t.period).floor(),
-                    t.period
+                    (bounds::SUBSTEP_RATE * period).floor(),
+                    period
                 ),
             ));
         }
@@ -294,14 +305,14 @@ impl Config {
         if t.duration < t.period {
             return Err(invalid(
                 "timing.duration",
-                t.duration,
+                run_length,
                 "must be at least one period",
             ));
         }
         // A reference above the Nyquist frequency 1/(2·Ts) is aliased: a sine sampled at its
         // zeros looks like perfect tracking (issue 24, item 6). Warned above 1/(20·Ts).
         for (j, &f) in self.trajectory.frequency.values().iter().enumerate() {
-            let nyquist = 0.5 / t.period;
+            let nyquist = 0.5 / period;
             if f.is_finite() && f > nyquist {
                 return Err(invalid(
                     &self.trajectory.frequency.key("trajectory.frequency", j),
@@ -364,7 +375,7 @@ impl Config {
                 "must be >= 1",
             ));
         }
-        if rt.watchdog_periods as f64 * t.period > bounds::WATCHDOG_S {
+        if rt.watchdog_periods as f64 * period > bounds::WATCHDOG_S {
             return Err(invalid(
                 "rt.watchdog_periods",
                 rt.watchdog_periods,
@@ -372,12 +383,13 @@ impl Config {
                     "the safe state must come within {} s of the last command ({} periods of {} s is more)",
                     bounds::WATCHDOG_S,
                     rt.watchdog_periods,
-                    t.period
+                    period
                 ),
             ));
         }
-        positive("rt.connect_timeout", rt.connect_timeout)?;
-        within("rt.connect_timeout", rt.connect_timeout, bounds::TIMEOUT_S)?;
+        let connect_timeout = to_seconds(rt.connect_timeout);
+        positive("rt.connect_timeout", connect_timeout)?;
+        within("rt.connect_timeout", connect_timeout, bounds::TIMEOUT_S)?;
         if let Some(v) = rt.busy_wait {
             return Err(invalid(
                 "rt.busy_wait",
@@ -394,12 +406,13 @@ impl Config {
                 ));
             }
         }
-        let spin_max = bounds::SPIN_FRACTION * t.period;
+        let spin_max = bounds::SPIN_FRACTION * period;
         for (key, v, lo_open) in [
-            ("rt.spin_window", rt.spin_window, true),
-            ("rt.spin_lead", rt.spin_lead, false),
+            ("rt.spin_window", to_seconds(rt.spin_window), true),
+            ("rt.spin_lead", to_seconds(rt.spin_lead), false),
         ] {
-            if !v.is_finite() || v < 0.0 || (lo_open && v == 0.0) || v > spin_max {
+            // (A Duration is finite and >= 0: the parser refused the rest, naming the key.)
+            if (lo_open && v == 0.0) || v > spin_max {
                 return Err(invalid(
                     key,
                     v,
@@ -442,8 +455,9 @@ impl Config {
                 format!("must be 1..={}", bounds::LOGGER_BUFFER),
             ));
         }
-        positive("ipc.peer_timeout", self.ipc.peer_timeout)?;
-        within("ipc.peer_timeout", self.ipc.peer_timeout, bounds::TIMEOUT_S)?;
+        let peer_timeout = to_seconds(self.ipc.peer_timeout);
+        positive("ipc.peer_timeout", peer_timeout)?;
+        within("ipc.peer_timeout", peer_timeout, bounds::TIMEOUT_S)?;
         if self.logging.dir.is_empty() {
             return Err(invalid(
                 "logging.dir",
@@ -457,13 +471,6 @@ impl Config {
                 "logging.rotate_size",
                 lg.rotate_size,
                 format!("0 (no rotation by size) or at least {MIN_ROTATE_SIZE} bytes"),
-            ));
-        }
-        if !(lg.rotate_interval.is_finite() && lg.rotate_interval >= 0.0) {
-            return Err(invalid(
-                "logging.rotate_interval",
-                lg.rotate_interval,
-                "0 (no rotation by time) or a duration, e.g. \"1h\"",
             ));
         }
         lg.log_format()?;
@@ -494,7 +501,7 @@ impl Config {
 
     fn warnings(&self) -> Vec<ConfigWarning> {
         let mut w = Vec::new();
-        let tenth_nyquist = 0.05 / self.timing.period;
+        let tenth_nyquist = 0.05 / to_seconds(self.timing.period);
         if let Some(f) = self
             .trajectory
             .frequency
@@ -515,7 +522,8 @@ impl Config {
             impl LawVisitor for Warn<'_> {
                 type Output = Vec<fuzzyloop_control::LawWarning>;
                 fn visit<F: fuzzyloop_control::LawFamily>(self, p: &F::Params) -> Self::Output {
-                    F::warnings(p, self.1, self.2, self.0.timing.period)
+                    // The laws' Ts is f64 seconds (their discrete-time formulas).
+                    F::warnings(p, self.1, self.2, to_seconds(self.0.timing.period))
                 }
             }
             let m1 = self.known_inertia_lower_bound();

@@ -1,9 +1,10 @@
 //! Run-level settings: `[rt]` (real-time setup), `[ipc]` (shared-memory transport),
 //! `[logging]`, and the bounds of every key that sets time or work in the real-time path.
 
-use crate::duration::seconds;
+use crate::duration;
 use crate::error::{invalid, ConfigError};
 use serde::{Deserialize, Serialize};
+use std::time::Duration;
 
 /// Real-time setup (architecture.md "Timing and real-time setup").
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
@@ -24,8 +25,9 @@ pub struct RtConfig {
     /// Consecutive missed commands before the plant goes to u = 0.
     pub watchdog_periods: u32,
     /// How long the plant waits for the controller before ticking [s] (number or "5s").
-    #[serde(deserialize_with = "seconds")]
-    pub connect_timeout: f64,
+    #[serde(with = "duration::secs")]
+    #[schemars(schema_with = "duration::schema")]
+    pub connect_timeout: Duration,
     /// PM QoS: the plant and the controller each hold `/dev/cpu_dma_latency` at this many µs
     /// for their lifetime (`"off"`: no request). docs/latency.md says what each choice costs.
     pub cpu_dma_latency_us: CpuDmaLatency,
@@ -33,12 +35,14 @@ pub struct RtConfig {
     pub wait: WaitMode,
     /// `wait = "spin"`: the longest each side polls before falling back to the event wait [s]
     /// (number or "100us").
-    #[serde(deserialize_with = "seconds")]
-    pub spin_window: f64,
+    #[serde(with = "duration::secs")]
+    #[schemars(schema_with = "duration::schema")]
+    pub spin_window: Duration,
     /// `wait = "spin"`: how long before the next tick t_{k+1} the controller ends its absolute
-    /// sleep and starts polling for x_{k+1} [s].
-    #[serde(deserialize_with = "seconds")]
-    pub spin_lead: f64,
+    /// sleep and starts polling for x_{k+1} [s] (number or "20us").
+    #[serde(with = "duration::secs")]
+    #[schemars(schema_with = "duration::schema")]
+    pub spin_lead: Duration,
     /// Retired (an unbounded spin at SCHED_FIFO starves the CPU's kernel threads): refused
     /// with a pointer to `wait = "spin"`. Read only to say so.
     #[serde(default, skip_serializing)]
@@ -157,11 +161,11 @@ impl Default for RtConfig {
             lock_memory: true,
             require: false,
             watchdog_periods: 10,
-            connect_timeout: 5.0,
+            connect_timeout: Duration::from_secs(5),
             cpu_dma_latency_us: CpuDmaLatency::Off,
             wait: WaitMode::Event,
-            spin_window: 100e-6,
-            spin_lead: 20e-6,
+            spin_window: Duration::from_micros(100),
+            spin_lead: Duration::from_micros(20),
             busy_wait: None,
         }
     }
@@ -176,8 +180,11 @@ pub struct IpcConfig {
     /// Subscriber buffer of the logger, in samples.
     pub logger_buffer: usize,
     /// Silence on the state stream after which the controller and the logger ask iceoryx2
-    /// whether the plant is still alive (dead-node detection, which also sees a SIGKILL) [s].
-    pub peer_timeout: f64,
+    /// whether the plant is still alive (dead-node detection, which also sees a SIGKILL) [s]
+    /// (number or "500ms").
+    #[serde(with = "duration::secs")]
+    #[schemars(schema_with = "duration::schema")]
+    pub peer_timeout: Duration,
     /// What the controller does when its plant is gone (finished or dead).
     pub on_plant_loss: PlantLoss,
 }
@@ -201,7 +208,7 @@ impl Default for IpcConfig {
         Self {
             instance: "fuzzyloop".into(),
             logger_buffer: 1024,
-            peer_timeout: 0.5,
+            peer_timeout: Duration::from_millis(500),
             on_plant_loss: PlantLoss::Exit,
         }
     }
@@ -217,8 +224,9 @@ pub struct LoggingConfig {
     /// else at least [`MIN_ROTATE_SIZE`]). docs/log-format.md, "Segments".
     pub rotate_size: u64,
     /// Start a new log segment after this long [s] (0 = never; number or "1h").
-    #[serde(deserialize_with = "seconds")]
-    pub rotate_interval: f64,
+    #[serde(with = "duration::secs")]
+    #[schemars(schema_with = "duration::schema")]
+    pub rotate_interval: Duration,
     /// What the logger writes: `"both"` (the CSV, which the report, plots and tools read, and,
     /// segment by segment, an MCAP file of the same rows for Foxglove / PlotJuggler) or
     /// `"csv"` (the CSV only). docs/log-format.md, "MCAP". Read it with
@@ -269,7 +277,7 @@ impl Default for LoggingConfig {
             dir: "runs".into(),
             // ~15 min of the motor's log at 1 kHz per segment: bounded files under --forever.
             rotate_size: 256 << 20,
-            rotate_interval: 0.0,
+            rotate_interval: Duration::ZERO,
             // CSV + MCAP by default: a viewer (Foxglove, PlotJuggler) is what users open
             // first, and the MCAP costs the logger 1.3-1.6 % of a CPU at 1 kHz (n = 1 and
             // n = 2) and 70 % of the CSV's bytes (docs/results/log-format-cost/). The report,

@@ -9,6 +9,7 @@ use fuzzyloop_plant::{
     TwoLinkArm, DEFAULT_DRIVE_LIMIT,
 };
 use fuzzyloop_trajectory::{FilterPoles, Reference};
+use std::time::Duration;
 
 fn err_of(toml_text: &str) -> String {
     Config::from_toml_str(toml_text).unwrap_err().to_string()
@@ -44,7 +45,7 @@ fn defaults_are_paper_md() {
     assert_eq!(Config::from_toml_str("").unwrap(), c);
     assert_eq!(
         (c.timing.period, c.timing.duration, c.timing.substeps),
-        (1e-3, 10.0, 10)
+        (Duration::from_millis(1), Duration::from_secs(10), 10)
     );
     let r = robust(&c);
     assert_eq!((r.lambda[0], r.k[0]), (20.0, 0.1));
@@ -321,7 +322,7 @@ fn defaults_are_built_from_the_domain_crates() {
     )
     .unwrap();
     assert_eq!(known.inertia[0], 0.0023);
-    assert_eq!(c.timing.period, law_defaults::PERIOD);
+    assert_eq!(to_seconds(c.timing.period), law_defaults::PERIOD);
     assert_eq!(c.timing.substeps, fuzzyloop_plant::DEFAULT_SUBSTEPS);
     assert_eq!(c.timing.max_substeps, fuzzyloop_plant::DEFAULT_MAX_SUBSTEPS);
 }
@@ -461,8 +462,8 @@ fn latency_keys() {
         .unwrap();
     assert_eq!(c.rt.cpu_dma_latency_us, CpuDmaLatency::Us(0));
     assert_eq!(c.rt.wait, WaitMode::Spin);
-    assert!((c.rt.spin_window - 50e-6).abs() < 1e-12);
-    assert!((c.rt.spin_lead - 10e-6).abs() < 1e-12);
+    assert_eq!(c.rt.spin_window, Duration::from_micros(50));
+    assert_eq!(c.rt.spin_lead, Duration::from_micros(10));
     let back = Config::from_toml_str(&c.to_toml_string()).unwrap();
     assert_eq!(back, c);
     let off = Config::from_toml_str("[rt]\ncpu_dma_latency_us = \"off\"\n").unwrap();
@@ -496,25 +497,47 @@ fn durations_and_rotation_keys() {
             "[timing]\nperiod = \"1ms\"\nduration = \"2.5s\"\n[rt]\nconnect_timeout = \"500ms\"\n[logging]\nrotate_interval = \"1h\"\nrotate_size = 65536\n",
         )
         .unwrap();
-    assert_eq!(c.timing.period, 1e-3);
-    assert_eq!(c.timing.duration, 2.5);
-    assert_eq!(c.rt.connect_timeout, 0.5);
-    assert_eq!(c.logging.rotate_interval, 3600.0);
+    assert_eq!(c.timing.period, Duration::from_millis(1));
+    assert_eq!(c.timing.duration, Duration::from_millis(2500));
+    assert_eq!(c.rt.connect_timeout, Duration::from_millis(500));
+    assert_eq!(c.logging.rotate_interval, Duration::from_secs(3600));
     assert_eq!(c.logging.rotate_size, 65536);
     // Written back as seconds, read again to the same config.
-    assert_eq!(Config::from_toml_str(&c.to_toml_string()).unwrap(), c);
-    assert_eq!(
-        Config::from_toml_str("[timing]\nduration = 3\n")
-            .unwrap()
-            .timing
-            .duration,
-        3.0
-    );
-    assert_eq!(parse_duration("100us"), Ok(1e-4));
+    let text = c.to_toml_string();
+    assert!(text.contains("period = 0.001\n") && text.contains("duration = 2.5\n"), "{text}");
+    assert_eq!(Config::from_toml_str(&text).unwrap(), c);
+    // Numbers are seconds, integers too; the two forms give the same nanoseconds.
+    for (number, string) in [
+        ("[timing]\nduration = 3\n", "[timing]\nduration = \"3s\"\n"),
+        ("[timing]\nperiod = 0.00025\n", "[timing]\nperiod = \"250us\"\n"),
+        ("[ipc]\npeer_timeout = 0.5\n", "[ipc]\npeer_timeout = \"500ms\"\n"),
+        ("[rt]\nspin_lead = 2e-5\n", "[rt]\nspin_lead = \"20us\"\n"),
+    ] {
+        let (a, b) = (
+            Config::from_toml_str(number).unwrap(),
+            Config::from_toml_str(string).unwrap(),
+        );
+        assert_eq!(a, b, "{number} vs {string}");
+    }
+    assert_eq!(parse_duration("100us"), Ok(Duration::from_micros(100)));
     let bare = parse_duration("5").unwrap_err();
     assert!(bare.contains("give a unit"), "{bare}");
     let e = Config::from_toml_str("[timing]\nperiod = \"fast\"\n").unwrap_err();
     assert!(e.to_string().contains("period"), "{e}");
+    // Negative, NaN, infinite and unitless-string spans are refused by the parser, naming
+    // the key and saying what is accepted.
+    for (text, key, why) in [
+        ("[timing]\nperiod = -1e-3\n", "timing.period", "negative"),
+        ("[ipc]\npeer_timeout = nan\n", "ipc.peer_timeout", "not a duration"),
+        ("[rt]\nconnect_timeout = inf\n", "rt.connect_timeout", "not a duration"),
+        ("[logging]\nrotate_interval = -1\n", "logging.rotate_interval", "negative"),
+        ("[rt]\nspin_window = \"100\"\n", "rt.spin_window", "give a unit"),
+        ("[timing]\nduration = 1e300\n", "timing.duration", "too long"),
+        ("[timing]\nperiod = true\n", "timing.period", "\"1ms\""),
+    ] {
+        let e = err_of(text);
+        assert!(e.contains(key) && e.contains(why), "{text}: {e}");
+    }
     let c = Config::from_toml_str("[logging]\nformat = \"csv\"\n").unwrap();
     assert_eq!(c.logging.log_format().unwrap(), LogFormat::Csv);
     assert_eq!(

@@ -126,7 +126,8 @@ impl<const N: usize> ControllerCore<N> {
     pub fn from_config(cfg: &ValidConfig) -> Result<Self, BuildError> {
         crate::check_dof::<N>(cfg)?;
         let c = &cfg.controller;
-        let ts = cfg.timing.period;
+        // The laws' discrete-time formulas take Ts in f64 seconds, derived once here.
+        let ts = cfg.timing.period.as_secs_f64();
         let law = Law::from_config(
             cfg,
             LawContext {

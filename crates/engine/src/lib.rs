@@ -18,7 +18,7 @@
 //! use fuzzyloop_config::{LawKind, ValidConfig};
 //! use fuzzyloop_engine::{simulate_loop, MissSchedule};
 //! let (cfg, _warnings) = ValidConfig::default()
-//!     .modified(|c| c.timing.duration = 1.0)
+//!     .modified(|c| c.timing.duration = std::time::Duration::from_secs(1))
 //!     .unwrap();
 //! let run = simulate_loop::<1>(&cfg, LawKind::Robust, &MissSchedule::none()).unwrap();
 //! assert_eq!(run.rows.len(), 1000);
@@ -108,7 +108,14 @@ pub enum BuildError {
 
 /// Ts in whole ns, as the plant's clock ticks (t_k = t0 + k·Ts).
 pub fn period_ns(cfg: &ValidConfig) -> u64 {
-    (cfg.timing.period * 1e9).round() as u64
+    span_ns(cfg.timing.period)
+}
+
+/// A span of the config in whole ns, for the loop's u64 clock arithmetic (`now_ns`, t_k):
+/// converted once, outside the loop. Saturates at `u64::MAX` ns (584 years; the config's
+/// bounds keep every span far below).
+pub fn span_ns(d: core::time::Duration) -> u64 {
+    u64::try_from(d.as_nanos()).unwrap_or(u64::MAX)
 }
 
 /// A finished offline run of the loop, for n = N.
@@ -142,7 +149,7 @@ pub fn simulate_loop<const N: usize>(
     let mut link = Loopback::new(
         &mut controller,
         schedule,
-        cfg.timing.period,
+        cfg.timing.period.as_secs_f64(),
         periods as usize,
     );
     let Ok(_) = plant.run(&mut link, VIRTUAL_T0_NS, pns, periods, &|| false, |_, _| {

@@ -302,13 +302,15 @@ impl<const N: usize> PlantNode<N> {
     pub fn from_config(cfg: &ValidConfig) -> Result<Self, BuildError> {
         crate::check_dof::<N>(cfg)?;
         let drive_limit = cfg.plant.drive_limit::<N>()?;
-        let drive = Drive::new(cfg.plant.drive_params()?, drive_limit, cfg.timing.period)
+        // The models integrate with a step in f64 seconds: Ts as f64, derived once here.
+        let ts = cfg.timing.period.as_secs_f64();
+        let drive = Drive::new(cfg.plant.drive_params()?, drive_limit, ts)
             .map_err(BuildError::Hil)?;
         Ok(Self {
             model: build_plant::<N>(cfg)?,
             arbiter: Arbiter::with_drive(cfg.rt.watchdog_periods, drive),
             sensor: Sensor::new(cfg.plant.sensor_params()?).map_err(BuildError::Hil)?,
-            period: cfg.timing.period,
+            period: ts,
             substeps: cfg.timing.substeps,
             max_substeps: cfg.timing.max_substeps,
             counters: ModelCounters::default(),

@@ -33,8 +33,8 @@ impl WaitStrategy {
         match cfg.rt.wait {
             WaitMode::Event => Self::EVENT,
             WaitMode::Spin => Self {
-                spin_ns: (cfg.rt.spin_window * 1e9).round() as u64,
-                lead_ns: (cfg.rt.spin_lead * 1e9).round() as u64,
+                spin_ns: crate::span_ns(cfg.rt.spin_window),
+                lead_ns: crate::span_ns(cfg.rt.spin_lead),
             },
         }
     }

@@ -4,6 +4,7 @@
 //! run. tests/hil.rs runs the same effects over real processes.
 
 use fuzzyloop_config::{Config, LawKind, VelocityEstimatorKind, VelocitySensorKind};
+use std::time::Duration;
 use fuzzyloop_engine::{
     log_header_with, read_log, simulate_loop, write_log_row, Answer, CommandRefusal,
     ControllerNode, LoopRun, MissSchedule, Offer, PlantNode,
@@ -16,7 +17,7 @@ use fuzzyloop_samples::{
 
 fn short() -> Config {
     let mut c = Config::default();
-    c.timing.duration = 3.0;
+    c.timing.duration = Duration::from_secs(3);
     c
 }
 
@@ -259,7 +260,7 @@ fn a_nan_command_is_refused_and_counted_before_the_drive() {
 #[test]
 fn a_log_with_measured_columns_reads_back_exactly() {
     let mut cfg = short();
-    cfg.timing.duration = 0.5;
+    cfg.timing.duration = Duration::from_millis(500);
     cfg.plant.sensor.counts_per_rev = 2000;
     cfg.plant.sensor.velocity = VelocitySensorKind::None;
     cfg.controller.velocity.estimator = VelocityEstimatorKind::FiniteDifference;
@@ -288,7 +289,7 @@ fn a_log_with_measured_columns_reads_back_exactly() {
 fn the_arm_runs_with_per_joint_sensor_and_drive_effects() {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/arm.toml");
     let (mut cfg, _) = Config::load(std::path::Path::new(path)).unwrap();
-    cfg.timing.duration = 3.0;
+    cfg.timing.duration = Duration::from_secs(3);
     cfg.plant.sensor.counts_per_rev = 4096;
     cfg.plant.sensor.position_noise = 1e-4;
     cfg.plant.sensor.velocity = VelocitySensorKind::None;

@@ -4,6 +4,7 @@
 //! the engine's own period code.
 
 use fuzzyloop_config::{Config, LawKind, ReferenceKind, ValidConfig};
+use std::time::Duration;
 use fuzzyloop_engine::response::{
     arg, baseline_motor_response, frequency_response, norm, step_metrics, FrequencyPoint,
 };
@@ -39,7 +40,7 @@ fn chirp_config(known_inertia: f64) -> Config {
     c.trajectory.frequency = fuzzyloop_config::JointValues::All(0.2);
     c.trajectory.chirp_end_frequency = 50.0;
     c.trajectory.chirp_duration = 40.0;
-    c.timing.duration = 40.0;
+    c.timing.duration = Duration::from_secs(40);
     c
 }
 
@@ -119,7 +120,7 @@ fn step_metrics_of_the_baseline_loop_follow_the_trajectory_filter() {
     c.trajectory.reference = ReferenceKind::Step;
     c.trajectory.amplitude = vec![0.5];
     c.trajectory.step_time = 1.0;
-    c.timing.duration = 4.0;
+    c.timing.duration = Duration::from_secs(4);
     let c = c.validated().expect("valid config");
     let run = simulate_loop::<1>(&c, LawKind::Baseline, &MissSchedule::none()).unwrap();
     let m = step_metrics(&run.rows, 0, 0.0, 0.5, 1.0).unwrap();

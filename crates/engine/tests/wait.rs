@@ -4,11 +4,12 @@
 
 use fuzzyloop_config::{Config, LawKind, WaitMode};
 use fuzzyloop_engine::{simulate_loop, MissSchedule, PlantLink, PlantNode, WaitStrategy};
+use std::time::Duration;
 use fuzzyloop_samples::{CommandSample, SenderId, StateSample};
 
 fn run(wait: WaitMode, schedule: &MissSchedule) -> fuzzyloop_engine::LoopRun<1> {
     let mut cfg = Config::default();
-    cfg.timing.duration = 2.0;
+    cfg.timing.duration = Duration::from_secs(2);
     cfg.rt.wait = wait;
     simulate_loop::<1>(&cfg.clone().validated().unwrap(), LawKind::Robust, schedule)
         .expect("paper config builds")
@@ -114,8 +115,8 @@ impl PlantLink<1> for Link {
 fn plant_polls_its_window_and_wakes_the_controller_only_when_needed() {
     let mut cfg = Config::default();
     cfg.rt.wait = WaitMode::Spin;
-    cfg.rt.spin_window = 100e-6;
-    cfg.rt.spin_lead = 20e-6;
+    cfg.rt.spin_window = Duration::from_micros(100);
+    cfg.rt.spin_lead = Duration::from_micros(20);
     let t0 = 1_000_000_000;
     for (delay, hit) in [(10_000u64, true), (300_000, false)] {
         let mut plant = PlantNode::<1>::from_config(&cfg.clone().validated().unwrap()).unwrap();

@@ -344,7 +344,8 @@ pub fn replay<const N: usize>(
     let mut link = ReplayLink {
         controller: &mut controller,
         schedule,
-        period: cfg.timing.period,
+        // The rows' t = k·Ts in f64 seconds, as the logger computes it.
+        period: cfg.timing.period.as_secs_f64(),
         now: schedule.t0_ns,
         queue: [None, None],
         rows: Vec::with_capacity(schedule.len()),

@@ -11,7 +11,7 @@ use fuzzyloop_replay::{replay, verify, Loss, RecordedPeriod, Schedule};
 
 fn cfg(seconds: f64) -> ValidConfig {
     let mut c = Config::default();
-    c.timing.duration = seconds;
+    c.timing.duration = fuzzyloop_config::from_seconds(seconds).expect("a run length");
     c.validated().expect("valid config")
 }
 
