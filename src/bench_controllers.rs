@@ -143,7 +143,7 @@ fn one_run(
         json: false,
         thresholds: Default::default(),
         external: c.command.as_ref().map(|_| External::Controller),
-        peer_timeout: 30.0,
+        peer_timeout: std::time::Duration::from_secs(30),
     });
     let run_dir = match result {
         Ok(d) => d,

@@ -110,7 +110,7 @@ fn robust_law_is_ten_times_better_than_baseline_on_each_joint_with_20_percent_mo
     // The robust loop stays under the discrete-time gain limit of the true arm, 2·m1/Ts with
     // m1 = 0.010902 kg·m² (21.8 at 1 ms): no chattering loop behind the small error.
     let m1 = arm_dynamics(&cfg).inertia_lower_bound();
-    let limit = 2.0 * m1 / cfg.timing.period;
+    let limit = 2.0 * m1 / cfg.timing.period.as_secs_f64();
     assert!(
         robust.summary.max_effective_gain < limit,
         "max effective gain {} >= {limit}",

@@ -100,7 +100,7 @@ fn robust_law_is_ten_times_better_than_baseline_on_each_of_six_joints() {
     assert!((c.q_d[0] - c.q_d[1]).abs() > 1e-3, "{:?}", c.q_d);
     // Under the true chain's gain limit 2·m1/Ts (m1 = 0.01787 kg·m², 35.7 at 1 ms).
     let m1 = chain_dynamics(&cfg).inertia_lower_bound();
-    assert!(robust.summary.max_effective_gain < 2.0 * m1 / cfg.timing.period);
+    assert!(robust.summary.max_effective_gain < 2.0 * m1 / cfg.timing.period.as_secs_f64());
     assert_eq!(robust.arbiter.misses, 0);
 }
 

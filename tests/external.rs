@@ -180,7 +180,7 @@ fn ok(o: &Output, what: &str) {
 /// fuzzyloop's own baseline (5.5), simulated offline for `secs`: its RMS error after 2 s.
 fn baseline_rms(secs: f64) -> f64 {
     let mut cfg = Config::default();
-    cfg.timing.duration = secs;
+    cfg.timing.duration = fuzzyloop_config::from_seconds(secs).expect("a run length");
     let r = simulate_loop::<1>(
         &cfg.validated().expect("valid config"),
         LawKind::Baseline,

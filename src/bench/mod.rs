@@ -139,7 +139,7 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
                     json: false,
                     thresholds: Default::default(),
                     external: None,
-                    peer_timeout: 0.0,
+                    peer_timeout: std::time::Duration::ZERO,
                 })?;
                 let steal = steal_ticks().saturating_sub(steal0);
                 drop(_load);

@@ -37,9 +37,12 @@ pub fn from_seconds(v: f64) -> Result<Duration, String> {
         return Err(format!("{v} s is negative: a duration is >= 0"));
     }
     let ns = (v * 1e9).round();
-    // u64::MAX as f64 rounds up to 2^64, so `<` keeps the cast in range.
+    // u64::MAX as f64 rounds up to 2^64: refusing from there keeps the cast in range.
     if ns >= u64::MAX as f64 {
-        return Err(format!("{v} s is too long (at most {} s)", u64::MAX / 1_000_000_000));
+        return Err(format!(
+            "{v} s is too long (at most {} s)",
+            u64::MAX / 1_000_000_000
+        ));
     }
     Ok(Duration::from_nanos(ns as u64))
 }
@@ -139,7 +142,16 @@ mod tests {
             assert_eq!(to_seconds(*span), s);
         }
         for s in [
-            1e-3_f64, 2e-3, 5e-4, 1.25e-4, 1e-5, 0.999_999_999, 1.0, 2.001, 3600.0, 86_400.5,
+            1e-3_f64,
+            2e-3,
+            5e-4,
+            1.25e-4,
+            1e-5,
+            0.999_999_999,
+            1.0,
+            2.001,
+            3600.0,
+            86_400.5,
         ] {
             let span = from_seconds(s).unwrap();
             assert_eq!(span.as_nanos(), (s * 1e9).round() as u128, "{s}");

@@ -504,13 +504,22 @@ fn durations_and_rotation_keys() {
     assert_eq!(c.logging.rotate_size, 65536);
     // Written back as seconds, read again to the same config.
     let text = c.to_toml_string();
-    assert!(text.contains("period = 0.001\n") && text.contains("duration = 2.5\n"), "{text}");
+    assert!(
+        text.contains("period = 0.001\n") && text.contains("duration = 2.5\n"),
+        "{text}"
+    );
     assert_eq!(Config::from_toml_str(&text).unwrap(), c);
     // Numbers are seconds, integers too; the two forms give the same nanoseconds.
     for (number, string) in [
         ("[timing]\nduration = 3\n", "[timing]\nduration = \"3s\"\n"),
-        ("[timing]\nperiod = 0.00025\n", "[timing]\nperiod = \"250us\"\n"),
-        ("[ipc]\npeer_timeout = 0.5\n", "[ipc]\npeer_timeout = \"500ms\"\n"),
+        (
+            "[timing]\nperiod = 0.00025\n",
+            "[timing]\nperiod = \"250us\"\n",
+        ),
+        (
+            "[ipc]\npeer_timeout = 0.5\n",
+            "[ipc]\npeer_timeout = \"500ms\"\n",
+        ),
         ("[rt]\nspin_lead = 2e-5\n", "[rt]\nspin_lead = \"20us\"\n"),
     ] {
         let (a, b) = (
@@ -528,11 +537,31 @@ fn durations_and_rotation_keys() {
     // the key and saying what is accepted.
     for (text, key, why) in [
         ("[timing]\nperiod = -1e-3\n", "timing.period", "negative"),
-        ("[ipc]\npeer_timeout = nan\n", "ipc.peer_timeout", "not a duration"),
-        ("[rt]\nconnect_timeout = inf\n", "rt.connect_timeout", "not a duration"),
-        ("[logging]\nrotate_interval = -1\n", "logging.rotate_interval", "negative"),
-        ("[rt]\nspin_window = \"100\"\n", "rt.spin_window", "give a unit"),
-        ("[timing]\nduration = 1e300\n", "timing.duration", "too long"),
+        (
+            "[ipc]\npeer_timeout = nan\n",
+            "ipc.peer_timeout",
+            "not a duration",
+        ),
+        (
+            "[rt]\nconnect_timeout = inf\n",
+            "rt.connect_timeout",
+            "not a duration",
+        ),
+        (
+            "[logging]\nrotate_interval = -1\n",
+            "logging.rotate_interval",
+            "negative",
+        ),
+        (
+            "[rt]\nspin_window = \"100\"\n",
+            "rt.spin_window",
+            "give a unit",
+        ),
+        (
+            "[timing]\nduration = 1e300\n",
+            "timing.duration",
+            "too long",
+        ),
         ("[timing]\nperiod = true\n", "timing.period", "\"1ms\""),
     ] {
         let e = err_of(text);

@@ -304,8 +304,8 @@ impl<const N: usize> PlantNode<N> {
         let drive_limit = cfg.plant.drive_limit::<N>()?;
         // The models integrate with a step in f64 seconds: Ts as f64, derived once here.
         let ts = cfg.timing.period.as_secs_f64();
-        let drive = Drive::new(cfg.plant.drive_params()?, drive_limit, ts)
-            .map_err(BuildError::Hil)?;
+        let drive =
+            Drive::new(cfg.plant.drive_params()?, drive_limit, ts).map_err(BuildError::Hil)?;
         Ok(Self {
             model: build_plant::<N>(cfg)?,
             arbiter: Arbiter::with_drive(cfg.rt.watchdog_periods, drive),

@@ -4,7 +4,6 @@
 //! run. tests/hil.rs runs the same effects over real processes.
 
 use fuzzyloop_config::{Config, LawKind, VelocityEstimatorKind, VelocitySensorKind};
-use std::time::Duration;
 use fuzzyloop_engine::{
     log_header_with, read_log, simulate_loop, write_log_row, Answer, CommandRefusal,
     ControllerNode, LoopRun, MissSchedule, Offer, PlantNode,
@@ -14,6 +13,7 @@ use fuzzyloop_samples::{
     STATE_FLAG_COMMAND_REFUSED, STATE_FLAG_DRIVE_LIMITED, STATE_FLAG_SENSOR_MODEL,
     STATE_FLAG_VELOCITY_NOT_SENT,
 };
+use std::time::Duration;
 
 fn short() -> Config {
     let mut c = Config::default();

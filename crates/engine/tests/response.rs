@@ -4,12 +4,12 @@
 //! the engine's own period code.
 
 use fuzzyloop_config::{Config, LawKind, ReferenceKind, ValidConfig};
-use std::time::Duration;
 use fuzzyloop_engine::response::{
     arg, baseline_motor_response, frequency_response, norm, step_metrics, FrequencyPoint,
 };
 use fuzzyloop_engine::{simulate_loop, MissSchedule};
 use fuzzyloop_trajectory::Reference;
+use std::time::Duration;
 
 /// Tolerance of the estimate against the continuous-time analytic response, at every point
 /// of the estimated band (0.4–40 Hz for this sweep; measured worst 0.11 dB and 0.84°: the

@@ -4,8 +4,8 @@
 
 use fuzzyloop_config::{Config, LawKind, WaitMode};
 use fuzzyloop_engine::{simulate_loop, MissSchedule, PlantLink, PlantNode, WaitStrategy};
-use std::time::Duration;
 use fuzzyloop_samples::{CommandSample, SenderId, StateSample};
+use std::time::Duration;
 
 fn run(wait: WaitMode, schedule: &MissSchedule) -> fuzzyloop_engine::LoopRun<1> {
     let mut cfg = Config::default();
