@@ -13,7 +13,7 @@ use fuzzyloop_rt::LatencyHistogram;
 use fuzzyloop_samples::{
     STATE_FLAG_COMMAND_MISSED, STATE_FLAG_COMMAND_REFUSED, STATE_FLAG_DRIVE_LIMITED,
     STATE_FLAG_END_OF_RUN, STATE_FLAG_FOREIGN_COMMAND, STATE_FLAG_PLANT_FAULT,
-    STATE_FLAG_SAFE_STATE, STATE_FLAG_SUBSTEP_BUDGET,
+    STATE_FLAG_SAFE_STATE, STATE_FLAG_SUBSTEP_BUDGET, STATE_FLAG_TICK_OVERDUE,
 };
 use fuzzyloop_services::summary::{ControllerSummary, PlantSummary};
 use std::path::Path;
@@ -165,7 +165,11 @@ pub fn plant_from_rows<const N: usize>(rows: &[LogRow<N>], cfg: &ValidConfig) ->
         s.substep_budget_periods += u64::from(has(STATE_FLAG_SUBSTEP_BUDGET));
         s.plant_faults += u64::from(has(STATE_FLAG_PLANT_FAULT));
         ended |= has(STATE_FLAG_END_OF_RUN);
-        wakeup.record(t.t_wake_ns.saturating_sub(t.t_tick_ns) as i64);
+        if has(STATE_FLAG_TICK_OVERDUE) {
+            s.overdue_ticks += 1;
+        } else {
+            wakeup.record(t.t_wake_ns.saturating_sub(t.t_tick_ns) as i64);
+        }
         if let Some(c) = t.t_cmd_pub_ns {
             response.record(c.saturating_sub(t.t_state_pub_ns) as i64);
         }

@@ -304,6 +304,78 @@ fn a_restarted_controller_joins_the_running_plant_without_a_transient() {
     );
 }
 
+/// Issue 25, item 5: plant (SCHED_FIFO 80) and controller (79) on one CPU, the controller
+/// SIGKILLed and restarted beside the running plant, three times. With one CPU as the
+/// default this test's single-restart sibling once hung the plant for 60 s. The plant must
+/// keep its period through every restart: all its ticks within the run's time, never far
+/// behind its clock, and every restarted controller joined.
+#[test]
+fn controllers_restarted_on_the_plants_cpu_never_stall_the_plant() {
+    if !is_root() {
+        return skip("root: SCHED_FIFO priorities on a shared CPU (rt.require)");
+    }
+    const RESTARTS: usize = 3;
+    let dir = Scratch::new("onecpu");
+    let inst = instance("onecpu");
+    let cfg = write_config(
+        dir.path(),
+        "[rt]\nplant_cpu = 0\ncontroller_cpu = 0\nrequire = true\n",
+    );
+    let args = |role: &str, sub: &str| {
+        let d = dir.path().join(sub);
+        std::fs::create_dir_all(&d).unwrap();
+        let mut c = role_cmd(role);
+        c.args(["--instance", &inst, "--config"])
+            .arg(&cfg)
+            .arg("--run-dir")
+            .arg(d);
+        c
+    };
+    let logger = Guarded::spawn(&mut args("logger", "l"));
+    wait_for_file(&dir.path().join("l/logger.ready"), T);
+    let mut ctrl = Guarded::spawn(&mut args("controller", "c0"));
+    wait_for_file(&dir.path().join("c0/controller.ready"), T);
+    let plant = Guarded::spawn(args("plant", "p").args(["--duration", "6s"]));
+    wait_for_file(&dir.path().join("p/plant.ready"), T);
+    for i in 1..=RESTARTS {
+        std::thread::sleep(Duration::from_millis(1000));
+        ctrl.signal(libc::SIGKILL);
+        drop(ctrl);
+        std::thread::sleep(Duration::from_millis(300));
+        ctrl = Guarded::spawn(&mut args("controller", &format!("c{i}")));
+    }
+    // A hung plant takes 60 s more than its 6 s; T is 60 s.
+    let p = plant.wait(T);
+    assert!(p.status.success(), "{}", stderr(&p));
+    let c = ctrl.wait(T);
+    assert!(c.status.success(), "{}", stderr(&c));
+    let l = logger.wait(T);
+    assert!(l.status.success(), "{}", stderr(&l));
+
+    let ps: PlantSummary = summary::read(&dir.path().join("p/plant.json")).unwrap();
+    assert_eq!(ps.ticks, 6000, "{ps:?}");
+    assert_eq!(ps.controller_binds, 1 + RESTARTS as u64, "every restarted controller bound");
+    assert!(
+        ps.wall_time_s < 6.5,
+        "the plant took {} s for its 6 s: it stalled",
+        ps.wall_time_s
+    );
+    let rows: Vec<LogRow<1>> = read_log(&dir.path().join("l/log.csv")).unwrap();
+    let behind_ms = rows
+        .iter()
+        .filter_map(|r| r.timing.as_ref())
+        .map(|t| t.t_wake_ns.saturating_sub(t.t_tick_ns) as f64 / 1e6)
+        .fold(0.0, f64::max);
+    println!(
+        "one CPU, {RESTARTS} controller restarts: {} ticks in {:.3} s, {} misses, at most {behind_ms:.1} ms behind the clock",
+        ps.ticks, ps.wall_time_s, ps.deadline_misses
+    );
+    assert!(
+        behind_ms < 200.0,
+        "the plant fell {behind_ms} ms behind its clock"
+    );
+}
+
 #[test]
 fn two_runs_of_one_instance_never_both_run() {
     let dir = Scratch::new("race");

@@ -129,3 +129,79 @@ fn retired_and_contradictory_latency_settings_are_refused_by_name() {
         assert!(e.contains(key) && e.contains(says), "{toml}: {e}");
     }
 }
+
+/// Issue 25, item 4: a plant stopped for 20 ms (SIGSTOP … SIGCONT) comes back with t_k long
+/// past and runs the ticks it missed back to back. It did not sleep for those: the wake-up
+/// histogram leaves them out and the report counts them apart (`deadlines.overdue_ticks`),
+/// as cyclictest records one wake-up per sleep and skips the cycles it overslept. Counts
+/// only, no timing: each stall is at least 20 ms, i.e. at least ~19 overdue ticks.
+#[test]
+fn ticks_run_late_after_a_stall_are_counted_apart_from_wake_ups() {
+    use fuzzyloop_engine::{read_log, LogRow};
+    use fuzzyloop_ipc::{Instance, Role};
+    use fuzzyloop_samples::STATE_FLAG_TICK_OVERDUE;
+    const STALLS: u64 = 3;
+    let dir = Scratch::new("stall");
+    let inst = instance("stall");
+    let out = dir.path().join("r");
+    let run = Guarded::spawn(&mut loop_run(&bin("fuzzyloop"), &inst, "3s", &out));
+    let i = Instance::new(&inst).unwrap();
+    let start = std::time::Instant::now();
+    let plant = loop {
+        if let Some(pid) = i.running(Role::Plant) {
+            break pid;
+        }
+        assert!(start.elapsed() < T, "the run's plant never started");
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    // Ticking by now (the controller connects within a few hundred ms).
+    std::thread::sleep(Duration::from_millis(800));
+    for _ in 0..STALLS {
+        unsafe { libc::kill(plant, libc::SIGSTOP) };
+        std::thread::sleep(Duration::from_millis(20));
+        unsafe { libc::kill(plant, libc::SIGCONT) };
+        std::thread::sleep(Duration::from_millis(300));
+    }
+    let o = run.wait(T);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let run_dir = run_dir_in(&out);
+    let j = read_report(&run_dir.join("report.json"));
+    let overdue = j.deadlines.overdue_ticks;
+    let w = &j.latency_ns.wakeup;
+    // Every tick is either a wake-up or overdue, never both.
+    assert_eq!(w.count + overdue, j.ticks, "{w:?}, {overdue} overdue");
+    assert!(overdue >= STALLS * 15, "{overdue} overdue ticks after {STALLS} stalls of 20 ms");
+    // The log carries the same ticks (STATE_FLAG_TICK_OVERDUE), in runs: one per stall.
+    let rows: Vec<LogRow<1>> = read_log(&run_dir.join("log.csv")).unwrap();
+    let flagged = |r: &LogRow<1>| {
+        r.timing
+            .as_ref()
+            .is_some_and(|t| t.plant_flags & STATE_FLAG_TICK_OVERDUE != 0)
+    };
+    let logged_overdue = rows.iter().filter(|r| flagged(r)).count() as u64;
+    if j.logged.states_lost == 0 {
+        assert_eq!(logged_overdue, overdue);
+    }
+    let episodes = rows
+        .windows(2)
+        .filter(|p| !flagged(&p[0]) && flagged(&p[1]))
+        .count() as u64;
+    assert!(episodes >= STALLS, "{episodes} runs of overdue ticks");
+    // The stall shows in one wake-up (the tick the plant slept through), not in one per
+    // tick it caught up: at most one wake-up of a period or more per run of overdue ticks.
+    let h = read_json(&run_dir.join("plant-histograms.json"));
+    let p: PlantSummary = summary::read(&run_dir.join("plant.json")).unwrap();
+    // A bucket's value is its upper edge (3 significant digits): stay clear of it.
+    let period_ns = p.period_ns + p.period_ns / 100;
+    let over_period: u64 = h["wakeup"]
+        .as_array()
+        .expect("wakeup buckets")
+        .iter()
+        .filter(|b| b[0].as_u64().unwrap_or(0) >= period_ns)
+        .map(|b| b[1].as_u64().unwrap_or(0))
+        .sum();
+    assert!(
+        over_period <= episodes,
+        "{over_period} wake-ups of a period or more for {episodes} stalls: the ticks run late after a stall were recorded as wake-ups"
+    );
+}

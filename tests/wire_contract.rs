@@ -553,6 +553,7 @@ fn flag_bits_agree_everywhere() {
         ("SENSOR_MODEL", STATE_FLAG_SENSOR_MODEL),
         ("FOREIGN_COMMAND", STATE_FLAG_FOREIGN_COMMAND),
         ("END_OF_RUN", STATE_FLAG_END_OF_RUN),
+        ("TICK_OVERDUE", STATE_FLAG_TICK_OVERDUE),
     ]
     .iter()
     .map(|(n, b)| (n.to_string(), *b))

@@ -144,6 +144,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
     let (mut spin_total, mut spin_hits, mut spin_fallbacks) = (0u64, 0u64, 0u64);
     let (mut overrun_periods, mut overrun_max, mut overrun_max_k) = (0u64, 0u64, 0u64);
     let mut wakeup_flood_periods = 0u64;
+    let mut overdue_ticks = 0u64;
     let wait = plant.wait_strategy();
     let cpu_start = service::process_cpu_seconds();
     let mut link = IpcLink { ports: &ports };
@@ -161,9 +162,15 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
         periods,
         &stop,
         |r: &PeriodReport, node: &PlantNode<N>| {
-            let wake = r.t_wake.saturating_sub(r.t_tick);
-            wakeup.record(wake as i64);
-            status.wakeup.record(wake);
+            // Only a tick the plant slept for has a wake-up; one it ran late without sleeping
+            // (after a stall) is counted apart (docs/latency.md, "overdue ticks").
+            if r.overdue {
+                overdue_ticks += 1;
+            } else {
+                let wake = r.t_wake.saturating_sub(r.t_tick);
+                wakeup.record(wake as i64);
+                status.wakeup.record(wake);
+            }
             sd_watchdog.feed(r.t_wake);
             if r.k > 0 {
                 interval.record(r.t_wake as i64 - last_wake as i64);
@@ -253,6 +260,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
         wall_time_s: wall,
         period_ns,
         cpu_time_s: cpu,
+        overdue_ticks,
         self_overrun: summary::Overrun {
             periods: overrun_periods,
             max_ns: overrun_max,
@@ -280,7 +288,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
     summary::write(&run_dir, "plant-histograms", &histograms)
         .context("writing plant histograms")?;
     eprintln!(
-        "plant: {} ticks, {} deadline misses, {} safe-state entries, {} commands refused, response p50/p99/max {}/{}/{} us, wake-up p99 {} us, loop allocations {} ({})",
+        "plant: {} ticks, {} deadline misses, {} safe-state entries, {} commands refused, response p50/p99/max {}/{}/{} us, wake-up p99 {} us ({} ticks ran late without sleeping), loop allocations {} ({})",
         ticks,
         a.misses,
         a.safe_state_entries,
@@ -289,6 +297,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
         s.latency_ns.response.p99 / 1000,
         s.latency_ns.response.max / 1000,
         s.latency_ns.wakeup.p99 / 1000,
+        overdue_ticks,
         loop_allocations,
         path.display()
     );

@@ -125,6 +125,11 @@ pub struct PlantSummary {
     /// Periods the plant's own code (period + bookkeeping) ran past the deadline.
     #[serde(default)]
     pub self_overrun: Overrun,
+    /// Ticks that had passed while the plant still ran (a stall), so it ran them at once
+    /// without sleeping: not in `latency_ns.wakeup` (its count + this = ticks), as cyclictest
+    /// skips the cycles it overslept. Absent in summaries of builds before the field (0).
+    #[serde(default)]
+    pub overdue_ticks: u64,
     /// How it waited for commands, and what the spinning cost.
     #[serde(default)]
     pub wait: WaitSummary,

@@ -167,6 +167,7 @@ pub(super) struct LoopAcc {
     pub(super) states_pub: u64,
     pub(super) states_logged: u64,
     pub(super) states_lost: u64,
+    pub(super) overdue_ticks: u64,
     pub(super) cpu: Sides,
     pub(super) spin: Sides,
     pub(super) qos_not_held: bool,
@@ -191,6 +192,7 @@ impl LoopAcc {
             states_pub: 0,
             states_logged: 0,
             states_lost: 0,
+            overdue_ticks: 0,
             cpu: Sides::default(),
             spin: Sides::default(),
             qos_not_held: false,
@@ -217,6 +219,7 @@ impl LoopAcc {
                 states_published: self.states_pub,
                 states_logged: self.states_logged,
                 states_lost: self.states_lost,
+                overdue_ticks: self.overdue_ticks,
                 cpu_fraction: mean(self.cpu),
                 spin_cpu_fraction: mean(self.spin),
                 latency_ns: LoopLatency {

@@ -172,6 +172,7 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
                 acc.states_pub += plant.states_published;
                 acc.states_logged += logger.rows;
                 acc.states_lost += logger.states_lost;
+                acc.overdue_ticks += plant.overdue_ticks;
                 acc.cpu.plant += plant.cpu_time_s / plant.wall_time_s.max(1e-9);
                 acc.cpu.controller += controller.cpu_time_s / controller.wall_time_s.max(1e-9);
                 acc.spin.plant += plant.wait.spin_cpu_fraction;
@@ -192,6 +193,7 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
                     deadline_misses: plant.deadline_misses,
                     steal_ticks: steal,
                     plant_self_overrun: plant.self_overrun,
+                    overdue_ticks: plant.overdue_ticks,
                     wakeup_ns: plant.latency_ns.wakeup,
                     response_ns: plant.latency_ns.response,
                 });

@@ -22,7 +22,7 @@ pub(super) struct JitterReport {
     pub(super) conditions: Vec<Condition>,
 }
 
-pub(super) const COUNTING: &str = "a missed deadline is a period whose deadline passed unmet: for the loop, every period whose command k did not reach the plant before t_{k+1} (a 5 ms stall counts about 5); for cyclictest, per thread, every wake-up later than one period plus every cycle it skipped after oversleeping (planned cycles - cycles counted); cyclictest's comparable count is the sum over its threads (one per loop thread, same CPU and priority), an upper bound of the periods in which any of them missed";
+pub(super) const COUNTING: &str = "a missed deadline is a period whose deadline passed unmet: for the loop, every period whose command k did not reach the plant before t_{k+1} (a 5 ms stall counts about 5); for cyclictest, per thread, every wake-up later than one period plus every cycle it skipped after oversleeping (planned cycles - cycles counted); cyclictest's comparable count is the sum over its threads (one per loop thread, same CPU and priority), an upper bound of the periods in which any of them missed; a wake-up is counted only for a tick slept for: the loop leaves out the ticks it ran at once after a stall, t_k already past (overdue_ticks), as cyclictest after oversleeping moves its next wake-up past the present and skips the cycles in between (skipped_cycles)";
 
 #[derive(Serialize)]
 pub(super) struct Prios {
@@ -139,6 +139,9 @@ pub(super) struct LoopTotals {
     pub(super) states_published: u64,
     pub(super) states_logged: u64,
     pub(super) states_lost: u64,
+    /// Ticks the plant ran at once, t_k already past (after a stall): not in the wake-up
+    /// histogram, whose count + this = ticks (cyclictest's analogue: skipped_cycles).
+    pub(super) overdue_ticks: u64,
     /// CPU time / wall time of each process (mean over rounds).
     pub(super) cpu_fraction: Sides,
     /// Time spent polling / wall time (mean over rounds).
@@ -173,6 +176,8 @@ pub(super) struct RoundLoop {
     pub(super) steal_ticks: u64,
     /// The plant's own code past its deadline (not a late wake-up): periods, longest [ns].
     pub(super) plant_self_overrun: fuzzyloop_services::summary::Overrun,
+    /// As in the totals.
+    pub(super) overdue_ticks: u64,
     pub(super) wakeup_ns: Percentiles,
     pub(super) response_ns: Percentiles,
 }
@@ -264,7 +269,7 @@ pub(super) fn markdown(r: &JitterReport) -> String {
         r.cpus.controller,
         r.counting,
     );
-    s += "| PM QoS | wait | loop wake-up p50 / p99 [us] | cyclictest (plant CPU) p50 / p99 [us] | ratio p50 / p99 | response p50 / p99 [us] | misses loop / cyclictest | ratio | CPU plant / controller [%] | of it spinning [%] |\n|---|---|---|---|---|---|---|---|---|---|\n";
+    s += "| PM QoS | wait | loop wake-up (ticks slept for) p50 / p99 [us] | cyclictest (plant CPU) p50 / p99 [us] | ratio p50 / p99 | response p50 / p99 [us] | misses loop / cyclictest | ratio | CPU plant / controller [%] | of it spinning [%] |\n|---|---|---|---|---|---|---|---|---|---|\n";
     for c in &r.conditions {
         let (ct_w, ct_m) = match &c.cyclictest {
             CyclictestTotals::Measured {
@@ -352,17 +357,18 @@ pub(super) fn markdown(r: &JitterReport) -> String {
             );
         }
     }
-    s += "\nPer round (misses; worst tick wake-up, i.e. the longest stall, in us; hypervisor steal time during the run in 10 ms ticks; the plant's own overruns — periods its code was still running at the next tick, and the longest):\n\n| PM QoS | run | round | misses | worst wake-up [us] | steal | plant overruns (longest us) |\n|---|---|---|---|---|---|---|\n";
+    s += "\nPer round (misses; worst tick wake-up, i.e. the longest stall, in us; ticks run late without sleeping — the loop's overdue ticks after a stall, cyclictest's skipped cycles on the plant's CPU; hypervisor steal time during the run in 10 ms ticks; the plant's own overruns — periods its code was still running at the next tick, and the longest):\n\n| PM QoS | run | round | misses | worst wake-up [us] | ran late without sleeping | steal | plant overruns (longest us) |\n|---|---|---|---|---|---|---|---|\n";
     for c in &r.conditions {
         for v in &c.loops {
             for x in &v.per_round {
                 s += &format!(
-                    "| {} | loop, {} wait | {} | {} | {} | {} | {} ({:.1}) |\n",
+                    "| {} | loop, {} wait | {} | {} | {} | {} | {} | {} ({:.1}) |\n",
                     c.cpu_dma_latency_us,
                     wait_name(v.wait),
                     x.round,
                     x.deadline_misses,
                     us(Some(&x.wakeup_ns), |p| p.max),
+                    x.overdue_ticks,
                     x.steal_ticks,
                     x.plant_self_overrun.periods,
                     x.plant_self_overrun.max_ns as f64 / 1000.0
@@ -373,7 +379,7 @@ pub(super) fn markdown(r: &JitterReport) -> String {
             for x in per_round {
                 let worst = x.threads.iter().map(|t| t.wakeup_ns.max).max().unwrap_or(0);
                 s += &format!(
-                    "| {} | cyclictest ({}) | {} | {} | {:.1} | {} | – |\n",
+                    "| {} | cyclictest ({}) | {} | {} | {:.1} | {} | {} | – |\n",
                     c.cpu_dma_latency_us,
                     x.threads
                         .iter()
@@ -386,6 +392,7 @@ pub(super) fn markdown(r: &JitterReport) -> String {
                     x.round,
                     x.comparable_misses,
                     worst as f64 / 1000.0,
+                    x.threads.first().map_or(0, |t| t.skipped_cycles),
                     x.steal_ticks
                 );
             }
@@ -481,6 +488,7 @@ mod tests {
                 states_published: 1000,
                 states_logged: 1000,
                 states_lost: 0,
+                overdue_ticks: 4,
                 cpu_fraction: Sides {
                     plant: 0.125,
                     controller: 0.5,
@@ -505,6 +513,7 @@ mod tests {
                     max_ns: 1500,
                     max_at_period: 17,
                 },
+                overdue_ticks: 4,
                 wakeup_ns: w,
                 response_ns: p(30_000, 80_000, 900_000),
             }],
@@ -581,7 +590,7 @@ mod tests {
         assert!(md.contains(
             "\n| 0 us | event | 12.3 / 45.7 | – / – | – / – | 30.0 / 80.0 | 3 / – | – | 12.5 / 50.0 | 0.0 / 0.0 |\n"
         ));
-        assert!(md.contains("\n| 0 us | loop, event wait | 1 | 3 | 1234.0 | 7 | 2 (1.5) |\n"));
+        assert!(md.contains("\n| 0 us | loop, event wait | 1 | 3 | 1234.0 | 4 | 7 | 2 (1.5) |\n"));
         assert!(md.contains(
             "\n| QoS 0 us, event: loop tick wake-up | 12.3 | 12.3 | 45.7 | 45.7 | 1234.0 | 1234.0 |\n"
         ));
@@ -630,7 +639,7 @@ mod tests {
             "\n| 0 us | event | 12.3 / 45.7 | 6.2 / 22.8 | 2.00 / 2.00 | 30.0 / 80.0 | 3 / 2 | 1.50 | 12.5 / 50.0 | 0.0 / 0.0 |\n"
         ));
         assert!(md.contains(
-            "\n| 0 us | cyclictest (plant: 1 over + 1 skipped) | 1 | 2 | 300.0 | 4 | – |\n"
+            "\n| 0 us | cyclictest (plant: 1 over + 1 skipped) | 1 | 2 | 300.0 | 1 | 4 | – |\n"
         ));
         // The response against its floor: event round trip + controller compute.
         assert!(
@@ -688,5 +697,7 @@ mod tests {
         assert_eq!(l["totals"]["latency_ns"]["wakeup"]["p99"], 45_670);
         assert_eq!(l["per_round"][0]["plant_self_overrun"]["max_ns"], 1500);
         assert_eq!(l["per_round"][0]["steal_ticks"], 7);
+        assert_eq!(l["totals"]["overdue_ticks"], 4);
+        assert_eq!(l["per_round"][0]["overdue_ticks"], 4);
     }
 }

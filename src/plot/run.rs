@@ -204,7 +204,11 @@ pub fn write_run_plots<const N: usize>(
     let wakeup = vec![
         Series::new(
             "tick wake-up (t_wake - t_k)",
-            us_since_tick(|t| Some(t.t_wake_ns)),
+            // A tick run late without sleeping (after a stall) has no wake-up.
+            us_since_tick(|t| {
+                (t.plant_flags & fuzzyloop_samples::STATE_FLAG_TICK_OVERDUE == 0)
+                    .then_some(t.t_wake_ns)
+            }),
             BLUE,
         )
         .thin(),

@@ -81,6 +81,7 @@ impl RunReport {
                 safe_state_entries: p.safe_state_entries,
                 safe_state_periods: p.safe_state_periods,
                 late_commands: p.late_commands,
+                overdue_ticks: p.overdue_ticks,
             },
             refused: Refused {
                 plant_header: p.refused_header_commands,

@@ -181,6 +181,11 @@ pub struct Deadlines {
     pub safe_state_periods: u64,
     /// Commands published after their deadline.
     pub late_commands: u64,
+    /// Ticks that passed while the plant still ran (a stall), run at once without sleeping:
+    /// not in `latency_ns.wakeup`, whose count + this = ticks. Absent in reports of builds
+    /// before the field (read as 0).
+    #[serde(default)]
+    pub overdue_ticks: u64,
 }
 
 /// Samples refused at the trust boundaries.
@@ -229,7 +234,8 @@ pub struct Limits {
 pub struct Latencies {
     /// State published → command accepted at the plant.
     pub response: Percentiles,
-    /// Tick wake-up: actual wake − scheduled t_k.
+    /// Tick wake-up: actual wake − scheduled t_k, of the ticks the plant slept for
+    /// (`deadlines.overdue_ticks` are the others).
     pub wakeup: Percentiles,
     /// Law compute per state.
     pub controller_compute: Percentiles,

@@ -122,10 +122,12 @@ impl RunReport {
         line(
             "tick wake-up",
             format!(
-                "p50 {} us  p99 {} us  max {} us",
+                "p50 {} us  p99 {} us  max {} us  ({} ticks slept for; {} ran late without sleeping)",
                 us(w, w.p50),
                 us(w, w.p99),
-                us(w, w.max)
+                us(w, w.max),
+                w.count,
+                d.overdue_ticks
             ),
         );
         line(

@@ -1,6 +1,7 @@
 //! The order of one plant period, written once (architecture.md "One period"):
 //!
-//! 1. sleep to the absolute tick t_k;
+//! 1. sleep to the absolute tick t_k — unless t_k has already passed (a stall made the plant
+//!    late): the period then runs at once and is reported overdue, not as a wake-up;
 //! 2. offer every command that came in since the wait ended (a command for k−1 that was
 //!    published before t_k still counts), let the arbiter decide u, advance x_{k−1} → x_k;
 //! 3. publish the state sample x_k (which wakes the controller);
@@ -11,7 +12,9 @@
 //! The plant process runs it over iceoryx2, the offline simulator over [`crate::Loopback`].
 
 use crate::plant::{Applied, Offer, PlantNode};
-use fuzzyloop_samples::{CommandSample, SenderId, StateSample, STATE_FLAG_END_OF_RUN};
+use fuzzyloop_samples::{
+    CommandSample, SenderId, StateSample, STATE_FLAG_END_OF_RUN, STATE_FLAG_TICK_OVERDUE,
+};
 
 /// Event wake-ups one period may take without a valid command before the plant stops
 /// waiting on the event and sleeps to the deadline (issue 24, item 1: a foreign notifier in a
@@ -60,8 +63,13 @@ pub struct PeriodReport {
     pub k: u64,
     /// Scheduled tick t_k.
     pub t_tick: u64,
-    /// When the plant woke for it.
+    /// When the plant woke for it (with `overdue`: when it began it, without sleeping).
     pub t_wake: u64,
+    /// t_k had passed before the plant went to sleep for it (the previous period ended late,
+    /// after a stall): it ran without sleeping, so `t_wake − t_tick` is how far behind it
+    /// was, not a wake-up latency. Wake-up histograms leave such ticks out and count them
+    /// apart, as cyclictest skips the cycles it overslept (docs/latency.md).
+    pub overdue: bool,
     /// When x_k was published.
     pub t_publish: u64,
     /// State published → command k accepted, if it came in before t_{k+1}.
@@ -94,8 +102,20 @@ impl<const N: usize> PlantNode<N> {
         link: &mut L,
         stop: &impl Fn() -> bool,
     ) -> Result<PeriodReport, L::Error> {
-        link.sleep_until_ns(t_tick);
-        let t_wake = link.now_ns();
+        // Was the plant asleep at t_k? Either it sleeps for it now, or the previous period's
+        // last wait (no command came) blocked until its deadline, which is t_k, and woke
+        // then. Otherwise t_k passed while it ran (a stall): this period runs at once, and
+        // t_wake − t_tick is the backlog, not a wake-up latency.
+        let t_before = link.now_ns();
+        let slept_into = self.woke_at_deadline.take();
+        let (t_wake, overdue) = if t_before < t_tick {
+            link.sleep_until_ns(t_tick);
+            (link.now_ns(), false)
+        } else if let Some(woke) = slept_into {
+            (woke, false)
+        } else {
+            (t_before, true)
+        };
         let mut late_response_ns = None;
         let applied = if k > 0 {
             while let Some((c, from)) = link.try_receive_command()? {
@@ -118,6 +138,9 @@ impl<const N: usize> PlantNode<N> {
         if end_of_run {
             s.flags |= STATE_FLAG_END_OF_RUN;
         }
+        if overdue {
+            s.flags |= STATE_FLAG_TICK_OVERDUE;
+        }
         s.t_tick_ns = t_tick;
         s.t_wake_ns = t_wake;
         let t_publish = link.now_ns();
@@ -138,6 +161,8 @@ impl<const N: usize> PlantNode<N> {
         let mut spin_hit = false;
         let (mut wakeups, mut wakeups_bounded) = (0u32, false);
         let mut now;
+        // The last step of the loop was a blocking wait (its return is the next `now`).
+        let mut blocked = false;
         'wait: loop {
             while let Some((c, from)) = link.try_receive_command()? {
                 if self.arbiter().offer_from(&c, from, k, deadline) == Offer::Accepted {
@@ -149,9 +174,13 @@ impl<const N: usize> PlantNode<N> {
             }
             now = link.now_ns();
             if now >= deadline || (end_of_run && stop()) {
+                if blocked && now >= deadline {
+                    self.woke_at_deadline = Some(now);
+                }
                 break;
             }
-            if now < spin_end {
+            blocked = now >= spin_end;
+            if !blocked {
                 link.relax();
             } else {
                 if wake_pending {
@@ -177,6 +206,7 @@ impl<const N: usize> PlantNode<N> {
             k,
             t_tick,
             t_wake,
+            overdue,
             t_publish,
             response_ns,
             late_response_ns,
@@ -202,6 +232,7 @@ impl<const N: usize> PlantNode<N> {
         mut on_period: impl FnMut(&PeriodReport, &PlantNode<N>) -> Result<(), L::Error>,
     ) -> Result<u64, L::Error> {
         self.planned_periods = periods;
+        self.woke_at_deadline = None;
         let mut k = 0;
         while k < periods {
             let r = self.period(k, t0 + k * period_ns, period_ns, link, stop)?;

@@ -295,6 +295,9 @@ pub struct PlantNode<const N: usize> {
     pub(crate) wait: crate::WaitStrategy,
     /// Periods of the current [`run`](Self::run) (its last state carries END_OF_RUN).
     pub(crate) planned_periods: u64,
+    /// The last period waited for a command until its deadline, the next tick: when that
+    /// wait returned (the next period's wake-up; it slept for its tick in the wait).
+    pub(crate) woke_at_deadline: Option<u64>,
 }
 
 impl<const N: usize> PlantNode<N> {
@@ -314,6 +317,7 @@ impl<const N: usize> PlantNode<N> {
             counters: ModelCounters::default(),
             wait: crate::WaitStrategy::from_config(cfg),
             planned_periods: u64::MAX,
+            woke_at_deadline: None,
         })
     }
 

@@ -235,7 +235,10 @@ fn compare_row<const N: usize>(
         })
         .or_else(|| match (&log.timing, &rep.timing) {
             (Some(a), Some(b)) => {
-                if a.plant_flags != b.plant_flags {
+                // TICK_OVERDUE is the live loop's timing (a stall), which a replay on its
+                // virtual clock does not have; every other bit is the plant's own decision.
+                let decided = |f: u32| f & !fuzzyloop_samples::STATE_FLAG_TICK_OVERDUE;
+                if decided(a.plant_flags) != decided(b.plant_flags) {
                     Some(Difference {
                         k,
                         field: "plant_flags".into(),

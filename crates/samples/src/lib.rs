@@ -132,6 +132,10 @@ pub const STATE_FLAG_FOREIGN_COMMAND: u32 = 256;
 /// Flag in [`StateSample::flags`]: the plant's last period — it stops after this state
 /// (its planned end, or a SIGTERM/SIGINT). A plant whose stream ends without it died.
 pub const STATE_FLAG_END_OF_RUN: u32 = 512;
+/// Flag in [`StateSample::flags`]: t_k had passed while the plant still ran (a stall): it ran
+/// period k at once, without sleeping for t_k, so `t_wake_ns − t_tick_ns` is how far behind
+/// it was, not a wake-up latency (wake-up histograms leave such ticks out and count them).
+pub const STATE_FLAG_TICK_OVERDUE: u32 = 1024;
 /// Flag in [`CommandSample::flags`]: the output limit was hit.
 pub const COMMAND_FLAG_SATURATED: u32 = 1;
 /// Flag in [`CommandSample::flags`]: loop gain near s = 0 above 2·m1/Ts (paper.md §4).
