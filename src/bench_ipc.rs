@@ -156,11 +156,9 @@ impl<O: Sample, I: Sample> Ports<O, I> {
             match mode {
                 Mode::Busy => std::hint::spin_loop(),
                 Mode::Event => {
-                    let _ = self.listener.timed_wait(
-                        |_| {},
-                        fuzzyloop_ipc::event_wait_timeout(
-                            (deadline - now).min(Duration::from_millis(100)),
-                        ),
+                    fuzzyloop_ipc::wait_event(
+                        &self.listener,
+                        (deadline - now).min(Duration::from_millis(100)),
                     );
                 }
             }

@@ -308,7 +308,8 @@ fn a_restarted_controller_joins_the_running_plant_without_a_transient() {
 /// SIGKILLed and restarted beside the running plant, three times. With one CPU as the
 /// default this test's single-restart sibling once hung the plant for 60 s. The plant must
 /// keep its period through every restart: all its ticks within the run's time, never far
-/// behind its clock, and every restarted controller joined.
+/// behind its clock, its waits for the missing commands ending at their deadlines, and
+/// every restarted controller joined.
 #[test]
 fn controllers_restarted_on_the_plants_cpu_never_stall_the_plant() {
     if !is_root() {
@@ -354,7 +355,11 @@ fn controllers_restarted_on_the_plants_cpu_never_stall_the_plant() {
 
     let ps: PlantSummary = summary::read(&dir.path().join("p/plant.json")).unwrap();
     assert_eq!(ps.ticks, 6000, "{ps:?}");
-    assert_eq!(ps.controller_binds, 1 + RESTARTS as u64, "every restarted controller bound");
+    assert_eq!(
+        ps.controller_binds,
+        1 + RESTARTS as u64,
+        "every restarted controller bound"
+    );
     assert!(
         ps.wall_time_s < 6.5,
         "the plant took {} s for its 6 s: it stalled",
@@ -373,6 +378,14 @@ fn controllers_restarted_on_the_plants_cpu_never_stall_the_plant() {
     assert!(
         behind_ms < 200.0,
         "the plant fell {behind_ms} ms behind its clock"
+    );
+    // Without its controller the plant waits for a command until each deadline: a wait that
+    // ends late (the socket's jiffy timeout, 4–10 ms at HZ = 250) leaves ticks to run back to
+    // back. About 1000 such ticks in this run before the waits were made exact.
+    assert!(
+        ps.overdue_ticks <= 100,
+        "{} ticks ran late without sleeping: the plant's waits overslept its deadlines",
+        ps.overdue_ticks
     );
 }
 

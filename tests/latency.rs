@@ -170,7 +170,10 @@ fn ticks_run_late_after_a_stall_are_counted_apart_from_wake_ups() {
     let w = &j.latency_ns.wakeup;
     // Every tick is either a wake-up or overdue, never both.
     assert_eq!(w.count + overdue, j.ticks, "{w:?}, {overdue} overdue");
-    assert!(overdue >= STALLS * 15, "{overdue} overdue ticks after {STALLS} stalls of 20 ms");
+    assert!(
+        overdue >= STALLS * 15,
+        "{overdue} overdue ticks after {STALLS} stalls of 20 ms"
+    );
     // The log carries the same ticks (STATE_FLAG_TICK_OVERDUE), in runs: one per stall.
     let rows: Vec<LogRow<1>> = read_log(&run_dir.join("log.csv")).unwrap();
     let flagged = |r: &LogRow<1>| {

@@ -75,10 +75,16 @@ fn a_tick_already_past_runs_without_a_sleep_and_is_overdue() {
     assert_eq!((link.sleeps, r0.t_wake), (1, t0));
     // A 3.2 ms stall after period 0: ticks 1…3 are past.
     link.now = t0 + 3 * PERIOD + 200_000;
-    let r1 = p.period(1, t0 + PERIOD, PERIOD, &mut link, &|| false).unwrap();
+    let r1 = p
+        .period(1, t0 + PERIOD, PERIOD, &mut link, &|| false)
+        .unwrap();
     assert!(r1.overdue, "{r1:?}");
     assert_eq!(link.sleeps, 1, "no sleep for a tick already past");
-    assert_eq!(r1.t_wake, t0 + 3 * PERIOD + 200_000, "when it began the period");
+    assert_eq!(
+        r1.t_wake,
+        t0 + 3 * PERIOD + 200_000,
+        "when it began the period"
+    );
     assert_ne!(link.flags[1] & STATE_FLAG_TICK_OVERDUE, 0);
     assert_eq!(link.flags[0] & STATE_FLAG_TICK_OVERDUE, 0);
 }
@@ -98,15 +104,21 @@ fn a_tick_reached_in_the_wait_for_a_command_that_never_came_was_slept_for() {
     let r0 = p.period(0, t0, PERIOD, &mut link, &|| false).unwrap();
     assert!(r0.response_ns.is_none());
     assert_eq!(link.now, t0 + PERIOD);
-    let r1 = p.period(1, t0 + PERIOD, PERIOD, &mut link, &|| false).unwrap();
+    let r1 = p
+        .period(1, t0 + PERIOD, PERIOD, &mut link, &|| false)
+        .unwrap();
     assert!(!r1.overdue, "{r1:?}");
     assert_eq!(r1.t_wake, t0 + PERIOD, "its wake-up is the wait's return");
     assert_eq!(link.flags[1] & STATE_FLAG_TICK_OVERDUE, 0);
     // A period whose command came, then a stall past the next tick: that tick is overdue.
     link.delay = Some(10_000);
-    let r2 = p.period(2, t0 + 2 * PERIOD, PERIOD, &mut link, &|| false).unwrap();
+    let r2 = p
+        .period(2, t0 + 2 * PERIOD, PERIOD, &mut link, &|| false)
+        .unwrap();
     assert!(!r2.overdue && r2.response_ns.is_some(), "{r2:?}");
     link.now = t0 + 3 * PERIOD + 1;
-    let r3 = p.period(3, t0 + 3 * PERIOD, PERIOD, &mut link, &|| false).unwrap();
+    let r3 = p
+        .period(3, t0 + 3 * PERIOD, PERIOD, &mut link, &|| false)
+        .unwrap();
     assert!(r3.overdue, "{r3:?}");
 }

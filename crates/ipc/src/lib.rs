@@ -28,7 +28,7 @@ pub use fuzzyloop_samples::{CoarseHistogram, LoopStatus};
 pub use iceoryx2::node::Node as Iox2Node;
 use iceoryx2::prelude::*;
 pub use instance::{Instance, InstanceLock, Peer, Role, RoleNode};
-pub use ports::{ControllerPorts, LoggerPorts, PlantPorts, Tap};
+pub use ports::{wait_event, ControllerPorts, LoggerPorts, PlantPorts, Tap};
 
 /// The iceoryx2 service flavour: inter-process, shared memory in /dev/shm.
 pub type Svc = ipc::Service;
@@ -42,7 +42,8 @@ pub const BUILD_ID: &str = env!("FUZZYLOOP_BUILD_ID");
 /// in whole µs, and a timeout under 1 µs becomes `{0 s, 0 µs}`, which the kernel reads as "no
 /// timeout": the wait then blocks until the next event. A plant that woke within 1 µs of its
 /// deadline blocked there until a command came, and a controller restarted meanwhile waited
-/// for a state that never came: the loop hung (issue 25, item 5).
+/// for a state that never came: the loop hung (issue 25, item 5). The loop's waits no longer
+/// use `timed_wait` ([`wait_event`]); this bound stays for a caller of iceoryx2's own.
 pub const MIN_EVENT_WAIT: core::time::Duration = core::time::Duration::from_micros(1);
 
 /// `timeout` raised to [`MIN_EVENT_WAIT`], for every event wait.

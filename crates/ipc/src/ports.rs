@@ -4,7 +4,7 @@
 //! when someone displays it, outside the loop.
 
 use crate::error::{ReceiveError, SendError};
-use crate::{event_wait_timeout, SenderId, Svc};
+use crate::{SenderId, Svc};
 use fuzzyloop_samples::{CommandSample, LoopStatus, StateSample};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -43,6 +43,36 @@ fn receive<T: Debug + ZeroCopySend + Copy>(
         Ok(None) => Ok(None),
         Err(cause) => Err(ReceiveError { service, cause }),
     }
+}
+
+/// Block until `listener` has an event or `timeout` passed, then take its events; true if
+/// there were any. The timeout is ppoll's, an hrtimer exact to the ns (no slack for a
+/// SCHED_FIFO caller). iceoryx2 0.10's own `timed_wait` sets the socket's `SO_RCVTIMEO`,
+/// which the kernel counts in jiffies: a plant waiting for a command until its deadline 1 ms
+/// ahead woke 4–10 ms late at HZ = 250 whenever none came, and a timeout under 1 µs was no
+/// timeout at all (issue 25, item 5; docs/latency.md). Every event wait of the loop is this
+/// one (also `bench ipc`'s, so that its floor is the loop's hand-over).
+pub fn wait_event(listener: &Listener<Svc>, timeout: core::time::Duration) -> bool {
+    // SAFETY: the descriptor belongs to the listener and lives as long as it; it is only
+    // polled here, never closed or read.
+    let fd = unsafe { listener.file_descriptor().native_handle() };
+    let mut p = libc::pollfd {
+        fd,
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    let ts = libc::timespec {
+        tv_sec: timeout.as_secs().min(i32::MAX as u64) as libc::time_t,
+        tv_nsec: timeout.subsec_nanos() as libc::c_long,
+    };
+    // SAFETY: one valid pollfd, a valid timespec, no signal mask. EINTR or an error is "no
+    // event": the caller checks its clock and waits again.
+    if unsafe { libc::ppoll(&mut p, 1, &ts, core::ptr::null()) } <= 0 {
+        return false;
+    }
+    let mut woke = false;
+    let _ = listener.try_wait(|_| woke = true);
+    woke
 }
 
 /// Ports of the plant emulator.
@@ -86,11 +116,7 @@ impl<const N: usize> PlantPorts<N> {
     /// Block until a command event or `timeout`; true if woken by an event.
     #[inline]
     pub fn wait_command_event(&self, timeout: core::time::Duration) -> bool {
-        let mut woke = false;
-        let _ = self
-            .command_listener
-            .timed_wait(|_| woke = true, event_wait_timeout(timeout));
-        woke
+        wait_event(&self.command_listener, timeout)
     }
 
     /// Consume the command events already signalled (without blocking): after a command was
@@ -133,11 +159,7 @@ impl<const N: usize> ControllerPorts<N> {
     /// Block until a state event or `timeout`; true if woken by an event.
     #[inline]
     pub fn wait_state_event(&self, timeout: core::time::Duration) -> bool {
-        let mut woke = false;
-        let _ = self
-            .state_listener
-            .timed_wait(|_| woke = true, event_wait_timeout(timeout));
-        woke
+        wait_event(&self.state_listener, timeout)
     }
 
     /// Next queued state and its sender, if any.
@@ -211,11 +233,7 @@ pub struct Tap<T: Debug + ZeroCopySend + Copy + 'static> {
 impl<T: Debug + ZeroCopySend + Copy + 'static> Tap<T> {
     /// Block until the stream's event or `timeout`; true if woken by an event.
     pub fn wait(&self, timeout: core::time::Duration) -> bool {
-        let mut woke = false;
-        let _ = self
-            .listener
-            .timed_wait(|_| woke = true, event_wait_timeout(timeout));
-        woke
+        wait_event(&self.listener, timeout)
     }
 
     /// Next queued sample and its sender, if any.
