@@ -53,21 +53,19 @@ fn receive<T: Debug + ZeroCopySend + Copy>(
 /// timeout at all (issue 25, item 5; docs/latency.md). Every event wait of the loop is this
 /// one (also `bench ipc`'s, so that its floor is the loop's hand-over).
 pub fn wait_event(listener: &Listener<Svc>, timeout: core::time::Duration) -> bool {
-    // SAFETY: the descriptor belongs to the listener and lives as long as it; it is only
+    use rustix::event::{poll, PollFd, PollFlags, Timespec};
+    // SAFETY: the descriptor belongs to the listener, which outlives this borrow; it is only
     // polled here, never closed or read.
-    let fd = unsafe { listener.file_descriptor().native_handle() };
-    let mut p = libc::pollfd {
-        fd,
-        events: libc::POLLIN,
-        revents: 0,
+    let fd =
+        unsafe { rustix::fd::BorrowedFd::borrow_raw(listener.file_descriptor().native_handle()) };
+    let mut fds = [PollFd::new(&fd, PollFlags::IN)];
+    let ts = Timespec {
+        tv_sec: timeout.as_secs().min(i32::MAX as u64) as _,
+        tv_nsec: timeout.subsec_nanos() as _,
     };
-    let ts = libc::timespec {
-        tv_sec: timeout.as_secs().min(i32::MAX as u64) as libc::time_t,
-        tv_nsec: timeout.subsec_nanos() as libc::c_long,
-    };
-    // SAFETY: one valid pollfd, a valid timespec, no signal mask. EINTR or an error is "no
+    // rustix's poll is ppoll on Linux (a timespec, no signal mask). EINTR or an error is "no
     // event": the caller checks its clock and waits again.
-    if unsafe { libc::ppoll(&mut p, 1, &ts, core::ptr::null()) } <= 0 {
+    if !matches!(poll(&mut fds, Some(&ts)), Ok(n) if n > 0) {
         return false;
     }
     let mut woke = false;
