@@ -7,9 +7,17 @@
 mod common;
 
 use common::{bin, is_root, read_report, run, run_dir_in, skip, workspace_built, Scratch};
+use fuzzyloop::report::RunReport;
+use fuzzyloop_engine::{read_log, LogRow};
+use fuzzyloop_samples::{STATE_FLAG_COMMAND_MISSED, STATE_FLAG_SAFE_STATE};
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Command, Output};
+use std::sync::Mutex;
 use std::time::Duration;
+
+/// One netns-pair run at a time: two loops across links at once on a 2-CPU machine would be
+/// each other's load.
+static PAIR: Mutex<()> = Mutex::new(());
 
 /// The bridge executable beside fuzzyloop. `cargo test --workspace` builds it (the bridge
 /// package has integration tests, so cargo builds its executable, with the workspace's
@@ -160,4 +168,480 @@ fn loop_across_two_namespaces_answers_every_state() {
         extra > 0.5 * rtt && extra < 2.0 * rtt + 150.0,
         "extra response {extra:.1} us against Zenoh's round trip {rtt:.1} us\n{said}"
     );
+}
+
+/// A netns-pair run's outputs.
+struct Pair {
+    out: PathBuf,
+    said: String,
+    status: std::process::ExitStatus,
+}
+
+impl Pair {
+    fn side(&self, f: &str) -> String {
+        std::fs::read_to_string(self.out.join(f)).unwrap_or_default()
+    }
+    /// Everything the run printed and the bridges' outputs, for a failure's message.
+    fn all(&self) -> String {
+        format!(
+            "netns-pair ({}):\n{}\nplant bridge: {}\ncontroller bridge: {}\ncontroller run: {}",
+            self.status,
+            self.said,
+            self.side("bridge-plant.txt"),
+            self.side("bridge-controller.txt"),
+            self.side("controller/run.txt"),
+        )
+    }
+    fn report(&self) -> RunReport {
+        read_report(&run_dir_in(&self.out.join("plant")).join("report.json"))
+    }
+    fn rows(&self) -> Vec<LogRow<1>> {
+        let rd = run_dir_in(&self.out.join("plant"));
+        read_log(&rd.join("log.csv")).unwrap_or_else(|e| panic!("log.csv: {e}\n{}", self.all()))
+    }
+    fn stats(&self, f: &str) -> serde_json::Value {
+        json(&self.out.join(f))
+    }
+}
+
+/// Runs scripts/netns-pair for 5 s with `args`; None (after common::skip) where namespaces
+/// cannot be made.
+fn netns_pair(dir: &Scratch, tag: &str, args: &[&str]) -> Option<Pair> {
+    if let Err(why) = can_make_netns() {
+        skip(&format!(
+            "{why} (tests/multihost.rs makes two network namespaces)"
+        ));
+        return None;
+    }
+    if !common::have("tc") {
+        skip("tc (iproute2) not installed (apt-get install iproute2)");
+        return None;
+    }
+    let bridge = bridge();
+    let out = dir.path().join(tag);
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/netns-pair");
+    let _one = PAIR.lock().unwrap_or_else(|e| e.into_inner());
+    let o: Output = run(
+        Command::new(&script)
+            .args(["--duration", "5s", "--out"])
+            .arg(&out)
+            .args(args)
+            .env("FUZZYLOOP_BIN", bin("fuzzyloop"))
+            .env("FUZZYLOOP_BRIDGE", &bridge),
+        Duration::from_secs(150),
+    );
+    let said = format!(
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        common::stderr(&o)
+    );
+    Some(Pair {
+        out,
+        said,
+        status: o.status,
+    })
+}
+
+fn count(b: &serde_json::Value, stream: &str, k: &str) -> u64 {
+    b[stream][k]
+        .as_u64()
+        .unwrap_or_else(|| panic!("{stream}.{k} in {b}"))
+}
+
+fn refused(b: &serde_json::Value, stream: &str, k: &str) -> u64 {
+    b[stream]["refused"][k]
+        .as_u64()
+        .unwrap_or_else(|| panic!("{stream}.refused.{k} in {b}"))
+}
+
+/// Every period 0..ticks has exactly one row, in order.
+fn assert_log_complete(rows: &[LogRow<1>], ticks: u64, all: &str) {
+    assert_eq!(rows.len() as u64, ticks, "one row per period\n{all}");
+    for (i, r) in rows.iter().enumerate() {
+        assert_eq!(r.k, i as u64, "row {i} is period {}\n{all}", r.k);
+    }
+}
+
+fn flags(r: &LogRow<1>) -> u32 {
+    r.timing.as_ref().map_or(0, |t| t.plant_flags)
+}
+
+fn applied_u(r: &LogRow<1>) -> f64 {
+    r.timing.as_ref().map_or(f64::NAN, |t| t.applied_u[0])
+}
+
+#[test]
+fn link_down_sends_the_plant_to_its_safe_state_and_the_controller_rejoins() {
+    let dir = Scratch::new("mh-flap");
+    // Down for 300 ms, 2 s after the loop's start: under the Zenoh lease (1 s), so the TCP
+    // session survives and its queued samples arrive late. (Over the lease, the bridges
+    // reconnect but the streams do not resume: docs/multihost.md, not covered here.)
+    let Some(p) = netns_pair(&dir, "flap", &["--flap-at", "2s", "--flap-for", "300ms"]) else {
+        return;
+    };
+    let all = p.all();
+    assert!(p.status.success(), "{all}");
+    assert!(p.side("flap.txt").contains("up "), "the flap ran\n{all}");
+    let r = p.report();
+    let rows = p.rows();
+    assert_eq!(r.ticks, 5000, "{all}");
+    assert_log_complete(&rows, r.ticks, &all);
+    let watchdog = 10u64; // rt.watchdog_periods of the built-in config netns-pair runs
+                          // The outage: 300 periods without a command, so the watchdog tripped.
+    assert!(
+        r.deadlines.safe_state_entries >= 1,
+        "{:?}\n{all}",
+        r.deadlines
+    );
+    assert!(
+        r.deadlines.max_consecutive >= 250,
+        "{:?}\n{all}",
+        r.deadlines
+    );
+    // The engine's safe-state rule, period by period: `watchdog` consecutive misses and the
+    // plant is in the safe state (flagged) with u = 0 applied, until a valid command.
+    let mut run = 0u64;
+    for (k, x) in rows.iter().enumerate() {
+        let f = flags(x);
+        run = if f & STATE_FLAG_COMMAND_MISSED != 0 {
+            run + 1
+        } else {
+            0
+        };
+        assert!(
+            run < watchdog || f & STATE_FLAG_SAFE_STATE != 0,
+            "period {k}: {run} misses in a row and not in the safe state"
+        );
+        if f & STATE_FLAG_SAFE_STATE != 0 {
+            assert_eq!(applied_u(x), 0.0, "period {k} is in the safe state");
+        }
+        assert!(
+            applied_u(x).is_finite() && x.state.qdot[0].is_finite(),
+            "period {k}"
+        );
+        if let Some(c) = &x.command {
+            assert!(c.u[0].is_finite(), "period {k}: u = {}", c.u[0]);
+        }
+    }
+    // The longest run without a command is the outage; commands resume after it.
+    let (mut best, mut len, mut end) = (0usize, 0usize, 0usize);
+    for (k, x) in rows.iter().enumerate() {
+        if x.command.is_none() {
+            len += 1;
+            if len > best {
+                (best, end) = (len, k + 1);
+            }
+        } else {
+            len = 0;
+        }
+    }
+    let back = rows[end..].iter().filter(|x| x.command.is_some()).count();
+    assert!(
+        end < rows.len() && back > 0,
+        "no command after the outage ending at {end}\n{all}"
+    );
+    // Bumpless rejoin, the rule of a restarted controller (tests/faults.rs): in the 0.5 s
+    // after the first command, |q̇| stays below 2 rad/s (normal tracking: below 1.3).
+    let window = &rows[end..(end + 500).min(rows.len())];
+    let peak = window
+        .iter()
+        .map(|x| x.state.qdot[0].abs())
+        .fold(0.0, f64::max);
+    eprintln!(
+        "flap: outage {best} periods ending at {end}, {back} commands after it, peak |qdot| {peak:.3} rad/s in 0.5 s, deadlines {:?}",
+        r.deadlines
+    );
+    assert!(
+        peak < 2.0,
+        "transient after the rejoin: |qdot| {peak} rad/s\n{all}"
+    );
+    // Every command the controller's bridge sent reached the plant's (TCP: late, not lost).
+    let (bp, bc) = (
+        p.stats("bridge-plant.json"),
+        p.stats("bridge-controller.json"),
+    );
+    assert_eq!(
+        count(&bp, "commands", "forwarded"),
+        count(&bc, "commands", "forwarded"),
+        "{bp}\n{bc}"
+    );
+    assert_eq!(refused(&bp, "commands", "total"), 0, "{bp}");
+}
+
+#[test]
+fn one_percent_loss_is_counted_misses_and_nothing_is_dropped_silently() {
+    let dir = Scratch::new("mh-loss");
+    // netns-pair's default transport, TCP: a lost segment is retransmitted (late), not lost.
+    let Some(p) = netns_pair(&dir, "loss", &["--loss", "1%"]) else {
+        return;
+    };
+    let all = p.all();
+    assert!(p.status.success(), "{all}");
+    let r = p.report();
+    let rows = p.rows();
+    assert_eq!(r.ticks, 5000, "{all}");
+    assert_log_complete(&rows, r.ticks, &all);
+    assert_eq!(r.logged.states_lost + r.logged.commands_lost, 0, "{all}");
+    let (bp, bc) = (
+        p.stats("bridge-plant.json"),
+        p.stats("bridge-controller.json"),
+    );
+    let cr = read_report(&run_dir_in(&p.out.join("controller")).join("report.json"));
+    eprintln!(
+        "loss: deadlines {:?}\nplant bridge {bp}\ncontroller bridge {bc}\ncontroller refused {:?}",
+        r.deadlines, cr.refused
+    );
+    // Every state the plant published was put to the link and arrived (TCP: late, not lost).
+    assert_eq!(count(&bp, "states", "forwarded"), 5000, "{bp}");
+    assert_eq!(count(&bc, "states", "forwarded"), 5000, "{bc}");
+    assert_eq!(count(&bc, "states", "gaps"), 0, "{bc}");
+    // Every command the controller published arrived at the plant's bridge and went to the
+    // plant: none lost, none refused.
+    let answered = count(&bc, "commands", "forwarded");
+    assert_eq!(count(&bp, "commands", "forwarded"), answered, "{bp}\n{bc}");
+    assert_eq!(count(&bp, "commands", "gaps"), 0, "{bp}");
+    for (b, s) in [(&bp, "commands"), (&bc, "states")] {
+        assert_eq!(refused(b, s, "total"), 0, "{b}");
+    }
+    // Each period without a command in time is a miss the plant counted and flagged: the
+    // flagged rows are the misses, one each.
+    let flagged = rows
+        .iter()
+        .filter(|x| flags(x) & STATE_FLAG_COMMAND_MISSED != 0)
+        .count() as u64;
+    let without = rows.iter().filter(|x| x.command.is_none()).count() as u64;
+    eprintln!("loss: {flagged} rows flagged missed, {without} rows without a command, {answered} answered");
+    assert!(
+        r.deadlines.misses > 0,
+        "1 % loss over TCP delays commands: {:?}\n{all}",
+        r.deadlines
+    );
+}
+
+#[test]
+fn a_foreign_zenoh_peer_is_refused_first_sender_bound_and_allow_list() {
+    let dir = Scratch::new("mh-foreign");
+    // 1. No allow list: the controller's bridge is bound by its first command; the injector,
+    // a third Zenoh session with well-formed commands under its own id, is foreign.
+    let Some(p) = netns_pair(&dir, "bound", &["--inject", "500"]) else {
+        return;
+    };
+    let all = p.all();
+    eprintln!("{all}\ninject: {}", p.side("inject.txt"));
+    assert!(p.status.success(), "{all}");
+    assert_foreign_refused(&p, "foreign", None);
+
+    // 2. An allow list naming the controller's bridge (its id fixed in its Zenoh config): the
+    // injector is not allowed, whoever is bound.
+    let id = "c0ffee01";
+    let cfg = dir.path().join("zenoh-controller.json5");
+    std::fs::write(&cfg, format!("{{ id: \"{id}\" }}\n")).expect("write the Zenoh config");
+    let cfg = cfg.display().to_string();
+    let Some(p) = netns_pair(
+        &dir,
+        "allow",
+        &[
+            "--inject",
+            "500",
+            "--plant-bridge-arg",
+            "--allow-peer",
+            "--plant-bridge-arg",
+            id,
+            "--controller-bridge-arg",
+            "--zenoh-config",
+            "--controller-bridge-arg",
+            &cfg,
+        ],
+    ) else {
+        return;
+    };
+    assert_foreign_refused(&p, "not_allowed", Some(id));
+}
+
+/// The injector's commands were all refused for `why` by the plant's bridge, named, and the
+/// loop ran as without it.
+fn assert_foreign_refused(p: &Pair, why: &str, bound: Option<&str>) {
+    let all = format!("{}\ninjector: {}", p.all(), p.side("inject.txt"));
+    assert!(p.status.success(), "{all}");
+    let inj = p.stats("inject.json");
+    let (bp, bc) = (
+        p.stats("bridge-plant.json"),
+        p.stats("bridge-controller.json"),
+    );
+    let sent = inj["sent"].as_u64().unwrap_or_else(|| panic!("{inj}"));
+    let zid = inj["zid"].as_str().unwrap_or_else(|| panic!("{inj}"));
+    eprintln!(
+        "{why}: injector {inj}\nplant bridge commands {}",
+        bp["commands"]
+    );
+    assert_eq!(sent, 500, "the injector answered 500 states\n{all}");
+    // Every injected command refused, for the reason expected, and nothing else refused.
+    assert_eq!(refused(&bp, "commands", why), sent, "{bp}\n{all}");
+    assert_eq!(refused(&bp, "commands", "total"), sent, "{bp}\n{all}");
+    assert_eq!(count(&bp, "commands", "binds"), 1, "{bp}");
+    // Named: in the stats and once on stderr.
+    assert_eq!(
+        bp["commands"]["refused_senders"],
+        serde_json::json!([zid]),
+        "{bp}"
+    );
+    let said = p.side("bridge-plant.txt");
+    assert_eq!(
+        said.matches(&format!("refused commands from Zenoh session {zid}"))
+            .count(),
+        1,
+        "{said}"
+    );
+    if let Some(b) = bound {
+        assert!(
+            said.contains(&format!("commands bound to Zenoh session {b}")),
+            "{said}"
+        );
+    }
+    // Only the controller's commands reached the plant, and the loop did not notice.
+    assert_eq!(
+        count(&bp, "commands", "forwarded"),
+        count(&bc, "commands", "forwarded"),
+        "{bp}\n{bc}"
+    );
+    let r = p.report();
+    assert_eq!(r.ticks, 5000, "{all}");
+    assert_eq!(r.refused.plant_foreign, 0, "{all}");
+    assert_eq!(
+        r.deadlines.safe_state_entries, 0,
+        "{:?}\n{all}",
+        r.deadlines
+    );
+    assert_log_complete(&p.rows(), r.ticks, &all);
+}
+
+/// A CA and two certificates it signed (plant: the listener at 10.199.0.1, controller: the
+/// connecting side), made with openssl, and each side's Zenoh config for mutual TLS.
+fn mtls_configs(dir: &Path) -> Result<(PathBuf, PathBuf), String> {
+    let ssl = |args: &[&str]| -> Result<(), String> {
+        let o = Command::new("openssl")
+            .args(args)
+            .current_dir(dir)
+            .output()
+            .map_err(|e| format!("cannot run openssl: {e}"))?;
+        if o.status.success() {
+            Ok(())
+        } else {
+            Err(format!(
+                "openssl {args:?}: {}",
+                String::from_utf8_lossy(&o.stderr)
+            ))
+        }
+    };
+    let ec = [
+        "-newkey",
+        "ec",
+        "-pkeyopt",
+        "ec_paramgen_curve:prime256v1",
+        "-nodes",
+    ];
+    ssl(&[
+        &["req", "-x509"][..],
+        &ec,
+        &[
+            "-keyout",
+            "ca.key",
+            "-out",
+            "ca.pem",
+            "-days",
+            "2",
+            "-subj",
+            "/CN=fuzzyloop test CA",
+        ],
+    ]
+    .concat())?;
+    for (name, ip) in [("plant", "10.199.0.1"), ("controller", "10.199.0.2")] {
+        let (key, csr, pem, ext) = (
+            format!("{name}.key"),
+            format!("{name}.csr"),
+            format!("{name}.pem"),
+            format!("{name}.ext"),
+        );
+        std::fs::write(dir.join(&ext), format!("subjectAltName=IP:{ip}\n"))
+            .map_err(|e| e.to_string())?;
+        ssl(&[
+            &["req"][..],
+            &ec,
+            &[
+                "-keyout",
+                &key,
+                "-out",
+                &csr,
+                "-subj",
+                &format!("/CN={name}"),
+            ],
+        ]
+        .concat())?;
+        ssl(&[
+            "x509",
+            "-req",
+            "-in",
+            &csr,
+            "-CA",
+            "ca.pem",
+            "-CAkey",
+            "ca.key",
+            "-CAcreateserial",
+            "-out",
+            &pem,
+            "-days",
+            "2",
+            "-extfile",
+            &ext,
+        ])?;
+    }
+    let cfg = |name: &str| {
+        let f = |x: &str| dir.join(x).display().to_string();
+        let c = serde_json::json!({"transport": {"link": {"tls": {
+            "root_ca_certificate": f("ca.pem"),
+            "enable_mtls": true,
+            "listen_private_key": f(&format!("{name}.key")),
+            "listen_certificate": f(&format!("{name}.pem")),
+            "connect_private_key": f(&format!("{name}.key")),
+            "connect_certificate": f(&format!("{name}.pem")),
+        }}}});
+        let p = dir.join(format!("zenoh-{name}.json5"));
+        std::fs::write(&p, c.to_string())
+            .map(|_| p)
+            .map_err(|e| e.to_string())
+    };
+    Ok((cfg("plant")?, cfg("controller")?))
+}
+
+#[test]
+fn mutual_tls_carries_the_loop_and_keeps_a_peer_without_a_certificate_out() {
+    let dir = Scratch::new("mh-tls");
+    if !common::have("openssl") {
+        return skip("openssl not installed (apt-get install openssl)");
+    }
+    let (pc, cc) = mtls_configs(dir.path()).unwrap_or_else(|e| panic!("{e}"));
+    let (pc, cc) = (pc.display().to_string(), cc.display().to_string());
+    let Some(p) = netns_pair(
+        &dir,
+        "tls",
+        &[
+            "--proto",
+            "tls",
+            "--inject",
+            "500",
+            "--plant-bridge-arg",
+            "--zenoh-config",
+            "--plant-bridge-arg",
+            &pc,
+            "--controller-bridge-arg",
+            "--zenoh-config",
+            "--controller-bridge-arg",
+            &cc,
+        ],
+    ) else {
+        return;
+    };
+    let all = p.all();
+    eprintln!("{all}\ninject: {}", p.side("inject.txt"));
+    assert!(p.status.success(), "{all}");
 }

@@ -42,6 +42,10 @@ enum Side {
     Ping,
     /// The echo of `ping`: answers each payload with one of the command's size.
     Pong,
+    /// A foreign peer, to test the refusal rules (docs/multihost.md "Threat model"): answers
+    /// up to --count states it sees on the link with well-formed commands (u = 0) under its
+    /// own Zenoh session id, as a rogue controller on the network would.
+    Inject,
 }
 
 /// How the two hosts' CLOCK_MONOTONIC relate.
@@ -98,7 +102,7 @@ struct Cli {
     /// Write the bridge's counters and delays as JSON here at exit.
     #[arg(long)]
     stats: Option<PathBuf>,
-    /// `ping`: round trips to measure.
+    /// `ping`: round trips to measure; `inject`: commands to publish.
     #[arg(long, default_value_t = 2000)]
     count: u64,
 }
@@ -240,6 +244,8 @@ struct Flow {
     one_way: Delays,
     /// Round trips at the plant's bridge: state put to the link → its command back.
     round_trip: Delays,
+    /// The senders whose samples were refused for who they are (not allowed, foreign).
+    refused_senders: Vec<String>,
 }
 
 impl Flow {
@@ -263,6 +269,7 @@ impl Flow {
             "binds": self.binds,
             "one_way": percentiles(std::mem::take(&mut self.one_way.0)),
             "round_trip": percentiles(std::mem::take(&mut self.round_trip.0)),
+            "refused_senders": self.refused_senders,
         })
     }
 }
@@ -338,6 +345,7 @@ impl DofVisitor for Run<'_> {
             Side::Controller => controller_side::<N>(self.0),
             Side::Ping => ping::<N>(self.0),
             Side::Pong => pong::<N>(self.0),
+            Side::Inject => inject::<N>(self.0),
         }
     }
 }
@@ -435,6 +443,50 @@ fn publisher<'a>(
 fn thread_result<T>(h: std::thread::ScopedJoinHandle<'_, Result<T>>, what: &str) -> Result<T> {
     h.join()
         .map_err(|_| anyhow!("the {what} thread panicked"))?
+}
+
+fn zid_hex(id: &[u8; 16]) -> String {
+    zenoh::session::ZenohId::try_from(&id[..])
+        .map(|z| z.to_string())
+        .unwrap_or_else(|_| id.iter().map(|b| format!("{b:02x}")).collect())
+}
+
+/// Senders refused for who they are, each named once on stderr (bounded: a flood of forged
+/// ids must not grow the bridge or its log without end).
+#[derive(Default)]
+struct RefusedSenders(Vec<String>);
+
+impl RefusedSenders {
+    const CAP: usize = 16;
+    fn note(
+        &mut self,
+        sample: &zenoh::sample::Sample,
+        r: Refusal,
+        what: &str,
+        bound: Option<[u8; 16]>,
+    ) {
+        if !matches!(r, Refusal::Foreign | Refusal::NotAllowed) || self.0.len() >= Self::CAP {
+            return;
+        }
+        let a = sample.attachment().map(|a| a.to_bytes());
+        let Some(from) = wire::sender(a.as_deref()) else {
+            return;
+        };
+        let id = zid_hex(&from);
+        if self.0.contains(&id) {
+            return;
+        }
+        let why = match (r, bound) {
+            (Refusal::NotAllowed, _) => "not in --allow-peer".to_string(),
+            (_, Some(b)) => format!("bound to Zenoh session {}", zid_hex(&b)),
+            _ => "another sender is bound".to_string(),
+        };
+        eprintln!(
+            "fuzzyloop-bridge: refused {what}s from Zenoh session {id} on {} ({why}); further refusals are only counted",
+            sample.key_expr()
+        );
+        self.0.push(id);
+    }
 }
 
 /// The sender of a Zenoh sample and its bytes, or why not.
@@ -605,6 +657,7 @@ fn plant_down<const N: usize>(
     let mut binding = Binding::new(ctx.allow.clone(), ctx.rebind_after_ns());
     let mut last: Option<u64> = None;
     let mut last_index = None;
+    let mut refused_from = RefusedSenders::default();
     while !sh.stop.load(Ordering::Acquire) {
         // The controller ports' own state subscriber is unused: empty it (it overflows
         // safely anyway, but a full buffer is work for nothing).
@@ -623,11 +676,16 @@ fn plant_down<const N: usize>(
             Ok(v) => v,
             Err(r) => {
                 flow.refused.count(r);
+                refused_from.note(&sample, r, "command", binding.bound());
                 continue;
             }
         };
         if binding.take(from, now) {
             flow.binds += 1;
+            eprintln!(
+                "fuzzyloop-bridge: commands bound to Zenoh session {}",
+                zid_hex(&from)
+            );
         }
         flow.gap(&mut last_index, c.publish_index);
         ports.publish_command(c)?;
@@ -645,6 +703,7 @@ fn plant_down<const N: usize>(
             sh.stop.store(true, Ordering::Release);
         }
     }
+    flow.refused_senders = refused_from.0;
     Ok(flow)
 }
 
@@ -780,6 +839,7 @@ fn controller_down<const N: usize>(ctx: &Ctx, inst: &Instance) -> Result<(Flow, 
     let (mut states, mut status) = (Flow::default(), Flow::default());
     let mut binding = Binding::new(ctx.allow.clone(), ctx.rebind_after_ns());
     let (mut last, mut last_status) = (None::<u64>, None::<u64>);
+    let mut refused_from = RefusedSenders::default();
     let period = ctx.period_ns();
     let started = Instant::now();
     while !sh.stop.load(Ordering::Acquire) {
@@ -827,6 +887,7 @@ fn controller_down<const N: usize>(ctx: &Ctx, inst: &Instance) -> Result<(Flow, 
             Ok(v) => v,
             Err(r) => {
                 states.refused.count(r);
+                refused_from.note(&sample, r, "state", binding.bound());
                 continue;
             }
         };
@@ -862,6 +923,7 @@ fn controller_down<const N: usize>(ctx: &Ctx, inst: &Instance) -> Result<(Flow, 
         states.forwarded += 1;
     }
     let _ = peer;
+    states.refused_senders = refused_from.0;
     Ok((states, status))
 }
 
@@ -938,4 +1000,40 @@ fn pong<const N: usize>(ctx: &Ctx) -> Result<serde_json::Value> {
         }
     }
     Ok(serde_json::json!({"side": "pong", "answered": answered}))
+}
+
+/// A foreign peer: answers states on the link with well-formed commands under its own id.
+fn inject<const N: usize>(ctx: &Ctx) -> Result<serde_json::Value> {
+    let publ = publisher(ctx, ctx.key(service::COMMAND), true)?;
+    let sub = z(
+        ctx.session
+            .declare_subscriber(ctx.key(service::STATE))
+            .allowed_origin(Locality::Remote)
+            .wait(),
+        "cannot subscribe to the link's states",
+    )?;
+    let att = wire::attachment(ctx.zid);
+    let (mut sent, mut index) = (0u64, 0u64);
+    let mut idle = Instant::now();
+    while sent < ctx.cli.count && idle.elapsed() < ctx.timeout() {
+        let Ok(Some(sample)) = sub.recv_timeout(Duration::from_millis(100)) else {
+            continue;
+        };
+        let Some(s) = wire::from_bytes::<StateSample<N>>(&sample.payload().to_bytes()) else {
+            continue;
+        };
+        idle = Instant::now();
+        let mut c = CommandSample::<N>::zeroed(s.header.seq);
+        c.t_state_publish_ns = s.header.t_publish_ns;
+        c.header.t_publish_ns = now_ns();
+        c.t_receive_ns = c.header.t_publish_ns;
+        c.publish_index = index;
+        index += 1;
+        z(
+            publ.put(wire::bytes_of(&c)).attachment(&att[..]).wait(),
+            "inject put",
+        )?;
+        sent += 1;
+    }
+    Ok(serde_json::json!({"side": "inject", "zid": zid_hex(&ctx.zid), "sent": sent}))
 }

@@ -185,6 +185,11 @@ impl Binding {
         }
     }
 
+    /// The bound sender, if any.
+    pub fn bound(&self) -> Option<[u8; 16]> {
+        self.bound.map(|(b, _)| b)
+    }
+
     /// `from` sent a valid sample at `now_ns`: (re)bind to it. True if this is a new binding.
     pub fn take(&mut self, from: [u8; 16], now_ns: u64) -> bool {
         let new = self.bound.map(|(b, _)| b) != Some(from);
