@@ -91,6 +91,7 @@ fn loop_across_two_namespaces_answers_every_state() {
 
     let out = dir.path().join("pair");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/netns-pair");
+    let _one = PAIR.lock().unwrap_or_else(|e| e.into_inner());
     let pair = run(
         Command::new(&script)
             .args(["--duration", "5s", "--ping", "2000", "--out"])
@@ -641,7 +642,25 @@ fn mutual_tls_carries_the_loop_and_keeps_a_peer_without_a_certificate_out() {
     ) else {
         return;
     };
-    let all = p.all();
-    eprintln!("{all}\ninject: {}", p.side("inject.txt"));
+    let all = format!("{}\ninjector: {}", p.all(), p.side("inject.txt"));
     assert!(p.status.success(), "{all}");
+    assert!(p.said.contains("link tls/10.199.0.1:7447"), "{all}");
+    let r = p.report();
+    assert_eq!(r.ticks, 5000, "{all}");
+    assert_log_complete(&p.rows(), r.ticks, &all);
+    let (bp, bc) = (
+        p.stats("bridge-plant.json"),
+        p.stats("bridge-controller.json"),
+    );
+    assert_eq!(count(&bp, "states", "forwarded"), 5000, "{bp}");
+    assert_eq!(
+        count(&bp, "commands", "forwarded"),
+        count(&bc, "commands", "forwarded"),
+        "{bp}\n{bc}"
+    );
+    // The injector has no certificate: it never gets a session with the plant's bridge, so
+    // it sees no state to answer and nothing reaches the bridge's checks.
+    let inj = p.stats("inject.json");
+    assert_eq!(inj["sent"].as_u64(), Some(0), "{inj}\n{all}");
+    assert_eq!(refused(&bp, "commands", "total"), 0, "{bp}");
 }

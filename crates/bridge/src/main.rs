@@ -179,6 +179,8 @@ struct Shared {
     offset_known: AtomicBool,
     /// Controller side: the local controller's command publisher exists.
     local_ready: AtomicBool,
+    /// Times the peer bridge's liveliness token was lost (the binding's epoch).
+    peer_losses: AtomicU64,
 }
 
 const NONE: u64 = u64::MAX;
@@ -193,6 +195,7 @@ impl Shared {
             offset: AtomicU64::new(0),
             offset_known: AtomicBool::new(false),
             local_ready: AtomicBool::new(false),
+            peer_losses: AtomicU64::new(0),
         }
     }
     fn newest(&self) -> Option<u64> {
@@ -377,6 +380,7 @@ fn wait_services(ctx: &Ctx, inst: &Instance) -> Result<()> {
 /// Wait until the remote bridge's liveliness token is there; afterwards `alive` follows it.
 fn watch_peer(ctx: &Ctx, token: &str, alive: Arc<AtomicBool>) -> Result<impl Sized> {
     let a = alive.clone();
+    let sh = ctx.shared.clone();
     let instance = ctx.instance.clone();
     let sub = z(
         ctx.session
@@ -386,6 +390,9 @@ fn watch_peer(ctx: &Ctx, token: &str, alive: Arc<AtomicBool>) -> Result<impl Siz
             .callback(move |s| {
                 let up = s.kind() == zenoh::sample::SampleKind::Put;
                 let was = a.swap(up, Ordering::AcqRel);
+                if was && !up {
+                    sh.peer_losses.fetch_add(1, Ordering::AcqRel);
+                }
                 if was != up {
                     eprintln!(
                         "fuzzyloop-bridge: peer bridge of {instance:?} {}",
@@ -495,13 +502,14 @@ fn received(
     key: &str,
     binding: &Binding,
     now: u64,
+    epoch: u64,
 ) -> Result<([u8; 16], Vec<u8>), Refusal> {
     if sample.key_expr().as_str() != key || sample.kind() != zenoh::sample::SampleKind::Put {
         return Err(Refusal::Key);
     }
     let a = sample.attachment().map(|a| a.to_bytes());
     let from = wire::sender(a.as_deref()).ok_or(Refusal::Attachment)?;
-    binding.admit(from, now)?;
+    binding.admit(from, now, epoch)?;
     Ok((from, sample.payload().to_bytes().into_owned()))
 }
 
@@ -667,7 +675,8 @@ fn plant_down<const N: usize>(
         };
         let Some(sample) = got else { continue };
         let now = now_ns();
-        let checked = received(&sample, &key, &binding, now).and_then(|(from, b)| {
+        let epoch = sh.peer_losses.load(Ordering::Acquire);
+        let checked = received(&sample, &key, &binding, now, epoch).and_then(|(from, b)| {
             let c = wire::from_bytes::<CommandSample<N>>(&b).ok_or(Refusal::Size)?;
             wire::check_command(&c, sh.newest(), last)?;
             Ok((from, c))
@@ -680,7 +689,7 @@ fn plant_down<const N: usize>(
                 continue;
             }
         };
-        if binding.take(from, now) {
+        if binding.take(from, now, epoch) {
             flow.binds += 1;
             eprintln!(
                 "fuzzyloop-bridge: commands bound to Zenoh session {}",
@@ -861,8 +870,9 @@ fn controller_down<const N: usize>(ctx: &Ctx, inst: &Instance) -> Result<(Flow, 
         };
         let Some(sample) = got else { continue };
         let now = now_ns();
+        let epoch = sh.peer_losses.load(Ordering::Acquire);
         if sample.key_expr().as_str() == key_status {
-            let r = received(&sample, &key_status, &binding, now).and_then(|(_, b)| {
+            let r = received(&sample, &key_status, &binding, now, epoch).and_then(|(_, b)| {
                 let s = wire::from_bytes::<LoopStatus>(&b).ok_or(Refusal::Size)?;
                 wire::check_status::<N>(&s, last_status)?;
                 Ok(s)
@@ -878,7 +888,7 @@ fn controller_down<const N: usize>(ctx: &Ctx, inst: &Instance) -> Result<(Flow, 
             }
             continue;
         }
-        let checked = received(&sample, &key_state, &binding, now).and_then(|(from, b)| {
+        let checked = received(&sample, &key_state, &binding, now, epoch).and_then(|(from, b)| {
             let s = wire::from_bytes::<StateSample<N>>(&b).ok_or(Refusal::Size)?;
             wire::check_state(&s, last)?;
             Ok((from, s))
@@ -891,7 +901,7 @@ fn controller_down<const N: usize>(ctx: &Ctx, inst: &Instance) -> Result<(Flow, 
                 continue;
             }
         };
-        if binding.take(from, now) {
+        if binding.take(from, now, epoch) {
             states.binds += 1;
         }
         let mut prev = last;

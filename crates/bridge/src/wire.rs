@@ -150,12 +150,15 @@ impl Refused {
 }
 
 /// The binding rule of the loop's own peers, applied to remote bridges: take the first
-/// sender whose sample passes the checks, refuse any other while the bound one has been heard
-/// within `rebind_after_ns` (`rt.watchdog_periods` periods), then take the next (a restarted
-/// bridge has a new session id).
+/// sender whose sample passes the checks and refuse any other, until the bound one has been
+/// silent `rebind_after_ns` (`rt.watchdog_periods` periods) *and* the peer bridge's
+/// liveliness token was lost since it was bound (`epoch`, the count of such losses, moved):
+/// then take the next (a restarted bridge has a new session id). Silence alone is not
+/// enough: a loaded controller is often silent for a few periods, and a foreign peer
+/// answering every state would take the binding in that gap.
 #[derive(Debug)]
 pub struct Binding {
-    bound: Option<([u8; 16], u64)>,
+    bound: Option<([u8; 16], u64, u64)>,
     allow: Vec<[u8; 16]>,
     rebind_after_ns: u64,
 }
@@ -172,13 +175,15 @@ impl Binding {
 
     /// Whether a sample of `from` at `now_ns` may be considered (then call [`Binding::take`]
     /// once it has passed its own checks).
-    pub fn admit(&self, from: [u8; 16], now_ns: u64) -> Result<(), Refusal> {
+    pub fn admit(&self, from: [u8; 16], now_ns: u64, epoch: u64) -> Result<(), Refusal> {
         if !self.allow.is_empty() && !self.allow.contains(&from) {
             return Err(Refusal::NotAllowed);
         }
         match self.bound {
-            Some((b, _)) if b == from => Ok(()),
-            Some((_, last)) if now_ns.saturating_sub(last) < self.rebind_after_ns => {
+            Some((b, _, _)) if b == from => Ok(()),
+            Some((_, last, e))
+                if now_ns.saturating_sub(last) < self.rebind_after_ns || e == epoch =>
+            {
                 Err(Refusal::Foreign)
             }
             _ => Ok(()),
@@ -187,13 +192,13 @@ impl Binding {
 
     /// The bound sender, if any.
     pub fn bound(&self) -> Option<[u8; 16]> {
-        self.bound.map(|(b, _)| b)
+        self.bound.map(|(b, _, _)| b)
     }
 
     /// `from` sent a valid sample at `now_ns`: (re)bind to it. True if this is a new binding.
-    pub fn take(&mut self, from: [u8; 16], now_ns: u64) -> bool {
-        let new = self.bound.map(|(b, _)| b) != Some(from);
-        self.bound = Some((from, now_ns));
+    pub fn take(&mut self, from: [u8; 16], now_ns: u64, epoch: u64) -> bool {
+        let new = self.bound() != Some(from);
+        self.bound = Some((from, now_ns, epoch));
         new
     }
 }
@@ -305,12 +310,16 @@ mod tests {
     fn a_second_sender_is_refused_while_the_first_is_alive() {
         let (a, b) = ([1u8; 16], [2u8; 16]);
         let mut bind = Binding::new(Vec::new(), 10);
-        assert_eq!(bind.admit(a, 0), Ok(()));
-        assert!(bind.take(a, 0));
-        assert_eq!(bind.admit(b, 5), Err(Refusal::Foreign));
-        assert_eq!(bind.admit(b, 11), Ok(()));
+        assert_eq!(bind.admit(a, 0, 0), Ok(()));
+        assert!(bind.take(a, 0, 0));
+        assert_eq!(bind.admit(b, 5, 0), Err(Refusal::Foreign));
+        // Silent, but its bridge's token never went: still bound.
+        assert_eq!(bind.admit(b, 11, 0), Err(Refusal::Foreign));
+        // The token went (epoch 1) and a while ago it was heard: a restarted bridge may bind.
+        assert_eq!(bind.admit(b, 5, 1), Err(Refusal::Foreign));
+        assert_eq!(bind.admit(b, 11, 1), Ok(()));
         let only_b = Binding::new(vec![b], 10);
-        assert_eq!(only_b.admit(a, 0), Err(Refusal::NotAllowed));
+        assert_eq!(only_b.admit(a, 0, 0), Err(Refusal::NotAllowed));
         assert_eq!(sender(Some(&attachment(a))), Some(a));
         assert_eq!(sender(Some(b"FLB0xxxxxxxxxxxxxxxx")), None);
     }
