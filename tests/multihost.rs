@@ -36,7 +36,10 @@ fn can_make_netns() -> Result<(), String> {
     if !is_root() {
         return Err("network namespaces need root".into());
     }
-    let name = format!("flprobe{}", std::process::id());
+    // Unique per call: the tests of this binary probe from parallel threads.
+    static PROBE: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+    let k = PROBE.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let name = format!("flprobe{}-{k}", std::process::id());
     let made = Command::new("ip").args(["netns", "add", &name]).output();
     match made {
         Ok(o) if o.status.success() => {
