@@ -109,10 +109,16 @@ fn jitter_benchmark_report_is_complete_and_consistent() {
         ] {
             assert_ordered(h, &l["latency_ns"][h]);
         }
-        // Every tick recorded one wake-up latency, and one interval between two.
+        // Every tick the plant slept for recorded one wake-up latency; the others ran late
+        // without sleeping and are counted apart (as cyclictest skips them). One interval
+        // between every two ticks.
+        let overdue = l["overdue_ticks"]
+            .as_u64()
+            .unwrap_or_else(|| panic!("totals.overdue_ticks: {l}"));
         assert_eq!(
-            percentiles("wakeup", &l["latency_ns"]["wakeup"]).count,
-            2000
+            percentiles("wakeup", &l["latency_ns"]["wakeup"]).count + overdue,
+            2000,
+            "{wait}: slept-for wake-ups + {overdue} overdue ticks"
         );
         assert_eq!(
             percentiles("period_interval", &l["latency_ns"]["period_interval"]).count,
