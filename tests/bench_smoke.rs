@@ -148,7 +148,8 @@ fn jitter_benchmark_report_is_complete_and_consistent() {
         assert_eq!(round["ticks"], l["ticks"]);
         assert_eq!(round["deadline_misses"], l["deadline_misses"]);
         let w = percentiles("per_round wakeup", &round["wakeup_ns"]);
-        assert_eq!(w.count, 2000);
+        assert_eq!(round["overdue_ticks"], l["overdue_ticks"]);
+        assert_eq!(w.count + overdue, 2000);
         assert_eq!(
             w.max,
             percentiles("wakeup", &l["latency_ns"]["wakeup"]).max,
