@@ -100,7 +100,8 @@ fn a_foreign_process_cannot_publish_on_a_running_loops_streams() {
 // the plant said nothing. Root cause: iceoryx2 0.10 sets SO_RCVTIMEO in whole µs, so the
 // plant's event wait for a command, when woken within 1 µs of its deadline, had no timeout;
 // the plant slept until a command event, and B (which answers only states) waited for a state.
-// Fixed by `fuzzyloop_ipc::event_wait_timeout` (≥ 1 µs; crates/ipc/tests/event_wait.rs).
+// Fixed first by a 1 µs floor on the timeout, now by `fuzzyloop_ipc::wait_event` (ppoll, exact
+// to the ns; crates/ipc/tests/event_wait.rs).
 // Checked on 2026-12-18 at load average 8–10: with the floor reverted, 1 of 8 runs failed
 // with "no states after 1083"; with it, 16 of 16 alone and 4 of 4 full `faults` binaries
 // (every test in parallel) passed.

@@ -38,20 +38,6 @@ pub type Svc = ipc::Service;
 /// of another build refuse to open them ([`PortsError::BuildMismatch`]).
 pub const BUILD_ID: &str = env!("FUZZYLOOP_BUILD_ID");
 
-/// The shortest timeout an event wait may be given: iceoryx2 0.10 waits with `SO_RCVTIMEO`
-/// in whole µs, and a timeout under 1 µs becomes `{0 s, 0 µs}`, which the kernel reads as "no
-/// timeout": the wait then blocks until the next event. A plant that woke within 1 µs of its
-/// deadline blocked there until a command came, and a controller restarted meanwhile waited
-/// for a state that never came: the loop hung (issue 25, item 5). The loop's waits no longer
-/// use `timed_wait` ([`wait_event`]); this bound stays for a caller of iceoryx2's own.
-pub const MIN_EVENT_WAIT: core::time::Duration = core::time::Duration::from_micros(1);
-
-/// `timeout` raised to [`MIN_EVENT_WAIT`], for every event wait.
-#[inline]
-pub fn event_wait_timeout(timeout: core::time::Duration) -> core::time::Duration {
-    timeout.max(MIN_EVENT_WAIT)
-}
-
 /// Environment variable that overrides [`BUILD_ID`] at run time (a test and operations knob:
 /// e.g. to show the refusal between builds without building twice). Empty = not set; at most
 /// 128 bytes are used.

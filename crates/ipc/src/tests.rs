@@ -30,17 +30,6 @@ impl Drop for TempRoot {
 }
 
 #[test]
-fn event_waits_are_at_least_one_microsecond() {
-    assert_eq!(event_wait_timeout(Duration::ZERO), MIN_EVENT_WAIT);
-    assert_eq!(
-        event_wait_timeout(Duration::from_nanos(999)),
-        MIN_EVENT_WAIT
-    );
-    let long = Duration::from_micros(700);
-    assert_eq!(event_wait_timeout(long), long);
-}
-
-#[test]
 fn the_stream_buffer_has_a_floor() {
     assert_eq!(qos::stream_buffer(0), qos::MIN_STREAM_BUFFER);
     assert_eq!(
