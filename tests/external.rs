@@ -53,18 +53,15 @@ fn require_bindings() {
 }
 
 /// The Rust example, built beside the fuzzyloop executable (`cargo test` builds examples; a
-/// run of this file alone builds the workspace). Once per test process, and before a test
-/// starts the loop it joins: a build that has to recompile took longer than the plant waits
-/// for its controller.
+/// run of this file alone builds the workspace, once per test process through
+/// `workspace_built`, and before a test starts the loop it joins: a build that has to
+/// recompile took longer than the plant waits for its controller).
 fn rust_example() -> PathBuf {
-    static BUILT: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
-    BUILT.get_or_init(build_rust_example).clone()
-}
-
-fn build_rust_example() -> PathBuf {
-    let exe = bin("fuzzyloop");
-    let dir = exe.parent().expect("target dir").join("examples");
-    let path = dir.join("pd_controller");
+    let path = bin("fuzzyloop")
+        .parent()
+        .expect("target dir")
+        .join("examples")
+        .join("pd_controller");
     workspace_built(&path);
     path
 }
