@@ -228,10 +228,7 @@ pub fn controllers(opts: ControllersOptions) -> Result<PathBuf> {
             .map(|b| r.response_p50_ns as f64 / b as f64);
     }
     let m = crate::bench::machine();
-    let machine = format!(
-        "{} ({}, {} CPUs, kernel {})",
-        m.cpu, m.preemption, m.cpus, m.kernel
-    );
+    let machine = m.label();
     let mut md = format!(
         "machine: {machine}\n\ncontrollers: {} round(s) of {} s each, interleaved; period {} s, plant SCHED_FIFO {} on CPU {}, controller settings rt.controller_priority {} / rt.controller_cpu {} (the external ones apply them themselves), rt.wait {:?}, cpu_dma_latency {:?}\n\n",
         opts.rounds,

@@ -14,6 +14,17 @@ fn percentiles(name: &str, v: &Value) -> Percentiles {
     serde_json::from_value(v.clone()).unwrap_or_else(|e| panic!("{name}: {e}: {v}"))
 }
 
+/// The benchmarks of this file, one at a time: each pins SCHED_FIFO processes to both
+/// CPUs, and a spinning one would hold the CPU the other bench's processes need.
+static ONE_BENCH_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn one_bench_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    // A panicking holder (a failed test) leaves the guard poisoned; the next one may still run.
+    ONE_BENCH_AT_A_TIME
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 fn assert_ordered(name: &str, v: &Value) -> Percentiles {
     let p = percentiles(name, v);
     assert!(p.count > 0, "{name}: empty {p:?}");
@@ -31,6 +42,7 @@ fn assert_ordered(name: &str, v: &Value) -> Percentiles {
 
 #[test]
 fn jitter_benchmark_report_is_complete_and_consistent() {
+    let _one = one_bench_at_a_time();
     let dir = Scratch::new("jitter");
     // The spin strategy needs plant and controller on CPUs of their own (said explicitly).
     let cfg_dir = Scratch::new("jitter-cfg");
@@ -234,8 +246,73 @@ fn jitter_benchmark_report_is_complete_and_consistent() {
     }
 }
 
+/// Plant and controller on one CPU (issue 25 item 5 compares it with two): the bench measures
+/// only the event hand-over its event waits use. It used to measure the busy one as well and
+/// failed after 10 s ("no pong for ping 0"): two spinning SCHED_FIFO sides on one CPU.
+#[test]
+fn jitter_benchmark_runs_with_plant_and_controller_on_one_cpu() {
+    let _one = one_bench_at_a_time();
+    let dir = Scratch::new("jitter-one-cpu");
+    let cfg_dir = Scratch::new("jitter-one-cpu-cfg");
+    let cfg = cfg_dir.path().join("one-cpu.toml");
+    std::fs::write(&cfg, "[rt]\nplant_cpu = 0\ncontroller_cpu = 0\n").unwrap();
+    run_ok(
+        Command::new(bin("fuzzyloop"))
+            .args(["bench", "jitter", "--config"])
+            .arg(&cfg)
+            .args([
+                "--duration",
+                "1s",
+                "--rounds",
+                "1",
+                "--cpu-dma-latency",
+                "off",
+            ])
+            .arg("--out")
+            .arg(dir.path()),
+        Duration::from_secs(120),
+    );
+    let json = std::fs::read_dir(dir.path())
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| p.extension().is_some_and(|e| e == "json"))
+        .expect("json report");
+    let r = read_json(&json);
+    assert_eq!(
+        (
+            r["cpus"]["plant"].as_i64(),
+            r["cpus"]["controller"].as_i64()
+        ),
+        (Some(0), Some(0))
+    );
+    let c = &r["conditions"][0];
+    let floors = &c["floors"];
+    let per_round = floors["iterations_per_round"].as_u64().expect("iterations");
+    let event = assert_ordered(
+        "floors.event.round_trip_ns",
+        &floors["event"]["round_trip_ns"],
+    );
+    assert_eq!(event.count, per_round);
+    assert_eq!(
+        percentiles("busy", &floors["busy"]["round_trip_ns"]).count,
+        0,
+        "no spin variant, so no busy hand-over: {floors}"
+    );
+    let loops = c["loops"].as_array().expect("loops");
+    assert_eq!(loops.len(), 1);
+    assert_eq!(loops[0]["wait"], "event");
+    assert!(
+        c["ratios"][0]["response_floor"]["p50"]
+            .as_f64()
+            .is_some_and(|x| x > 0.0),
+        "{c}"
+    );
+}
+
 #[test]
 fn ipc_benchmark_report_is_complete_and_consistent() {
+    let _one = one_bench_at_a_time();
     let dir = Scratch::new("ipc");
     run_ok(
         Command::new(bin("fuzzyloop"))

@@ -14,6 +14,16 @@ pub(crate) struct Machine {
     pub(super) root: bool,
 }
 
+impl Machine {
+    /// The machine in one line, as every figure and table names it.
+    pub(crate) fn label(&self) -> String {
+        format!(
+            "{} ({}, {} CPUs, kernel {})",
+            self.cpu, self.preemption, self.cpus, self.kernel
+        )
+    }
+}
+
 pub(crate) fn machine() -> Machine {
     let read = |p: &str| {
         std::fs::read_to_string(p)

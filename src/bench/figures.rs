@@ -4,7 +4,7 @@
 use super::cyclictest::CtResult;
 use super::measure::LoopAcc;
 use super::results::wait_name;
-use crate::plot::{write_ccdf_png, write_png, Panel, Series};
+use crate::plot::{write_ccdf_png, write_png_titled, Panel, Series};
 use anyhow::Result;
 use fuzzyloop_config::CpuDmaLatency;
 use hdrhistogram::Histogram;
@@ -18,10 +18,12 @@ pub(super) const GREY: RGBColor = RGBColor(90, 90, 90);
 pub(super) const TEAL: RGBColor = RGBColor(0, 130, 130);
 pub(super) const BROWN: RGBColor = RGBColor(140, 80, 30);
 
-/// Write `{tag}_latency.png` and `{tag}_timeseries.png` in `out`; returns their paths.
+/// Write `{tag}_latency.png` and `{tag}_timeseries.png` in `out`, each naming `machine`;
+/// returns their paths.
 pub(super) fn write(
     out: &Path,
     tag: &str,
+    machine: &str,
     qos_list: &[CpuDmaLatency],
     loops: &[Vec<LoopAcc>],
     cts: &[Vec<CtResult>],
@@ -50,7 +52,7 @@ pub(super) fn write(
             // Short enough for a 1000 px wide panel.
             panels.push((
                 format!(
-                    "Response latency (cmd pub - state pub), round 1, PM QoS {qos}, {w} wait: {} misses",
+                    "Response latency (state pub -> cmd at plant), round 1, PM QoS {qos}, {w} wait: {} misses",
                     acc.series.1.len()
                 ),
                 series,
@@ -69,6 +71,7 @@ pub(super) fn write(
     write_ccdf_png(
         &png1,
         "Latency tails: loop vs cyclictest (same period, priorities, CPUs, PM QoS)",
+        Some(machine),
         &series_dist,
     )?;
     let png2 = out.join(format!("{tag}_timeseries.png"));
@@ -107,7 +110,12 @@ pub(super) fn write(
             log_y: true,
         })
         .collect();
-    write_png(&png2, &panels, 1000)?;
+    write_png_titled(
+        &png2,
+        Some(&format!("bench jitter on {machine}")),
+        &panels,
+        1000,
+    )?;
     Ok((png1, png2))
 }
 

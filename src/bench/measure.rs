@@ -99,13 +99,17 @@ impl FloorAcc {
         }
     }
 
-    /// One round: both kinds under the condition's PM QoS (held here, as the loop's processes
-    /// hold it) and load, placed as the loop's plant and controller.
+    /// One round: the kinds the bench's wait strategies use (busy for spin, event for event)
+    /// under the condition's PM QoS (held here, as the loop's processes hold it) and load,
+    /// placed as the loop's plant and controller. Only those: a busy hand-over between two
+    /// SCHED_FIFO threads on one CPU never completes (the spinning side keeps the CPU the other
+    /// needs), and a config with plant and controller on one CPU runs only event waits.
     pub(super) fn measure(
         &mut self,
         qos: CpuDmaLatency,
         load: Load,
         placement: Placement,
+        waits: &[WaitMode],
     ) -> Result<()> {
         let _load = start_load(load, 5.0)?;
         let _hold = match qos.us().map(fuzzyloop_rt::CpuDmaLatencyHold::new) {
@@ -118,7 +122,13 @@ impl FloorAcc {
             }
             hold => hold.and_then(Result::ok),
         };
-        for (i, mode) in [Mode::Busy, Mode::Event].into_iter().enumerate() {
+        for (i, (mode, wait)) in [(Mode::Busy, WaitMode::Spin), (Mode::Event, WaitMode::Event)]
+            .into_iter()
+            .enumerate()
+        {
+            if !waits.contains(&wait) {
+                continue;
+            }
             let (ow, rtt, warnings) = hand_over(mode, FLOOR_ITERATIONS, placement)?;
             self.one_way[i]
                 .add(ow.inner())

@@ -202,7 +202,7 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
             bar.set_message(format!(
                 "round {round}: hand-over floors, cpu_dma_latency {qos}"
             ));
-            floors[qi].measure(qos, opts.load, placement)?;
+            floors[qi].measure(qos, opts.load, placement, &wait_list)?;
             if ct_available {
                 bar.set_message(format!("round {round}: cyclictest, cpu_dma_latency {qos}"));
                 let _load = start_load(opts.load, opts.duration.as_secs_f64())?;
@@ -335,7 +335,15 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
     print!("{md}");
 
     // Plots: distributions on a log scale, and the response time series with misses marked.
-    let (png1, png2) = figures::write(&opts.out, &tag, &qos_list, &loops, &cts, ct_available)?;
+    let (png1, png2) = figures::write(
+        &opts.out,
+        &tag,
+        &report.machine.label(),
+        &qos_list,
+        &loops,
+        &cts,
+        ct_available,
+    )?;
     println!(
         "\nreport: {}\nplots:  {}\n        {}",
         json_path.display(),

@@ -346,6 +346,10 @@ pub(super) fn markdown(r: &JitterReport) -> String {
     s += "\n| PM QoS | hand-over (two processes) | one-way p50 / p99 [us] | round trip p50 / p99 [us] | round trips |\n|---|---|---|---|---|\n";
     for c in &r.conditions {
         for (name, h) in [("busy wait", &c.floors.busy), ("event", &c.floors.event)] {
+            // A kind none of the bench's wait strategies uses is not measured.
+            if h.round_trip_ns.count == 0 {
+                continue;
+            }
             s += &format!(
                 "| {} | {name} | {} / {} | {} / {} | {} |\n",
                 c.cpu_dma_latency_us,

@@ -137,11 +137,6 @@ pub struct Panel<'a> {
     pub log_y: bool,
 }
 
-/// Panels stacked vertically into one PNG.
-pub fn write_png(path: &Path, panels: &[Panel], width: u32) -> Result<()> {
-    write_png_titled(path, None, panels, width)
-}
-
 /// Height of a figure's own title above its panels.
 pub(super) const FIGURE_TITLE_HEIGHT: u32 = 40;
 
@@ -212,11 +207,28 @@ pub fn decimate(points: impl Iterator<Item = (f64, f64)>, every: usize) -> Vec<(
 }
 
 /// Latency distributions as survival curves P(latency > x) on log-log axes: the tail, which is
-/// what a deadline cares about, is visible down to 1 sample in a million.
-pub fn write_ccdf_png(path: &Path, title: &str, series: &[Series]) -> Result<()> {
+/// what a deadline cares about, is visible down to 1 sample in a million. `heading`, if given,
+/// goes above the chart's title (the machine it ran on, say).
+pub fn write_ccdf_png(
+    path: &Path,
+    title: &str,
+    heading: Option<&str>,
+    series: &[Series],
+) -> Result<()> {
     ensure_font()?;
-    let root = BitMapBackend::new(path, (1000, 600)).into_drawing_area();
+    let top = if heading.is_some() {
+        FIGURE_TITLE_HEIGHT
+    } else {
+        0
+    };
+    let root = BitMapBackend::new(path, (1000, 600 + top)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+    let root = match heading {
+        Some(t) => root
+            .titled(t, ("sans-serif", 22))
+            .map_err(|e| anyhow!("{e}"))?,
+        None => root,
+    };
     let (mut x0, mut x1, mut y0) = (f64::INFINITY, 0.0f64, 1.0f64);
     for s in series {
         for &(x, y) in &s.points {

@@ -22,7 +22,7 @@ mod response;
 mod run;
 mod sim;
 
-pub use chart::{decimate, write_ccdf_png, write_png, write_png_titled, Panel, Series};
+pub use chart::{decimate, write_ccdf_png, write_png_titled, Panel, Series};
 pub(crate) use font::ensure_font;
 pub use paper::{law_title, write_log_plots, LogFigures};
 pub use response::{write_bode_png, write_step_png};
