@@ -55,7 +55,34 @@ pub enum Mode {
     Busy,
     /// Sleep on an iceoryx2 event listener.
     Event,
+    /// Spin on the subscriber, one round trip per period, as the loop's spin strategy does
+    /// it: the main side sleeps to each tick and then sends, the peer sleeps to `lead` before
+    /// the tick and then polls. Both sides wake from sleep for every exchange (cold caches,
+    /// a just-woken CPU), where `Busy` exchanges back to back.
+    Paced,
 }
+
+/// When `Mode::Paced` exchanges: one ping per `period_ns`, the peer polling from `lead_ns`
+/// before it (the loop's `timing.period` and `rt.spin_lead`). The ping carries them, so the
+/// peer needs no options of its own.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Pacing {
+    pub period_ns: u64,
+    pub lead_ns: u64,
+}
+
+impl Pacing {
+    /// The loop's defaults: 1 ms, 20 µs.
+    pub const LOOP_DEFAULT: Pacing = Pacing {
+        period_ns: 1_000_000,
+        lead_ns: 20_000,
+    };
+}
+
+/// Where a paced ping says its schedule is: payload[0] its tick, [1] the period, [2] the lead.
+const PACED_TICK: usize = 0;
+const PACED_PERIOD: usize = 1;
+const PACED_LEAD: usize = 2;
 
 struct Ports<O: Sample, I: Sample> {
     publisher: iceoryx2::port::publisher::Publisher<Svc, O, ()>,
@@ -154,7 +181,7 @@ impl<O: Sample, I: Sample> Ports<O, I> {
                 return Ok(None);
             }
             match mode {
-                Mode::Busy => std::hint::spin_loop(),
+                Mode::Busy | Mode::Paced => std::hint::spin_loop(),
                 Mode::Event => {
                     fuzzyloop_ipc::wait_event(
                         &self.listener,
@@ -217,10 +244,23 @@ pub fn peer(instance: &str, mode: Mode, iterations: u64, cpu: usize, priority: u
     set_log_level(LogLevel::Error);
     let node = bench_node()?;
     let p = ports::<Pong, Ping>(&node, instance, "pong", "ping")?;
+    // Paced: where the next ping is due, from the last one (none known before the first).
+    let mut next_poll_ns: Option<u64> = None;
     for _ in 0..iterations {
+        if let Some(t) = next_poll_ns {
+            fuzzyloop_rt::sleep_until_ns(t);
+        }
         let Some(s) = p.receive(mode, Duration::from_secs(10))? else {
             bail!("peer: no ping within 10 s")
         };
+        if mode == Mode::Paced {
+            let (tick, period, lead) = (
+                s.payload[PACED_TICK],
+                s.payload[PACED_PERIOD],
+                s.payload[PACED_LEAD],
+            );
+            next_poll_ns = Some((tick + period).saturating_sub(lead));
+        }
         let t_peer_receive_ns = now_ns();
         p.send(
             Pong {
@@ -244,11 +284,12 @@ pub(crate) fn hand_over(
     mode: Mode,
     iterations: u64,
     placement: Placement,
+    pacing: Pacing,
 ) -> Result<(LatencyHistogram, LatencyHistogram, Vec<String>)> {
     std::thread::scope(|s| {
         s.spawn(|| {
             let warnings = rt(placement.main_cpu, placement.main_priority);
-            two_process(mode, iterations, placement).map(|(ow, rtt)| (ow, rtt, warnings))
+            two_process(mode, iterations, placement, pacing).map(|(ow, rtt)| (ow, rtt, warnings))
         })
         .join()
         .unwrap_or_else(|_| Err(anyhow::anyhow!("the hand-over measurement panicked")))
@@ -259,8 +300,12 @@ fn two_process(
     mode: Mode,
     iterations: u64,
     placement: Placement,
+    pacing: Pacing,
 ) -> Result<(LatencyHistogram, LatencyHistogram)> {
     let instance = format!("ipc{}-{:?}", std::process::id(), mode).to_lowercase();
+    // Paced: one exchange more, the first, which the peer meets before it knows the schedule
+    // (not recorded), so that `iterations` are recorded as in the other modes.
+    let exchanges = iterations + u64::from(mode == Mode::Paced);
     set_log_level(LogLevel::Error);
     let node = bench_node()?;
     let p = ports::<Ping, Pong>(&node, &instance, "ping", "pong")?;
@@ -274,7 +319,7 @@ fn two_process(
             "--mode",
             &format!("{mode:?}").to_lowercase(),
             "--iterations",
-            &iterations.to_string(),
+            &exchanges.to_string(),
             "--cpu",
             &placement.peer_cpu.to_string(),
             "--priority",
@@ -293,14 +338,23 @@ fn two_process(
     }
     std::thread::sleep(Duration::from_millis(20));
     let (mut one_way, mut rtt) = (LatencyHistogram::new(), LatencyHistogram::new());
-    for seq in 0..iterations {
+    let first_tick = now_ns() + pacing.period_ns;
+    for seq in 0..exchanges {
+        let mut payload = [0; 11];
+        if mode == Mode::Paced {
+            let tick = first_tick + seq * pacing.period_ns;
+            fuzzyloop_rt::sleep_until_ns(tick);
+            payload[PACED_TICK] = tick;
+            payload[PACED_PERIOD] = pacing.period_ns;
+            payload[PACED_LEAD] = pacing.lead_ns;
+        }
         let t0 = now_ns();
         p.send(
             Ping {
                 seq,
                 t_send_ns: t0,
                 t_peer_receive_ns: 0,
-                payload: [0; 11],
+                payload,
             },
             mode,
         )?;
@@ -309,6 +363,11 @@ fn two_process(
             bail!("no pong for ping {seq} within 10 s");
         };
         let t3 = now_ns();
+        // Paced: the peer does not know the schedule before the first ping, which it met
+        // polling from its start: not an exchange like the others.
+        if mode == Mode::Paced && seq == 0 {
+            continue;
+        }
         one_way.record(back.t_peer_receive_ns as i64 - t0 as i64);
         rtt.record(t3 as i64 - t0 as i64);
         if mode == Mode::Event {
@@ -445,8 +504,10 @@ pub fn run(
         for name in names {
             let (ow, rt) = match name {
                 "threads_busy_wait_floor" => threads_floor(iterations),
-                "iceoryx2_two_process_busy_wait" => two_process(Mode::Busy, iterations, placement)?,
-                _ => two_process(Mode::Event, iterations, placement)?,
+                "iceoryx2_two_process_busy_wait" => {
+                    two_process(Mode::Busy, iterations, placement, Pacing::LOOP_DEFAULT)?
+                }
+                _ => two_process(Mode::Event, iterations, placement, Pacing::LOOP_DEFAULT)?,
             };
             let us = |v: u64| format!("{:.2}", v as f64 / 1000.0);
             md += &format!(

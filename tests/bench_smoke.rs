@@ -173,7 +173,7 @@ fn jitter_benchmark_report_is_complete_and_consistent() {
     // trip of its own wait kind plus its own controller compute.
     let floors = &c["floors"];
     let per_round = floors["iterations_per_round"].as_u64().expect("iterations");
-    for kind in ["busy", "event"] {
+    for kind in ["busy", "event", "busy_paced"] {
         for h in ["one_way_ns", "round_trip_ns"] {
             let p = assert_ordered(&format!("floors.{kind}.{h}"), &floors[kind][h]);
             assert_eq!(p.count, per_round, "{kind} {h}");
@@ -208,6 +208,22 @@ fn jitter_benchmark_report_is_complete_and_consistent() {
             "{f}"
         );
         assert!(f["p99"].as_f64().is_some_and(|r| r > 0.0), "{f}");
+        // The spin variant's second floor: the busy round trip paced as the loop.
+        let paced = &q["response_floor_paced"];
+        if kind == "busy" {
+            let rtt = percentiles("paced rtt", &floors["busy_paced"]["round_trip_ns"]);
+            assert_eq!(
+                paced["floor_p50_ns"].as_u64(),
+                Some(rtt.p50 + compute.p50),
+                "{paced}"
+            );
+            assert!(paced["p50"].as_f64().is_some_and(|r| r > 0.0), "{paced}");
+        } else {
+            assert!(
+                paced.is_null(),
+                "event variants have no paced floor: {paced}"
+            );
+        }
     }
     let ct = &c["cyclictest"];
     if ct["available"].as_bool() != Some(false) {
@@ -294,11 +310,13 @@ fn jitter_benchmark_runs_with_plant_and_controller_on_one_cpu() {
         &floors["event"]["round_trip_ns"],
     );
     assert_eq!(event.count, per_round);
-    assert_eq!(
-        percentiles("busy", &floors["busy"]["round_trip_ns"]).count,
-        0,
-        "no spin variant, so no busy hand-over: {floors}"
-    );
+    for kind in ["busy", "busy_paced"] {
+        assert_eq!(
+            percentiles(kind, &floors[kind]["round_trip_ns"]).count,
+            0,
+            "no spin variant, so no busy hand-over: {floors}"
+        );
+    }
     let loops = c["loops"].as_array().expect("loops");
     assert_eq!(loops.len(), 1);
     assert_eq!(loops[0]["wait"], "event");

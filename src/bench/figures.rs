@@ -71,7 +71,7 @@ pub(super) fn write(
     write_ccdf_png(
         &png1,
         "Latency tails: loop vs cyclictest (same period, priorities, CPUs, PM QoS)",
-        Some(machine),
+        Some(&format!("bench jitter on {machine}")),
         &series_dist,
     )?;
     let png2 = out.join(format!("{tag}_timeseries.png"));

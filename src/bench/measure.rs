@@ -4,7 +4,7 @@
 use super::hist::{new_hist, percentiles, ratio};
 use super::load::{start_load, Load};
 use super::results::{Floors, HandOver, LoopLatency, LoopTotals, LoopVariant, RoundLoop, Sides};
-use crate::bench_ipc::{hand_over, Mode, Placement};
+use crate::bench_ipc::{hand_over, Mode, Pacing, Placement};
 use anyhow::{Context, Result};
 use fuzzyloop_config::{CpuDmaLatency, WaitMode};
 use fuzzyloop_engine::{read_run_log, DofVisitor};
@@ -81,10 +81,18 @@ impl DofVisitor for ResponseSeries<'_> {
 /// by 200 µs of sleep), enough for a p99 of 20 samples.
 pub(super) const FLOOR_ITERATIONS: u64 = 2000;
 
-/// The hand-over floors of one condition over the rounds (busy, event).
+/// The hand-over kinds measured for the floors, with the wait strategy each belongs to.
+const FLOOR_KINDS: [(Mode, WaitMode); 3] = [
+    (Mode::Busy, WaitMode::Spin),
+    (Mode::Event, WaitMode::Event),
+    (Mode::Paced, WaitMode::Spin),
+];
+
+/// The hand-over floors of one condition over the rounds (busy, event, busy paced as the
+/// loop: [`FLOOR_KINDS`]).
 pub(super) struct FloorAcc {
-    one_way: [Histogram<u64>; 2],
-    round_trip: [Histogram<u64>; 2],
+    one_way: [Histogram<u64>; 3],
+    round_trip: [Histogram<u64>; 3],
     qos_not_held: bool,
     warnings: Vec<String>,
 }
@@ -92,14 +100,15 @@ pub(super) struct FloorAcc {
 impl FloorAcc {
     pub(super) fn new() -> Self {
         Self {
-            one_way: [new_hist(), new_hist()],
-            round_trip: [new_hist(), new_hist()],
+            one_way: [new_hist(), new_hist(), new_hist()],
+            round_trip: [new_hist(), new_hist(), new_hist()],
             qos_not_held: false,
             warnings: Vec::new(),
         }
     }
 
-    /// One round: the kinds the bench's wait strategies use (busy for spin, event for event)
+    /// One round: the kinds the bench's wait strategies use (busy and busy paced for spin,
+    /// event for event)
     /// under the condition's PM QoS (held here, as the loop's processes hold it) and load,
     /// placed as the loop's plant and controller. Only those: a busy hand-over between two
     /// SCHED_FIFO threads on one CPU never completes (the spinning side keeps the CPU the other
@@ -109,6 +118,7 @@ impl FloorAcc {
         qos: CpuDmaLatency,
         load: Load,
         placement: Placement,
+        pacing: Pacing,
         waits: &[WaitMode],
     ) -> Result<()> {
         let _load = start_load(load, 5.0)?;
@@ -122,14 +132,11 @@ impl FloorAcc {
             }
             hold => hold.and_then(Result::ok),
         };
-        for (i, (mode, wait)) in [(Mode::Busy, WaitMode::Spin), (Mode::Event, WaitMode::Event)]
-            .into_iter()
-            .enumerate()
-        {
+        for (i, (mode, wait)) in FLOOR_KINDS.into_iter().enumerate() {
             if !waits.contains(&wait) {
                 continue;
             }
-            let (ow, rtt, warnings) = hand_over(mode, FLOOR_ITERATIONS, placement)?;
+            let (ow, rtt, warnings) = hand_over(mode, FLOOR_ITERATIONS, placement, pacing)?;
             self.one_way[i]
                 .add(ow.inner())
                 .context("merging the one-way hand-over")?;
@@ -159,6 +166,7 @@ impl FloorAcc {
             iterations_per_round: FLOOR_ITERATIONS,
             busy: h(0),
             event: h(1),
+            busy_paced: h(2),
             qos_not_held: self.qos_not_held,
             warnings: self.warnings.clone(),
         }

@@ -107,6 +107,10 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
         peer_cpu: cfg.rt.controller_cpu.max(0) as usize,
         peer_priority: cfg.rt.controller_priority,
     };
+    let pacing = crate::bench_ipc::Pacing {
+        period_ns: fuzzyloop_engine::span_ns(opts.period),
+        lead_ns: fuzzyloop_engine::span_ns(cfg.rt.spin_lead),
+    };
     let halves = opts.rounds as u64 * qos_list.len() as u64 * (wait_list.len() as u64 + 1);
     let bar = indicatif::ProgressBar::new(halves);
     bar.set_style(
@@ -202,7 +206,7 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
             bar.set_message(format!(
                 "round {round}: hand-over floors, cpu_dma_latency {qos}"
             ));
-            floors[qi].measure(qos, opts.load, placement, &wait_list)?;
+            floors[qi].measure(qos, opts.load, placement, pacing, &wait_list)?;
             if ct_available {
                 bar.set_message(format!("round {round}: cyclictest, cpu_dma_latency {qos}"));
                 let _load = start_load(opts.load, opts.duration.as_secs_f64())?;
@@ -285,6 +289,13 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
                         &floors.of(v.wait).round_trip_ns,
                         &l.controller_compute,
                     ),
+                    response_floor_paced: (v.wait == WaitMode::Spin).then(|| {
+                        ResponseFloor::new(
+                            &l.response,
+                            &floors.busy_paced.round_trip_ns,
+                            &l.controller_compute,
+                        )
+                    }),
                 }
             })
             .collect();

@@ -63,6 +63,11 @@ pub(super) struct Floors {
     pub(super) busy: HandOver,
     /// Sleeping on iceoryx2 events (the event strategy's).
     pub(super) event: HandOver,
+    /// Busy-wait on both sides, one round trip per period, each side waking from its sleep
+    /// as the loop's spin strategy does (the main side at the tick, the echo `rt.spin_lead`
+    /// before it): the back-to-back `busy` figure without its hot caches. The spin
+    /// variants' second floor (`ratios[].response_floor_paced`).
+    pub(super) busy_paced: HandOver,
     /// The PM QoS could not be held for some round's floor (see warnings).
     pub(super) qos_not_held: bool,
     /// What the real-time setup of the measurement could not get (no root: no FIFO).
@@ -233,6 +238,8 @@ pub(super) struct Ratios {
     pub(super) misses: Option<f64>,
     /// Response / (round trip of this wait kind + controller compute).
     pub(super) response_floor: ResponseFloor,
+    /// Spin variants: response / (round trip paced as the loop + controller compute).
+    pub(super) response_floor_paced: Option<ResponseFloor>,
 }
 
 /// A latency in us with one decimal, "–" when there is none.
@@ -343,9 +350,39 @@ pub(super) fn markdown(r: &JitterReport) -> String {
             );
         }
     }
+    let paced: Vec<_> = r
+        .conditions
+        .iter()
+        .flat_map(|c| c.loops.iter().zip(&c.ratios).map(move |(v, q)| (c, v, q)))
+        .filter_map(|(c, v, q)| q.response_floor_paced.as_ref().map(|f| (c, v, f)))
+        .collect();
+    if !paced.is_empty() {
+        s += "\nThe spin strategy against the busy round trip paced as the loop (one exchange per period, each side waking from its sleep: the main side at the tick, the echo `rt.spin_lead` before it), plus the controller's compute: what the loop's own code adds to a hand-over made the loop's way:\n\n| PM QoS | wait | response p50 / p99 [us] | paced round trip p50 / p99 [us] | floor p50 / p99 [us] | ratio p50 / p99 |\n|---|---|---|---|---|---|\n";
+        for (c, v, f) in paced {
+            let l = &v.totals.latency_ns;
+            let rt = &c.floors.busy_paced.round_trip_ns;
+            s += &format!(
+                "| {} | {} | {} / {} | {} / {} | {:.1} / {:.1} | {} / {} |\n",
+                c.cpu_dma_latency_us,
+                wait_name(v.wait),
+                us(Some(&l.response), |p| p.p50),
+                us(Some(&l.response), |p| p.p99),
+                us(Some(rt), |p| p.p50),
+                us(Some(rt), |p| p.p99),
+                f.floor_p50_ns as f64 / 1000.0,
+                f.floor_p99_ns as f64 / 1000.0,
+                f2(f.p50),
+                f2(f.p99),
+            );
+        }
+    }
     s += "\n| PM QoS | hand-over (two processes) | one-way p50 / p99 [us] | round trip p50 / p99 [us] | round trips |\n|---|---|---|---|---|\n";
     for c in &r.conditions {
-        for (name, h) in [("busy wait", &c.floors.busy), ("event", &c.floors.event)] {
+        for (name, h) in [
+            ("busy wait", &c.floors.busy),
+            ("event", &c.floors.event),
+            ("busy wait, paced as the loop", &c.floors.busy_paced),
+        ] {
             // A kind none of the bench's wait strategies uses is not measured.
             if h.round_trip_ns.count == 0 {
                 continue;
@@ -562,6 +599,10 @@ mod tests {
                         one_way_ns: p(25_000, 40_000, 90_000),
                         round_trip_ns: p(45_000, 70_000, 150_000),
                     },
+                    busy_paced: HandOver {
+                        one_way_ns: Percentiles::default(),
+                        round_trip_ns: Percentiles::default(),
+                    },
                     qos_not_held: false,
                     warnings: Vec::new(),
                 },
@@ -637,6 +678,7 @@ mod tests {
                 p50: Some(30.0 / 50.0),
                 p99: Some(80.0 / 76.0),
             },
+            response_floor_paced: None,
         }];
         let md = markdown(&report(ct, ratios));
         assert!(md.contains(
