@@ -7,9 +7,10 @@
 //! WebSocket server speaks the protocol: `serverInfo`, `advertise`, subscriptions, binary
 //! `messageData`, and the loop's parameters (the effective config, read-only).
 //!
-//! Every client has the SDK's bounded queue ([`CLIENT_QUEUE`] messages, the oldest dropped when
-//! full): a slow client loses messages and never holds back the subscriber loop (logging is a
-//! `try_send` per client) or the other clients.
+//! Every client has a bounded queue of its own in the gate (below: [`CLIENT_QUEUE`] messages,
+//! [`CLIENT_QUEUE_BYTES`] bytes): a slow client loses its oldest `messageData` messages, counted
+//! for it (per topic), and never holds back the subscriber loop (logging is a `try_send` per
+//! client into the SDK, whose own queue the gate empties at once) or the other clients.
 //!
 //! The SDK has no hook into its accept loop or handshake, so the hardening of issue 24 item 8
 //! is a gate in front of it: the port the user names is this process's own listener, which
@@ -21,7 +22,9 @@
 //! `foxglove.sdk.v1`, the protocol's new name, while Foxglove's own client library
 //! (`@foxglove/ws-protocol`), Lichtblick and older apps offer `foxglove.websocket.v1` — the same
 //! protocol v1 — so the gate asks the SDK for `foxglove.sdk.v1` and answers the client with
-//! the name it offered. After the handshake it copies bytes both ways.
+//! the name it offered. After the handshake one thread per direction passes the WebSocket frames
+//! on: the client's to the SDK as they come, the SDK's into the client's queue, which a third
+//! thread writes to the client.
 
 use anyhow::{bail, Context, Result};
 use fuzzyloop_config::ValidConfig;
@@ -29,12 +32,14 @@ use fuzzyloop_engine::{DofVisitor, LogRow};
 use fuzzyloop_ipc::{Instance, Role};
 use fuzzyloop_samples::StateSample;
 use fuzzyloop_telemetry as tm;
-use std::collections::VecDeque;
+use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::io::{Read, Write};
 use std::net::{Ipv4Addr, SocketAddr, TcpListener, TcpStream};
-use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
-use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
+use tungstenite::protocol::frame::coding::{Data, OpCode};
+use tungstenite::protocol::frame::FrameSocket;
 
 /// A line on stderr; a closed stderr (`run --live` stops reading it) is not an error of the view.
 macro_rules! say {
@@ -47,9 +52,23 @@ macro_rules! say {
 pub const SUBPROTOCOL: &str = "foxglove.websocket.v1";
 /// The same protocol under the name the SDK's server accepts.
 const SDK_SUBPROTOCOL: &str = "foxglove.sdk.v1";
-/// Messages queued per client before the oldest are dropped (≈ 0.3 s of all channels at
-/// 1 kHz): the SDK's `message_backlog_size`.
+/// Messages queued per client in the gate before the oldest `messageData` is dropped (≈ 0.5 s
+/// of the state and command channels at 1 kHz). The SDK's own queue (`message_backlog_size`) has the same size
+/// but does not fill: the gate reads it as fast as it comes.
 const CLIENT_QUEUE: usize = 1024;
+/// Bytes queued per client in the gate, the second bound (a message from the n = 6 chain is
+/// about 1.5 kB: the message bound is met first).
+const CLIENT_QUEUE_BYTES: usize = 4 << 20;
+/// Largest WebSocket message (all its frames) the gate passes in either direction.
+const MAX_MESSAGE: usize = CLIENT_QUEUE_BYTES;
+/// Most bytes the client's writer hands the kernel in one write.
+const WRITE_BATCH: usize = 64 << 10;
+/// Time the client's writer has to send what is queued once the SDK has closed the connection
+/// (its close frame, say); a client that does not read by then is cut off.
+const DRAIN_GRACE: Duration = Duration::from_secs(1);
+/// The first payload byte of the protocol's binary `messageData` (then the subscription id,
+/// u32 LE): the only messages the gate may drop.
+const OP_MESSAGE_DATA: u8 = 0x01;
 /// States kept to join the commands that answer them (the loop is one period deep).
 const STATE_RING: usize = 64;
 /// A connection that has not completed its WebSocket handshake within this is closed (338
@@ -192,8 +211,7 @@ pub fn is_loopback_bind(bind: &str) -> bool {
 
 /// Run the live view until SIGINT/SIGTERM (or `duration`).
 pub fn live(opts: LiveOptions) -> Result<()> {
-    // The SDK says what it does with clients (connected, refused, "outbox … full": the only
-    // word of its drops) through tracing.
+    // The SDK says what it does with clients (connected, refused) through tracing.
     fuzzyloop_services::common::init_tracing();
     fuzzyloop_engine::with_dof(opts.config.dof(), Live(opts))?
 }
@@ -366,7 +384,7 @@ fn serve<const N: usize>(opts: LiveOptions) -> Result<()> {
         sdk,
         active: AtomicUsize::new(0),
         max_clients: opts.max_clients,
-        forwarded: AtomicU64::new(0),
+        clients: Mutex::new(Vec::new()),
     });
     {
         let gate = Arc::clone(&gate);
@@ -437,13 +455,13 @@ fn serve<const N: usize>(opts: LiveOptions) -> Result<()> {
         }
         if last_report.elapsed() > Duration::from_secs(5) {
             last_report = Instant::now();
-            report(&server, &gate, states, states_lost, commands, unjoined);
+            report(&gate, states, states_lost, commands, unjoined);
         }
         if !got {
             std::thread::sleep(Duration::from_millis(2));
         }
     }
-    report(&server, &gate, states, states_lost, commands, unjoined);
+    report(&gate, states, states_lost, commands, unjoined);
     server.stop().wait_blocking();
     Ok(())
 }
@@ -458,21 +476,15 @@ fn row_of<const N: usize>(
     LogRow::from_samples(period, s, c).with_timing(s, c)
 }
 
-fn report(
-    server: &foxglove::WebSocketServerHandle,
-    gate: &Gate,
-    states: u64,
-    lost: u64,
-    commands: u64,
-    unjoined: u64,
-) {
-    // The SDK drops a slow client's oldest messages without counting them: what is known
-    // per client is the bytes the gate forwarded to all clients.
+fn report(gate: &Gate, states: u64, lost: u64, commands: u64, unjoined: u64) {
+    let clients = gate.clients.lock().map(|c| c.clone()).unwrap_or_default();
     say!(
-        "fuzzyloop live: states {states} (not read in time {lost}), commands {commands} (without their state {unjoined}); clients: {} connected, {} kB sent",
-        server.client_count(),
-        gate.forwarded.load(Ordering::Relaxed) / 1000
+        "fuzzyloop live: states {states} (not read in time {lost}), commands {commands} (without their state {unjoined}); clients: {} connected",
+        clients.len()
     );
+    for c in clients {
+        say!("fuzzyloop live: client {}: {}", c.peer, c.figures());
+    }
 }
 
 /// The gate in front of the SDK's server (see the module's doc).
@@ -483,8 +495,352 @@ struct Gate {
     /// Connections with a thread (in handshake or connected): at most max_clients.
     active: AtomicUsize,
     max_clients: usize,
-    /// Bytes sent to clients (all of them, since the start).
-    forwarded: AtomicU64,
+    /// The connected clients' queues, for the periodic report.
+    clients: Mutex<Vec<Arc<Outbox>>>,
+}
+
+/// One connected client's queue in the gate: whole WebSocket messages from the SDK, written to
+/// the client by a thread of its own. Outside the loop's real-time path (this is a monitor
+/// process), hence a plain Mutex and Condvar.
+struct Outbox {
+    peer: String,
+    q: Mutex<Queue>,
+    /// Signalled when a message is queued, the queue is closed or the writer ends.
+    changed: Condvar,
+}
+
+#[derive(Default)]
+struct Queue {
+    msgs: VecDeque<Msg>,
+    bytes: usize,
+    /// Nothing more will be queued (the SDK's side ended, or the writer did).
+    closed: bool,
+    /// The writer has ended (the client's side failed or everything was written).
+    writer_done: bool,
+    /// Messages written to the client's socket.
+    sent: u64,
+    /// messageData dropped for this client, in all and per subscription id.
+    dropped: u64,
+    dropped_by_sub: BTreeMap<u32, u64>,
+    /// Most messages queued at once.
+    high_water: usize,
+    /// The topics the SDK advertised (channel id -> topic) and the client's subscriptions
+    /// (subscription id -> channel id), to name the dropped messages' topics.
+    topics: HashMap<u64, String>,
+    subs: HashMap<u32, u64>,
+}
+
+/// A whole WebSocket message as it goes on the wire (all its frames), or one control frame.
+struct Msg {
+    wire: Vec<u8>,
+    /// The subscription of a `messageData`: only those may be dropped. Text messages
+    /// (serverInfo, advertise, parameter answers, status), other binary messages, control
+    /// frames (close, ping, pong) are always delivered; a message is queued whole or not at all.
+    sub: Option<u32>,
+}
+
+/// The queue is full of messages that may not be dropped.
+struct Overflow;
+
+impl Queue {
+    fn push(&mut self, m: Msg) -> std::result::Result<(), Overflow> {
+        let over =
+            |q: &Queue| q.msgs.len() >= CLIENT_QUEUE || q.bytes + m.wire.len() > CLIENT_QUEUE_BYTES;
+        // Make room: the oldest messageData first (usually at the front, so this is cheap).
+        while over(self) {
+            let Some(old) = self
+                .msgs
+                .iter()
+                .position(|m| m.sub.is_some())
+                .and_then(|i| self.msgs.remove(i))
+            else {
+                break;
+            };
+            self.bytes -= old.wire.len();
+            self.count_drop(old.sub);
+        }
+        if over(self) {
+            if m.sub.is_some() {
+                // Everything queued must be delivered: this one is the oldest that may go.
+                self.count_drop(m.sub);
+                return Ok(());
+            }
+            return Err(Overflow);
+        }
+        self.bytes += m.wire.len();
+        self.msgs.push_back(m);
+        self.high_water = self.high_water.max(self.msgs.len());
+        Ok(())
+    }
+
+    fn count_drop(&mut self, sub: Option<u32>) {
+        self.dropped += 1;
+        if let Some(s) = sub {
+            *self.dropped_by_sub.entry(s).or_default() += 1;
+        }
+    }
+}
+
+impl Outbox {
+    fn new(peer: String) -> Self {
+        Outbox {
+            peer,
+            q: Mutex::new(Queue::default()),
+            changed: Condvar::new(),
+        }
+    }
+
+    /// The queue; a poisoned lock (a panicked gate thread) still holds valid counters.
+    fn lock(&self) -> std::sync::MutexGuard<'_, Queue> {
+        self.q.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Queue `m` for the client; false once the queue is closed (the client is gone).
+    fn push(&self, m: Msg) -> Result<bool> {
+        let mut q = self.lock();
+        if q.closed {
+            return Ok(false);
+        }
+        if q.push(m).is_err() {
+            bail!(
+                "its queue holds {} messages ({} bytes) that may not be dropped (no messageData among them): disconnected",
+                q.msgs.len(),
+                q.bytes
+            );
+        }
+        drop(q);
+        self.changed.notify_all();
+        Ok(true)
+    }
+
+    /// No more messages: the writer sends what is queued, then ends.
+    fn close(&self) {
+        self.lock().closed = true;
+        self.changed.notify_all();
+    }
+
+    /// "sent N, dropped D (topic d, …), queue high-water H of CLIENT_QUEUE".
+    fn figures(&self) -> String {
+        let q = self.lock();
+        let mut s = format!("sent {}, dropped {}", q.sent, q.dropped);
+        if !q.dropped_by_sub.is_empty() {
+            let per: Vec<String> = q
+                .dropped_by_sub
+                .iter()
+                .map(
+                    |(sub, n)| match q.subs.get(sub).and_then(|c| q.topics.get(c)) {
+                        Some(topic) => format!("{topic} {n}"),
+                        None => format!("subscription {sub} {n}"),
+                    },
+                )
+                .collect();
+            s.push_str(&format!(" ({})", per.join(", ")));
+        }
+        s.push_str(&format!(
+            ", queue high-water {} of {CLIENT_QUEUE}",
+            q.high_water
+        ));
+        s
+    }
+
+    /// Write the queue to the client until it is closed and empty, or the client fails: what
+    /// is queued at once goes in one write (up to [`WRITE_BATCH`] bytes), and counts as sent
+    /// when the kernel has taken it.
+    fn write_to(&self, client: &mut TcpStream) {
+        let mut batch = Vec::with_capacity(WRITE_BATCH);
+        loop {
+            let n = {
+                let mut q = self.lock();
+                while q.msgs.is_empty() && !q.closed {
+                    q = self.changed.wait(q).unwrap_or_else(|e| e.into_inner());
+                }
+                batch.clear();
+                let mut n = 0u64;
+                while let Some(m) = q.msgs.front() {
+                    if n > 0 && batch.len() + m.wire.len() > WRITE_BATCH {
+                        break;
+                    }
+                    if let Some(m) = q.msgs.pop_front() {
+                        q.bytes -= m.wire.len();
+                        batch.extend_from_slice(&m.wire);
+                        n += 1;
+                    }
+                }
+                n
+            };
+            if n == 0 || client.write_all(&batch).is_err() {
+                break;
+            }
+            self.lock().sent += n;
+        }
+        let mut q = self.lock();
+        q.closed = true;
+        q.writer_done = true;
+        drop(q);
+        self.changed.notify_all();
+    }
+
+    /// Note the channels of an `advertise` from the SDK.
+    fn note_advertise(&self, text: &[u8]) {
+        #[derive(serde::Deserialize)]
+        struct Channel {
+            id: u64,
+            topic: String,
+        }
+        #[derive(serde::Deserialize)]
+        struct Advertise {
+            op: String,
+            #[serde(default)]
+            channels: Vec<Channel>,
+        }
+        if let Ok(a) = serde_json::from_slice::<Advertise>(text) {
+            if a.op == "advertise" {
+                let mut q = self.lock();
+                for c in a.channels {
+                    q.topics.insert(c.id, c.topic);
+                }
+            }
+        }
+    }
+
+    /// Note the subscriptions of a client's `subscribe`.
+    fn note_subscribe(&self, text: &[u8]) {
+        #[derive(serde::Deserialize)]
+        struct Subscription {
+            id: u32,
+            #[serde(rename = "channelId")]
+            channel_id: u64,
+        }
+        #[derive(serde::Deserialize)]
+        struct Subscribe {
+            op: String,
+            #[serde(default)]
+            subscriptions: Vec<Subscription>,
+        }
+        if let Ok(s) = serde_json::from_slice::<Subscribe>(text) {
+            if s.op == "subscribe" {
+                let mut q = self.lock();
+                for x in s.subscriptions {
+                    q.subs.insert(x.id, x.channel_id);
+                }
+            }
+        }
+    }
+}
+
+// The frames are read and written with tungstenite's frame codec (`FrameSocket`, already in
+// the tree under the SDK), which works on a raw stream without taking over the handshake (the
+// gate does that itself, for admission and the subprotocol's name): it parses the 7/16/64-bit
+// lengths, the mask and opcodes, refuses reserved opcodes and bounds a frame's size. The gate
+// neither unmasks (client to SDK) nor reassembles a message's payload; it only needs to know
+// where a message ends and what its first bytes say.
+
+/// The SDK's frames into the client's queue, one whole message at a time, until the SDK
+/// closes (Ok) or sends what the gate cannot pass on (Err).
+fn from_sdk(frames: &mut FrameSocket<TcpStream>, out: &Outbox) -> Result<()> {
+    // The message being read: its frames as on the wire, its first payload bytes (opcode and
+    // subscription id of a messageData), its text (to read an advertise), its kind.
+    let mut wire = Vec::new();
+    let mut head: Vec<u8> = Vec::with_capacity(5);
+    let mut text = Vec::new();
+    let mut kind: Option<Data> = None;
+    loop {
+        let f = match frames.read(Some(MAX_MESSAGE)) {
+            Ok(Some(f)) => f,
+            // The SDK closed (or reset) the connection: the end of this client, not an error.
+            Ok(None) | Err(tungstenite::Error::Io(_)) => return Ok(()),
+            Err(e) => return Err(e).context("the Foxglove server's frames"),
+        };
+        let h = f.header();
+        // No extension is negotiated (the gate strips Sec-WebSocket-Extensions from the
+        // upgrade), so no RSV bit may be set; a server never masks.
+        if h.rsv1 || h.rsv2 || h.rsv3 || h.mask.is_some() {
+            bail!("the Foxglove server sent a frame with RSV bits or a mask, which no negotiated extension allows");
+        }
+        let fin = h.is_final;
+        match (h.opcode, kind) {
+            // Control frames may come between a message's fragments: a unit of their own.
+            (OpCode::Control(_), _) => {
+                let mut w = Vec::with_capacity(f.len());
+                f.format(&mut w)?;
+                if !out.push(Msg { wire: w, sub: None })? {
+                    return Ok(());
+                }
+                continue;
+            }
+            (OpCode::Data(Data::Continue), None) => {
+                bail!("the Foxglove server sent a continuation frame outside a message")
+            }
+            (OpCode::Data(Data::Continue), Some(_)) => {}
+            (OpCode::Data(_), Some(_)) => {
+                bail!("the Foxglove server began a message inside a fragmented one")
+            }
+            (OpCode::Data(d), None) => kind = Some(d),
+        }
+        if wire.len() + f.len() > MAX_MESSAGE {
+            bail!("the Foxglove server sent a message over {MAX_MESSAGE} bytes");
+        }
+        let p = f.payload();
+        head.extend_from_slice(&p[..p.len().min(5 - head.len())]);
+        if kind == Some(Data::Text) {
+            text.extend_from_slice(p);
+        }
+        f.format(&mut wire)?;
+        if !fin {
+            continue;
+        }
+        let sub = match (kind, head.as_slice()) {
+            (Some(Data::Binary), [OP_MESSAGE_DATA, a, b, c, d]) => {
+                Some(u32::from_le_bytes([*a, *b, *c, *d]))
+            }
+            _ => None,
+        };
+        if kind == Some(Data::Text) {
+            out.note_advertise(&text);
+        }
+        let m = Msg {
+            wire: std::mem::take(&mut wire),
+            sub,
+        };
+        if !out.push(m)? {
+            return Ok(());
+        }
+        head.clear();
+        text.clear();
+        kind = None;
+    }
+}
+
+/// The client's frames to the SDK as they come (still masked), noting its subscriptions,
+/// until the client closes.
+fn to_sdk(frames: &mut FrameSocket<TcpStream>, sdk: &mut TcpStream, out: &Outbox) -> Result<()> {
+    let mut w = Vec::new();
+    loop {
+        let f = match frames.read(Some(MAX_MESSAGE)) {
+            Ok(Some(f)) => f,
+            // The client closed (or reset) the connection, or the gate shut it down.
+            Ok(None) | Err(tungstenite::Error::Io(_)) => return Ok(()),
+            Err(e) => return Err(e).context("the client's frames"),
+        };
+        let h = f.header();
+        if let (OpCode::Data(Data::Text), true, Some(mask)) = (h.opcode, h.is_final, h.mask) {
+            // A whole text message: a subscribe names the channels of its subscription ids.
+            let text: Vec<u8> = f
+                .payload()
+                .iter()
+                .zip(mask.iter().cycle())
+                .map(|(b, m)| b ^ m)
+                .collect();
+            out.note_subscribe(&text);
+        }
+        w.clear();
+        h.format(f.payload().len() as u64, &mut w)?;
+        w.extend_from_slice(f.payload());
+        if sdk.write_all(&w).is_err() {
+            // The SDK's side is closed: the connection is ending.
+            return Ok(());
+        }
+    }
 }
 
 /// An HTTP answer that refuses a connection, then a lingering close: take what the client
@@ -611,7 +967,11 @@ impl Gate {
         let answer = (!passthrough && offered.contains(&SUBPROTOCOL)).then_some(SUBPROTOCOL);
         let mut head = format!("GET {path} HTTP/1.1\r\n");
         for h in up.headers {
-            let keep = passthrough || !h.name.eq_ignore_ascii_case("Sec-WebSocket-Protocol");
+            // No extension reaches the SDK (browsers offer permessage-deflate; tungstenite 0.30
+            // implements none): the gate reads the SDK's frames and could not read compressed
+            // ones.
+            let keep = !h.name.eq_ignore_ascii_case("Sec-WebSocket-Extensions")
+                && (passthrough || !h.name.eq_ignore_ascii_case("Sec-WebSocket-Protocol"));
             if keep {
                 head.push_str(h.name);
                 head.push_str(": ");
@@ -628,13 +988,20 @@ impl Gate {
         sdk.set_nodelay(true)?;
         sdk.set_write_timeout(Some(HANDSHAKE_TIMEOUT))?;
         sdk.write_all(head.as_bytes())?;
-        sdk.write_all(&buf[len..])?;
         let (rlen, rbuf) = read_head(&mut sdk, deadline)?;
+        if !rbuf.starts_with(b"HTTP/1.1 101") {
+            // The SDK refused the upgrade: its answer as it is, then the end.
+            client.write_all(&rbuf)?;
+            let _ = std::io::copy(&mut sdk, &mut client);
+            return Ok(());
+        }
         let mut response = String::new();
         for line in String::from_utf8_lossy(&rbuf[..rlen]).split("\r\n") {
-            let is_proto = line
-                .split_once(':')
-                .is_some_and(|(k, _)| k.trim().eq_ignore_ascii_case("Sec-WebSocket-Protocol"));
+            let name = line.split_once(':').map(|(k, _)| k.trim());
+            let is_proto = name.is_some_and(|k| k.eq_ignore_ascii_case("Sec-WebSocket-Protocol"));
+            if name.is_some_and(|k| k.eq_ignore_ascii_case("Sec-WebSocket-Extensions")) {
+                bail!("the Foxglove server accepted an extension it was not offered: {line}");
+            }
             if !is_proto || passthrough {
                 response.push_str(line);
                 response.push_str("\r\n");
@@ -645,39 +1012,75 @@ impl Gate {
         // `split` gave the head's two final empty lines one "\r\n" each; drop one pair.
         response.truncate(response.len() - 2);
         client.write_all(response.as_bytes())?;
-        client.write_all(&rbuf[rlen..])?;
-        // Connected: no more timeouts (an idle viewer is fine); each direction has a thread.
+        // Connected: no more timeouts (an idle viewer is fine). Three threads: this one reads
+        // the SDK into the client's queue, one writes the queue to the client, one passes the
+        // client's frames to the SDK; whichever side ends, the others are shut down.
         for s in [&client, &sdk] {
             s.set_read_timeout(None)?;
             s.set_write_timeout(None)?;
         }
-        let (mut c2, mut s2) = (client.try_clone()?, sdk.try_clone()?);
+        let peer = client
+            .peer_addr()
+            .map(|a| a.to_string())
+            .unwrap_or_else(|_| "?".into());
+        let out = Arc::new(Outbox::new(peer));
+        if let Ok(mut c) = self.clients.lock() {
+            c.push(Arc::clone(&out));
+        }
+        let (mut c2, s2) = (client.try_clone()?, sdk.try_clone()?);
+        let (c3, mut s3) = (client.try_clone()?, sdk.try_clone()?);
+        let o2 = Arc::clone(&out);
+        let writer = std::thread::Builder::new()
+            .name("live-gate-out".into())
+            .stack_size(GATE_STACK)
+            .spawn(move || {
+                o2.write_to(&mut c2);
+                // The client is gone (or everything was sent): the SDK's side ends too.
+                let _ = s2.shutdown(std::net::Shutdown::Both);
+                let _ = c2.shutdown(std::net::Shutdown::Both);
+            })?;
+        let o3 = Arc::clone(&out);
+        // What the client sent after its upgrade request is the start of its first frame.
+        let early = buf[len..].to_vec();
         let upstream = std::thread::Builder::new()
             .name("live-gate-up".into())
             .stack_size(GATE_STACK)
             .spawn(move || {
-                let _ = std::io::copy(&mut c2, &mut s2);
-                let _ = s2.shutdown(std::net::Shutdown::Both);
+                if let Err(e) = to_sdk(
+                    &mut FrameSocket::from_partially_read(c3, early),
+                    &mut s3,
+                    &o3,
+                ) {
+                    say!("fuzzyloop live: client {}: {e:#}", o3.peer);
+                }
+                let _ = s3.shutdown(std::net::Shutdown::Both);
             })?;
-        let mut counted = Counted(&mut client, &self.forwarded);
-        let _ = std::io::copy(&mut sdk, &mut counted);
+        let result = from_sdk(
+            &mut FrameSocket::from_partially_read(sdk.try_clone()?, rbuf[rlen..].to_vec()),
+            &out,
+        );
+        // The writer sends what is queued (the SDK's close frame, say) within DRAIN_GRACE; a
+        // client that does not read is then cut off.
+        out.close();
+        {
+            let q = out.lock();
+            let _ = out
+                .changed
+                .wait_timeout_while(q, DRAIN_GRACE, |q| !q.writer_done);
+        }
         let _ = client.shutdown(std::net::Shutdown::Both);
+        let _ = sdk.shutdown(std::net::Shutdown::Both);
+        let _ = writer.join();
         let _ = upstream.join();
-        Ok(())
-    }
-}
-
-/// A writer that counts the bytes written into `.1`.
-struct Counted<'a>(&'a mut TcpStream, &'a AtomicU64);
-
-impl Write for Counted<'_> {
-    fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
-        let n = self.0.write(b)?;
-        self.1.fetch_add(n as u64, Ordering::Relaxed);
-        Ok(n)
-    }
-    fn flush(&mut self) -> std::io::Result<()> {
-        self.0.flush()
+        if let Ok(mut c) = self.clients.lock() {
+            c.retain(|c| !Arc::ptr_eq(c, &out));
+        }
+        say!(
+            "fuzzyloop live: client {} left: {}",
+            out.peer,
+            out.figures()
+        );
+        result
     }
 }
 
@@ -746,5 +1149,67 @@ impl Beside {
             let _ = self.0.kill();
         }
         let _ = self.0.wait();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn data(sub: u32, len: usize) -> Msg {
+        Msg {
+            wire: vec![0; len],
+            sub: Some(sub),
+        }
+    }
+
+    fn text(len: usize) -> Msg {
+        Msg {
+            wire: vec![1; len],
+            sub: None,
+        }
+    }
+
+    #[test]
+    fn a_full_queue_drops_its_oldest_message_data_and_never_a_text_message() {
+        let mut q = Queue::default();
+        q.push(text(10)).map_err(|_| "overflow").unwrap();
+        for i in 0..CLIENT_QUEUE - 1 {
+            q.push(data(1 + (i % 2) as u32, 10))
+                .map_err(|_| "overflow")
+                .unwrap();
+        }
+        assert_eq!((q.msgs.len(), q.dropped), (CLIENT_QUEUE, 0));
+        // Full: each new message costs the oldest messageData, the text at the front stays.
+        q.push(text(10)).map_err(|_| "overflow").unwrap();
+        q.push(data(2, 10)).map_err(|_| "overflow").unwrap();
+        assert_eq!((q.msgs.len(), q.dropped), (CLIENT_QUEUE, 2));
+        assert_eq!(q.dropped_by_sub, BTreeMap::from([(1, 1), (2, 1)]));
+        assert!(q.msgs.front().is_some_and(|m| m.sub.is_none()));
+        assert_eq!(q.msgs.iter().filter(|m| m.sub.is_none()).count(), 2);
+        assert_eq!(q.high_water, CLIENT_QUEUE);
+        assert_eq!(q.bytes, CLIENT_QUEUE * 10);
+    }
+
+    #[test]
+    fn the_byte_bound_holds_and_a_queue_of_text_overflows() {
+        let mut q = Queue::default();
+        let big = CLIENT_QUEUE_BYTES / 4;
+        for _ in 0..4 {
+            q.push(data(7, big)).map_err(|_| "overflow").unwrap();
+        }
+        // A text message takes the room of the oldest messageData.
+        q.push(text(100)).map_err(|_| "overflow").unwrap();
+        assert_eq!((q.msgs.len(), q.dropped), (4, 1));
+        assert!(q.bytes <= CLIENT_QUEUE_BYTES);
+        // Nothing droppable left: a messageData that does not fit is dropped itself, a text
+        // message is an overflow.
+        let mut q = Queue::default();
+        q.push(text(CLIENT_QUEUE_BYTES - 10))
+            .map_err(|_| "overflow")
+            .unwrap();
+        q.push(data(3, 20)).map_err(|_| "overflow").unwrap();
+        assert_eq!((q.msgs.len(), q.dropped), (1, 1));
+        assert!(q.push(text(20)).is_err());
     }
 }
