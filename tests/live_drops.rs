@@ -263,4 +263,7 @@ fn a_stalled_live_client_loses_only_its_own_messages_and_they_are_counted() {
         "gaps {gaps} (not read in time {not_read}), misses {misses} of {} periods",
         report.ticks
     );
+    for l in err.lines().filter(|l| l.starts_with("fuzzyloop live:")) {
+        println!("{l}");
+    }
 }
