@@ -135,9 +135,8 @@ fn loop_across_two_namespaces_answers_every_state() {
         b[s][k].as_u64().unwrap_or_else(|| panic!("{s}.{k} in {b}"))
     };
     assert_eq!(n(&bp, "states", "forwarded"), 5000, "{bp}");
-    assert_eq!(n(&bc, "states", "forwarded"), 5000, "{bc}");
     let answered = n(&bc, "commands", "forwarded");
-    assert_eq!(n(&bp, "commands", "forwarded"), answered, "{bp}\n{bc}");
+    assert_accounted(&bp, &bc, &r, true, &said);
     // The logger's count is of commands it could pair with their state's row (a command
     // that arrives after the plant moved on is a late one, counted as a miss).
     assert!(r.logged.commands <= answered, "{answered} answered\n{said}");
@@ -152,7 +151,11 @@ fn loop_across_two_namespaces_answers_every_state() {
         (&bc, "states"),
         (&bc, "commands"),
     ] {
-        assert_eq!(b[stream]["refused"]["total"].as_u64(), Some(0), "{b}");
+        assert_eq!(
+            b[stream]["refused"]["total"].as_u64(),
+            b[stream]["refused"]["stale"].as_u64(),
+            "only late samples are refused: {b}"
+        );
         assert_eq!(b[stream]["gaps"].as_u64(), Some(0), "{b}");
     }
 
@@ -258,6 +261,40 @@ fn refused(b: &serde_json::Value, stream: &str, k: &str) -> u64 {
         .unwrap_or_else(|| panic!("{stream}.refused.{k} in {b}"))
 }
 
+/// Nothing crossed the link unaccounted for: every command the controller's bridge put on the
+/// link reached the plant's bridge and went to the plant, or was refused there as stale (its
+/// period already closed); every state the plant's bridge put on the link went to the
+/// controller or was refused as stale; and each of those late
+/// samples is a period the plant counted as a miss (a stale state is never answered, a stale
+/// command is for a period the plant closed without it: never both for one period).
+fn assert_accounted(
+    bp: &serde_json::Value,
+    bc: &serde_json::Value,
+    r: &RunReport,
+    states_all_arrive: bool,
+    all: &str,
+) {
+    let stale_commands = refused(bp, "commands", "stale");
+    assert_eq!(
+        count(bp, "commands", "forwarded") + stale_commands,
+        count(bc, "commands", "forwarded"),
+        "{bp}\n{bc}\n{all}"
+    );
+    let stale_states = refused(bc, "states", "stale");
+    if states_all_arrive {
+        assert_eq!(
+            count(bc, "states", "forwarded") + stale_states,
+            count(bp, "states", "forwarded"),
+            "{bp}\n{bc}\n{all}"
+        );
+    }
+    assert!(
+        stale_commands + stale_states <= r.deadlines.misses,
+        "{stale_commands} stale commands, {stale_states} stale states, {:?}\n{all}",
+        r.deadlines
+    );
+}
+
 /// Every period 0..ticks has exactly one row, in order.
 fn assert_log_complete(rows: &[LogRow<1>], ticks: u64, all: &str) {
     assert_eq!(rows.len() as u64, ticks, "one row per period\n{all}");
@@ -274,45 +311,71 @@ fn applied_u(r: &LogRow<1>) -> f64 {
     r.timing.as_ref().map_or(f64::NAN, |t| t.applied_u[0])
 }
 
+/// Down for 300 ms, 2 s after the loop's start: under the Zenoh lease (1 s), so the TCP
+/// session survives and its queued samples arrive late: refused as stale, and the controller
+/// rejoins bumplessly through a new state publisher (docs/multihost.md).
 #[test]
-fn link_down_sends_the_plant_to_its_safe_state_and_the_controller_rejoins() {
-    link_down(false);
+fn link_down_sends_the_plant_to_its_safe_state_and_the_controller_rejoins_bumplessly() {
+    link_down("5s", "300ms", false);
 }
 
-/// Known defect (issue 22, open): after the 300 ms outage the controller's first commands
-/// across the bridge are not bumpless: |q̇| peaked at 9.2 rad/s on an idle machine (13.2 under
-/// build load) against the 2 rad/s of a restarted local controller. Run with `--ignored`.
+/// Down for 3 s, over the lease: both bridges notice the dead link and close the session
+/// within the lease (a put blocked on the dead link gives up within it too), the connecting
+/// side reconnects once the link is back, the streams resume on the same publishers and
+/// subscribers, and the controller rejoins bumplessly.
 #[test]
-#[ignore = "known defect, issue 22: the rejoin across the bridge after a link outage is not bumpless (|qdot| 9-13 rad/s, the rule is < 2)"]
-fn link_down_rejoin_is_bumpless() {
-    link_down(true);
+fn a_link_down_longer_than_the_lease_reconnects_and_the_controller_rejoins_bumplessly() {
+    link_down("8s", "3s", true);
 }
 
-/// The link-down run and its checks; the bumpless rule last, only when `bumpless`.
-fn link_down(bumpless: bool) {
+/// A `duration` run whose link goes down 2 s after the loop's start for `down` (a duration
+/// with its unit), and its checks; `over_lease`: the session must have closed and reopened.
+fn link_down(duration: &str, down: &str, over_lease: bool) {
     let dir = Scratch::new("mh-flap");
-    // Down for 300 ms, 2 s after the loop's start: under the Zenoh lease (1 s), so the TCP
-    // session survives and its queued samples arrive late. (Over the lease, the bridges
-    // reconnect but the streams do not resume: docs/multihost.md, not covered here.)
-    let Some(p) = netns_pair(&dir, "flap", &["--flap-at", "2s", "--flap-for", "300ms"]) else {
+    let Some(p) = netns_pair(
+        &dir,
+        "flap",
+        &[
+            "--duration",
+            duration,
+            "--flap-at",
+            "2s",
+            "--flap-for",
+            down,
+        ],
+    ) else {
         return;
+    };
+    let ticks = 1000
+        * duration
+            .trim_end_matches('s')
+            .parse::<u64>()
+            .expect("whole seconds");
+    let down_periods = match down.strip_suffix("ms") {
+        Some(ms) => ms.parse::<u64>().expect("ms"),
+        None => {
+            1000 * down
+                .trim_end_matches('s')
+                .parse::<u64>()
+                .expect("whole seconds")
+        }
     };
     let all = p.all();
     assert!(p.status.success(), "{all}");
     assert!(p.side("flap.txt").contains("up "), "the flap ran\n{all}");
     let r = p.report();
     let rows = p.rows();
-    assert_eq!(r.ticks, 5000, "{all}");
+    assert_eq!(r.ticks, ticks, "{all}");
     assert_log_complete(&rows, r.ticks, &all);
     let watchdog = 10u64; // rt.watchdog_periods of the built-in config netns-pair runs
-                          // The outage: 300 periods without a command, so the watchdog tripped.
+                          // The outage: `down_periods` without a command, so the watchdog tripped.
     assert!(
         r.deadlines.safe_state_entries >= 1,
         "{:?}\n{all}",
         r.deadlines
     );
     assert!(
-        r.deadlines.max_consecutive >= 250,
+        r.deadlines.max_consecutive >= down_periods * 5 / 6,
         "{:?}\n{all}",
         r.deadlines
     );
@@ -358,8 +421,7 @@ fn link_down(bumpless: bool) {
         end < rows.len() && back > 0,
         "no command after the outage ending at {end}\n{all}"
     );
-    // Bumpless rejoin, the rule of a restarted controller (tests/faults.rs): in the 0.5 s
-    // after the first command, |q̇| stays below 2 rad/s (normal tracking: below 1.3).
+    // The 0.5 s after the first command back.
     let window = &rows[end..(end + 500).min(rows.len())];
     let peak = window
         .iter()
@@ -369,23 +431,43 @@ fn link_down(bumpless: bool) {
         "flap: outage {best} periods ending at {end}, {back} commands after it, peak |qdot| {peak:.3} rad/s in 0.5 s, deadlines {:?}",
         r.deadlines
     );
-    // Every command the controller's bridge sent reached the plant's (TCP: late, not lost).
+    // Every command the controller's bridge sent reached the plant's bridge (TCP: late, not
+    // lost), and the late ones were refused as stale, never handed to the plant.
     let (bp, bc) = (
         p.stats("bridge-plant.json"),
         p.stats("bridge-controller.json"),
     );
-    assert_eq!(
-        count(&bp, "commands", "forwarded"),
-        count(&bc, "commands", "forwarded"),
-        "{bp}\n{bc}"
-    );
-    assert_eq!(refused(&bp, "commands", "total"), 0, "{bp}");
-    if bumpless {
-        assert!(
-            peak < 2.0,
-            "transient after the rejoin: |qdot| {peak} rad/s\n{all}"
-        );
+    if !over_lease {
+        assert_accounted(&bp, &bc, &r, true, &all);
     }
+    assert_eq!(
+        refused(&bp, "commands", "total"),
+        refused(&bp, "commands", "stale"),
+        "{bp}"
+    );
+    // The rejoin went the way of a restarted controller: the controller's bridge made a new
+    // state publisher, the controller took it for a restarted plant and joined at its state.
+    let ctrl = json(&run_dir_in(&p.out.join("controller")).join("controller.json"));
+    eprintln!(
+        "flap: controller bridge states {}, controller joins {} plant_restarts {}",
+        bc["states"], ctrl["joins"], ctrl["plant_restarts"]
+    );
+    assert!(count(&bc, "states", "rejoins") >= 1, "{bc}\n{all}");
+    assert!(ctrl["joins"].as_u64() >= Some(1), "{ctrl}\n{all}");
+    if over_lease {
+        // The lease closed the session (each bridge saw the other go) and it reopened.
+        for side in ["bridge-plant.txt", "bridge-controller.txt"] {
+            let said = p.side(side);
+            assert!(said.contains("gone"), "{side}: {said}\n{all}");
+            assert!(said.matches("joined").count() >= 2, "{side}: {said}\n{all}");
+        }
+    }
+    // Bumpless rejoin, the rule of a restarted controller (tests/faults.rs): in the 0.5 s
+    // after the first command, |q̇| stays below 2 rad/s (normal tracking: below 1.3).
+    assert!(
+        peak < 2.0,
+        "transient after the rejoin: |qdot| {peak} rad/s\n{all}"
+    );
 }
 
 #[test]
@@ -413,15 +495,16 @@ fn one_percent_loss_is_counted_misses_and_nothing_is_dropped_silently() {
     );
     // Every state the plant published was put to the link and arrived (TCP: late, not lost).
     assert_eq!(count(&bp, "states", "forwarded"), 5000, "{bp}");
-    assert_eq!(count(&bc, "states", "forwarded"), 5000, "{bc}");
     assert_eq!(count(&bc, "states", "gaps"), 0, "{bc}");
     // Every command the controller published arrived at the plant's bridge and went to the
-    // plant: none lost, none refused.
+    // plant, or was refused there as stale (a retransmission made it late: the plant's miss);
+    // every state went to the controller or was refused as stale. None lost, nothing else
+    // refused.
     let answered = count(&bc, "commands", "forwarded");
-    assert_eq!(count(&bp, "commands", "forwarded"), answered, "{bp}\n{bc}");
+    assert_accounted(&bp, &bc, &r, true, &all);
     assert_eq!(count(&bp, "commands", "gaps"), 0, "{bp}");
     for (b, s) in [(&bp, "commands"), (&bc, "states")] {
-        assert_eq!(refused(b, s, "total"), 0, "{b}");
+        assert_eq!(refused(b, s, "total"), refused(b, s, "stale"), "{b}");
     }
     // Each period without a command in time is a miss the plant counted and flagged: the
     // flagged rows are the misses, one each.
@@ -511,7 +594,11 @@ fn assert_foreign_refused(p: &Pair, why: &str, bound: Option<&str>, undisturbed:
     assert_eq!(sent, 500, "the injector answered 500 states\n{all}");
     // Every injected command refused, for the reason expected, and nothing else refused.
     assert_eq!(refused(&bp, "commands", why), sent, "{bp}\n{all}");
-    assert_eq!(refused(&bp, "commands", "total"), sent, "{bp}\n{all}");
+    assert_eq!(
+        refused(&bp, "commands", "total"),
+        sent + refused(&bp, "commands", "stale"),
+        "{bp}\n{all}"
+    );
     assert_eq!(count(&bp, "commands", "binds"), 1, "{bp}");
     // Named: in the stats and once on stderr.
     assert_eq!(
@@ -533,12 +620,8 @@ fn assert_foreign_refused(p: &Pair, why: &str, bound: Option<&str>, undisturbed:
         );
     }
     // Only the controller's commands reached the plant.
-    assert_eq!(
-        count(&bp, "commands", "forwarded"),
-        count(&bc, "commands", "forwarded"),
-        "{bp}\n{bc}"
-    );
     let r = p.report();
+    assert_accounted(&bp, &bc, &r, true, &all);
     assert_eq!(r.ticks, 5000, "{all}");
     assert_eq!(r.refused.plant_foreign, 0, "{all}");
     if undisturbed {
@@ -692,14 +775,14 @@ fn mutual_tls_carries_the_loop_and_keeps_a_peer_without_a_certificate_out() {
         p.stats("bridge-controller.json"),
     );
     assert_eq!(count(&bp, "states", "forwarded"), 5000, "{bp}");
-    assert_eq!(
-        count(&bp, "commands", "forwarded"),
-        count(&bc, "commands", "forwarded"),
-        "{bp}\n{bc}"
-    );
+    assert_accounted(&bp, &bc, &r, true, &all);
     // The injector has no certificate: it never gets a session with the plant's bridge, so
     // it sees no state to answer and nothing reaches the bridge's checks.
     let inj = p.stats("inject.json");
     assert_eq!(inj["sent"].as_u64(), Some(0), "{inj}\n{all}");
-    assert_eq!(refused(&bp, "commands", "total"), 0, "{bp}");
+    assert_eq!(
+        refused(&bp, "commands", "total"),
+        refused(&bp, "commands", "stale"),
+        "{bp}"
+    );
 }

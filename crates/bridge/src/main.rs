@@ -20,7 +20,9 @@ use clap::{Parser, ValueEnum};
 use fuzzyloop_config::{with_dof, DofVisitor, ValidConfig};
 use fuzzyloop_ipc::{service, Instance, Role};
 use fuzzyloop_rt::now_ns;
-use fuzzyloop_samples::{CommandSample, LoopStatus, StateSample, STATE_FLAG_END_OF_RUN};
+use fuzzyloop_samples::{
+    CommandSample, LoopStatus, StateSample, STATE_FLAG_END_OF_RUN, STATE_FLAG_SAFE_STATE,
+};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{mpsc, Arc};
@@ -99,6 +101,11 @@ struct Cli {
     /// Zenoh link lease [ms]: a dead link is noticed within it.
     #[arg(long, default_value_t = 1000)]
     lease_ms: u64,
+    /// Controller side: an outage of at least this long [ms] (no state reached the
+    /// controller) that sent the plant into its safe state makes the controller rejoin it as
+    /// a restarted controller does (docs/multihost.md, "Link down").
+    #[arg(long, default_value_t = 100)]
+    rejoin_after_ms: u64,
     /// Write the bridge's counters and delays as JSON here at exit.
     #[arg(long)]
     stats: Option<PathBuf>,
@@ -133,6 +140,14 @@ fn zenoh_config(cli: &Cli) -> Result<zenoh::Config> {
     set("scouting/gossip/enabled", "false".into())?;
     set("transport/link/tx/lease", cli.lease_ms.to_string())?;
     set("transport/link/tx/keep_alive", "4".into())?;
+    // A put that blocks (congestion control "block", below) holds its priority queue until
+    // this deadline, and the link's teardown waits for that queue: with Zenoh's 5 s default,
+    // a link down for longer than the lease was closed only 5 s later, and no sample flowed
+    // until then. A queue blocked for a whole lease is a dead link, as a silent one is.
+    set(
+        "transport/link/tx/queue/congestion_control/block/wait_before_close",
+        cli.lease_ms.saturating_mul(1000).to_string(),
+    )?;
     // Reconnect soon after the link is back.
     set(
         "connect/retry",
@@ -245,6 +260,13 @@ struct Flow {
     /// lost before this bridge got them (locally: a full buffer; from the link: the link).
     gaps: u64,
     binds: u64,
+    /// The longest a put to the link took [ns] (it blocks while the link's queue is full).
+    put_max_ns: u64,
+    /// Puts that took longer than a period: the link held this bridge up.
+    slow_puts: u64,
+    /// Controller side: times the controller was made to rejoin the plant after its safe
+    /// state (a new state publisher, as a restarted plant).
+    rejoins: u64,
     /// One-way delays (one clock only): sent by the far side → here.
     one_way: Delays,
     /// Round trips at the plant's bridge: state put to the link → its command back.
@@ -264,14 +286,24 @@ impl Flow {
         *last = Some(index);
     }
 
+    /// A put that began at `since` [ns] has returned.
+    fn put_took(&mut self, since: u64, period_ns: u64) {
+        let took = now_ns().saturating_sub(since);
+        self.put_max_ns = self.put_max_ns.max(took);
+        self.slow_puts += u64::from(took > period_ns);
+    }
+
     fn take_json(&mut self) -> serde_json::Value {
         serde_json::json!({
             "forwarded": self.forwarded,
             "refused": self.refused.to_json(),
             "refused_local": self.refused_local,
             "put_errors": self.put_errors,
+            "put_max_us": self.put_max_ns as f64 / 1e3,
+            "slow_puts": self.slow_puts,
             "gaps": self.gaps,
             "binds": self.binds,
+            "rejoins": self.rejoins,
             "one_way": percentiles(std::mem::take(&mut self.one_way.0)),
             "round_trip": percentiles(std::mem::take(&mut self.round_trip.0)),
             "refused_senders": self.refused_senders,
@@ -604,11 +636,12 @@ fn plant_up<const N: usize>(
             if s.flags & STATE_FLAG_END_OF_RUN != 0 {
                 sh.end_seq.store(s.header.seq, Ordering::Release);
             }
-            match pub_state
+            let r = pub_state
                 .put(wire::bytes_of(&s))
                 .attachment(&att[..])
-                .wait()
-            {
+                .wait();
+            states.put_took(now, ctx.period_ns());
+            match r {
                 Ok(()) => states.forwarded += 1,
                 Err(_) => states.put_errors += 1,
             }
@@ -801,11 +834,13 @@ fn controller_up<const N: usize>(
                 c.t_receive_ns = c.t_receive_ns.wrapping_sub(off);
                 c.header.t_publish_ns = c.header.t_publish_ns.wrapping_sub(off);
             }
-            match pub_command
+            let t = now_ns();
+            let r = pub_command
                 .put(wire::bytes_of(&c))
                 .attachment(&att[..])
-                .wait()
-            {
+                .wait();
+            flow.put_took(t, ctx.period_ns());
+            match r {
                 Ok(()) => flow.forwarded += 1,
                 Err(_) => flow.put_errors += 1,
             }
@@ -825,6 +860,19 @@ fn controller_up<const N: usize>(
 }
 
 /// The link's states and status → the controller.
+///
+/// Only the newest state in hand is forwarded: an older one's period is closed on the plant
+/// (it published the newer state only after deciding that period), so an answer to it could
+/// only be late; it is refused as `stale` (counted), as is, with one clock, a state whose next
+/// tick (its command's deadline) has passed before it arrived. After the plant reports its
+/// safe state after an outage (no state reached the controller for `--rejoin-after-ms`), the
+/// controller is made to join it afresh, the way a restarted local controller joins a running
+/// plant (tests/faults.rs): the bridge publishes from a new state publisher, which the
+/// controller, silent for longer than `rt.watchdog_periods` periods, takes for a restarted
+/// plant: it starts a fresh law
+/// and trajectory and joins at the measured state (docs/interop.md, "Binding and refusal
+/// rules"; `ControllerCore::join`) instead of answering with the integrators, filters and
+/// trajectory it carried across the outage.
 fn controller_down<const N: usize>(ctx: &Ctx, inst: &Instance) -> Result<(Flow, Flow)> {
     let sh = &ctx.shared;
     let fail = |e: anyhow::Error| {
@@ -832,9 +880,13 @@ fn controller_down<const N: usize>(ctx: &Ctx, inst: &Instance) -> Result<(Flow, 
         e
     };
     let node = inst.node(Role::Plant).map_err(|e| fail(e.into()))?;
-    let ports = inst
-        .plant_ports::<N>(&node, ctx.cfg.ipc.logger_buffer)
-        .map_err(|e| fail(e.into()))?;
+    let make_ports = || {
+        inst.plant_ports::<N>(&node, ctx.cfg.ipc.logger_buffer)
+            .map_err(|e| fail(e.into()))
+    };
+    // An Option so that a rejoin can drop the old ports before it makes new ones (the stream
+    // admits one publisher).
+    let mut ports = Some(make_ports()?);
     let (key_state, key_status) = (ctx.key(service::STATE), ctx.key(service::STATUS));
     // One subscriber for both: one blocking receive serves the two streams.
     let sub = z(
@@ -849,13 +901,24 @@ fn controller_down<const N: usize>(ctx: &Ctx, inst: &Instance) -> Result<(Flow, 
     let _watch = watch_peer(ctx, &ctx.key("bridge/plant"), peer.clone()).map_err(fail)?;
     let (mut states, mut status) = (Flow::default(), Flow::default());
     let mut binding = Binding::new(ctx.allow.clone(), ctx.rebind_after_ns());
+    // seq of the last state that passed the checks (forwarded or refused as stale).
     let (mut last, mut last_status) = (None::<u64>, None::<u64>);
+    let mut last_index = None;
     let mut refused_from = RefusedSenders::default();
     let period = ctx.period_ns();
+    // At least the silence after which the controller takes a new state publisher (its own
+    // rule: `rt.watchdog_periods` periods), with two periods to spare for its wake-up.
+    let rejoin_after = (ctx.cli.rejoin_after_ms.saturating_mul(1_000_000))
+        .max(ctx.rebind_after_ns().saturating_add(2 * period));
+    // When the last state went to the controller (this host's clock).
+    let mut last_forwarded: Option<u64> = None;
     let started = Instant::now();
     while !sh.stop.load(Ordering::Acquire) {
+        let Some(p) = ports.as_ref() else {
+            bail!("the state ports are gone");
+        };
         if !sh.local_ready.load(Ordering::Acquire) {
-            if ports.command_publishers() >= 1 {
+            if p.command_publishers() >= 1 {
                 sh.local_ready.store(true, Ordering::Release);
             } else if started.elapsed() > ctx.timeout() {
                 sh.stop.store(true, Ordering::Release);
@@ -866,48 +929,105 @@ fn controller_down<const N: usize>(ctx: &Ctx, inst: &Instance) -> Result<(Flow, 
                 );
             }
         }
-        while let Ok(Some(_)) = ports.try_receive_command() {}
+        while let Ok(Some(_)) = p.try_receive_command() {}
         let Ok(got) = sub.recv_timeout(Duration::from_millis(20)) else {
             break;
         };
-        let Some(sample) = got else { continue };
-        let now = now_ns();
-        let epoch = sh.peer_losses.load(Ordering::Acquire);
-        if sample.key_expr().as_str() == key_status {
-            let r = received(&sample, &key_status, &binding, now, epoch).and_then(|(_, b)| {
-                let s = wire::from_bytes::<LoopStatus>(&b).ok_or(Refusal::Size)?;
-                wire::check_status::<N>(&s, last_status)?;
-                Ok(s)
-            });
-            match r {
-                Ok(s) => {
-                    last_status = Some(s.header.seq);
-                    if ports.publish_status(s).is_ok() {
-                        status.forwarded += 1;
-                    }
-                }
-                Err(r) => status.refused.count(r),
+        let Some(first) = got else { continue };
+        // Everything that has arrived (bounded: a flood cannot keep this loop from forwarding):
+        // status goes on at once, of the states only the newest is kept.
+        let mut newest: Option<StateSample<N>> = None;
+        let mut next = Some(first);
+        let mut taken = 0;
+        while let Some(sample) = next.take() {
+            taken += 1;
+            if taken < 256 {
+                next = sub.try_recv().ok().flatten();
             }
-            continue;
-        }
-        let checked = received(&sample, &key_state, &binding, now, epoch).and_then(|(from, b)| {
-            let s = wire::from_bytes::<StateSample<N>>(&b).ok_or(Refusal::Size)?;
-            wire::check_state(&s, last)?;
-            Ok((from, s))
-        });
-        let (from, mut s) = match checked {
-            Ok(v) => v,
-            Err(r) => {
-                states.refused.count(r);
-                refused_from.note(&sample, r, "state", binding.bound());
+            let now = now_ns();
+            let epoch = sh.peer_losses.load(Ordering::Acquire);
+            if sample.key_expr().as_str() == key_status {
+                let r = received(&sample, &key_status, &binding, now, epoch).and_then(|(_, b)| {
+                    let s = wire::from_bytes::<LoopStatus>(&b).ok_or(Refusal::Size)?;
+                    wire::check_status::<N>(&s, last_status)?;
+                    Ok(s)
+                });
+                match r {
+                    Ok(s) => {
+                        last_status = Some(s.header.seq);
+                        if p.publish_status(s).is_ok() {
+                            status.forwarded += 1;
+                        }
+                    }
+                    Err(r) => status.refused.count(r),
+                }
                 continue;
             }
-        };
-        if binding.take(from, now, epoch) {
-            states.binds += 1;
+            let checked =
+                received(&sample, &key_state, &binding, now, epoch).and_then(|(from, b)| {
+                    let s = wire::from_bytes::<StateSample<N>>(&b).ok_or(Refusal::Size)?;
+                    wire::check_state(&s, last)?;
+                    Ok((from, s))
+                });
+            let (from, s) = match checked {
+                Ok(v) => v,
+                Err(r) => {
+                    states.refused.count(r);
+                    refused_from.note(&sample, r, "state", binding.bound());
+                    continue;
+                }
+            };
+            if binding.take(from, now, epoch) {
+                states.binds += 1;
+            }
+            states.gap(&mut last_index, s.header.seq);
+            last = Some(s.header.seq);
+            if newest.replace(s).is_some() {
+                states.refused.count(Refusal::Stale);
+            }
         }
-        let mut prev = last;
-        states.gap(&mut prev, s.header.seq);
+        let Some(mut s) = newest else { continue };
+        let now = now_ns();
+        let end = s.flags & STATE_FLAG_END_OF_RUN != 0;
+        // A state whose period's deadline (its next tick) passed before it got here can only
+        // be answered late. With one clock that is exact; with two, the offset (fixed at the
+        // first state) is only as good as that state's delay, so a state counts as stale only
+        // when it crossed `rt.watchdog_periods` periods slower than the first one did. The end
+        // of the run always goes on: the controller must see it to finish.
+        let deadline = match ctx.cli.clock {
+            Clock::Shared => Some(s.t_tick_ns.saturating_add(period)),
+            Clock::Offset => sh.offset_known.load(Ordering::Acquire).then(|| {
+                s.t_tick_ns
+                    .wrapping_add(sh.offset.load(Ordering::Acquire))
+                    .saturating_add(ctx.rebind_after_ns() + period)
+            }),
+        };
+        if !end && deadline.is_some_and(|d| now >= d) {
+            states.refused.count(Refusal::Stale);
+            continue;
+        }
+        if s.flags & STATE_FLAG_SAFE_STATE != 0 {
+            // The plant went to its safe state while no state reached the controller for
+            // `--rejoin-after-ms` (the link was down): the controller's trajectory and law are
+            // those of before the outage, the plant is elsewhere. A shorter silence (a loaded
+            // machine's stall) is ridden through as it is on one host. After a rejoin states
+            // flow again, so the silence, not the flag, makes it once per outage.
+            if last_forwarded.is_some_and(|t| now.saturating_sub(t) >= rejoin_after) {
+                drop(ports.take());
+                let fresh = make_ports()?;
+                fresh.connect_peers();
+                ports = Some(fresh);
+                states.rejoins += 1;
+                eprintln!(
+                    "fuzzyloop-bridge: the plant is in its safe state (state {}) after {:.0} ms without a state for the controller: it rejoins through a new state publisher, as after a restart",
+                    s.header.seq,
+                    last_forwarded.map_or(0.0, |t| now.saturating_sub(t) as f64 / 1e6)
+                );
+            }
+        }
+        let Some(p) = ports.as_ref() else {
+            bail!("the state ports are gone");
+        };
         match ctx.cli.clock {
             Clock::Shared => states
                 .one_way
@@ -927,11 +1047,11 @@ fn controller_down<const N: usize>(ctx: &Ctx, inst: &Instance) -> Result<(Flow, 
             }
         }
         sh.newest_state.store(s.header.seq, Ordering::Release);
-        if s.flags & STATE_FLAG_END_OF_RUN != 0 {
+        if end {
             sh.end_seq.store(s.header.seq, Ordering::Release);
         }
-        last = Some(s.header.seq);
-        ports.publish_state(s)?;
+        p.publish_state(s)?;
+        last_forwarded = Some(now);
         states.forwarded += 1;
     }
     let _ = peer;
@@ -1026,6 +1146,8 @@ fn inject<const N: usize>(ctx: &Ctx) -> Result<serde_json::Value> {
     )?;
     let att = wire::attachment(ctx.zid);
     let (mut sent, mut index) = (0u64, 0u64);
+    // When it sent its first and last command (this host's clock, as the run's log).
+    let (mut first_ns, mut last_ns) = (None, None);
     let mut idle = Instant::now();
     while sent < ctx.cli.count && idle.elapsed() < ctx.timeout() {
         let Ok(Some(sample)) = sub.recv_timeout(Duration::from_millis(100)) else {
@@ -1046,6 +1168,14 @@ fn inject<const N: usize>(ctx: &Ctx) -> Result<serde_json::Value> {
             "inject put",
         )?;
         sent += 1;
+        first_ns.get_or_insert(c.header.t_publish_ns);
+        last_ns = Some(c.header.t_publish_ns);
     }
-    Ok(serde_json::json!({"side": "inject", "zid": zid_hex(&ctx.zid), "sent": sent}))
+    Ok(serde_json::json!({
+        "side": "inject",
+        "zid": zid_hex(&ctx.zid),
+        "sent": sent,
+        "first_ns": first_ns,
+        "last_ns": last_ns,
+    }))
 }

@@ -80,6 +80,11 @@ pub enum Refusal {
     /// seq not after the last one forwarded (a replay or a duplicate), or a command for a
     /// state that was never sent.
     Seq,
+    /// Crossed the link too late to be of use: a command for a period the plant has already
+    /// closed (it published a newer state: the deadline passed), or a state whose period's
+    /// deadline passed before it arrived (a newer state is already in hand, or, with one clock,
+    /// its next tick is past). Each is a period the plant counted as a miss.
+    Stale,
     /// A value that must be finite is not.
     NonFinite,
 }
@@ -101,6 +106,8 @@ pub struct Refused {
     pub header: u64,
     /// See [`Refusal::Seq`].
     pub seq: u64,
+    /// See [`Refusal::Stale`].
+    pub stale: u64,
     /// See [`Refusal::NonFinite`].
     pub non_finite: u64,
 }
@@ -116,6 +123,7 @@ impl Refused {
             Refusal::Size => &mut self.size,
             Refusal::Header => &mut self.header,
             Refusal::Seq => &mut self.seq,
+            Refusal::Stale => &mut self.stale,
             Refusal::NonFinite => &mut self.non_finite,
         };
         *c += 1;
@@ -130,6 +138,7 @@ impl Refused {
             + self.size
             + self.header
             + self.seq
+            + self.stale
             + self.non_finite
     }
 
@@ -143,6 +152,7 @@ impl Refused {
             "size": self.size,
             "header": self.header,
             "seq": self.seq,
+            "stale": self.stale,
             "non_finite": self.non_finite,
             "total": self.total(),
         })
@@ -235,8 +245,10 @@ pub fn check_state<const N: usize>(
 
 /// Checks of a command from the link: its seq answers a state this bridge forwarded
 /// (`newest_state` is the newest one's seq) and is after the last command forwarded; u and
-/// the reference are finite. Lateness is not judged here: the plant's deadline logic does
-/// that, unchanged.
+/// the reference are finite. A command for an older state than the newest is stale: the
+/// plant published that newer state only after closing the command's period, so the plant
+/// would only count it as late; it is refused here, counted, and the plant never sees it
+/// (its deadline logic is unchanged: the period was already its miss).
 pub fn check_command<const N: usize>(
     c: &CommandSample<N>,
     newest_state: Option<u64>,
@@ -250,6 +262,9 @@ pub fn check_command<const N: usize>(
     // A replay or duplicate, unless the plant restarted (its states went back below it).
     if last_seq.is_some_and(|l| seq <= l && newest >= l) {
         return Err(Refusal::Seq);
+    }
+    if seq < newest {
+        return Err(Refusal::Stale);
     }
     if !(finite(&c.command) && finite(&c.desired_position) && finite(&c.desired_velocity)) {
         return Err(Refusal::NonFinite);
@@ -302,6 +317,9 @@ mod tests {
         assert_eq!(check_command(&c, Some(8), None), Err(Refusal::Seq));
         assert_eq!(check_command(&c, Some(9), Some(8)), Ok(()));
         assert_eq!(check_command(&c, Some(10), Some(9)), Err(Refusal::Seq));
+        // The plant has moved on to period 10: the command for 9 came too late.
+        assert_eq!(check_command(&c, Some(10), Some(8)), Err(Refusal::Stale));
+        assert_eq!(check_command(&c, Some(10), None), Err(Refusal::Stale));
         c.command[0] = f64::INFINITY;
         assert_eq!(check_command(&c, Some(9), None), Err(Refusal::NonFinite));
     }
