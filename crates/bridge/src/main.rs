@@ -731,7 +731,13 @@ fn plant_down<const N: usize>(
                 zid_hex(&from)
             );
         }
+        // Counted on receipt: a stale command crossed the link, it is no gap.
         flow.gap(&mut last_index, c.publish_index);
+        if wire::stale_command(&c, sh.newest()) {
+            flow.refused.count(Refusal::Stale);
+            last = Some(c.header.seq);
+            continue;
+        }
         ports.publish_command(c)?;
         flow.forwarded += 1;
         last = Some(c.header.seq);

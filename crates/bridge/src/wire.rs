@@ -245,10 +245,7 @@ pub fn check_state<const N: usize>(
 
 /// Checks of a command from the link: its seq answers a state this bridge forwarded
 /// (`newest_state` is the newest one's seq) and is after the last command forwarded; u and
-/// the reference are finite. A command for an older state than the newest is stale: the
-/// plant published that newer state only after closing the command's period, so the plant
-/// would only count it as late; it is refused here, counted, and the plant never sees it
-/// (its deadline logic is unchanged: the period was already its miss).
+/// the reference are finite. Lateness is [`stale_command`]'s.
 pub fn check_command<const N: usize>(
     c: &CommandSample<N>,
     newest_state: Option<u64>,
@@ -263,13 +260,18 @@ pub fn check_command<const N: usize>(
     if last_seq.is_some_and(|l| seq <= l && newest >= l) {
         return Err(Refusal::Seq);
     }
-    if seq < newest {
-        return Err(Refusal::Stale);
-    }
     if !(finite(&c.command) && finite(&c.desired_position) && finite(&c.desired_velocity)) {
         return Err(Refusal::NonFinite);
     }
     Ok(())
+}
+
+/// A command (that passed [`check_command`]) for an older state than the newest forwarded is
+/// stale: the plant published that newer state only after closing the command's period, so
+/// it could only count it as late. It is refused (`Refusal::Stale`, counted) and the plant
+/// never sees it; its deadline logic is unchanged: the period was already its miss.
+pub fn stale_command<const N: usize>(c: &CommandSample<N>, newest_state: Option<u64>) -> bool {
+    newest_state.is_some_and(|n| c.header.seq < n)
 }
 
 /// Checks of a status from the link.
@@ -318,8 +320,9 @@ mod tests {
         assert_eq!(check_command(&c, Some(9), Some(8)), Ok(()));
         assert_eq!(check_command(&c, Some(10), Some(9)), Err(Refusal::Seq));
         // The plant has moved on to period 10: the command for 9 came too late.
-        assert_eq!(check_command(&c, Some(10), Some(8)), Err(Refusal::Stale));
-        assert_eq!(check_command(&c, Some(10), None), Err(Refusal::Stale));
+        assert_eq!(check_command(&c, Some(10), Some(8)), Ok(()));
+        assert!(stale_command(&c, Some(10)));
+        assert!(!stale_command(&c, Some(9)));
         c.command[0] = f64::INFINITY;
         assert_eq!(check_command(&c, Some(9), None), Err(Refusal::NonFinite));
     }
