@@ -700,6 +700,7 @@ fn plant_down<const N: usize>(
     let mut binding = Binding::new(ctx.allow.clone(), ctx.rebind_after_ns());
     let mut last: Option<u64> = None;
     let mut last_index = None;
+    let mut published = 0u64;
     let mut refused_from = RefusedSenders::default();
     while !sh.stop.load(Ordering::Acquire) {
         // The controller ports' own state subscriber is unused: empty it (it overflows
@@ -738,6 +739,12 @@ fn plant_down<const N: usize>(
             last = Some(c.header.seq);
             continue;
         }
+        // On this host the bridge is the command publisher, and publish_index its own count:
+        // the logger here counts a gap in it as a command lost on this host, which a stale
+        // refusal (counted above) is not.
+        let mut c = c;
+        c.publish_index = published;
+        published += 1;
         ports.publish_command(c)?;
         flow.forwarded += 1;
         last = Some(c.header.seq);
