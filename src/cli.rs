@@ -2,7 +2,7 @@
 //! `src/main.rs` calls.
 
 use crate::{
-    bench, bench_controllers, bench_ipc, deploy, external, interop, live, outdir, replay, report,
+    bench, bench_controllers, bench_ipc, bench_multihost, deploy, external, interop, live, outdir, replay, report,
     run, sim,
 };
 use anyhow::{Context, Result};
@@ -483,6 +483,54 @@ enum BenchKind {
         #[arg(long)]
         append: bool,
     },
+    /// The loop across two hosts over Zenoh, like for like (docs/multihost.md "Benchmark"):
+    /// per added delay and loss, Zenoh's own ping/pong and the two-host loop over one veth
+    /// link (scripts/netns-pair), against the same loop local; then where the loop breaks.
+    /// Needs root.
+    Multihost {
+        /// Run configuration (TOML); built-in paper defaults when absent.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Length of each run (the local ones and each point's).
+        #[arg(long, default_value = "10s", value_parser = parse_duration)]
+        duration: std::time::Duration,
+        /// Added one-way delays (each way), comma-separated.
+        #[arg(long, value_delimiter = ',', default_values = ["0us", "100us", "300us", "500us"], value_parser = parse_duration)]
+        delays: Vec<std::time::Duration>,
+        /// Loss per direction [%], comma-separated.
+        #[arg(long, value_delimiter = ',', default_values = ["0", "1"])]
+        loss: Vec<f64>,
+        /// Zenoh ping/pong round trips per point (at the loop's period).
+        #[arg(long, default_value_t = 2000)]
+        ping: u64,
+        /// The loop is broken when it misses more than this share of its ticks [%].
+        #[arg(long, default_value_t = 1.0)]
+        break_misses: f64,
+        /// Bisect the break point (at the smallest loss) to this resolution.
+        #[arg(long, default_value = "25us", value_parser = parse_duration)]
+        break_resolution: std::time::Duration,
+        /// Largest delay the break search tries.
+        #[arg(long, default_value = "2ms", value_parser = parse_duration)]
+        break_max: std::time::Duration,
+        /// No break search: the sweep only.
+        #[arg(long)]
+        no_break_search: bool,
+        /// How the delay is made: tc netem, or fuzzyloop-netdelay's NFQUEUE emulation where
+        /// the kernel has no netem (auto), or always.
+        #[arg(long, value_enum, default_value = "auto")]
+        delay_via: bench_multihost::DelayVia,
+        /// scripts/netns-pair [default: the one of the checkout this executable was built
+        /// in, else ./scripts/netns-pair].
+        #[arg(long, env = "FUZZYLOOP_NETNS_PAIR")]
+        netns_pair: Option<PathBuf>,
+        /// Where the JSON, Markdown, PNG and the runs go; must be empty or new unless
+        /// --append [default: a new folder bench-out/<UTC time>-multihost].
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Into a non-empty --out: add this bench's files (named by time stamp).
+        #[arg(long)]
+        append: bool,
+    },
     /// The echo side of `bench ipc` (started by it).
     #[command(hide = true)]
     IpcPeer {
@@ -883,6 +931,41 @@ fn real_main(command: Command) -> Result<()> {
                 duration,
                 rounds,
                 contenders: controllers,
+                out,
+            })
+            .map(|_| ())
+        }
+        Command::Bench {
+            which:
+                BenchKind::Multihost {
+                    config,
+                    duration,
+                    delays,
+                    loss,
+                    ping,
+                    break_misses,
+                    break_resolution,
+                    break_max,
+                    no_break_search,
+                    delay_via,
+                    netns_pair,
+                    out,
+                    append,
+                },
+        } => {
+            let cfg = load_config(config)?;
+            let out = prepare_bench_out(out, "bench multihost", append)?;
+            bench_multihost::multihost(bench_multihost::MultihostOptions {
+                config: cfg,
+                duration,
+                delays,
+                losses: loss,
+                ping,
+                break_misses_pct: break_misses,
+                break_resolution: (!no_break_search).then_some(break_resolution),
+                break_max,
+                netns_pair,
+                delay_via,
                 out,
             })
             .map(|_| ())

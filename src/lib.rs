@@ -12,6 +12,7 @@
 mod bench;
 mod bench_controllers;
 mod bench_ipc;
+mod bench_multihost;
 pub mod cli;
 mod deploy;
 mod external;

@@ -703,3 +703,103 @@ fn mutual_tls_carries_the_loop_and_keeps_a_peer_without_a_certificate_out() {
     assert_eq!(inj["sent"].as_u64(), Some(0), "{inj}\n{all}");
     assert_eq!(refused(&bp, "commands", "total"), 0, "{bp}");
 }
+
+/// `fuzzyloop bench multihost` (docs/multihost.md "Benchmark") with short runs and two delay
+/// points: it writes its JSON, Markdown and PNG, and the delay it adds (netem, or the NFQUEUE
+/// emulation where the kernel has none) shows in the response and in Zenoh's round trip as
+/// about twice the delay (each way). Speed figures are printed, not asserted.
+#[test]
+fn bench_multihost_writes_its_report_and_the_delay_shows_in_the_response() {
+    if let Err(why) = can_make_netns() {
+        return skip(&format!(
+            "{why} (bench multihost makes two network namespaces)"
+        ));
+    }
+    for tool in ["tc", "iptables"] {
+        if !common::have(tool) {
+            return skip(&format!(
+                "{tool} not installed (apt-get install iproute2 iptables)"
+            ));
+        }
+    }
+    let bridge = bridge();
+    let dir = Scratch::new("mh-bench");
+    let out = dir.path().join("bench");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/netns-pair");
+    let _one = PAIR.lock().unwrap_or_else(|e| e.into_inner());
+    let o = run(
+        Command::new(bin("fuzzyloop"))
+            .args(["bench", "multihost", "--duration", "2s"])
+            .args(["--delays", "0us,200us", "--loss", "0", "--ping", "500"])
+            .arg("--no-break-search")
+            .arg("--netns-pair")
+            .arg(&script)
+            .arg("--out")
+            .arg(&out)
+            .env("FUZZYLOOP_BRIDGE", &bridge),
+        Duration::from_secs(150),
+    );
+    let said = format!(
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        common::stderr(&o)
+    );
+    assert!(o.status.success(), "bench multihost failed ({}):\n{said}", o.status);
+    let file = |ext: &str| {
+        std::fs::read_dir(&out)
+            .expect("the bench's --out")
+            .flatten()
+            .map(|e| e.path())
+            .find(|p| {
+                p.is_file()
+                    && p.extension().is_some_and(|e| e == ext)
+                    && p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("multihost-"))
+            })
+            .unwrap_or_else(|| panic!("no multihost-*.{ext} in {}\n{said}", out.display()))
+    };
+    let j = json(&file("json"));
+    let md = std::fs::read_to_string(file("md")).expect("the Markdown");
+    let png = std::fs::read(file("png")).expect("the PNG");
+    assert!(png.starts_with(b"\x89PNG\r\n\x1a\n"), "not a PNG");
+    assert!(md.contains("| delay each way [us] |"), "{md}");
+    assert_eq!(j["local"].as_array().map(Vec::len), Some(2), "{j}");
+    let points = j["points"].as_array().expect("points");
+    assert_eq!(points.len(), 2, "{j}");
+    let at = |d: f64| {
+        points
+            .iter()
+            .find(|p| p["delay_us"].as_f64() == Some(d))
+            .unwrap_or_else(|| panic!("no point at {d} us: {j}"))
+    };
+    let (p0, p1) = (at(0.0), at(200.0));
+    for p in [p0, p1] {
+        assert_eq!(p["ticks"].as_u64(), Some(2000), "{p}");
+        assert!(us(&p["response_p50_us"]) > 0.0, "{p}");
+        assert!(us(&p["zenoh_rtt_p50_us"]) > 0.0, "{p}");
+        assert!(p["extra_over_rtt_p50"].as_f64().is_some(), "{p}");
+    }
+    assert_eq!(p0["delay_how"], "", "{p0}");
+    let how = p1["delay_how"].as_str().unwrap_or_default();
+    assert!(how == "netem" || how == "nfqueue", "{p1}");
+    if how == "nfqueue" {
+        // Both ends delayed every packet they sent, none dropped by the queue.
+        let nd = p1["netdelay"].as_array().expect("netdelay stats");
+        assert_eq!(nd.len(), 2, "{p1}");
+        for s in nd {
+            assert!(s["released"].as_u64().unwrap_or(0) > 1000, "{s}");
+            assert_eq!(s["kernel_dropped"].as_u64(), Some(0), "{s}");
+        }
+    }
+    // 200 us each way: a round trip gains 400 us. Wide bounds: the machine may be loaded.
+    let rise = us(&p1["response_p50_us"]) - us(&p0["response_p50_us"]);
+    let rtt_rise = us(&p1["zenoh_rtt_p50_us"]) - us(&p0["zenoh_rtt_p50_us"]);
+    eprintln!(
+        "bench multihost: response p50 rises {rise:.1} us, Zenoh RTT p50 {rtt_rise:.1} us for 2 x 200 us ({how})"
+    );
+    for (what, r) in [("response", rise), ("Zenoh RTT", rtt_rise)] {
+        assert!(
+            (240.0..640.0).contains(&r),
+            "{what} p50 rose {r:.1} us for 2 x 200 us added\n{said}"
+        );
+    }
+}
