@@ -1,18 +1,19 @@
 //! `fuzzyloop-netdelay`: a fixed one-way delay on a link whose kernel has no `sch_netem`
 //! (docs/multihost.md "Delay without netem"). An iptables rule sends the link's outgoing
-//! packets to an NFQUEUE (`-j NFQUEUE --queue-num Q`, built into most kernels that lack
-//! netem); this process takes each from the queue, stamps it on receipt and gives the kernel
-//! its verdict (accept) at receipt + delay, in order. The kernel then sends the same packet on
-//! as if it had just left: one TCP connection end to end, nothing copied or rewritten, like
-//! netem's delay on the egress qdisc.
+//! packets to an NFQUEUE (`-j NFQUEUE --queue-num Q`, built into kernels that lack netem);
+//! this process reads each packet's id and the kernel's stamp of the moment it was queued,
+//! and gives the kernel its verdict (accept) at that stamp + delay, in order. The kernel then
+//! sends the same packet on: one TCP connection end to end, nothing copied or rewritten, as
+//! netem's delay on the egress qdisc does.
 //!
-//! It is an emulation, not netem: the packet's trip through the queue to this process (a
-//! wake-up) and back (a system call) adds to the delay asked for, and a wake-up's lateness
-//! is the error. So the last `--spin` of each wait is a busy wait rather than a sleep, the
-//! wait's timer has 1 ns slack, and `--priority` puts it above the loop's non-real-time
-//! processes. The release lateness (verdict − due) is measured and written to `--stats`;
-//! the whole emulation's error is what a round trip over it gains beyond twice the delay
-//! (`fuzzyloop bench multihost` reports it). Not a real-time process: it allocates and logs.
+//! It is an emulation, not netem: the release is a wake-up of this process and a system
+//! call, and a wake-up's lateness is the error. So the last `--spin` of each wait is a busy
+//! wait rather than a sleep, the wait's timer has 1 ns slack, and `--priority` puts it above
+//! the loop's non-real-time processes. Starting the delay at the kernel's stamp (not at
+//! receipt) keeps the wake-up on the packet's arrival out of it. Release lateness (verdict −
+//! due) and the queue wait (stamp → receipt) are written to `--stats`; the whole
+//! emulation's error is what a round trip over it gains beyond twice the delay (`fuzzyloop
+//! bench multihost` reports it). Not a real-time process: it allocates and logs.
 
 mod nfqueue;
 
@@ -52,7 +53,23 @@ struct Cli {
     /// Write the counters and the release lateness as JSON here at exit.
     #[arg(long)]
     stats: Option<PathBuf>,
+    /// Where each packet's delay starts.
+    #[arg(long, value_enum, default_value = "kernel")]
+    start: Start,
 }
+
+/// Where a packet's delay starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Start {
+    /// The kernel's stamp of the packet when it was queued (this process turns the kernel's
+    /// receive stamps on for that); receipt where a packet has none.
+    Kernel,
+    /// When this process read it: the wake-up's lateness adds to the delay.
+    Receipt,
+}
+
+/// A kernel stamp further back than this is not believed (a clock step): receipt instead.
+const MAX_QUEUE_WAIT_NS: u64 = 100_000_000;
 
 /// Netlink errors in a row after which the queue is taken to be broken.
 const MAX_ERRORS_IN_A_ROW: u32 = 1000;
@@ -80,6 +97,8 @@ struct Counters {
     /// down) comes back as one; a receive buffer overflow (ENOBUFS) is one.
     netlink_errors: u64,
     max_held: usize,
+    /// Packets with a usable kernel stamp.
+    stamped: u64,
 }
 
 fn real_main() -> Result<()> {
@@ -104,6 +123,12 @@ fn real_main() -> Result<()> {
             warnings.push(w);
         }
     }
+    // Kept open for the process's life: while one socket asks for receive stamps, the
+    // kernel stamps every packet, also those it hands to the queue.
+    let _stamps = match cli.start {
+        Start::Kernel => Some(enable_kernel_stamps().context("cannot turn on the kernel's packet stamps (SO_TIMESTAMP); --start receipt does without")?),
+        Start::Receipt => None,
+    };
     let mut q = Queue::open(cli.queue, cli.max_held)?;
     // netns-pair waits for this line before it adds the iptables rule.
     eprintln!(
@@ -116,14 +141,29 @@ fn real_main() -> Result<()> {
     // (due, packet id), in arrival order.
     let mut held: VecDeque<(u64, u32)> = VecDeque::with_capacity(cli.max_held as usize);
     let mut late = LatencyHistogram::new();
+    let mut queued = LatencyHistogram::new();
     let mut c = Counters::default();
     let mut errors_in_a_row = 0u32;
     while !term.requested() {
         // Everything queued, stamped on receipt.
         loop {
             let got = q.try_receive(|e| match e {
-                Event::Packet(id) => {
-                    held.push_back((now_ns() + delay_ns, id));
+                Event::Packet { id, stamp_ns } => {
+                    let now = now_ns();
+                    // How long the packet waited for this process (the kernel's stamp is on
+                    // the realtime clock, to the µs).
+                    let waited = stamp_ns
+                        .and_then(|st| realtime_ns().checked_sub(st))
+                        .filter(|&w| w < MAX_QUEUE_WAIT_NS);
+                    if let Some(w) = waited {
+                        queued.record(w as i64);
+                        c.stamped += 1;
+                    }
+                    let start = match cli.start {
+                        Start::Kernel => now - waited.unwrap_or(0),
+                        Start::Receipt => now,
+                    };
+                    held.push_back((start + delay_ns, id));
                     c.packets += 1;
                 }
                 Event::Ack { errno, .. } if errno != 0 => c.netlink_errors += 1,
@@ -179,7 +219,9 @@ fn real_main() -> Result<()> {
         "spin_us": spin_ns as f64 / 1e3,
         "priority": cli.priority,
         "warnings": warnings,
+        "start": format!("{:?}", cli.start).to_lowercase(),
         "packets": c.packets,
+        "kernel_stamped": c.stamped,
         "released": c.released,
         "released_early": c.released_early,
         "netlink_errors": c.netlink_errors,
@@ -188,6 +230,9 @@ fn real_main() -> Result<()> {
         "user_dropped": user_dropped,
         // verdict sent − due [ns]: the release's own error (the queue's trip is not in it).
         "release_lateness_ns": late.percentiles(),
+        // kernel's stamp → read here [ns]: the wake-up before this process sees a packet
+        // (taken off the delay with --start kernel, added to it with --start receipt).
+        "queue_wait_ns": (!queued.is_empty()).then(|| queued.percentiles()),
     });
     if let Some(p) = &cli.stats {
         std::fs::write(p, serde_json::to_string_pretty(&stats)?)
@@ -195,6 +240,40 @@ fn real_main() -> Result<()> {
     }
     eprintln!("fuzzyloop-netdelay: done: {stats}");
     Ok(())
+}
+
+/// A UDP socket with SO_TIMESTAMP on: while it is open the kernel stamps every packet
+/// (`netstamp_needed`, machine-wide; a clock read per packet), and a packet it queues to
+/// netfilter carries that stamp (NFQA_TIMESTAMP).
+fn enable_kernel_stamps() -> std::io::Result<rustix::fd::OwnedFd> {
+    use rustix::fd::AsRawFd;
+    let s = rustix::net::socket(
+        rustix::net::AddressFamily::INET,
+        rustix::net::SocketType::DGRAM,
+        None,
+    )?;
+    let on: libc::c_int = 1;
+    // SAFETY: a valid socket descriptor, an int option value and its size; rustix has no
+    // SO_TIMESTAMP.
+    let r = unsafe {
+        libc::setsockopt(
+            s.as_raw_fd(),
+            libc::SOL_SOCKET,
+            libc::SO_TIMESTAMP,
+            (&on as *const libc::c_int).cast(),
+            size_of::<libc::c_int>() as libc::socklen_t,
+        )
+    };
+    if r != 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    Ok(s)
+}
+
+/// CLOCK_REALTIME now [ns] (the kernel's packet stamps are on it).
+fn realtime_ns() -> u64 {
+    let t = rustix::time::clock_gettime(rustix::time::ClockId::Realtime);
+    t.tv_sec as u64 * 1_000_000_000 + t.tv_nsec as u64
 }
 
 /// Sleep until the queue has a packet or `timeout` passed (ppoll: an hrtimer, exact to the ns

@@ -16,6 +16,7 @@ const NFQNL_MSG_VERDICT: u16 = 1;
 const NFQNL_MSG_CONFIG: u16 = 2;
 const NFQA_PACKET_HDR: u16 = 1;
 const NFQA_VERDICT_HDR: u16 = 2;
+const NFQA_TIMESTAMP: u16 = 4;
 const NFQA_CFG_CMD: u16 = 1;
 const NFQA_CFG_PARAMS: u16 = 2;
 const NFQA_CFG_QUEUE_MAXLEN: u16 = 3;
@@ -48,8 +49,10 @@ pub enum QueueError {
 /// What one netlink message from the kernel said.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Event {
-    /// A packet is held under this id until its verdict.
-    Packet(u32),
+    /// A packet is held under this id until its verdict. `stamp_ns`: the kernel's time stamp
+    /// of the packet (CLOCK_REALTIME, µs resolution) when it has one: only while something
+    /// on the machine asked for receive time stamps (SO_TIMESTAMP), see `Queue::open`.
+    Packet { id: u32, stamp_ns: Option<u64> },
     /// A request of ours failed (a verdict for an id the kernel no longer holds: its device
     /// went down), or an acknowledgement (errno 0) of request `seq`.
     Ack { seq: u32, errno: i32 },
@@ -103,6 +106,12 @@ fn u32_at(b: &[u8], at: usize) -> Option<u32> {
     Some(u32::from_ne_bytes(b.get(at..at + 4)?.try_into().ok()?))
 }
 
+/// A big-endian integer of `n` (4 or 8) bytes at `at`.
+fn be_u64(b: &[u8], at: usize, n: usize) -> Option<u64> {
+    let f = b.get(at..at + n)?;
+    Some(f.iter().fold(0u64, |v, &x| v << 8 | u64::from(x)))
+}
+
 /// The events of one datagram from the kernel; a malformed tail is ignored.
 pub fn parse(datagram: &[u8], mut on: impl FnMut(Event)) {
     let mut off = 0;
@@ -119,21 +128,28 @@ pub fn parse(datagram: &[u8], mut on: impl FnMut(Event)) {
                 });
             }
         } else if ty == (NFNL_SUBSYS_QUEUE << 8) | NFQNL_MSG_PACKET {
+            let (mut id, mut stamp_ns) = (None, None);
             let mut a = NLMSG_HDRLEN + NFGENMSG_LEN;
             while let (Some(alen), Some(aty)) = (u16_at(msg, a), u16_at(msg, a + 2)) {
                 let alen = alen as usize;
-                if alen < 4 {
+                let Some(body) = msg.get(a + 4..a + alen).filter(|_| alen >= 4) else {
                     break;
-                }
-                if aty & NLA_TYPE_MASK == NFQA_PACKET_HDR {
+                };
+                match aty & NLA_TYPE_MASK {
                     // nfqnl_msg_packet_hdr: packet_id (be32), hw_protocol, hook.
-                    if let Some(id) = msg.get(a + 4..a + 8) {
-                        let id: [u8; 4] = id.try_into().unwrap_or_default();
-                        on(Event::Packet(u32::from_be_bytes(id)));
+                    NFQA_PACKET_HDR => id = be_u64(body, 0, 4).map(|v| v as u32),
+                    // nfqnl_msg_packet_timestamp: sec, usec (be64 each).
+                    NFQA_TIMESTAMP => {
+                        stamp_ns = be_u64(body, 0, 8)
+                            .zip(be_u64(body, 8, 8))
+                            .map(|(s, us)| s.saturating_mul(1_000_000_000) + us * 1000)
                     }
-                    break;
+                    _ => {}
                 }
                 a += alen.next_multiple_of(4);
+            }
+            if let Some(id) = id {
+                on(Event::Packet { id, stamp_ns });
             }
         }
         off += len.next_multiple_of(4);
@@ -271,15 +287,21 @@ mod tests {
 
     /// A packet message as the kernel sends it: header, nfgenmsg, an NFQA_MARK-like
     /// attribute first, then NFQA_PACKET_HDR.
-    fn packet(id: u32) -> Vec<u8> {
+    fn packet(id: u32, stamp: Option<(u64, u64)>) -> Vec<u8> {
         let mut m = vec![0u8; NLMSG_HDRLEN + NFGENMSG_LEN];
-        m.extend_from_slice(&8u16.to_ne_bytes());
-        m.extend_from_slice(&3u16.to_ne_bytes());
-        m.extend_from_slice(&[0, 0, 0, 7]);
         m.extend_from_slice(&11u16.to_ne_bytes());
         m.extend_from_slice(&(NFQA_PACKET_HDR | 0x8000).to_ne_bytes());
         m.extend_from_slice(&id.to_be_bytes());
         m.extend_from_slice(&[8, 0, 3, 0]);
+        m.extend_from_slice(&8u16.to_ne_bytes());
+        m.extend_from_slice(&3u16.to_ne_bytes());
+        m.extend_from_slice(&[0, 0, 0, 7]);
+        if let Some((sec, usec)) = stamp {
+            m.extend_from_slice(&20u16.to_ne_bytes());
+            m.extend_from_slice(&NFQA_TIMESTAMP.to_ne_bytes());
+            m.extend_from_slice(&sec.to_be_bytes());
+            m.extend_from_slice(&usec.to_be_bytes());
+        }
         let len = m.len() as u32;
         m[0..4].copy_from_slice(&len.to_ne_bytes());
         m[4..6].copy_from_slice(&((NFNL_SUBSYS_QUEUE << 8) | NFQNL_MSG_PACKET).to_ne_bytes());
@@ -288,8 +310,8 @@ mod tests {
 
     #[test]
     fn packet_ids_and_errors_are_read_from_one_datagram() {
-        let mut d = packet(41);
-        d.extend(packet(0x0102_0304));
+        let mut d = packet(41, None);
+        d.extend(packet(0x0102_0304, Some((1_700_000_000, 250_001))));
         // An error answering request 9: errno -2 (ENOENT), then the request's header.
         let mut e = vec![0u8; NLMSG_HDRLEN];
         e[0..4].copy_from_slice(&36u32.to_ne_bytes());
@@ -303,8 +325,14 @@ mod tests {
         assert_eq!(
             got,
             [
-                Event::Packet(41),
-                Event::Packet(0x0102_0304),
+                Event::Packet {
+                    id: 41,
+                    stamp_ns: None
+                },
+                Event::Packet {
+                    id: 0x0102_0304,
+                    stamp_ns: Some(1_700_000_000_250_001_000)
+                },
                 Event::Ack { seq: 9, errno: 2 }
             ]
         );
@@ -312,7 +340,7 @@ mod tests {
 
     #[test]
     fn a_truncated_or_malformed_datagram_yields_what_is_whole() {
-        let d = packet(5);
+        let d = packet(5, None);
         let mut got = Vec::new();
         parse(&d[..d.len() - 3], |ev| got.push(ev));
         assert!(got.is_empty(), "{got:?}");
