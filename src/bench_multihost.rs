@@ -70,8 +70,9 @@ pub struct Point {
     pub misses: u64,
     pub miss_pct: f64,
     pub safe_state_entries: u64,
-    pub response_p50_us: f64,
-    pub response_p99_us: f64,
+    /// None: no command came in time to be measured.
+    pub response_p50_us: Option<f64>,
+    pub response_p99_us: Option<f64>,
     /// Zenoh's own round trip over the same link (None for the search's probes).
     pub zenoh_rtt_p50_us: Option<f64>,
     pub zenoh_rtt_p99_us: Option<f64>,
@@ -79,7 +80,7 @@ pub struct Point {
     /// The plant bridge's round trip: state put to the link → its command back.
     pub bridge_rtt_p50_us: Option<f64>,
     /// Response p50 − local response p50.
-    pub extra_p50_us: f64,
+    pub extra_p50_us: Option<f64>,
     /// extra p50 / Zenoh RTT p50 (target ≤ 1.2).
     pub extra_over_rtt_p50: Option<f64>,
     /// (response p99 − local p99) / Zenoh RTT p99.
@@ -285,13 +286,15 @@ fn point(
         misses: r.deadlines.misses,
         miss_pct: 100.0 * r.deadlines.misses as f64 / ticks.max(1) as f64,
         safe_state_entries: r.deadlines.safe_state_entries,
-        response_p50_us: r.latency_ns.response.p50 as f64 / 1e3,
-        response_p99_us: r.latency_ns.response.p99 as f64 / 1e3,
+        response_p50_us: (r.latency_ns.response.count > 0)
+            .then(|| r.latency_ns.response.p50 as f64 / 1e3),
+        response_p99_us: (r.latency_ns.response.count > 0)
+            .then(|| r.latency_ns.response.p99 as f64 / 1e3),
         zenoh_rtt_p50_us: rtt("p50_us"),
         zenoh_rtt_p99_us: rtt("p99_us"),
         zenoh_lost: ping_v.as_ref().and_then(|v| v["lost"].as_u64()),
         bridge_rtt_p50_us: bridge.and_then(|b| b["commands"]["round_trip"]["p50_us"].as_f64()),
-        extra_p50_us: 0.0,
+        extra_p50_us: None,
         extra_over_rtt_p50: None,
         extra_over_rtt_p99: None,
         rtt_rise_error_us: None,
@@ -308,15 +311,17 @@ fn relate(points: &mut [Point], local_p50: f64, local_p99: f64) {
         .filter_map(|p| Some((p.loss_pct, p.zenoh_rtt_p50_us?)))
         .collect();
     for p in points.iter_mut() {
-        p.extra_p50_us = p.response_p50_us - local_p50;
+        p.extra_p50_us = p.response_p50_us.map(|r| r - local_p50);
         p.extra_over_rtt_p50 = p
             .zenoh_rtt_p50_us
             .filter(|r| *r > 0.0)
-            .map(|r| p.extra_p50_us / r);
+            .zip(p.extra_p50_us)
+            .map(|(r, e)| e / r);
         p.extra_over_rtt_p99 = p
             .zenoh_rtt_p99_us
             .filter(|r| *r > 0.0)
-            .map(|r| (p.response_p99_us - local_p99) / r);
+            .zip(p.response_p99_us)
+            .map(|(r, e)| (e - local_p99) / r);
         let at0 = base.iter().find(|(l, _)| *l == p.loss_pct).map(|b| b.1);
         p.rtt_rise_error_us = match (p.zenoh_rtt_p50_us, at0) {
             (Some(r), Some(r0)) if p.delay_us > 0.0 => Some(r - r0 - 2.0 * p.delay_us),
@@ -328,12 +333,12 @@ fn relate(points: &mut [Point], local_p50: f64, local_p99: f64) {
 fn say(p: &Point) {
     let f = |v: Option<f64>, d: usize| v.map_or("-".into(), |v| format!("{v:.d$}"));
     eprintln!(
-        "multihost: delay {:.0} us, loss {} %{}: response p50 {:.1} / p99 {:.1} us, misses {} ({:.2} %), Zenoh RTT p50 {} / p99 {} us, extra/RTT {}",
+        "multihost: delay {:.0} us, loss {} %{}: response p50 {} / p99 {} us, misses {} ({:.2} %), Zenoh RTT p50 {} / p99 {} us, extra/RTT {}",
         p.delay_us,
         p.loss_pct,
         if p.delay_how.is_empty() { String::new() } else { format!(" ({})", p.delay_how) },
-        p.response_p50_us,
-        p.response_p99_us,
+        f(p.response_p50_us, 1),
+        f(p.response_p99_us, 1),
         p.misses,
         p.miss_pct,
         f(p.zenoh_rtt_p50_us, 1),
@@ -354,7 +359,9 @@ pub fn multihost(opts: MultihostOptions) -> Result<PathBuf> {
         bail!("bench multihost makes network namespaces: run it as root");
     }
     let script = find_script(opts.netns_pair.clone())?;
-    let (cfg, _) = opts.config.modified(|c| c.timing.duration = opts.duration)?;
+    let (cfg, _) = opts
+        .config
+        .modified(|c| c.timing.duration = opts.duration)?;
     let stamp = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_secs())
@@ -545,27 +552,28 @@ fn markdown(
     md += "| delay each way [us] | loss [%] | delay by | response p50 / p99 [us] | misses (% of ticks) | Zenoh RTT p50 / p99 [us] | RTT rise error [us] | extra p50 [us] | extra / RTT p50 | extra / RTT p99 |\n|---|---|---|---|---|---|---|---|---|---|\n";
     for p in points.iter().filter(|p| p.kind == "sweep") {
         md += &format!(
-            "| {:.0} | {} | {} | {:.1} / {:.1} | {} ({:.2}) | {} / {} | {} | {:.1} | {} | {} |\n",
+            "| {:.0} | {} | {} | {} / {} | {} ({:.2}) | {} / {} | {} | {} | {} | {} |\n",
             p.delay_us,
             p.loss_pct,
-            if p.delay_how.is_empty() { "-" } else { p.delay_how.as_str() },
-            p.response_p50_us,
-            p.response_p99_us,
+            if p.delay_how.is_empty() {
+                "-"
+            } else {
+                p.delay_how.as_str()
+            },
+            f(p.response_p50_us, 1),
+            f(p.response_p99_us, 1),
             p.misses,
             p.miss_pct,
             f(p.zenoh_rtt_p50_us, 1),
             f(p.zenoh_rtt_p99_us, 1),
             f(p.rtt_rise_error_us, 1),
-            p.extra_p50_us,
+            f(p.extra_p50_us, 1),
             f(p.extra_over_rtt_p50, 2),
             f(p.extra_over_rtt_p99, 2),
         );
     }
     if let Some(b) = brk {
-        md += &format!(
-            "\nbreak point (misses > {} % of ticks): ",
-            b.threshold_pct
-        );
+        md += &format!("\nbreak point (misses > {} % of ticks): ", b.threshold_pct);
         md += &match (b.holds_up_to_us, b.breaks_at_us) {
             (_, None) => format!("none up to {:.0} us each way", b.searched_up_to_us),
             (None, Some(h)) => format!("broken already at {h:.0} us"),
@@ -580,8 +588,12 @@ fn markdown(
             md += "\n| probe delay [us] | response p50 / p99 [us] | misses (% of ticks) |\n|---|---|---|\n";
             for p in probes {
                 md += &format!(
-                    "| {:.0} | {:.1} / {:.1} | {} ({:.2}) |\n",
-                    p.delay_us, p.response_p50_us, p.response_p99_us, p.misses, p.miss_pct
+                    "| {:.0} | {} / {} | {} ({:.2}) |\n",
+                    p.delay_us,
+                    f(p.response_p50_us, 1),
+                    f(p.response_p99_us, 1),
+                    p.misses,
+                    p.miss_pct
                 );
             }
         }
@@ -637,12 +649,12 @@ fn write_plot(
         };
         lat.push(Series::new(
             format!("loop response p50, loss {loss} %"),
-            pts(&all, |p| Some(p.response_p50_us)),
+            pts(&all, |p| p.response_p50_us),
             c50,
         ));
         lat.push(Series::new(
             format!("loop response p99, loss {loss} %"),
-            pts(&all, |p| Some(p.response_p99_us)),
+            pts(&all, |p| p.response_p99_us),
             c99,
         ));
         if i == 0 {
@@ -672,11 +684,7 @@ fn write_plot(
             pts(&all, |p| Some(p.miss_pct)),
             c50,
         ));
-        miss.push(Series::markers(
-            "",
-            pts(&all, |p| Some(p.miss_pct)),
-            c50,
-        ));
+        miss.push(Series::markers("", pts(&all, |p| Some(p.miss_pct)), c50));
     }
     lat.push(Series::dashed(
         "period (deadline)",
@@ -690,7 +698,8 @@ fn write_plot(
     ));
     let panels = [
         Panel {
-            title: "Response (state published -> command at plant) and Zenoh's own round trip".into(),
+            title: "Response (state published -> command at plant) and Zenoh's own round trip"
+                .into(),
             x_label: "added delay, each way [us]",
             y_label: "latency [us]",
             series: lat,
@@ -723,13 +732,13 @@ mod tests {
             misses: 0,
             miss_pct: 0.0,
             safe_state_entries: 0,
-            response_p50_us: resp,
-            response_p99_us: resp * 2.0,
+            response_p50_us: Some(resp),
+            response_p99_us: Some(resp * 2.0),
             zenoh_rtt_p50_us: rtt,
             zenoh_rtt_p99_us: rtt.map(|r| r * 2.0),
             zenoh_lost: Some(0),
             bridge_rtt_p50_us: None,
-            extra_p50_us: 0.0,
+            extra_p50_us: None,
             extra_over_rtt_p50: None,
             extra_over_rtt_p99: None,
             rtt_rise_error_us: None,
@@ -747,7 +756,7 @@ mod tests {
             p(400.0, 0.0, 1200.0, None),
         ];
         relate(&mut v, 60.0, 100.0);
-        assert_eq!(v[0].extra_p50_us, 240.0);
+        assert_eq!(v[0].extra_p50_us, Some(240.0));
         assert_eq!(v[0].extra_over_rtt_p50, Some(1.2));
         assert_eq!(v[0].extra_over_rtt_p99, Some((600.0 - 100.0) / 400.0));
         assert_eq!(v[0].rtt_rise_error_us, None);
@@ -756,6 +765,14 @@ mod tests {
         // No delay-0 point at 1 % loss to compare with; none without a ping.
         assert_eq!(v[2].rtt_rise_error_us, None);
         assert_eq!(v[3].extra_over_rtt_p50, None);
-        assert_eq!(v[3].extra_p50_us, 1140.0);
+        assert_eq!(v[3].extra_p50_us, Some(1140.0));
+        // No command in time: no response, no extra.
+        let mut none = vec![p(500.0, 0.0, 0.0, Some(1200.0))];
+        none[0].response_p50_us = None;
+        none[0].response_p99_us = None;
+        relate(&mut none, 60.0, 100.0);
+        assert_eq!(none[0].extra_p50_us, None);
+        assert_eq!(none[0].extra_over_rtt_p50, None);
+        assert_eq!(none[0].extra_over_rtt_p99, None);
     }
 }

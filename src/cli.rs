@@ -2,8 +2,8 @@
 //! `src/main.rs` calls.
 
 use crate::{
-    bench, bench_controllers, bench_ipc, bench_multihost, deploy, external, interop, live, outdir, replay, report,
-    run, sim,
+    bench, bench_controllers, bench_ipc, bench_multihost, deploy, external, interop, live, outdir,
+    replay, report, run, sim,
 };
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
@@ -495,7 +495,7 @@ enum BenchKind {
         #[arg(long, default_value = "10s", value_parser = parse_duration)]
         duration: std::time::Duration,
         /// Added one-way delays (each way), comma-separated.
-        #[arg(long, value_delimiter = ',', default_values = ["0us", "100us", "300us", "500us"], value_parser = parse_duration)]
+        #[arg(long, value_delimiter = ',', default_values = ["0us", "100us", "300us", "500us"], value_parser = fuzzyloop_config::parse_duration)]
         delays: Vec<std::time::Duration>,
         /// Loss per direction [%], comma-separated.
         #[arg(long, value_delimiter = ',', default_values = ["0", "1"])]

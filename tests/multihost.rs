@@ -744,7 +744,11 @@ fn bench_multihost_writes_its_report_and_the_delay_shows_in_the_response() {
         String::from_utf8_lossy(&o.stdout),
         common::stderr(&o)
     );
-    assert!(o.status.success(), "bench multihost failed ({}):\n{said}", o.status);
+    assert!(
+        o.status.success(),
+        "bench multihost failed ({}):\n{said}",
+        o.status
+    );
     let file = |ext: &str| {
         std::fs::read_dir(&out)
             .expect("the bench's --out")
@@ -753,7 +757,8 @@ fn bench_multihost_writes_its_report_and_the_delay_shows_in_the_response() {
             .find(|p| {
                 p.is_file()
                     && p.extension().is_some_and(|e| e == ext)
-                    && p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("multihost-"))
+                    && p.file_name()
+                        .is_some_and(|n| n.to_string_lossy().starts_with("multihost-"))
             })
             .unwrap_or_else(|| panic!("no multihost-*.{ext} in {}\n{said}", out.display()))
     };

@@ -1,10 +1,11 @@
 //! `fuzzyloop-netdelay`: a fixed one-way delay on a link whose kernel has no `sch_netem`
-//! (docs/multihost.md "Delay without netem"). An iptables rule sends the link's outgoing
-//! packets to an NFQUEUE (`-j NFQUEUE --queue-num Q`, built into kernels that lack netem);
-//! this process reads each packet's id and the kernel's stamp of the moment it was queued,
-//! and gives the kernel its verdict (accept) at that stamp + delay, in order. The kernel then
-//! sends the same packet on: one TCP connection end to end, nothing copied or rewritten, as
-//! netem's delay on the egress qdisc does.
+//! (docs/multihost.md "Delay without netem"). An iptables rule sends the packets that
+//! arrive on the link to an NFQUEUE (`INPUT -i DEV -j NFQUEUE --queue-num Q`, built into
+//! kernels that lack netem; on INPUT the kernel stamps a queued packet, on OUTPUT it does
+//! not); this process reads each packet's id and that stamp, and gives the kernel its
+//! verdict (accept) at stamp + delay, in order. The kernel then delivers the same packet:
+//! one TCP connection end to end, nothing copied or rewritten, as netem's delay does (on the
+//! sender's qdisc; a delay on arrival is the same to the round trip).
 //!
 //! It is an emulation, not netem: the release is a wake-up of this process and a system
 //! call, and a wake-up's lateness is the error. So the last `--spin` of each wait is a busy

@@ -165,8 +165,7 @@ impl Queue {
             Some(netlink::NETFILTER),
         )
         .map_err(QueueError::Open)?;
-        rustix::net::bind(&fd, &netlink::SocketAddrNetlink::new(0, 0))
-            .map_err(QueueError::Open)?;
+        rustix::net::bind(&fd, &netlink::SocketAddrNetlink::new(0, 0)).map_err(QueueError::Open)?;
         // Room for bursts; a full receive buffer loses packet messages (ENOBUFS).
         let _ = rustix::net::sockopt::set_socket_recv_buffer_size(&fd, 1 << 20);
         let mut q = Self {
@@ -178,7 +177,11 @@ impl Queue {
         // command BIND, pad, pf 0 (ignored by kernels since 3.8).
         q.configure("the bind", NFQA_CFG_CMD, &[NFQNL_CFG_CMD_BIND, 0, 0, 0])?;
         // copy_range (be32) 0, copy_mode META: the verdict needs the id, not the bytes.
-        q.configure("the copy mode", NFQA_CFG_PARAMS, &[0, 0, 0, 0, NFQNL_COPY_META])?;
+        q.configure(
+            "the copy mode",
+            NFQA_CFG_PARAMS,
+            &[0, 0, 0, 0, NFQNL_COPY_META],
+        )?;
         q.configure(
             "the queue length",
             NFQA_CFG_QUEUE_MAXLEN,
@@ -189,7 +192,12 @@ impl Queue {
 
     /// One configuration request, and its acknowledgement (blocking: no packet comes before
     /// the iptables rule, which is added after the bind).
-    fn configure(&mut self, what: &'static str, attr: u16, payload: &[u8]) -> Result<(), QueueError> {
+    fn configure(
+        &mut self,
+        what: &'static str,
+        attr: u16,
+        payload: &[u8],
+    ) -> Result<(), QueueError> {
         self.seq += 1;
         let seq = self.seq;
         let mut out = [0u8; 64];
@@ -354,7 +362,15 @@ mod tests {
     #[test]
     fn a_verdict_request_has_the_kernels_layout() {
         let mut out = [0u8; 64];
-        let n = request(&mut out, NFQNL_MSG_VERDICT, NLM_F_REQUEST, 0, 3, NFQA_VERDICT_HDR, &[0, 0, 0, 1, 0, 0, 0, 42]);
+        let n = request(
+            &mut out,
+            NFQNL_MSG_VERDICT,
+            NLM_F_REQUEST,
+            0,
+            3,
+            NFQA_VERDICT_HDR,
+            &[0, 0, 0, 1, 0, 0, 0, 42],
+        );
         assert_eq!(n, 32);
         assert_eq!(u32_at(&out, 0), Some(32));
         assert_eq!(u16_at(&out, 4), Some(0x0301));
