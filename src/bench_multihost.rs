@@ -454,10 +454,7 @@ pub fn multihost(opts: MultihostOptions) -> Result<PathBuf> {
     relate(&mut points, local_p50, local_p99);
 
     let m = crate::bench::machine();
-    let machine = format!(
-        "{} ({}, {} CPUs, kernel {})",
-        m.cpu, m.preemption, m.cpus, m.kernel
-    );
+    let machine = m.label();
     let delay_how: Vec<&str> = {
         let mut v: Vec<&str> = points
             .iter()
