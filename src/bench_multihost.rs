@@ -359,6 +359,28 @@ pub fn multihost(opts: MultihostOptions) -> Result<PathBuf> {
         bail!("bench multihost makes network namespaces: run it as root");
     }
     let script = find_script(opts.netns_pair.clone())?;
+    // netns-pair runs fuzzyloop-bridge (and fuzzyloop-netdelay where the kernel has no netem):
+    // `cargo run` built only this executable, so say what to build before any namespace exists.
+    let me = std::env::current_exe().context("cannot find the fuzzyloop executable")?;
+    // As netns-pair looks: $FUZZYLOOP_BRIDGE, else beside us; the delayer beside the bridge.
+    let bridge = std::env::var_os("FUZZYLOOP_BRIDGE")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| me.with_file_name("fuzzyloop-bridge"));
+    let netdelay = std::env::var_os("FUZZYLOOP_NETDELAY")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| bridge.with_file_name("fuzzyloop-netdelay"));
+    for (found, var) in [
+        (bridge, "FUZZYLOOP_BRIDGE"),
+        (netdelay, "FUZZYLOOP_NETDELAY"),
+    ] {
+        if !found.exists() {
+            bail!(
+                "{} not found: build it beside {} with `cargo build --release -p fuzzyloop-bridge` (or name it in ${var})",
+                found.display(),
+                me.display()
+            );
+        }
+    }
     let (cfg, _) = opts
         .config
         .modified(|c| c.timing.duration = opts.duration)?;
