@@ -25,6 +25,17 @@ fn one_bench_at_a_time() -> std::sync::MutexGuard<'static, ()> {
         .unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
+/// The JSON report a benchmark wrote into `dir`.
+fn the_json_report(dir: &std::path::Path) -> Value {
+    let json = std::fs::read_dir(dir)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| p.extension().is_some_and(|e| e == "json"))
+        .expect("json report");
+    read_json(&json)
+}
+
 fn assert_ordered(name: &str, v: &Value) -> Percentiles {
     let p = percentiles(name, v);
     assert!(p.count > 0, "{name}: empty {p:?}");
@@ -288,13 +299,7 @@ fn jitter_benchmark_runs_with_plant_and_controller_on_one_cpu() {
             .arg(dir.path()),
         Duration::from_secs(120),
     );
-    let json = std::fs::read_dir(dir.path())
-        .unwrap()
-        .flatten()
-        .map(|e| e.path())
-        .find(|p| p.extension().is_some_and(|e| e == "json"))
-        .expect("json report");
-    let r = read_json(&json);
+    let r = the_json_report(dir.path());
     assert_eq!(
         (
             r["cpus"]["plant"].as_i64(),
@@ -346,13 +351,7 @@ fn ipc_benchmark_report_is_complete_and_consistent() {
             .arg(dir.path()),
         Duration::from_secs(120),
     );
-    let json = std::fs::read_dir(dir.path())
-        .unwrap()
-        .flatten()
-        .map(|e| e.path())
-        .find(|p| p.extension().is_some_and(|e| e == "json"))
-        .expect("json");
-    let report = read_json(&json);
+    let report = the_json_report(dir.path());
     let conditions = report["conditions"].as_array().expect("conditions");
     assert_eq!(conditions[0]["cpu_dma_latency_us"], "off");
     assert_eq!(conditions[1]["cpu_dma_latency_us"], 0);
