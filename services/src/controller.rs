@@ -4,6 +4,7 @@
 //! `ControllerNode` (which checks it and runs trajectory + law) and publishes the answer.
 
 use crate::common::{self as service, ServiceArgs};
+use crate::step_trace::StepTrace;
 use crate::summary::{self, ControllerLatency, ControllerSummary};
 use anyhow::{Context, Result};
 use clap::Parser;
@@ -64,6 +65,13 @@ impl<const N: usize> StateWait for StateLink<'_, N> {
     }
 }
 
+/// The controller's steps of the hand-over (`FUZZYLOOP_STEP_TRACE`): its wait returned (the
+/// poll saw x_k, or the event woke it), x_k taken (`t_receive_ns`), the command about to be
+/// published (`t_publish_ns`), published (the send and the notify).
+const CONTROLLER_STEPS: usize = 4;
+const CONTROLLER_STEP_NAMES: [&str; CONTROLLER_STEPS] =
+    ["wait_done", "state_taken", "cmd_pub", "cmd_sent"];
+
 impl service::RoleMain for Cli {
     const NAME: &'static str = "fuzzyloop-controller";
     fn service_args(&self) -> &ServiceArgs {
@@ -98,6 +106,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
     let mut wake = LatencyHistogram::new();
     let mut timer_wakeup = LatencyHistogram::new();
     let wait = WaitStrategy::from_config(cfg);
+    let steps = StepTrace::<CONTROLLER_STEPS>::from_env(cli.common.periods(cfg));
     let period_ns = fuzzyloop_engine::period_ns(cfg);
     // t_{k+1} of the last state answered: where the spin strategy expects the next one.
     let mut next_tick: Option<u64> = None;
@@ -124,6 +133,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
         watchdog.feed(now_ns());
         // read: newest state (older ones are stale: their deadline has passed).
         let w = wait.wait_for_state(&mut link, next_tick, 50_000_000);
+        let t_ready = if steps.on() { now_ns() } else { 0 };
         spin_total += w.spin_ns;
         if w.spin_hit {
             spin_hits += 1;
@@ -203,6 +213,10 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
         };
         let t_recv = now_ns();
         received += 1 + skipped as u64;
+        if steps.on() {
+            steps.mark_at(state.header.seq, 0, t_ready);
+            steps.mark_at(state.header.seq, 1, t_recv);
+        }
         skipped_total += skipped as u64;
 
         // update: checks, trajectory, law (bounded work whatever the sample holds).
@@ -237,6 +251,10 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
         c.compute_ns = t_pub - t_recv;
         c.header.t_publish_ns = t_pub;
         ports.publish_command(c)?;
+        if steps.on() {
+            steps.mark_at(c.header.seq, 2, t_pub);
+            steps.mark(c.header.seq, 3);
+        }
         if w.spin_hit {
             // Off the response path: the state's wake-up was not needed, consume it.
             ports.drain_state_events();
@@ -251,6 +269,10 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
     let loop_allocations = allocation_count() - allocations_before;
     let loop_pool_allocations = pool_allocation_count() - pool_before;
     disarm_pool();
+    // A diagnostic: failing to write it must not cost the run's summary.
+    if let Err(e) = steps.write("controller", CONTROLLER_STEP_NAMES) {
+        eprintln!("controller: the step trace was not written: {e:#}");
+    }
     let wall = started.elapsed().as_secs_f64();
     let cpu = service::process_cpu_seconds() - cpu_start;
     let k = *ctrl.counters();

@@ -13,6 +13,7 @@ pub mod logger;
 pub mod mcap_log;
 pub mod plant;
 pub mod segments;
+pub mod step_trace;
 pub mod summary;
 
 /// A role's entry point: its command line, program name first.

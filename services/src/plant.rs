@@ -4,6 +4,7 @@
 //! latencies, publishes live status and writes the summary.
 
 use crate::common::{self as service, ServiceArgs};
+use crate::step_trace::StepTrace;
 use crate::summary::{self, PlantLatency, PlantSummary};
 use anyhow::{bail, Context, Result};
 use clap::Parser;
@@ -46,7 +47,15 @@ impl service::RoleMain for Cli {
 /// The engine's view of the plant's iceoryx2 ports and clock.
 struct IpcLink<'a, const N: usize> {
     ports: &'a PlantPorts<N>,
+    steps: &'a StepTrace<PLANT_STEPS>,
 }
+
+/// The plant's steps of the hand-over (`FUZZYLOOP_STEP_TRACE`): x_k about to be published,
+/// published (the send, and the notify when it wakes the controller), command k first seen,
+/// command k accepted (the end of the response).
+const PLANT_STEPS: usize = 4;
+const PLANT_STEP_NAMES: [&str; PLANT_STEPS] =
+    ["state_pub", "state_sent", "cmd_seen", "cmd_accepted"];
 
 impl<const N: usize> PlantLink<N> for IpcLink<'_, N> {
     type Error = LoopIoError;
@@ -60,11 +69,16 @@ impl<const N: usize> PlantLink<N> for IpcLink<'_, N> {
     }
     #[inline]
     fn publish_state(&mut self, s: &StateSample<N>, wake: bool) -> Result<(), LoopIoError> {
-        Ok(if wake {
+        if self.steps.on() {
+            self.steps.mark_at(s.header.seq, 0, s.header.t_publish_ns);
+        }
+        if wake {
             self.ports.publish_state(*s)
         } else {
             self.ports.publish_state_quietly(*s)
-        }?)
+        }?;
+        self.steps.mark(s.header.seq, 1);
+        Ok(())
     }
     #[inline]
     fn wake_controller(&mut self) -> Result<(), LoopIoError> {
@@ -72,7 +86,11 @@ impl<const N: usize> PlantLink<N> for IpcLink<'_, N> {
     }
     #[inline]
     fn try_receive_command(&mut self) -> Result<Option<(CommandSample<N>, SenderId)>, LoopIoError> {
-        Ok(self.ports.try_receive_command()?)
+        let c = self.ports.try_receive_command()?;
+        if let Some((c, _)) = &c {
+            self.steps.mark(c.header.seq, 2);
+        }
+        Ok(c)
     }
     #[inline]
     fn wait_command(&mut self, timeout_ns: u64) {
@@ -147,7 +165,11 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
     let mut overdue_ticks = 0u64;
     let wait = plant.wait_strategy();
     let cpu_start = service::process_cpu_seconds();
-    let mut link = IpcLink { ports: &ports };
+    let steps = StepTrace::<PLANT_STEPS>::from_env(periods);
+    let mut link = IpcLink {
+        ports: &ports,
+        steps: &steps,
+    };
     let stop = || term.requested();
 
     arm_pool();
@@ -195,6 +217,9 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
             } else if wait.spins() && r.spin_ns >= wait.spin_ns {
                 spin_fallbacks += 1;
             }
+            if let Some(resp) = r.response_ns {
+                steps.mark_at(r.k, 3, r.t_publish + resp);
+            }
             for resp in [r.late_response_ns, r.response_ns].into_iter().flatten() {
                 response.record(resp as i64);
                 status.response.record(resp);
@@ -218,6 +243,10 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
     let loop_allocations = allocation_count() - allocations_before;
     let loop_pool_allocations = pool_allocation_count() - pool_before;
     disarm_pool();
+    // A diagnostic: failing to write it must not cost the run's summary.
+    if let Err(e) = steps.write("plant", PLANT_STEP_NAMES) {
+        eprintln!("plant: the step trace was not written: {e:#}");
+    }
     let wall = started.elapsed().as_secs_f64();
     let cpu = service::process_cpu_seconds() - cpu_start;
 
