@@ -16,7 +16,8 @@ pub struct RtConfig {
     pub controller_priority: u8,
     /// CPU of the plant; -1 = not pinned.
     pub plant_cpu: i32,
-    /// CPU of the controller; -1 = not pinned.
+    /// CPU of the controller; -1 = not pinned. The plant's by default; `wait = "spin"` needs
+    /// one of its own.
     pub controller_cpu: i32,
     /// mlockall(MCL_CURRENT | MCL_FUTURE).
     pub lock_memory: bool,
@@ -154,10 +155,12 @@ impl Default for RtConfig {
             plant_priority: 80,
             controller_priority: 79,
             plant_cpu: 0,
-            // Its own CPU. Sharing the plant's CPU missed fewer deadlines and answered 7x faster
-            // on the project VM, but a restarted controller once hung the plant for 60 s there
-            // (docs/latency.md "Placement"): not the default until that is understood.
-            controller_cpu: 1,
+            // The plant's CPU: its sleep hands the CPU straight to the controller (no cross-CPU
+            // wake-up). Measured interleaved on the project VM (docs/latency.md "Placement"):
+            // 17 against 81 misses in 180 000 periods, response p50 43 against 74 us. The hang
+            // that kept it from being the default was the coarse event-wait timer, since fixed.
+            // The spin strategy needs two CPUs (rt.controller_cpu = 1).
+            controller_cpu: 0,
             lock_memory: true,
             require: false,
             watchdog_periods: 10,
