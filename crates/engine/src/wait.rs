@@ -203,6 +203,8 @@ mod tests {
             WaitStrategy::EVENT
         );
         cfg.rt.wait = WaitMode::Spin;
+        // Spinning needs a CPU of its own (plant and controller share CPU 0 by default).
+        cfg.rt.controller_cpu = 1;
         assert_eq!(
             WaitStrategy::from_config(&cfg.clone().validated().unwrap()),
             WaitStrategy {

@@ -11,6 +11,8 @@ fn run(wait: WaitMode, schedule: &MissSchedule) -> fuzzyloop_engine::LoopRun<1> 
     let mut cfg = Config::default();
     cfg.timing.duration = Duration::from_secs(2);
     cfg.rt.wait = wait;
+    // Spinning needs a CPU of its own (plant and controller share CPU 0 by default).
+    cfg.rt.controller_cpu = 1;
     simulate_loop::<1>(&cfg.clone().validated().unwrap(), LawKind::Robust, schedule)
         .expect("paper config builds")
 }
@@ -115,6 +117,7 @@ impl PlantLink<1> for Link {
 fn plant_polls_its_window_and_wakes_the_controller_only_when_needed() {
     let mut cfg = Config::default();
     cfg.rt.wait = WaitMode::Spin;
+    cfg.rt.controller_cpu = 1;
     cfg.rt.spin_window = Duration::from_micros(100);
     cfg.rt.spin_lead = Duration::from_micros(20);
     let t0 = 1_000_000_000;
