@@ -422,7 +422,11 @@ impl<const N: usize, const CAP: usize> FuzzyApproximator<N> for GridFls<N, CAP> 
         velocity: &SVector<f64, N>,
     ) -> (SVector<f64, N>, f64) {
         let xi = self.basis.basis(velocity); // (3.4)
-        (self.nominal_weights * xi, xi.norm()) // W0 ξ (3.5)
+                                             // W0 ξ (3.5) and ‖ξ‖ over the rules in use (the same bits as over the capacity).
+        (
+            self.basis.weigh(&self.nominal_weights, &xi),
+            self.basis.norm(&xi),
+        )
     }
 
     fn validate(&self) -> Result<(), ControlError> {
@@ -614,6 +618,11 @@ pub struct RobustFuzzyLaw<const N: usize, F: FuzzyApproximator<N>, M: KnownModel
     model: M,
     u_limit: SVector<f64, N>,
     period: f64,
+    /// max_i K_i of the loop gain (paper.md §4), a constant of the gains: taken once.
+    k_max: f64,
+    /// 2·m1/Ts ([`discrete_gain_limit`]), a constant of the model and Ts: computed once, not
+    /// with a division every period.
+    gain_limit: f64,
     /// ρ̂, estimate of ρ_W ≥ ‖W* − W0‖ (4.7).
     weight_bound_estimate: f64,
     /// ε̂, estimate of ε_N ≥ ‖ε‖ (4.6).
@@ -639,6 +648,8 @@ impl<const N: usize, F: FuzzyApproximator<N>, M: KnownModel<N>> RobustFuzzyLaw<N
         fls.validate()?;
         let (rho, eps) = bounds.initial();
         Ok(Self {
+            k_max: gains.k.max(),
+            gain_limit: discrete_gain_limit(model.inertia_lower_bound(), period),
             gains,
             fls,
             bounds,
@@ -661,12 +672,12 @@ impl<const N: usize, F: FuzzyApproximator<N>, M: KnownModel<N>> RobustFuzzyLaw<N
     /// Linearised gain at s = 0 for given ρ̂, ε̂ and ‖ξ‖ (paper.md §4).
     pub fn effective_gain(&self, rho: f64, eps: f64, xi_norm: f64) -> f64 {
         let (d1, d2) = self.bounds.deltas();
-        self.gains.k.max() + rho * rho * xi_norm * xi_norm / d1 + eps * eps / d2
+        self.k_max + rho * rho * xi_norm * xi_norm / d1 + eps * eps / d2
     }
 
     /// The gain limit 2·m1/Ts ([`discrete_gain_limit`]).
     pub fn gain_limit(&self) -> f64 {
-        discrete_gain_limit(self.model.inertia_lower_bound(), self.period)
+        self.gain_limit
     }
 
     /// One period: u_k from x_k and q_d(t_k) (paper.md §5 steps 2, 3 and 5).

@@ -13,7 +13,9 @@
 //!
 //! Sizes are compile-time: `I` inputs, `O` outputs and a rule *capacity* `CAP`; the number of
 //! rules actually used is chosen at run time (≤ `CAP`), unused slots of ξ are exactly 0.
-//! Nothing here allocates.
+//! W ξ (3.5) and ‖ξ‖ are summed over the rules in use only, in the order a product over the
+//! whole capacity would add them, so they cost the rules, not the capacity, and give the same
+//! bits ([`FuzzyBasis::weigh`], [`FuzzyBasis::norm`]). Nothing here allocates.
 //!
 //! ```
 //! use fuzzyloop_fls::{FuzzyBasis, FuzzySystem, Rule};
@@ -201,6 +203,45 @@ impl<const I: usize, const CAP: usize> FuzzyBasis<I, CAP> {
         xi
     }
 
+    /// W ξ, eq. (3.5), for ξ from [`basis`](Self::basis) (its slots beyond
+    /// [`len`](Self::len) exactly 0): the same bits as the whole product `weights * xi`
+    /// (nalgebra's, which adds column by column, W₀ξ₀ + W₁ξ₁ + …), from the rules in use
+    /// only. The unused columns add products with ξ = 0, which change no non-zero sum; only
+    /// an exactly zero row takes its sign from them, as it did.
+    #[inline]
+    pub fn weigh<const O: usize>(
+        &self,
+        weights: &SMatrix<f64, O, CAP>,
+        xi: &SVector<f64, CAP>,
+    ) -> SVector<f64, O> {
+        let used = self.len.min(CAP);
+        SVector::from_fn(|i, _| {
+            let mut y = weights[(i, 0)] * xi[0];
+            for l in 1..used {
+                y = weights[(i, l)] * xi[l] + y;
+            }
+            if y == 0.0 {
+                for l in used..CAP {
+                    y = weights[(i, l)] * xi[l] + y;
+                }
+            }
+            y
+        })
+    }
+
+    /// ‖ξ‖ for ξ from [`basis`](Self::basis): the same bits as `xi.norm()` over the whole
+    /// capacity, from the rules in use only ([`capacity_order_sum`]).
+    #[inline]
+    pub fn norm(&self, xi: &SVector<f64, CAP>) -> f64 {
+        libm::sqrt(self.norm_squared(xi))
+    }
+
+    /// ‖ξ‖² for ξ from [`basis`](Self::basis), as [`norm`](Self::norm).
+    #[inline]
+    pub fn norm_squared(&self, xi: &SVector<f64, CAP>) -> f64 {
+        capacity_order_sum::<CAP>(self.len, |l| xi[l] * xi[l])
+    }
+
     fn nearest_rule_indicator(&self, x: &SVector<f64, I>) -> SVector<f64, CAP> {
         let mut xi = SVector::<f64, CAP>::zeros();
         let mut best = 0;
@@ -227,6 +268,51 @@ impl<const I: usize, const CAP: usize> FuzzyBasis<I, CAP> {
     }
 }
 
+/// Σ_{i<len} term(i) for a vector of `CAP` entries whose entries from `len` on are products
+/// with an unused slot of ξ (exactly 0), added in the order nalgebra's `dot` and `norm` add
+/// the whole vector: for 8 or more entries eight interleaved partial sums over the full blocks
+/// of eight, then (p₀ + p₄) + (p₁ + p₅) + (p₂ + p₆) + (p₃ + p₇), then the entries past the last
+/// full block one by one, all from +0; for 2, 3 and 4 entries its closed forms. A sum that
+/// starts at +0 never becomes −0, so a zero term never changes it: leaving out the unused
+/// entries gives the same bits at a cost proportional to the rules in use, not to `CAP` (the
+/// controller's capacity is 16 rules, the paper's rule base 2; issue 25 item 6). A test holds
+/// it to nalgebra bit for bit.
+#[inline]
+fn capacity_order_sum<const CAP: usize>(len: usize, term: impl Fn(usize) -> f64) -> f64 {
+    match CAP {
+        // nalgebra's closed forms take every entry (they do not start from +0).
+        2 => term(0) + term(1),
+        3 => term(0) + term(1) + term(2),
+        4 => (term(0) + term(2)) + (term(1) + term(3)),
+        // At most four entries in use (the paper's two rules): the other partial sums stay
+        // +0, and the pattern is the entries added one by one from +0.
+        _ if len <= 4 => {
+            let mut sum = 0.0;
+            for i in 0..len {
+                sum += term(i);
+            }
+            sum
+        }
+        _ => {
+            let len = len.min(CAP);
+            let blocks = CAP / 8 * 8;
+            let mut partial = [0.0; 8];
+            for i in 0..len.min(blocks) {
+                partial[i % 8] += term(i);
+            }
+            let mut sum = 0.0;
+            sum += partial[0] + partial[4];
+            sum += partial[1] + partial[5];
+            sum += partial[2] + partial[6];
+            sum += partial[3] + partial[7];
+            for i in blocks..len {
+                sum += term(i);
+            }
+            sum
+        }
+    }
+}
+
 /// A fuzzy logic system y = W ξ(x) (3.5) with `O` outputs.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FuzzySystem<const I: usize, const O: usize, const CAP: usize> {
@@ -246,9 +332,9 @@ impl<const I: usize, const O: usize, const CAP: usize> FuzzySystem<I, O, CAP> {
         &self.basis
     }
 
-    /// y = W ξ(x), eq. (3.5).
+    /// y = W ξ(x), eq. (3.5) ([`FuzzyBasis::weigh`]).
     pub fn output(&self, x: &SVector<f64, I>) -> SVector<f64, O> {
-        self.weights * self.basis.basis(x)
+        self.basis.weigh(&self.weights, &self.basis.basis(x))
     }
 }
 
@@ -310,14 +396,20 @@ impl<const N: usize, const I: usize, const R: usize> PerJointSystem<N, I, R> {
     }
 
     /// (y, ‖ξ‖): yⱼ = wⱼᵀ ξʲ(xⱼ) (3.5, block-diagonal W) and the norm of the concatenated
-    /// basis vector, ‖ξ‖ = (Σⱼ ‖ξʲ‖²)^½, the ‖ξ‖ of the robust term (4.9).
+    /// basis vector, ‖ξ‖ = (Σⱼ ‖ξʲ‖²)^½, the ‖ξ‖ of the robust term (4.9). Joint by joint,
+    /// over each joint's rules in use (no R × N matrix of ξ): the same bits as the dot
+    /// products and the Frobenius norm of [`PerJointBasis::basis`] ([`capacity_order_sum`]).
     pub fn output_and_norm(&self, inputs: &SMatrix<f64, I, N>) -> (SVector<f64, N>, f64) {
-        let xi = self.basis.basis(inputs);
         let mut y = SVector::<f64, N>::zeros();
+        let mut norm_squared = 0.0;
         for j in 0..N {
-            y[j] = self.weights.row(j).transpose().dot(&xi.column(j));
+            let basis = &self.basis.joints[j];
+            let x: SVector<f64, I> = inputs.column(j).into_owned();
+            let xi = basis.basis(&x);
+            y[j] = capacity_order_sum::<R>(basis.len, |l| self.weights[(j, l)] * xi[l]);
+            norm_squared += basis.norm_squared(&xi);
         }
-        (y, xi.norm())
+        (y, libm::sqrt(norm_squared))
     }
 
     /// y of [`output_and_norm`](Self::output_and_norm).
@@ -467,6 +559,95 @@ mod tests {
         let y1 = pj.output(&SMatrix::from_row_slice(&[1.0, 0.02]));
         assert_eq!(y0[1], y1[1]);
         assert!((y0[0] + 0.1).abs() < 1e-9 && (y1[0] - 0.1).abs() < 1e-9);
+    }
+
+    /// ξ-like vectors of capacity CAP (entries from `len` on exactly 0) and weights of any
+    /// sign (some exactly ±0): [`FuzzyBasis::weigh`], [`FuzzyBasis::norm`] and the per-joint
+    /// dot products give nalgebra's bits over the whole capacity.
+    fn same_bits_as_nalgebra<const CAP: usize>(seed: u64) {
+        let mut state = seed;
+        let mut next = move || {
+            // xorshift64*: reproducible, no dependency.
+            state ^= state >> 12;
+            state ^= state << 25;
+            state ^= state >> 27;
+            (state.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let r = Rule::new([0.0], [1.0]).unwrap();
+        for len in 1..=CAP {
+            let basis = FuzzyBasis::<1, CAP>::new(&[r; CAP][..len]).unwrap();
+            for _ in 0..200 {
+                let mut xi = SVector::<f64, CAP>::zeros();
+                for l in 0..len {
+                    // Spread over many binades, some exactly 0 (an underflowed rule).
+                    xi[l] = if next() < 0.1 {
+                        0.0
+                    } else {
+                        libm::exp(-40.0 * next())
+                    };
+                }
+                let w = SMatrix::<f64, 3, CAP>::from_fn(|_, _| match next() {
+                    u if u < 0.1 => 0.0,
+                    u if u < 0.2 => -0.0,
+                    u => (u - 0.6) * 10.0,
+                });
+                let full = w * xi;
+                let ours = basis.weigh(&w, &xi);
+                for i in 0..3 {
+                    assert_eq!(ours[i].to_bits(), full[i].to_bits(), "CAP {CAP} len {len}");
+                    let row = capacity_order_sum::<CAP>(len, |l| w[(i, l)] * xi[l]);
+                    let dot = w.row(i).transpose().dot(&xi);
+                    assert_eq!(row.to_bits(), dot.to_bits(), "CAP {CAP} len {len}");
+                }
+                assert_eq!(basis.norm(&xi).to_bits(), xi.norm().to_bits());
+            }
+        }
+    }
+
+    #[test]
+    fn products_over_the_rules_in_use_are_the_capacity_products_bit_for_bit() {
+        same_bits_as_nalgebra::<1>(1);
+        same_bits_as_nalgebra::<2>(2);
+        same_bits_as_nalgebra::<3>(3);
+        same_bits_as_nalgebra::<4>(4);
+        same_bits_as_nalgebra::<5>(5);
+        same_bits_as_nalgebra::<8>(8);
+        same_bits_as_nalgebra::<11>(11);
+        same_bits_as_nalgebra::<16>(16);
+        same_bits_as_nalgebra::<20>(20);
+    }
+
+    #[test]
+    fn per_joint_output_and_norm_are_the_matrix_forms_bit_for_bit() {
+        // Joints with 1, 2, 5 and 9 of 16 rules, inputs near and far from the centres.
+        let rules = |n: usize| -> FuzzyBasis<1, 16> {
+            let rs: [Rule<1>; 16] = core::array::from_fn(|l| {
+                Rule::new([0.05 * l as f64 - 0.2], [0.03 + 0.01 * l as f64]).unwrap()
+            });
+            FuzzyBasis::new(&rs[..n]).unwrap()
+        };
+        let w = SMatrix::<f64, 4, 16>::from_fn(|j, l| {
+            if l < [1, 2, 5, 9][j] {
+                (l as f64 - 3.5) * 0.1 * (j as f64 + 1.0)
+            } else {
+                0.0
+            }
+        });
+        let sys = PerJointSystem::<4, 1, 16>::new(
+            PerJointBasis::new([rules(1), rules(2), rules(5), rules(9)]),
+            w,
+        );
+        for k in 0..2000 {
+            let v = (k as f64 - 1000.0) * 1e-3;
+            let x = SMatrix::<f64, 1, 4>::from_row_slice(&[v, -0.5 * v, 3.0 * v, v * v]);
+            let (y, norm) = sys.output_and_norm(&x);
+            let xi = sys.basis().basis(&x);
+            for j in 0..4 {
+                let dot = w.row(j).transpose().dot(&xi.column(j));
+                assert_eq!(y[j].to_bits(), dot.to_bits(), "k {k} joint {j}");
+            }
+            assert_eq!(norm.to_bits(), xi.norm().to_bits(), "k {k}");
+        }
     }
 
     proptest! {
