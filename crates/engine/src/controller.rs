@@ -211,7 +211,18 @@ impl<const N: usize> ControllerCore<N> {
 
     /// Advance the trajectory by at most `budget` periods towards k (states were lost);
     /// returns true when it is at k.
+    #[inline]
     pub fn catch_up(&mut self, k: u64, budget: u64) -> bool {
+        // Every period without a lost state: nothing to advance, no call.
+        if self.next_k >= k {
+            return true;
+        }
+        self.advance_to(k, budget)
+    }
+
+    /// [`catch_up`](Self::catch_up) when the trajectory is behind k.
+    #[inline(never)]
+    fn advance_to(&mut self, k: u64, budget: u64) -> bool {
         let mut left = budget;
         while self.next_k < k && left > 0 {
             let j = self.next_k;
