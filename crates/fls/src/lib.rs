@@ -218,11 +218,11 @@ impl<const I: usize, const CAP: usize> FuzzyBasis<I, CAP> {
         SVector::from_fn(|i, _| {
             let mut y = weights[(i, 0)] * xi[0];
             for l in 1..used {
-                y = weights[(i, l)] * xi[l] + y;
+                y += weights[(i, l)] * xi[l];
             }
             if y == 0.0 {
                 for l in used..CAP {
-                    y = weights[(i, l)] * xi[l] + y;
+                    y += weights[(i, l)] * xi[l];
                 }
             }
             y
