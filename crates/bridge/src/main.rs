@@ -13,6 +13,7 @@
 //! logic. Every payload from the link is checked (sender, size, header, seq, finiteness)
 //! before it is published into iceoryx2, and each refusal is counted.
 
+mod ping;
 mod wire;
 
 use anyhow::{anyhow, bail, Context, Result};
@@ -200,6 +201,39 @@ struct Shared {
 
 const NONE: u64 = u64::MAX;
 
+/// Set by SIGTERM or SIGINT (scripts/netns-pair's teardown, systemd's stop): the forwarding
+/// threads end as at the end of a run, so the stats of a bridge that was stopped early are
+/// still written (marked `stopped_by_signal`), not lost with the process.
+static SIGNALLED: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_signal(_: libc::c_int) {
+    SIGNALLED.store(true, Ordering::Relaxed);
+}
+
+/// From here on SIGTERM and SIGINT stop the forwarding threads instead of the process.
+fn stop_on_signals() -> Result<()> {
+    for sig in [libc::SIGTERM, libc::SIGINT] {
+        // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+        let prev = unsafe { libc::signal(sig, on_signal as *const () as libc::sighandler_t) };
+        if prev == libc::SIG_ERR {
+            bail!(
+                "cannot handle signal {sig}: {}",
+                std::io::Error::last_os_error()
+            );
+        }
+    }
+    Ok(())
+}
+
+/// Runs one forwarding thread's body; if it fails, the other thread is stopped too (it would
+/// otherwise wait for an end of run that this one can no longer bring).
+fn stop_on_error<T>(sh: &Shared, r: Result<T>) -> Result<T> {
+    if r.is_err() {
+        sh.stop.store(true, Ordering::Release);
+    }
+    r
+}
+
 impl Shared {
     fn new() -> Self {
         Self {
@@ -212,6 +246,14 @@ impl Shared {
             local_ready: AtomicBool::new(false),
             peer_losses: AtomicU64::new(0),
         }
+    }
+    /// The run is over, or a signal asked the bridge to stop.
+    fn stopping(&self) -> bool {
+        self.stop.load(Ordering::Acquire) || SIGNALLED.load(Ordering::Relaxed)
+    }
+    /// A signal, not the end of the run, stopped the threads.
+    fn signalled(&self) -> bool {
+        SIGNALLED.load(Ordering::Relaxed) && !self.stop.load(Ordering::Acquire)
     }
     fn newest(&self) -> Option<u64> {
         Some(self.newest_state.load(Ordering::Acquire)).filter(|&s| s != NONE)
@@ -322,6 +364,9 @@ fn main() -> std::process::ExitCode {
 }
 
 fn real_main() -> Result<()> {
+    // Zenoh's own log, only where RUST_LOG asks for it (e.g. RUST_LOG=zenoh_transport=debug:
+    // why a link closed).
+    zenoh::try_init_log_from_env();
     let cli = Cli::parse();
     let cfg = match &cli.config {
         Some(p) => ValidConfig::load(p).map(|(c, _)| c)?,
@@ -369,6 +414,9 @@ fn real_main() -> Result<()> {
     }
     eprintln!("fuzzyloop-bridge: done: {stats}");
     let _ = ctx.session.close().wait();
+    if ctx.shared.signalled() {
+        bail!("stopped by a signal before the end of the run (its stats are written)");
+    }
     Ok(())
 }
 
@@ -575,16 +623,20 @@ fn plant_side<const N: usize>(ctx: &Ctx) -> Result<serde_json::Value> {
     let _watch = watch_peer(ctx, &ctx.key("bridge/controller"), peer.clone())?;
     wait_services(ctx, &inst)?;
     let (ready_tx, ready_rx) = mpsc::channel::<()>();
+    stop_on_signals()?;
+    let sh = &ctx.shared;
     std::thread::scope(|s| {
         let up = std::thread::Builder::new()
             .name("state-up".into())
-            .spawn_scoped(s, || plant_up::<N>(ctx, &inst, ready_tx))?;
+            .spawn_scoped(s, || stop_on_error(sh, plant_up::<N>(ctx, &inst, ready_tx)))?;
         // The state tap exists before the plant can start (it starts on our publisher).
         let down = match ready_rx.recv() {
             Ok(()) => Some(
                 std::thread::Builder::new()
                     .name("command-down".into())
-                    .spawn_scoped(s, || plant_down::<N>(ctx, &inst, commands))?,
+                    .spawn_scoped(s, || {
+                        stop_on_error(sh, plant_down::<N>(ctx, &inst, commands))
+                    })?,
             ),
             Err(_) => None,
         };
@@ -596,6 +648,7 @@ fn plant_side<const N: usize>(ctx: &Ctx) -> Result<serde_json::Value> {
         Ok(serde_json::json!({
             "side": "plant",
             "instance": ctx.instance,
+            "stopped_by_signal": sh.signalled(),
             "clock": format!("{:?}", ctx.cli.clock).to_lowercase(),
             "states": up.0.take_json(),
             "status": up.1.take_json(),
@@ -621,7 +674,7 @@ fn plant_up<const N: usize>(
     let sh = &ctx.shared;
     let mut last_state = Instant::now();
     let mut last_seq = None;
-    while !sh.stop.load(Ordering::Acquire) {
+    while !sh.stopping() {
         tap.wait(Duration::from_millis(20));
         while let Some((s, _)) = tap.try_receive()? {
             if s.header.check::<N>().is_err() {
@@ -702,7 +755,7 @@ fn plant_down<const N: usize>(
     let mut last_index = None;
     let mut published = 0u64;
     let mut refused_from = RefusedSenders::default();
-    while !sh.stop.load(Ordering::Acquire) {
+    while !sh.stopping() {
         // The controller ports' own state subscriber is unused: empty it (it overflows
         // safely anyway, but a full buffer is work for nothing).
         while let Ok(Some(_)) = ports.try_receive_state() {}
@@ -770,15 +823,19 @@ fn controller_side<const N: usize>(ctx: &Ctx) -> Result<serde_json::Value> {
     let inst = Instance::new(&ctx.instance)?.any_build();
     wait_services(ctx, &inst)?;
     let (ready_tx, ready_rx) = mpsc::channel::<()>();
+    stop_on_signals()?;
+    let sh = &ctx.shared;
     std::thread::scope(|s| {
         let up = std::thread::Builder::new()
             .name("command-up".into())
-            .spawn_scoped(s, || controller_up::<N>(ctx, &inst, ready_tx))?;
+            .spawn_scoped(s, || {
+                stop_on_error(sh, controller_up::<N>(ctx, &inst, ready_tx))
+            })?;
         let down = match ready_rx.recv() {
             Ok(()) => Some(
                 std::thread::Builder::new()
                     .name("state-down".into())
-                    .spawn_scoped(s, || controller_down::<N>(ctx, &inst))?,
+                    .spawn_scoped(s, || stop_on_error(sh, controller_down::<N>(ctx, &inst)))?,
             ),
             Err(_) => None,
         };
@@ -790,6 +847,7 @@ fn controller_side<const N: usize>(ctx: &Ctx) -> Result<serde_json::Value> {
         Ok(serde_json::json!({
             "side": "controller",
             "instance": ctx.instance,
+            "stopped_by_signal": sh.signalled(),
             "clock": format!("{:?}", ctx.cli.clock).to_lowercase(),
             "states": down.0.take_json(),
             "status": down.1.take_json(),
@@ -814,7 +872,7 @@ fn controller_up<const N: usize>(
     let mut end_since: Option<Instant> = None;
     let mut token = None;
     let mut last_index = None;
-    while !sh.stop.load(Ordering::Acquire) {
+    while !sh.stopping() {
         // Tell the plant's bridge once the controller is there (its command publisher) and
         // our command publisher reaches the plant's bridge: it then takes the controller role
         // and the plant starts.
@@ -926,7 +984,7 @@ fn controller_down<const N: usize>(ctx: &Ctx, inst: &Instance) -> Result<(Flow, 
     // When the last state went to the controller (this host's clock).
     let mut last_forwarded: Option<u64> = None;
     let started = Instant::now();
-    while !sh.stop.load(Ordering::Acquire) {
+    while !sh.stopping() {
         let Some(p) = ports.as_ref() else {
             bail!("the state ports are gone");
         };
@@ -1077,7 +1135,7 @@ fn controller_down<const N: usize>(ctx: &Ctx, inst: &Instance) -> Result<(Flow, 
 /// The loop's round trip without the loop: a state-sized payload out, a command-sized one
 /// back, on the same crate, QoS (express, real-time priority) and link, paced at the period.
 fn ping<const N: usize>(ctx: &Ctx) -> Result<serde_json::Value> {
-    let out = vec![0u8; size_of::<StateSample<N>>()];
+    let mut out = vec![0u8; size_of::<StateSample<N>>()];
     let publ = publisher(ctx, ctx.key("ping/out"), true)?;
     let sub = z(
         ctx.session
@@ -1090,35 +1148,58 @@ fn ping<const N: usize>(ctx: &Ctx) -> Result<serde_json::Value> {
     let _watch = watch_peer(ctx, &ctx.key("bridge/pong"), peer)?;
     let period = Duration::from_nanos(ctx.period_ns());
     let mut rtt = Delays::default();
-    let mut lost = 0u64;
+    let mut book = ping::Book::default();
+    const WARMUP: u64 = 10;
+    const TIMEOUT: Duration = Duration::from_millis(100);
     let start = Instant::now();
     // A few unmeasured round trips first: the first ones set up routes.
-    for k in 0..ctx.cli.count + 10 {
+    for k in 0..ctx.cli.count + WARMUP {
         let due = start + period * (k as u32);
         if let Some(d) = due.checked_duration_since(Instant::now()) {
             std::thread::sleep(d);
         }
+        ping::stamp(&mut out, k);
         let t0 = now_ns();
         z(publ.put(&out[..]).wait(), "ping put")?;
-        match sub.recv_timeout(Duration::from_millis(100)) {
-            Ok(Some(_)) if k >= 10 => rtt.push(now_ns() - t0),
-            Ok(Some(_)) => {}
-            _ => lost += 1,
+        book.sent(k, t0);
+        let until = Instant::now() + TIMEOUT;
+        // Until its own echo: an earlier ping's, late after its timeout, is counted and
+        // skipped (docs/results: taken for this one's, it gave "round trips" of 10 us).
+        while book.waiting() {
+            let Some(left) = until.checked_duration_since(Instant::now()) else {
+                book.timed_out();
+                break;
+            };
+            match sub.recv_timeout(left) {
+                Ok(Some(s)) => {
+                    let at = now_ns();
+                    let seq = ping::seq_of(&s.payload().to_bytes());
+                    if let Some(d) = book.echo(seq, at) {
+                        if k >= WARMUP {
+                            rtt.push(d);
+                        }
+                    }
+                }
+                Ok(None) => book.timed_out(),
+                Err(e) => bail!("the echoes' subscriber closed: {e}"),
+            }
         }
-        // An echo that came after its timeout must not count for the next one.
-        while let Ok(Some(_)) = sub.try_recv() {}
     }
     Ok(serde_json::json!({
         "side": "ping",
         "bytes_out": size_of::<StateSample<N>>(),
         "bytes_back": size_of::<CommandSample<N>>(),
-        "lost": lost,
+        "sent": ctx.cli.count + WARMUP,
+        "warmup": WARMUP,
+        "lost": book.lost,
+        "late": book.late,
+        "unexpected": book.unexpected,
         "round_trip": percentiles(rtt.0),
     }))
 }
 
 fn pong<const N: usize>(ctx: &Ctx) -> Result<serde_json::Value> {
-    let back = vec![0u8; size_of::<CommandSample<N>>()];
+    let mut back = vec![0u8; size_of::<CommandSample<N>>()];
     let publ = publisher(ctx, ctx.key("ping/back"), true)?;
     let sub = z(
         ctx.session
@@ -1134,17 +1215,23 @@ fn pong<const N: usize>(ctx: &Ctx) -> Result<serde_json::Value> {
             .wait(),
         "cannot declare the liveliness token",
     )?;
-    let mut answered = 0u64;
+    let (mut answered, mut unnumbered) = (0u64, 0u64);
     let mut idle = Instant::now();
     // Until the pinger has been silent for the timeout.
     while idle.elapsed() < ctx.timeout() {
-        if let Ok(Some(_)) = sub.recv_timeout(Duration::from_millis(100)) {
+        if let Ok(Some(s)) = sub.recv_timeout(Duration::from_millis(100)) {
+            idle = Instant::now();
+            // The echo carries the ping's number: the pinger matches it to its own ping.
+            let Some(seq) = ping::seq_of(&s.payload().to_bytes()) else {
+                unnumbered += 1;
+                continue;
+            };
+            ping::stamp(&mut back, seq);
             z(publ.put(&back[..]).wait(), "pong put")?;
             answered += 1;
-            idle = Instant::now();
         }
     }
-    Ok(serde_json::json!({"side": "pong", "answered": answered}))
+    Ok(serde_json::json!({"side": "pong", "answered": answered, "unnumbered": unnumbered}))
 }
 
 /// A foreign peer: answers states on the link with well-formed commands under its own id.
