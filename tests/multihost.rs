@@ -732,11 +732,9 @@ fn mtls_configs(dir: &Path) -> Result<(PathBuf, PathBuf), String> {
     Ok((cfg("plant")?, cfg("controller")?))
 }
 
-/// Flaky (issue 22, open): on an idle machine it passed 2 of 6 runs; the others ended with
-/// the controller's bridge writing no stats file, or 4950 of 5000 commands forwarded. Run
-/// with `--ignored`.
+/// Mutual TLS carries the loop on one session (it once died a few times a run: zenoh-link-tls's
+/// data race, vendor/zenoh-link-tls), and a peer without a certificate gets nowhere.
 #[test]
-#[ignore = "flaky, issue 22: the mutual-TLS run passed 2 of 6 times (controller bridge stats missing, or 4950 of 5000 commands)"]
 fn mutual_tls_carries_the_loop_and_keeps_a_peer_without_a_certificate_out() {
     let dir = Scratch::new("mh-tls");
     if !common::have("openssl") {
@@ -776,6 +774,16 @@ fn mutual_tls_carries_the_loop_and_keeps_a_peer_without_a_certificate_out() {
     );
     assert_eq!(count(&bp, "states", "forwarded"), 5000, "{bp}");
     assert_accounted(&bp, &bc, &r, true, &all);
+    // One session for the whole run: nothing lost on the way, and each bridge saw the other
+    // join once and go once (at the end).
+    for (b, stream) in [(&bp, "commands"), (&bc, "states")] {
+        assert_eq!(count(b, stream, "gaps"), 0, "{b}\n{all}");
+    }
+    for side in ["bridge-plant.txt", "bridge-controller.txt"] {
+        let said = p.side(side);
+        assert_eq!(said.matches("joined").count(), 1, "{side}: {said}");
+        assert!(said.matches("gone").count() <= 1, "{side}: {said}");
+    }
     // The injector has no certificate: it never gets a session with the plant's bridge, so
     // it sees no state to answer and nothing reaches the bridge's checks.
     let inj = p.stats("inject.json");
