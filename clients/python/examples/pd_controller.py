@@ -35,7 +35,7 @@ def main() -> int:
     p.add_argument("--sample-version", type=int, default=fl.SAMPLE_VERSION,
                    help="sample version to claim (another one shows the refusal)")
     p.add_argument("--no-rt", action="store_true",
-                   help="do not apply fuzzyloop's controller defaults (SCHED_FIFO 79, CPU 0)")
+                   help="do not apply fuzzyloop's controller defaults (SCHED_FIFO 79, CPU 1)")
     a = p.parse_args()
     ref = fl.Reference.from_config(a.config)
     if not a.no_rt:

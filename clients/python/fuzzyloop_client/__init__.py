@@ -461,9 +461,9 @@ def _finite(values) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
-def apply_realtime(priority: int = 79, cpu: Optional[int] = 0) -> list:
+def apply_realtime(priority: int = 79, cpu: Optional[int] = 1) -> list:
     """fuzzyloop's controller defaults (``rt.controller_priority`` SCHED_FIFO 79 on
-    ``rt.controller_cpu`` 0, the plant's CPU) for this process, best effort: returns what could not be applied.
+    ``rt.controller_cpu`` 1) for this process, best effort: returns what could not be applied.
     The same conditions as the built-in controller (a Python law is still slower)."""
     warnings = []
     if cpu is not None:

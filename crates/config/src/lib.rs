@@ -429,7 +429,7 @@ impl Config {
                 "rt.wait",
                 "spin",
                 format!(
-                    "plant and controller share CPU {}: the spinning side would hold the CPU the other needs to answer; use wait = \"event\" on one CPU, or pin them apart (rt.controller_cpu = 1; one CPU is the default)",
+                    "plant and controller share CPU {}: the spinning side would hold the CPU the other needs to answer; use wait = \"event\" on one CPU, or pin them apart (e.g. rt.controller_cpu = 1)",
                     rt.plant_cpu
                 ),
             ));

@@ -16,8 +16,7 @@ pub struct RtConfig {
     pub controller_priority: u8,
     /// CPU of the plant; -1 = not pinned.
     pub plant_cpu: i32,
-    /// CPU of the controller; -1 = not pinned. The plant's by default; `wait = "spin"` needs
-    /// one of its own.
+    /// CPU of the controller; -1 = not pinned.
     pub controller_cpu: i32,
     /// mlockall(MCL_CURRENT | MCL_FUTURE).
     pub lock_memory: bool,
@@ -155,12 +154,11 @@ impl Default for RtConfig {
             plant_priority: 80,
             controller_priority: 79,
             plant_cpu: 0,
-            // The plant's CPU: its sleep hands the CPU straight to the controller (no cross-CPU
-            // wake-up). Measured interleaved on the project VM (docs/latency.md "Placement"):
-            // 17 against 81 misses in 180 000 periods, response p50 43 against 74 us. The hang
-            // that kept it from being the default was the coarse event-wait timer, since fixed.
-            // The spin strategy needs two CPUs (rt.controller_cpu = 1).
-            controller_cpu: 0,
+            // Its own CPU. Sharing the plant's CPU missed fewer deadlines in `bench jitter`
+            // (interleaved, idle and under --load cpu) and answered in 0.6x the time, but with
+            // the live view's traffic beside the loop it missed 114-246 of 10 000 periods
+            // against 9-45 on two CPUs (docs/latency.md "Placement").
+            controller_cpu: 1,
             lock_memory: true,
             require: false,
             watchdog_periods: 10,

@@ -203,7 +203,7 @@ mod tests {
             WaitStrategy::EVENT
         );
         cfg.rt.wait = WaitMode::Spin;
-        // Spinning needs a CPU of its own (plant and controller share CPU 0 by default).
+        // Spinning needs a CPU of its own (explicit, whatever the default placement).
         cfg.rt.controller_cpu = 1;
         assert_eq!(
             WaitStrategy::from_config(&cfg.clone().validated().unwrap()),

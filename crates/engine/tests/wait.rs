@@ -11,7 +11,7 @@ fn run(wait: WaitMode, schedule: &MissSchedule) -> fuzzyloop_engine::LoopRun<1> 
     let mut cfg = Config::default();
     cfg.timing.duration = Duration::from_secs(2);
     cfg.rt.wait = wait;
-    // Spinning needs a CPU of its own (plant and controller share CPU 0 by default).
+    // Spinning needs a CPU of its own (explicit, whatever the default placement).
     cfg.rt.controller_cpu = 1;
     simulate_loop::<1>(&cfg.clone().validated().unwrap(), LawKind::Robust, schedule)
         .expect("paper config builds")
