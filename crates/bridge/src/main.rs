@@ -201,28 +201,22 @@ struct Shared {
 
 const NONE: u64 = u64::MAX;
 
-/// Set by SIGTERM or SIGINT (scripts/netns-pair's teardown, systemd's stop): the forwarding
-/// threads end as at the end of a run, so the stats of a bridge that was stopped early are
-/// still written (marked `stopped_by_signal`), not lost with the process.
-static SIGNALLED: AtomicBool = AtomicBool::new(false);
-
-extern "C" fn on_signal(_: libc::c_int) {
-    SIGNALLED.store(true, Ordering::Relaxed);
-}
+/// The process's termination flag (`fuzzyloop_rt::Termination`, SIGTERM or SIGINT:
+/// scripts/netns-pair's teardown, systemd's stop), once [`stop_on_signals`] installed it: the
+/// forwarding threads end as at the end of a run, so the stats of a bridge that was stopped
+/// early are still written (marked `stopped_by_signal`), not lost with the process.
+static TERM: std::sync::OnceLock<fuzzyloop_rt::Termination> = std::sync::OnceLock::new();
 
 /// From here on SIGTERM and SIGINT stop the forwarding threads instead of the process.
 fn stop_on_signals() -> Result<()> {
-    for sig in [libc::SIGTERM, libc::SIGINT] {
-        // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
-        let prev = unsafe { libc::signal(sig, on_signal as *const () as libc::sighandler_t) };
-        if prev == libc::SIG_ERR {
-            bail!(
-                "cannot handle signal {sig}: {}",
-                std::io::Error::last_os_error()
-            );
-        }
-    }
+    let term = fuzzyloop_rt::Termination::install()?;
+    let _ = TERM.set(term);
     Ok(())
+}
+
+/// A termination signal came (after [`stop_on_signals`]).
+fn signalled() -> bool {
+    TERM.get().is_some_and(|t| t.requested())
 }
 
 /// Runs one forwarding thread's body; if it fails, the other thread is stopped too (it would
@@ -249,11 +243,11 @@ impl Shared {
     }
     /// The run is over, or a signal asked the bridge to stop.
     fn stopping(&self) -> bool {
-        self.stop.load(Ordering::Acquire) || SIGNALLED.load(Ordering::Relaxed)
+        self.stop.load(Ordering::Acquire) || signalled()
     }
     /// A signal, not the end of the run, stopped the threads.
     fn signalled(&self) -> bool {
-        SIGNALLED.load(Ordering::Relaxed) && !self.stop.load(Ordering::Acquire)
+        signalled() && !self.stop.load(Ordering::Acquire)
     }
     fn newest(&self) -> Option<u64> {
         Some(self.newest_state.load(Ordering::Acquire)).filter(|&s| s != NONE)
