@@ -269,10 +269,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
     let loop_allocations = allocation_count() - allocations_before;
     let loop_pool_allocations = pool_allocation_count() - pool_before;
     disarm_pool();
-    // A diagnostic: failing to write it must not cost the run's summary.
-    if let Err(e) = steps.write("controller", CONTROLLER_STEP_NAMES) {
-        eprintln!("controller: the step trace was not written: {e:#}");
-    }
+    steps.finish("controller", CONTROLLER_STEP_NAMES);
     let wall = started.elapsed().as_secs_f64();
     let cpu = service::process_cpu_seconds() - cpu_start;
     let k = *ctrl.counters();

@@ -1,5 +1,5 @@
 //! Per-step timestamps of the hand-over path, for the breakdown of the response
-//! (docs/latency.md, "Where the spin response goes"). Off unless `FUZZYLOOP_STEP_TRACE` names
+//! (docs/latency.md, "Where the response goes: the step trace"). Off unless `FUZZYLOOP_STEP_TRACE` names
 //! a directory: then the plant and the controller each write `<dir>/<role>-steps.csv` at exit,
 //! one row per period k, one CLOCK_MONOTONIC reading per step (the clock both processes share,
 //! so rows of the two files subtract). `scripts/step-breakdown` joins them.
@@ -69,6 +69,14 @@ impl<const S: usize> StepTrace<S> {
     pub fn mark(&self, k: u64, step: usize) {
         if self.on() {
             self.mark_at(k, step, fuzzyloop_rt::now_ns());
+        }
+    }
+
+    /// After the loop: write the table ([`write`](Self::write)); a failure is said on stderr
+    /// and not returned, since a diagnostic must not cost the run's summary.
+    pub fn finish(&self, role: &str, names: [&str; S]) {
+        if let Err(e) = self.write(role, names) {
+            eprintln!("{role}: the step trace was not written: {e:#}");
         }
     }
 
