@@ -526,11 +526,10 @@ fn a_foreign_zenoh_peer_is_refused_first_sender_bound_and_allow_list() {
     foreign_peer(false);
 }
 
-/// Known defect (issue 22, open): the refused injector still disturbs the loop: 309–481
-/// misses and 3–8 safe-state entries in 5000 periods on an idle machine (none without it).
-/// Run with `--ignored`.
+/// Fixed on 2026-12-25 (issue 22): the refused injector had cost the loop 309-481 misses and
+/// 3-8 safe-state entries in 5000 periods, while the bridges ran at normal scheduling; at
+/// SCHED_FIFO (`rt.bridge_priority`) it cost none measurable (docs/multihost.md).
 #[test]
-#[ignore = "known defect, issue 22: a refused foreign Zenoh peer still costs the loop misses and safe-state entries"]
 fn a_foreign_zenoh_peer_does_not_disturb_the_loop() {
     foreign_peer(true);
 }
@@ -624,14 +623,53 @@ fn assert_foreign_refused(p: &Pair, why: &str, bound: Option<&str>, undisturbed:
     assert_accounted(&bp, &bc, &r, true, &all);
     assert_eq!(r.ticks, 5000, "{all}");
     assert_eq!(r.refused.plant_foreign, 0, "{all}");
+    let rows = p.rows();
     if undisturbed {
         assert_eq!(
             r.deadlines.safe_state_entries, 0,
             "{:?}\n{all}",
             r.deadlines
         );
+        // The periods the injector was answering missed no more often than the others:
+        // within 5 points of the rest of the run's share (a loaded machine raises both).
+        let (first, last) = (inj["first_ns"].as_u64(), inj["last_ns"].as_u64());
+        let (Some(first), Some(last)) = (first, last) else {
+            panic!("the injector's times: {inj}");
+        };
+        let share = |inside: bool| {
+            let of: Vec<_> = rows
+                .iter()
+                .filter(|x| {
+                    let t = x.timing.as_ref().map_or(0, |t| t.t_tick_ns);
+                    (first..=last).contains(&t) == inside
+                })
+                .collect();
+            let missed = of
+                .iter()
+                .filter(|x| flags(x) & STATE_FLAG_COMMAND_MISSED != 0)
+                .count();
+            (missed, of.len(), missed as f64 / of.len().max(1) as f64)
+        };
+        let (during, rest) = (share(true), share(false));
+        eprintln!(
+            "{why}: missed {}/{} periods while injected, {}/{} otherwise",
+            during.0, during.1, rest.0, rest.1
+        );
+        assert!(
+            during.1 >= 400,
+            "the injector's window holds {} periods\n{all}",
+            during.1
+        );
+        assert!(
+            during.2 <= rest.2 + 0.05,
+            "missed {}/{} periods while the injector sent, {}/{} otherwise\n{all}",
+            during.0,
+            during.1,
+            rest.0,
+            rest.1
+        );
     }
-    assert_log_complete(&p.rows(), r.ticks, &all);
+    assert_log_complete(&rows, r.ticks, &all);
 }
 
 /// A CA and two certificates it signed (plant: the listener at 10.199.0.1, controller: the

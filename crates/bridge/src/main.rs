@@ -51,6 +51,19 @@ enum Side {
     Inject,
 }
 
+/// How the bridge's threads wait for the local loop's samples (`--wait`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum LocalWait {
+    /// Poll where a sample is due, for at most `rt.spin_window`, then the event wait: the
+    /// plant's bridge from `rt.spin_lead` before the plant's next tick, the controller's
+    /// bridge from the moment it gave the controller a state. Takes the two iceoryx2 wake-ups
+    /// that the bridges add to the loop off its path (docs/multihost.md "Real time").
+    Spin,
+    /// Sleep on the iceoryx2 event (no CPU while waiting; each bridge adds one OS wake-up to
+    /// the loop's response).
+    Event,
+}
+
 /// How the two hosts' CLOCK_MONOTONIC relate.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum Clock {
@@ -113,6 +126,15 @@ struct Cli {
     /// `ping`: round trips to measure; `inject`: commands to publish.
     #[arg(long, default_value_t = 2000)]
     count: u64,
+    /// SCHED_FIFO priority of the bridge and all its threads (0: normal scheduling); default
+    /// `rt.bridge_priority` of --config. `inject` always runs at normal scheduling (a rogue
+    /// peer gets no real-time help).
+    #[arg(long)]
+    priority: Option<u8>,
+    /// How the bridge waits for the local plant's states (plant side) or the local
+    /// controller's commands (controller side).
+    #[arg(long, value_enum, default_value = "spin")]
+    wait: LocalWait,
 }
 
 fn z<T>(r: zenoh::Result<T>, what: &str) -> Result<T> {
@@ -184,8 +206,12 @@ impl Delays {
 struct Shared {
     /// seq of the newest state forwarded (u64::MAX: none yet).
     newest_state: AtomicU64,
-    /// When it was forwarded (plant side: put to the link).
+    /// When it was forwarded (plant side: put to the link; controller side: published to the
+    /// controller).
     newest_state_at: AtomicU64,
+    /// Controller side: the thread that forwards the controller's commands, woken (unparked)
+    /// when the controller is given a state so that it polls for the answer (`--wait spin`).
+    command_thread: std::sync::OnceLock<std::thread::Thread>,
     /// seq of the END_OF_RUN state (u64::MAX: not seen).
     end_seq: AtomicU64,
     /// Everything is done: the threads return.
@@ -233,6 +259,7 @@ impl Shared {
         Self {
             newest_state: AtomicU64::new(NONE),
             newest_state_at: AtomicU64::new(0),
+            command_thread: std::sync::OnceLock::new(),
             end_seq: AtomicU64::new(NONE),
             stop: AtomicBool::new(false),
             offset: AtomicU64::new(0),
@@ -307,6 +334,9 @@ struct Flow {
     one_way: Delays,
     /// Round trips at the plant's bridge: state put to the link → its command back.
     round_trip: Delays,
+    /// The local hop into the bridge: the local process published the sample → this bridge
+    /// took it (plant side: states, controller side: commands). The hop `--wait` decides.
+    local_hop: Delays,
     /// The senders whose samples were refused for who they are (not allowed, foreign).
     refused_senders: Vec<String>,
 }
@@ -342,6 +372,7 @@ impl Flow {
             "rejoins": self.rejoins,
             "one_way": percentiles(std::mem::take(&mut self.one_way.0)),
             "round_trip": percentiles(std::mem::take(&mut self.round_trip.0)),
+            "local_hop": percentiles(std::mem::take(&mut self.local_hop.0)),
             "refused_senders": self.refused_senders,
         })
     }
@@ -382,14 +413,19 @@ fn real_main() -> Result<()> {
     if cli.listen.is_empty() && cli.connect.is_empty() && cli.zenoh_config.is_none() {
         bail!("give --listen or --connect (or --zenoh-config): the bridge uses only the endpoints it is told");
     }
+    let rt = real_time(&cli, &cfg)?;
     let session = z(
         zenoh::open(zenoh_config(&cli)?).wait(),
         "cannot open the Zenoh session",
     )?;
     let zid = session.zid();
     eprintln!(
-        "fuzzyloop-bridge: {} side of instance {instance:?}, Zenoh session {zid}",
-        format!("{:?}", cli.side).to_lowercase()
+        "fuzzyloop-bridge: {} side of instance {instance:?}, Zenoh session {zid}, {}",
+        format!("{:?}", cli.side).to_lowercase(),
+        match rt.fifo_priority {
+            0 => "normal scheduling".to_string(),
+            p => format!("SCHED_FIFO {p}"),
+        }
     );
     let ctx = Ctx {
         zid: zid.to_le_bytes(),
@@ -401,7 +437,13 @@ fn real_main() -> Result<()> {
         shared: Arc::new(Shared::new()),
     };
     let n = ctx.cfg.dof();
-    let stats = with_dof(n, Run(&ctx)).ok_or_else(|| anyhow!("no model has n = {n}"))??;
+    let mut stats = with_dof(n, Run(&ctx)).ok_or_else(|| anyhow!("no model has n = {n}"))??;
+    if let Some(o) = stats.as_object_mut() {
+        o.insert(
+            "rt".into(),
+            serde_json::json!({"fifo_priority": rt.fifo_priority, "warnings": rt.warnings}),
+        );
+    }
     if let Some(p) = &ctx.cli.stats {
         std::fs::write(p, serde_json::to_string_pretty(&stats)?)
             .with_context(|| format!("cannot write {}", p.display()))?;
@@ -412,6 +454,33 @@ fn real_main() -> Result<()> {
         bail!("stopped by a signal before the end of the run (its stats are written)");
     }
     Ok(())
+}
+
+/// SCHED_FIFO for the whole process, before the Zenoh session exists: its runtime's threads
+/// (receive, transmit, timers) inherit the policy when they are made, and they are on the
+/// loop's path as much as the forwarding threads are. A normal-priority bridge missed 1.9 % of
+/// the periods across an idle veth pair (docs/multihost.md "Real time"). No mlockall: Zenoh
+/// allocates as it goes (buffers, tasks), and past the 8 MiB of a normal memlock limit a
+/// locked process's allocations fail instead of paging. No pin: the loop holds its CPUs.
+fn real_time(cli: &Cli, cfg: &ValidConfig) -> Result<fuzzyloop_rt::RtReport> {
+    let priority = match cli.side {
+        Side::Inject => 0,
+        _ => cli.priority.unwrap_or(cfg.rt.bridge_priority),
+    };
+    if priority > 99 {
+        bail!("--priority {priority}: SCHED_FIFO priorities are 1..=99 (0 = normal scheduling)");
+    }
+    let rt = fuzzyloop_rt::apply_rt(&fuzzyloop_rt::RtRequest {
+        priority,
+        cpu: None,
+        lock_memory: false,
+        cpu_dma_latency_us: None,
+        require: cfg.rt.require,
+    })?;
+    for w in &rt.warnings {
+        eprintln!("fuzzyloop-bridge: warning: {w}; running at normal scheduling");
+    }
+    Ok(rt)
 }
 
 struct Run<'a>(&'a Ctx);
@@ -427,6 +496,28 @@ impl DofVisitor for Run<'_> {
             Side::Inject => inject::<N>(self.0),
         }
     }
+}
+
+/// Polls `receive` until it gives a sample or `until_ns` (CLOCK_MONOTONIC) has passed. It
+/// yields between polls: at SCHED_FIFO a plain spin would keep the bridge's other threads and
+/// Zenoh's, which share its priority, off this CPU for the whole window.
+fn spin_until<T>(
+    until_ns: u64,
+    mut receive: impl FnMut() -> Result<Option<T>>,
+) -> Result<Option<T>> {
+    loop {
+        if let Some(x) = receive()? {
+            return Ok(Some(x));
+        }
+        if now_ns() >= until_ns {
+            return Ok(None);
+        }
+        std::thread::yield_now();
+    }
+}
+
+fn nanos(d: Duration) -> u64 {
+    u64::try_from(d.as_nanos()).unwrap_or(u64::MAX)
 }
 
 /// Wait until the loop's services of this instance exist (the local processes make them: a
@@ -668,16 +759,35 @@ fn plant_up<const N: usize>(
     let sh = &ctx.shared;
     let mut last_state = Instant::now();
     let mut last_seq = None;
+    let (lead, window) = (nanos(ctx.cfg.rt.spin_lead), nanos(ctx.cfg.rt.spin_window));
+    // `--wait spin`: the plant's next tick, from the last state (this host's clock is the
+    // plant's).
+    let mut next_tick: Option<u64> = None;
     while !sh.stopping() {
-        tap.wait(Duration::from_millis(20));
-        while let Some((s, _)) = tap.try_receive()? {
+        let mut next = None;
+        let mut spun = false;
+        if let Some(t) = next_tick.take() {
+            let from = t.saturating_sub(lead);
+            fuzzyloop_rt::sleep_until_ns(from);
+            next = spin_until(from.saturating_add(window), || Ok(tap.try_receive()?))?;
+            spun = next.is_some();
+        }
+        if next.is_none() {
+            tap.wait(Duration::from_millis(20));
+            next = tap.try_receive()?;
+        }
+        while let Some((s, _)) = next.take() {
             if s.header.check::<N>().is_err() {
                 states.refused_local += 1;
+                next = tap.try_receive()?;
                 continue;
             }
             states.gap(&mut last_seq, s.header.seq);
             last_state = Instant::now();
             let now = now_ns();
+            states
+                .local_hop
+                .push(now.saturating_sub(s.header.t_publish_ns));
             sh.newest_state_at.store(now, Ordering::Release);
             sh.newest_state.store(s.header.seq, Ordering::Release);
             if s.flags & STATE_FLAG_END_OF_RUN != 0 {
@@ -692,6 +802,15 @@ fn plant_up<const N: usize>(
                 Ok(()) => states.forwarded += 1,
                 Err(_) => states.put_errors += 1,
             }
+            if ctx.cli.wait == LocalWait::Spin && s.flags & STATE_FLAG_END_OF_RUN == 0 {
+                next_tick = Some(s.t_tick_ns.saturating_add(ctx.period_ns()));
+            }
+            next = tap.try_receive()?;
+        }
+        if spun {
+            // The state came by polling: take its event now, off the path, so that events
+            // never pile up in the listener.
+            tap.wait(Duration::ZERO);
         }
         while let Ok(Some(s)) = status.receive() {
             let s: LoopStatus = *s;
@@ -866,6 +985,13 @@ fn controller_up<const N: usize>(
     let mut end_since: Option<Instant> = None;
     let mut token = None;
     let mut last_index = None;
+    let spin = ctx.cli.wait == LocalWait::Spin;
+    if spin {
+        let _ = sh.command_thread.set(std::thread::current());
+    }
+    let window = nanos(ctx.cfg.rt.spin_window);
+    // seq of the last command forwarded: a newer state given to the controller is unanswered.
+    let mut answered: Option<u64> = None;
     while !sh.stopping() {
         // Tell the plant's bridge once the controller is there (its command publisher) and
         // our command publisher reaches the plant's bridge: it then takes the controller role
@@ -885,13 +1011,34 @@ fn controller_up<const N: usize>(
                 "cannot declare the bridge's liveliness token",
             )?);
         }
-        tap.wait(Duration::from_millis(if token.is_none() { 5 } else { 20 }));
-        while let Some((mut c, _)) = tap.try_receive()? {
+        let idle = Duration::from_millis(if token.is_none() { 5 } else { 20 });
+        let mut next = None;
+        let mut spun = false;
+        if spin {
+            // Woken by the state thread when it gives the controller a state (or after `idle`).
+            if sh.newest().is_none() || sh.newest() == answered {
+                std::thread::park_timeout(idle);
+            }
+            if sh.newest().is_some() && sh.newest() != answered {
+                let from = sh.newest_state_at.load(Ordering::Acquire);
+                next = spin_until(from.saturating_add(window), || Ok(tap.try_receive()?))?;
+                spun = next.is_some();
+            }
+        }
+        if next.is_none() {
+            // Event mode, or the controller takes longer than the window: its event.
+            tap.wait(if spin { Duration::from_millis(1) } else { idle });
+            next = tap.try_receive()?;
+        }
+        while let Some((mut c, _)) = next.take() {
             if c.header.check::<N>().is_err() {
                 flow.refused_local += 1;
+                next = tap.try_receive()?;
                 continue;
             }
             flow.gap(&mut last_index, c.publish_index);
+            flow.local_hop
+                .push(now_ns().saturating_sub(c.header.t_publish_ns));
             if sh.offset_known.load(Ordering::Acquire) {
                 // Back onto the plant's clock: the quoted state time exactly, ours roughly.
                 let off = sh.offset.load(Ordering::Acquire);
@@ -909,9 +1056,14 @@ fn controller_up<const N: usize>(
                 Ok(()) => flow.forwarded += 1,
                 Err(_) => flow.put_errors += 1,
             }
+            answered = Some(c.header.seq);
             if sh.end() == Some(c.header.seq) {
                 sh.stop.store(true, Ordering::Release);
             }
+            next = tap.try_receive()?;
+        }
+        if spun {
+            tap.wait(Duration::ZERO);
         }
         // The answer to END_OF_RUN never came: the run is over anyway.
         if sh.end().is_some() {
@@ -1111,11 +1263,15 @@ fn controller_down<const N: usize>(ctx: &Ctx, inst: &Instance) -> Result<(Flow, 
                 s.t_wake_ns = s.t_wake_ns.wrapping_add(off);
             }
         }
+        sh.newest_state_at.store(now_ns(), Ordering::Release);
         sh.newest_state.store(s.header.seq, Ordering::Release);
         if end {
             sh.end_seq.store(s.header.seq, Ordering::Release);
         }
         p.publish_state(s)?;
+        if let Some(t) = sh.command_thread.get() {
+            t.unpark();
+        }
         last_forwarded = Some(now);
         states.forwarded += 1;
     }
@@ -1146,9 +1302,17 @@ fn ping<const N: usize>(ctx: &Ctx) -> Result<serde_json::Value> {
     const WARMUP: u64 = 10;
     const TIMEOUT: Duration = Duration::from_millis(100);
     let start = Instant::now();
+    // The period slot of the next ping.
+    let mut slot = 0u32;
     // A few unmeasured round trips first: the first ones set up routes.
     for k in 0..ctx.cli.count + WARMUP {
-        let due = start + period * (k as u32);
+        // Each ping at the next period boundary still ahead, as the loop's states come: after
+        // a lost ping's 100 ms timeout the pings once caught up back to back, on CPUs that
+        // never went idle, and at 1 % loss measured 120-147 us against 171-213 us without.
+        while start + period * slot < Instant::now() {
+            slot += 1;
+        }
+        let due = start + period * slot;
         if let Some(d) = due.checked_duration_since(Instant::now()) {
             std::thread::sleep(d);
         }

@@ -351,6 +351,7 @@ impl Config {
         for (key, prio) in [
             ("rt.plant_priority", rt.plant_priority),
             ("rt.controller_priority", rt.controller_priority),
+            ("rt.bridge_priority", rt.bridge_priority),
         ] {
             if prio > 99 {
                 return Err(invalid(

@@ -14,6 +14,11 @@ pub struct RtConfig {
     pub plant_priority: u8,
     /// SCHED_FIFO priority of the controller (1..=99); 0 = normal scheduling.
     pub controller_priority: u8,
+    /// SCHED_FIFO priority of `fuzzyloop-bridge` and all its threads, Zenoh's included
+    /// (1..=99); 0 = normal scheduling. On the plant's host the bridge answers in the
+    /// controller's place, so it is on the deadline path; below the loop's own priorities
+    /// (docs/multihost.md "Real time").
+    pub bridge_priority: u8,
     /// CPU of the plant; -1 = not pinned.
     pub plant_cpu: i32,
     /// CPU of the controller; -1 = not pinned.
@@ -153,6 +158,9 @@ impl Default for RtConfig {
         Self {
             plant_priority: 80,
             controller_priority: 79,
+            // Normal scheduling missed 1.9 % of the periods across an idle veth pair, FIFO 60
+            // 0.05 % (docs/multihost.md "Real time").
+            bridge_priority: 70,
             plant_cpu: 0,
             // Its own CPU. Sharing the plant's CPU missed fewer deadlines in `bench jitter`
             // (interleaved, idle and under --load cpu) and answered in 0.6x the time, but with

@@ -417,6 +417,7 @@ chirp_duration = 0.0
 [rt]
 plant_priority = 80
 controller_priority = 79
+bridge_priority = 70
 plant_cpu = 0
 controller_cpu = 1
 lock_memory = true
