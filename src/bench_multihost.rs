@@ -40,6 +40,8 @@ pub struct MultihostOptions {
     /// Loss per direction [%].
     pub losses: Vec<f64>,
     pub ping: u64,
+    /// Sweeps, one after the other; a point's figures are the median over them.
+    pub rounds: u32,
     /// Broken: more than this share of the ticks missed [%].
     pub break_misses_pct: f64,
     /// Search for the break point (at loss 0) to this resolution; None: no search.
@@ -60,6 +62,8 @@ pub struct Point {
     pub loss_pct: f64,
     /// "sweep" or "break-search".
     pub kind: &'static str,
+    /// The round of this run (1, 2, …); 0 for a point of medians over `--rounds` rounds.
+    pub round: u32,
     /// netem | nfqueue ("" without delay).
     pub delay_how: String,
     /// netem | iptables ("" without loss).
@@ -252,6 +256,7 @@ fn point(
     loss: f64,
     ping: u64,
     kind: &'static str,
+    round: u32,
 ) -> Result<Point> {
     let mut args = Vec::new();
     if !delay.is_zero() {
@@ -263,7 +268,10 @@ fn point(
     if ping > 0 {
         args.extend(["--ping".into(), ping.to_string()]);
     }
-    let tag = format!("{kind}-{}us-loss{loss}", delay.as_micros());
+    let tag = match round {
+        1 => format!("{kind}-{}us-loss{loss}", delay.as_micros()),
+        r => format!("{kind}-{}us-loss{loss}-round{r}", delay.as_micros()),
+    };
     let (dir, code) = pair.run(&tag, &args)?;
     let r = plant_report(&dir, &dir.join("netns-pair.txt"))?;
     let link = read_value(&dir.join("link.json")).unwrap_or_default();
@@ -279,6 +287,7 @@ fn point(
         delay_us: us(delay),
         loss_pct: loss,
         kind,
+        round,
         delay_how: link["delay_how"].as_str().unwrap_or_default().into(),
         loss_how: link["loss_how"].as_str().unwrap_or_default().into(),
         exit_code: code,
@@ -328,6 +337,62 @@ fn relate(points: &mut [Point], local_p50: f64, local_p99: f64) {
             _ => None,
         };
     }
+}
+
+/// The median of what is there (None if nothing is).
+fn median(mut v: Vec<f64>) -> Option<f64> {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    match n {
+        0 => None,
+        _ if n % 2 == 1 => Some(v[n / 2]),
+        _ => Some((v[n / 2 - 1] + v[n / 2]) / 2.0),
+    }
+}
+
+/// One point per (loss, delay) of the sweep: with one round its run, else the medians of
+/// its runs' figures (each ratio the median of the runs' own ratios, since a run's ping and
+/// loop are measured back to back) and their misses summed.
+fn medians(runs: &[Point], rounds: u32) -> Vec<Point> {
+    if rounds <= 1 {
+        return runs.to_vec();
+    }
+    let mut out: Vec<Point> = Vec::new();
+    for p in runs.iter().filter(|p| p.round == 1) {
+        let same: Vec<&Point> = runs
+            .iter()
+            .filter(|q| q.delay_us == p.delay_us && q.loss_pct == p.loss_pct)
+            .collect();
+        let m = |f: fn(&Point) -> Option<f64>| median(same.iter().filter_map(|q| f(q)).collect());
+        let (ticks, misses) = same
+            .iter()
+            .fold((0, 0), |(t, n), q| (t + q.ticks, n + q.misses));
+        out.push(Point {
+            round: 0,
+            exit_code: same
+                .iter()
+                .find_map(|q| q.exit_code.filter(|c| *c != 0))
+                .or(p.exit_code),
+            ticks,
+            misses,
+            miss_pct: 100.0 * misses as f64 / ticks.max(1) as f64,
+            safe_state_entries: same.iter().map(|q| q.safe_state_entries).sum(),
+            response_p50_us: m(|q| q.response_p50_us),
+            response_p99_us: m(|q| q.response_p99_us),
+            zenoh_rtt_p50_us: m(|q| q.zenoh_rtt_p50_us),
+            zenoh_rtt_p99_us: m(|q| q.zenoh_rtt_p99_us),
+            zenoh_lost: Some(same.iter().filter_map(|q| q.zenoh_lost).sum()),
+            bridge_rtt_p50_us: m(|q| q.bridge_rtt_p50_us),
+            extra_p50_us: m(|q| q.extra_p50_us),
+            extra_over_rtt_p50: m(|q| q.extra_over_rtt_p50),
+            extra_over_rtt_p99: m(|q| q.extra_over_rtt_p99),
+            rtt_rise_error_us: m(|q| q.rtt_rise_error_us),
+            netdelay: Vec::new(),
+            dir: format!("the {} rounds' folders", same.len()),
+            ..p.clone()
+        });
+    }
+    out
 }
 
 fn say(p: &Point) {
@@ -406,14 +471,18 @@ pub fn multihost(opts: MultihostOptions) -> Result<PathBuf> {
         "multihost: local response p50 {:.1} / p99 {:.1} us, misses {}",
         locals[0].response_p50_us, locals[0].response_p99_us, locals[0].misses
     );
-    let mut points = Vec::new();
-    for &loss in &opts.losses {
-        for &d in &opts.delays {
-            let p = point(&mut pair, d, loss, opts.ping, "sweep")?;
-            say(&p);
-            points.push(p);
+    let mut runs = Vec::new();
+    for round in 1..=opts.rounds.max(1) {
+        for &loss in &opts.losses {
+            for &d in &opts.delays {
+                let p = point(&mut pair, d, loss, opts.ping, "sweep", round)?;
+                say(&p);
+                runs.push(p);
+            }
         }
     }
+    // The break search starts from the medians' misses.
+    let mut points = medians(&runs, opts.rounds);
     let broken = |p: &Point| p.miss_pct > opts.break_misses_pct;
     let mut brk = None;
     if let Some(res) = opts.break_resolution.filter(|r| !r.is_zero()) {
@@ -437,7 +506,7 @@ pub fn multihost(opts: MultihostOptions) -> Result<PathBuf> {
             if next > opts.break_max {
                 break;
             }
-            let p = point(&mut pair, next, loss, 0, "break-search")?;
+            let p = point(&mut pair, next, loss, 0, "break-search", 1)?;
             say(&p);
             if broken(&p) {
                 hi = Some(next);
@@ -449,7 +518,7 @@ pub fn multihost(opts: MultihostOptions) -> Result<PathBuf> {
         if let (Some(mut l), Some(mut h)) = (lo, hi) {
             while h - l > res {
                 let mid = Duration::from_micros(((l + h) / 2).as_micros() as u64);
-                let p = point(&mut pair, mid, loss, 0, "break-search")?;
+                let p = point(&mut pair, mid, loss, 0, "break-search", 1)?;
                 say(&p);
                 if broken(&p) {
                     h = mid;
@@ -473,7 +542,16 @@ pub fn multihost(opts: MultihostOptions) -> Result<PathBuf> {
     let n = locals.len() as f64;
     let local_p50 = locals.iter().map(|l| l.response_p50_us).sum::<f64>() / n;
     let local_p99 = locals.iter().map(|l| l.response_p99_us).sum::<f64>() / n;
-    relate(&mut points, local_p50, local_p99);
+    relate(&mut runs, local_p50, local_p99);
+    if opts.rounds > 1 {
+        // The sweep's points again, now with each run's ratios; the probes stay.
+        let mut probes: Vec<Point> = points.into_iter().filter(|p| p.kind != "sweep").collect();
+        relate(&mut probes, local_p50, local_p99);
+        points = medians(&runs, opts.rounds);
+        points.extend(probes);
+    } else {
+        relate(&mut points, local_p50, local_p99);
+    }
 
     let m = crate::bench::machine();
     let machine = m.label();
@@ -512,7 +590,9 @@ pub fn multihost(opts: MultihostOptions) -> Result<PathBuf> {
             "local": locals,
             "local_response_p50_us": local_p50,
             "local_response_p99_us": local_p99,
+            "rounds": opts.rounds,
             "points": points,
+            "round_runs": if opts.rounds > 1 { serde_json::to_value(&runs)? } else { serde_json::Value::Null },
             "break": brk,
         }))?,
     )
@@ -521,11 +601,16 @@ pub fn multihost(opts: MultihostOptions) -> Result<PathBuf> {
     std::fs::write(&md_path, &md).with_context(|| format!("cannot write {}", md_path.display()))?;
     let png_path = base.with_extension("png");
     let title = format!(
-        "bench multihost on {machine}; delay by {}",
+        "bench multihost on {machine}; delay by {}{}",
         if delay_how.is_empty() {
             "-".into()
         } else {
             delay_how.join(", ")
+        },
+        if opts.rounds > 1 {
+            format!("; medians of {} rounds", opts.rounds)
+        } else {
+            String::new()
         }
     );
     write_plot(
@@ -566,6 +651,9 @@ fn markdown(
             "local run ({}): response p50 {:.1} us, p99 {:.1} us, misses {} of {} ticks\n",
             l.when, l.response_p50_us, l.response_p99_us, l.misses, l.ticks
         );
+    }
+    if opts.rounds > 1 {
+        md += &format!("\nEach point: the median of {} rounds (misses: their sum); each round's runs are in the JSON (`round_runs`).\n", opts.rounds);
     }
     md += &format!("\nextra = response p50 − local p50 ({local_p50:.1} us, the mean of the local runs); RTT rise error = Zenoh RTT p50 − its value at delay 0 − 2 × delay.\n\n");
     md += "| delay each way [us] | loss [%] | delay by | response p50 / p99 [us] | misses (% of ticks) | Zenoh RTT p50 / p99 [us] | RTT rise error [us] | extra p50 [us] | extra / RTT p50 | extra / RTT p99 |\n|---|---|---|---|---|---|---|---|---|---|\n";
@@ -737,13 +825,14 @@ fn write_plot(
 
 #[cfg(test)]
 mod tests {
-    use super::{relate, Point};
+    use super::{medians, relate, Point};
 
     fn p(delay_us: f64, loss_pct: f64, resp: f64, rtt: Option<f64>) -> Point {
         Point {
             delay_us,
             loss_pct,
             kind: "sweep",
+            round: 1,
             delay_how: String::new(),
             loss_how: String::new(),
             exit_code: Some(0),
@@ -793,5 +882,36 @@ mod tests {
         assert_eq!(none[0].extra_p50_us, None);
         assert_eq!(none[0].extra_over_rtt_p50, None);
         assert_eq!(none[0].extra_over_rtt_p99, None);
+    }
+
+    #[test]
+    fn rounds_give_each_point_the_medians_of_its_runs_and_the_sum_of_its_misses() {
+        let mut runs = Vec::new();
+        for (round, (resp, rtt, misses)) in
+            [(300.0, 200.0, 3), (280.0, 250.0, 1), (500.0, 210.0, 8)]
+                .into_iter()
+                .enumerate()
+        {
+            let mut a = p(0.0, 0.0, resp, Some(rtt));
+            a.round = round as u32 + 1;
+            a.misses = misses;
+            let mut b = p(100.0, 0.0, resp + 200.0, Some(rtt + 200.0));
+            b.round = a.round;
+            runs.extend([a, b]);
+        }
+        relate(&mut runs, 60.0, 100.0);
+        let m = medians(&runs, 3);
+        assert_eq!(m.len(), 2, "one point per delay");
+        let at0 = &m[0];
+        assert_eq!((at0.delay_us, at0.round), (0.0, 0));
+        assert_eq!(at0.response_p50_us, Some(300.0));
+        assert_eq!(at0.zenoh_rtt_p50_us, Some(210.0));
+        // The runs' own ratios are 240/200, 220/250, 440/210: their median, not 240/210.
+        assert_eq!(at0.extra_over_rtt_p50, Some(1.2));
+        assert_eq!((at0.misses, at0.ticks), (12, 3000));
+        assert!((at0.miss_pct - 0.4).abs() < 1e-12);
+        // One round: the runs as they are.
+        let one: Vec<Point> = runs.iter().filter(|r| r.round == 1).cloned().collect();
+        assert_eq!(medians(&one, 1).len(), 2);
     }
 }

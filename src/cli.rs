@@ -503,6 +503,10 @@ enum BenchKind {
         /// Zenoh ping/pong round trips per point (at the loop's period).
         #[arg(long, default_value_t = 2000)]
         ping: u64,
+        /// Sweep this many times, one round after the other; each point's figures are then
+        /// the median over the rounds (each round's runs are in the JSON).
+        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=100))]
+        rounds: u32,
         /// The loop is broken when it misses more than this share of its ticks [%].
         #[arg(long, default_value_t = 1.0)]
         break_misses: f64,
@@ -943,6 +947,7 @@ fn real_main(command: Command) -> Result<()> {
                     delays,
                     loss,
                     ping,
+                    rounds,
                     break_misses,
                     break_resolution,
                     break_max,
@@ -961,6 +966,7 @@ fn real_main(command: Command) -> Result<()> {
                 delays,
                 losses: loss,
                 ping,
+                rounds,
                 break_misses_pct: break_misses,
                 break_resolution: (!no_break_search).then_some(break_resolution),
                 break_max,
