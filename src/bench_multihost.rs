@@ -314,10 +314,11 @@ fn point(
 
 /// Fill in the figures relative to the local run and to the link without delay.
 fn relate(points: &mut [Point], local_p50: f64, local_p99: f64) {
-    let base: Vec<(f64, f64)> = points
+    // Each round against its own run at delay 0.
+    let base: Vec<(f64, u32, f64)> = points
         .iter()
         .filter(|p| p.delay_us == 0.0)
-        .filter_map(|p| Some((p.loss_pct, p.zenoh_rtt_p50_us?)))
+        .filter_map(|p| Some((p.loss_pct, p.round, p.zenoh_rtt_p50_us?)))
         .collect();
     for p in points.iter_mut() {
         p.extra_p50_us = p.response_p50_us.map(|r| r - local_p50);
@@ -331,7 +332,10 @@ fn relate(points: &mut [Point], local_p50: f64, local_p99: f64) {
             .filter(|r| *r > 0.0)
             .zip(p.response_p99_us)
             .map(|(r, e)| (e - local_p99) / r);
-        let at0 = base.iter().find(|(l, _)| *l == p.loss_pct).map(|b| b.1);
+        let at0 = base
+            .iter()
+            .find(|(l, r, _)| *l == p.loss_pct && *r == p.round)
+            .map(|b| b.2);
         p.rtt_rise_error_us = match (p.zenoh_rtt_p50_us, at0) {
             (Some(r), Some(r0)) if p.delay_us > 0.0 => Some(r - r0 - 2.0 * p.delay_us),
             _ => None,
@@ -369,10 +373,14 @@ fn medians(runs: &[Point], rounds: u32) -> Vec<Point> {
             .fold((0, 0), |(t, n), q| (t + q.ticks, n + q.misses));
         out.push(Point {
             round: 0,
-            exit_code: same
-                .iter()
-                .find_map(|q| q.exit_code.filter(|c| *c != 0))
-                .or(p.exit_code),
+            // A run killed by a signal (None) or failed (non-zero) is what the point shows.
+            exit_code: if same.iter().any(|q| q.exit_code.is_none()) {
+                None
+            } else {
+                same.iter()
+                    .find_map(|q| q.exit_code.filter(|c| *c != 0))
+                    .or(p.exit_code)
+            },
             ticks,
             misses,
             miss_pct: 100.0 * misses as f64 / ticks.max(1) as f64,
@@ -381,7 +389,10 @@ fn medians(runs: &[Point], rounds: u32) -> Vec<Point> {
             response_p99_us: m(|q| q.response_p99_us),
             zenoh_rtt_p50_us: m(|q| q.zenoh_rtt_p50_us),
             zenoh_rtt_p99_us: m(|q| q.zenoh_rtt_p99_us),
-            zenoh_lost: Some(same.iter().filter_map(|q| q.zenoh_lost).sum()),
+            zenoh_lost: same
+                .iter()
+                .any(|q| q.zenoh_lost.is_some())
+                .then(|| same.iter().filter_map(|q| q.zenoh_lost).sum()),
             bridge_rtt_p50_us: m(|q| q.bridge_rtt_p50_us),
             extra_p50_us: m(|q| q.extra_p50_us),
             extra_over_rtt_p50: m(|q| q.extra_over_rtt_p50),
@@ -481,7 +492,8 @@ pub fn multihost(opts: MultihostOptions) -> Result<PathBuf> {
             }
         }
     }
-    // The break search starts from the medians' misses.
+    // The break search starts from the sweep's points: their misses summed over the rounds
+    // (a bad round counts; its probes are single runs).
     let mut points = medians(&runs, opts.rounds);
     let broken = |p: &Point| p.miss_pct > opts.break_misses_pct;
     let mut brk = None;
@@ -910,6 +922,8 @@ mod tests {
         assert_eq!(at0.extra_over_rtt_p50, Some(1.2));
         assert_eq!((at0.misses, at0.ticks), (12, 3000));
         assert!((at0.miss_pct - 0.4).abs() < 1e-12);
+        // Each round's rise against its own delay-0 run: 0 in every round.
+        assert_eq!(m[1].rtt_rise_error_us, Some(0.0));
         // One round: the runs as they are.
         let one: Vec<Point> = runs.iter().filter(|r| r.round == 1).cloned().collect();
         assert_eq!(medians(&one, 1).len(), 2);

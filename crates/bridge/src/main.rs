@@ -441,7 +441,11 @@ fn real_main() -> Result<()> {
     if let Some(o) = stats.as_object_mut() {
         o.insert(
             "rt".into(),
-            serde_json::json!({"fifo_priority": rt.fifo_priority, "warnings": rt.warnings}),
+            serde_json::json!({
+                "fifo_priority": rt.fifo_priority,
+                "wait": format!("{:?}", ctx.cli.wait).to_lowercase(),
+                "warnings": rt.warnings,
+            }),
         );
     }
     if let Some(p) = &ctx.cli.stats {
@@ -469,6 +473,27 @@ fn real_time(cli: &Cli, cfg: &ValidConfig) -> Result<fuzzyloop_rt::RtReport> {
     };
     if priority > 99 {
         bail!("--priority {priority}: SCHED_FIFO priorities are 1..=99 (0 = normal scheduling)");
+    }
+    // The config's own check (rt.bridge_priority below the loop's), for --priority too.
+    for (key, p) in [
+        ("rt.plant_priority", cfg.rt.plant_priority),
+        ("rt.controller_priority", cfg.rt.controller_priority),
+    ] {
+        if priority > 0 && p > 0 && priority >= p {
+            bail!("--priority {priority}: must be below {key} ({p}): the bridge must never preempt the loop");
+        }
+    }
+    if priority == 0 {
+        // Normal scheduling means normal, also when started from a real-time parent (whose
+        // policy a child inherits). Leaving SCHED_FIFO needs no privilege.
+        let param = libc::sched_param { sched_priority: 0 };
+        // SAFETY: a valid sched_param for the calling thread (pid 0).
+        if unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) } != 0 {
+            bail!(
+                "cannot return to normal scheduling: {}",
+                std::io::Error::last_os_error()
+            );
+        }
     }
     let rt = fuzzyloop_rt::apply_rt(&fuzzyloop_rt::RtRequest {
         priority,
@@ -767,8 +792,16 @@ fn plant_up<const N: usize>(
         let mut next = None;
         let mut spun = false;
         if let Some(t) = next_tick.take() {
-            let from = t.saturating_sub(lead);
-            fuzzyloop_rt::sleep_until_ns(from);
+            // Until the poll starts, the event wait: a state that comes early (a restarted
+            // plant on a new phase, a shorter period than --config's) is taken at once, and
+            // a wrong tick time costs at most one period.
+            let now = now_ns();
+            let from = t
+                .saturating_sub(lead)
+                .min(now.saturating_add(ctx.period_ns()));
+            if from > now {
+                tap.wait(Duration::from_nanos(from - now));
+            }
             next = spin_until(from.saturating_add(window), || Ok(tap.try_receive()?))?;
             spun = next.is_some();
         }
@@ -1014,21 +1047,32 @@ fn controller_up<const N: usize>(
         let idle = Duration::from_millis(if token.is_none() { 5 } else { 20 });
         let mut next = None;
         let mut spun = false;
-        if spin {
+        let unanswered = || sh.newest().is_some() && sh.newest() != answered;
+        if !spin {
+            tap.wait(idle);
+            next = tap.try_receive()?;
+        } else {
             // Woken by the state thread when it gives the controller a state (or after `idle`).
-            if sh.newest().is_none() || sh.newest() == answered {
+            if !unanswered() {
                 std::thread::park_timeout(idle);
             }
-            if sh.newest().is_some() && sh.newest() != answered {
+            if unanswered() {
                 let from = sh.newest_state_at.load(Ordering::Acquire);
                 next = spin_until(from.saturating_add(window), || Ok(tap.try_receive()?))?;
-                spun = next.is_some();
+                spun = true;
+                if next.is_none() {
+                    // The controller takes longer than the window: its event.
+                    tap.wait(Duration::from_millis(1));
+                    next = tap.try_receive()?;
+                    spun = false;
+                }
+            } else {
+                // Idle, or woken by a leftover unpark (a state given while this thread was
+                // in the event wait): nothing to wait for, so park again rather than fall
+                // into the event wait, where the next state's unpark could not reach it.
+                next = tap.try_receive()?;
+                spun = true;
             }
-        }
-        if next.is_none() {
-            // Event mode, or the controller takes longer than the window: its event.
-            tap.wait(if spin { Duration::from_millis(1) } else { idle });
-            next = tap.try_receive()?;
         }
         while let Some((mut c, _)) = next.take() {
             if c.header.check::<N>().is_err() {

@@ -39,12 +39,14 @@ pub struct RtConfig {
     /// How the plant waits for command k and the controller for state k (docs/latency.md).
     pub wait: WaitMode,
     /// `wait = "spin"`: the longest each side polls before falling back to the event wait [s]
-    /// (number or "100us").
+    /// (number or "100us"). Also the bridge's poll (`fuzzyloop-bridge --wait spin`, its
+    /// default whatever `rt.wait` is).
     #[serde(with = "duration::secs")]
     #[schemars(schema_with = "duration::schema")]
     pub spin_window: Duration,
     /// `wait = "spin"`: how long before the next tick t_{k+1} the controller ends its absolute
-    /// sleep and starts polling for x_{k+1} [s] (number or "20us").
+    /// sleep and starts polling for x_{k+1} [s] (number or "20us"). The plant's bridge
+    /// (`--wait spin`) starts its poll as early.
     #[serde(with = "duration::secs")]
     #[schemars(schema_with = "duration::schema")]
     pub spin_lead: Duration,

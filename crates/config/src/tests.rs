@@ -1192,3 +1192,23 @@ fn chirp_keys_are_checked_by_name() {
     let bad = ok.replace("chirp_duration = 30.0", "chirp_duration = 0.0");
     assert!(err_of(&bad).contains("trajectory.chirp_duration"));
 }
+
+#[test]
+fn the_bridge_stays_below_the_loops_priorities() {
+    for text in [
+        "[rt]\nbridge_priority = 79\n",
+        "[rt]\nbridge_priority = 85\n",
+        "[rt]\nplant_priority = 60\n",
+    ] {
+        let e = Config::from_toml_str(text).unwrap_err().to_string();
+        assert!(e.contains("rt.bridge_priority"), "{text}: {e}");
+    }
+    // Below both, or normal scheduling for the bridge or the loop: accepted.
+    for text in [
+        "[rt]\nbridge_priority = 78\n",
+        "[rt]\nbridge_priority = 0\n",
+        "[rt]\nplant_priority = 0\ncontroller_priority = 0\n",
+    ] {
+        Config::from_toml_str(text).unwrap_or_else(|e| panic!("{text}: {e}"));
+    }
+}
