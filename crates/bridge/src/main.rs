@@ -1045,7 +1045,7 @@ fn controller_up<const N: usize>(
             )?);
         }
         let idle = Duration::from_millis(if token.is_none() { 5 } else { 20 });
-        let mut next = None;
+        let mut next;
         let mut spun = false;
         let unanswered = || sh.newest().is_some() && sh.newest() != answered;
         if !spin {
