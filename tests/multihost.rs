@@ -21,8 +21,13 @@ static PAIR: Mutex<()> = Mutex::new(());
 
 /// The bridge executable beside fuzzyloop. `cargo test --workspace` builds it (the bridge
 /// package has integration tests, so cargo builds its executable, with the workspace's
-/// features); run alone (`cargo test --test multihost`), it is built here when stale.
+/// features); run alone (`cargo test --test multihost`), it is built here when stale, unless
+/// `$FUZZYLOOP_BRIDGE` names one (as for scripts/netns-pair: e.g. that of `cargo build
+/// --release -p fuzzyloop-bridge`, without the whole workspace's build).
 fn bridge() -> PathBuf {
+    if let Some(b) = std::env::var_os("FUZZYLOOP_BRIDGE") {
+        return PathBuf::from(b);
+    }
     let b = bin("fuzzyloop")
         .parent()
         .expect("target dir")
@@ -521,6 +526,143 @@ fn one_percent_loss_is_counted_misses_and_nothing_is_dropped_silently() {
     );
 }
 
+/// How the samples of one stream fared between the bridge that put them on the link and the
+/// one that received them (their `stats` JSON).
+struct Lost {
+    /// Never arrived: `gaps + head + tail`.
+    lost: u64,
+    /// Missing between the first and the last index received (the receiver's `gaps`).
+    gaps: u64,
+    /// Missing before the first index received.
+    head: u64,
+    /// Missing after the last index received (no later sample shows them as a gap).
+    tail: u64,
+}
+
+impl std::fmt::Display for Lost {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} lost ({} in gaps, {} before the first received, {} after the last)",
+            self.lost, self.gaps, self.head, self.tail
+        )
+    }
+}
+
+/// `stream`'s samples from the bridge `from` to the bridge `to`. The sender put each index of
+/// its span (first_index..=last_index) once, with no gap of its own; the receiver's span lies
+/// inside it, and each index of that span the receiver either forwarded, refused as stale, or
+/// counted as a gap. What is left of the sender's span is lost before the first or after the
+/// last index received.
+fn lost_on_the_way(
+    from: &serde_json::Value,
+    to: &serde_json::Value,
+    stream: &str,
+    all: &str,
+) -> Lost {
+    let (s0, s1) = (
+        count(from, stream, "first_index"),
+        count(from, stream, "last_index"),
+    );
+    assert_eq!(count(from, stream, "gaps"), 0, "{from}\n{all}");
+    assert_eq!(count(from, stream, "put_errors"), 0, "{from}\n{all}");
+    assert_eq!(
+        count(from, stream, "forwarded"),
+        s1 - s0 + 1,
+        "{stream}: the sender put each index of its span once: {from}\n{all}"
+    );
+    let (r0, r1) = (
+        count(to, stream, "first_index"),
+        count(to, stream, "last_index"),
+    );
+    assert!(
+        s0 <= r0 && r1 <= s1,
+        "{stream}: received {r0}..={r1} of {s0}..={s1}\n{from}\n{to}\n{all}"
+    );
+    let gaps = count(to, stream, "gaps");
+    assert_eq!(
+        count(to, stream, "forwarded") + refused(to, stream, "stale") + gaps,
+        r1 - r0 + 1,
+        "{stream}: each index received was forwarded or refused as stale, each other one a gap: {to}\n{all}"
+    );
+    let (head, tail) = (r0 - s0, s1 - r1);
+    Lost {
+        lost: gaps + head + tail,
+        gaps,
+        head,
+        tail,
+    }
+}
+
+/// Over UDP (`--proto udp`) nothing is retransmitted: each datagram the 1 % loss drops is a
+/// sample lost, counted by the receiving bridge (a gap in the sequence, or before its first or
+/// after its last sample), and its period one of the plant's counted misses.
+#[test]
+fn udp_under_one_percent_loss_loses_samples_and_counts_each_one() {
+    let dir = Scratch::new("mh-udp");
+    let Some(p) = netns_pair(&dir, "udp", &["--proto", "udp", "--loss", "1%"]) else {
+        return;
+    };
+    let all = p.all();
+    assert!(p.status.success(), "{all}");
+    assert!(p.said.contains("link udp/10.199.0.1:7447"), "{all}");
+    let r = p.report();
+    let rows = p.rows();
+    assert_eq!(r.ticks, 5000, "{all}");
+    assert_log_complete(&rows, r.ticks, &all);
+    // The plant's host lost nothing of its own: its logger has every state and every command
+    // its bridge published.
+    assert_eq!(r.logged.states_lost + r.logged.commands_lost, 0, "{all}");
+    let (bp, bc) = (
+        p.stats("bridge-plant.json"),
+        p.stats("bridge-controller.json"),
+    );
+    let drops = p.stats("link-drops.json");
+    let dropped = |end: &str| {
+        drops[end]
+            .as_u64()
+            .unwrap_or_else(|| panic!("{end} in {drops}"))
+    };
+    assert_eq!(count(&bp, "states", "forwarded"), 5000, "{bp}");
+    // Nothing refused for anything but lateness.
+    for (b, s) in [(&bp, "commands"), (&bc, "states")] {
+        assert_eq!(refused(b, s, "total"), refused(b, s, "stale"), "{b}\n{all}");
+    }
+    let states = lost_on_the_way(&bp, &bc, "states", &all);
+    let commands = lost_on_the_way(&bc, &bp, "commands", &all);
+    let (stale_states, stale_commands) = (
+        refused(&bc, "states", "stale"),
+        refused(&bp, "commands", "stale"),
+    );
+    let flagged = rows
+        .iter()
+        .filter(|x| flags(x) & STATE_FLAG_COMMAND_MISSED != 0)
+        .count();
+    eprintln!(
+        "udp: states {states} ({stale_states} stale), commands {commands} ({stale_commands} stale), kernel dropped {drops}, deadlines {:?}, {flagged} rows flagged missed, controller bridge stopped by signal: {}",
+        r.deadlines, bc["stopped_by_signal"]
+    );
+    // Lost, not late: Zenoh does not retransmit over UDP (over TCP the same loss loses none).
+    assert!(
+        states.lost > 0 && commands.lost > 0,
+        "states {states}, commands {commands}\n{all}"
+    );
+    // Each lost sample is a datagram the kernel dropped on its way (a state or a command is
+    // sent alone: express, not batched), so no more are lost than were dropped that way.
+    assert!(
+        states.lost <= dropped("to_controller") && commands.lost <= dropped("to_plant"),
+        "states {states}, commands {commands}, dropped {drops}\n{all}"
+    );
+    // Each lost or stale sample is a period without its command: one of the plant's counted
+    // misses (distinct periods: a lost or stale state is never answered, a command is lost or
+    // stale only for a state that arrived).
+    assert!(
+        states.lost + stale_states + commands.lost + stale_commands <= r.deadlines.misses,
+        "states {states} ({stale_states} stale), commands {commands} ({stale_commands} stale), {:?}\n{all}",
+        r.deadlines
+    );
+}
+
 #[test]
 fn a_foreign_zenoh_peer_is_refused_first_sender_bound_and_allow_list() {
     foreign_peer(false);
@@ -634,9 +776,10 @@ fn assert_foreign_refused(p: &Pair, why: &str, bound: Option<&str>, undisturbed:
     assert_log_complete(&p.rows(), r.ticks, &all);
 }
 
-/// A CA and two certificates it signed (plant: the listener at 10.199.0.1, controller: the
-/// connecting side), made with openssl, and each side's Zenoh config for mutual TLS.
-fn mtls_configs(dir: &Path) -> Result<(PathBuf, PathBuf), String> {
+/// A CA and a certificate it signed for each of `peers` (its name, the certificate's common
+/// name, and its address: the plant, the listener, at 10.199.0.1; the connecting sides at
+/// 10.199.0.2), made with openssl, and each one's Zenoh config for mutual TLS, in that order.
+fn mtls_configs(dir: &Path, peers: &[(&str, &str)]) -> Result<Vec<PathBuf>, String> {
     let ssl = |args: &[&str]| -> Result<(), String> {
         let o = Command::new("openssl")
             .args(args)
@@ -674,7 +817,7 @@ fn mtls_configs(dir: &Path) -> Result<(PathBuf, PathBuf), String> {
         ],
     ]
     .concat())?;
-    for (name, ip) in [("plant", "10.199.0.1"), ("controller", "10.199.0.2")] {
+    for &(name, ip) in peers {
         let (key, csr, pem, ext) = (
             format!("{name}.key"),
             format!("{name}.csr"),
@@ -729,7 +872,19 @@ fn mtls_configs(dir: &Path) -> Result<(PathBuf, PathBuf), String> {
             .map(|_| p)
             .map_err(|e| e.to_string())
     };
-    Ok((cfg("plant")?, cfg("controller")?))
+    peers.iter().map(|(name, _)| cfg(name)).collect()
+}
+
+/// The plant's and the controller's mutual TLS configs ([`mtls_configs`]), and any more
+/// connecting peers', as paths for the bridges' `--zenoh-config`.
+fn mtls_pair(dir: &Path, more: &[&str]) -> Vec<String> {
+    let mut peers = vec![("plant", "10.199.0.1"), ("controller", "10.199.0.2")];
+    peers.extend(more.iter().map(|m| (*m, "10.199.0.2")));
+    mtls_configs(dir, &peers)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .iter()
+        .map(|p| p.display().to_string())
+        .collect()
 }
 
 /// Mutual TLS carries the loop on one session (it once died a few times a run: zenoh-link-tls's
@@ -740,8 +895,8 @@ fn mutual_tls_carries_the_loop_and_keeps_a_peer_without_a_certificate_out() {
     if !common::have("openssl") {
         return skip("openssl not installed (apt-get install openssl)");
     }
-    let (pc, cc) = mtls_configs(dir.path()).unwrap_or_else(|e| panic!("{e}"));
-    let (pc, cc) = (pc.display().to_string(), cc.display().to_string());
+    let cfgs = mtls_pair(dir.path(), &[]);
+    let (pc, cc) = (cfgs[0].as_str(), cfgs[1].as_str());
     let Some(p) = netns_pair(
         &dir,
         "tls",
@@ -753,11 +908,11 @@ fn mutual_tls_carries_the_loop_and_keeps_a_peer_without_a_certificate_out() {
             "--plant-bridge-arg",
             "--zenoh-config",
             "--plant-bridge-arg",
-            &pc,
+            pc,
             "--controller-bridge-arg",
             "--zenoh-config",
             "--controller-bridge-arg",
-            &cc,
+            cc,
         ],
     ) else {
         return;
@@ -793,6 +948,211 @@ fn mutual_tls_carries_the_loop_and_keeps_a_peer_without_a_certificate_out() {
         refused(&bp, "commands", "stale"),
         "{bp}"
     );
+}
+
+/// Zenoh's own access control over mutual TLS (the `access_control` section of the plant
+/// bridge's `--zenoh-config`, docs/multihost.md "The allow list"): only the certificate whose
+/// common name is the controller's may put on the command key. A third peer with a
+/// certificate of the same CA under another common name gets a session, sees the states and
+/// answers them; without the rule its commands reach the bridge and are refused there as
+/// foreign, with it Zenoh drops them before the bridge sees them, and the loop runs on.
+#[test]
+fn zenoh_access_control_lets_only_the_controllers_certificate_put_commands() {
+    let dir = Scratch::new("mh-acl");
+    if !common::have("openssl") {
+        return skip("openssl not installed (apt-get install openssl)");
+    }
+    let cfgs = mtls_pair(dir.path(), &["intruder"]);
+    let instance = common::instance("acl");
+    let command = format!("fuzzyloop/{instance}/command");
+    // Puts on the command key are denied to every subject; a transport that also matches the
+    // controller's common name is allowed (Zenoh takes the first subject that allows).
+    let mut acl = json(Path::new(&cfgs[0]));
+    acl["access_control"] = serde_json::json!({
+        "enabled": true,
+        "default_permission": "allow",
+        "rules": [
+            {"id": "no-commands", "permission": "deny", "flows": ["ingress"],
+             "messages": ["put"], "key_exprs": [command]},
+            {"id": "commands", "permission": "allow", "flows": ["ingress"],
+             "messages": ["put"], "key_exprs": [command]},
+        ],
+        "subjects": [
+            {"id": "anyone"},
+            {"id": "the-controller", "cert_common_names": ["controller"]},
+        ],
+        "policies": [
+            {"rules": ["no-commands"], "subjects": ["anyone"]},
+            {"rules": ["commands"], "subjects": ["the-controller"]},
+        ],
+    });
+    let acl_cfg = dir.path().join("zenoh-plant-acl.json5");
+    std::fs::write(&acl_cfg, acl.to_string()).expect("write the Zenoh config");
+    let acl_cfg = acl_cfg.display().to_string();
+    let run = |tag: &str, plant_cfg: &str| {
+        netns_pair(
+            &dir,
+            tag,
+            &[
+                "--proto",
+                "tls",
+                "--instance",
+                &instance,
+                "--inject",
+                "500",
+                "--plant-bridge-arg",
+                "--zenoh-config",
+                "--plant-bridge-arg",
+                plant_cfg,
+                "--controller-bridge-arg",
+                "--zenoh-config",
+                "--controller-bridge-arg",
+                &cfgs[1],
+                "--inject-arg",
+                "--zenoh-config",
+                "--inject-arg",
+                &cfgs[2],
+            ],
+        )
+    };
+    // 1. Without the rule: the intruder's certificate is good, and its commands reach the
+    // plant's bridge, which refuses them as foreign (the controller's bridge is bound).
+    let Some(p) = run("no-acl", &cfgs[0]) else {
+        return;
+    };
+    assert_foreign_refused(&p, "foreign", None, false);
+
+    // 2. With it: the same intruder, and nothing of it reaches the bridge.
+    let Some(p) = run("acl", &acl_cfg) else {
+        return;
+    };
+    let all = format!("{}\ninjector: {}", p.all(), p.side("inject.txt"));
+    assert!(p.status.success(), "{all}");
+    assert!(p.said.contains("link tls/10.199.0.1:7447"), "{all}");
+    let inj = p.stats("inject.json");
+    let (bp, bc) = (
+        p.stats("bridge-plant.json"),
+        p.stats("bridge-controller.json"),
+    );
+    let r = p.report();
+    eprintln!(
+        "access control: injector {inj}\nplant bridge commands {}\ndeadlines {:?}",
+        bp["commands"], r.deadlines
+    );
+    // It had its session and the states (only its puts on the command key are denied).
+    assert_eq!(inj["sent"].as_u64(), Some(500), "{inj}\n{all}");
+    assert_eq!(refused(&bp, "commands", "foreign"), 0, "{bp}\n{all}");
+    assert_eq!(
+        refused(&bp, "commands", "total"),
+        refused(&bp, "commands", "stale"),
+        "{bp}\n{all}"
+    );
+    assert_eq!(
+        bp["commands"]["refused_senders"],
+        serde_json::json!([]),
+        "{bp}"
+    );
+    assert!(
+        !p.side("bridge-plant.txt").contains("refused commands from"),
+        "{all}"
+    );
+    assert_eq!(count(&bp, "commands", "binds"), 1, "{bp}");
+    // The controller's commands are allowed: the loop ran on them, every one accounted for.
+    assert_eq!(r.ticks, 5000, "{all}");
+    assert_log_complete(&p.rows(), r.ticks, &all);
+    assert_eq!(count(&bp, "states", "forwarded"), 5000, "{bp}");
+    assert_accounted(&bp, &bc, &r, true, &all);
+    assert_eq!(r.refused.plant_foreign, 0, "{all}");
+}
+
+/// `fuzzyloop status` during a netns-pair run, in each host's namespace and iceoryx2 domain
+/// (`netns-pair --exec-at`): on the plant's host it reads the plant; on the controller's
+/// host the status its bridge republishes (docs/multihost.md). Both show the running loop,
+/// its ticks advancing.
+#[test]
+fn fuzzyloop_status_shows_the_running_loop_on_both_hosts() {
+    let dir = Scratch::new("mh-status");
+    let instance = common::instance("status");
+    let status = format!(
+        "'{}' status --instance \"$NETNS_PAIR_INSTANCE\" --json",
+        bin("fuzzyloop").display()
+    );
+    let mut args = vec!["--instance", instance.as_str()];
+    // exec-1, -2: at 1.5 s on the plant's and the controller's host; exec-3, -4: at 3 s.
+    for at in ["1500ms", "3s"] {
+        for side in ["plant", "controller"] {
+            args.extend(["--exec-at", at, side, status.as_str()]);
+        }
+    }
+    let Some(p) = netns_pair(&dir, "status", &args) else {
+        return;
+    };
+    let all = p.all();
+    assert!(p.status.success(), "{all}");
+    let seen = |i: usize| -> serde_json::Value {
+        let (out, err) = (
+            p.side(&format!("exec-{i}.out")),
+            p.side(&format!("exec-{i}.err")),
+        );
+        assert_eq!(
+            p.side(&format!("exec-{i}.rc")).trim(),
+            "0",
+            "fuzzyloop status ({i}) failed: {err}\n{all}"
+        );
+        serde_json::from_str(&out).unwrap_or_else(|e| panic!("status ({i}): {e}: {out}\n{all}"))
+    };
+    let ticks = |v: &serde_json::Value| {
+        v["ticks"]
+            .as_u64()
+            .unwrap_or_else(|| panic!("ticks in {v}"))
+    };
+    let seen = [1, 2, 3, 4].map(seen);
+    eprintln!(
+        "status: ticks at 1.5 s plant {} controller {}, at 3 s plant {} controller {}",
+        ticks(&seen[0]),
+        ticks(&seen[1]),
+        ticks(&seen[2]),
+        ticks(&seen[3])
+    );
+    for (v, side) in seen
+        .iter()
+        .zip(["plant", "controller", "plant", "controller"])
+    {
+        assert_eq!(v["instance"], instance.as_str(), "{v}");
+        assert_eq!(v["planned_ticks"].as_u64(), Some(5000), "{v}");
+        // Each host's own domain: on the controller's, the status came over the link.
+        assert!(
+            v["domain"]
+                .as_str()
+                .is_some_and(|d| d.ends_with(&format!("ipc-{side}"))),
+            "{side}: {v}"
+        );
+        // All three roles run on each host (one of them is its bridge).
+        for role in ["plant", "controller", "logger"] {
+            assert!(v["pids"][role].as_i64().is_some(), "{side}: {role} in {v}");
+        }
+        assert!((1..=5000).contains(&ticks(v)), "{side}: {v}");
+    }
+    // The ticks advance on both hosts (1.5 s apart: about 1500), and the controller's host
+    // shows the plant's count of the moment.
+    for (a, b) in [(0, 2), (1, 3)] {
+        assert!(
+            ticks(&seen[b]) >= ticks(&seen[a]) + 750,
+            "{} then {}\n{all}",
+            seen[a],
+            seen[b]
+        );
+    }
+    for (a, b) in [(0, 1), (2, 3)] {
+        assert!(
+            ticks(&seen[a]).abs_diff(ticks(&seen[b])) <= 1000,
+            "{} and {}\n{all}",
+            seen[a],
+            seen[b]
+        );
+    }
+    let bc = p.stats("bridge-controller.json");
+    assert!(count(&bc, "status", "forwarded") >= 2, "{bc}");
 }
 
 /// `fuzzyloop bench multihost` (docs/multihost.md "Benchmark") with short runs and two delay

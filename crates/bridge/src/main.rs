@@ -295,6 +295,10 @@ struct Flow {
     /// Samples missing in the sequence received (seq of states, publish_index of commands):
     /// lost before this bridge got them (locally: a full buffer; from the link: the link).
     gaps: u64,
+    /// The first and the last index of that sequence received: with the sender's, they give
+    /// the samples lost before the first and after the last, which no gap can show.
+    first_index: Option<u64>,
+    last_index: Option<u64>,
     binds: u64,
     /// The longest a put to the link took [ns] (it blocks while the link's queue is full).
     put_max_ns: u64,
@@ -320,6 +324,8 @@ impl Flow {
             }
         }
         *last = Some(index);
+        self.first_index.get_or_insert(index);
+        self.last_index = Some(index);
     }
 
     /// A put that began at `since` [ns] has returned.
@@ -338,6 +344,8 @@ impl Flow {
             "put_max_us": self.put_max_ns as f64 / 1e3,
             "slow_puts": self.slow_puts,
             "gaps": self.gaps,
+            "first_index": self.first_index,
+            "last_index": self.last_index,
             "binds": self.binds,
             "rejoins": self.rejoins,
             "one_way": percentiles(std::mem::take(&mut self.one_way.0)),
