@@ -304,7 +304,7 @@ impl Ctx {
             .unwrap_or(u64::MAX)
     }
     fn period_ns(&self) -> u64 {
-        u64::try_from(self.cfg.timing.period.as_nanos()).unwrap_or(u64::MAX)
+        nanos(self.cfg.timing.period)
     }
     fn timeout(&self) -> Duration {
         Duration::from_secs_f64(self.cli.peer_timeout.max(0.0))
@@ -479,18 +479,10 @@ fn real_time(cli: &Cli, cfg: &ValidConfig) -> Result<fuzzyloop_rt::RtReport> {
         Side::Inject => 0,
         _ => cli.priority.unwrap_or(cfg.rt.bridge_priority),
     };
-    if priority > 99 {
-        bail!("--priority {priority}: SCHED_FIFO priorities are 1..=99 (0 = normal scheduling)");
-    }
-    // The config's own check (rt.bridge_priority below the loop's), for --priority too.
-    for (key, p) in [
-        ("rt.plant_priority", cfg.rt.plant_priority),
-        ("rt.controller_priority", cfg.rt.controller_priority),
-    ] {
-        if priority > 0 && p > 0 && priority >= p {
-            bail!("--priority {priority}: must be below {key} ({p}): the bridge must never preempt the loop");
-        }
-    }
+    // The config's own rule for rt.bridge_priority, for --priority too.
+    cfg.rt
+        .check_bridge_priority(priority)
+        .map_err(|rule| anyhow!("--priority {priority}: {rule}"))?;
     if priority == 0 {
         // Normal scheduling means normal, also when started from a real-time parent (whose
         // policy a child inherits). Leaving SCHED_FIFO needs no privilege.
@@ -798,7 +790,8 @@ fn plant_up<const N: usize>(
     let mut next_tick: Option<u64> = None;
     while !sh.stopping() {
         let mut next = None;
-        let mut spun = false;
+        // A sample was taken without the event wait: take its event afterwards.
+        let mut drain = false;
         if let Some(t) = next_tick.take() {
             // Until the poll starts, the event wait: a state that comes early (a restarted
             // plant on a new phase, a shorter period than --config's) is taken at once, and
@@ -811,7 +804,7 @@ fn plant_up<const N: usize>(
                 tap.wait(Duration::from_nanos(from - now));
             }
             next = spin_until(from.saturating_add(window), || Ok(tap.try_receive()?))?;
-            spun = next.is_some();
+            drain = next.is_some();
         }
         if next.is_none() {
             tap.wait(Duration::from_millis(20));
@@ -848,7 +841,7 @@ fn plant_up<const N: usize>(
             }
             next = tap.try_receive()?;
         }
-        if spun {
+        if drain {
             // The state came by polling: take its event now, off the path, so that events
             // never pile up in the listener.
             tap.wait(Duration::ZERO);
@@ -1054,7 +1047,7 @@ fn controller_up<const N: usize>(
         }
         let idle = Duration::from_millis(if token.is_none() { 5 } else { 20 });
         let mut next;
-        let mut spun = false;
+        let mut drain = false;
         let unanswered = || sh.newest().is_some() && sh.newest() != answered;
         if !spin {
             tap.wait(idle);
@@ -1067,19 +1060,19 @@ fn controller_up<const N: usize>(
             if unanswered() {
                 let from = sh.newest_state_at.load(Ordering::Acquire);
                 next = spin_until(from.saturating_add(window), || Ok(tap.try_receive()?))?;
-                spun = true;
+                drain = true;
                 if next.is_none() {
                     // The controller takes longer than the window: its event.
                     tap.wait(Duration::from_millis(1));
                     next = tap.try_receive()?;
-                    spun = false;
+                    drain = false;
                 }
             } else {
                 // Idle, or woken by a leftover unpark (a state given while this thread was
                 // in the event wait): nothing to wait for, so park again rather than fall
                 // into the event wait, where the next state's unpark could not reach it.
                 next = tap.try_receive()?;
-                spun = true;
+                drain = true;
             }
         }
         while let Some((mut c, _)) = next.take() {
@@ -1114,7 +1107,7 @@ fn controller_up<const N: usize>(
             }
             next = tap.try_receive()?;
         }
-        if spun {
+        if drain {
             tap.wait(Duration::ZERO);
         }
         // The answer to END_OF_RUN never came: the run is over anyway.

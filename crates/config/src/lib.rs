@@ -361,20 +361,8 @@ impl Config {
                 ));
             }
         }
-        // The bridge polls where a sample is due (docs/multihost.md "Real time"): above a
-        // real-time plant or controller it could hold the CPU that the sample needs.
-        for (key, prio) in [
-            ("rt.plant_priority", rt.plant_priority),
-            ("rt.controller_priority", rt.controller_priority),
-        ] {
-            if prio > 0 && rt.bridge_priority >= prio {
-                return Err(invalid(
-                    "rt.bridge_priority",
-                    rt.bridge_priority,
-                    format!("must be below {key} ({prio}): the bridge must never preempt the loop"),
-                ));
-            }
-        }
+        rt.check_bridge_priority(rt.bridge_priority)
+            .map_err(|rule| invalid("rt.bridge_priority", rt.bridge_priority, rule))?;
         for (key, cpu) in [
             ("rt.plant_cpu", rt.plant_cpu),
             ("rt.controller_cpu", rt.controller_cpu),

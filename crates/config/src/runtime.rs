@@ -155,6 +155,29 @@ pub enum WaitMode {
     Spin,
 }
 
+impl RtConfig {
+    /// The rule for the bridge's SCHED_FIFO priority, `rt.bridge_priority` or the bridge's
+    /// `--priority` (one home for both): 0..=99, and below a real-time plant's and
+    /// controller's. The bridge polls where a sample is due (docs/multihost.md "Real time"):
+    /// above them it could hold the CPU that the sample needs. Err: the rule broken.
+    pub fn check_bridge_priority(&self, priority: u8) -> Result<(), String> {
+        if priority > 99 {
+            return Err("SCHED_FIFO priorities are 1..=99 (0 = normal scheduling)".into());
+        }
+        for (key, prio) in [
+            ("rt.plant_priority", self.plant_priority),
+            ("rt.controller_priority", self.controller_priority),
+        ] {
+            if priority > 0 && prio > 0 && priority >= prio {
+                return Err(format!(
+                    "must be below {key} ({prio}): the bridge must never preempt the loop"
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
 impl Default for RtConfig {
     fn default() -> Self {
         Self {
