@@ -554,16 +554,13 @@ pub fn multihost(opts: MultihostOptions) -> Result<PathBuf> {
     let n = locals.len() as f64;
     let local_p50 = locals.iter().map(|l| l.response_p50_us).sum::<f64>() / n;
     let local_p99 = locals.iter().map(|l| l.response_p99_us).sum::<f64>() / n;
+    // The sweep's points again, now from the runs with their ratios (one round: the runs
+    // themselves); the probes stay.
     relate(&mut runs, local_p50, local_p99);
-    if opts.rounds > 1 {
-        // The sweep's points again, now with each run's ratios; the probes stay.
-        let mut probes: Vec<Point> = points.into_iter().filter(|p| p.kind != "sweep").collect();
-        relate(&mut probes, local_p50, local_p99);
-        points = medians(&runs, opts.rounds);
-        points.extend(probes);
-    } else {
-        relate(&mut points, local_p50, local_p99);
-    }
+    let mut probes: Vec<Point> = points.into_iter().filter(|p| p.kind != "sweep").collect();
+    relate(&mut probes, local_p50, local_p99);
+    points = medians(&runs, opts.rounds);
+    points.extend(probes);
 
     let m = crate::bench::machine();
     let machine = m.label();
