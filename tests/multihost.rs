@@ -214,6 +214,25 @@ impl Pair {
     fn stats(&self, f: &str) -> serde_json::Value {
         json(&self.out.join(f))
     }
+    /// The plant's and the controller's bridge's stats.
+    fn bridges(&self) -> (serde_json::Value, serde_json::Value) {
+        (
+            self.stats("bridge-plant.json"),
+            self.stats("bridge-controller.json"),
+        )
+    }
+    /// A 5 s run that ended well with every period logged and nothing lost on the plant's
+    /// host (its logger has every state and every command its bridge published): its report
+    /// and log.
+    fn complete(&self, all: &str) -> (RunReport, Vec<LogRow<1>>) {
+        assert!(self.status.success(), "{all}");
+        let r = self.report();
+        let rows = self.rows();
+        assert_eq!(r.ticks, 5000, "{all}");
+        assert_log_complete(&rows, r.ticks, all);
+        assert_eq!(r.logged.states_lost + r.logged.commands_lost, 0, "{all}");
+        (r, rows)
+    }
 }
 
 /// Runs scripts/netns-pair for 5 s with `args`; None (after common::skip) where namespaces
@@ -438,10 +457,7 @@ fn link_down(duration: &str, down: &str, over_lease: bool) {
     );
     // Every command the controller's bridge sent reached the plant's bridge (TCP: late, not
     // lost), and the late ones were refused as stale, never handed to the plant.
-    let (bp, bc) = (
-        p.stats("bridge-plant.json"),
-        p.stats("bridge-controller.json"),
-    );
+    let (bp, bc) = p.bridges();
     if !over_lease {
         assert_accounted(&bp, &bc, &r, true, &all);
     }
@@ -483,16 +499,8 @@ fn one_percent_loss_is_counted_misses_and_nothing_is_dropped_silently() {
         return;
     };
     let all = p.all();
-    assert!(p.status.success(), "{all}");
-    let r = p.report();
-    let rows = p.rows();
-    assert_eq!(r.ticks, 5000, "{all}");
-    assert_log_complete(&rows, r.ticks, &all);
-    assert_eq!(r.logged.states_lost + r.logged.commands_lost, 0, "{all}");
-    let (bp, bc) = (
-        p.stats("bridge-plant.json"),
-        p.stats("bridge-controller.json"),
-    );
+    let (r, rows) = p.complete(&all);
+    let (bp, bc) = p.bridges();
     let cr = read_report(&run_dir_in(&p.out.join("controller")).join("report.json"));
     eprintln!(
         "loss: deadlines {:?}\nplant bridge {bp}\ncontroller bridge {bc}\ncontroller refused {:?}",
@@ -604,19 +612,9 @@ fn udp_under_one_percent_loss_loses_samples_and_counts_each_one() {
         return;
     };
     let all = p.all();
-    assert!(p.status.success(), "{all}");
     assert!(p.said.contains("link udp/10.199.0.1:7447"), "{all}");
-    let r = p.report();
-    let rows = p.rows();
-    assert_eq!(r.ticks, 5000, "{all}");
-    assert_log_complete(&rows, r.ticks, &all);
-    // The plant's host lost nothing of its own: its logger has every state and every command
-    // its bridge published.
-    assert_eq!(r.logged.states_lost + r.logged.commands_lost, 0, "{all}");
-    let (bp, bc) = (
-        p.stats("bridge-plant.json"),
-        p.stats("bridge-controller.json"),
-    );
+    let (r, rows) = p.complete(&all);
+    let (bp, bc) = p.bridges();
     let drops = p.stats("link-drops.json");
     let dropped = |end: &str| {
         drops[end]
@@ -722,10 +720,7 @@ fn assert_foreign_refused(p: &Pair, why: &str, bound: Option<&str>, undisturbed:
     let all = format!("{}\ninjector: {}", p.all(), p.side("inject.txt"));
     assert!(p.status.success(), "{all}");
     let inj = p.stats("inject.json");
-    let (bp, bc) = (
-        p.stats("bridge-plant.json"),
-        p.stats("bridge-controller.json"),
-    );
+    let (bp, bc) = p.bridges();
     let sent = inj["sent"].as_u64().unwrap_or_else(|| panic!("{inj}"));
     let zid = inj["zid"].as_str().unwrap_or_else(|| panic!("{inj}"));
     eprintln!(
@@ -961,10 +956,7 @@ fn mutual_tls_carries_the_loop_and_keeps_a_peer_without_a_certificate_out() {
     let r = p.report();
     assert_eq!(r.ticks, 5000, "{all}");
     assert_log_complete(&p.rows(), r.ticks, &all);
-    let (bp, bc) = (
-        p.stats("bridge-plant.json"),
-        p.stats("bridge-controller.json"),
-    );
+    let (bp, bc) = p.bridges();
     assert_eq!(count(&bp, "states", "forwarded"), 5000, "{bp}");
     assert_accounted(&bp, &bc, &r, true, &all);
     // One session for the whole run: nothing lost on the way, and each bridge saw the other
@@ -1068,10 +1060,7 @@ fn zenoh_access_control_lets_only_the_controllers_certificate_put_commands() {
     assert!(p.status.success(), "{all}");
     assert!(p.said.contains("link tls/10.199.0.1:7447"), "{all}");
     let inj = p.stats("inject.json");
-    let (bp, bc) = (
-        p.stats("bridge-plant.json"),
-        p.stats("bridge-controller.json"),
-    );
+    let (bp, bc) = p.bridges();
     let r = p.report();
     eprintln!(
         "access control: injector {inj}\nplant bridge commands {}\ndeadlines {:?}",
