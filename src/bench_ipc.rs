@@ -60,6 +60,24 @@ pub enum Mode {
     /// the tick and then polls. Both sides wake from sleep for every exchange (cold caches,
     /// a just-woken CPU), where `Busy` exchanges back to back.
     Paced,
+    /// Sleep on iceoryx2 events, one round trip per period, as the loop's event strategy does
+    /// it: the main side sleeps to each tick and then sends and notifies, the peer sleeps on
+    /// its event the whole period. On a VM the hand-over's cost depends on how long the woken
+    /// CPU has been idle (a host may poll a halted vCPU for a while before it deschedules
+    /// it), so `Event`'s 200 µs between round trips is not the loop's 1 ms.
+    PacedEvent,
+}
+
+impl Mode {
+    /// One round trip per period, the main side sleeping to each tick.
+    fn paced(self) -> bool {
+        matches!(self, Mode::Paced | Mode::PacedEvent)
+    }
+
+    /// The receiver sleeps on the event (and the sender notifies it).
+    fn event(self) -> bool {
+        matches!(self, Mode::Event | Mode::PacedEvent)
+    }
 }
 
 /// When `Mode::Paced` exchanges: one ping per `period_ns`, the peer polling from `lead_ns`
@@ -157,7 +175,7 @@ impl<O: Sample, I: Sample> Ports<O, I> {
             .write_payload(p)
             .send()
             .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-        if mode == Mode::Event {
+        if mode.event() {
             self.notifier
                 .notify()
                 .map_err(|e| anyhow::anyhow!("{e:?}"))?;
@@ -180,14 +198,13 @@ impl<O: Sample, I: Sample> Ports<O, I> {
             if now >= deadline {
                 return Ok(None);
             }
-            match mode {
-                Mode::Busy | Mode::Paced => std::hint::spin_loop(),
-                Mode::Event => {
-                    fuzzyloop_ipc::wait_event(
-                        &self.listener,
-                        (deadline - now).min(Duration::from_millis(100)),
-                    );
-                }
+            if mode.event() {
+                fuzzyloop_ipc::wait_event(
+                    &self.listener,
+                    (deadline - now).min(Duration::from_millis(100)),
+                );
+            } else {
+                std::hint::spin_loop();
             }
         }
     }
@@ -317,7 +334,10 @@ fn two_process(
             "--instance",
             &instance,
             "--mode",
-            &format!("{mode:?}").to_lowercase(),
+            clap::ValueEnum::to_possible_value(&mode)
+                .map(|v| v.get_name().to_string())
+                .unwrap_or_default()
+                .as_str(),
             "--iterations",
             &exchanges.to_string(),
             "--cpu",
@@ -341,7 +361,7 @@ fn two_process(
     let first_tick = now_ns() + pacing.period_ns;
     for seq in 0..exchanges {
         let mut payload = [0; 11];
-        if mode == Mode::Paced {
+        if mode.paced() {
             let tick = first_tick + seq * pacing.period_ns;
             fuzzyloop_rt::sleep_until_ns(tick);
             payload[PACED_TICK] = tick;

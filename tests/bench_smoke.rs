@@ -184,7 +184,7 @@ fn jitter_benchmark_report_is_complete_and_consistent() {
     // trip of its own wait kind plus its own controller compute.
     let floors = &c["floors"];
     let per_round = floors["iterations_per_round"].as_u64().expect("iterations");
-    for kind in ["busy", "event", "busy_paced"] {
+    for kind in ["busy", "event", "busy_paced", "event_paced"] {
         for h in ["one_way_ns", "round_trip_ns"] {
             let p = assert_ordered(&format!("floors.{kind}.{h}"), &floors[kind][h]);
             assert_eq!(p.count, per_round, "{kind} {h}");
@@ -219,22 +219,18 @@ fn jitter_benchmark_report_is_complete_and_consistent() {
             "{f}"
         );
         assert!(f["p99"].as_f64().is_some_and(|r| r > 0.0), "{f}");
-        // The spin variant's second floor: the busy round trip paced as the loop.
+        // Each variant's second floor: the round trip of its kind paced as the loop.
         let paced = &q["response_floor_paced"];
-        if kind == "busy" {
-            let rtt = percentiles("paced rtt", &floors["busy_paced"]["round_trip_ns"]);
-            assert_eq!(
-                paced["floor_p50_ns"].as_u64(),
-                Some(rtt.p50 + compute.p50),
-                "{paced}"
-            );
-            assert!(paced["p50"].as_f64().is_some_and(|r| r > 0.0), "{paced}");
-        } else {
-            assert!(
-                paced.is_null(),
-                "event variants have no paced floor: {paced}"
-            );
-        }
+        let rtt = percentiles(
+            "paced rtt",
+            &floors[format!("{kind}_paced")]["round_trip_ns"],
+        );
+        assert_eq!(
+            paced["floor_p50_ns"].as_u64(),
+            Some(rtt.p50 + compute.p50),
+            "{paced}"
+        );
+        assert!(paced["p50"].as_f64().is_some_and(|r| r > 0.0), "{paced}");
     }
     let ct = &c["cyclictest"];
     if ct["available"].as_bool() != Some(false) {
@@ -315,6 +311,12 @@ fn jitter_benchmark_runs_with_plant_and_controller_on_one_cpu() {
         &floors["event"]["round_trip_ns"],
     );
     assert_eq!(event.count, per_round);
+    // The event round trip paced as the loop works on one CPU too (nobody spins).
+    assert_eq!(
+        percentiles("event_paced", &floors["event_paced"]["round_trip_ns"]).count,
+        per_round,
+        "{floors}"
+    );
     for kind in ["busy", "busy_paced"] {
         assert_eq!(
             percentiles(kind, &floors[kind]["round_trip_ns"]).count,

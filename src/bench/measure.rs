@@ -82,17 +82,18 @@ impl DofVisitor for ResponseSeries<'_> {
 pub(super) const FLOOR_ITERATIONS: u64 = 2000;
 
 /// The hand-over kinds measured for the floors, with the wait strategy each belongs to.
-const FLOOR_KINDS: [(Mode, WaitMode); 3] = [
+const FLOOR_KINDS: [(Mode, WaitMode); 4] = [
     (Mode::Busy, WaitMode::Spin),
     (Mode::Event, WaitMode::Event),
     (Mode::Paced, WaitMode::Spin),
+    (Mode::PacedEvent, WaitMode::Event),
 ];
 
-/// The hand-over floors of one condition over the rounds (busy, event, busy paced as the
+/// The hand-over floors of one condition over the rounds (busy, event, and each paced as the
 /// loop: [`FLOOR_KINDS`]).
 pub(super) struct FloorAcc {
-    one_way: [Histogram<u64>; 3],
-    round_trip: [Histogram<u64>; 3],
+    one_way: [Histogram<u64>; 4],
+    round_trip: [Histogram<u64>; 4],
     qos_not_held: bool,
     warnings: Vec<String>,
 }
@@ -100,15 +101,15 @@ pub(super) struct FloorAcc {
 impl FloorAcc {
     pub(super) fn new() -> Self {
         Self {
-            one_way: [new_hist(), new_hist(), new_hist()],
-            round_trip: [new_hist(), new_hist(), new_hist()],
+            one_way: std::array::from_fn(|_| new_hist()),
+            round_trip: std::array::from_fn(|_| new_hist()),
             qos_not_held: false,
             warnings: Vec::new(),
         }
     }
 
     /// One round: the kinds the bench's wait strategies use (busy and busy paced for spin,
-    /// event for event)
+    /// event and event paced for event)
     /// under the condition's PM QoS (held here, as the loop's processes hold it) and load,
     /// placed as the loop's plant and controller. Only those: a busy hand-over between two
     /// SCHED_FIFO threads on one CPU never completes (the spinning side keeps the CPU the other
@@ -167,6 +168,7 @@ impl FloorAcc {
             busy: h(0),
             event: h(1),
             busy_paced: h(2),
+            event_paced: h(3),
             qos_not_held: self.qos_not_held,
             warnings: self.warnings.clone(),
         }

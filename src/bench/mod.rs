@@ -289,13 +289,10 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
                         &floors.of(v.wait).round_trip_ns,
                         &l.controller_compute,
                     ),
-                    response_floor_paced: (v.wait == WaitMode::Spin).then(|| {
-                        ResponseFloor::new(
-                            &l.response,
-                            &floors.busy_paced.round_trip_ns,
-                            &l.controller_compute,
-                        )
-                    }),
+                    // Not measured (count 0): no ratio.
+                    response_floor_paced: Some(&floors.paced_of(v.wait).round_trip_ns)
+                        .filter(|rt| rt.count > 0)
+                        .map(|rt| ResponseFloor::new(&l.response, rt, &l.controller_compute)),
                 }
             })
             .collect();

@@ -53,8 +53,8 @@ pub(super) struct Condition {
 /// The hand-overs `bench jitter` measures beside the loop (issue 25 item 1): two processes
 /// over iceoryx2, the sender pinned and prioritised as the plant, the echo as the controller,
 /// samples of the loop's sizes, under the condition's PM QoS and load, after each round's loop
-/// runs. Event mode sleeps 200 µs between round trips, so every wake-up is from idle as in
-/// the loop.
+/// runs. Event mode sleeps 200 µs between round trips, so every wake-up is from idle; the
+/// paced kinds exchange once a period, as the loop does.
 #[derive(Serialize)]
 pub(super) struct Floors {
     /// Round trips per kind and round.
@@ -68,6 +68,11 @@ pub(super) struct Floors {
     /// before it): the back-to-back `busy` figure without its hot caches. The spin
     /// variants' second floor (`ratios[].response_floor_paced`).
     pub(super) busy_paced: HandOver,
+    /// Event waits on both sides, one round trip per period, as the loop's event strategy
+    /// makes it (the main side sleeps to the tick, the echo sleeps on its event all period):
+    /// the `event` figure with the loop's idle time before each wake-up instead of 200 µs.
+    /// The event variants' second floor.
+    pub(super) event_paced: HandOver,
     /// The PM QoS could not be held for some round's floor (see warnings).
     pub(super) qos_not_held: bool,
     /// What the real-time setup of the measurement could not get (no root: no FIFO).
@@ -86,6 +91,14 @@ impl Floors {
         match wait {
             WaitMode::Spin => &self.busy,
             WaitMode::Event => &self.event,
+        }
+    }
+
+    /// The round trip of `wait`'s kind paced as the loop (one exchange per period).
+    pub(super) fn paced_of(&self, wait: WaitMode) -> &HandOver {
+        match wait {
+            WaitMode::Spin => &self.busy_paced,
+            WaitMode::Event => &self.event_paced,
         }
     }
 }
@@ -238,7 +251,7 @@ pub(super) struct Ratios {
     pub(super) misses: Option<f64>,
     /// Response / (round trip of this wait kind + controller compute).
     pub(super) response_floor: ResponseFloor,
-    /// Spin variants: response / (round trip paced as the loop + controller compute).
+    /// Response / (round trip of this wait kind paced as the loop + controller compute).
     pub(super) response_floor_paced: Option<ResponseFloor>,
 }
 
@@ -357,10 +370,10 @@ pub(super) fn markdown(r: &JitterReport) -> String {
         .filter_map(|(c, v, q)| q.response_floor_paced.as_ref().map(|f| (c, v, f)))
         .collect();
     if !paced.is_empty() {
-        s += "\nThe spin strategy against the busy round trip paced as the loop (one exchange per period, each side waking from its sleep: the main side at the tick, the echo `rt.spin_lead` before it), plus the controller's compute: what the loop's own code adds to a hand-over made the loop's way:\n\n| PM QoS | wait | response p50 / p99 [us] | paced round trip p50 / p99 [us] | floor p50 / p99 [us] | ratio p50 / p99 |\n|---|---|---|---|---|---|\n";
+        s += "\nEach strategy against the round trip of its kind paced as the loop (one exchange per period, each side waking from its sleep: the main side at the tick; the echo `rt.spin_lead` before it with spin, on its event all period with event), plus the controller's compute: what the loop's own code adds to a hand-over made the loop's way:\n\n| PM QoS | wait | response p50 / p99 [us] | paced round trip p50 / p99 [us] | floor p50 / p99 [us] | ratio p50 / p99 |\n|---|---|---|---|---|---|\n";
         for (c, v, f) in paced {
             let l = &v.totals.latency_ns;
-            let rt = &c.floors.busy_paced.round_trip_ns;
+            let rt = &c.floors.paced_of(v.wait).round_trip_ns;
             s += &format!(
                 "| {} | {} | {} / {} | {} / {} | {:.1} / {:.1} | {} / {} |\n",
                 c.cpu_dma_latency_us,
@@ -382,6 +395,7 @@ pub(super) fn markdown(r: &JitterReport) -> String {
             ("busy wait", &c.floors.busy),
             ("event", &c.floors.event),
             ("busy wait, paced as the loop", &c.floors.busy_paced),
+            ("event, paced as the loop", &c.floors.event_paced),
         ] {
             // A kind none of the bench's wait strategies uses is not measured.
             if h.round_trip_ns.count == 0 {
@@ -600,6 +614,10 @@ mod tests {
                         round_trip_ns: p(45_000, 70_000, 150_000),
                     },
                     busy_paced: HandOver {
+                        one_way_ns: Percentiles::default(),
+                        round_trip_ns: Percentiles::default(),
+                    },
+                    event_paced: HandOver {
                         one_way_ns: Percentiles::default(),
                         round_trip_ns: Percentiles::default(),
                     },
