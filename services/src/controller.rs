@@ -40,9 +40,13 @@ pub fn main(args: Vec<std::ffi::OsString>) -> std::process::ExitCode {
     service::role_main::<Cli>(args)
 }
 
-/// The engine's view of the controller's state subscriber and clock.
+/// The engine's view of the controller's state subscriber and clock, and what the spin
+/// strategy readies before it polls: the command's sample and the node's warm-up.
 struct StateLink<'a, const N: usize> {
     ports: &'a ControllerPorts<N>,
+    node: &'a ControllerNode<N>,
+    /// The last state answered, for the warm-up.
+    last: Option<&'a StateSample<N>>,
 }
 
 impl<const N: usize> StateWait for StateLink<'_, N> {
@@ -53,6 +57,15 @@ impl<const N: usize> StateWait for StateLink<'_, N> {
     #[inline]
     fn sleep_until_ns(&mut self, t_ns: u64) {
         fuzzyloop_rt::sleep_until_ns(t_ns)
+    }
+    #[inline]
+    fn before_poll(&mut self) {
+        // Loan the command's sample and warm the law now, while waiting, and not after the
+        // state came.
+        self.ports.preloan_command();
+        if let Some(last) = self.last {
+            self.node.rehearse(last);
+        }
     }
     #[inline]
     fn state_ready(&mut self) -> bool {
@@ -111,7 +124,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
     // t_{k+1} of the last state answered: where the spin strategy expects the next one.
     let mut next_tick: Option<u64> = None;
     let (mut spin_total, mut spin_hits, mut spin_fallbacks) = (0u64, 0u64, 0u64);
-    let mut link = StateLink { ports: &ports };
+    let mut last_answered: Option<StateSample<N>> = None;
     let mut received = 0u64;
     let mut skipped_total = 0u64;
     let mut seen_plant = false;
@@ -132,7 +145,15 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
     while !term.requested() {
         watchdog.feed(now_ns());
         // read: newest state (older ones are stale: their deadline has passed).
-        let w = wait.wait_for_state(&mut link, next_tick, 50_000_000);
+        let w = wait.wait_for_state(
+            &mut StateLink {
+                ports: &ports,
+                node: &ctrl,
+                last: last_answered.as_ref(),
+            },
+            next_tick,
+            50_000_000,
+        );
         let t_ready = if steps.on() { now_ns() } else { 0 };
         spin_total += w.spin_ns;
         if w.spin_hit {
@@ -239,6 +260,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
             Answer::Command(c, _) => {
                 wake.record(t_recv as i64 - state.header.t_publish_ns as i64);
                 next_tick = Some(state.t_tick_ns.saturating_add(period_ns));
+                last_answered = Some(state);
                 c
             }
             Answer::Safe(c) => c,
@@ -251,6 +273,11 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
         c.compute_ns = t_pub - t_recv;
         c.header.t_publish_ns = t_pub;
         ports.publish_command(c)?;
+        if !wait.spins() {
+            // The event strategy has no sleep before the state comes: loan the next command's
+            // sample now, off the response path.
+            ports.preloan_command();
+        }
         if steps.on() {
             steps.mark_at(c.header.seq, 2, t_pub);
             steps.mark(c.header.seq, 3);

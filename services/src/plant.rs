@@ -65,6 +65,8 @@ impl<const N: usize> PlantLink<N> for IpcLink<'_, N> {
     }
     #[inline]
     fn sleep_until_ns(&mut self, t_ns: u64) {
+        // Off the hand-over: the sample x_k will be published in.
+        self.ports.preloan_state();
         sleep_until_ns(t_ns)
     }
     #[inline]

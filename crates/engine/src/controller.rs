@@ -377,6 +377,30 @@ impl<const N: usize> ControllerNode<N> {
         &self.core
     }
 
+    /// The spin strategy's warm-up (issue 25 item 2, docs/latency.md): run the trajectory and
+    /// the law for the next period on a copy of them, with the measurement of `last` (the
+    /// last state answered), and drop the result. After the controller's 1 ms sleep its code
+    /// and data are cold; run while it waits `rt.spin_lead` for x_k, this brings them into the
+    /// caches, so that x_k finds them warm. Nothing of this node changes. A non-finite `last`
+    /// is skipped (it never reaches the law).
+    pub fn rehearse(&self, last: &StateSample<N>) {
+        if !last
+            .position
+            .iter()
+            .chain(last.velocity.iter())
+            .all(|v| v.is_finite())
+        {
+            return;
+        }
+        let mut core = self.core.clone();
+        let k = core.next_k();
+        let m = Measurement {
+            position: SVector::from(last.position),
+            velocity: SVector::from(last.velocity),
+        };
+        core::hint::black_box(core.update(k, &m, true));
+    }
+
     /// Commands handed out so far (each carries its own `publish_index`).
     pub fn published(&self) -> u64 {
         self.published

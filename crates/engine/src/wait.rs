@@ -60,6 +60,7 @@ impl WaitStrategy {
             if link.now_ns() < wake_at {
                 link.sleep_until_ns(wake_at);
                 out.timer_wakeup_ns = Some(link.now_ns().saturating_sub(wake_at));
+                link.before_poll();
             }
             let start = link.now_ns();
             let end = start + self.spin_ns;
@@ -99,6 +100,10 @@ pub trait StateWait {
     fn relax(&mut self) {
         core::hint::spin_loop();
     }
+    /// The spin strategy's sleep ended `lead_ns` before the state is due: get ready for it
+    /// (loan the command's sample, warm the period's code) while there is time. Bounded work,
+    /// no blocking.
+    fn before_poll(&mut self) {}
 }
 
 /// The cost of one wait.
@@ -122,6 +127,8 @@ mod tests {
         arrives: u64,
         slept_to: Option<u64>,
         event_waits: u32,
+        /// `now` at each before_poll call.
+        readied: Vec<u64>,
     }
     impl StateWait for Fake {
         fn now_ns(&mut self) -> u64 {
@@ -141,6 +148,9 @@ mod tests {
         fn relax(&mut self) {
             self.now += 100;
         }
+        fn before_poll(&mut self) {
+            self.readied.push(self.now);
+        }
     }
 
     const SPIN: WaitStrategy = WaitStrategy {
@@ -155,10 +165,13 @@ mod tests {
             arrives: 1_010_000,
             slept_to: None,
             event_waits: 0,
+            readied: Vec::new(),
         };
         let out = SPIN.wait_for_state(&mut f, Some(1_000_000), 50_000_000);
         assert_eq!(f.slept_to, Some(980_000));
         assert_eq!(out.timer_wakeup_ns, Some(3_000));
+        // Readied once, right after the sleep, before the first poll.
+        assert_eq!(f.readied, [983_000]);
         assert!(out.spin_hit);
         assert_eq!(f.event_waits, 0);
         // Polled from 983 µs to 1010 µs.
@@ -172,6 +185,7 @@ mod tests {
             arrives: 2_000_000,
             slept_to: None,
             event_waits: 0,
+            readied: Vec::new(),
         };
         let out = SPIN.wait_for_state(&mut f, Some(1_000_000), 50_000_000);
         assert!(!out.spin_hit);
@@ -188,10 +202,12 @@ mod tests {
                 arrives: 500_000,
                 slept_to: None,
                 event_waits: 0,
+                readied: Vec::new(),
             };
             let out = w.wait_for_state(&mut f, tick, 50_000_000);
             assert_eq!(out, WaitOutcome::default());
             assert_eq!((f.slept_to, f.event_waits), (None, 1));
+            assert!(f.readied.is_empty());
         }
     }
 

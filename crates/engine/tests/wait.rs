@@ -160,3 +160,56 @@ fn plant_polls_its_window_and_wakes_the_controller_only_when_needed() {
     assert_eq!(link.woke_with_publish, [true]);
     assert!(r.spin_hit && link.late_wakes.is_empty(), "{r:?}");
 }
+
+/// The spin strategy's warm-up (`ControllerNode::rehearse`, run while the controller waits
+/// `rt.spin_lead` for x_k) changes no answer: a node that rehearses the next period before
+/// every state answers bit for bit as one that does not, for every law, through a missed
+/// state, a non-finite one and a flag that freezes the adaptation.
+#[test]
+fn the_controllers_warm_up_changes_no_answer() {
+    use fuzzyloop_engine::{Answer, ControllerNode};
+    use fuzzyloop_samples::STATE_FLAG_COMMAND_MISSED;
+    const TS_NS: u64 = 1_000_000;
+    for law in [LawKind::Robust, LawKind::Baseline, LawKind::Pid] {
+        let mut cfg = Config::default();
+        cfg.controller.law = law;
+        let cfg = cfg.validated().unwrap();
+        let mut plain = ControllerNode::<1>::from_config(&cfg).unwrap();
+        let mut warmed = plain.clone();
+        let mut last: Option<StateSample<1>> = None;
+        let mut answered = 0;
+        for k in 0..3000u64 {
+            if k == 1200 {
+                // A state the plant lost: the next one is two periods on.
+                continue;
+            }
+            let mut s = StateSample::<1>::zeroed(k);
+            s.t_tick_ns = 7_000_000_000 + k * TS_NS;
+            s.header.t_publish_ns = s.t_tick_ns + 20_000;
+            let t = k as f64 * 1e-3;
+            s.position = [0.3 * (2.0 * t).sin() + 0.01 * (37.0 * t).cos()];
+            s.velocity = [0.6 * (2.0 * t).cos()];
+            if k == 2000 {
+                s.position = [f64::NAN];
+            }
+            if k % 700 == 5 {
+                s.flags |= STATE_FLAG_COMMAND_MISSED;
+            }
+            let t_recv = s.header.t_publish_ns + 2_000;
+            if let Some(l) = &last {
+                warmed.rehearse(l);
+            }
+            let (a, b) = (
+                plain.on_state(&s, t_recv, 0),
+                warmed.on_state(&s, t_recv, 0),
+            );
+            assert_eq!(a, b, "{law:?} k = {k}");
+            if matches!(a, Answer::Command(..)) {
+                answered += 1;
+                last = Some(s);
+            }
+        }
+        assert!(answered > 2900, "{law:?}: {answered}");
+        assert_eq!(plain.counters(), warmed.counters(), "{law:?}");
+    }
+}

@@ -331,6 +331,7 @@ impl Instance {
             command_listener: self.listener(node, service::COMMAND_EVENT)?,
             status_publisher: publisher(&status, "status")?,
             command_service: command,
+            next_state: crate::ports::Preloan::new(),
         })
     }
 
@@ -349,6 +350,7 @@ impl Instance {
             command_publisher: publisher(&command, "command")?,
             command_notifier: self.notifier(node, service::COMMAND_EVENT)?,
             state_service: state,
+            next_command: crate::ports::Preloan::new(),
         })
     }
 

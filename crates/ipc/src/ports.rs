@@ -11,6 +11,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use iceoryx2::sample_mut_uninit::SampleMutUninit;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use std::fmt::Debug;
 
@@ -19,13 +20,61 @@ fn publish<T: Debug + ZeroCopySend + Copy>(
     value: T,
     service: &'static str,
 ) -> Result<usize, SendError> {
-    let sample = p
-        .loan_uninit()
-        .map_err(|cause| SendError::Loan { service, cause })?;
+    publish_loaned(p, None, value, service)
+}
+
+/// A sample loaned ahead of its send: [`Preloan`].
+type Loan<T> = SampleMutUninit<Svc, core::mem::MaybeUninit<T>, ()>;
+
+/// Publish `value` in `loaned`, else in a sample loaned now.
+fn publish_loaned<T: Debug + ZeroCopySend + Copy>(
+    p: &Publisher<Svc, T, ()>,
+    loaned: Option<Loan<T>>,
+    value: T,
+    service: &'static str,
+) -> Result<usize, SendError> {
+    let sample = match loaned {
+        Some(s) => s,
+        None => p
+            .loan_uninit()
+            .map_err(|cause| SendError::Loan { service, cause })?,
+    };
     sample
         .write_payload(value)
         .send()
         .map_err(|cause| SendError::Send { service, cause })
+}
+
+/// The next sample of a stream, loaned before it is due (issue 25 item 2): the loan walks the
+/// publisher's pool and the chunk's memory, which a side waking from a 1 ms sleep finds cold;
+/// loaned while the side has time (before its sleep, or while it waits for the peer), only the
+/// write and the send stay on the hand-over. One sample is held at a time (iceoryx2's
+/// default allows two loans per publisher). A loan that fails here is left to the send, which
+/// loans again and reports the error.
+pub(crate) struct Preloan<T: Debug + ZeroCopySend + Copy + 'static>(
+    core::cell::Cell<Option<Loan<T>>>,
+);
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Preloan<T> {
+    pub(crate) fn new() -> Self {
+        Self(core::cell::Cell::new(None))
+    }
+
+    /// Loan the next sample now, unless one is held.
+    fn fill(&self, p: &Publisher<Svc, T, ()>) {
+        let held = self.0.take();
+        self.0.set(held.or_else(|| p.loan_uninit().ok()));
+    }
+
+    /// Publish `value` in the held sample, or in one loaned now.
+    fn publish(
+        &self,
+        p: &Publisher<Svc, T, ()>,
+        value: T,
+        service: &'static str,
+    ) -> Result<usize, SendError> {
+        publish_loaned(p, self.0.take(), value, service)
+    }
 }
 
 fn notify(n: &Notifier<Svc>, service: &'static str) -> Result<(), SendError> {
@@ -81,6 +130,7 @@ pub struct PlantPorts<const N: usize> {
     pub(crate) command_listener: Listener<Svc>,
     pub(crate) status_publisher: Publisher<Svc, LoopStatus, ()>,
     pub(crate) command_service: PubSubFactory<Svc, CommandSample<N>, ()>,
+    pub(crate) next_state: Preloan<StateSample<N>>,
 }
 
 impl<const N: usize> PlantPorts<N> {
@@ -94,7 +144,16 @@ impl<const N: usize> PlantPorts<N> {
     /// Publish x_k without waking anyone (the spin strategy: the controller is polling).
     #[inline]
     pub fn publish_state_quietly(&self, s: StateSample<N>) -> Result<(), SendError> {
-        publish(&self.state_publisher, s, "state").map(|_| ())
+        self.next_state
+            .publish(&self.state_publisher, s, "state")
+            .map(|_| ())
+    }
+
+    /// Loan the next state's sample now (off the hand-over: before the sleep to the tick), so
+    /// that its publish only writes and sends.
+    #[inline]
+    pub fn preloan_state(&self) {
+        self.next_state.fill(&self.state_publisher);
     }
 
     /// Wake the controller's event wait.
@@ -151,6 +210,7 @@ pub struct ControllerPorts<const N: usize> {
     pub(crate) command_publisher: Publisher<Svc, CommandSample<N>, ()>,
     pub(crate) command_notifier: Notifier<Svc>,
     pub(crate) state_service: PubSubFactory<Svc, StateSample<N>, ()>,
+    pub(crate) next_command: Preloan<CommandSample<N>>,
 }
 
 impl<const N: usize> ControllerPorts<N> {
@@ -182,8 +242,16 @@ impl<const N: usize> ControllerPorts<N> {
     /// Publish u_k and wake the plant.
     #[inline]
     pub fn publish_command(&self, c: CommandSample<N>) -> Result<(), SendError> {
-        publish(&self.command_publisher, c, "command")?;
+        self.next_command
+            .publish(&self.command_publisher, c, "command")?;
         notify(&self.command_notifier, "command-event")
+    }
+
+    /// Loan the next command's sample now (off the hand-over: while waiting for the state),
+    /// so that its publish only writes and sends.
+    #[inline]
+    pub fn preloan_command(&self) {
+        self.next_command.fill(&self.command_publisher);
     }
 
     /// Number of state publishers (the plant is there when ≥ 1).
