@@ -41,6 +41,40 @@ pub fn cpu_model() -> String {
         .to_string()
 }
 
+/// The preemption mode a PREEMPT_DYNAMIC kernel runs in (`none`, `voluntary`, `full`,
+/// `lazy`), where it can be read: the active one of /sys/kernel/debug/sched/preempt (root and
+/// debugfs), else the `preempt=` of the kernel command line (which sets it at boot); None when
+/// neither says. It matters to the loop (docs/latency.md "Placement"): with `none` a task
+/// inside the kernel keeps its CPU when the loop's SCHED_FIFO thread wakes, until it returns
+/// to user space, so a neighbour's copy or build stalls the loop for milliseconds.
+pub fn preempt_mode() -> Option<String> {
+    let read = |p: &str| std::fs::read_to_string(p).ok();
+    preempt_mode_of(
+        read("/sys/kernel/debug/sched/preempt").as_deref(),
+        read("/proc/cmdline").as_deref(),
+    )
+}
+
+/// [`preempt_mode`] from the texts of debugfs' `sched/preempt` ("none voluntary (full) lazy",
+/// the active one in parentheses) and /proc/cmdline.
+pub fn preempt_mode_of(debugfs: Option<&str>, cmdline: Option<&str>) -> Option<String> {
+    let active = debugfs.and_then(|d| {
+        d.split_whitespace()
+            .find_map(|w| w.strip_prefix('(')?.strip_suffix(')'))
+            .map(str::to_string)
+    });
+    active.or_else(|| {
+        // The kernel's own command line, before any `--` (what follows is init's).
+        cmdline?
+            .split(" -- ")
+            .next()?
+            .split_whitespace()
+            .filter_map(|w| w.strip_prefix("preempt="))
+            .last()
+            .map(str::to_string)
+    })
+}
+
 /// Online CPUs (1 when unknown).
 pub fn cpus() -> usize {
     std::thread::available_parallelism()
@@ -63,5 +97,24 @@ mod tests {
         }
         assert!(!u.machine.is_empty() && u.machine != "unknown");
         assert!(super::cpus() >= 1);
+    }
+
+    #[test]
+    fn the_preempt_mode_is_debugfs_active_one_else_the_kernel_command_line() {
+        use super::preempt_mode_of as mode;
+        // This VM's command line (abridged): preempt=none, and init's own options after `--`.
+        let cmdline = "console=ttyS0 quiet rdinit=/process_api preempt=none sched_delay_zero=0 -- --firecracker-init --preempt=full\n";
+        assert_eq!(mode(None, Some(cmdline)).as_deref(), Some("none"));
+        assert_eq!(
+            mode(Some("none voluntary (full) lazy\n"), Some(cmdline)).as_deref(),
+            Some("full")
+        );
+        // The last of several wins, as the kernel parses them.
+        assert_eq!(
+            mode(None, Some("preempt=voluntary preempt=full")).as_deref(),
+            Some("full")
+        );
+        assert_eq!(mode(Some("none voluntary full"), Some("quiet")), None);
+        assert_eq!(mode(None, None), None);
     }
 }

@@ -9,6 +9,8 @@ pub(crate) struct Machine {
     pub(crate) kernel: String,
     pub(super) kernel_version: String,
     pub(crate) preemption: &'static str,
+    /// PREEMPT_DYNAMIC's mode in effect (`crate::machine::preempt_mode`), where known.
+    pub(crate) preempt_mode: Option<String>,
     pub(crate) cpu: String,
     pub(crate) cpus: usize,
     pub(super) root: bool,
@@ -19,8 +21,20 @@ impl Machine {
     pub(crate) fn label(&self) -> String {
         format!(
             "{} ({}, {} CPUs, kernel {})",
-            self.cpu, self.preemption, self.cpus, self.kernel
+            self.cpu,
+            self.preemption_label(),
+            self.cpus,
+            self.kernel
         )
+    }
+
+    /// The preemption model, and PREEMPT_DYNAMIC's mode where known ("PREEMPT_DYNAMIC
+    /// preempt=none").
+    pub(crate) fn preemption_label(&self) -> String {
+        match &self.preempt_mode {
+            Some(m) => format!("{} preempt={m}", self.preemption),
+            None => self.preemption.to_string(),
+        }
     }
 }
 
@@ -38,6 +52,7 @@ pub(crate) fn machine() -> Machine {
         kernel: u.release,
         kernel_version: version,
         preemption,
+        preempt_mode: crate::machine::preempt_mode(),
         cpu: crate::machine::cpu_model(),
         cpus: crate::machine::cpus(),
         root: rustix::process::geteuid().is_root(),
@@ -92,6 +107,28 @@ mod tests {
         );
         assert_eq!(preemption("", "#1 SMP PREEMPT Thu Jan 1 2024"), "PREEMPT");
         assert_eq!(preemption("", "#1 SMP Debian 6.1.69-1"), "none");
+    }
+
+    #[test]
+    fn the_label_names_the_preempt_mode_where_known() {
+        let mut m = super::Machine {
+            kernel: "7.3.0".into(),
+            kernel_version: "#1 SMP PREEMPT_DYNAMIC".into(),
+            preemption: "PREEMPT_DYNAMIC",
+            preempt_mode: Some("none".into()),
+            cpu: "AMD EPYC".into(),
+            cpus: 2,
+            root: true,
+        };
+        assert_eq!(
+            m.label(),
+            "AMD EPYC (PREEMPT_DYNAMIC preempt=none, 2 CPUs, kernel 7.3.0)"
+        );
+        m.preempt_mode = None;
+        assert_eq!(
+            m.label(),
+            "AMD EPYC (PREEMPT_DYNAMIC, 2 CPUs, kernel 7.3.0)"
+        );
     }
 
     #[test]

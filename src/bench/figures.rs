@@ -52,7 +52,9 @@ pub(super) fn write(
             // Short enough for a 1000 px wide panel.
             panels.push((
                 format!(
-                    "Response latency (state pub -> cmd at plant), round 1, PM QoS {qos}, {w} wait: {} misses",
+                    // The log has when the command was published, not when the plant took
+                    // it: this is the response less the hand-over back.
+                    "State pub -> cmd pub (the log's), round 1, PM QoS {qos}, {w} wait: {} misses",
                     acc.series.1.len()
                 ),
                 series,
@@ -82,7 +84,7 @@ pub(super) fn write(
             x_label: "t [s]",
             y_label: "us",
             series: {
-                let mut v = vec![Series::new("response latency", series, BLUE).thin()];
+                let mut v = vec![Series::new("state pub -> cmd pub", series, BLUE).thin()];
                 // Misses are events: one marker each, by cause, at the value that shows it.
                 for (label, pts, color) in [
                     (

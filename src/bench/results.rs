@@ -280,7 +280,7 @@ pub(super) fn markdown(r: &JitterReport) -> String {
         r.duration_s,
         r.load,
         r.machine.cpu,
-        r.machine.preemption,
+        r.machine.preemption_label(),
         r.machine.kernel,
         r.machine.cpus,
         r.priorities.plant,
@@ -582,6 +582,7 @@ mod tests {
                 kernel: "6.18.44".into(),
                 kernel_version: "#1 SMP PREEMPT_DYNAMIC @0".into(),
                 preemption: "PREEMPT_DYNAMIC",
+                preempt_mode: None,
                 cpu: "Test CPU".into(),
                 cpus: 2,
                 root: true,
@@ -746,6 +747,7 @@ mod tests {
         let v = serde_json::to_value(report(unavailable(), Vec::new())).unwrap();
         assert_eq!(v["benchmark"], "jitter");
         assert_eq!(v["machine"]["preemption"], "PREEMPT_DYNAMIC");
+        assert_eq!(v["machine"]["preempt_mode"], serde_json::Value::Null);
         assert_eq!(v["machine"]["root"], true);
         assert_eq!(v["priorities"]["controller"], 79);
         let c = &v["conditions"][0];

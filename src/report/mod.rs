@@ -153,6 +153,11 @@ pub struct Machine {
     pub arch: String,
     /// Online CPUs.
     pub cpus: usize,
+    /// PREEMPT_DYNAMIC's mode in effect (`none`, `full`, …), where known: with `none` a
+    /// neighbour inside the kernel can stall the loop for ms (docs/latency.md "Placement").
+    /// Absent in reports of builds before the field.
+    #[serde(default)]
+    pub preempt_mode: Option<String>,
 }
 
 impl Machine {
@@ -164,6 +169,7 @@ impl Machine {
             hostname: u.nodename,
             arch: u.machine,
             cpus: crate::machine::cpus(),
+            preempt_mode: crate::machine::preempt_mode(),
         }
     }
 }

@@ -225,11 +225,16 @@ impl RunReport {
         line(
             "machine",
             format!(
-                "{}, {} CPUs, {} {}, build {}",
+                "{}, {} CPUs, {} {}{}, build {}",
                 self.machine.hostname,
                 self.machine.cpus,
                 self.machine.kernel,
                 self.machine.arch,
+                self.machine
+                    .preempt_mode
+                    .as_ref()
+                    .map(|m| format!(", preempt={m}"))
+                    .unwrap_or_default(),
                 self.build.build_id
             ),
         );
