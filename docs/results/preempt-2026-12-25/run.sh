@@ -3,7 +3,7 @@
 # (as tests/live_drops.rs), ftrace of softirqs, irqs and context switches on both CPUs.
 set -e
 NAME=$1; CFG=$2; MODE=${3:-clients}
-B=${FUZZYLOOP_BIN:-/tmp/base-bin/fuzzyloop}
+B=${FUZZYLOOP_BIN:-fuzzyloop}
 D=/tmp/softirq/$NAME; rm -rf $D; mkdir -p $D
 T=/sys/kernel/tracing; [ -e $T/trace ] || mount -t tracefs nodev $T
 echo 0 > $T/tracing_on; echo > $T/trace; echo mono > $T/trace_clock; echo 32768 > $T/buffer_size_kb
