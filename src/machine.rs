@@ -69,8 +69,8 @@ pub fn preempt_mode_of(debugfs: Option<&str>, cmdline: Option<&str>) -> Option<S
             .split(" -- ")
             .next()?
             .split_whitespace()
-            .filter_map(|w| w.strip_prefix("preempt="))
-            .last()
+            .rev()
+            .find_map(|w| w.strip_prefix("preempt="))
             .map(str::to_string)
     })
 }
