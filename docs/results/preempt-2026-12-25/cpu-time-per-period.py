@@ -15,6 +15,13 @@ missed = [k for k in range(len(rows) - 1) if flags[k + 1] & 1]
 period = tick[1] - tick[0]
 t0, t1 = tick[0], tick[-1] + period
 
+# Entry/exit events of a span: (kind, the name's field, starts it).
+SPANS = {
+    "softirq_entry": ("softirq", r"action=(\w+)", True),
+    "softirq_exit": ("softirq", None, False),
+    "irq_handler_entry": ("irq", r"name=(\S+)", True),
+    "irq_handler_exit": ("irq", None, False),
+}
 line_re = re.compile(r"^\s*(.+?)-(\d+)\s+\[(\d+)\]\s+\S+\s+([\d.]+):\s+(\w+):\s*(.*)$")
 # Per CPU: a list of (start, end, kind, name) intervals.
 iv = collections.defaultdict(list)
@@ -35,20 +42,14 @@ for ln in open(f"{D}/trace.txt"):
             iv[cpu].append((since, t, "task", task))
         nxt = a.get("next_comm", "?")
         cur[cpu] = (nxt, t)
-    elif ev == "softirq_entry":
-        vec = re.search(r"action=(\w+)", rest).group(1)
-        soft[cpu] = (vec, t)
-    elif ev == "softirq_exit":
-        if cpu in soft:
-            vec, since = soft.pop(cpu)
-            iv[cpu].append((since, t, "softirq", vec))
-    elif ev == "irq_handler_entry":
-        name = re.search(r"name=(\S+)", rest).group(1)
-        hard[cpu] = (name, t)
-    elif ev == "irq_handler_exit":
-        if cpu in hard:
-            name, since = hard.pop(cpu)
-            iv[cpu].append((since, t, "irq", name))
+    elif ev in SPANS:
+        kind, field, start = SPANS[ev]
+        open_ = soft if kind == "softirq" else hard
+        if start:
+            open_[cpu] = (re.search(field, rest).group(1), t)
+        elif cpu in open_:
+            name, since = open_.pop(cpu)
+            iv[cpu].append((since, t, kind, name))
     elif ev == "softirq_raise":
         if t0 <= t < t1:
             raises[(cpu, re.search(r"action=(\w+)", rest).group(1))] += 1
