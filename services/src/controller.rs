@@ -63,7 +63,9 @@ impl<const N: usize> StateWait for StateLink<'_, N> {
         // Loan the command's sample and warm the law now, while waiting, and not after the
         // state came.
         self.ports.preloan_command();
-        if let Some(last) = self.last {
+        // A controller woken after x_k came (its timer late by more than the lead) answers
+        // at once: the rehearsal would only delay it.
+        if let Some(last) = self.last.filter(|_| !self.ports.has_state()) {
             self.node.rehearse(last);
         }
     }
