@@ -117,10 +117,19 @@ impl<const I: usize> Rule<I> {
     }
 }
 
+/// 1/σ, at most `f64::MAX`: a subnormal σ (below 1/`f64::MAX`) would give ∞ and
+/// (x − x̄)·∞ = NaN at x = x̄, where the quotient was 0.
+fn inverse_width(width: f64) -> f64 {
+    (1.0 / width).min(f64::MAX)
+}
+
 /// The normalised fuzzy basis functions ξ(x) of eq. (3.4), for up to `CAP` rules.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FuzzyBasis<const I: usize, const CAP: usize> {
     rules: [Rule<I>; CAP],
+    /// 1/σᵢˡ of each rule, taken once: (xᵢ − x̄ᵢ)·(1/σᵢ) in [`basis`](Self::basis) instead of
+    /// a division per rule and input every period (≤ 1 ulp from the quotient).
+    inverse_width: [[f64; I]; CAP],
     len: usize,
 }
 
@@ -148,6 +157,7 @@ impl<const I: usize, const CAP: usize> FuzzyBasis<I, CAP> {
         all[..rules.len()].copy_from_slice(rules);
         Ok(Self {
             rules: all,
+            inverse_width: all.map(|r| r.width.map(inverse_width)),
             len: rules.len(),
         })
     }
@@ -175,7 +185,12 @@ impl<const I: usize, const CAP: usize> FuzzyBasis<I, CAP> {
         let mut xi = SVector::<f64, CAP>::zeros();
         let mut max = f64::NEG_INFINITY;
         for l in 0..self.len {
-            let e = self.rules[l].log_firing_strength(x);
+            // Rule::log_firing_strength with the products by 1/σ.
+            let mut e = 0.0;
+            for i in 0..I {
+                let d = (x[i] - self.rules[l].centre[i]) * self.inverse_width[l][i];
+                e -= d * d;
+            }
             xi[l] = e;
             if e > max {
                 max = e;
@@ -188,17 +203,20 @@ impl<const I: usize, const CAP: usize> FuzzyBasis<I, CAP> {
         let mut sum = 0.0;
         for l in 0..self.len {
             // The largest term is e⁰ = 1 exactly: no exp for it (the same bits, one exp less
-            // per period for the paper's two rules).
+            // per period for the paper's two rules). The others by the table-driven exp
+            // without a division (≤ 1 ulp from `libm::exp`; issue 25 item 6).
             let w = if xi[l] == max {
                 1.0
             } else {
-                libm::exp(xi[l] - max)
+                fuzzyloop_math::exp(xi[l] - max)
             };
             xi[l] = w;
             sum += w;
         }
+        // One division, not one per rule (sum ∈ [1, N]: ≤ 1 ulp more per ξ_l).
+        let inverse_sum = 1.0 / sum;
         for l in 0..self.len {
-            xi[l] /= sum;
+            xi[l] *= inverse_sum;
         }
         xi
     }
@@ -441,6 +459,45 @@ mod tests {
             assert!((xi[0] - mp / (mp + mn)).abs() < 1e-14, "v={v}");
             assert!((xi[1] - mn / (mp + mn)).abs() < 1e-14, "v={v}");
         }
+    }
+
+    #[test]
+    fn products_by_reciprocals_match_the_quotients() {
+        // ξ from (x − x̄)·(1/σ), the table-driven exp and ξ_l·(1/Σ) against (3.2)–(3.4) with
+        // quotients and libm::exp, over the paper run's range of q̇ and beyond. Bound: the
+        // exponents e_l − max carry a rounding of ~|e_l|·ε, which e^x turns into a relative
+        // error of that size (the conditioning of exp, not of either implementation).
+        let b = paper_basis();
+        for k in 0..=40_000 {
+            let v = -4.0 + k as f64 * 2e-4;
+            let e = |c: f64| -((v - c) / 0.05).powi(2);
+            let (ep, en) = (e(0.05), e(-0.05));
+            let m = ep.max(en);
+            let (wp, wn) = (libm::exp(ep - m), libm::exp(en - m));
+            let xi = b.basis(&SVector::from([v]));
+            let tol = 8.0 * f64::EPSILON * (1.0 + ep.abs() + en.abs());
+            for (got, want) in [(xi[0], wp / (wp + wn)), (xi[1], wn / (wp + wn))] {
+                assert!(
+                    (got - want).abs() <= tol * want,
+                    "v={v}: {got:e} vs {want:e}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_subnormal_width_gives_no_nan() {
+        // 1/σ = ∞ for σ below 1/f64::MAX; clamped, x = x̄ still has membership 1.
+        let b = FuzzyBasis::<1, 2>::new(&[
+            Rule::new([0.0], [1e-310]).unwrap(),
+            Rule::new([1.0], [0.5]).unwrap(),
+        ])
+        .unwrap();
+        let xi = b.basis(&SVector::from([0.0]));
+        let want = 1.0 / (1.0 + libm::exp(-4.0));
+        assert!((xi[0] - want).abs() < 1e-12 && xi[1].is_finite(), "{xi:?}");
+        let xi = b.basis(&SVector::from([1e-300]));
+        assert!(xi.iter().all(|v| v.is_finite()), "{xi:?}");
     }
 
     #[test]

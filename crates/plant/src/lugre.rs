@@ -300,26 +300,42 @@ impl Default for LuGre {
     }
 }
 
-/// |v|/vs beyond which e^{−(v/vs)²} of (5.3) is exactly +0 in f64: `libm::exp` returns 0
-/// below −745.1332…, and 27.3² = 745.29 (the margin, 2·10⁻⁴ relative, is far above the few
-/// ulps of rounding in v/vs and r²). Above it g(v) = Fc + (Fs − Fc)·0 = Fc exactly.
+/// |v|/vs beyond which e^{−(v/vs)²} of (5.3) is exactly +0 in f64: [`fuzzyloop_math::exp`]
+/// returns 0 below −745.1332… (there it is `libm::exp`), and 27.3² = 745.29 (the margin,
+/// 2·10⁻⁴ relative, is far above the few ulps of rounding in v/vs and r²). Above it
+/// g(v) = Fc + (Fs − Fc)·0 = Fc exactly.
 pub const STRIBECK_ZERO_RATIO: f64 = 27.3;
+
+/// e^{−r²} of (5.3), out of line: inlined, the exp's table path made the RK4 derivative too
+/// large for LLVM to inline it into `rk4_step`, and the sliding regime, which never calls it,
+/// ran 650 more instructions per period (callgrind, issue 25 item 6).
+#[inline(never)]
+fn gaussian(r: f64) -> f64 {
+    fuzzyloop_math::exp(-r * r)
+}
 
 impl LuGre {
     /// g(v) = Fc + (Fs − Fc) e^{−(v/vs)²}, eq. (5.3).
     ///
     /// Sliding faster than [`STRIBECK_ZERO_RATIO`]·vs (0.273 rad/s for the paper's motor, 85 %
     /// of the paper run's periods) the exponential is exactly 0, so g = Fc is returned without
-    /// the division and the exp: the same bits, and the plant period's dependency chain (four
+    /// the product and the exp: the same bits, and the plant period's dependency chain (four
     /// g(v) per RK4 substep) loses its two longest links (issue 25 item 6). Infinite v gives
     /// Fc either way; NaN takes the formula.
+    ///
+    /// Below it (the stuck motor) the chain is v/vs, the exp and the division by g in
+    /// [`bristle_rate`](Self::bristle_rate). v/vs is taken as v·(1/vs) (1/vs a constant of
+    /// the parameters, hoisted out of the RK4 loop; ≤ 1 ulp from the quotient) and the exp is
+    /// [`fuzzyloop_math::exp`], table-driven without a division (≤ 1 ulp from `libm::exp`):
+    /// both change the last bits of the state, not the model
+    /// (docs/results/criterion-2026-12-18-issue25.md, 2026-12-25).
     #[inline]
     pub fn stribeck(&self, v: f64) -> f64 {
         if libm::fabs(v) > STRIBECK_ZERO_RATIO * self.stribeck_velocity {
             return self.coulomb;
         }
-        let r = v / self.stribeck_velocity;
-        self.coulomb + (self.stiction - self.coulomb) * libm::exp(-r * r)
+        let r = v * (1.0 / self.stribeck_velocity);
+        self.coulomb + (self.stiction - self.coulomb) * gaussian(r)
     }
 
     /// ż = v − σ0 |v| z / g(v), eq. (5.2).
@@ -869,12 +885,15 @@ mod tests {
     fn stribeck_shortcut_is_bit_identical_to_the_formula() {
         // The formula of (5.3) as written, without the shortcut.
         fn formula(f: &LuGre, v: f64) -> f64 {
-            let r = v / f.stribeck_velocity;
-            f.coulomb + (f.stiction - f.coulomb) * libm::exp(-r * r)
+            let r = v * (1.0 / f.stribeck_velocity);
+            f.coulomb + (f.stiction - f.coulomb) * fuzzyloop_math::exp(-r * r)
         }
-        // libm::exp is exactly 0 where the shortcut starts, and not yet just before -745.13.
-        assert_eq!(libm::exp(-STRIBECK_ZERO_RATIO * STRIBECK_ZERO_RATIO), 0.0);
-        assert!(libm::exp(-745.0) > 0.0);
+        // The exp is exactly 0 where the shortcut starts, and not yet just before -745.13.
+        assert_eq!(
+            fuzzyloop_math::exp(-STRIBECK_ZERO_RATIO * STRIBECK_ZERO_RATIO),
+            0.0
+        );
+        assert!(fuzzyloop_math::exp(-745.0) > 0.0);
         let mut rng = crate::hil::SplitMix64::new(7);
         let mut unit = || (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
         let mut shortcut = 0;
