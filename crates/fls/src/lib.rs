@@ -203,12 +203,14 @@ impl<const I: usize, const CAP: usize> FuzzyBasis<I, CAP> {
         let mut sum = 0.0;
         for l in 0..self.len {
             // The largest term is e⁰ = 1 exactly: no exp for it (the same bits, one exp less
-            // per period for the paper's two rules). The others by the table-driven exp
-            // without a division (≤ 1 ulp from `libm::exp`; issue 25 item 6).
+            // per period for the paper's two rules). `libm::exp`, not the plant's
+            // `fuzzyloop_math::exp`: here the table-driven one made the motor's controller
+            // period 12 % slower in CPU time for the same instructions (issue 25 item 6,
+            // docs/results/criterion-2026-12-18-issue25.md).
             let w = if xi[l] == max {
                 1.0
             } else {
-                fuzzyloop_math::exp(xi[l] - max)
+                libm::exp(xi[l] - max)
             };
             xi[l] = w;
             sum += w;
@@ -463,10 +465,10 @@ mod tests {
 
     #[test]
     fn products_by_reciprocals_match_the_quotients() {
-        // ξ from (x − x̄)·(1/σ), the table-driven exp and ξ_l·(1/Σ) against (3.2)–(3.4) with
-        // quotients and libm::exp, over the paper run's range of q̇ and beyond. Bound: the
-        // exponents e_l − max carry a rounding of ~|e_l|·ε, which e^x turns into a relative
-        // error of that size (the conditioning of exp, not of either implementation).
+        // ξ from (x − x̄)·(1/σ) and ξ_l·(1/Σ) against (3.2)–(3.4) with quotients, over the
+        // paper run's range of q̇ and beyond. Bound: the exponents e_l − max carry a rounding
+        // of ~|e_l|·ε, which e^x turns into a relative error of that size (the conditioning
+        // of exp).
         let b = paper_basis();
         for k in 0..=40_000 {
             let v = -4.0 + k as f64 * 2e-4;

@@ -206,8 +206,7 @@ pub fn exp(x: f64) -> f64 {
         let x2 = x * x;
         return 1.0 + (x + x2 * (C2 + x * C3) + x2 * x2 * (C4 + x * C5));
     }
-    // NaN fails the comparison too.
-    if !(a <= FAST_LIMIT) {
+    if a > FAST_LIMIT || a.is_nan() {
         return libm::exp(x);
     }
     table_path(x)
@@ -238,7 +237,10 @@ mod tests {
 
     /// Distance in ulps of two finite non-negative doubles.
     fn ulps(a: f64, b: f64) -> u64 {
-        assert!(a >= 0.0 && b >= 0.0 && a.is_finite() && b.is_finite(), "{a} {b}");
+        assert!(
+            a >= 0.0 && b >= 0.0 && a.is_finite() && b.is_finite(),
+            "{a} {b}"
+        );
         a.to_bits().abs_diff(b.to_bits())
     }
 
@@ -271,7 +273,10 @@ mod tests {
             // H is 2^(j/N) rounded: within half an ulp, so |tail| ≤ 2⁻⁵³ (a little over
             // for H just below a power of two; none is).
             assert!((1.0..2.0).contains(&h), "j {j}: {h}");
-            assert!(libm::fabs(tail) <= f64::EPSILON / 2.0, "j {j}: tail {tail:e}");
+            assert!(
+                libm::fabs(tail) <= f64::EPSILON / 2.0,
+                "j {j}: tail {tail:e}"
+            );
             let want = libm::exp2(j as f64 / 128.0);
             assert!(ulps(h, want) <= 1, "j {j}: {h:e} vs exp2 {want:e}");
         }
@@ -360,7 +365,9 @@ mod tests {
                 against_libm(k as f64 * core::f64::consts::LN_2 / 128.0 + dx);
             }
         }
-        for x in [1.0, -1.0, 0.5, -0.5, 10.0, -10.0, 700.0, -700.0, 709.78, -745.13] {
+        for x in [
+            1.0, -1.0, 0.5, -0.5, 10.0, -10.0, 700.0, -700.0, 709.78, -745.13,
+        ] {
             against_libm(x);
         }
     }
