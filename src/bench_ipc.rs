@@ -104,6 +104,8 @@ const PACED_LEAD: usize = 2;
 
 struct Ports<O: Sample, I: Sample> {
     publisher: iceoryx2::port::publisher::Publisher<Svc, O, ()>,
+    /// The paced modes loan the next sample ahead, as the loop's plant and controller do.
+    next: fuzzyloop_ipc::Preloan<O>,
     subscriber: iceoryx2::port::subscriber::Subscriber<Svc, I, ()>,
     notifier: iceoryx2::port::notifier::Notifier<Svc>,
     listener: iceoryx2::port::listener::Listener<Svc>,
@@ -163,18 +165,22 @@ fn ports<O: Sample, I: Sample>(
             .listener_builder()
             .create()
             .map_err(|e| anyhow::anyhow!("{e:?}"))?,
+        next: fuzzyloop_ipc::Preloan::new(),
         out_service,
     })
 }
 
 impl<O: Sample, I: Sample> Ports<O, I> {
+    /// Loan the next sample now (the paced modes, where the loop's side would).
+    fn preloan(&self) {
+        self.next.fill(&self.publisher);
+    }
+
     fn send(&self, p: O, mode: Mode) -> Result<()> {
-        self.publisher
-            .loan_uninit()
-            .map_err(|e| anyhow::anyhow!("{e:?}"))?
-            .write_payload(p)
-            .send()
-            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        // The sample loaned ahead if any (the paced modes), else one loaned now.
+        self.next
+            .publish(&self.publisher, p, "bench")
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
         if mode.event() {
             self.notifier
                 .notify()
@@ -266,6 +272,8 @@ pub fn peer(instance: &str, mode: Mode, iterations: u64, cpu: usize, priority: u
     for _ in 0..iterations {
         if let Some(t) = next_poll_ns {
             fuzzyloop_rt::sleep_until_ns(t);
+            // As the loop's controller after its lead sleep.
+            p.preloan();
         }
         let Some(s) = p.receive(mode, Duration::from_secs(10))? else {
             bail!("peer: no ping within 10 s")
@@ -288,6 +296,10 @@ pub fn peer(instance: &str, mode: Mode, iterations: u64, cpu: usize, priority: u
             },
             mode,
         )?;
+        if mode == Mode::PacedEvent {
+            // As the loop's controller with event waits, right after its publish.
+            p.preloan();
+        }
     }
     Ok(())
 }
@@ -321,8 +333,9 @@ fn two_process(
 ) -> Result<(LatencyHistogram, LatencyHistogram)> {
     let instance = format!("ipc{}-{:?}", std::process::id(), mode).to_lowercase();
     // Paced: one exchange more, the first, which the peer meets before it knows the schedule
-    // (not recorded), so that `iterations` are recorded as in the other modes.
-    let exchanges = iterations + u64::from(mode == Mode::Paced);
+    // (busy) or after the 20 ms start-up wait (event): not recorded, so that `iterations`
+    // are recorded as in the other modes.
+    let exchanges = iterations + u64::from(mode.paced());
     set_log_level(LogLevel::Error);
     let node = bench_node()?;
     let p = ports::<Ping, Pong>(&node, &instance, "ping", "pong")?;
@@ -335,9 +348,8 @@ fn two_process(
             &instance,
             "--mode",
             clap::ValueEnum::to_possible_value(&mode)
-                .map(|v| v.get_name().to_string())
-                .unwrap_or_default()
-                .as_str(),
+                .expect("every Mode has a command-line name")
+                .get_name(),
             "--iterations",
             &exchanges.to_string(),
             "--cpu",
@@ -363,6 +375,8 @@ fn two_process(
         let mut payload = [0; 11];
         if mode.paced() {
             let tick = first_tick + seq * pacing.period_ns;
+            // As the loop's plant before its sleep to the tick.
+            p.preloan();
             fuzzyloop_rt::sleep_until_ns(tick);
             payload[PACED_TICK] = tick;
             payload[PACED_PERIOD] = pacing.period_ns;
@@ -383,9 +397,9 @@ fn two_process(
             bail!("no pong for ping {seq} within 10 s");
         };
         let t3 = now_ns();
-        // Paced: the peer does not know the schedule before the first ping, which it met
-        // polling from its start: not an exchange like the others.
-        if mode == Mode::Paced && seq == 0 {
+        // Paced: the peer met the first ping polling from its start (busy) or after a wait of
+        // 20 ms, not one period (event): not an exchange like the others.
+        if mode.paced() && seq == 0 {
             continue;
         }
         one_way.record(back.t_peer_receive_ns as i64 - t0 as i64);

@@ -43,15 +43,16 @@ pub fn cpu_model() -> String {
 
 /// The preemption mode a PREEMPT_DYNAMIC kernel runs in (`none`, `voluntary`, `full`,
 /// `lazy`), where it can be read: the active one of /sys/kernel/debug/sched/preempt (root and
-/// debugfs), else the `preempt=` of the kernel command line (which sets it at boot); None when
-/// neither says. It matters to the loop (docs/latency.md "Placement"): with `none` a task
+/// debugfs), else, on a PREEMPT_DYNAMIC kernel, the `preempt=` of the kernel command line
+/// (which sets it at boot; other kernels ignore it); None when neither says. It matters to the loop (docs/latency.md "Placement"): with `none` a task
 /// inside the kernel keeps its CPU when the loop's SCHED_FIFO thread wakes, until it returns
 /// to user space, so a neighbour's copy or build stalls the loop for milliseconds.
 pub fn preempt_mode() -> Option<String> {
     let read = |p: &str| std::fs::read_to_string(p).ok();
+    let dynamic = uname().version.contains("PREEMPT_DYNAMIC");
     preempt_mode_of(
         read("/sys/kernel/debug/sched/preempt").as_deref(),
-        read("/proc/cmdline").as_deref(),
+        read("/proc/cmdline").filter(|_| dynamic).as_deref(),
     )
 }
 
@@ -66,11 +67,10 @@ pub fn preempt_mode_of(debugfs: Option<&str>, cmdline: Option<&str>) -> Option<S
     active.or_else(|| {
         // The kernel's own command line, before any `--` (what follows is init's).
         cmdline?
-            .split(" -- ")
-            .next()?
             .split_whitespace()
-            .rev()
-            .find_map(|w| w.strip_prefix("preempt="))
+            .take_while(|w| *w != "--")
+            .filter_map(|w| w.strip_prefix("preempt="))
+            .last()
             .map(str::to_string)
     })
 }
@@ -115,6 +115,8 @@ mod tests {
             Some("full")
         );
         assert_eq!(mode(Some("none voluntary full"), Some("quiet")), None);
+        // A `--` at the start: all of it is init's.
+        assert_eq!(mode(None, Some("-- preempt=full")), None);
         assert_eq!(mode(None, None), None);
     }
 }

@@ -275,14 +275,14 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
         c.compute_ns = t_pub - t_recv;
         c.header.t_publish_ns = t_pub;
         ports.publish_command(c)?;
-        if !wait.spins() {
-            // The event strategy has no sleep before the state comes: loan the next command's
-            // sample now, off the response path.
-            ports.preloan_command();
-        }
         if steps.on() {
             steps.mark_at(c.header.seq, 2, t_pub);
             steps.mark(c.header.seq, 3);
+        }
+        if !wait.spins() {
+            // The event strategy has no sleep before the state comes: loan the next command's
+            // sample now, off the response path (after the step trace's mark of the send).
+            ports.preloan_command();
         }
         if w.spin_hit {
             // Off the response path: the state's wake-up was not needed, consume it.

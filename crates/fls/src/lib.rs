@@ -128,7 +128,8 @@ fn inverse_width(width: f64) -> f64 {
 pub struct FuzzyBasis<const I: usize, const CAP: usize> {
     rules: [Rule<I>; CAP],
     /// 1/σᵢˡ of each rule, taken once: (xᵢ − x̄ᵢ)·(1/σᵢ) in [`basis`](Self::basis) instead of
-    /// a division per rule and input every period (≤ 1 ulp from the quotient).
+    /// a division per rule and input every period (≤ 1 ulp from the quotient, unless σ is
+    /// below 1/`f64::MAX` and the reciprocal is clamped).
     inverse_width: [[f64; I]; CAP],
     len: usize,
 }

@@ -28,7 +28,7 @@ pub use fuzzyloop_samples::{CoarseHistogram, LoopStatus};
 pub use iceoryx2::node::Node as Iox2Node;
 use iceoryx2::prelude::*;
 pub use instance::{Instance, InstanceLock, Peer, Role, RoleNode};
-pub use ports::{wait_event, ControllerPorts, LoggerPorts, PlantPorts, Tap};
+pub use ports::{wait_event, ControllerPorts, LoggerPorts, PlantPorts, Preloan, Tap};
 
 /// The iceoryx2 service flavour: inter-process, shared memory in /dev/shm.
 pub type Svc = ipc::Service;

@@ -50,24 +50,31 @@ fn publish_loaned<T: Debug + ZeroCopySend + Copy>(
 /// loaned while the side has time (before its sleep, or while it waits for the peer), only the
 /// write and the send stay on the hand-over. One sample is held at a time (iceoryx2's
 /// default allows two loans per publisher). A loan that fails here is left to the send, which
-/// loans again and reports the error.
-pub(crate) struct Preloan<T: Debug + ZeroCopySend + Copy + 'static>(
-    core::cell::Cell<Option<Loan<T>>>,
-);
+/// loans again and reports the error. Public for `bench jitter`'s floors, which loan as the loop
+/// does.
+pub struct Preloan<T: Debug + ZeroCopySend + Copy + 'static>(core::cell::Cell<Option<Loan<T>>>);
 
-impl<T: Debug + ZeroCopySend + Copy + 'static> Preloan<T> {
-    pub(crate) fn new() -> Self {
+impl<T: Debug + ZeroCopySend + Copy + 'static> Default for Preloan<T> {
+    fn default() -> Self {
         Self(core::cell::Cell::new(None))
     }
+}
 
-    /// Loan the next sample now, unless one is held.
-    fn fill(&self, p: &Publisher<Svc, T, ()>) {
+impl<T: Debug + ZeroCopySend + Copy + 'static> Preloan<T> {
+    /// Nothing loaned yet.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Loan the next sample of `p` now, unless one is held.
+    pub fn fill(&self, p: &Publisher<Svc, T, ()>) {
         let held = self.0.take();
         self.0.set(held.or_else(|| p.loan_uninit().ok()));
     }
 
-    /// Publish `value` in the held sample, or in one loaned now.
-    fn publish(
+    /// Publish `value` in the held sample, or in one loaned now; the number of subscribers
+    /// it reached.
+    pub fn publish(
         &self,
         p: &Publisher<Svc, T, ()>,
         value: T,

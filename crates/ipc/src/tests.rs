@@ -216,3 +216,63 @@ fn the_contract_lists_every_service_of_the_instance() {
     assert_eq!(c.services[0].subscriber_max_buffer_size, 100);
     assert_eq!(c.prefix, inst.domain().prefix());
 }
+
+/// Loans ahead (`preloan_state`, `preloan_command`): a sample loaned before it is due is the
+/// one sent, each publish sends exactly one sample whether a loan was held or not, loaning
+/// twice holds one loan (iceoryx2's default allows two per publisher: a second held loan
+/// would leave no room for a send's own), and the loan held at the end is returned when the
+/// ports drop.
+#[test]
+fn samples_loaned_ahead_are_sent_once_each() {
+    let root = TempRoot::new("preloan");
+    let inst = root.instance("preloan");
+    let pnode = inst.node(Role::Plant).expect("plant node");
+    let plant = inst.plant_ports::<1>(&pnode, 16).expect("plant ports");
+    let cnode = inst.node(Role::Controller).expect("controller node");
+    let ctrl = inst
+        .controller_ports::<1>(&cnode, 16)
+        .expect("controller ports");
+    plant.connect_peers();
+    for k in 0..40u64 {
+        // Every way: no loan, one loan, a loan asked for twice.
+        for _ in 0..(k % 3) {
+            plant.preloan_state();
+            ctrl.preloan_command();
+        }
+        let mut s = StateSample::<1>::zeroed(k);
+        s.position = [k as f64];
+        plant.publish_state_quietly(s).expect("publish state");
+        let (got, _) = ctrl.try_receive_state().expect("receive").expect("a state");
+        assert_eq!(got, s, "k = {k}");
+        assert_eq!(ctrl.try_receive_state().expect("receive"), None, "k = {k}");
+        let mut c = CommandSample::<1>::zeroed(k);
+        c.command = [0.5 * k as f64];
+        ctrl.publish_command(c).expect("publish command");
+        let (got, _) = plant
+            .try_receive_command()
+            .expect("receive")
+            .expect("a command");
+        assert_eq!(got, c, "k = {k}");
+        assert_eq!(plant.try_receive_command().expect("receive"), None);
+    }
+    // Asked for twice, one loan is held: the publisher can still lend one more (a second held
+    // loan would use up iceoryx2's two per publisher).
+    plant.preloan_state();
+    plant.preloan_state();
+    let extra = plant
+        .state_publisher
+        .loan_uninit()
+        .expect("room for one more loan");
+    drop(extra);
+    // A loan held at the end: dropping the ports returns it (no panic, no leak iceoryx2
+    // complains of), and new ports on the same services publish again.
+    plant.preloan_state();
+    drop(plant);
+    let plant = inst
+        .plant_ports::<1>(&pnode, 16)
+        .expect("plant ports again");
+    plant.connect_peers();
+    plant
+        .publish_state_quietly(StateSample::<1>::zeroed(99))
+        .expect("publish after the drop");
+}

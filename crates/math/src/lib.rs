@@ -44,7 +44,8 @@ const C5: f64 = 1.0 / 120.0;
 /// −745.13, overflow to +∞ above 709.78, NaN for NaN. Deterministic too, and off the hot path.
 const FAST_LIMIT: f64 = 704.0;
 
-/// |x| below which e^x = 1 + x correctly rounded: 2⁻²⁸ (x²/2 < 2⁻⁵⁷).
+/// |x| below which e^x is taken as 1 + x, libm's own answer there: 2⁻²⁸ (x²/2 < 2⁻⁵⁷; on a
+/// rounding tie 1 + x rounds to even where e^x lies just above the midpoint).
 const TINY: f64 = 1.0 / (1u64 << 28) as f64;
 
 /// |x| below which k = round(x·N/ln2) is 0: ln2/256 = 0.0027076…, taken a little below.
@@ -187,7 +188,8 @@ static EXP_TABLE: [[u64; 2]; 1 << TABLE_BITS] = [
     [0x3c5305c14160cc89, 0x3feff3c22b8f71f1],
 ];
 
-/// e^x, within 1 ulp of `libm::exp` everywhere (the tests), with no division on
+/// e^x, within 1 ulp of `libm::exp` on the 2·10⁶ points and the edge cases of the tests, with
+/// no division on
 /// |x| ≤ 704: about 20 floating-point operations and one table load.
 ///
 /// Domain: every f64. e^x = +0 for x below −745.13 and for −∞, +∞ above 709.78 and for +∞,

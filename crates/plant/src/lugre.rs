@@ -324,8 +324,9 @@ impl LuGre {
     /// Fc either way; NaN takes the formula.
     ///
     /// Below it (the stuck motor) the chain is v/vs, the exp and the division by g in
-    /// [`bristle_rate`](Self::bristle_rate). v/vs is taken as v·(1/vs) (1/vs a constant of
-    /// the parameters, hoisted out of the RK4 loop; ≤ 1 ulp from the quotient) and the exp is
+    /// [`bristle_rate`](Self::bristle_rate). v/vs is taken as v·(1/vs) (1/vs loop-invariant
+    /// in the RK4 substeps; ≤ 1 ulp from the quotient; vs within `bounds::STRIBECK_VELOCITY` by
+    /// `validate`, so 1/vs is finite and v = 0 gives 0) and the exp is
     /// [`fuzzyloop_math::exp`], table-driven without a division (≤ 1 ulp from `libm::exp`):
     /// both change the last bits of the state, not the model
     /// (docs/results/criterion-2026-12-18-issue25.md, 2026-12-25).

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""analyze.py DIR: join the run's log (missed periods) with the ftrace of DIR/trace.txt.
+"""cpu-time-per-period.py DIR: join the run's log (missed periods) with the ftrace of DIR/trace.txt.
 For every period [t_k, t_k+1) and each CPU: time in softirqs by vector, in hard irqs, and
 per task (plant, controller, others, idle). Prints the totals, the means over missed periods
 and over all periods, and the worst missed periods."""
