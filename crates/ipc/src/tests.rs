@@ -29,6 +29,27 @@ impl Drop for TempRoot {
     }
 }
 
+/// A controller's and a plant's ports and their nodes on a fresh instance `name`.
+fn plant_and_controller<const N: usize>(
+    root: &TempRoot,
+    name: &str,
+) -> (
+    ControllerPorts<N>,
+    RoleNode,
+    PlantPorts<N>,
+    RoleNode,
+    Instance,
+) {
+    let inst = root.instance(name);
+    let pnode = inst.node(Role::Plant).expect("plant node");
+    let plant = inst.plant_ports::<N>(&pnode, 16).expect("plant ports");
+    let cnode = inst.node(Role::Controller).expect("controller node");
+    let ctrl = inst
+        .controller_ports::<N>(&cnode, 16)
+        .expect("controller ports");
+    (ctrl, cnode, plant, pnode, inst)
+}
+
 #[test]
 fn the_stream_buffer_has_a_floor() {
     assert_eq!(qos::stream_buffer(0), qos::MIN_STREAM_BUFFER);
@@ -109,13 +130,7 @@ fn a_role_is_taken_once() {
 #[test]
 fn a_state_and_a_command_go_round_between_the_roles_ports() {
     let root = TempRoot::new("ports");
-    let inst = root.instance("ports");
-    let pnode = inst.node(Role::Plant).expect("plant node");
-    let plant = inst.plant_ports::<2>(&pnode, 16).expect("plant ports");
-    let cnode = inst.node(Role::Controller).expect("controller node");
-    let ctrl = inst
-        .controller_ports::<2>(&cnode, 16)
-        .expect("controller ports");
+    let (ctrl, _cnode, plant, _pnode, inst) = plant_and_controller::<2>(&root, "ports");
     let lnode = inst.node(Role::Logger).expect("logger node");
     let logger = inst.logger_ports::<2>(&lnode, 16).expect("logger ports");
     plant.connect_peers();
@@ -225,13 +240,7 @@ fn the_contract_lists_every_service_of_the_instance() {
 #[test]
 fn samples_loaned_ahead_are_sent_once_each() {
     let root = TempRoot::new("preloan");
-    let inst = root.instance("preloan");
-    let pnode = inst.node(Role::Plant).expect("plant node");
-    let plant = inst.plant_ports::<1>(&pnode, 16).expect("plant ports");
-    let cnode = inst.node(Role::Controller).expect("controller node");
-    let ctrl = inst
-        .controller_ports::<1>(&cnode, 16)
-        .expect("controller ports");
+    let (ctrl, _cnode, plant, pnode, inst) = plant_and_controller::<1>(&root, "preloan");
     plant.connect_peers();
     for k in 0..40u64 {
         // Every way: no loan, one loan, a loan asked for twice.
