@@ -44,9 +44,10 @@ pub fn cpu_model() -> String {
 /// The preemption mode a PREEMPT_DYNAMIC kernel runs in (`none`, `voluntary`, `full`,
 /// `lazy`), where it can be read: the active one of /sys/kernel/debug/sched/preempt (root and
 /// debugfs), else, on a PREEMPT_DYNAMIC kernel, the `preempt=` of the kernel command line
-/// (which sets it at boot; other kernels ignore it); None when neither says. It matters to the loop (docs/latency.md "Placement"): with `none` a task
-/// inside the kernel keeps its CPU when the loop's SCHED_FIFO thread wakes, until it returns
-/// to user space, so a neighbour's copy or build stalls the loop for milliseconds.
+/// (which sets it at boot; other kernels ignore it); None when neither says. It matters to
+/// the loop (docs/latency.md "Placement"): with `none` a task inside the kernel keeps its CPU
+/// when the loop's SCHED_FIFO thread wakes, until it returns to user space, so a neighbour's
+/// copy or build stalls the loop for milliseconds.
 pub fn preempt_mode() -> Option<String> {
     let read = |p: &str| std::fs::read_to_string(p).ok();
     let dynamic = uname().version.contains("PREEMPT_DYNAMIC");

@@ -330,6 +330,14 @@ pub struct ControllerCounters {
     pub no_velocity_states: u64,
 }
 
+/// The sample's measured q and q̇ are all finite (what the law may be given).
+fn measurement_is_finite<const N: usize>(s: &StateSample<N>) -> bool {
+    s.position
+        .iter()
+        .chain(s.velocity.iter())
+        .all(|v| v.is_finite())
+}
+
 /// The controller as a node of the loop: trust boundary + [`ControllerCore`].
 #[derive(Debug, Clone)]
 pub struct ControllerNode<const N: usize> {
@@ -384,12 +392,7 @@ impl<const N: usize> ControllerNode<N> {
     /// caches, so that x_k finds them warm. Nothing of this node changes. A non-finite `last`
     /// is skipped (it never reaches the law).
     pub fn rehearse(&self, last: &StateSample<N>) {
-        if !last
-            .position
-            .iter()
-            .chain(last.velocity.iter())
-            .all(|v| v.is_finite())
-        {
+        if !measurement_is_finite(last) {
             return;
         }
         let mut core = self.core.clone();
@@ -473,11 +476,7 @@ impl<const N: usize> ControllerNode<N> {
             self.counters.off_clock_refused += 1;
             return Answer::Refused(StateRefusal::OffClock { seq });
         };
-        let finite = s
-            .position
-            .iter()
-            .chain(s.velocity.iter())
-            .all(|v| v.is_finite());
+        let finite = measurement_is_finite(s);
         match self.clock_origin {
             None => {
                 self.clock_origin = Some(o);
