@@ -267,6 +267,7 @@ pub fn controllers(opts: ControllersOptions) -> Result<PathBuf> {
             "duration_s": fuzzyloop_config::to_seconds(opts.duration),
             "rounds": opts.rounds,
             "machine": m,
+            "build": fuzzyloop_ipc::build_id(),
             "config": cfg.to_toml_string(),
             "controllers": results,
         }))?,

@@ -579,7 +579,7 @@ pub fn run(
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let stamp = crate::outdir::utc_stamp(std::time::SystemTime::now());
     let path = out.join(format!("ipc-{stamp}.json"));
-    let report = json!({ "benchmark": "ipc", "iterations": iterations, "sample_bytes": std::mem::size_of::<Ping>(), "echo_bytes": std::mem::size_of::<Pong>(), "rt_warnings": warnings, "conditions": conditions });
+    let report = json!({ "benchmark": "ipc", "build": fuzzyloop_ipc::build_id(), "iterations": iterations, "sample_bytes": std::mem::size_of::<Ping>(), "echo_bytes": std::mem::size_of::<Pong>(), "rt_warnings": warnings, "conditions": conditions });
     std::fs::write(&path, serde_json::to_string_pretty(&report)?)?;
     std::fs::write(out.join(format!("ipc-{stamp}.md")), &md)?;
     print!("{md}");

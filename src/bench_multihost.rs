@@ -595,6 +595,7 @@ pub fn multihost(opts: MultihostOptions) -> Result<PathBuf> {
             "delay_via": format!("{:?}", opts.delay_via).to_lowercase(),
             "delay_how": delay_how,
             "machine": m,
+            "build": fuzzyloop_ipc::build_id(),
             "config": cfg.to_toml_string(),
             "local": locals,
             "local_response_p50_us": local_p50,

@@ -319,6 +319,7 @@ pub fn jitter(opts: JitterOptions) -> Result<PathBuf> {
     let report = JitterReport {
         benchmark: "jitter",
         machine: machine(),
+        build: fuzzyloop_ipc::build_id().to_string(),
         period_s: fuzzyloop_config::to_seconds(opts.period),
         duration_s: fuzzyloop_config::to_seconds(opts.duration),
         rounds: opts.rounds,

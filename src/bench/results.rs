@@ -10,6 +10,9 @@ use serde::Serialize;
 pub(super) struct JitterReport {
     pub(super) benchmark: &'static str,
     pub(super) machine: Machine,
+    /// The build that ran (`fuzzyloop_ipc::build_id`): figures compare only between runs of
+    /// known builds.
+    pub(super) build: String,
     pub(super) period_s: f64,
     pub(super) duration_s: f64,
     pub(super) rounds: u32,
@@ -274,7 +277,7 @@ pub(super) fn markdown(r: &JitterReport) -> String {
     let f2 = |v: Option<f64>| v.map(|x| format!("{x:.2}")).unwrap_or_else(|| "–".into());
     let pct = |x: f64| format!("{:.1}", 100.0 * x);
     let mut s = format!(
-        "# Jitter benchmark: period {} us, {} x {} s, load {}\n\nMachine: {} ({}), kernel {}, {} CPUs. SCHED_FIFO plant {} on CPU {}, controller {} on CPU {}; cyclictest: one process per loop thread, same CPU and priority, `--laptop` with the PM QoS held by the bench as the loop holds it.\n\nCounting: {}.\n\n",
+        "# Jitter benchmark: period {} us, {} x {} s, load {}\n\nMachine: {} ({}), kernel {}, {} CPUs. SCHED_FIFO plant {} on CPU {}, controller {} on CPU {}; cyclictest: one process per loop thread, same CPU and priority, `--laptop` with the PM QoS held by the bench as the loop holds it. Build {}.\n\nCounting: {}.\n\n",
         (r.period_s * 1e6).round(),
         r.rounds,
         r.duration_s,
@@ -287,6 +290,7 @@ pub(super) fn markdown(r: &JitterReport) -> String {
         r.cpus.plant,
         r.priorities.controller,
         r.cpus.controller,
+        r.build,
         r.counting,
     );
     s += "| PM QoS | wait | loop wake-up (ticks slept for) p50 / p99 [us] | cyclictest (plant CPU) p50 / p99 [us] | ratio p50 / p99 | response p50 / p99 [us] | misses loop / cyclictest | ratio | CPU plant / controller [%] | of it spinning [%] |\n|---|---|---|---|---|---|---|---|---|---|\n";
@@ -587,6 +591,7 @@ mod tests {
                 cpus: 2,
                 root: true,
             },
+            build: "0.1.0-test".into(),
             period_s: 0.001,
             duration_s: 2.0,
             rounds: 1,
@@ -651,6 +656,7 @@ mod tests {
         assert!(md.starts_with(
             "# Jitter benchmark: period 1000 us, 1 x 2 s, load none\n\nMachine: Test CPU (PREEMPT_DYNAMIC), kernel 6.18.44, 2 CPUs. SCHED_FIFO plant 80 on CPU 1, controller 79 on CPU 0;"
         ));
+        assert!(md.contains("as the loop holds it. Build 0.1.0-test.\n\nCounting: "));
         assert!(md.contains(
             "\n| 0 us | event | 12.3 / 45.7 | – / – | – / – | 30.0 / 80.0 | 3 / – | – | 12.5 / 50.0 | 0.0 / 0.0 |\n"
         ));
@@ -749,6 +755,7 @@ mod tests {
         assert_eq!(v["machine"]["preemption"], "PREEMPT_DYNAMIC");
         assert_eq!(v["machine"]["preempt_mode"], serde_json::Value::Null);
         assert_eq!(v["machine"]["root"], true);
+        assert_eq!(v["build"], "0.1.0-test");
         assert_eq!(v["priorities"]["controller"], 79);
         let c = &v["conditions"][0];
         assert_eq!(c["cpu_dma_latency_us"], 0);
