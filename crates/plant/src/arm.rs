@@ -380,14 +380,16 @@ impl JointFriction {
         }
     }
 
-    /// (ż, F) at bristle state `z` and joint velocity `v`: LuGre's (5.2) and (5.4) (ż computed
-    /// once), or (0, viscous·v + coulomb·sgn v).
+    /// (ż, F) at bristle state `z` and joint velocity `v`, as the RK4 substeps take them:
+    /// LuGre's (5.2) and (5.4) rearranged for a shorter dependency chain
+    /// ([`LuGreTerms`](crate::LuGreTerms), its constants loop-invariant), or
+    /// (0, viscous·v + coulomb·sgn v).
     #[inline]
     pub fn rate_and_force(&self, z: f64, v: f64) -> (f64, f64) {
         match *self {
             Self::LuGre(ref f) => {
-                let zdot = f.bristle_rate(z, v);
-                (zdot, f.sigma0 * z + f.sigma1 * zdot + f.sigma2 * v)
+                let r = f.terms(1.0).evaluate(z, v);
+                (r.rate, r.force())
             }
             Self::ViscousCoulomb { viscous, coulomb } => {
                 let sgn = if v > 0.0 {
@@ -402,10 +404,14 @@ impl JointFriction {
         }
     }
 
-    /// Friction torque F at (z, v).
+    /// Friction torque F at (z, v), for the state sample and the log: (5.4) as written
+    /// ([`LuGre::friction`]; within a few ulps of [`rate_and_force`](Self::rate_and_force)'s).
     #[inline]
     pub fn friction(&self, z: f64, v: f64) -> f64 {
-        self.rate_and_force(z, v).1
+        match *self {
+            Self::LuGre(ref f) => f.friction(z, v),
+            Self::ViscousCoulomb { .. } => self.rate_and_force(z, v).1,
+        }
     }
 }
 

@@ -34,8 +34,8 @@ pub use arm::{
 pub use chain::{ChainConfig, ChainDynamics, ChainParams, NominalChain, SerialChain, CHAIN_DOF};
 pub use lugre::bounds;
 pub use lugre::{
-    validate_drive_limit, DcMotorLuGre, LuGre, MotorParams, PlantError, DEFAULT_DRIVE_LIMIT,
-    STRIBECK_ZERO_RATIO,
+    validate_drive_limit, DcMotorLuGre, LuGre, LuGreRates, LuGreTerms, MotorParams, PlantError,
+    DEFAULT_DRIVE_LIMIT, STRIBECK_ZERO_RATIO,
 };
 pub use model::{InitialState, NominalSpec, PlantModel};
 pub use rk4::rk4_step;

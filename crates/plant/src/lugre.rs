@@ -345,14 +345,26 @@ impl LuGre {
     /// σ0/Fc (a constant of the parameters, hoisted out of the RK4 loop): the result differs
     /// from the division in the last bits only (≤ 2 ulp), and the substep's dependency chain
     /// loses a division (issue 25 item 6; docs/results/criterion-2026-12-18-issue25.md gives
-    /// the effect on a 10 s run).
+    /// the effect on a 10 s run). The one home of this arithmetic is
+    /// [`LuGreTerms::evaluate`].
     #[inline]
     pub fn bristle_rate(&self, z: f64, v: f64) -> f64 {
-        let a = libm::fabs(v);
-        if a > STRIBECK_ZERO_RATIO * self.stribeck_velocity {
-            return v - self.sigma0 / self.coulomb * a * z;
+        self.terms(1.0).evaluate(z, v).rate
+    }
+
+    /// The constants of [`LuGreTerms`] for a force scaled by `scale` (1 for F itself; the
+    /// motor takes 1/J, so that its q̈ = u/J − F/J needs no product after F).
+    #[inline]
+    pub fn terms(&self, scale: f64) -> LuGreTerms {
+        LuGreTerms {
+            friction: *self,
+            sliding_speed: STRIBECK_ZERO_RATIO * self.stribeck_velocity,
+            sigma0_over_fc: self.sigma0 / self.coulomb,
+            sigma0: scale * self.sigma0,
+            sigma1_sigma0: scale * self.sigma1 * self.sigma0,
+            sliding_damping: scale * self.sigma1 * self.sigma0 / self.coulomb,
+            viscous: scale * (self.sigma1 + self.sigma2),
         }
-        v - self.sigma0 * a * z / self.stribeck(v)
     }
 
     /// F = σ0 z + σ1 ż + σ2 v, eq. (5.4).
@@ -418,6 +430,79 @@ impl LuGre {
             0.0
         };
         self.stribeck(v) * sgn + self.sigma2 * v
+    }
+}
+
+/// The LuGre model (5.2)–(5.4) as the RK4 substeps evaluate it, for a force scaled by a
+/// constant c ([`LuGre::terms`]): ż of (5.2), and F of (5.4) with ż substituted,
+///
+/// c·F = c·σ0 z + c·σ1 (v − w z) + c·σ2 v = (c·σ0 − c·σ1·w) z + c·(σ1 + σ2) v,
+/// w = σ0 |v| / g(v),
+///
+/// split into its z part and its v part. Written so, F depends on v through |v| → c·σ1·w →
+/// c·σ0 − … → ·z, three dependent operations after w instead of the six of
+/// σ0 z + σ1 (v − w z) + σ2 v followed by (u − F)·(1/J): the motor's substep chain (40
+/// dependent evaluations per period) is latency-bound (issue 25 item 6). The sum rounds
+/// differently from (5.4) as written ([`LuGre::friction`], which the logged friction column
+/// keeps): a few ulps of F, a test holds them. ż is [`LuGre::bristle_rate`]'s, bit for bit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LuGreTerms {
+    friction: LuGre,
+    /// [`STRIBECK_ZERO_RATIO`]·vs: faster than this g(v) = Fc exactly.
+    sliding_speed: f64,
+    /// σ0/Fc: w/|v| where g = Fc.
+    sigma0_over_fc: f64,
+    /// c·σ0.
+    sigma0: f64,
+    /// c·σ1·σ0: c·σ1·w = this·|v|/g(v).
+    sigma1_sigma0: f64,
+    /// c·σ1·σ0/Fc: c·σ1·w/|v| where g = Fc.
+    sliding_damping: f64,
+    /// c·(σ1 + σ2).
+    viscous: f64,
+}
+
+/// ż and c·F at one (z, v), from [`LuGreTerms::evaluate`]: c·F = `elastic` + `viscous`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LuGreRates {
+    /// ż, eq. (5.2).
+    pub rate: f64,
+    /// (c·σ0 − c·σ1·w)·z: the bristles' part of c·F.
+    pub elastic: f64,
+    /// c·(σ1 + σ2)·v: the velocity's part of c·F.
+    pub viscous: f64,
+}
+
+impl LuGreRates {
+    /// c·F, eq. (5.4) (rearranged, see [`LuGreTerms`]).
+    #[inline]
+    pub fn force(&self) -> f64 {
+        self.elastic + self.viscous
+    }
+}
+
+impl LuGreTerms {
+    /// ż and the two parts of c·F at bristle state `z` and velocity `v`. Where the Stribeck
+    /// exponential is exactly 0 (sliding faster than [`STRIBECK_ZERO_RATIO`]·vs) w is the
+    /// product (σ0/Fc)·|v| (≤ 2 ulp from the quotient); below, the quotients by g(v)
+    /// ([`LuGre::stribeck`]) — two independent divisions, issued together. NaN propagates.
+    #[inline]
+    pub fn evaluate(&self, z: f64, v: f64) -> LuGreRates {
+        let a = libm::fabs(v);
+        let (rate, damping) = if a > self.sliding_speed {
+            (v - self.sigma0_over_fc * a * z, self.sliding_damping * a)
+        } else {
+            let g = self.friction.stribeck(v);
+            (
+                v - self.friction.sigma0 * a * z / g,
+                self.sigma1_sigma0 * a / g,
+            )
+        };
+        LuGreRates {
+            rate,
+            elastic: (self.sigma0 - damping) * z,
+            viscous: self.viscous * v,
+        }
     }
 }
 
@@ -500,6 +585,10 @@ pub(crate) fn initial_in_range(initial: &[f64], n: usize) -> Result<(), PlantErr
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DcMotorLuGre {
     params: MotorParams,
+    /// (5.2)–(5.4) scaled by 1/J ([`LuGreTerms`]), taken once.
+    terms: LuGreTerms,
+    /// 1/J.
+    inverse_inertia: f64,
     state: [f64; 3],
 }
 
@@ -507,8 +596,11 @@ impl DcMotorLuGre {
     /// A motor at its initial state.
     pub fn new(params: MotorParams) -> Result<Self, PlantError> {
         params.validate()?;
+        let inverse_inertia = 1.0 / params.inertia;
         Ok(Self {
             params,
+            terms: params.friction.terms(inverse_inertia),
+            inverse_inertia,
             state: params.initial,
         })
     }
@@ -523,15 +615,16 @@ impl DcMotorLuGre {
         &self.params
     }
 
-    /// ẋ = (q̇, (u − F)/J, ż), with 1/J a constant of the parameters: a product instead of a
-    /// division on the substep's dependency chain (≤ 1 ulp apart).
+    /// ẋ = (q̇, (u − F)/J, ż) of (5.1)–(5.4), as u/J − F/J with F/J from
+    /// [`LuGreTerms`] (scaled by 1/J) and `u_over_j` = u·(1/J) taken once per period: q̈ =
+    /// (u/J − c(σ1 + σ2) v) − (cσ0 − cσ1 w) z, whose v → q̈ chain is four dependent
+    /// operations after |v| (it was eight; issue 25 item 6). Not (u − F)/J bit for bit:
+    /// docs/results/criterion-2026-12-18-issue25.md gives the effect on a run.
     #[inline]
-    fn derivative_of(params: &MotorParams, x: &[f64; 3], u: f64) -> [f64; 3] {
-        let f = &params.friction;
+    fn derivative_of(terms: &LuGreTerms, x: &[f64; 3], u_over_j: f64) -> [f64; 3] {
         let (v, z) = (x[1], x[2]);
-        let zdot = f.bristle_rate(z, v);
-        let friction = f.sigma0 * z + f.sigma1 * zdot + f.sigma2 * v;
-        [v, (u - friction) * (1.0 / params.inertia), zdot]
+        let r = terms.evaluate(z, v);
+        [v, (u_over_j - r.viscous) - r.elastic, r.rate]
     }
 }
 
@@ -618,8 +711,9 @@ impl Plant<1> for DcMotorLuGre {
         let demand = dt * (f.sigma0 * libm::fabs(self.state[1]) / f.coulomb);
         let u0 = u[0];
         let finite_u = u0.is_finite();
-        let params = self.params;
-        let derivative = |x: &[f64; 3]| Self::derivative_of(&params, x, u0);
+        let terms = self.terms;
+        let u_over_j = u0 * self.inverse_inertia;
+        let derivative = |x: &[f64; 3]| Self::derivative_of(&terms, x, u_over_j);
         guarded_rk4(
             &mut self.state,
             finite_u,
@@ -873,7 +967,7 @@ mod tests {
             );
             for _ in 0..10 {
                 x = rk4_step(&x, 1e-3 / 10.0, |s| {
-                    DcMotorLuGre::derivative_of(m.params(), s, u)
+                    DcMotorLuGre::derivative_of(&m.terms, s, u * m.inverse_inertia)
                 });
             }
             assert_eq!(m.state(), x, "k = {k}");
@@ -959,6 +1053,56 @@ mod tests {
                 libm::fabs(got - exact) <= 4.0 * f64::EPSILON * scale,
                 "v {v} z {z}: {got} vs {exact}"
             );
+        }
+    }
+
+    #[test]
+    fn rearranged_terms_are_eq_5_4_within_a_few_ulps() {
+        let mut rng = crate::hil::SplitMix64::new(13);
+        let mut unit = || (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+        for (f, scale) in [
+            (LuGre::default(), 1.0),
+            (LuGre::default(), 1.0 / 0.0023),
+            (
+                LuGre {
+                    sigma1: 40.0,
+                    sigma2: 0.0,
+                    ..LuGre::default()
+                },
+                3.0,
+            ),
+        ] {
+            let terms = f.terms(scale);
+            for case in 0..200_000 {
+                // Speeds over both regimes (the stuck one log-uniform down to 1e-9 rad/s).
+                let v = if case % 2 == 0 {
+                    (2.0 * unit() - 1.0) * 5.0
+                } else {
+                    (2.0 * unit() - 1.0) * libm::pow(10.0, -9.0 + 8.0 * unit())
+                };
+                let z = (2.0 * unit() - 1.0) * f.stiction / f.sigma0;
+                let r = terms.evaluate(z, v);
+                // ż as before these terms (issue 25 item 6, products where g = Fc), bit for bit.
+                let a = libm::fabs(v);
+                let former = if a > STRIBECK_ZERO_RATIO * f.stribeck_velocity {
+                    v - f.sigma0 / f.coulomb * a * z
+                } else {
+                    v - f.sigma0 * a * z / f.stribeck(v)
+                };
+                assert_eq!(r.rate.to_bits(), former.to_bits(), "v {v:e} z {z:e}");
+                let w = f.sigma0 * libm::fabs(v) / f.stribeck(v);
+                // The magnitude of the terms summed (F is a difference and may cancel).
+                let size = f.sigma0 * libm::fabs(z)
+                    + f.sigma1 * (libm::fabs(v) + w * libm::fabs(z))
+                    + f.sigma2 * libm::fabs(v);
+                let err = libm::fabs(r.force() - scale * f.friction(z, v));
+                assert!(
+                    err <= 8.0 * f64::EPSILON * scale * size,
+                    "v {v:e} z {z:e}: {} vs {}",
+                    r.force(),
+                    scale * f.friction(z, v)
+                );
+            }
         }
     }
 
