@@ -11,12 +11,17 @@
 //! offer no table-driven f64 exp in pure Rust (libm 0.2's exp2 has a table but exp(x) =
 //! exp2(x·log2 e) loses |x|·ulp in the product), hence these few lines.
 //!
+//! [`sin_turns`] is sin(2π·u) for u in turns, the trajectory's sine: its reduction to
+//! [−π/4, π/4] is exact and costs four operations, where `libm::sin` of the radian argument
+//! runs FreeBSD's `rem_pio2` (issue 25 item 6); the kernels are FreeBSD's.
+//!
 //! ```
 //! let y = fuzzyloop_math::exp(-1.5);
 //! assert!((y - libm::exp(-1.5)).abs() <= f64::EPSILON * y);
 //! assert_eq!(fuzzyloop_math::exp(-800.0), 0.0);
 //! assert_eq!(fuzzyloop_math::exp(f64::NEG_INFINITY), 0.0);
 //! assert!(fuzzyloop_math::exp(f64::NAN).is_nan());
+//! assert_eq!(fuzzyloop_math::sin_turns(0.25), 1.0);
 //! ```
 #![no_std]
 
@@ -232,6 +237,85 @@ fn table_path(x: f64) -> f64 {
     scale + scale * tmp
 }
 
+/// Coefficients of FreeBSD's `__kernel_sin` (k_sin.c, via the `libm` crate; Copyright (C)
+/// 1993 by Sun Microsystems, Inc.: "Permission to use, copy, modify, and distribute this
+/// software is freely granted, provided that this notice is preserved."): sin x ≈ x + S1 x³
+/// + … + S6 x¹³ on [−π/4, π/4], error ≤ 2⁻⁵⁸.
+const S1: f64 = -1.66666666666666324348e-01;
+const S2: f64 = 8.33333333332248946124e-03;
+const S3: f64 = -1.98412698298579493134e-04;
+const S4: f64 = 2.75573137070700676789e-06;
+const S5: f64 = -2.50507602534068634195e-08;
+const S6: f64 = 1.58969099521155010221e-10;
+/// Coefficients of FreeBSD's `__kernel_cos` (k_cos.c, same notice): cos x ≈ 1 − x²/2 +
+/// K1 x⁴ + … + K6 x¹⁴ on [−π/4, π/4], error ≤ 2⁻⁵⁸.
+const K1: f64 = 4.16666666666666019037e-02;
+const K2: f64 = -1.38888888888741095749e-03;
+const K3: f64 = 2.48015872894767294178e-05;
+const K4: f64 = -2.75573143513906633035e-07;
+const K5: f64 = 2.08757232129817482790e-09;
+const K6: f64 = -1.13596475577881948265e-11;
+
+/// |4u| below which the quarter-turn reduction is exact: u·4 + SHIFT rounds to an integer
+/// held in the mantissa, and 4u − q is exact, for |4u| < 2⁵¹.
+const TURNS_LIMIT: f64 = (1u64 << 51) as f64;
+
+/// FreeBSD's `__kernel_sin(x, 0, 0)`: sin x for |x| ≤ π/4.
+#[inline]
+fn kernel_sin(x: f64) -> f64 {
+    let z = x * x;
+    let w = z * z;
+    let r = S2 + z * (S3 + z * S4) + z * w * (S5 + z * S6);
+    let v = z * x;
+    x + v * (S1 + z * r)
+}
+
+/// FreeBSD's `__kernel_cos(x, 0)`: cos x for |x| ≤ π/4.
+#[inline]
+fn kernel_cos(x: f64) -> f64 {
+    let z = x * x;
+    let w = z * z;
+    let r = z * (K1 + z * (K2 + z * K3)) + w * w * (K4 + z * (K5 + z * K6));
+    let hz = 0.5 * z;
+    let w = 1.0 - hz;
+    w + (((1.0 - w) - hz) + z * r)
+}
+
+/// sin(2π·u) for an angle u in turns: the reference r(t) = A sin(2π f t + φ) of the
+/// trajectory (paper.md §5) as sin(2π·(f t + φ/2π)).
+///
+/// The reduction is exact: 4u = q + j with q the nearest integer and j = 4u − q ∈ [−½, ½]
+/// (both exact for |4u| < 2⁵¹), then sin(2πu) = ±sin or ±cos of x = j·π/2 ∈ [−π/4, π/4] by
+/// q mod 4, with FreeBSD's kernels (the ones `libm::sin` ends in). The only roundings are
+/// those of j·π/2 and of the kernel: within 2 ulps of sin(2πu) for every u (a test, against
+/// a double-double argument), where `libm::sin(2π·u)` first rounds 2π·u itself (an error of
+/// up to half an ulp of 2πu, 2·10⁻¹⁵ rad at u = 2) and then runs its own reduction
+/// (`rem_pio2`: about 40 instructions with its branches; here four). From |u| ≥ 2⁴⁹ turns on
+/// the whole turns are taken off first (exactly); ±∞ and NaN give NaN. sin(±0) = ±0.
+#[inline]
+pub fn sin_turns(u: f64) -> f64 {
+    let mut t = 4.0 * u;
+    if !(libm::fabs(t) < TURNS_LIMIT) {
+        if !u.is_finite() {
+            return u - u;
+        }
+        // |u| ≥ 2⁴⁹: the whole turns off first (u − trunc u is exact), then as below.
+        t = 4.0 * (u - libm::trunc(u));
+    }
+    let qd = (t + SHIFT) - SHIFT;
+    let j = t - qd;
+    let x = j * core::f64::consts::FRAC_PI_2;
+    // |qd| < 2⁵¹: the cast is exact; only its low two bits (q mod 4) are used.
+    match (qd as i64) & 3 {
+        // The kernel's x + x³(…) turns −0 into +0.
+        0 if x == 0.0 => x,
+        0 => kernel_sin(x),
+        1 => kernel_cos(x),
+        2 => -kernel_sin(x),
+        _ => -kernel_cos(x),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     extern crate std;
@@ -371,6 +455,102 @@ mod tests {
             1.0, -1.0, 0.5, -0.5, 10.0, -10.0, 700.0, -700.0, 709.78, -745.13,
         ] {
             against_libm(x);
+        }
+    }
+    /// sin(2πu) to ~2⁻¹⁰⁰: 2πu as a double-double (Dekker's product), reduced by the
+    /// nearest multiple of π/2 in double-double, then libm's kernels through `libm::sin` of
+    /// the head plus cos·tail.
+    fn sin_turns_reference(u: f64) -> f64 {
+        // The exact quarter-turn reduction first (the function's own, exact), so that the
+        // reference's argument is small and its double-double product accurate.
+        let t = 4.0 * u;
+        let q = libm::round(t);
+        let j = t - q;
+        // x = j·π/2 as hi + lo: π/2 = P1 + P2 (+ 2⁻¹⁰⁷), j·P1 exact by splitting.
+        const P1: f64 = core::f64::consts::FRAC_PI_2;
+        const P2: f64 = 6.123233995736766e-17;
+        let split = |a: f64| {
+            let c = 134217729.0 * a;
+            let hi = c - (c - a);
+            (hi, a - hi)
+        };
+        let (jh, jl) = split(j);
+        let (ph, pl) = split(P1);
+        let hi = j * P1;
+        let err = ((jh * ph - hi) + jh * pl + jl * ph) + jl * pl;
+        let lo = err + j * P2;
+        let (s, c) = (libm::sin(hi), libm::cos(hi));
+        let (s, c) = (s + c * lo, c - s * lo);
+        match (q as i64).rem_euclid(4) {
+            0 => s,
+            1 => c,
+            2 => -s,
+            _ => -c,
+        }
+    }
+
+    #[test]
+    fn sin_turns_is_sin_of_two_pi_u_within_two_ulps() {
+        let mut unit = Unit(4);
+        let mut worst = 0u64;
+        for i in 0..400_000 {
+            // Uniform over a few hundred turns (an hour of the paper's 0.2 Hz is 720), and
+            // dense near the quarter turns, where j·π/2 is near ±π/4 or 0.
+            let u = if i % 2 == 0 {
+                (2.0 * unit.next() - 1.0) * 800.0
+            } else {
+                (i / 2 % 4000) as f64 / 4.0 + (2.0 * unit.next() - 1.0) * 1e-9
+            };
+            let (got, want) = (sin_turns(u), sin_turns_reference(u));
+            // Distance in ulps of the larger magnitude's (sin may cross 0 here).
+            let ulp = f64::EPSILON * libm::fabs(want).max(f64::MIN_POSITIVE);
+            let d = (libm::fabs(got - want) / ulp) as u64;
+            worst = worst.max(d);
+            assert!(
+                libm::fabs(got - want) <= 2.0 * ulp,
+                "u = {u:e}: {got:e} vs {want:e}"
+            );
+        }
+        std::eprintln!("sin_turns: worst {worst} ulp (of 2^-52 x |sin|)");
+        // And the same as libm::sin where 2πu is exact enough: at u = k/8 exactly.
+        for k in -64i32..64 {
+            let u = k as f64 / 8.0;
+            let want = sin_turns_reference(u);
+            assert!(libm::fabs(sin_turns(u) - want) <= 2.0 * f64::EPSILON, "u = {u}");
+        }
+    }
+
+    #[test]
+    fn sin_turns_edge_cases() {
+        assert_eq!(sin_turns(0.0).to_bits(), 0.0f64.to_bits());
+        assert_eq!(sin_turns(-0.0).to_bits(), (-0.0f64).to_bits());
+        assert_eq!(sin_turns(0.25), 1.0);
+        assert_eq!(sin_turns(-0.25), -1.0);
+        assert_eq!(sin_turns(0.5), 0.0);
+        assert_eq!(sin_turns(1.0), 0.0);
+        for u in [f64::INFINITY, f64::NEG_INFINITY, f64::NAN] {
+            assert!(sin_turns(u).is_nan(), "u = {u}");
+        }
+        // Beyond the direct reduction: the fraction of a turn, exactly (whole numbers of
+        // turns from 2⁵² on).
+        for u in [1e20, -1e300, f64::MAX, f64::MIN] {
+            assert_eq!(sin_turns(u), 0.0, "u = {u:e}");
+        }
+        for u in [TURNS_LIMIT / 4.0 + 0.125, -(TURNS_LIMIT / 4.0 + 0.375), TURNS_LIMIT / 2.0 + 0.25] {
+            let want = sin_turns(u - libm::trunc(u));
+            assert_eq!(sin_turns(u), want, "u = {u:e}");
+            assert!(libm::fabs(libm::fabs(want) - core::f64::consts::FRAC_1_SQRT_2) < 1e-15 || libm::fabs(want) == 1.0);
+        }
+        // Tiny angles: sin(2πu) = 2πu to the last bit or two.
+        for u in [1e-300, 1e-20, 1e-10] {
+            let want = core::f64::consts::TAU * u;
+            assert!(libm::fabs(sin_turns(u) - want) <= 2.0 * f64::EPSILON * want, "u = {u:e}");
+        }
+        // Never above 1 in magnitude.
+        let mut unit = Unit(5);
+        for _ in 0..100_000 {
+            let u = (2.0 * unit.next() - 1.0) * 1e6;
+            assert!(libm::fabs(sin_turns(u)) <= 1.0);
         }
     }
 }

@@ -120,8 +120,11 @@ impl FilterPoles {
 }
 
 /// Default phase of [`Reference::Sine`] and [`Reference::Square`] [rad]: 0, the paper's sine
-/// (adding +0.0 to 2π·f·t leaves every sample bit-identical).
+/// (adding +0.0 to f·t leaves every sample bit-identical).
 pub const DEFAULT_PHASE: f64 = 0.0;
+
+/// 1/(2π): a phase φ [rad] in turns is φ·this (a product, not a division per sample).
+const INVERSE_TAU: f64 = 0.5 * core::f64::consts::FRAC_1_PI;
 
 /// Default switching time of [`Reference::Step`] [s]: from the start of the run.
 pub const DEFAULT_STEP_TIME: f64 = 0.0;
@@ -130,7 +133,8 @@ pub const DEFAULT_STEP_TIME: f64 = 0.0;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Reference {
     /// r = amplitude·sin(2π·frequency·t + phase) + offset (the paper's default: 1.0 rad,
-    /// 0.2 Hz, phase 0). `phase` in rad.
+    /// 0.2 Hz, phase 0). `phase` in rad. Evaluated as sin(2π·(frequency·t + phase/2π)) by
+    /// [`fuzzyloop_math::sin_turns`].
     Sine {
         amplitude: f64,
         frequency: f64,
@@ -318,7 +322,10 @@ impl Reference {
                 offset,
                 phase,
             } => {
-                amplitude * libm::sin(2.0 * core::f64::consts::PI * frequency * t + phase) + offset
+                // sin(2π f t + φ) = sin(2π·(f t + φ/2π)): the angle in turns, reduced exactly
+                // by fuzzyloop_math::sin_turns (no rem_pio2 of a growing radian argument).
+                amplitude * fuzzyloop_math::sin_turns(frequency * t + phase * INVERSE_TAU)
+                    + offset
             }
             Self::Square {
                 amplitude,
@@ -553,8 +560,12 @@ mod tests {
             let t = k as f64 * 1e-3;
             assert_eq!(
                 plain.at(t).to_bits(),
-                (libm::sin(2.0 * core::f64::consts::PI * 0.2 * t)).to_bits()
+                fuzzyloop_math::sin_turns(0.2 * t).to_bits()
             );
+            // The sine itself: within a few ulps of libm's of the radian argument (whose
+            // own rounding of 2π·0.2·t is up to ~1e-15 rad).
+            let radians = libm::sin(2.0 * core::f64::consts::PI * 0.2 * t);
+            assert!((plain.at(t) - radians).abs() <= 4e-15, "t = {t}");
         }
         let st = Reference::Step {
             amplitude: 2.0,
