@@ -592,6 +592,26 @@ pub struct ControlOutput<const N: usize> {
     pub diagnostics: Diagnostics<N>,
 }
 
+/// ‖s‖, the same bits as nalgebra's `s.norm()` (√(Σ sᵢ²)): for n = 1 it is |s| without the
+/// square root, which is exact — in binary floating point √(s²) rounds back to |s| whenever
+/// s² neither overflows nor leaves the normal range (a test holds the two equal) — and takes
+/// a square root's latency off the path from s to u (4.8)–(4.10) (issue 25 item 6).
+#[inline]
+fn euclidean_norm<const N: usize>(s: &SVector<f64, N>) -> f64 {
+    if N == 1 {
+        let a = libm::fabs(s[0]);
+        // 2⁻⁵⁰⁰ ≤ |s| ≤ 2⁵⁰⁰: s² normal and finite.
+        if (NORM_SHORTCUT_MIN..=NORM_SHORTCUT_MAX).contains(&a) {
+            return a;
+        }
+    }
+    s.norm()
+}
+
+/// The range of |s| in which [`euclidean_norm`] takes |s| for √(s²): 2⁻⁵⁰⁰ and 2⁵⁰⁰.
+const NORM_SHORTCUT_MIN: f64 = 3.054936363499605e-151;
+const NORM_SHORTCUT_MAX: f64 = 3.273390607896142e150;
+
 fn clamp_command<const N: usize>(
     u: &SVector<f64, N>,
     limit: &SVector<f64, N>,
@@ -623,6 +643,9 @@ pub struct RobustFuzzyLaw<const N: usize, F: FuzzyApproximator<N>, M: KnownModel
     /// 2·m1/Ts ([`discrete_gain_limit`]), a constant of the model and Ts: computed once, not
     /// with a division every period.
     gain_limit: f64,
+    /// (1/δ1, 1/δ2) of the loop gain (paper.md §4): products instead of two divisions per
+    /// period in [`effective_gain`](Self::effective_gain).
+    inverse_deltas: (f64, f64),
     /// ρ̂, estimate of ρ_W ≥ ‖W* − W0‖ (4.7).
     weight_bound_estimate: f64,
     /// ε̂, estimate of ε_N ≥ ‖ε‖ (4.6).
@@ -647,8 +670,10 @@ impl<const N: usize, F: FuzzyApproximator<N>, M: KnownModel<N>> RobustFuzzyLaw<N
         positive("period", period)?;
         fls.validate()?;
         let (rho, eps) = bounds.initial();
+        let (d1, d2) = bounds.deltas();
         Ok(Self {
             k_max: gains.k.max(),
+            inverse_deltas: (1.0 / d1, 1.0 / d2),
             gain_limit: discrete_gain_limit(model.inertia_lower_bound(), period),
             gains,
             fls,
@@ -669,10 +694,12 @@ impl<const N: usize, F: FuzzyApproximator<N>, M: KnownModel<N>> RobustFuzzyLaw<N
         )
     }
 
-    /// Linearised gain at s = 0 for given ρ̂, ε̂ and ‖ξ‖ (paper.md §4).
+    /// Linearised gain at s = 0 for given ρ̂, ε̂ and ‖ξ‖ (paper.md §4): max K + ρ̂²‖ξ‖²/δ1 +
+    /// ε̂²/δ2, the quotients as products with 1/δ1 and 1/δ2 (≤ 1 ulp each; a diagnostic and
+    /// the over-gain flag, not the command).
     pub fn effective_gain(&self, rho: f64, eps: f64, xi_norm: f64) -> f64 {
-        let (d1, d2) = self.bounds.deltas();
-        self.k_max + rho * rho * xi_norm * xi_norm / d1 + eps * eps / d2
+        let (i1, i2) = self.inverse_deltas;
+        self.k_max + rho * rho * xi_norm * xi_norm * i1 + eps * eps * i2
     }
 
     /// The gain limit 2·m1/Ts ([`discrete_gain_limit`]).
@@ -694,7 +721,7 @@ impl<const N: usize, F: FuzzyApproximator<N>, M: KnownModel<N>> RobustFuzzyLaw<N
         let s = e.filtered_error;
         // W0 ξ (3.5) and ‖ξ‖ (3.4).
         let (fuzzy, xi_norm) = self.fls.evaluate(&input.position, &input.velocity);
-        let s_norm = s.norm();
+        let s_norm = euclidean_norm(&s);
         let rho = self.weight_bound_estimate;
         let eps = self.approximation_bound_estimate;
         let (delta1, delta2) = self.bounds.deltas();
@@ -846,6 +873,36 @@ mod tests {
                 acceleration: SVector::from([ad]),
             },
         }
+    }
+
+    #[test]
+    fn the_norm_of_one_joint_is_its_magnitude_bit_for_bit() {
+        assert_eq!(NORM_SHORTCUT_MIN, libm::exp2(-500.0));
+        assert_eq!(NORM_SHORTCUT_MAX, libm::exp2(500.0));
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        let mut check = |s: f64| {
+            let v = SVector::<f64, 1>::from([s]);
+            assert_eq!(euclidean_norm(&v).to_bits(), v.norm().to_bits(), "s = {s:e}");
+        };
+        for _ in 0..2_000_000 {
+            // Every exponent and mantissa (SplitMix64 bits as a double), both signs.
+            x = x.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = x;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            let s = f64::from_bits(z ^ (z >> 31));
+            if s.is_finite() {
+                check(s);
+            }
+            // The range of the paper's run, mantissas dense.
+            check(f64::from_bits(0x3f00_0000_0000_0000 | (z >> 12)));
+        }
+        for s in [0.0, -0.0, f64::MIN_POSITIVE, 1e-160, 1e160, f64::MAX, NORM_SHORTCUT_MIN, NORM_SHORTCUT_MAX] {
+            check(s);
+            check(-s);
+        }
+        check(f64::NAN);
+        check(f64::INFINITY);
     }
 
     #[test]
