@@ -302,17 +302,27 @@ pub fn sin_turns(u: f64) -> f64 {
         // |u| ≥ 2⁴⁹: the whole turns off first (u − trunc u is exact), then as below.
         t = 4.0 * (u - libm::trunc(u));
     }
-    let qd = (t + SHIFT) - SHIFT;
-    let j = t - qd;
+    // t + SHIFT holds q = round(t) in its low mantissa bits (q mod 4 in the last two, for
+    // either sign: the offset 2⁵¹ is a multiple of 4), read as an integer without a
+    // conversion; and q itself is that sum − SHIFT.
+    let shifted = t + SHIFT;
+    let q = shifted.to_bits();
+    let j = t - (shifted - SHIFT);
     let x = j * core::f64::consts::FRAC_PI_2;
-    // |qd| < 2⁵¹: the cast is exact; only its low two bits (q mod 4) are used.
-    match (qd as i64) & 3 {
-        // The kernel's x + x³(…) turns −0 into +0.
-        0 if x == 0.0 => x,
-        0 => kernel_sin(x),
-        1 => kernel_cos(x),
-        2 => -kernel_sin(x),
-        _ => -kernel_cos(x),
+    // Quadrant q mod 4: sin, cos, −sin, −cos of x. The kernel's x + x³(…) turns −0 into +0.
+    let r = if q & 1 == 0 {
+        if x == 0.0 {
+            x
+        } else {
+            kernel_sin(x)
+        }
+    } else {
+        kernel_cos(x)
+    };
+    if q & 2 == 0 {
+        r
+    } else {
+        -r
     }
 }
 
