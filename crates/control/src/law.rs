@@ -880,9 +880,13 @@ mod tests {
         assert_eq!(NORM_SHORTCUT_MIN, libm::exp2(-500.0));
         assert_eq!(NORM_SHORTCUT_MAX, libm::exp2(500.0));
         let mut x = 0x9e37_79b9_7f4a_7c15u64;
-        let mut check = |s: f64| {
+        let check = |s: f64| {
             let v = SVector::<f64, 1>::from([s]);
-            assert_eq!(euclidean_norm(&v).to_bits(), v.norm().to_bits(), "s = {s:e}");
+            assert_eq!(
+                euclidean_norm(&v).to_bits(),
+                v.norm().to_bits(),
+                "s = {s:e}"
+            );
         };
         for _ in 0..2_000_000 {
             // Every exponent and mantissa (SplitMix64 bits as a double), both signs.
@@ -897,7 +901,16 @@ mod tests {
             // The range of the paper's run, mantissas dense.
             check(f64::from_bits(0x3f00_0000_0000_0000 | (z >> 12)));
         }
-        for s in [0.0, -0.0, f64::MIN_POSITIVE, 1e-160, 1e160, f64::MAX, NORM_SHORTCUT_MIN, NORM_SHORTCUT_MAX] {
+        for s in [
+            0.0,
+            -0.0,
+            f64::MIN_POSITIVE,
+            1e-160,
+            1e160,
+            f64::MAX,
+            NORM_SHORTCUT_MIN,
+            NORM_SHORTCUT_MAX,
+        ] {
             check(s);
             check(-s);
         }

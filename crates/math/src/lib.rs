@@ -241,20 +241,20 @@ fn table_path(x: f64) -> f64 {
 /// 1993 by Sun Microsystems, Inc.: "Permission to use, copy, modify, and distribute this
 /// software is freely granted, provided that this notice is preserved."): sin x ≈ x + S1 x³
 /// + … + S6 x¹³ on [−π/4, π/4], error ≤ 2⁻⁵⁸.
-const S1: f64 = -1.66666666666666324348e-01;
-const S2: f64 = 8.33333333332248946124e-03;
-const S3: f64 = -1.98412698298579493134e-04;
-const S4: f64 = 2.75573137070700676789e-06;
-const S5: f64 = -2.50507602534068634195e-08;
-const S6: f64 = 1.58969099521155010221e-10;
+const S1: f64 = f64::from_bits(0xbfc5_5555_5555_5549); // -1.66666666666666324348e-01
+const S2: f64 = f64::from_bits(0x3f81_1111_1110_f8a6); // 8.33333333332248946124e-03
+const S3: f64 = f64::from_bits(0xbf2a_01a0_19c1_61d5); // -1.98412698298579493134e-04
+const S4: f64 = f64::from_bits(0x3ec7_1de3_57b1_fe7d); // 2.75573137070700676789e-06
+const S5: f64 = f64::from_bits(0xbe5a_e5e6_8a2b_9ceb); // -2.50507602534068634195e-08
+const S6: f64 = f64::from_bits(0x3de5_d93a_5acf_d57c); // 1.58969099521155010221e-10
 /// Coefficients of FreeBSD's `__kernel_cos` (k_cos.c, same notice): cos x ≈ 1 − x²/2 +
 /// K1 x⁴ + … + K6 x¹⁴ on [−π/4, π/4], error ≤ 2⁻⁵⁸.
-const K1: f64 = 4.16666666666666019037e-02;
-const K2: f64 = -1.38888888888741095749e-03;
-const K3: f64 = 2.48015872894767294178e-05;
-const K4: f64 = -2.75573143513906633035e-07;
-const K5: f64 = 2.08757232129817482790e-09;
-const K6: f64 = -1.13596475577881948265e-11;
+const K1: f64 = f64::from_bits(0x3fa5_5555_5555_554c); // 4.16666666666666019037e-02
+const K2: f64 = f64::from_bits(0xbf56_c16c_16c1_5177); // -1.38888888888741095749e-03
+const K3: f64 = f64::from_bits(0x3efa_01a0_19cb_1590); // 2.48015872894767294178e-05
+const K4: f64 = f64::from_bits(0xbe92_7e4f_809c_52ad); // -2.75573143513906633035e-07
+const K5: f64 = f64::from_bits(0x3e21_ee9e_bdb4_b1c4); // 2.08757232129817482790e-09
+const K6: f64 = f64::from_bits(0xbda8_fae9_be88_38d4); // -1.13596475577881948265e-11
 
 /// |4u| below which the quarter-turn reduction is exact: u·4 + SHIFT rounds to an integer
 /// held in the mantissa, and 4u − q is exact, for |4u| < 2⁵¹.
@@ -295,9 +295,11 @@ fn kernel_cos(x: f64) -> f64 {
 #[inline]
 pub fn sin_turns(u: f64) -> f64 {
     let mut t = 4.0 * u;
+    // One comparison on the fast path; NaN fails it too and takes the slow one.
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
     if !(libm::fabs(t) < TURNS_LIMIT) {
         if !u.is_finite() {
-            return u - u;
+            return f64::NAN;
         }
         // |u| ≥ 2⁴⁹: the whole turns off first (u − trunc u is exact), then as below.
         t = 4.0 * (u - libm::trunc(u));
@@ -526,7 +528,10 @@ mod tests {
         for k in -64i32..64 {
             let u = k as f64 / 8.0;
             let want = sin_turns_reference(u);
-            assert!(libm::fabs(sin_turns(u) - want) <= 2.0 * f64::EPSILON, "u = {u}");
+            assert!(
+                libm::fabs(sin_turns(u) - want) <= 2.0 * f64::EPSILON,
+                "u = {u}"
+            );
         }
     }
 
@@ -546,15 +551,25 @@ mod tests {
         for u in [1e20, -1e300, f64::MAX, f64::MIN] {
             assert_eq!(sin_turns(u), 0.0, "u = {u:e}");
         }
-        for u in [TURNS_LIMIT / 4.0 + 0.125, -(TURNS_LIMIT / 4.0 + 0.375), TURNS_LIMIT / 2.0 + 0.25] {
+        for u in [
+            TURNS_LIMIT / 4.0 + 0.125,
+            -(TURNS_LIMIT / 4.0 + 0.375),
+            TURNS_LIMIT / 2.0 + 0.25,
+        ] {
             let want = sin_turns(u - libm::trunc(u));
             assert_eq!(sin_turns(u), want, "u = {u:e}");
-            assert!(libm::fabs(libm::fabs(want) - core::f64::consts::FRAC_1_SQRT_2) < 1e-15 || libm::fabs(want) == 1.0);
+            assert!(
+                libm::fabs(libm::fabs(want) - core::f64::consts::FRAC_1_SQRT_2) < 1e-15
+                    || libm::fabs(want) == 1.0
+            );
         }
         // Tiny angles: sin(2πu) = 2πu to the last bit or two.
         for u in [1e-300, 1e-20, 1e-10] {
             let want = core::f64::consts::TAU * u;
-            assert!(libm::fabs(sin_turns(u) - want) <= 2.0 * f64::EPSILON * want, "u = {u:e}");
+            assert!(
+                libm::fabs(sin_turns(u) - want) <= 2.0 * f64::EPSILON * want,
+                "u = {u:e}"
+            );
         }
         // Never above 1 in magnitude.
         let mut unit = Unit(5);

@@ -324,8 +324,7 @@ impl Reference {
             } => {
                 // sin(2π f t + φ) = sin(2π·(f t + φ/2π)): the angle in turns, reduced exactly
                 // by fuzzyloop_math::sin_turns (no rem_pio2 of a growing radian argument).
-                amplitude * fuzzyloop_math::sin_turns(frequency * t + phase * INVERSE_TAU)
-                    + offset
+                amplitude * fuzzyloop_math::sin_turns(frequency * t + phase * INVERSE_TAU) + offset
             }
             Self::Square {
                 amplitude,
