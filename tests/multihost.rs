@@ -608,9 +608,24 @@ fn lost_on_the_way(
 #[test]
 fn udp_under_one_percent_loss_loses_samples_and_counts_each_one() {
     let dir = Scratch::new("mh-udp");
-    let Some(p) = netns_pair(&dir, "udp", &["--proto", "udp", "--loss", "1%"]) else {
+    let args = ["--proto", "udp", "--loss", "1%"];
+    let Some(mut p) = netns_pair(&dir, "udp", &args) else {
         return;
     };
+    // Zenoh retransmits nothing over UDP, its declarations neither: once in a CI run of
+    // 2026-12-25 not one state reached the controller's bridge all run, most likely a lost
+    // declaration (docs/multihost.md). That is not the per-sample loss this test counts: the
+    // pair runs again, once, and says so.
+    if p.stats("bridge-controller.json")["states"]["first_index"].is_null() {
+        eprintln!(
+            "udp: no state reached the controller's bridge (a declaration lost on the link); running the pair again\n{}",
+            p.all()
+        );
+        let Some(again) = netns_pair(&dir, "udp-again", &args) else {
+            return;
+        };
+        p = again;
+    }
     let all = p.all();
     assert!(p.said.contains("link udp/10.199.0.1:7447"), "{all}");
     let (r, rows) = p.complete(&all);

@@ -673,7 +673,10 @@ impl<const N: usize, F: FuzzyApproximator<N>, M: KnownModel<N>> RobustFuzzyLaw<N
         let (d1, d2) = bounds.deltas();
         Ok(Self {
             k_max: gains.k.max(),
-            inverse_deltas: (1.0 / d1, 1.0 / d2),
+            // Capped at f64::MAX: a subnormal δ (valid: finite, > 0) would make 1/δ = ∞, and
+            // then 0·∞ = NaN in effective_gain while ρ̂ = ε̂ = 0; capped, 0 stays 0 and a
+            // non-zero term still reads as over the limit.
+            inverse_deltas: ((1.0 / d1).min(f64::MAX), (1.0 / d2).min(f64::MAX)),
             gain_limit: discrete_gain_limit(model.inertia_lower_bound(), period),
             gains,
             fls,
@@ -861,6 +864,22 @@ mod tests {
             1e-3,
         )
         .unwrap()
+    }
+
+    #[test]
+    fn a_subnormal_delta_keeps_the_gain_diagnostic_a_number() {
+        // δ1 = δ2 = 5e-324 passes validation (finite, > 0), and 1/δ is ∞: at ρ̂ = ε̂ = 0 the
+        // gain is max K (as with any δ), not 0·∞ = NaN; with ρ̂ > 0 it reads as huge, over
+        // the limit.
+        let mut p = EstimatorParams::paper_defaults();
+        p.delta1 = 5e-324;
+        p.delta2 = 5e-324;
+        let l = law(BoundEstimation::Adaptive(p));
+        let k_max = law(BoundEstimation::Adaptive(EstimatorParams::paper_defaults()))
+            .effective_gain(0.0, 0.0, 1.0);
+        assert_eq!(l.effective_gain(0.0, 0.0, 1.0), k_max);
+        let g = l.effective_gain(0.5, 0.0, 1.0);
+        assert!(g.is_finite() && g > l.gain_limit(), "{g}");
     }
 
     fn input(q: f64, v: f64, qd: f64, vd: f64, ad: f64) -> ControlInput<1> {

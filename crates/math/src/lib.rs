@@ -287,8 +287,8 @@ fn kernel_cos(x: f64) -> f64 {
 /// The reduction is exact: 4u = q + j with q the nearest integer and j = 4u − q ∈ [−½, ½]
 /// (both exact for |4u| < 2⁵¹), then sin(2πu) = ±sin or ±cos of x = j·π/2 ∈ [−π/4, π/4] by
 /// q mod 4, with FreeBSD's kernels (the ones `libm::sin` ends in). The only roundings are
-/// those of j·π/2 and of the kernel: within 2 ulps of sin(2πu) for every u (a test, against
-/// a double-double argument), where `libm::sin(2π·u)` first rounds 2π·u itself (an error of
+/// those of j·π/2 and of the kernel: within 2·ε·|sin(2πu)| of it (2 to 4 ulps; a test on
+/// 4·10⁵ points, against a double-double argument), where `libm::sin(2π·u)` first rounds 2π·u itself (an error of
 /// up to half an ulp of 2πu, 2·10⁻¹⁵ rad at u = 2) and then runs its own reduction
 /// (`rem_pio2`: about 40 instructions with its branches; here four). From |u| ≥ 2⁴⁹ turns on
 /// the whole turns are taken off first (exactly); ±∞ and NaN give NaN. sin(±0) = ±0.
@@ -524,7 +524,7 @@ mod tests {
             );
         }
         std::eprintln!("sin_turns: worst {worst} ulp (of 2^-52 x |sin|)");
-        // And the same as libm::sin where 2πu is exact enough: at u = k/8 exactly.
+        // And at u = k/8 exactly (the quarter and eighth turns), within 2·ε of the reference.
         for k in -64i32..64 {
             let u = k as f64 / 8.0;
             let want = sin_turns_reference(u);

@@ -382,7 +382,8 @@ impl JointFriction {
 
     /// (ż, F) at bristle state `z` and joint velocity `v`, as the RK4 substeps take them:
     /// LuGre's (5.2) and (5.4) rearranged for a shorter dependency chain
-    /// ([`LuGreTerms`](crate::LuGreTerms), its constants loop-invariant), or
+    /// ([`LuGreTerms`](crate::LuGreTerms); its constants are taken here per call, two
+    /// divisions off the chain, where the motor takes them once), or
     /// (0, viscous·v + coulomb·sgn v).
     #[inline]
     pub fn rate_and_force(&self, z: f64, v: f64) -> (f64, f64) {
@@ -821,7 +822,9 @@ mod tests {
             qdd in v2(-50.0, 50.0),
         ) {
             // forward(q, q̇, M q̈ + C q̇ + g) = q̈ to 1e-9 relative to (1 + |q̈|); and the scaled
-            // model's torque is exactly factor × the torque (to 1e-14 relative).
+            // model's torque is factor × the torque to 1e-14 relative to the size of its terms
+            // M q̈, C q̇, g (the sum may cancel: a proptest case of τ ≈ 0.2 Nm from terms of
+            // ~100 Nm differed by 1.4e-14).
             for d in parameter_sets() {
                 let tau = d.model_torque(&q, &qd, &qd, &qdd);
                 let back = d.forward_dynamics(&q, &qd, &tau).unwrap();
@@ -830,8 +833,15 @@ mod tests {
                     "{back} {qdd}"
                 );
                 let scaled = d.scaled(1.2).model_torque(&q, &qd, &qd, &qdd);
+                let terms = (d.mass_matrix(&q).abs() * qdd.abs()
+                    + d.coriolis(&q, &qd).abs() * qd.abs()
+                    + d.gravity(&q).abs())
+                .max();
+                let err = (scaled - 1.2 * tau).abs().max();
                 prop_assert!(
-                    (scaled - 1.2 * tau).abs().max() <= 1e-14 * (1.0 + tau.abs().max() * 1.2)
+                    err <= 1e-14 * (1.0 + 1.2 * terms),
+                    "{scaled} vs {}: {err:e}",
+                    1.2 * tau
                 );
             }
         }

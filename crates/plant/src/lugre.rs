@@ -65,6 +65,10 @@ pub mod bounds {
     pub const TORQUE: f64 = 1e5;
     /// LuGre σ0, bristle stiffness [Nm/rad].
     pub const SIGMA0: (f64, f64) = (1e-6, 1e9);
+    /// LuGre Coulomb and stiction levels Fc, Fs [Nm]: above 0 by enough that the substeps'
+    /// constants σ1·σ0/Fc (scaled by 1/J, [`LuGreTerms`](super::LuGreTerms)) stay finite
+    /// (≤ 1e6·1e9/1e-9·1e8 = 1e32); a friction of a nano-newton-metre is none.
+    pub const FRICTION_LEVEL: (f64, f64) = (1e-9, TORQUE);
     /// LuGre σ1 and viscous coefficients (σ2, viscous) [Nm·s/rad].
     pub const DAMPING: f64 = 1e6;
     /// Stribeck velocity [rad/s].
@@ -276,10 +280,10 @@ pub struct LuGre {
     #[cfg_attr(feature = "schema", schemars(range(min = 0.0, max = bounds::DAMPING)))]
     pub sigma2: f64,
     /// Fc, Coulomb level of g(v) (5.3) [Nm]; > 0.
-    #[cfg_attr(feature = "schema", schemars(range(min = 0.0, max = bounds::TORQUE)))]
+    #[cfg_attr(feature = "schema", schemars(range(min = bounds::FRICTION_LEVEL.0, max = bounds::FRICTION_LEVEL.1)))]
     pub coulomb: f64,
     /// Fs, stiction level of g(v) (5.3) [Nm]; ≥ Fc.
-    #[cfg_attr(feature = "schema", schemars(range(min = 0.0, max = bounds::TORQUE)))]
+    #[cfg_attr(feature = "schema", schemars(range(min = bounds::FRICTION_LEVEL.0, max = bounds::FRICTION_LEVEL.1)))]
     pub stiction: f64,
     /// vs, Stribeck velocity of g(v) (5.3) [rad/s]; > 0.
     #[cfg_attr(feature = "schema", schemars(range(min = bounds::STRIBECK_VELOCITY.0, max = bounds::STRIBECK_VELOCITY.1)))]
@@ -409,8 +413,8 @@ impl LuGre {
         in_range("sigma0", self.sigma0, bounds::SIGMA0, None)?;
         in_range("sigma1", self.sigma1, (0.0, bounds::DAMPING), None)?;
         in_range("sigma2", self.sigma2, (0.0, bounds::DAMPING), None)?;
-        in_range("coulomb", self.coulomb, (0.0, bounds::TORQUE), None)?;
-        in_range("stiction", self.stiction, (0.0, bounds::TORQUE), None)?;
+        in_range("coulomb", self.coulomb, bounds::FRICTION_LEVEL, None)?;
+        in_range("stiction", self.stiction, bounds::FRICTION_LEVEL, None)?;
         in_range(
             "stribeck_velocity",
             self.stribeck_velocity,
@@ -1053,6 +1057,43 @@ mod tests {
                 libm::fabs(got - exact) <= 4.0 * f64::EPSILON * scale,
                 "v {v} z {z}: {got} vs {exact}"
             );
+        }
+    }
+
+    #[test]
+    fn friction_levels_too_small_for_the_terms_are_refused_and_the_extremes_stay_finite() {
+        // Fc = 1e-300 was valid (> 0) and made c·σ1·σ0/Fc infinite: every period a fault.
+        let tiny = LuGre {
+            coulomb: 1e-300,
+            stiction: 1e-300,
+            ..LuGre::default()
+        };
+        assert!(matches!(
+            tiny.validate(),
+            Err(PlantError::OutOfRange {
+                name: "coulomb",
+                ..
+            })
+        ));
+        // The worst case the bounds allow: the largest σ0 and σ1, the smallest Fc and J.
+        let worst = LuGre {
+            sigma0: bounds::SIGMA0.1,
+            sigma1: bounds::DAMPING,
+            sigma2: bounds::DAMPING,
+            coulomb: bounds::FRICTION_LEVEL.0,
+            stiction: bounds::FRICTION_LEVEL.0,
+            stribeck_velocity: bounds::STRIBECK_VELOCITY.0,
+        };
+        assert_eq!(worst.validate(), Ok(()));
+        let t = worst.terms(1.0 / bounds::INERTIA.0);
+        for v in [0.0, 1e-12, 1e-6, 1.0, bounds::VELOCITY] {
+            for z in [0.0, 1e-12, bounds::BRISTLE] {
+                let r = t.evaluate(z, v);
+                assert!(
+                    r.rate.is_finite() && r.force().is_finite(),
+                    "v {v:e} z {z:e}: {r:?}"
+                );
+            }
         }
     }
 

@@ -126,6 +126,13 @@ pub const DEFAULT_PHASE: f64 = 0.0;
 /// 1/(2π): a phase φ [rad] in turns is φ·this (a product, not a division per sample).
 const INVERSE_TAU: f64 = 0.5 * core::f64::consts::FRAC_1_PI;
 
+/// The periodic references' angle in turns at time t: f·t + φ/2π (the one home of it, for the
+/// sine and the square wave).
+#[inline]
+fn turns(frequency: f64, t: f64, phase: f64) -> f64 {
+    frequency * t + phase * INVERSE_TAU
+}
+
 /// Default switching time of [`Reference::Step`] [s]: from the start of the run.
 pub const DEFAULT_STEP_TIME: f64 = 0.0;
 
@@ -324,7 +331,7 @@ impl Reference {
             } => {
                 // sin(2π f t + φ) = sin(2π·(f t + φ/2π)): the angle in turns, reduced exactly
                 // by fuzzyloop_math::sin_turns (no rem_pio2 of a growing radian argument).
-                amplitude * fuzzyloop_math::sin_turns(frequency * t + phase * INVERSE_TAU) + offset
+                amplitude * fuzzyloop_math::sin_turns(turns(frequency, t, phase)) + offset
             }
             Self::Square {
                 amplitude,
@@ -332,7 +339,7 @@ impl Reference {
                 offset,
                 phase,
             } => {
-                let cycles = t * frequency + phase / (2.0 * core::f64::consts::PI);
+                let cycles = turns(frequency, t, phase);
                 let phase = cycles - libm::floor(cycles);
                 if phase < 0.5 {
                     offset + amplitude
