@@ -259,7 +259,7 @@ fn run_n<const N: usize>(cli: &Cli, cfg: &ValidConfig) -> Result<()> {
             plant_ended = state.flags & fuzzyloop_samples::STATE_FLAG_END_OF_RUN != 0;
         }
         let mut c = match answer {
-            Answer::Command(c, _) => {
+            Answer::Command(c) => {
                 wake.record(t_recv as i64 - state.header.t_publish_ns as i64);
                 next_tick = Some(state.t_tick_ns.saturating_add(period_ns));
                 last_answered = Some(state);

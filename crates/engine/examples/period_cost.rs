@@ -67,7 +67,7 @@ fn nodes<const N: usize>(cfg: &ValidConfig, what: &str, count: u64, u: f64) -> R
     let mut k = 0u64;
     while k < 1500 {
         let s = state_at(&mut plant, k);
-        if let Answer::Command(cmd, _) = ctrl.on_state(&s, s.t_tick_ns, 0) {
+        if let Answer::Command(cmd) = ctrl.on_state(&s, s.t_tick_ns, 0) {
             plant.arbiter().offer(&cmd, k, u64::MAX);
         }
         plant.advance();

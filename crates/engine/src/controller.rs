@@ -288,8 +288,11 @@ pub enum StateRefusal {
 /// What the controller does with one state sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Answer<const N: usize> {
-    /// The law ran; publish this command.
-    Command(CommandSample<N>, ControllerStep<N>),
+    /// The law ran; publish this command. It carries all of the period's result a process
+    /// uses (u_k, q_d, q̇_d, s, the law's terms and estimates, the flags); the whole
+    /// [`ControllerStep`] is [`ControllerCore::update`]'s. Not carried here: a second copy of
+    /// those values would be written and moved every period (issue 25 item 6).
+    Command(CommandSample<N>),
     /// The state was not finite: u = 0 without running the law (flagged, counted).
     Safe(CommandSample<N>),
     /// No command (counted).
@@ -581,6 +584,6 @@ impl<const N: usize> ControllerNode<N> {
         self.counters.answered += 1;
         self.counters.adaptation_frozen += u64::from(!adapt);
         self.counters.over_gain_limit += u64::from(d.over_gain_limit());
-        Answer::Command(c, step)
+        Answer::Command(c)
     }
 }

@@ -92,7 +92,7 @@ impl<const N: usize> PlantLink<N> for Loopback<'_, N> {
             .controller
             .on_state_from(s, LOOPBACK_SENDER, self.now, 0)
         {
-            Answer::Command(c, _) | Answer::Safe(c) => Some(c),
+            Answer::Command(c) | Answer::Safe(c) => Some(c),
             Answer::Refused(_) => None,
         }
         .map(|mut c| {

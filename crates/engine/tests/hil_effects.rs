@@ -152,7 +152,7 @@ fn controller_output_does_not_depend_on_the_truth_fields() {
             b.on_state(&garbage, s.t_tick_ns, 0),
         );
         match (ra, rb) {
-            (Answer::Command(ca, _), Answer::Command(cb, _)) => {
+            (Answer::Command(ca), Answer::Command(cb)) => {
                 assert_eq!(ca.command, cb.command, "k {k}");
                 assert!(ca.command[0].is_finite());
             }
