@@ -612,13 +612,18 @@ fn udp_under_one_percent_loss_loses_samples_and_counts_each_one() {
     let Some(mut p) = netns_pair(&dir, "udp", &args) else {
         return;
     };
-    // Zenoh retransmits nothing over UDP, its declarations neither: once in a CI run of
-    // 2026-12-25 not one state reached the controller's bridge all run, most likely a lost
-    // declaration (docs/multihost.md). That is not the per-sample loss this test counts: the
-    // pair runs again, once, and says so.
-    if p.stats("bridge-controller.json")["states"]["first_index"].is_null() {
+    // Zenoh retransmits nothing over UDP, its declarations neither: a subscriber's
+    // declaration lost on the link (once in a CI run of 2026-12-25) silences its stream until
+    // the bridge declares it again, 2 s later (docs/multihost.md "A lost declaration"; tested
+    // deterministically below). The samples lost meanwhile are not the per-sample loss this
+    // test counts: the pair runs again, once, and says so.
+    let redeclared = |p: &Pair| {
+        let (bp, bc) = p.bridges();
+        count(&bc, "states", "redeclared") + count(&bp, "commands", "redeclared")
+    };
+    if redeclared(&p) > 0 {
         eprintln!(
-            "udp: no state reached the controller's bridge (a declaration lost on the link); running the pair again\n{}",
+            "udp: a bridge declared its subscriber again (a declaration lost on the link); running the pair again\n{}",
             p.all()
         );
         let Some(again) = netns_pair(&dir, "udp-again", &args) else {
@@ -674,6 +679,107 @@ fn udp_under_one_percent_loss_loses_samples_and_counts_each_one() {
         "states {states} ({stale_states} stale), commands {commands} ({stale_commands} stale), {:?}\n{all}",
         r.deadlines
     );
+}
+
+/// A subscriber's declaration lost on a UDP link (docs/multihost.md "A lost declaration"):
+/// `netns-pair --drop-first` drops the first datagram that reaches the plant's host with the
+/// controller bridge's declaration of its state subscription (it carries its whole key, the
+/// bridge's `$*fuzzyloop/<instance>/*`), and only that one. Once with the controller
+/// bridge's lease at 60 s, so that it declares nothing again within the run: no state reaches
+/// the controller all run, as seen once in CI at 1 % loss (the drop does what the test needs).
+/// Then with the default lease: after two leases of silence the bridge declares its
+/// subscriber again, counted, and every state from then on reaches the controller.
+#[test]
+fn a_lost_subscriber_declaration_is_declared_again_and_the_states_flow() {
+    let dir = Scratch::new("mh-redeclare");
+    let instance = common::instance("redecl");
+    let declaration = format!("$*fuzzyloop/{instance}/*");
+    let args = |tag: &str, more: &[&str]| {
+        let mut a = vec![
+            "--proto",
+            "udp",
+            "--instance",
+            instance.as_str(),
+            "--drop-first",
+            "plant",
+            declaration.as_str(),
+        ];
+        a.extend_from_slice(more);
+        netns_pair(&dir, tag, &a)
+    };
+    let dropped = |p: &Pair| {
+        let d = p.stats("drop-first.json");
+        d["dropped"]
+            .as_u64()
+            .unwrap_or_else(|| panic!("dropped in {d}\n{}", p.all()))
+    };
+
+    // 1. Without declaring again (2 x 60 s of silence first): the direction stays dead.
+    let Some(p) = args(
+        "never",
+        &[
+            "--duration",
+            "2s",
+            "--controller-bridge-arg",
+            "--lease-ms",
+            "--controller-bridge-arg",
+            "60000",
+        ],
+    ) else {
+        return;
+    };
+    let all = p.all();
+    assert_eq!(dropped(&p), 1, "the declaration was dropped\n{all}");
+    let (bp, bc) = p.bridges();
+    eprintln!(
+        "redeclare, never: plant bridge states {}\ncontroller bridge states {}",
+        bp["states"], bc["states"]
+    );
+    assert!(count(&bp, "states", "forwarded") > 0, "{bp}\n{all}");
+    assert!(
+        bc["states"]["first_index"].is_null(),
+        "a state reached the controller's bridge without a new declaration: the drop missed it?\n{bc}\n{all}"
+    );
+    assert_eq!(count(&bc, "states", "redeclared"), 0, "{bc}\n{all}");
+
+    // 2. The bridge as it runs: the same drop, and it declares its subscriber again.
+    let Some(p) = args("again", &[]) else {
+        return;
+    };
+    let all = p.all();
+    assert!(p.status.success(), "{all}");
+    assert_eq!(dropped(&p), 1, "the declaration was dropped\n{all}");
+    let r = p.report();
+    assert_eq!(r.ticks, 5000, "{all}");
+    let (bp, bc) = p.bridges();
+    eprintln!(
+        "redeclare: plant bridge states {}\ncommands {}\ncontroller bridge states {}\ndeadlines {:?}",
+        bp["states"], bp["commands"], bc["states"], r.deadlines
+    );
+    assert_eq!(count(&bp, "states", "forwarded"), 5000, "{bp}");
+    // Declared again once (one declaration was lost), after two leases (2 s) of silence, so
+    // the states of the first ~2 s went nowhere and every later one arrived: the link
+    // loses nothing else.
+    assert_eq!(count(&bc, "states", "redeclared"), 1, "{bc}\n{all}");
+    assert!(
+        p.side("bridge-controller.txt")
+            .contains("declared its subscriber again"),
+        "{all}"
+    );
+    let states = lost_on_the_way(&bp, &bc, "states", &all);
+    eprintln!("redeclare: states {states}");
+    assert_eq!(states.gaps + states.tail, 0, "states {states}\n{all}");
+    assert!(
+        (1..=4000).contains(&states.head),
+        "states {states}: the first ones are lost, the rest arrive\n{all}"
+    );
+    assert_eq!(
+        bc["stopped_by_signal"], false,
+        "the end of the run arrived\n{bc}"
+    );
+    // The plant's bridge heard no command while its states went nowhere: it may have declared
+    // its own subscriber again too, at most once in that silence.
+    assert!(count(&bp, "commands", "redeclared") <= 1, "{bp}\n{all}");
 }
 
 #[test]

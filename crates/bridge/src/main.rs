@@ -14,6 +14,7 @@
 //! before it is published into iceoryx2, and each refusal is counted.
 
 mod ping;
+mod redeclare;
 mod wire;
 
 use anyhow::{anyhow, bail, Context, Result};
@@ -24,6 +25,7 @@ use fuzzyloop_rt::now_ns;
 use fuzzyloop_samples::{
     CommandSample, LoopStatus, StateSample, STATE_FLAG_END_OF_RUN, STATE_FLAG_SAFE_STATE,
 };
+use redeclare::Redeclare;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{mpsc, Arc};
@@ -223,6 +225,9 @@ struct Shared {
     local_ready: AtomicBool,
     /// Times the peer bridge's liveliness token was lost (the binding's epoch).
     peer_losses: AtomicU64,
+    /// Controller side: this bridge's liveliness token is declared, so the plant's bridge may
+    /// start the plant and states may come.
+    announced: AtomicBool,
 }
 
 const NONE: u64 = u64::MAX;
@@ -266,6 +271,7 @@ impl Shared {
             offset_known: AtomicBool::new(false),
             local_ready: AtomicBool::new(false),
             peer_losses: AtomicU64::new(0),
+            announced: AtomicBool::new(false),
         }
     }
     /// The run is over, or a signal asked the bridge to stop.
@@ -297,6 +303,24 @@ struct Ctx {
 impl Ctx {
     fn key(&self, what: &str) -> String {
         format!("fuzzyloop/{}/{what}", self.instance)
+    }
+    /// The key expression this bridge subscribes with for `what` (a stream, or `*`): that of
+    /// [`Ctx::key`] with a wildcard in its first chunk, which matches `fuzzyloop` and the
+    /// (refused, `key`) chunks that end in it. Zenoh sends a subscriber's declaration as a
+    /// numeric alias of its key's prefix up to the first wildcard chunk, declared once per
+    /// session and never again; lost on UDP, that alias makes every later declaration on the
+    /// prefix unreadable to the peer, so declaring the subscriber again would not help. A
+    /// first chunk with a wildcard has no such prefix: each declaration carries its whole key.
+    fn sub_key(&self, what: &str) -> String {
+        format!("$*fuzzyloop/{}/{what}", self.instance)
+    }
+    /// A subscription silent this long while its peer is there and has something to send is
+    /// declared again (`Redeclare`) [ns]: two link leases. Within one lease a dead link closes
+    /// the session and the peer's liveliness token goes (then Zenoh declares everything again
+    /// on the next session); a subscription silent for two while the token stays is on a live
+    /// link that routes nothing to it.
+    fn redeclare_after_ns(&self) -> u64 {
+        self.cli.lease_ms.saturating_mul(2_000_000)
     }
     fn rebind_after_ns(&self) -> u64 {
         let p = self.cfg.timing.period.as_nanos();
@@ -334,6 +358,9 @@ struct Flow {
     /// Controller side: times the controller was made to rejoin the plant after its safe
     /// state (a new state publisher, as a restarted plant).
     rejoins: u64,
+    /// Times this stream's subscriber was declared again after a silence (`Redeclare`):
+    /// states at the controller's bridge, commands at the plant's.
+    redeclared: u64,
     /// One-way delays (one clock only): sent by the far side → here.
     one_way: Delays,
     /// Round trips at the plant's bridge: state put to the link → its command back.
@@ -378,6 +405,7 @@ impl Flow {
             "last_index": self.last_index,
             "binds": self.binds,
             "rejoins": self.rejoins,
+            "redeclared": self.redeclared,
             "one_way": percentiles(std::mem::take(&mut self.one_way.0)),
             "round_trip": percentiles(std::mem::take(&mut self.round_trip.0)),
             "local_hop": percentiles(std::mem::take(&mut self.local_hop.0)),
@@ -639,6 +667,45 @@ fn publisher<'a>(
     )
 }
 
+/// A subscriber on the link: its samples wait in a FIFO that the forwarding thread reads.
+type LinkSubscriber =
+    zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;
+
+fn subscribe(ctx: &Ctx, key: &str, what: &str) -> Result<LinkSubscriber> {
+    z(
+        ctx.session
+            .declare_subscriber(key.to_string())
+            .allowed_origin(Locality::Remote)
+            .wait(),
+        &format!("cannot subscribe to {what}"),
+    )
+}
+
+/// Declares `old`'s subscription on `key` again after `silent_ns` without a sample
+/// (`Redeclare`); `nth`: the how-many-th time for this stream. Only after a silence, so
+/// nothing waits on this thread meanwhile.
+fn redeclare(
+    ctx: &Ctx,
+    old: LinkSubscriber,
+    key: &str,
+    what: &str,
+    silent_ns: u64,
+    nth: u64,
+) -> Result<LinkSubscriber> {
+    // Undeclared first: a second subscriber on the same key would share the first one's
+    // declaration (a Zenoh session declares a key once), and nothing would go out.
+    z(
+        old.undeclare().wait(),
+        &format!("cannot undeclare the subscriber to {what}"),
+    )?;
+    let new = subscribe(ctx, key, what)?;
+    eprintln!(
+        "fuzzyloop-bridge: nothing on {key} for {:.1} s while the peer bridge is there: declared its subscriber again (time {nth}; its declaration lost on the link?)",
+        silent_ns as f64 / 1e9
+    );
+    Ok(new)
+}
+
 fn thread_result<T>(h: std::thread::ScopedJoinHandle<'_, Result<T>>, what: &str) -> Result<T> {
     h.join()
         .map_err(|_| anyhow!("the {what} thread panicked"))?
@@ -722,13 +789,7 @@ fn plant_side<const N: usize>(ctx: &Ctx) -> Result<serde_json::Value> {
     // be a miss.
     // Subscribed before the peer can see us ready: its bridge waits until its command
     // publisher matches this subscriber, so that no command of the run is sent to nobody.
-    let commands = z(
-        ctx.session
-            .declare_subscriber(ctx.key(service::COMMAND))
-            .allowed_origin(Locality::Remote)
-            .wait(),
-        "cannot subscribe to the link's commands",
-    )?;
+    let commands = subscribe(ctx, &ctx.sub_key(service::COMMAND), "the link's commands")?;
     let peer = Arc::new(AtomicBool::new(false));
     let _watch = watch_peer(ctx, &ctx.key("bridge/controller"), peer.clone())?;
     wait_services(ctx, &inst)?;
@@ -745,7 +806,7 @@ fn plant_side<const N: usize>(ctx: &Ctx) -> Result<serde_json::Value> {
                 std::thread::Builder::new()
                     .name("command-down".into())
                     .spawn_scoped(s, || {
-                        stop_on_error(sh, plant_down::<N>(ctx, &inst, commands))
+                        stop_on_error(sh, plant_down::<N>(ctx, &inst, commands, &peer))
                     })?,
             ),
             Err(_) => None,
@@ -877,7 +938,8 @@ fn plant_up<const N: usize>(
 fn plant_down<const N: usize>(
     ctx: &Ctx,
     inst: &Instance,
-    sub: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    mut sub: LinkSubscriber,
+    peer: &AtomicBool,
 ) -> Result<Flow> {
     let sh = &ctx.shared;
     let node = match inst.node(Role::Controller) {
@@ -902,6 +964,8 @@ fn plant_down<const N: usize>(
     let mut last_index = None;
     let mut published = 0u64;
     let mut refused_from = RefusedSenders::default();
+    let sub_key = ctx.sub_key(service::COMMAND);
+    let mut quiet = Redeclare::new(ctx.redeclare_after_ns(), now_ns());
     while !sh.stopping() {
         // The controller ports' own state subscriber is unused: empty it (it overflows
         // safely anyway, but a full buffer is work for nothing).
@@ -909,8 +973,27 @@ fn plant_down<const N: usize>(
         let Ok(got) = sub.recv_timeout(Duration::from_millis(20)) else {
             break;
         };
-        let Some(sample) = got else { continue };
+        let Some(sample) = got else {
+            // Commands answer states: the silence counts only while states go out to a peer.
+            let now = now_ns();
+            let asked = sh.newest_state_at.load(Ordering::Acquire) > quiet.since();
+            if !peer.load(Ordering::Acquire) || !asked {
+                quiet.idle(now);
+            } else if let Some(silent) = quiet.due(now) {
+                flow.redeclared += 1;
+                sub = redeclare(
+                    ctx,
+                    sub,
+                    &sub_key,
+                    "the link's commands",
+                    silent,
+                    flow.redeclared,
+                )?;
+            }
+            continue;
+        };
         let now = now_ns();
+        quiet.heard(now);
         let epoch = sh.peer_losses.load(Ordering::Acquire);
         let checked = received(&sample, &key, &binding, now, epoch).and_then(|(from, b)| {
             let c = wire::from_bytes::<CommandSample<N>>(&b).ok_or(Refusal::Size)?;
@@ -1044,6 +1127,7 @@ fn controller_up<const N: usize>(
                     .wait(),
                 "cannot declare the bridge's liveliness token",
             )?);
+            sh.announced.store(true, Ordering::Release);
         }
         let idle = Duration::from_millis(if token.is_none() { 5 } else { 20 });
         let mut next;
@@ -1151,14 +1235,8 @@ fn controller_down<const N: usize>(ctx: &Ctx, inst: &Instance) -> Result<(Flow, 
     let mut ports = Some(make_ports()?);
     let (key_state, key_status) = (ctx.key(service::STATE), ctx.key(service::STATUS));
     // One subscriber for both: one blocking receive serves the two streams.
-    let sub = z(
-        ctx.session
-            .declare_subscriber(ctx.key("*"))
-            .allowed_origin(Locality::Remote)
-            .wait(),
-        "cannot subscribe to the link's states",
-    )
-    .map_err(fail)?;
+    let sub_key = ctx.sub_key("*");
+    let mut sub = subscribe(ctx, &sub_key, "the link's states").map_err(fail)?;
     let peer = Arc::new(AtomicBool::new(false));
     let _watch = watch_peer(ctx, &ctx.key("bridge/plant"), peer.clone()).map_err(fail)?;
     let (mut states, mut status) = (Flow::default(), Flow::default());
@@ -1175,6 +1253,7 @@ fn controller_down<const N: usize>(ctx: &Ctx, inst: &Instance) -> Result<(Flow, 
     // When the last state went to the controller (this host's clock).
     let mut last_forwarded: Option<u64> = None;
     let started = Instant::now();
+    let mut quiet = Redeclare::new(ctx.redeclare_after_ns(), now_ns());
     while !sh.stopping() {
         let Some(p) = ports.as_ref() else {
             bail!("the state ports are gone");
@@ -1195,7 +1274,27 @@ fn controller_down<const N: usize>(ctx: &Ctx, inst: &Instance) -> Result<(Flow, 
         let Ok(got) = sub.recv_timeout(Duration::from_millis(20)) else {
             break;
         };
-        let Some(first) = got else { continue };
+        let Some(first) = got else {
+            // States come once the plant's bridge has seen our liveliness token: the silence
+            // counts only from then, while the peer is there.
+            let now = now_ns();
+            if !peer.load(Ordering::Acquire) || !sh.announced.load(Ordering::Acquire) {
+                quiet.idle(now);
+            } else if let Some(silent) = quiet.due(now) {
+                states.redeclared += 1;
+                sub = redeclare(
+                    ctx,
+                    sub,
+                    &sub_key,
+                    "the link's states",
+                    silent,
+                    states.redeclared,
+                )
+                .map_err(fail)?;
+            }
+            continue;
+        };
+        quiet.heard(now_ns());
         // Everything that has arrived (bounded: a flood cannot keep this loop from forwarding):
         // status goes on at once, of the states only the newest is kept.
         let mut newest: Option<StateSample<N>> = None;
@@ -1320,7 +1419,6 @@ fn controller_down<const N: usize>(ctx: &Ctx, inst: &Instance) -> Result<(Flow, 
         last_forwarded = Some(now);
         states.forwarded += 1;
     }
-    let _ = peer;
     states.refused_senders = refused_from.0;
     Ok((states, status))
 }
