@@ -691,6 +691,10 @@ fn udp_under_one_percent_loss_loses_samples_and_counts_each_one() {
 /// subscriber again, counted, and every state from then on reaches the controller.
 #[test]
 fn a_lost_subscriber_declaration_is_declared_again_and_the_states_flow() {
+    // netns-pair's --drop-first is an iptables rule (string and statistic matches).
+    if !common::have("iptables") {
+        return skip("iptables not installed (apt-get install iptables)");
+    }
     let dir = Scratch::new("mh-redeclare");
     let instance = common::instance("redecl");
     let declaration = format!("$*fuzzyloop/{instance}/*");
