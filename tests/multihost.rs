@@ -616,14 +616,28 @@ fn udp_under_one_percent_loss_loses_samples_and_counts_each_one() {
     // declaration lost on the link (once in a CI run of 2026-12-25) silences its stream until
     // the bridge declares it again, 2 s later (docs/multihost.md "A lost declaration"; tested
     // deterministically below). The samples lost meanwhile are not the per-sample loss this
-    // test counts: the pair runs again, once, and says so.
-    let redeclared = |p: &Pair| {
-        let (bp, bc) = p.bridges();
-        count(&bc, "states", "redeclared") + count(&bp, "commands", "redeclared")
+    // test counts: the pair runs again, once, and says so. So does a run in which no state
+    // reached the controller's bridge at all: a declaration lost before the start (the plant
+    // bridge's command subscriber, whose match the controller's bridge waits for before it
+    // shows its token) is not declared again, and the loop never starts.
+    // A bridge that gave up waiting for its peer may have written no stats: that too.
+    let lost_declaration = |p: &Pair| {
+        let read = |f: &str| {
+            std::fs::read_to_string(p.out.join(f))
+                .ok()
+                .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        };
+        match (read("bridge-plant.json"), read("bridge-controller.json")) {
+            (Some(bp), Some(bc)) => {
+                count(&bc, "states", "redeclared") + count(&bp, "commands", "redeclared") > 0
+                    || bc["states"]["first_index"].is_null()
+            }
+            _ => true,
+        }
     };
-    if redeclared(&p) > 0 {
+    if lost_declaration(&p) {
         eprintln!(
-            "udp: a bridge declared its subscriber again (a declaration lost on the link); running the pair again\n{}",
+            "udp: a bridge declared its subscriber again, or no state reached the controller's bridge (a declaration lost on the link); running the pair again\n{}",
             p.all()
         );
         let Some(again) = netns_pair(&dir, "udp-again", &args) else {
