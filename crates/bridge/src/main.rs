@@ -682,7 +682,7 @@ fn subscribe(ctx: &Ctx, key: &str, what: &str) -> Result<LinkSubscriber> {
 }
 
 /// Declares `old`'s subscription on `key` again after `silent_ns` without a sample
-/// (`Redeclare`); `nth`: the how-many-th time for this stream. Only after a silence, so
+/// (`Redeclare`), counted in `times` (the stream's `redeclared`). Only after a silence, so
 /// nothing waits on this thread meanwhile.
 fn redeclare(
     ctx: &Ctx,
@@ -690,8 +690,10 @@ fn redeclare(
     key: &str,
     what: &str,
     silent_ns: u64,
-    nth: u64,
+    times: &mut u64,
 ) -> Result<LinkSubscriber> {
+    *times += 1;
+    let nth = *times;
     // Undeclared first: a second subscriber on the same key would share the first one's
     // declaration (a Zenoh session declares a key once), and nothing would go out.
     z(
@@ -975,20 +977,11 @@ fn plant_down<const N: usize>(
         };
         let Some(sample) = got else {
             // Commands answer states: the silence counts only while states go out to a peer.
-            let now = now_ns();
             let asked = sh.newest_state_at.load(Ordering::Acquire) > quiet.since();
-            if !peer.load(Ordering::Acquire) || !asked {
-                quiet.idle(now);
-            } else if let Some(silent) = quiet.due(now) {
-                flow.redeclared += 1;
-                sub = redeclare(
-                    ctx,
-                    sub,
-                    &sub_key,
-                    "the link's commands",
-                    silent,
-                    flow.redeclared,
-                )?;
+            let expected = peer.load(Ordering::Acquire) && asked;
+            if let Some(silent) = quiet.silent(expected, now_ns()) {
+                let what = "the link's commands";
+                sub = redeclare(ctx, sub, &sub_key, what, silent, &mut flow.redeclared)?;
             }
             continue;
         };
@@ -1277,20 +1270,11 @@ fn controller_down<const N: usize>(ctx: &Ctx, inst: &Instance) -> Result<(Flow, 
         let Some(first) = got else {
             // States come once the plant's bridge has seen our liveliness token: the silence
             // counts only from then, while the peer is there.
-            let now = now_ns();
-            if !peer.load(Ordering::Acquire) || !sh.announced.load(Ordering::Acquire) {
-                quiet.idle(now);
-            } else if let Some(silent) = quiet.due(now) {
-                states.redeclared += 1;
-                sub = redeclare(
-                    ctx,
-                    sub,
-                    &sub_key,
-                    "the link's states",
-                    silent,
-                    states.redeclared,
-                )
-                .map_err(fail)?;
+            let expected = peer.load(Ordering::Acquire) && sh.announced.load(Ordering::Acquire);
+            if let Some(silent) = quiet.silent(expected, now_ns()) {
+                let what = "the link's states";
+                sub = redeclare(ctx, sub, &sub_key, what, silent, &mut states.redeclared)
+                    .map_err(fail)?;
             }
             continue;
         };

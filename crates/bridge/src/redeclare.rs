@@ -42,6 +42,18 @@ impl Redeclare {
         self.heard(now);
     }
 
+    /// Where nothing was received: with a sample `expected` (the peer is there and has
+    /// something to send), [`due`](Self::due); otherwise [`idle`](Self::idle) and None. The
+    /// one rule both forwarding loops apply.
+    pub fn silent(&mut self, expected: bool, now: u64) -> Option<u64> {
+        if expected {
+            self.due(now)
+        } else {
+            self.idle(now);
+            None
+        }
+    }
+
     /// When the current silence began.
     pub fn since(&self) -> u64 {
         self.since
@@ -99,7 +111,7 @@ mod tests {
         assert_eq!(r.tries(), 0);
         assert_eq!(r.due(5 * S - 1), None);
         assert_eq!(r.due(5 * S), Some(2 * S));
-        r.idle(6 * S);
+        assert_eq!(r.silent(false, 6 * S), None);
         assert_eq!((r.tries(), r.since()), (0, 6 * S));
         assert_eq!(r.due(8 * S - 1), None);
         assert_eq!(r.due(8 * S), Some(2 * S));
